@@ -1,0 +1,15 @@
+"""Numerical core: TP-GMM with partially observable frames, GMR, importance. numpy/scipy only."""
+
+from workbench.model.data import Demonstration, TaskParameters
+from workbench.model.reproduction import Reproduction
+from workbench.model.selection import ModelSelection, select_n_components
+from workbench.model.tpgmm import TPGMM
+
+__all__ = [
+    "TPGMM",
+    "Demonstration",
+    "ModelSelection",
+    "Reproduction",
+    "TaskParameters",
+    "select_n_components",
+]

@@ -1,0 +1,208 @@
+"""Demonstrations and task parameters: validated containers of frames ``(A, b)`` and availability.
+
+Conventions (DESIGN.md): a data point is ``xi = [t, x_1..x_D]`` of dimension ``d = D + 1``;
+a frame ``j`` at step ``n`` is ``(A[n, j], b[n, j])`` acting on the whole ``xi``; global to local is
+``solve(A, xi - b)``; ``available[n, j]`` is True where frame ``j`` is observed at step ``n``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+# A frame whose A has a condition number above this is treated as singular.
+_MAX_CONDITION = 1e12
+
+
+def _broadcast_frames(
+    A: np.ndarray, b: np.ndarray, available: np.ndarray | None, n_steps: int | None, what: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Validate and broadcast ``A``, ``b``, ``available`` to ``(T, P, d, d)``, ``(T, P, d)``, ``(T, P)``."""
+    A = np.asarray(A, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if A.ndim == 3:
+        if n_steps is None:
+            raise ValueError(
+                f"{what}: A of shape {A.shape} needs a number of time steps; pass A (T, P, d, d)"
+            )
+        A = np.broadcast_to(A, (n_steps, *A.shape))
+    if A.ndim != 4 or A.shape[-1] != A.shape[-2]:
+        raise ValueError(f"{what}: A must have shape (T, P, d, d) or (P, d, d), got {A.shape}")
+    T, P, d, _ = A.shape
+    if n_steps is not None and T != n_steps:
+        raise ValueError(f"{what}: A has {T} time steps but the data has {n_steps}")
+    if P < 1:
+        raise ValueError(f"{what}: at least one frame is needed, got A of shape {A.shape}")
+    if b.ndim == 2:
+        b = np.broadcast_to(b, (T, *b.shape))
+    if b.shape != (T, P, d):
+        raise ValueError(f"{what}: b must have shape {(T, P, d)} or {(P, d)}, got {b.shape}")
+    if available is None:
+        available = np.ones((T, P), dtype=bool)
+    else:
+        available = np.asarray(available)
+        if available.dtype != bool:
+            if not np.all(np.isin(available, (0, 1))):
+                raise ValueError(f"{what}: available must be boolean (True where a frame is observed)")
+            available = available.astype(bool)
+        if available.ndim == 1:
+            available = np.broadcast_to(available, (T, *available.shape))
+        if available.shape != (T, P):
+            raise ValueError(f"{what}: available must have shape {(T, P)} or {(P,)}, got {available.shape}")
+    if not np.all(np.isfinite(A)):
+        n, j = np.argwhere(~np.isfinite(A).all(axis=(2, 3)))[0]
+        raise ValueError(f"{what}: A has a non-finite value at step {n}, frame {j}")
+    if not np.all(np.isfinite(b)):
+        n, j = np.argwhere(~np.isfinite(b).all(axis=2))[0]
+        raise ValueError(f"{what}: b has a non-finite value at step {n}, frame {j}")
+    empty = ~available.any(axis=1)
+    if empty.any():
+        n = int(np.flatnonzero(empty)[0])
+        raise ValueError(
+            f"{what}: step {n} has no observed frame ({int(empty.sum())} such steps); "
+            "at least one frame (e.g. the fixed robot frame) must be observed at every step"
+        )
+    _check_invertible(A, available, what)
+    return A, b, available
+
+
+def _check_invertible(A: np.ndarray, available: np.ndarray, what: str) -> None:
+    """Raise if an observed frame's ``A`` is singular. Unique matrices only, for speed."""
+    flat = A.reshape(-1, *A.shape[-2:])
+    mask = available.reshape(-1)
+    unique, index = np.unique(flat[mask], axis=0, return_inverse=True)
+    cond = np.linalg.cond(unique)
+    bad = ~np.isfinite(cond) | (cond > _MAX_CONDITION)
+    if bad.any():
+        first = int(np.flatnonzero(mask)[np.flatnonzero(bad[index.reshape(-1)])[0]])
+        n, j = divmod(first, A.shape[1])
+        raise ValueError(
+            f"{what}: A is singular (condition number {cond[bad][0]:.3g}) at step {n}, frame {j}; "
+            "a frame's A must be invertible (e.g. a rotation or a scaled reflection)"
+        )
+
+
+@dataclass(frozen=True, init=False)
+class TaskParameters:
+    """The frames of one reproduction: ``A (T, P, d, d)``, ``b (T, P, d)``, ``available (T, P)``."""
+
+    A: np.ndarray
+    b: np.ndarray
+    available: np.ndarray
+
+    def __init__(
+        self,
+        A: np.ndarray,
+        b: np.ndarray,
+        available: np.ndarray | None = None,
+        n_steps: int | None = None,
+    ) -> None:
+        """``A`` may be ``(P, d, d)`` and ``b`` ``(P, d)`` when ``n_steps`` is given."""
+        A, b, available = _broadcast_frames(A, b, available, n_steps, "task parameters")
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "b", b)
+        object.__setattr__(self, "available", available)
+
+    @property
+    def n_steps(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def n_frames(self) -> int:
+        return self.A.shape[1]
+
+    @property
+    def dim(self) -> int:
+        return self.A.shape[2]
+
+
+@dataclass(frozen=True, init=False)
+class Demonstration:
+    """One demonstration: ``data (T, d)`` with column 0 the time, and its frames.
+
+    Parameters
+    ----------
+    data : (T, d) array
+    A : (T, P, d, d) or (P, d, d) array
+    b : (T, P, d) or (P, d) array
+    available : (T, P) or (P,) bool array, default all True
+    """
+
+    data: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    available: np.ndarray
+
+    def __init__(
+        self,
+        data: np.ndarray,
+        A: np.ndarray,
+        b: np.ndarray,
+        available: np.ndarray | None = None,
+        name: str = "demonstration",
+    ) -> None:
+        data = np.asarray(data, dtype=float)
+        if data.ndim != 2 or data.shape[1] < 2 or data.shape[0] < 1:
+            raise ValueError(
+                f"{name}: data must have shape (T, d) with d >= 2 (time first), got {data.shape}"
+            )
+        if not np.all(np.isfinite(data)):
+            n = int(np.flatnonzero(~np.isfinite(data).all(axis=1))[0])
+            raise ValueError(f"{name}: data has a non-finite value at step {n}")
+        A, b, available = _broadcast_frames(A, b, available, data.shape[0], name)
+        if A.shape[2] != data.shape[1]:
+            raise ValueError(f"{name}: data has dimension {data.shape[1]} but A acts on {A.shape[2]}")
+        object.__setattr__(self, "data", data)
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "b", b)
+        object.__setattr__(self, "available", available)
+
+    @property
+    def n_steps(self) -> int:
+        return self.data.shape[0]
+
+    @property
+    def n_frames(self) -> int:
+        return self.A.shape[1]
+
+    @property
+    def dim(self) -> int:
+        return self.data.shape[1]
+
+    @property
+    def task(self) -> TaskParameters:
+        """The task parameters of this demonstration (for reproducing it)."""
+        return TaskParameters(self.A, self.b, self.available)
+
+    def local(self) -> np.ndarray:
+        """The data seen from each frame, ``solve(A, xi - b)``: shape ``(T, P, d)``."""
+        diff = self.data[:, None, :] - self.b
+        return np.linalg.solve(self.A, diff[..., None])[..., 0]
+
+
+def stack(demos: Sequence[Demonstration]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Concatenate demonstrations.
+
+    Returns ``data (N, d)``, ``A (N, P, d, d)``, ``b (N, P, d)``, ``available (N, P)``.
+    """
+    if isinstance(demos, Demonstration):
+        demos = [demos]
+    demos = list(demos)
+    if not demos:
+        raise ValueError("no demonstrations given; pass a non-empty sequence of Demonstration")
+    for m, demo in enumerate(demos):
+        if not isinstance(demo, Demonstration):
+            raise ValueError(f"item {m} is a {type(demo).__name__}, not a Demonstration")
+    shapes = {(demo.n_frames, demo.dim) for demo in demos}
+    if len(shapes) > 1:
+        raise ValueError(
+            f"demonstrations disagree on (frames, dimension): {sorted(shapes)}; all must have the same"
+        )
+    return (
+        np.concatenate([demo.data for demo in demos]),
+        np.concatenate([demo.A for demo in demos]),
+        np.concatenate([demo.b for demo in demos]),
+        np.concatenate([demo.available for demo in demos]),
+    )

@@ -1,0 +1,112 @@
+"""Batched Gaussian algebra: log densities, products of Gaussians in precision form.
+
+Every function works on stacks of matrices (leading batch axes) with ``numpy.linalg``; there are no
+Python loops over time steps, components or frames. Per-point quadratic forms use precisions that
+were built from Cholesky factors of the few model covariances, never from inverses of per-point
+matrices.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import logsumexp
+
+LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+class CovarianceError(ValueError):
+    """A covariance that should be positive definite is not (raise ``reg`` to fix it)."""
+
+
+def cholesky(cov: np.ndarray, what: str = "covariance") -> np.ndarray:
+    """Lower Cholesky factors of a stack of SPD matrices ``(..., d, d)``, with a clear error."""
+    try:
+        return np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError as error:
+        raise CovarianceError(
+            f"a {what} is not positive definite; increase the regularisation `reg` "
+            "(e.g. to 1e-3) or check the data for repeated or degenerate points"
+        ) from error
+
+
+def inverse_cholesky(cov: np.ndarray, what: str = "covariance") -> tuple[np.ndarray, np.ndarray]:
+    """Inverse Cholesky factor ``L^-1`` and log-determinant of a stack of SPD matrices.
+
+    Returns
+    -------
+    inv_chol : (..., d, d) array with ``cov^-1 = inv_chol.T @ inv_chol``
+    logdet : (...) array, ``log |cov|``
+    """
+    chol = cholesky(cov, what)
+    eye = np.broadcast_to(np.eye(cov.shape[-1]), cov.shape)
+    inv_chol = np.linalg.solve(chol, eye)
+    logdet = 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)
+    return inv_chol, logdet
+
+
+def spd_logdet(matrix: np.ndarray, what: str = "covariance") -> np.ndarray:
+    """``log |matrix|`` of a stack of SPD matrices ``(..., d, d)`` -> ``(...)``."""
+    chol = cholesky(matrix, what)
+    return 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)
+
+
+def spd_solve_identity(matrix: np.ndarray, what: str = "precision") -> np.ndarray:
+    """``matrix^-1`` of a stack of SPD matrices, through its Cholesky factor (used to turn the
+    summed precision of a product of Gaussians into its covariance, eq 2)."""
+    inv_chol, _ = inverse_cholesky(matrix, what)
+    return np.swapaxes(inv_chol, -1, -2) @ inv_chol
+
+
+def log_gauss_whitened(whitened: np.ndarray, logdet: np.ndarray) -> np.ndarray:
+    """``log N`` from whitened residuals ``(..., d)`` and ``log |cov|`` ``(...)``."""
+    d = whitened.shape[-1]
+    return -0.5 * (np.einsum("...d,...d->...", whitened, whitened) + logdet + d * LOG_2PI)
+
+
+def log_gauss(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """``log N(x | mean, cov)`` broadcast over leading axes; ``x, mean (..., d)``, ``cov (..., d, d)``."""
+    inv_chol, logdet = inverse_cholesky(cov)
+    whitened = np.einsum("...de,...e->...d", inv_chol, x - mean)
+    return log_gauss_whitened(whitened, logdet)
+
+
+def log_gauss_precision(x: np.ndarray, mean: np.ndarray, precision: np.ndarray,
+                        logdet_precision: np.ndarray) -> np.ndarray:
+    """``log N(x | mean, precision^-1)`` with a known ``log |precision|``; shapes as ``log_gauss``."""
+    diff = x - mean
+    d = x.shape[-1]
+    quad = np.einsum("...d,...de,...e->...", diff, precision, diff)
+    return -0.5 * (quad - logdet_precision + d * LOG_2PI)
+
+
+def log_normalize(log_weights: np.ndarray, axis: int = -1) -> tuple[np.ndarray, np.ndarray]:
+    """Normalise log weights with logsumexp; returns ``(weights, log_normaliser)``."""
+    log_norm = logsumexp(log_weights, axis=axis, keepdims=True)
+    return np.exp(log_weights - log_norm), np.squeeze(log_norm, axis=axis)
+
+
+def product_of_gaussians(
+    precisions: np.ndarray, precision_means: np.ndarray, available: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Product of Gaussians over the available members (eqs 1-2), in information form.
+
+    Parameters
+    ----------
+    precisions : (..., P, d, d) array, each member's precision ``Sigma_j^-1``
+    precision_means : (..., P, d) array, ``Sigma_j^-1 mu_j``
+    available : (..., P) bool array; at least one member must be available in every product
+
+    Returns
+    -------
+    mean : (..., d) array
+    precision : (..., d, d) array, ``sum_j Sigma_j^-1``
+    logdet_precision : (...) array
+    """
+    weight = available.astype(float)
+    precision = np.einsum("...p,...pde->...de", weight, precisions)
+    information = np.einsum("...p,...pd->...d", weight, precision_means)
+    chol = cholesky(precision, "summed precision")
+    half = np.linalg.solve(chol, information[..., None])
+    mean = np.linalg.solve(np.swapaxes(chol, -1, -2), half)[..., 0]
+    logdet = 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)
+    return mean, precision, logdet

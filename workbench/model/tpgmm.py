@@ -1,0 +1,351 @@
+"""TP-GMM with partially observable task frames (Alizadeh, Calinon, Caldwell, ICRA 2014)."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import logsumexp
+
+from workbench.model.data import Demonstration, TaskParameters, stack
+from workbench.model.gaussian import (
+    inverse_cholesky,
+    log_gauss_precision,
+    log_gauss_whitened,
+)
+from workbench.model.products import FrameGroups, component_products
+from workbench.model.reproduction import Reproduction, reproduce
+
+E_STEPS = ("paper", "frames")
+# Smallest log prior used in the E-step: a component whose prior underflows to 0 stays finite.
+_LOG_TINY = float(np.log(np.finfo(float).tiny))
+
+
+@dataclass(frozen=True)
+class TrainingSet:
+    """Stacked demonstrations and what EM needs of them, computed once per fit.
+
+    Attributes
+    ----------
+    data : (N, d) array
+    available : (N, P) bool array, the paper's ``V_n`` (and, by columns, ``W_j``)
+    groups : FrameGroups of the N steps
+    local : (N, P, d) array, ``A_{n,j}^-1 (xi_n - b_{n,j})``
+    """
+
+    data: np.ndarray
+    available: np.ndarray
+    groups: FrameGroups
+    local: np.ndarray
+
+    @classmethod
+    def from_demos(cls, demos: Sequence[Demonstration] | Demonstration) -> TrainingSet:
+        data, A, b, available = stack(demos)
+        groups = FrameGroups.from_frames(A, b, available)
+        return cls(data, available, groups, groups.local(data))
+
+    @property
+    def n_points(self) -> int:
+        return self.data.shape[0]
+
+
+def frame_marginals(training: TrainingSet, reg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean ``(P, d)`` and covariance ``(P, d, d)`` of all observed local points of each frame."""
+    weights = training.available.astype(float)
+    counts = weights.sum(0)
+    mean = np.einsum("np,npd->pd", weights, training.local) / counts[:, None]
+    diff = training.local - mean
+    cov = np.einsum("np,npd,npe->pde", weights, diff, diff) / counts[:, None, None]
+    return mean, cov + reg * np.eye(training.data.shape[1])
+
+
+def weighted_frame_statistics(
+    weights: np.ndarray,
+    local: np.ndarray,
+    marginal_mean: np.ndarray,
+    marginal_cov: np.ndarray,
+    reg: float,
+    ddof: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame and component weighted mean and covariance of the local points (eq 4).
+
+    A component needs ``d + 1`` points' worth of weight in a frame to estimate a ``d``-dimensional
+    covariance. Where it has less (the frame was hidden while the component was active), the
+    missing weight is filled with pseudo-points distributed as the frame's marginal (all observed
+    points of that frame): the estimate degrades smoothly to the broad marginal, which carries
+    little information, so that frame gets little importance there instead of a spuriously sharp
+    Gaussian or a NaN. With enough weight the result is exactly eq 4.
+
+    Parameters
+    ----------
+    weights : (N, P, K) array, ``gamma_{n,i}`` for ``n in W_j``, else 0
+    local : (N, P, d) array
+    marginal_mean : (P, d) array;  marginal_cov : (P, d, d) array
+    ddof : 0 for the M-step, 1 for the initialisation (sample covariance, as pbdlib)
+
+    Returns
+    -------
+    means : (P, K, d) array;  covariances : (P, K, d, d) array (``+ reg * I``)
+    """
+    d = local.shape[-1]
+    min_weight = d + 1.0
+    total = weights.sum(0)
+    safe_total = np.maximum(total, np.finfo(float).tiny)
+    mean = np.einsum("npk,npd->pkd", weights, local) / safe_total[..., None]
+    diff = local[:, :, None, :] - mean[None]
+    scatter = np.einsum("npk,npkd,npke->pkde", weights, diff, diff)
+    cov = scatter / np.maximum(total - ddof, np.finfo(float).tiny)[..., None, None]
+
+    short = total < min_weight
+    if short.any():
+        pseudo = (min_weight - total)[..., None]
+        blended_mean = (total[..., None] * mean + pseudo * marginal_mean[:, None, :]) / min_weight
+        own = mean - blended_mean
+        prior = marginal_mean[:, None, :] - blended_mean
+        blended_cov = (
+            scatter
+            + total[..., None, None] * np.einsum("pkd,pke->pkde", own, own)
+            + pseudo[..., None] * (marginal_cov[:, None] + np.einsum("pkd,pke->pkde", prior, prior))
+        ) / min_weight
+        mean = np.where(short[..., None], blended_mean, mean)
+        cov = np.where(short[..., None, None], blended_cov, cov)
+    return mean, cov + reg * np.eye(d)
+
+
+class TPGMM:
+    """Task-parameterized GMM whose frames may be unobserved at some time steps.
+
+    Parameters
+    ----------
+    n_components : int
+        Number of Gaussian components ``K``.
+    reg : float
+        ``reg * I`` is added to every local covariance after each M-step (and at init).
+    e_step : {"paper", "frames"}
+        ``"paper"``: responsibilities from the product Gaussian ``N(xi_n | mu_{n,i}, Sigma_{n,i})``
+        over the available frames (eqs 1-3). ``"frames"``: from the product of the local
+        likelihoods ``prod_{j in V_n} N(A^-1 (xi_n - b) | Z^mu, Z^Sigma)``, as pbdlib-matlab's
+        ``EM_tensorGMM.m``; this is the exact EM of the M-step's objective, so its
+        log-likelihood never decreases.
+    max_iter, min_iter, tol
+        EM stops after iteration ``k`` when ``k > min_iter`` and ``LL_k - LL_{k-1} < tol``, or at
+        ``max_iter`` (pbdlib's rule; ``LL_k`` is computed in iteration ``k``'s E-step).
+    random_state : int or None
+        Accepted for scikit-learn compatibility; the equal-time-interval initialisation of the
+        paper is deterministic, so no randomness is used.
+
+    Attributes
+    ----------
+    priors_ : (K,) array
+    means_ : (P, K, d) array, ``Z^mu`` in local frame coordinates
+    covariances_ : (P, K, d, d) array, ``Z^Sigma``
+    n_iter_ : int;  converged_ : bool
+    log_likelihood_ : float, mean log-likelihood per point at the final parameters
+    log_likelihood_history_ : (n_iter_,) array, ``LL_k`` of each iteration
+    n_frames_ : int (P);  n_features_ : int (d)
+    """
+
+    def __init__(
+        self,
+        n_components: int = 6,
+        reg: float = 1e-4,
+        e_step: str = "paper",
+        max_iter: int = 100,
+        min_iter: int = 5,
+        tol: float = 1e-5,
+        random_state: int | None = None,
+    ) -> None:
+        self.n_components = n_components
+        self.reg = reg
+        self.e_step = e_step
+        self.max_iter = max_iter
+        self.min_iter = min_iter
+        self.tol = tol
+        self.random_state = random_state
+
+    # -- scikit-learn style parameters -------------------------------------------------------
+    _PARAM_NAMES = ("n_components", "reg", "e_step", "max_iter", "min_iter", "tol", "random_state")
+
+    def get_params(self, deep: bool = True) -> dict:
+        return {name: getattr(self, name) for name in self._PARAM_NAMES}
+
+    def set_params(self, **params) -> TPGMM:
+        for name, value in params.items():
+            if name not in self._PARAM_NAMES:
+                raise ValueError(f"unknown parameter {name!r}; valid: {', '.join(self._PARAM_NAMES)}")
+            setattr(self, name, value)
+        return self
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"TPGMM({args})"
+
+    def _check_params(self) -> None:
+        k = self.n_components
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+            raise ValueError(f"n_components must be a positive integer, got {k!r}")
+        if not (np.isfinite(self.reg) and self.reg >= 0):
+            raise ValueError(f"reg must be a finite number >= 0, got {self.reg!r}")
+        if self.e_step not in E_STEPS:
+            raise ValueError(f"e_step must be one of {E_STEPS}, got {self.e_step!r}")
+        if int(self.max_iter) < 1 or int(self.min_iter) < 0:
+            raise ValueError(f"need max_iter >= 1 and min_iter >= 0, got {self.max_iter}, {self.min_iter}")
+        if not (np.isfinite(self.tol) and self.tol >= 0):
+            raise ValueError(f"tol must be a finite number >= 0, got {self.tol!r}")
+
+    # -- EM ----------------------------------------------------------------------------------
+    def fit(self, demos: Sequence[Demonstration] | Demonstration) -> TPGMM:
+        """Fit by EM over the available frames only (eqs 1-4). Returns ``self``.
+
+        Parameters
+        ----------
+        demos : sequence of Demonstration, all with the same number of frames and dimension
+        """
+        self._check_params()
+        training = TrainingSet.from_demos(demos)
+        n_points, n_frames = training.available.shape
+        if self.n_components > n_points:
+            raise ValueError(
+                f"n_components={self.n_components} is more than the {n_points} data points; "
+                "use fewer components"
+            )
+        never = np.flatnonzero(~training.available.any(0))
+        if never.size:
+            raise ValueError(
+                f"frame {int(never[0])} is never observed in any demonstration; every frame must be "
+                "observed at least once to be learned (drop it or add a demonstration that sees it)"
+            )
+        marginal = frame_marginals(training, self.reg)
+        priors, means, covs = self._initialise(training, marginal)
+        history: list[float] = []
+        converged = False
+        for iteration in range(1, int(self.max_iter) + 1):
+            gamma, ll = self._e_step(training, priors, means, covs)
+            history.append(ll)
+            priors, means, covs = self._m_step(training, gamma, marginal)
+            if iteration > self.min_iter and history[-1] - history[-2] < self.tol:
+                converged = True
+                break
+        self.priors_, self.means_, self.covariances_ = priors, means, covs
+        self.n_iter_ = iteration
+        self.converged_ = converged
+        self.log_likelihood_history_ = np.asarray(history)
+        self.log_likelihood_ = float(self._e_step(training, priors, means, covs)[1])
+        self.n_frames_ = n_frames
+        self.n_features_ = training.data.shape[1]
+        if not converged:
+            warnings.warn(
+                f"EM did not converge in {self.max_iter} iterations (tol={self.tol}); "
+                "raise max_iter or tol",
+                stacklevel=2,
+            )
+        return self
+
+    def _initialise(self, training: TrainingSet, marginal) -> tuple[np.ndarray, ...]:
+        """Equal time intervals: bin ``i`` holds ``edges[i] <= t < edges[i+1]``."""
+        time = training.data[:, 0]
+        edges = np.linspace(time.min(), time.max(), self.n_components + 1)
+        member = (time[:, None] >= edges[:-1]) & (time[:, None] < edges[1:])
+        counts = member.sum(0).astype(float)
+        if counts.sum() == 0:
+            raise ValueError("all time stamps are equal; the time-based initialisation needs a time range")
+        weights = member[:, None, :] * training.available[:, :, None]
+        means, covs = weighted_frame_statistics(
+            weights.astype(float), training.local, *marginal, self.reg, ddof=1.0
+        )
+        return counts / counts.sum(), means, covs
+
+    def _log_components(self, training: TrainingSet, means, covs) -> np.ndarray:
+        """``log N_{n,i}`` of the chosen E-step: ``(N, K)``."""
+        if self.e_step == "paper":
+            mean, precision, logdet = component_products(training.groups, means, covs)
+            g = training.groups.index
+            return log_gauss_precision(training.data[:, None, :], mean[g], precision[g], logdet[g])
+        inv_chol, logdet = inverse_cholesky(covs, "local covariance Z^Sigma")
+        diff = training.local[:, :, None, :] - means[None]
+        whitened = np.einsum("pkde,npke->npkd", inv_chol, diff)
+        per_frame = log_gauss_whitened(whitened, logdet[None])
+        return np.einsum("np,npk->nk", training.available.astype(float), per_frame)
+
+    def _e_step(self, training: TrainingSet, priors, means, covs) -> tuple[np.ndarray, float]:
+        """Responsibilities ``gamma (N, K)`` (eq 3) and the mean log-likelihood per point."""
+        log_prior = np.log(np.maximum(priors, np.finfo(float).tiny))
+        joint = log_prior + self._log_components(training, means, covs)
+        log_norm = logsumexp(joint, axis=1, keepdims=True)
+        return np.exp(joint - log_norm), float(log_norm.mean())
+
+    def _m_step(self, training: TrainingSet, gamma: np.ndarray, marginal) -> tuple[np.ndarray, ...]:
+        """Eq 4: priors over all points, frame statistics over ``W_j`` only."""
+        weights = gamma[:, None, :] * training.available[:, :, None]
+        means, covs = weighted_frame_statistics(weights, training.local, *marginal, self.reg)
+        return gamma.sum(0) / training.n_points, means, covs
+
+    # -- evaluation --------------------------------------------------------------------------
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "priors_"):
+            raise ValueError("this TPGMM is not fitted yet; call fit(demos) first")
+
+    def _check_compatible(self, n_frames: int, dim: int, what: str) -> None:
+        if n_frames != self.n_frames_ or dim != self.n_features_:
+            raise ValueError(
+                f"{what} has {n_frames} frames of dimension {dim}, but the model was trained with "
+                f"{self.n_frames_} frames of dimension {self.n_features_}"
+            )
+
+    def score_samples(self, demos: Sequence[Demonstration] | Demonstration) -> np.ndarray:
+        """Log-likelihood of each point under the model's E-step likelihood: ``(N,)``."""
+        self._check_fitted()
+        training = TrainingSet.from_demos(demos)
+        self._check_compatible(training.available.shape[1], training.data.shape[1], "the data")
+        log_prior = np.log(np.maximum(self.priors_, np.finfo(float).tiny))
+        joint = log_prior + self._log_components(training, self.means_, self.covariances_)
+        return logsumexp(joint, axis=1)
+
+    def score(self, demos: Sequence[Demonstration] | Demonstration) -> float:
+        """Mean log-likelihood per point."""
+        return float(self.score_samples(demos).mean())
+
+    @property
+    def n_parameters(self) -> int:
+        """Free parameters: ``K - 1`` priors and, per component and frame, a mean and a covariance."""
+        self._check_fitted()
+        d = self.n_features_
+        return (self.n_components - 1) + self.n_components * self.n_frames_ * (d + d * (d + 1) // 2)
+
+    def bic(self, demos: Sequence[Demonstration] | Demonstration) -> float:
+        """Bayesian information criterion ``-2 log L + n_parameters log N`` (lower is better)."""
+        log_lik = self.score_samples(demos)
+        return float(-2.0 * log_lik.sum() + self.n_parameters * np.log(log_lik.size))
+
+    def reproduce(
+        self,
+        t: np.ndarray,
+        task: TaskParameters | Demonstration,
+        fusion: str = "components",
+        covariance: str = "paper",
+    ) -> Reproduction:
+        """GMR on time for new task parameters (eqs 5-10); see ``workbench.model.reproduction``.
+
+        Parameters
+        ----------
+        t : (T,) array of times
+        task : TaskParameters with T steps (a Demonstration reproduces its own frames)
+        fusion : "components" (paper) or "frames" (pbdlib demo_TPGMR01)
+        covariance : "paper" (eq 7, ``sum phi^2 [...]``) or "moment" (law of total covariance)
+        """
+        self._check_fitted()
+        if isinstance(task, Demonstration):
+            task = task.task
+        if not isinstance(task, TaskParameters):
+            raise ValueError(f"task must be TaskParameters, got {type(task).__name__}")
+        self._check_compatible(task.n_frames, task.dim, "the task")
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 1 or t.shape[0] != task.n_steps:
+            raise ValueError(f"t must have shape ({task.n_steps},) to match the task, got {t.shape}")
+        if not np.all(np.isfinite(t)):
+            raise ValueError("t has a non-finite value")
+        return reproduce(
+            self.priors_, self.means_, self.covariances_, t, task, fusion, covariance, self.reg
+        )
