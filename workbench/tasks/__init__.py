@@ -1,0 +1,1 @@
+"""Task-frame builders and demonstration sets: the simulated dust-sweeping task (``dust``)."""
