@@ -21,6 +21,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from workbench.model.data import Demonstration, TaskParameters
+from workbench.tasks.demoset import DemoSet
 from workbench.tasks.motion import keyframe_trajectory, smooth_noise
 
 FRAME_NAMES: tuple[str, ...] = ("robot", "dust_pan", "dust_1", "dust_2")
@@ -440,6 +441,23 @@ def generate_demonstrations(
     """
     demos, _ = _generate(n, seed, occlusions)
     return demos
+
+
+def generate_dataset(
+    n: int = 6,
+    seed: int = 0,
+    occlusions: Mapping[int, Sequence[tuple[str, float, float]]] | None = DEFAULT_OCCLUSIONS,
+) -> DemoSet:
+    """``generate_demonstrations`` wrapped in a ``DemoSet`` with names, units, poses and how it was made."""
+    demos, poses = _generate(n, seed, occlusions)
+    return DemoSet(
+        demos=demos,
+        frame_names=FRAME_NAMES,
+        output_names=OUTPUT_NAMES,
+        output_units=OUTPUT_UNITS,
+        poses=poses,
+        meta={"task": "dust_sweep", **generation_meta(n, seed, occlusions)},
+    )
 
 
 def _generate(
