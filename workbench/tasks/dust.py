@@ -73,9 +73,7 @@ DEFAULT_OCCLUSIONS: dict[int, tuple[tuple[str, float, float], ...]] = {
 }
 
 
-def planar_frame(
-    x: float, y: float, yaw: float, z: float = TABLE_HEIGHT
-) -> tuple[np.ndarray, np.ndarray]:
+def planar_frame(x: float, y: float, yaw: float, z: float = TABLE_HEIGHT) -> tuple[np.ndarray, np.ndarray]:
     """Frame of a planar pose on the table.
 
     Parameters
@@ -292,9 +290,7 @@ class DustSweepDemonstrator:
                 poses[name] = (float(x0 + dx), float(y0 + dy), float(yaw0 + dyaw))
             points = [start] + [np.array(poses[name][:2]) for name in TARGET_NAMES]
             apart = all(
-                np.linalg.norm(p - q) >= MIN_SEPARATION
-                for i, p in enumerate(points)
-                for q in points[i + 1 :]
+                np.linalg.norm(p - q) >= MIN_SEPARATION for i, p in enumerate(points) for q in points[i + 1 :]
             )
             inside = all(
                 TABLE_X[0] <= p[0] <= TABLE_X[1] and TABLE_Y[0] <= p[1] <= TABLE_Y[1] for p in points

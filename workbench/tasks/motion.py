@@ -82,7 +82,5 @@ def smooth_noise(
     kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / width) ** 2)
     kernel /= np.sqrt(np.sum(kernel**2))  # unit variance after filtering
     white = rng.standard_normal((n_steps + 2 * half, n_channels))
-    smooth = np.stack(
-        [np.convolve(white[:, c], kernel, mode="valid") for c in range(n_channels)], axis=1
-    )
+    smooth = np.stack([np.convolve(white[:, c], kernel, mode="valid") for c in range(n_channels)], axis=1)
     return smooth * np.asarray(scale, dtype=float)

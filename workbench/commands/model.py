@@ -1,0 +1,407 @@
+"""``workbench demos | fit | reproduce``: make demonstration sets, fit TP-GMMs, reproduce movements."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from workbench import __version__
+
+REPRODUCTION_FORMAT = "workbench-reproduction"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``demos``, ``fit`` and ``reproduce``."""
+    demos = subparsers.add_parser(
+        "demos",
+        help="generate (or show) a dust-sweeping demonstration set",
+        description="Generate seeded dust-sweeping demonstrations, or summarise a saved set. "
+        "`workbench demos --out static/dust_sweep.npz --seed 0 --n 6` regenerates the bundled set.",
+    )
+    demos.add_argument("--out", type=Path, help="write the set here (.npz, with a .json sidecar)")
+    demos.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    demos.add_argument("--n", type=int, default=6, help="number of demonstrations (default 6)")
+    demos.add_argument(
+        "--no-occlusions", action="store_true", help="no occluded frames (default: the bundled set's)"
+    )
+    demos.add_argument(
+        "--occlude",
+        action="append",
+        default=[],
+        metavar="M:FRAME=T0,T1",
+        help="hide FRAME in demonstration M (from 0) between T0 and T1 seconds; repeatable; "
+        "replaces the default occlusions",
+    )
+    demos.add_argument("--show", type=Path, metavar="DATASET", help="summarise a saved set instead")
+    demos.set_defaults(func=run_demos)
+
+    fit = subparsers.add_parser(
+        "fit",
+        help="fit a TP-GMM on a demonstration set",
+        description="Fit a TP-GMM (EM over the observed frames) and print a summary; "
+        "--bic A:B fits K = A..B and marks the lowest BIC.",
+    )
+    fit.add_argument("dataset", nargs="?", type=Path, help="dataset .npz or pbdlib .mat (default: bundled)")
+    fit.add_argument("-k", "--n-components", type=int, default=6, help="components K (default 6)")
+    fit.add_argument("--reg", type=float, default=1e-4, help="covariance regularisation (default 1e-4)")
+    fit.add_argument("--e-step", choices=("paper", "frames"), default="paper", help="E-step variant")
+    fit.add_argument("--max-iter", type=int, default=100, help="EM iterations at most (default 100)")
+    fit.add_argument("--tol", type=float, default=1e-5, help="log-likelihood tolerance (default 1e-5)")
+    fit.add_argument("--time-scale", type=float, default=1.0, help="time factor for .mat input (pbdlib: 0.1)")
+    fit.add_argument("--bic", metavar="A:B", help="fit K = A..B (inclusive) and report the BIC of each")
+    fit.add_argument("--out", type=Path, help="save the (best) model here (.npz, with a .json sidecar)")
+    fit.set_defaults(func=run_fit)
+
+    rep = subparsers.add_parser(
+        "reproduce",
+        help="reproduce a movement for given frame poses and availability",
+        description="Reproduce with a saved model (GMR on time over the observed frames) and write "
+        "t, mean, covariance, importance, precision, log_precision, available to an .npz.",
+    )
+    rep.add_argument("model", type=Path, help="model .npz written by `workbench fit --out`")
+    rep.add_argument(
+        "--pose",
+        action="append",
+        default=[],
+        metavar="FRAME=X,Y,YAW",
+        help="frame pose in metres and radians (append 'deg' to YAW for degrees); repeatable; "
+        "others keep their nominal pose",
+    )
+    rep.add_argument("--hide", action="append", default=[], metavar="FRAME", help="frame not observed")
+    rep.add_argument(
+        "--window",
+        action="append",
+        default=[],
+        metavar="FRAME=T0,T1",
+        help="frame observed only between T0 and T1 seconds; repeatable",
+    )
+    rep.add_argument("--fusion", choices=("components", "frames"), default="components")
+    rep.add_argument("--covariance", choices=("paper", "moment"), default="paper")
+    rep.add_argument("--steps", type=int, default=200, help="time steps (default 200)")
+    rep.add_argument(
+        "--task-params",
+        type=Path,
+        metavar="MAT",
+        help="for models of pbdlib data: take the frames from a taskParams.mat file",
+    )
+    rep.add_argument("--situation", type=int, default=0, help="situation index in --task-params (from 0)")
+    rep.add_argument("--out", type=Path, required=True, help="output .npz (with a .json sidecar)")
+    rep.set_defaults(func=run_reproduce)
+
+
+# -- parsing helpers -----------------------------------------------------------------------------
+
+
+def _numbers(text: str, count: int, what: str, allow_deg_last: bool = False) -> list[float]:
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != count:
+        raise ValueError(f"{what}: expected {count} comma-separated numbers, got {text!r}")
+    values = []
+    for k, part in enumerate(parts):
+        scale = 1.0
+        if allow_deg_last and k == count - 1 and part.lower().endswith("deg"):
+            part, scale = part[:-3], np.pi / 180.0
+        try:
+            value = float(part) * scale
+        except ValueError:
+            raise ValueError(f"{what}: {part!r} is not a number (in {text!r})") from None
+        if not np.isfinite(value):
+            raise ValueError(f"{what}: {part!r} is not a finite number")
+        values.append(value)
+    return values
+
+
+def _assignment(text: str, what: str) -> tuple[str, str]:
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise ValueError(f"{what}: expected NAME=VALUES, got {text!r}")
+    return name.strip(), value
+
+
+def _k_range(text: str) -> list[int]:
+    first, sep, last = text.partition(":")
+    try:
+        a, b = int(first), int(last if sep else first)
+    except ValueError:
+        raise ValueError(f"--bic: expected A:B with integers, e.g. 2:10, got {text!r}") from None
+    if a < 1 or b < a:
+        raise ValueError(f"--bic: need 1 <= A <= B, got {text!r}")
+    return list(range(a, b + 1))
+
+
+def _progress(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+# -- demos ---------------------------------------------------------------------------------------
+
+
+def _parse_occlusions(items: list[str], n: int) -> dict[int, list[tuple[str, float, float]]]:
+    result: dict[int, list[tuple[str, float, float]]] = {}
+    for item in items:
+        head, sep, rest = item.partition(":")
+        try:
+            m = int(head)
+        except ValueError:
+            m = -1
+        if not sep or m < 0:
+            raise ValueError(f"--occlude: expected M:FRAME=T0,T1 with M a demonstration index, got {item!r}")
+        if m >= n:
+            raise ValueError(f"--occlude: demonstration {m} does not exist (--n {n}: 0..{n - 1})")
+        frame, window = _assignment(rest, "--occlude")
+        t0, t1 = _numbers(window, 2, f"--occlude {item}")
+        result.setdefault(m, []).append((frame, t0, t1))
+    return result
+
+
+def _print_demoset(demoset, source: str) -> None:
+    lengths = [demo.n_steps for demo in demoset.demos]
+    times = np.concatenate([demo.data[:, 0] for demo in demoset.demos])
+    print(
+        f"{source}: {demoset.n_demos} demonstrations, {sum(lengths)} points "
+        f"({min(lengths)}-{max(lengths)} steps, t = {times.min():g}..{times.max():g} s), "
+        f"frames {', '.join(demoset.frame_names)}; outputs "
+        + ", ".join(
+            f"{n} [{u}]" if u else n for n, u in zip(demoset.output_names, demoset.output_units, strict=True)
+        )
+    )
+    hidden = demoset.unobserved_windows()
+    n_occluded = 0
+    for m, (pose, windows) in enumerate(zip(demoset.poses, hidden, strict=True)):
+        poses = "  ".join(
+            f"{name} ({x:.3f}, {y:.3f}, {np.degrees(yaw):.0f} deg)"
+            for name, (x, y, yaw) in pose.items()
+            if name != "robot"
+        )
+        occl = "; ".join(
+            f"{name} hidden {a:.2f}-{b:.2f} s" for name, spans in windows.items() for a, b in spans
+        )
+        n_occluded += bool(windows)
+        print(f"  demo {m}: {poses or '(no planar poses)'}" + (f"  | {occl}" if occl else ""))
+    print(f"  {n_occluded} of {demoset.n_demos} demonstrations have an occluded frame")
+
+
+def run_demos(args: argparse.Namespace) -> int:
+    from workbench import io
+    from workbench.tasks import dust
+
+    if args.show is not None:
+        _print_demoset(io.load_dataset(args.show), str(args.show))
+        return 0
+    if args.no_occlusions and args.occlude:
+        raise ValueError("--no-occlusions and --occlude contradict each other; give one")
+    if args.occlude:
+        occlusions = _parse_occlusions(args.occlude, args.n)
+    elif args.no_occlusions:
+        occlusions = None
+    else:
+        occlusions = dust.DEFAULT_OCCLUSIONS
+    demoset = dust.generate_dataset(n=args.n, seed=args.seed, occlusions=occlusions)
+    if args.out is not None:
+        path = io.save_dataset(args.out, demoset)
+        print(f"wrote {path} and {io.sidecar_path(path).name}")
+    _print_demoset(demoset, f"seed {args.seed}")
+    return 0
+
+
+# -- fit -----------------------------------------------------------------------------------------
+
+
+def _fit_meta(demoset, dataset_label: str) -> dict:
+    times = np.concatenate([demo.data[:, 0] for demo in demoset.demos])
+    return {
+        "frame_names": list(demoset.frame_names),
+        "output_names": list(demoset.output_names),
+        "output_units": list(demoset.output_units),
+        "reference_yaws": demoset.reference_yaws(),
+        "time_range": [float(times.min()), float(times.max())],
+        "n_steps": int(np.median([demo.n_steps for demo in demoset.demos])),
+        "dataset": dataset_label,
+        "dataset_meta": demoset.meta,
+    }
+
+
+def run_fit(args: argparse.Namespace) -> int:
+    from workbench import io
+    from workbench.model import TPGMM, select_n_components
+
+    demoset = io.load_dataset(args.dataset, time_scale=args.time_scale)
+    label = str(args.dataset) if args.dataset is not None else f"bundled {io.bundled_dataset_path().name}"
+    demos = demoset.demos
+    n_points = sum(demo.n_steps for demo in demos)
+    settings = dict(reg=args.reg, e_step=args.e_step, max_iter=args.max_iter, tol=args.tol, random_state=0)
+    print(
+        f"dataset: {label}: {len(demos)} demonstrations, N = {n_points} points, P = {demoset.n_frames}, "
+        f"D = {demoset.dim - 1}"
+    )
+    start = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if args.bic is not None:
+            ks = _k_range(args.bic)
+            _progress(f"fitting K = {ks[0]}..{ks[-1]} ({len(ks)} models)")
+            done = []
+
+            def progress(k: int, bic: float) -> None:
+                done.append(k)
+                _progress(
+                    f"  [{len(done)}/{len(ks)}] K = {k}: BIC {bic:.1f} ({time.perf_counter() - start:.2f} s)"
+                )
+
+            selection = select_n_components(demos, ks, progress=progress, **settings)
+            model = selection.best_model
+            print("   K          BIC")
+            for k, bic in zip(selection.k, selection.bic, strict=True):
+                mark = "  <- best" if k == selection.best_k else ""
+                print(f"  {k:2d} {bic:12.1f}{mark}")
+        else:
+            _progress(f"fitting K = {args.n_components} ...")
+            model = TPGMM(n_components=args.n_components, **settings).fit(demos)
+    elapsed = time.perf_counter() - start
+    for warning in caught:
+        _progress(f"warning: {warning.message}")
+    print(
+        f"K = {model.n_components}: {model.n_iter_} iterations, "
+        f"{'converged' if model.converged_ else 'NOT converged'}, "
+        f"log-likelihood {model.log_likelihood_:.4f} per point, BIC {model.bic(demos):.1f}, "
+        f"time {elapsed:.2f} s"
+    )
+    if args.out is not None:
+        meta = _fit_meta(demoset, label)
+        meta["fit_seconds"] = elapsed
+        path = io.save_model(args.out, model, meta)
+        print(f"wrote {path} and {io.sidecar_path(path).name}")
+    return 0
+
+
+# -- reproduce -----------------------------------------------------------------------------------
+
+
+def _dust_task(args: argparse.Namespace, frame_names: list[str], meta: dict, t: np.ndarray):
+    from workbench.tasks import dust
+
+    poses = dust.default_poses()
+    for item in args.pose:
+        name, value = _assignment(item, "--pose")
+        if name not in frame_names:
+            raise ValueError(f"--pose: unknown frame {name!r}; frames are {frame_names}")
+        if name == "robot":
+            raise ValueError("--pose: the robot frame is fixed at (0, 0, 0)")
+        poses[name] = tuple(_numbers(value, 3, f"--pose {item}", allow_deg_last=True))
+    available: dict[str, np.ndarray] = {}
+    for name in args.hide:
+        if name not in frame_names:
+            raise ValueError(f"--hide: unknown frame {name!r}; frames are {frame_names}")
+        available[name] = np.zeros(len(t), dtype=bool)
+    for item in args.window:
+        name, value = _assignment(item, "--window")
+        if name not in frame_names:
+            raise ValueError(f"--window: unknown frame {name!r}; frames are {frame_names}")
+        if name in args.hide:
+            raise ValueError(f"--window {item}: {name} is also hidden with --hide; give one")
+        t0, t1 = _numbers(value, 2, f"--window {item}")
+        if t1 < t0:
+            raise ValueError(f"--window {item}: T0 must not be after T1")
+        available[name] = (t >= t0) & (t <= t1)
+    reference = meta.get("reference_yaws") or None
+    task = dust.task_parameters(
+        {k: v for k, v in poses.items() if k != "robot"}, t, available, reference_yaws=reference
+    )
+    return task, {"poses": poses, "hidden": list(args.hide), "windows": list(args.window)}
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    from workbench import io
+    from workbench.tasks import dust
+
+    model, meta = io.load_model(args.model)
+    if args.steps < 2:
+        raise ValueError(f"--steps must be at least 2, got {args.steps}")
+    t0, t1 = meta.get("time_range", [0.0, dust.DURATION])
+    t = np.linspace(float(t0), float(t1), args.steps)
+    frame_names = list(meta["frame_names"])
+    if args.task_params is not None:
+        if args.pose or args.hide or args.window:
+            raise ValueError("--task-params gives the frames; do not combine it with --pose/--hide/--window")
+        time_scale = float((meta.get("dataset_meta") or {}).get("time_scale", 1.0))
+        tasks = io.load_pbdlib_task_params(args.task_params, t, time_scale=time_scale)
+        if not 0 <= args.situation < len(tasks):
+            raise ValueError(f"--situation {args.situation}: {args.task_params} has 0..{len(tasks) - 1}")
+        task = tasks[args.situation]
+        frames = {"task_params": str(args.task_params), "situation": args.situation}
+    elif tuple(frame_names) == dust.FRAME_NAMES:
+        task, frames = _dust_task(args, frame_names, meta, t)
+    else:
+        raise ValueError(
+            f"model {args.model} has frames {frame_names}, not the dust task's; "
+            "give its frames with --task-params FILE.mat"
+        )
+    rep = model.reproduce(t, task, fusion=args.fusion, covariance=args.covariance)
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise ValueError(f"--out {out}: the file name must end in .npz")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "wb") as handle:
+        np.savez_compressed(
+            handle,
+            t=rep.t,
+            mean=rep.mean,
+            covariance=rep.covariance,
+            importance=rep.importance,
+            precision=rep.precision,
+            log_precision=rep.log_precision,
+            available=rep.available,
+            weights=rep.weights,
+        )
+    sidecar = {
+        "format": REPRODUCTION_FORMAT,
+        "format_version": io.FORMAT_VERSION,
+        "workbench_version": __version__,
+        "model": str(args.model),
+        "frame_names": frame_names,
+        "output_names": list(meta["output_names"]),
+        "output_units": list(meta["output_units"]),
+        "fusion": args.fusion,
+        "covariance": args.covariance,
+        "n_steps": int(args.steps),
+        "arrays": {
+            "t": "(T,) s",
+            "mean": "(T, D)",
+            "covariance": "(T, D, D)",
+            "importance": "(T, P), eqs 8-10",
+            "precision": "(T,) |Sigma_hat^-1| (may be inf; see log_precision)",
+            "log_precision": "(T,)",
+            "available": "(T, P) bool",
+            "weights": "(T, K) phi_i of eq 7",
+        },
+        **frames,
+    }
+    io.sidecar_path(out).write_text(json.dumps(io._to_json(sidecar), indent=2) + "\n", encoding="utf-8")
+    _print_reproduction(rep, frame_names, list(meta["output_names"]))
+    print(f"wrote {out} and {io.sidecar_path(out).name}")
+    return 0
+
+
+def _print_reproduction(rep, frame_names: list[str], output_names: list[str]) -> None:
+    observed = rep.available.any(axis=0)
+    print(
+        f"reproduced {len(rep.t)} steps, t = {rep.t[0]:g}..{rep.t[-1]:g}; observed frames: "
+        + ", ".join(name for name, seen in zip(frame_names, observed, strict=True) if seen)
+    )
+    start = ", ".join(f"{n}={v:.3f}" for n, v in zip(output_names, rep.mean[0], strict=True))
+    end = ", ".join(f"{n}={v:.3f}" for n, v in zip(output_names, rep.mean[-1], strict=True))
+    print(f"  start {start}\n  end   {end}")
+    peaks = []
+    for j, name in enumerate(frame_names):
+        if observed[j]:
+            n = int(np.argmax(rep.importance[:, j]))
+            peaks.append(f"{name} {rep.importance[n, j]:.2f} at t={rep.t[n]:.2f}")
+    print("  peak importance: " + "; ".join(peaks))
+    lp = rep.log_precision
+    print(f"  log precision: min {lp.min():.1f}, mean {lp.mean():.1f}, max {lp.max():.1f}")
