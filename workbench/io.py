@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -98,11 +99,15 @@ def _read_pair(path: Path, what: str, expected_format: str) -> tuple[dict[str, n
             f"{what} {path}: its JSON sidecar {side.name} is missing; "
             "workbench files are .npz + .json pairs written by workbench.io"
         )
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{what} {path}: not an .npz file (an .npz is a zip archive of .npy arrays)")
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {key: npz[key] for key in npz.files}
     except ValueError as error:
-        raise ValueError(f"{what} {path}: cannot read the arrays without pickle ({error})") from None
+        raise ValueError(
+            f"{what} {path}: holds object arrays, which are never loaded (allow_pickle=False): {error}"
+        ) from None
     except (OSError, EOFError) as error:
         raise ValueError(f"{what} {path}: not a readable .npz file ({error})") from None
     try:
