@@ -1,0 +1,120 @@
+"""The viser app: one :class:`~workbench.server.view.ClientView` (and one Session) per client."""
+
+from __future__ import annotations
+
+import ipaddress
+import logging
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import viser
+
+from workbench.server.view import ClientView
+from workbench.session import Session
+
+log = logging.getLogger(__name__)
+
+SessionFactory = Callable[[], Session]
+SessionHook = Callable[[Session], Any]
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` only accepts connections from this machine."""
+    if host in ("localhost", "ip6-localhost"):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class WorkbenchApp:
+    """Serve the workbench on a viser server: each connecting client gets its own Session.
+
+    Parameters
+    ----------
+    server : the ``viser.ViserServer``
+    make_session : builds the Session of a new client (e.g. ``lambda: Session(dataset)``)
+    on_session : called with each new Session before the client sees it (e.g. to record it);
+        if it returns an object with a ``close()`` method, that is called when the client leaves
+    background : run refits in a background thread (see :class:`ClientView`)
+    """
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        make_session: SessionFactory = Session,
+        on_session: SessionHook | None = None,
+        *,
+        background: bool = True,
+    ) -> None:
+        self.server = server
+        self.make_session = make_session
+        self.on_session = on_session
+        self.background = background
+        self.views: dict[int, ClientView] = {}
+        self._hooks: dict[int, Any] = {}
+        self._lock = threading.Condition()
+        server.scene.set_up_direction("+z")
+        server.initial_camera.position = (-0.6, 0.0, 1.3)
+        server.initial_camera.look_at = (0.55, 0.0, 0.0)
+        server.gui.configure_theme(control_width="large", show_share_button=False)
+        server.on_client_connect(self._connect)
+        server.on_client_disconnect(self._disconnect)
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        try:
+            session = self.make_session()
+            hook = self.on_session(session) if self.on_session is not None else None
+            view = ClientView(client, session, background=self.background)
+        except Exception as error:
+            log.exception("could not open a session for client %s", client.client_id)
+            client.add_notification("Workbench error", f"could not open a session: {error}",
+                                    color="red")
+            return
+        with self._lock:
+            self.views[client.client_id] = view
+            self._hooks[client.client_id] = hook
+            self._lock.notify_all()
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            view = self.views.pop(client.client_id, None)
+            hook = self._hooks.pop(client.client_id, None)
+        if view is not None:
+            view.close()
+        close = getattr(hook, "close", None)
+        if callable(close):
+            try:
+                close()
+            except Exception:
+                log.exception("closing the session hook failed")
+
+    def wait_for_views(self, n: int, timeout: float = 30.0) -> list[ClientView]:
+        """Block until ``n`` clients have their view; returns the views in connection order."""
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while len(self.views) < n:
+                left = deadline - time.monotonic()
+                if left <= 0 or not self._lock.wait(left):
+                    raise TimeoutError(f"{len(self.views)} of {n} client views after {timeout} s")
+            return [self.views[k] for k in sorted(self.views)]
+
+    def close(self) -> None:
+        """Close every view (the server itself is stopped by its owner)."""
+        with self._lock:
+            views = list(self.views.values())
+            hooks = list(self._hooks.values())
+            self.views.clear()
+            self._hooks.clear()
+        for view in views:
+            view.close()
+        for hook in hooks:
+            close = getattr(hook, "close", None)
+            if callable(close):
+                try:
+                    close()
+                except Exception:
+                    log.exception("closing the session hook failed")

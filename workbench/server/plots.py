@@ -1,0 +1,117 @@
+"""uPlot data and series for the workbench plots (pure numpy; the view only assigns them).
+
+A vertical marker (the current time, or the chosen K) is drawn by inserting three samples at the
+marker's x into every series: the marker series is ``0, 1, 0`` there (on a scale fixed to
+``[0, 1]``) and 0 elsewhere, the other series are interpolated, so their curves are unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from workbench.server.geometry import css
+
+MARKER_COLOR = (255, 140, 0)
+GATE_COLOR = (220, 0, 0)
+
+
+def with_marker(x: np.ndarray, ys: Sequence[np.ndarray], marker: float) -> tuple[np.ndarray, ...]:
+    """``(x', *ys', m)``: the series with a vertical marker at ``x = marker``.
+
+    Parameters
+    ----------
+    x : (N,) increasing array
+    ys : sequence of (N,) arrays
+    marker : float, clipped to ``[x[0], x[-1]]``
+
+    Returns
+    -------
+    tuple of (N + 3,) float arrays: x, each y (linearly interpolated at the marker), the marker
+    series (1 at the middle inserted sample, 0 elsewhere).
+    """
+    x = np.asarray(x, dtype=float)
+    m = float(np.clip(marker, x[0], x[-1]))
+    i = int(np.searchsorted(x, m, side="right"))
+    new_x = np.concatenate([x[:i], [m, m, m], x[i:]])
+    out = [new_x]
+    for y in ys:
+        y = np.asarray(y, dtype=float)
+        v = float(np.interp(m, x, y))
+        out.append(np.concatenate([y[:i], [v, v, v], y[i:]]))
+    mark = np.zeros(len(new_x))
+    mark[i + 1] = 1.0
+    out.append(mark)
+    return tuple(out)
+
+
+def importance_plot(
+    t: np.ndarray, importance: np.ndarray, frame_names: Sequence[str],
+    colors: Mapping[str, tuple[int, int, int]], time: float,
+) -> tuple[tuple[np.ndarray, ...], tuple[dict, ...], dict]:
+    """Data, series and scales of the importance plot (one line per frame, paper colours).
+
+    Parameters
+    ----------
+    t : (T,) array; importance : (T, P) array; time : the current time (marked)
+    """
+    data = with_marker(t, [importance[:, j] for j in range(importance.shape[1])], time)
+    series = (
+        {"label": "t [s]"},
+        *(
+            {"label": name, "stroke": css(colors[name]), "width": 2, "points": {"show": False}}
+            for name in frame_names
+        ),
+        _marker_series("now", "y"),
+    )
+    scales = {"x": {"time": False}, "y": {"range": (0.0, 1.0)}}
+    return data, series, scales
+
+
+def precision_plot(
+    t: np.ndarray, log10_precision: np.ndarray, gate: np.ndarray, threshold: float, time: float
+) -> tuple[tuple[np.ndarray, ...], tuple[dict, ...], dict]:
+    """Data, series and scales of the log10 precision plot: the curve, the threshold, the gated
+    steps as a shaded band and the current time.
+
+    Parameters
+    ----------
+    t, log10_precision : (T,) arrays; gate : (T,) bool; threshold : float; time : float
+    """
+    data = with_marker(
+        t,
+        [log10_precision, np.full(len(t), float(threshold)), np.asarray(gate, dtype=float)],
+        time,
+    )
+    series = (
+        {"label": "t [s]"},
+        {"label": "log10 precision", "stroke": css((0, 0, 0)), "width": 2,
+         "points": {"show": False}},
+        {"label": "threshold", "stroke": css(GATE_COLOR), "width": 1, "dash": (6.0, 4.0),
+         "points": {"show": False}},
+        {"label": "gated", "stroke": css(GATE_COLOR, 0.0), "fill": css(GATE_COLOR, 0.18),
+         "scale": "marker", "points": {"show": False}},
+        _marker_series("now", "marker"),
+    )
+    scales = {"x": {"time": False}, "marker": {"range": (0.0, 1.0)}}
+    return data, series, scales
+
+
+def bic_plot(
+    k: Sequence[int], bic: Sequence[float], chosen: int
+) -> tuple[tuple[np.ndarray, ...], tuple[dict, ...], dict]:
+    """Data, series and scales of the BIC plot with the chosen ``K`` marked."""
+    data = with_marker(np.asarray(k, dtype=float), [np.asarray(bic, dtype=float)], float(chosen))
+    series = (
+        {"label": "K"},
+        {"label": "BIC", "stroke": css((0, 0, 0)), "width": 2, "points": {"show": True}},
+        _marker_series(f"best K = {chosen}", "marker"),
+    )
+    scales = {"x": {"time": False}, "marker": {"range": (0.0, 1.0)}}
+    return data, series, scales
+
+
+def _marker_series(label: str, scale: str) -> dict:
+    return {"label": label, "stroke": css(MARKER_COLOR), "width": 2, "scale": scale,
+            "points": {"show": False}}
