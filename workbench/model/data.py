@@ -68,18 +68,26 @@ def _broadcast_frames(
     return A, b, available
 
 
+def constant_runs(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Runs of equal consecutive rows of ``keys (N, m)``: first row of each run, run of each row."""
+    change = np.ones(keys.shape[0], dtype=bool)
+    change[1:] = np.any(keys[1:] != keys[:-1], axis=1)
+    return np.flatnonzero(change), np.cumsum(change) - 1
+
+
 def _check_invertible(A: np.ndarray, available: np.ndarray, what: str) -> None:
     """Raise if an observed frame's ``A`` is singular. Unique matrices only, for speed."""
-    flat = A.reshape(-1, *A.shape[-2:])
-    mask = available.reshape(-1)
-    unique, index = np.unique(flat[mask], axis=0, return_inverse=True)
-    cond = np.linalg.cond(unique)
+    T, P, d, _ = A.shape
+    # frames are piecewise constant in time: check the first step of each run of equal frames
+    keys = np.where(available[..., None, None], A, np.eye(d)).reshape(T, -1)
+    steps, _ = constant_runs(keys)
+    cond = np.linalg.cond(np.where(available[steps, :, None, None], A[steps], np.eye(d)))
     bad = ~np.isfinite(cond) | (cond > _MAX_CONDITION)
     if bad.any():
-        first = int(np.flatnonzero(mask)[np.flatnonzero(bad[index.reshape(-1)])[0]])
-        n, j = divmod(first, A.shape[1])
+        run, j = np.argwhere(bad)[0]
+        n = int(steps[run])
         raise ValueError(
-            f"{what}: A is singular (condition number {cond[bad][0]:.3g}) at step {n}, frame {j}; "
+            f"{what}: A is singular (condition number {cond[run, j]:.3g}) at step {n}, frame {j}; "
             "a frame's A must be invertible (e.g. a rotation or a scaled reflection)"
         )
 
@@ -151,9 +159,9 @@ class Demonstration:
         if not np.all(np.isfinite(data)):
             n = int(np.flatnonzero(~np.isfinite(data).all(axis=1))[0])
             raise ValueError(f"{name}: data has a non-finite value at step {n}")
+        if np.ndim(A) >= 2 and np.shape(A)[-1] != data.shape[1]:
+            raise ValueError(f"{name}: data has dimension {data.shape[1]} but A acts on {np.shape(A)[-1]}")
         A, b, available = _broadcast_frames(A, b, available, data.shape[0], name)
-        if A.shape[2] != data.shape[1]:
-            raise ValueError(f"{name}: data has dimension {data.shape[1]} but A acts on {A.shape[2]}")
         object.__setattr__(self, "data", data)
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "b", b)

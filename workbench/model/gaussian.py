@@ -9,7 +9,6 @@ matrices.
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import logsumexp
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -70,13 +69,23 @@ def log_gauss(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
     return log_gauss_whitened(whitened, logdet)
 
 
-def log_gauss_precision(x: np.ndarray, mean: np.ndarray, precision: np.ndarray,
-                        logdet_precision: np.ndarray) -> np.ndarray:
+def log_gauss_precision(
+    x: np.ndarray, mean: np.ndarray, precision: np.ndarray, logdet_precision: np.ndarray
+) -> np.ndarray:
     """``log N(x | mean, precision^-1)`` with a known ``log |precision|``; shapes as ``log_gauss``."""
     diff = x - mean
     d = x.shape[-1]
-    quad = np.einsum("...d,...de,...e->...", diff, precision, diff)
+    quad = (np.einsum("...de,...e->...d", precision, diff) * diff).sum(-1)
     return -0.5 * (quad - logdet_precision + d * LOG_2PI)
+
+
+def logsumexp(log_values: np.ndarray, axis: int = -1, keepdims: bool = False) -> np.ndarray:
+    """``log sum exp`` along ``axis``, shifted by the maximum; an all ``-inf`` slice gives ``-inf``."""
+    peak = np.max(log_values, axis=axis, keepdims=True)
+    peak = np.where(np.isfinite(peak), peak, 0.0)
+    with np.errstate(divide="ignore"):
+        out = np.log(np.exp(log_values - peak).sum(axis=axis, keepdims=True)) + peak
+    return out if keepdims else np.squeeze(out, axis=axis)
 
 
 def log_normalize(log_weights: np.ndarray, axis: int = -1) -> tuple[np.ndarray, np.ndarray]:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.model.data import constant_runs
 from workbench.model.gaussian import inverse_cholesky, product_of_gaussians
 
 
@@ -35,12 +36,17 @@ class FrameGroups:
     def from_frames(cls, A: np.ndarray, b: np.ndarray, available: np.ndarray) -> FrameGroups:
         """Group steps ``A (N, P, d, d)``, ``b (N, P, d)``, ``available (N, P)`` by configuration."""
         n, p, d, _ = A.shape
-        mask = available[..., None, None]
-        A = np.where(mask, A, np.eye(d))
+        A = np.where(available[..., None, None], A, np.eye(d))
         b = np.where(available[..., None], b, 0.0)
-        keys = np.concatenate([A.reshape(n, -1), b.reshape(n, -1), available.astype(float)], axis=1)
-        _, first, index = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-        return cls(A[first], b[first], available[first], index.reshape(-1))
+        keys = np.concatenate([A.reshape(n, -1), b.reshape(n, -1), available], axis=1)
+        run_first, run_index = constant_runs(keys)
+        # runs of equal rows first (O(N)), then exact de-duplication of the few run heads
+        _, first, run_group = np.unique(
+            keys[run_first], axis=0, return_index=True, return_inverse=True
+        )
+        index = run_group.reshape(-1)[run_index]
+        heads = run_first[first]
+        return cls(A[heads], b[heads], available[heads], index)
 
     def local(self, data: np.ndarray) -> np.ndarray:
         """``solve(A, xi - b)`` for each step and frame: ``data (N, d)`` -> ``(N, P, d)``."""

@@ -7,13 +7,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import logsumexp
 
 from workbench.model.data import Demonstration, TaskParameters, stack
 from workbench.model.gaussian import (
+    LOG_2PI,
     inverse_cholesky,
     log_gauss_precision,
-    log_gauss_whitened,
+    logsumexp,
 )
 from workbench.model.products import FrameGroups, component_products
 from workbench.model.reproduction import Reproduction, reproduce
@@ -33,18 +33,31 @@ class TrainingSet:
     available : (N, P) bool array, the paper's ``V_n`` (and, by columns, ``W_j``)
     groups : FrameGroups of the N steps
     local : (N, P, d) array, ``A_{n,j}^-1 (xi_n - b_{n,j})``
+    centre : (P, d) array, mean of the observed local points of each frame
+    centred : (P, N, d) array, ``local - centre`` (centring keeps the M-step's second moments
+        free of cancellation)
+    centred_outer : (P, N, d * d) array, outer products of ``centred``
     """
 
     data: np.ndarray
     available: np.ndarray
     groups: FrameGroups
     local: np.ndarray
+    centre: np.ndarray
+    centred: np.ndarray
+    centred_outer: np.ndarray
 
     @classmethod
     def from_demos(cls, demos: Sequence[Demonstration] | Demonstration) -> TrainingSet:
         data, A, b, available = stack(demos)
         groups = FrameGroups.from_frames(A, b, available)
-        return cls(data, available, groups, groups.local(data))
+        local = groups.local(data)
+        weights = available.astype(float)
+        counts = np.maximum(weights.sum(0), 1.0)
+        centre = np.einsum("np,npd->pd", weights, local) / counts[:, None]
+        centred = np.ascontiguousarray((local - centre).transpose(1, 0, 2))
+        outer = (centred[..., :, None] * centred[..., None, :]).reshape(*centred.shape[:2], -1)
+        return cls(data, available, groups, local, centre, centred, outer)
 
     @property
     def n_points(self) -> int:
@@ -52,19 +65,18 @@ class TrainingSet:
 
 
 def frame_marginals(training: TrainingSet, reg: float) -> tuple[np.ndarray, np.ndarray]:
-    """Mean ``(P, d)`` and covariance ``(P, d, d)`` of all observed local points of each frame."""
-    weights = training.available.astype(float)
-    counts = weights.sum(0)
-    mean = np.einsum("np,npd->pd", weights, training.local) / counts[:, None]
-    diff = training.local - mean
-    cov = np.einsum("np,npd,npe->pde", weights, diff, diff) / counts[:, None, None]
-    return mean, cov + reg * np.eye(training.data.shape[1])
+    """Mean ``(P, d)`` and covariance ``(P, d, d)`` (``+ reg * I``) of each frame's observed
+    local points: the broad Gaussian a component falls back to where it saw a frame too little."""
+    weights = training.available.T.astype(float)  # (P, N)
+    counts = np.maximum(weights.sum(1), 1.0)
+    d = training.data.shape[1]
+    second = np.einsum("pn,pnf->pf", weights, training.centred_outer).reshape(-1, d, d)
+    return training.centre, second / counts[:, None, None] + reg * np.eye(d)
 
 
 def weighted_frame_statistics(
     weights: np.ndarray,
-    local: np.ndarray,
-    marginal_mean: np.ndarray,
+    training: TrainingSet,
     marginal_cov: np.ndarray,
     reg: float,
     ddof: float = 0.0,
@@ -81,37 +93,38 @@ def weighted_frame_statistics(
     Parameters
     ----------
     weights : (N, P, K) array, ``gamma_{n,i}`` for ``n in W_j``, else 0
-    local : (N, P, d) array
-    marginal_mean : (P, d) array;  marginal_cov : (P, d, d) array
+    training : TrainingSet (its centred local points and their outer products)
+    marginal_cov : (P, d, d) array, the frames' marginal covariances (``frame_marginals``)
     ddof : 0 for the M-step, 1 for the initialisation (sample covariance, as pbdlib)
 
     Returns
     -------
     means : (P, K, d) array;  covariances : (P, K, d, d) array (``+ reg * I``)
     """
-    d = local.shape[-1]
+    d = training.data.shape[1]
     min_weight = d + 1.0
-    total = weights.sum(0)
+    by_frame = np.ascontiguousarray(weights.transpose(1, 2, 0))  # (P, K, N)
+    total = by_frame.sum(-1)
     safe_total = np.maximum(total, np.finfo(float).tiny)
-    mean = np.einsum("npk,npd->pkd", weights, local) / safe_total[..., None]
-    diff = local[:, :, None, :] - mean[None]
-    scatter = np.einsum("npk,npkd,npke->pkde", weights, diff, diff)
+    centred_mean = (by_frame @ training.centred) / safe_total[..., None]  # (P, K, d)
+    second = (by_frame @ training.centred_outer).reshape(*total.shape, d, d)
+    scatter = second - total[..., None, None] * np.einsum("pkd,pke->pkde", centred_mean, centred_mean)
     cov = scatter / np.maximum(total - ddof, np.finfo(float).tiny)[..., None, None]
 
     short = total < min_weight
     if short.any():
+        # pseudo-points from the marginal sit at centred mean 0 with covariance marginal_cov
         pseudo = (min_weight - total)[..., None]
-        blended_mean = (total[..., None] * mean + pseudo * marginal_mean[:, None, :]) / min_weight
-        own = mean - blended_mean
-        prior = marginal_mean[:, None, :] - blended_mean
+        blended = total[..., None] * centred_mean / min_weight
+        own = centred_mean - blended
         blended_cov = (
             scatter
             + total[..., None, None] * np.einsum("pkd,pke->pkde", own, own)
-            + pseudo[..., None] * (marginal_cov[:, None] + np.einsum("pkd,pke->pkde", prior, prior))
+            + pseudo[..., None] * (marginal_cov[:, None] + np.einsum("pkd,pke->pkde", blended, blended))
         ) / min_weight
-        mean = np.where(short[..., None], blended_mean, mean)
+        centred_mean = np.where(short[..., None], blended, centred_mean)
         cov = np.where(short[..., None, None], blended_cov, cov)
-    return mean, cov + reg * np.eye(d)
+    return centred_mean + training.centre[:, None, :], cov + reg * np.eye(d)
 
 
 class TPGMM:
@@ -235,7 +248,7 @@ class TPGMM:
         self.log_likelihood_ = float(self._e_step(training, priors, means, covs)[1])
         self.n_frames_ = n_frames
         self.n_features_ = training.data.shape[1]
-        if not converged:
+        if not converged and self.max_iter > self.min_iter:
             warnings.warn(
                 f"EM did not converge in {self.max_iter} iterations (tol={self.tol}); "
                 "raise max_iter or tol",
@@ -253,7 +266,7 @@ class TPGMM:
             raise ValueError("all time stamps are equal; the time-based initialisation needs a time range")
         weights = member[:, None, :] * training.available[:, :, None]
         means, covs = weighted_frame_statistics(
-            weights.astype(float), training.local, *marginal, self.reg, ddof=1.0
+            weights.astype(float), training, marginal[1], self.reg, ddof=1.0
         )
         return counts / counts.sum(), means, covs
 
@@ -263,11 +276,20 @@ class TPGMM:
             mean, precision, logdet = component_products(training.groups, means, covs)
             g = training.groups.index
             return log_gauss_precision(training.data[:, None, :], mean[g], precision[g], logdet[g])
+        # quadratic forms expanded around each frame's centre, so that they are two matrix
+        # products over the N points instead of N * P * K small solves
         inv_chol, logdet = inverse_cholesky(covs, "local covariance Z^Sigma")
-        diff = training.local[:, :, None, :] - means[None]
-        whitened = np.einsum("pkde,npke->npkd", inv_chol, diff)
-        per_frame = log_gauss_whitened(whitened, logdet[None])
-        return np.einsum("np,npk->nk", training.available.astype(float), per_frame)
+        precision = np.swapaxes(inv_chol, -1, -2) @ inv_chol  # (P, K, d, d)
+        d = means.shape[-1]
+        centred_means = means - training.centre[:, None, :]
+        weighted_means = np.einsum("pkde,pke->pkd", precision, centred_means)
+        quad = (
+            training.centred_outer @ np.swapaxes(precision.reshape(*precision.shape[:2], d * d), 1, 2)
+            - 2.0 * training.centred @ np.swapaxes(weighted_means, 1, 2)
+            + np.einsum("pkd,pkd->pk", centred_means, weighted_means)[:, None, :]
+        )  # (P, N, K)
+        per_frame = -0.5 * (quad + logdet[:, None, :] + d * LOG_2PI)
+        return np.einsum("np,pnk->nk", training.available.astype(float), per_frame)
 
     def _e_step(self, training: TrainingSet, priors, means, covs) -> tuple[np.ndarray, float]:
         """Responsibilities ``gamma (N, K)`` (eq 3) and the mean log-likelihood per point."""
@@ -279,7 +301,7 @@ class TPGMM:
     def _m_step(self, training: TrainingSet, gamma: np.ndarray, marginal) -> tuple[np.ndarray, ...]:
         """Eq 4: priors over all points, frame statistics over ``W_j`` only."""
         weights = gamma[:, None, :] * training.available[:, :, None]
-        means, covs = weighted_frame_statistics(weights, training.local, *marginal, self.reg)
+        means, covs = weighted_frame_statistics(weights, training, marginal[1], self.reg)
         return gamma.sum(0) / training.n_points, means, covs
 
     # -- evaluation --------------------------------------------------------------------------

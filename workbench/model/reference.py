@@ -1,0 +1,190 @@
+"""Slow, obvious re-derivation of the paper's equations, one loop per index.
+
+Used by the tests (against the vectorised core) and by the benchmark (as the speed baseline).
+Written for reading, not speed: explicit inverses, ``scipy.stats`` densities, loops over time
+steps, components and frames. It does not implement the low-evidence fallback of the core, so
+compare on problems where every component sees each frame with at least ``d + 1`` points' weight.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import logsumexp
+from scipy.stats import multivariate_normal, norm
+
+
+def product(mus: list[np.ndarray], sigmas: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Eq 2: product of Gaussians ``N(mu_j, Sigma_j)``."""
+    precision = sum(np.linalg.inv(s) for s in sigmas)
+    sigma = np.linalg.inv(precision)
+    mu = sigma @ sum(np.linalg.inv(s) @ m for m, s in zip(mus, sigmas, strict=True))
+    return mu, sigma
+
+
+def step_product(A, b, available, means, covs, n: int, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Eq 1 at step ``n`` for component ``i``: product over the available frames of step ``n``."""
+    mus, sigmas = [], []
+    for j in range(A.shape[1]):
+        if available[n, j]:
+            mus.append(A[n, j] @ means[j, i] + b[n, j])
+            sigmas.append(A[n, j] @ covs[j, i] @ A[n, j].T)
+    return product(mus, sigmas)
+
+
+def e_step(data, A, b, available, priors, means, covs, kind="paper"):
+    """Eq 3 (``kind="paper"``) or pbdlib's local-likelihood product (``"frames"``), in logs.
+
+    Returns ``gamma (N, K)`` and the mean log-likelihood per point.
+    """
+    n_points, n_frames = available.shape
+    n_comp = priors.shape[0]
+    log_lik = np.zeros((n_points, n_comp))
+    for n in range(n_points):
+        for i in range(n_comp):
+            if kind == "paper":
+                mu, sigma = step_product(A, b, available, means, covs, n, i)
+                log_density = multivariate_normal(mu, sigma).logpdf(data[n])
+            else:
+                log_density = 0.0
+                for j in range(n_frames):
+                    if available[n, j]:
+                        local = np.linalg.inv(A[n, j]) @ (data[n] - b[n, j])
+                        log_density += multivariate_normal(means[j, i], covs[j, i]).logpdf(local)
+            log_lik[n, i] = np.log(priors[i]) + log_density
+    log_norm = np.array([logsumexp(row) for row in log_lik])
+    gamma = np.exp(log_lik - log_norm[:, None])
+    return gamma, float(np.mean(log_norm))
+
+
+def m_step(data, A, b, available, gamma, reg):
+    """Eq 4 with the sums over ``W_j`` only, plus ``reg * I``."""
+    n_points, n_frames = available.shape
+    n_comp = gamma.shape[1]
+    d = data.shape[1]
+    priors = gamma.sum(0) / n_points
+    means = np.zeros((n_frames, n_comp, d))
+    covs = np.zeros((n_frames, n_comp, d, d))
+    for i in range(n_comp):
+        for j in range(n_frames):
+            w = [n for n in range(n_points) if available[n, j]]  # W_j
+            total = sum(gamma[n, i] for n in w)
+            mean = sum(gamma[n, i] * np.linalg.inv(A[n, j]) @ (data[n] - b[n, j]) for n in w) / total
+            cov = np.zeros((d, d))
+            for n in w:
+                mu_tilde = A[n, j] @ mean + b[n, j]
+                a_inv = np.linalg.inv(A[n, j])
+                diff = data[n] - mu_tilde
+                cov += gamma[n, i] * a_inv @ np.outer(diff, diff) @ a_inv.T
+            means[j, i] = mean
+            covs[j, i] = cov / total + reg * np.eye(d)
+    return priors, means, covs
+
+
+def initialise(data, A, b, available, n_comp, reg):
+    """Equal time intervals, sample covariance (N - 1) of the observed local points per bin."""
+    n_points, n_frames = available.shape
+    d = data.shape[1]
+    t = data[:, 0]
+    edges = np.linspace(t.min(), t.max(), n_comp + 1)
+    priors = np.zeros(n_comp)
+    means = np.zeros((n_frames, n_comp, d))
+    covs = np.zeros((n_frames, n_comp, d, d))
+    for i in range(n_comp):
+        in_bin = [n for n in range(n_points) if edges[i] <= t[n] < edges[i + 1]]
+        priors[i] = len(in_bin)
+        for j in range(n_frames):
+            local = np.array(
+                [np.linalg.inv(A[n, j]) @ (data[n] - b[n, j]) for n in in_bin if available[n, j]]
+            )
+            means[j, i] = local.mean(0)
+            covs[j, i] = np.cov(local.T, ddof=1) + reg * np.eye(d)
+    return priors / priors.sum(), means, covs
+
+
+def fit(data, A, b, available, n_comp, reg=1e-4, kind="paper", max_iter=100, min_iter=5, tol=1e-5):
+    """EM with pbdlib's stopping rule. Returns ``priors, means, covs, n_iter, history``."""
+    priors, means, covs = initialise(data, A, b, available, n_comp, reg)
+    history = []
+    for iteration in range(1, max_iter + 1):
+        gamma, ll = e_step(data, A, b, available, priors, means, covs, kind)
+        history.append(ll)
+        priors, means, covs = m_step(data, A, b, available, gamma, reg)
+        if iteration > min_iter and history[-1] - history[-2] < tol:
+            break
+    return priors, means, covs, iteration, history
+
+
+def _condition(mu, sigma, t):
+    """``N(mu, sigma)`` conditioned on coordinate 0 = t: conditional mean and covariance."""
+    gain = sigma[1:, :1] @ np.linalg.inv(sigma[:1, :1])
+    return mu[1:] + gain @ (np.atleast_1d(t) - mu[:1]), sigma[1:, 1:] - gain @ sigma[:1, 1:]
+
+
+def reproduce(t, A, b, available, priors, means, covs, covariance="paper"):
+    """Eqs 5-10 with ``fusion="components"``: mean, covariance, phi, importance, log precision."""
+    n_steps, n_frames = available.shape
+    n_comp = priors.shape[0]
+    D = means.shape[-1] - 1
+    out_mean = np.zeros((n_steps, D))
+    out_cov = np.zeros((n_steps, D, D))
+    phis = np.zeros((n_steps, n_comp))
+    importance = np.zeros((n_steps, n_frames))
+    for n in range(n_steps):
+        products = [step_product(A, b, available, means, covs, n, i) for i in range(n_comp)]
+        act = np.array(
+            [priors[i] * norm(mu[0], np.sqrt(s[0, 0])).pdf(t[n]) for i, (mu, s) in enumerate(products)]
+        )
+        phi = act / act.sum()
+        phis[n] = phi
+        conds = [_condition(mu, sigma, t[n]) for mu, sigma in products]
+        mean = sum(phi[i] * conds[i][0] for i in range(n_comp))
+        if covariance == "paper":
+            cov = sum(phi[i] ** 2 * conds[i][1] for i in range(n_comp))
+        else:
+            cov = sum(phi[i] * (conds[i][1] + np.outer(conds[i][0], conds[i][0])) for i in range(n_comp))
+            cov = cov - np.outer(mean, mean)
+        out_mean[n], out_cov[n] = mean, cov
+        dets = np.zeros(n_frames)
+        for j in range(n_frames):
+            if available[n, j]:
+                sigma_j = sum(
+                    phi[i] * _condition(np.zeros(D + 1), A[n, j] @ covs[j, i] @ A[n, j].T, 0.0)[1]
+                    for i in range(n_comp)
+                )
+                dets[j] = np.linalg.det(np.linalg.inv(sigma_j))  # eq 8 numerator
+        importance[n] = dets / dets.sum()
+    log_precision = np.log([np.linalg.det(np.linalg.inv(c)) for c in out_cov])
+    return out_mean, out_cov, phis, importance, log_precision
+
+
+def reproduce_frames(t, A, b, available, priors, means, covs, reg, covariance="moment"):
+    """pbdlib ``demo_TPGMR01.m``: GMR on time in each frame, mapped, then the product over frames."""
+    n_steps, n_frames = available.shape
+    n_comp = priors.shape[0]
+    out_mean = np.zeros((n_steps, means.shape[-1] - 1))
+    out_cov = np.zeros((n_steps, means.shape[-1] - 1, means.shape[-1] - 1))
+    for n in range(n_steps):
+        mus, sigmas = [], []
+        for j in range(n_frames):
+            if not available[n, j]:
+                continue
+            act = np.array(
+                [
+                    priors[i] * norm(means[j, i, 0], np.sqrt(covs[j, i, 0, 0])).pdf(t[n])
+                    for i in range(n_comp)
+                ]
+            )
+            h = act / act.sum()
+            conds = [_condition(means[j, i], covs[j, i], t[n]) for i in range(n_comp)]
+            m = sum(h[i] * conds[i][0] for i in range(n_comp))
+            if covariance == "moment":
+                s = sum(h[i] * (conds[i][1] + np.outer(conds[i][0], conds[i][0])) for i in range(n_comp))
+                s = s - np.outer(m, m)
+            else:
+                s = sum(h[i] ** 2 * conds[i][1] for i in range(n_comp))
+            s = s + reg * np.eye(len(m))
+            a_out = A[n, j][1:, 1:]
+            mus.append(a_out @ m + b[n, j][1:])
+            sigmas.append(a_out @ s @ a_out.T)
+        out_mean[n], out_cov[n] = product(mus, sigmas)
+    return out_mean, out_cov
