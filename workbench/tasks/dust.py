@@ -22,7 +22,7 @@ import numpy as np
 
 from workbench.model.data import Demonstration, TaskParameters
 from workbench.tasks.demoset import DemoSet
-from workbench.tasks.motion import keyframe_trajectory, smooth_noise
+from workbench.tasks.motion import smooth_noise, submovements
 
 FRAME_NAMES: tuple[str, ...] = ("robot", "dust_pan", "dust_1", "dust_2")
 TARGET_NAMES: tuple[str, ...] = ("dust_1", "dust_2", "dust_pan")  # in the order they are visited
@@ -62,6 +62,7 @@ PHASES: tuple[float, ...] = (0.6, 2.0, 1.2, 1.8, 1.2, 1.8, 1.4)
 TIMING_JITTER: float = 0.04  # relative std of each phase duration
 STROKE_HALF_LENGTH: float = 0.04  # metres, stroke from -l to +l along a dust area's axis
 PAN_STROKE_LENGTH: float = 0.10  # metres, stroke from -l to 0 along the pan's axis
+APPROACH_LENGTH: float = 0.08  # metres: the broom comes down along the axis from this far behind
 NOISE_SCALE: tuple[float, ...] = (0.003, 0.003, 0.002, 0.015)  # smooth noise std of x, y, z, angle
 NOISE_WIDTH: float = 6.0  # time steps
 
@@ -329,36 +330,32 @@ class DustSweepDemonstrator:
         contact = TABLE_HEIGHT + CONTACT_HEIGHT
         lift = TABLE_HEIGHT + LIFT_HEIGHT
 
-        xy_times, xy_values = [0.0, bounds[1]], [start_xy, start_xy]
-        z_times, z_values = [0.0, bounds[1]], [start_z, start_z]
-        a_times, a_values = [0.0, bounds[1]], [start_angle, start_angle]
-        z_from = start_z
+        # Each channel is a sum of minimum-jerk submovements: start + sum of displacements.
+        xy_moves, z_moves, a_moves = [], [], []
+        xy_now, z_now, a_now = start_xy, start_z, start_angle
         for k, name in enumerate(TARGET_NAMES):
-            leave, arrive = bounds[1 + 2 * k], bounds[2 + 2 * k]
-            end = bounds[3 + 2 * k]
+            leave, arrive, end = bounds[1 + 2 * k], bounds[2 + 2 * k], bounds[3 + 2 * k]
             travel, stay = arrive - leave, end - arrive
             u0, u1 = strokes[k]
             yaw = targets[name][2]
-            # Travel lifted to above the stroke's start, turning the broom to the target's axis.
-            xy_times += [arrive]
-            xy_values += [on_target(name, u0)]
-            z_times += [leave + 0.3 * travel, arrive - 0.3 * travel, arrive]
-            z_values += [max(z_from, lift), lift, contact]
-            a_times += [leave + 0.1 * travel, arrive - 0.15 * travel]
-            a_values += [a_values[-1], yaw]
-            # Stroke along the axis on the table.
-            if name == "dust_pan":  # push into the pan, then rest there
-                xy_times += [arrive + 0.1 * stay, arrive + 0.7 * stay]
-                xy_values += [on_target(name, u0), on_target(name, u1)]
+            # Travel lifted towards a point behind the stroke, then come down along the axis.
+            via = on_target(name, u0 - APPROACH_LENGTH)
+            xy_moves += [(leave, leave + 0.7 * travel, via - xy_now)]
+            xy_moves += [(leave + 0.45 * travel, arrive, on_target(name, u0) - via)]
+            z_moves += [(leave, leave + 0.35 * travel, [lift - z_now])]
+            z_moves += [(arrive - 0.4 * travel, arrive, [contact - lift])]
+            # Turn the broom to the target's principal axis before it comes down.
+            a_moves += [(leave + 0.05 * travel, leave + 0.7 * travel, [yaw - a_now])]
+            # Stroke along the axis on the table (into the pan at the end, then rest there).
+            if name == "dust_pan":
+                stroke = (arrive + 0.1 * stay, arrive + 0.7 * stay)
             else:
-                xy_times += [arrive + 0.15 * stay, end - 0.15 * stay, end]
-                xy_values += [on_target(name, u0), on_target(name, u1), on_target(name, u1)]
-            z_times += [end]
-            z_values += [contact]
-            z_from = contact
-        xy = keyframe_trajectory(self.t, xy_times, np.array(xy_values))
-        z = keyframe_trajectory(self.t, z_times, z_values)
-        angle = keyframe_trajectory(self.t, a_times, a_values)
+                stroke = (arrive + 0.15 * stay, end - 0.15 * stay)
+            xy_moves += [(*stroke, on_target(name, u1) - on_target(name, u0))]
+            xy_now, z_now, a_now = on_target(name, u1), contact, yaw
+        xy = submovements(self.t, start_xy, xy_moves)
+        z = submovements(self.t, [start_z], z_moves)
+        angle = submovements(self.t, [start_angle], a_moves)
         outputs = np.column_stack([xy, z, angle])
         outputs += smooth_noise(rng, self.n_steps, 4, NOISE_SCALE, NOISE_WIDTH)
         return np.column_stack([self.t, outputs])

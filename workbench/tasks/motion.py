@@ -23,41 +23,33 @@ def minimum_jerk(tau: np.ndarray) -> np.ndarray:
     return tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
 
 
-def keyframe_trajectory(
-    t: np.ndarray, times: Sequence[float], values: Sequence[float] | np.ndarray
+def submovements(
+    t: np.ndarray, start: Sequence[float] | np.ndarray, moves: Sequence[tuple[float, float, np.ndarray]]
 ) -> np.ndarray:
-    """Rest-to-rest minimum-jerk segments through keyframes, constant before the first and after the last.
+    """Superposed minimum-jerk submovements (Flash and Hogan): ``start + sum_k s_k(t) delta_k``.
+
+    Overlapping submovements blend into one smooth, human-like movement without stops.
 
     Parameters
     ----------
     t : (T,) array
         Times at which to evaluate.
-    times : (K,) increasing sequence
-        Keyframe times.
-    values : (K,) or (K, C) array
-        Keyframe values (``C`` channels).
+    start : (C,) array
+        Value before the first submovement.
+    moves : sequence of (t0, t1, delta)
+        Each adds ``delta (C,)`` with a minimum-jerk profile between ``t0 < t1``.
 
     Returns
     -------
-    (T,) or (T, C) array, C2-continuous in time.
+    (T, C) array, C2-continuous in time; equal to ``start + sum delta`` after the last ``t1``.
     """
     t = np.asarray(t, dtype=float)
-    times = np.asarray(times, dtype=float)
-    values = np.asarray(values, dtype=float)
-    if times.ndim != 1 or len(times) < 1 or values.shape[0] != len(times):
-        raise ValueError(f"keyframes: {len(times)} times but values of shape {values.shape}")
-    if np.any(np.diff(times) < 0):
-        raise ValueError("keyframes: times must be non-decreasing")
-    flat = values.reshape(len(times), -1)
-    out = np.repeat(flat[:1], len(t), axis=0)
-    for k in range(len(times) - 1):
-        t0, t1 = times[k], times[k + 1]
-        if t1 <= t0:
-            continue
-        s = minimum_jerk((t - t0) / (t1 - t0))[:, None]
-        inside = t >= t0
-        out[inside] = (flat[k] + s * (flat[k + 1] - flat[k]))[inside]
-    return out.reshape((len(t), *values.shape[1:]))
+    out = np.tile(np.asarray(start, dtype=float), (len(t), 1))
+    for t0, t1, delta in moves:
+        if not t1 > t0:
+            raise ValueError(f"submovement: need t0 < t1, got ({t0}, {t1})")
+        out += minimum_jerk((t - t0) / (t1 - t0))[:, None] * np.asarray(delta, dtype=float)
+    return out
 
 
 def smooth_noise(
