@@ -69,8 +69,10 @@ def test_unobserved_frame_does_not_change_the_product():
     garbage_b[:, 2] = 1e6
     two = FrameGroups.from_frames(A[:, :2], b[:, :2], np.ones((5, 2), bool))
     three = FrameGroups.from_frames(garbage_A, garbage_b, hidden)
-    for got, want in zip(component_products(three, means, covs), component_products(two, means[:2], covs[:2]), strict=True):
-        np.testing.assert_allclose(got, want, atol=1e-12)
+    got = component_products(three, means, covs)
+    want = component_products(two, means[:2], covs[:2])
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, atol=1e-12)
 
 
 @SETTINGS
@@ -207,14 +209,15 @@ def test_single_identity_frame_reduces_to_a_plain_gmm():
     )
     means, covs = means[0], covs[0]
     for _ in range(20):
-        lik = np.column_stack([p * multivariate_normal(m, c).pdf(data) for p, m, c in zip(priors, means, covs, strict=True)])
+        lik = np.column_stack(
+            [p * multivariate_normal(m, c).pdf(data) for p, m, c in zip(priors, means, covs, strict=True)]
+        )
         gamma = lik / lik.sum(1, keepdims=True)
         nk = gamma.sum(0)
         priors = nk / len(data)
         means = (gamma.T @ data) / nk[:, None]
-        covs = np.stack(
-            [((data - means[i]).T * gamma[:, i]) @ (data - means[i]) / nk[i] + 1e-4 * np.eye(3) for i in range(3)]
-        )
+        diffs = [data - means[i] for i in range(3)]
+        covs = np.stack([(diffs[i].T * gamma[:, i]) @ diffs[i] / nk[i] + 1e-4 * np.eye(3) for i in range(3)])
     np.testing.assert_allclose(model.priors_, priors, atol=1e-8)
     np.testing.assert_allclose(model.means_[0], means, atol=1e-8)
     np.testing.assert_allclose(model.covariances_[0], covs, atol=1e-8)
