@@ -31,6 +31,7 @@ __all__ = [
     "save_dataset",
     "save_model",
     "sidecar_path",
+    "write_sidecar",
 ]
 
 FORMAT_VERSION = 1
@@ -82,8 +83,27 @@ def _to_json(value: object) -> object:
     raise ValueError(f"cannot store a {type(value).__name__} in a JSON sidecar: {value!r}")
 
 
+def _dumps(value: object, level: int = 0) -> str:
+    """JSON with objects and nested lists indented, lists of plain values on one line."""
+    pad, inner = "  " * level, "  " * (level + 1)
+    if isinstance(value, dict) and value:
+        items = [f"{inner}{json.dumps(k)}: {_dumps(v, level + 1)}" for k, v in value.items()]
+        return "{\n" + ",\n".join(items) + f"\n{pad}}}"
+    if isinstance(value, list) and any(isinstance(v, dict | list) for v in value):
+        return "[\n" + ",\n".join(f"{inner}{_dumps(v, level + 1)}" for v in value) + f"\n{pad}]"
+    return json.dumps(value, allow_nan=False)
+
+
+def write_sidecar(path: str | Path, sidecar: Mapping) -> Path:
+    """Write ``sidecar`` as JSON beside ``path`` (same stem, ``.json``); returns the sidecar's path."""
+    side = sidecar_path(path)
+    side.parent.mkdir(parents=True, exist_ok=True)
+    side.write_text(_dumps(_to_json(sidecar)) + "\n", encoding="utf-8")
+    return side
+
+
 def _write_pair(path: Path, arrays: Mapping[str, np.ndarray], sidecar: Mapping) -> None:
-    text = json.dumps(_to_json(sidecar), indent=2, allow_nan=False)
+    text = _dumps(_to_json(sidecar))
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "wb") as handle:  # a file object: numpy must not append another .npz
         np.savez_compressed(handle, **arrays)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 import warnings
@@ -382,7 +381,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         },
         **frames,
     }
-    io.sidecar_path(out).write_text(json.dumps(io._to_json(sidecar), indent=2) + "\n", encoding="utf-8")
+    io.write_sidecar(out, sidecar)
     _print_reproduction(rep, frame_names, list(meta["output_names"]))
     print(f"wrote {out} and {io.sidecar_path(out).name}")
     return 0
