@@ -5,10 +5,11 @@ A recorded session is a folder ``<sessions_dir>/<UTC time YYYYmmddTHHMMSSZ>-<sho
 ``events.jsonl``
     The source of truth. Line 1 is a header (``"kind": "header"``: format version, package
     version, dataset path and sha256, model settings, the state when recording started). Every
-    accepted Session event follows as one object ``{"seq", "time", "name", "args"}`` (plus
-    ``"sha256"`` for ``load_demonstrations``), written with one ``write`` call on an ``O_APPEND``
-    descriptor as soon as the event is accepted (so a killed process loses at most the line being
-    written) and fsync-ed by a background thread at most every :data:`FSYNC_INTERVAL` seconds.
+    accepted Session event follows as one object ``{"seq", "time", "name", "args"}`` (plus the
+    loaded file's ``"dataset"`` hashes for ``load_demonstrations``), written with one ``write``
+    call on an ``O_APPEND`` descriptor as soon as the event is accepted (so a killed process loses
+    at most the line being written) and fsync-ed by a background thread at most every
+    :data:`FSYNC_INTERVAL` seconds.
     A clean :meth:`Recorder.close` appends a footer (``"kind": "footer"``); a session without it
     is *incomplete*.
 ``session.rrd``
@@ -289,8 +290,10 @@ def default_blueprint():
                 rrb.TimeSeriesView(origin="plots/precision", name="Precision (log10 |Σ⁻¹|)"),
                 rrb.Tabs(
                     rrb.TextLogView(origin="events", name="Event log"),
-                    rrb.TextDocumentView(origin="model", name="Model"),
+                    rrb.TimeSeriesView(origin="plots/confidence_gate", name="Confidence gate"),
                     rrb.TimeSeriesView(origin="cursor", name="At the time slider"),
+                    rrb.TimeSeriesView(origin="state/observed", name="Observed flags"),
+                    rrb.TextDocumentView(origin="model", name="Model"),
                 ),
                 row_shares=[2, 2, 1.5],
             ),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -35,7 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         nargs="?",
         const="",
         default=None,
-        help="write the regenerated recording to OUT (.rrd; default SESSION/replay.rrd)",
+        help="write the regenerated recording to OUT (.rrd); without OUT: SESSION/replay.rrd, "
+        "regenerated each time",
     )
     replay.add_argument(
         "--until", metavar="SEQ", type=int, default=None, help="stop after the event with this seq"
@@ -69,6 +71,13 @@ def run_replay(args: argparse.Namespace) -> int:
     from workbench.recording import read_events, replay, resolve_session
 
     folder = resolve_session(args.session, args.sessions_dir)
+    if args.spawn and sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        raise ValueError(
+            "--spawn needs a display (no DISPLAY or WAYLAND_DISPLAY); write the recording with "
+            "--rrd and open it where one can run: rerun OUT.rrd"
+        )
     rrd = args.rrd
     if rrd == "" or (rrd is None and args.spawn):
         rrd = str(folder / "replay.rrd")
