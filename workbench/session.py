@@ -155,7 +155,9 @@ def _integer(value: Any, what: str) -> int:
 
 
 def _wrap_angle(angle: float) -> float:
-    """``angle`` wrapped to ``[-pi, pi)``."""
+    """``angle`` wrapped to ``[-pi, pi)`` (unchanged, bit for bit, when already inside)."""
+    if -math.pi <= angle < math.pi:
+        return float(angle)
     return float((angle + math.pi) % (2.0 * math.pi) - math.pi)
 
 

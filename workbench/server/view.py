@@ -444,8 +444,11 @@ class ClientView:
 
     # ------------------------------------------------------------------------------------------
     # drags
-    def _gizmo_callback(self, name: str) -> Callable[[Any], None]:
-        def on_update(event: Any) -> None:
+    def _gizmo_callback(self, name: str) -> Callable[[Any], Any]:
+        # async: viser awaits it on its event loop, in message order, so the newest pose is
+        # always the last one submitted (thread-pool callbacks may run out of order). It only
+        # hands the pose to the worker, never blocks the loop.
+        async def on_update(event: Any) -> None:
             if self._closed.is_set():
                 return
             phase = getattr(event, "phase", "update")

@@ -1,0 +1,125 @@
+"""``workbench serve``: the interactive workbench in the browser (viser), one Session per tab."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from typing import Any
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``serve``."""
+    parser = subparsers.add_parser(
+        "serve",
+        help="open the interactive workbench (viser) in the browser",
+        description=(
+            "Serve the TP-GMM workbench: move the dust pan and dust areas on the table, hide "
+            "frames or limit when they are observed, and watch the reproduction, its flow tube, "
+            "the frames' importance and the precision update live. Each browser tab gets its own "
+            "session, recorded under --sessions-dir unless --no-record."
+        ),
+    )
+    parser.add_argument(
+        "dataset", nargs="?", default=None, metavar="DATASET",
+        help="demonstrations .npz (default: the bundled dust-sweeping set)",
+    )
+    parser.add_argument(
+        "--host", default="127.0.0.1",
+        help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 exposes it)",
+    )
+    parser.add_argument("--port", type=int, default=8080, help="port (default 8080, 0 = any free)")
+    parser.add_argument(
+        "--sessions-dir", default="sessions",
+        help="where each tab's session is recorded (default ./sessions)",
+    )
+    parser.add_argument(
+        "--no-record", action="store_true", help="do not record sessions (events.jsonl, .rrd)"
+    )
+    parser.add_argument(
+        "-k", "--n-components", type=int, default=6, help="number of Gaussians K (default 6)"
+    )
+    parser.set_defaults(func=run)
+
+
+def recording_hook(sessions_dir: str) -> Callable[[Any], Any] | None:
+    """``on_session`` hook that records each Session (None if ``workbench.recording`` is missing).
+
+    The returned hook gives back an object whose ``close()`` stops that Session's recording.
+    """
+    try:
+        from workbench import recording
+    except ImportError:
+        return None
+
+    class _Recording:
+        def __init__(self, session: Any) -> None:
+            self.session = session
+            self.folder = recording.record(session, sessions_dir=sessions_dir)
+
+        def close(self) -> None:
+            recording.stop_recording(self.session)
+
+    return _Recording
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the server and block until Ctrl-C (SIGINT) or SIGTERM."""
+    import viser
+
+    from workbench.server import WorkbenchApp, is_loopback
+    from workbench.session import Session
+
+    if not 0 <= args.port <= 65535:
+        raise ValueError(f"--port must be between 0 and 65535, got {args.port}")
+    dataset = args.dataset
+    if dataset is not None and not os.path.isfile(dataset):
+        raise ValueError(f"no dataset at {dataset!r}; give a demonstrations .npz or omit it")
+    # Fit once before serving: validates the arguments and warms the shared model cache, so
+    # every browser tab opens instantly.
+    Session(dataset=dataset, n_components=args.n_components)
+
+    hook = None
+    if not args.no_record:
+        hook = recording_hook(args.sessions_dir)
+        if hook is None:
+            print("workbench serve: workbench.recording is not available; not recording",
+                  file=sys.stderr)
+    if not is_loopback(args.host):
+        print(
+            f"workbench serve: warning: binding {args.host!r} makes the workbench reachable from "
+            "other machines, without authentication; use --host 127.0.0.1 to keep it local",
+            file=sys.stderr,
+        )
+    server = viser.ViserServer(host=args.host, port=args.port, label="TP-GMM workbench",
+                               verbose=False)
+    app = WorkbenchApp(
+        server, lambda: Session(dataset=dataset, n_components=args.n_components), on_session=hook
+    )
+    shown = "127.0.0.1" if args.host in ("0.0.0.0", "::", "") else args.host
+    print(f"workbench: serving on http://{shown}:{server.get_port()} (Ctrl-C to stop)", flush=True)
+    if hook is not None:
+        print(f"workbench: recording sessions under {os.path.abspath(args.sessions_dir)}",
+              flush=True)
+
+    stop = threading.Event()
+    previous = {}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, on_signal)
+    try:
+        while not stop.wait(0.5):
+            pass
+    finally:
+        print("workbench: shutting down", flush=True)
+        app.close()
+        server.stop()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0
