@@ -127,6 +127,10 @@ def test_reproduce_writes_the_outputs(model_path, tmp_path, capsys):
         "dust_2",
         "--window",
         "dust_pan=5,10",
+        "--window",
+        "dust_1=0,2",
+        "--window",
+        "dust_1=4,10",
         "--covariance",
         "moment",
         "--out",
@@ -143,6 +147,8 @@ def test_reproduce_writes_the_outputs(model_path, tmp_path, capsys):
     assert arrays["importance"].shape == (200, 4) and arrays["available"].shape == (200, 4)
     np.testing.assert_array_equal(arrays["available"][:, 3], False)
     np.testing.assert_array_equal(arrays["available"][:, 1], t >= 5)
+    dust_1_seen = (t <= 2) | (t >= 4)
+    np.testing.assert_array_equal(arrays["available"][:, 2], dust_1_seen)
     np.testing.assert_array_equal(arrays["importance"][:, 3], 0.0)
     np.testing.assert_array_equal(arrays["importance"][t < 5, 1], 0.0)
     np.testing.assert_allclose(arrays["importance"].sum(axis=1), 1.0)
@@ -150,7 +156,9 @@ def test_reproduce_writes_the_outputs(model_path, tmp_path, capsys):
     # The same as reproducing in Python with the same frames.
     model, meta = io.load_model(model_path)
     poses = dict(dust.default_poses(), dust_1=(0.5, 0.3, np.radians(20)), dust_2=(0.8, 0.0, -0.2))
-    task = dust.task_parameters(poses, t, {"dust_2": False, "dust_pan": t >= 5}, meta["reference_yaws"])
+    task = dust.task_parameters(
+        poses, t, {"dust_2": False, "dust_pan": t >= 5, "dust_1": dust_1_seen}, meta["reference_yaws"]
+    )
     rep = model.reproduce(t, task, covariance="moment")
     np.testing.assert_allclose(arrays["mean"], rep.mean, atol=1e-12)
     side = json.loads((tmp_path / "rep.json").read_text())

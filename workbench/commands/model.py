@@ -78,10 +78,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="FRAME=T0,T1",
-        help="frame observed only between T0 and T1 seconds; repeatable",
+        help="frame observed only between T0 and T1 seconds; repeatable (windows add up)",
     )
-    rep.add_argument("--fusion", choices=("components", "frames"), default="components")
-    rep.add_argument("--covariance", choices=("paper", "moment"), default="paper")
+    rep.add_argument(
+        "--fusion",
+        choices=("components", "frames"),
+        default="components",
+        help="product per component then GMR (paper, default) or GMR per frame then product (pbdlib)",
+    )
+    rep.add_argument(
+        "--covariance",
+        choices=("paper", "moment"),
+        default="paper",
+        help="eq 7's sum phi^2 [...] (default) or the law of total covariance",
+    )
     rep.add_argument("--steps", type=int, default=200, help="time steps (default 200)")
     rep.add_argument(
         "--task-params",
@@ -307,7 +317,8 @@ def _dust_task(args: argparse.Namespace, frame_names: list[str], meta: dict, t: 
         t0, t1 = _numbers(value, 2, f"--window {item}")
         if t1 < t0:
             raise ValueError(f"--window {item}: T0 must not be after T1")
-        available[name] = (t >= t0) & (t <= t1)
+        inside = (t >= t0) & (t <= t1)
+        available[name] = available[name] | inside if name in available else inside
     reference = meta.get("reference_yaws") or None
     task = dust.task_parameters(
         {k: v for k, v in poses.items() if k != "robot"}, t, available, reference_yaws=reference
