@@ -1,4 +1,4 @@
-"""Smooth motion primitives for simulated demonstrations: minimum-jerk keyframes and smooth noise."""
+"""Smooth motion primitives for simulated demonstrations: minimum-jerk submovements, smooth noise."""
 
 from __future__ import annotations
 
