@@ -298,3 +298,12 @@ def test_pbdlib_errors(tmp_path):
         io.load_pbdlib_mat(pbdlib_file("taskParams.mat"))
     with pytest.raises(ValueError, match="no variable 'taskParams'"):
         io.load_pbdlib_task_params(pbdlib_file("Data02.mat"), 10)
+
+
+def test_missing_pbdlib_data_fails_in_ci_and_skips_elsewhere(monkeypatch):
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="missing in CI"):
+        pbdlib_file("no_such_file.mat")
+    monkeypatch.delenv("CI")
+    with pytest.raises(pytest.skip.Exception, match="not found"):
+        pbdlib_file("no_such_file.mat")
