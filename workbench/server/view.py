@@ -245,8 +245,10 @@ class ClientView:
                     fy = gui.add_number("y [m]", y, min=y0, max=y1, step=0.005)
                     fyaw = gui.add_number("yaw [deg]", math.degrees(yaw), min=-180.0,
                                           max=180.0, step=1.0)
-                    for field in (fx, fy, fyaw):
-                        field.on_update(self._guarded(lambda _e, n=name: self._on_pose_field(n)))
+                    for field, axis in ((fx, "x"), (fy, "y"), (fyaw, "yaw")):
+                        field.on_update(
+                            self._guarded(lambda _e, n=name, a=axis: self._on_pose_field(n, a))
+                        )
                 self.observed_boxes[name] = box
                 self.window_sliders[name] = window
                 self.pose_fields[name] = (fx, fy, fyaw)
@@ -373,11 +375,15 @@ class ClientView:
         self.session.set_observation_window(name, float(t0), float(t1))
         self.request_render()
 
-    def _on_pose_field(self, name: str) -> None:
+    def _on_pose_field(self, name: str, axis: str) -> None:
+        """Move along the edited coordinate only (the others keep their exact values)."""
         fx, fy, fyaw = self.pose_fields[name]
-        self.session.move_frame(
-            name, x=float(fx.value), y=float(fy.value), yaw=math.radians(float(fyaw.value))
-        )
+        if axis == "x":
+            self.session.move_frame(name, x=float(fx.value))
+        elif axis == "y":
+            self.session.move_frame(name, y=float(fy.value))
+        else:
+            self.session.move_frame(name, yaw=math.radians(float(fyaw.value)))
         self.request_render()
 
     def _on_reproduce_setting(self, _event: Any) -> None:
@@ -570,7 +576,7 @@ class ClientView:
             fx, fy, fyaw = self.pose_fields[name]
             self._sync(fx, round(x, 4))
             self._sync(fy, round(y, 4))
-            self._sync(fyaw, round(math.degrees(yaw), 2))
+            self._sync(fyaw, round(math.degrees(yaw), 3))
             self._sync(self.observed_boxes[name], observed[name])
             self._sync(self.window_sliders[name], tuple(windows[name]))
 

@@ -1,0 +1,328 @@
+"""The viser app in-process: a real ViserServer on a free loopback port, real websocket clients
+(what a browser tab sends and receives), GUI handles driven from Python, gizmo drags injected as
+the client's ``TransformControlsUpdateMessage`` or through the plain drag handler."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import viser
+
+from workbench.server import ClientView, WorkbenchApp, geometry, is_loopback
+from workbench.server.wsclient import ViserWebsocketClient
+from workbench.session import Session
+from workbench.tasks import dust
+
+
+@pytest.fixture(scope="module")
+def app():
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    application = WorkbenchApp(server)
+    yield application
+    application.close()
+    server.stop()
+
+
+class Connection:
+    """One websocket client and its server-side view."""
+
+    def __init__(self, app: WorkbenchApp) -> None:
+        known = set(app.views)
+        self.client = ViserWebsocketClient(app.server.get_port())
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            new = set(app.views) - known
+            if new:
+                self.view: ClientView = app.views[new.pop()]
+                break
+            time.sleep(0.01)
+        else:
+            raise TimeoutError("no view for the new client")
+        assert self.view.wait_idle()
+        self.session: Session = self.view.session
+        self.owner = str(self.view.client.client_id)
+
+    def drag(self, name: str, position, yaw: float, phase: str = "update") -> None:
+        self.client.send_transform_update(
+            f"/frames/{name}", position, geometry.yaw_to_wxyz(yaw), owner=self.owner, phase=phase
+        )
+
+    def settle(self, predicate=lambda: True, timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.view.wait_idle(timeout) and predicate():
+                return
+            time.sleep(0.01)
+        raise TimeoutError("the view did not settle")
+
+    def close(self) -> None:
+        self.client.close()
+
+
+@pytest.fixture
+def conn(app):
+    connection = Connection(app)
+    yield connection
+    connection.close()
+
+
+def test_loopback_detection() -> None:
+    assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.10")
+
+
+def test_scene_and_plots_on_connect(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    # The gizmos: only the non-robot frames, translation in the table plane, yaw only.
+    assert set(view.gizmos) == {"dust_pan", "dust_1", "dust_2"}
+    for name, gizmo in view.gizmos.items():
+        assert gizmo.active_axes == (True, True, False)
+        x, y, yaw = s.poses[name]
+        np.testing.assert_allclose(gizmo.position[:2], (x, y))
+        assert geometry.wxyz_to_yaw(gizmo.wxyz) == pytest.approx(yaw)
+        assert view.shapes[name].color == dust.FRAME_COLORS[name]
+    assert view.robot.color == dust.FRAME_COLORS["robot"]
+    # The paper's colours in the importance plot, one line per frame.
+    strokes = [series.get("stroke") for series in view.importance_plot.series[1:5]]
+    assert strokes == [geometry.css(dust.FRAME_COLORS[n]) for n in dust.FRAME_NAMES]
+    # Drawn outputs match the session.
+    np.testing.assert_allclose(view.tube.vertices, s.tube.vertices, atol=1e-6)
+    np.testing.assert_allclose(view.trajectory.points[:, 0], s.reproduction.mean[:-1, :3],
+                               atol=1e-6)
+    assert view.tube.opacity is not None and view.tube.opacity < 1
+    # The browser received the scene: transform controls for each frame, the plots.
+    assert conn.client.wait_for(
+        lambda: len(conn.client.messages("TransformControlsMessage")) == 3
+        and len(conn.client.messages("GuiUplotMessage")) >= 2
+    )
+    names = {m["name"] for m in conn.client.messages("TransformControlsMessage")}
+    assert names == {"/frames/dust_pan", "/frames/dust_1", "/frames/dust_2"}
+
+
+def test_injected_drag_updates_session_scene_and_plots(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    tube = view.tube.vertices.copy()
+    importance = [a.copy() for a in view.importance_plot.data]
+    trajectory = view.trajectory.points.copy()
+    received = conn.client.frames
+    conn.drag("dust_1", (0.62, 0.12, 0.0), 0.9, phase="start")
+    conn.drag("dust_1", (0.62, 0.12, 0.0), 0.9, phase="end")
+    conn.settle(lambda: s.poses["dust_1"][:2] == (0.62, 0.12))
+    x, y, yaw = s.poses["dust_1"]
+    assert yaw == pytest.approx(0.9)
+    assert not np.allclose(view.tube.vertices, tube)
+    assert not np.allclose(view.trajectory.points, trajectory)
+    assert any(not np.allclose(a, b) for a, b in zip(view.importance_plot.data, importance,
+                                                     strict=True))
+    fx, fy, fyaw = view.pose_fields["dust_1"]
+    assert (fx.value, fy.value, fyaw.value) == pytest.approx((0.62, 0.12, math.degrees(0.9)),
+                                                             abs=1e-3)
+    np.testing.assert_allclose(view.tube.vertices, s.tube.vertices, atol=1e-6)
+    # The updated outputs were sent to the browser.
+    assert conn.client.wait_for(lambda: conn.client.frames > received)
+    assert s.events[-1].name == "move_frame"
+
+
+def test_plain_drag_handler_clamps_to_table(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    view.handle_drag("dust_2", (5.0, -5.0, 0.3), geometry.yaw_to_wxyz(-2.0))
+    assert s.poses["dust_2"] == pytest.approx((dust.TABLE_X[1], dust.TABLE_Y[0], -2.0))
+    np.testing.assert_allclose(view.gizmos["dust_2"].position[:2],
+                               (dust.TABLE_X[1], dust.TABLE_Y[0]))
+    events = len(s.events)
+    view.handle_drag("dust_2", (5.0, -5.0, 0.3), geometry.yaw_to_wxyz(-2.0))
+    assert len(s.events) == events  # the same pose again is not a new event
+
+
+def test_drags_are_coalesced_newest_wins(conn: Connection) -> None:
+    s = conn.session
+    events = len(s.events)
+    conn.drag("dust_pan", (0.5, -0.3, 0.0), 0.0, phase="start")
+    xs = np.linspace(0.4, 0.7, 60)
+    for x in xs:
+        conn.drag("dust_pan", (x, -0.3, 0.0), 0.1)
+    conn.drag("dust_pan", (xs[-1], -0.3, 0.0), 0.1, phase="end")
+    conn.settle(lambda: s.poses["dust_pan"][0] == pytest.approx(xs[-1]))
+    moves = len(s.events) - events
+    assert 1 <= moves < len(xs)  # no backlog: intermediate poses were dropped
+    assert s.poses["dust_pan"] == pytest.approx((xs[-1], -0.3, 0.1))
+
+
+def test_gui_observed_window_and_pose_fields(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    view.observed_boxes["dust_2"].value = False
+    conn.settle(lambda: view.shapes["dust_2"].opacity is not None)
+    assert s.observed["dust_2"] is False
+    j = s.frame_names.index("dust_2")
+    np.testing.assert_array_equal(view.importance_plot.data[1 + j], 0.0)
+    assert view.labels["dust_2"].text.endswith("(not observed)")
+    view.observed_boxes["dust_2"].value = True
+    conn.settle(lambda: view.shapes["dust_2"].opacity is None)
+    assert view.shapes["dust_2"].color == dust.FRAME_COLORS["dust_2"]
+
+    view.window_sliders["dust_1"].value = (2.0, 6.0)
+    conn.settle()
+    assert s.windows["dust_1"] == (2.0, 6.0)
+    view.time_slider.value = 8.0  # outside dust 1's window: drawn faded
+    conn.settle(lambda: view.shapes["dust_1"].opacity is not None)
+    assert s.time == 8.0
+    np.testing.assert_allclose(view.broom.position, s.output_at()[:3], atol=1e-6)
+    marker = view.precision_plot.data[-1]
+    assert view.precision_plot.data[0][int(np.argmax(marker))] == pytest.approx(8.0)
+
+    fx, fy, fyaw = view.pose_fields["dust_pan"]
+    fx.value = 0.5
+    fyaw.value = 45.0
+    conn.settle(lambda: view.gizmos["dust_pan"].position[0] == pytest.approx(0.5))
+    assert s.poses["dust_pan"][0] == 0.5
+    assert s.poses["dust_pan"][2] == pytest.approx(math.radians(45.0))
+    assert geometry.wxyz_to_yaw(view.gizmos["dust_pan"].wxyz) == pytest.approx(math.radians(45))
+
+
+def test_threshold_gate_highlighted(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    gated = view.precision_plot.data[3]
+    assert not gated.any()
+    high = float(np.median(s.log10_precision))
+    view.threshold_field.value = high
+    conn.settle(lambda: view.precision_plot.data[3].any())
+    assert s.confidence_threshold == high
+    np.testing.assert_allclose(view.precision_plot.data[2], high)
+    assert f"{int(s.confidence_gate.sum())} of" in view.gate_info.content
+
+
+def test_refused_action_shows_message_and_changes_nothing(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    before = (s.poses, len(s.events))
+    notifications = len(conn.client.messages("NotificationShowMessage"))
+    view.pose_fields["dust_1"][0].value = 5.0  # off the table
+    conn.settle(lambda: view.pose_fields["dust_1"][0].value == pytest.approx(s.poses["dust_1"][0]))
+    assert (s.poses, len(s.events)) == before
+    assert "refused" in view.status.content and "off the table" in view.status.content
+    assert view.last_refusal and "x must be in" in view.last_refusal
+    assert conn.client.wait_for(
+        lambda: len(conn.client.messages("NotificationShowMessage")) > notifications
+    )
+    view.window_sliders["dust_2"].value = (4.0, 4.0)  # empty window
+    conn.settle(lambda: view.window_sliders["dust_2"].value == (0.0, dust.DURATION))
+    assert s.windows["dust_2"] == (0.0, dust.DURATION)
+    assert "t0 < t1" in view.status.content
+    # The server keeps serving.
+    view.time_slider.value = 1.0
+    conn.settle(lambda: s.time == 1.0)
+
+
+def test_two_clients_are_independent(app: WorkbenchApp) -> None:
+    a, b = Connection(app), Connection(app)
+    try:
+        assert a.session is not b.session
+        b_pose = b.session.poses["dust_1"]
+        b_tube = b.view.tube.vertices.copy()
+        a.drag("dust_1", (0.7, -0.1, 0.0), 0.3, phase="start")
+        a.drag("dust_1", (0.7, -0.1, 0.0), 0.3, phase="end")
+        a.settle(lambda: a.session.poses["dust_1"][:2] == (0.7, -0.1))
+        a.view.observed_boxes["dust_pan"].value = False
+        a.settle()
+        b.settle()
+        assert b.session.poses["dust_1"] == b_pose
+        assert b.session.observed["dust_pan"] is True
+        np.testing.assert_array_equal(b.view.tube.vertices, b_tube)
+        np.testing.assert_allclose(b.view.gizmos["dust_1"].position[:2], b_pose[:2])
+        assert b.session.events == []
+    finally:
+        a.close()
+        b.close()
+
+
+def test_background_refit_keeps_dragging_responsive(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    view.k_field.value = 11
+    view.reg_field.value = 3e-4
+    view.refit_button.value = True  # click
+    assert view.busy and view.refit_button.disabled
+    assert "Fitting K=11" in view.status.content
+    drags_during_fit = 0
+    x = 0.5
+    while view.busy:
+        x = 0.5 if x > 0.6 else x + 0.01
+        start = time.perf_counter()
+        view.handle_drag("dust_1", (x, 0.2, 0.0), geometry.yaw_to_wxyz(0.4))
+        assert time.perf_counter() - start < 1.0
+        if view.busy:
+            drags_during_fit += 1
+            assert s.model.n_components == 6  # the previous model serves until the new one lands
+    conn.settle(lambda: s.model.n_components == 11)
+    assert drags_during_fit >= 1
+    assert s.settings["reg"] == 3e-4
+    assert "K = 11" in view.fit_info.content
+    assert not view.refit_button.disabled and view.status.content.endswith("Ready.")
+    assert view.k_field.value == 11
+
+
+def test_bic_panel_marks_best_k(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    view.k_range.value = (2, 4)
+    view.bic_button.value = True
+    conn.settle(lambda: view.bic_plot.visible)
+    selection = s.model_selection
+    assert selection.k == [2, 3, 4]
+    x, bic, marker = view.bic_plot.data
+    assert x[int(np.argmax(marker))] == selection.best_k
+    assert f"best K = {selection.best_k}" in view.bic_plot.title
+    np.testing.assert_allclose(bic[[0, -1]], [selection.bic[0], selection.bic[-1]])
+
+
+def test_reproduce_settings_apply_at_once(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    fits = s.stats["fits"]
+    tube = view.tube.vertices.copy()
+    view.covariance_field.value = "moment"
+    conn.settle(lambda: not np.allclose(view.tube.vertices, tube))
+    assert s.settings["covariance"] == "moment" and s.stats["fits"] == fits
+
+
+def test_overlays_and_reset(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    assert not view.demos.visible and not view.gaussians["dust_1"].visible
+    view.show_demos.value = True
+    view.show_gaussians.value = True
+    view.show_tube.value = False
+    conn.settle(lambda: view.gaussians["dust_1"].visible)
+    assert view.demos.visible and not view.tube.visible
+    g = s.frame_gaussians["dust_1"]
+    np.testing.assert_allclose(view.gaussians["dust_1"].points[:, 0].reshape(6, 32, 3)
+                               .mean(axis=1)[:, :2], g.means[:, :2], atol=1e-3)
+    view.handle_drag("dust_1", (0.8, 0.4, 0.0), geometry.yaw_to_wxyz(1.0))
+    view.observed_boxes["dust_2"].value = False
+    view.reset_button.value = True
+    conn.settle(lambda: view.observed_boxes["dust_2"].value is True)
+    assert s.poses == Session().poses
+    np.testing.assert_allclose(view.gizmos["dust_1"].position[:2], dust.default_poses()["dust_1"][:2])
+    assert view.pose_fields["dust_1"][0].value == pytest.approx(dust.default_poses()["dust_1"][0])
+
+
+def test_play_pause(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    view.play_button.value = True
+    assert view.play_button.label == "Pause"
+    conn.settle(lambda: s.time >= 0.3, timeout=10)
+    view.play_button.value = True
+    assert view.play_button.label == "Play"
+    time.sleep(0.15)
+    t = s.time
+    time.sleep(0.15)
+    assert s.time == t
+    conn.settle(lambda: view.time_slider.value == pytest.approx(s.time))
+
+
+def test_disconnect_closes_view(app: WorkbenchApp) -> None:
+    c = Connection(app)
+    client_id = c.view.client.client_id
+    c.close()
+    deadline = time.monotonic() + 10
+    while client_id in app.views and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert client_id not in app.views
