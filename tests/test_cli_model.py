@@ -56,7 +56,8 @@ def test_demos_options(tmp_path, capsys):
     np.testing.assert_array_equal(~demoset.demos[2].available[:, 1], (t >= 1) & (t <= 2.5))
     assert demoset.demos[0].available.all() and demoset.demos[1].available.all()
     assert main(["demos", "--n", "2", "--no-occlusions"]) == 0
-    assert "0 of 2 demonstrations have an occluded frame" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "0 of 2 demonstrations have an occluded frame" in text and "not saved" in text
     assert main(["demos", "--show", str(out)]) == 0
     assert "dust_pan hidden 1.01-2.46 s" in capsys.readouterr().out
 
@@ -71,6 +72,7 @@ def test_demos_options(tmp_path, capsys):
         (["demos", "--occlude", "0:dust_1=2,1"], "t0 <= t1"),
         (["demos", "--no-occlusions", "--occlude", "0:dust_1=1,2"], "contradict"),
         (["demos", "--n", "0"], "positive integer"),
+        (["demos", "--show", "a.npz", "--out", "b.npz"], "give one"),
         (["demos", "--show", "missing.npz"], "missing.npz: file not found"),
         (["fit", "missing.npz"], "missing.npz: file not found"),
         (["fit", "-k", "0"], "n_components must be a positive integer"),

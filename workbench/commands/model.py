@@ -201,6 +201,8 @@ def run_demos(args: argparse.Namespace) -> int:
     from workbench.tasks import dust
 
     if args.show is not None:
+        if args.out is not None:
+            raise ValueError("--show summarises a saved set and --out writes a new one; give one")
         _print_demoset(io.load_dataset(args.show), str(args.show))
         return 0
     if args.no_occlusions and args.occlude:
@@ -216,6 +218,8 @@ def run_demos(args: argparse.Namespace) -> int:
         path = io.save_dataset(args.out, demoset)
         print(f"wrote {path} and {io.sidecar_path(path).name}")
     _print_demoset(demoset, f"seed {args.seed}")
+    if args.out is None:
+        print("(not saved; give --out PATH.npz to write the set)")
     return 0
 
 
