@@ -148,6 +148,12 @@ def test_rrd_holds_the_entities_and_the_session_outputs(live):
     seq, _, values = rows(rrd, "/events", "TextLog:text")
     assert list(seq) == [-1] + [e.seq for e in session.events]
     assert values[1][0].startswith("#0 move_frame")
+    # the model parameters as markdown: logged at the start and after the refit (K = 4)
+    seq, _, values = rows(rrd, "/model", "TextDocument:text")
+    refit = next(e.seq for e in session.events if e.name == "refit")
+    assert list(seq) == [-1, refit]
+    assert "`n_components` = 4" in values[-1][0] and "## Priors" in values[-1][0]
+    assert str(np.round(session.model.priors_[0], 4))[:5] in values[-1][0]
 
 
 def test_replay_reproduces_the_live_outputs(live, tmp_path):

@@ -304,6 +304,25 @@ def default_blueprint():
     )
 
 
+class _Yielding:
+    """A RecordingStream whose ``log``/``send_columns`` give up the GIL after each call, so a
+    background logger never holds the calling thread up for a whole switch interval (5 ms)."""
+
+    def __init__(self, rec: Any) -> None:
+        self._rec = rec
+
+    def log(self, *args: Any, **kwargs: Any) -> None:
+        self._rec.log(*args, **kwargs)
+        _time.sleep(0)
+
+    def send_columns(self, *args: Any, **kwargs: Any) -> None:
+        self._rec.send_columns(*args, **kwargs)
+        _time.sleep(0)
+
+    def set_time(self, *args: Any, **kwargs: Any) -> None:
+        self._rec.set_time(*args, **kwargs)
+
+
 class RerunLogger:
     """Writes :class:`Snapshot` s to a rerun ``.rrd`` file.
 
@@ -320,12 +339,20 @@ class RerunLogger:
     and ``state/observed`` (per event), ``events`` (text log), ``model`` (markdown).
     """
 
-    def __init__(self, path: Path, recording_id: str, *, application_id: str = "tpgmm-workbench"):
+    def __init__(
+        self,
+        path: Path,
+        recording_id: str,
+        *,
+        application_id: str = "tpgmm-workbench",
+        yield_gil: bool = False,
+    ):
         import rerun as rr
 
         self._rr = rr
         self.path = Path(path)
         self.rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        self.out = _Yielding(self.rec) if yield_gil else self.rec
         self.rec.set_log_tick_enabled(False)
         self.rec.set_log_time_enabled(False)
         self.rec.save(str(self.path), default_blueprint=default_blueprint())
@@ -340,7 +367,7 @@ class RerunLogger:
 
     def _static(self, snap: Snapshot) -> None:
         """Names, colours and radii, logged once as static components (not per event)."""
-        rr, rec = self._rr, self.rec
+        rr, rec = self._rr, self.out
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         names = list(snap.frame_names)
         colors = [_frame_color(n, i) for i, n in enumerate(names)]
@@ -370,7 +397,7 @@ class RerunLogger:
     def log(self, snap: Snapshot) -> None:
         """Log one snapshot: only what changed since the previous one (call :meth:`flush` after
         a batch)."""
-        rr, rec = self._rr, self.rec
+        rr, rec = self._rr, self.out
         if not self._static_done:
             self._static(snap)
         if snap.demos is not None:
@@ -402,7 +429,7 @@ class RerunLogger:
         """Scalars over the reproduction time axis, one batch (``send_columns``)."""
         rr = self._rr
         t = self._rep_t if t is None else t
-        self.rec.send_columns(
+        self.out.send_columns(
             path,
             indexes=[
                 rr.TimeColumn("time", duration=t),
@@ -412,7 +439,7 @@ class RerunLogger:
         )
 
     def _log_frames(self, snap: Snapshot) -> None:
-        rr, rec = self._rr, self.rec
+        rr, rec = self._rr, self.out
         z = _table_height()
         names = snap.frame_names
         pose = np.array([snap.poses[n] for n in names], dtype=float)
@@ -432,7 +459,7 @@ class RerunLogger:
         self._poses, self._observed = snap.poses, snap.observed
 
     def _log_reproduction(self, seq: int, rep: Any) -> None:
-        rr, rec = self._rr, self.rec
+        rr, rec = self._rr, self.out
         t = np.asarray(rep.t, dtype=float)
         mean = np.asarray(rep.mean, dtype=float)
         self._rep_t, self._rep = t, rep
@@ -459,7 +486,7 @@ class RerunLogger:
         rep = self._rep
         if rep is None:
             return
-        rr, rec = self._rr, self.rec
+        rr, rec = self._rr, self.out
         n = int(np.clip(np.searchsorted(self._rep_t, snap.cursor), 0, len(self._rep_t) - 1))
         if self._cursor is not None and n == self._cursor[0] and rep is self._cursor[1]:
             return
@@ -595,7 +622,11 @@ class Recorder:
         self._queue: queue.Queue | None = None
         self._worker: threading.Thread | None = None
         self._error: BaseException | None = None
-        self.logger = RerunLogger(self.folder / RRD_FILE, self.session_id) if rrd else None
+        self.logger = (
+            RerunLogger(self.folder / RRD_FILE, self.session_id, yield_gil=threaded)
+            if rrd
+            else None
+        )
         if self.logger is not None:
             initial = self._snapshots.take(-1, started, "record", {}, session)
             if threaded:
