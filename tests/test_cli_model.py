@@ -79,6 +79,8 @@ def test_demos_options(tmp_path, capsys):
         (["fit", "--bic", "5:2"], "1 <= A <= B"),
         (["fit", "--bic", "a:b"], "expected A:B"),
         (["fit", "--reg", "-1"], "reg must be"),
+        (["fit", "--out", "model.txt"], "must end in .npz"),
+        (["fit", "--time-scale", "0.1"], "pbdlib .mat imports only"),
     ],
 )
 def test_bad_input_exits_2_with_a_message(tmp_path, capsys, monkeypatch, argv, message):

@@ -247,6 +247,8 @@ def load_dataset(path: str | Path | None = None, time_scale: float = 1.0) -> Dem
             meta={"source": str(path), "importer": "pbdlib-matlab", "time_scale": float(time_scale)},
         )
     path = _npz_path(path, what)
+    if float(time_scale) != 1.0:
+        raise ValueError(f"{what} {path}: time_scale applies to pbdlib .mat imports only")
     arrays, side = _read_pair(path, what, DATASET_FORMAT)
     _require(arrays, ("data", "A", "b", "available", "lengths", "frame_names"), path, what)
     _require_side(side, ("frame_names", "output_names", "output_units", "n_demos", "poses"), path, what)

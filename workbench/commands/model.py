@@ -244,6 +244,8 @@ def run_fit(args: argparse.Namespace) -> int:
     from workbench import io
     from workbench.model import TPGMM, select_n_components
 
+    if args.out is not None and Path(args.out).suffix != ".npz":
+        raise ValueError(f"--out {args.out}: the file name must end in .npz (a .json sidecar goes beside it)")
     demoset = io.load_dataset(args.dataset, time_scale=args.time_scale)
     label = str(args.dataset) if args.dataset is not None else f"bundled {io.bundled_dataset_path().name}"
     demos = demoset.demos
@@ -334,6 +336,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
     from workbench import io
     from workbench.tasks import dust
 
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise ValueError(f"--out {out}: the file name must end in .npz (a .json sidecar goes beside it)")
     model, meta = io.load_model(args.model)
     if args.steps < 2:
         raise ValueError(f"--steps must be at least 2, got {args.steps}")
@@ -357,9 +362,6 @@ def run_reproduce(args: argparse.Namespace) -> int:
             "give its frames with --task-params FILE.mat"
         )
     rep = model.reproduce(t, task, fusion=args.fusion, covariance=args.covariance)
-    out = Path(args.out)
-    if out.suffix != ".npz":
-        raise ValueError(f"--out {out}: the file name must end in .npz")
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out, "wb") as handle:
         np.savez_compressed(
