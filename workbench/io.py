@@ -424,6 +424,9 @@ def load_model(path: str | Path) -> tuple[TPGMM, dict]:
         model = TPGMM(**params)
     except TypeError as error:
         raise ValueError(f"{what} {path}: sidecar 'params' do not fit TPGMM ({error})") from None
+    reg = model.reg
+    if isinstance(reg, bool) or not isinstance(reg, int | float) or not (math.isfinite(reg) and reg >= 0):
+        raise ValueError(f"{what} {path}: sidecar 'params' has reg={reg!r}; it must be a number >= 0")
     if model.n_components != K:
         raise ValueError(
             f"{what} {path}: params say n_components={model.n_components} but the arrays hold {K} components"
