@@ -265,3 +265,20 @@ def test_concurrent_sessions_write_separate_folders(dataset, tmp_path):
         seq, _, _ = rows(folder / "session.rrd", "/plots/importance")
         assert set(seq) == set(range(-1, 15))
     assert [i.path for i in recording.list_sessions(tmp_path)] == sorted(folders)
+
+
+def test_loaded_demonstrations_are_hashed_and_checked_on_replay(dataset, tmp_path):
+    other = save_dataset(tmp_path / "other.npz", generate_dataset(5, seed=11))
+    session = Session(dataset=dataset)
+    folder = recording.record(session, tmp_path / "sessions")
+    session.load_demonstrations(str(other))
+    session.move_frame("dust_1", x=0.5)
+    recording.stop_recording(folder)
+    line = recording.read_events(folder).events[0]
+    assert line[1]["dataset"]["sha256"] == recording.file_sha256(other)
+    again = recording.replay(folder)
+    assert again.dataset_path == str(other.resolve())
+    np.testing.assert_allclose(again.reproduction.mean, session.reproduction.mean, atol=1e-12)
+    save_dataset(other, generate_dataset(5, seed=12))
+    with pytest.raises(ValueError, match=r"line 2: dataset .*other.npz changed"):
+        recording.replay(folder)
