@@ -68,16 +68,17 @@ def recording_hook(sessions_dir: str) -> Callable[[Any], Any] | None:
 
 def run(args: argparse.Namespace) -> int:
     """Start the server and block until Ctrl-C (SIGINT) or SIGTERM."""
-    import viser
-
-    from workbench.server import WorkbenchApp, is_loopback
-    from workbench.session import Session
-
     if not 0 <= args.port <= 65535:
         raise ValueError(f"--port must be between 0 and 65535, got {args.port}")
     dataset = args.dataset
     if dataset is not None and not os.path.isfile(dataset):
         raise ValueError(f"no dataset at {dataset!r}; give a demonstrations .npz or omit it")
+
+    import viser
+
+    from workbench.server import WorkbenchApp, is_loopback
+    from workbench.session import Session
+
     # Fit once before serving: validates the arguments and warms the shared model cache, so
     # every browser tab opens instantly.
     Session(dataset=dataset, n_components=args.n_components)
