@@ -44,6 +44,26 @@ import numpy as np
 
 from workbench import __version__
 
+__all__ = [
+    "EVENTS_FILE",
+    "FORMAT",
+    "FORMAT_VERSION",
+    "RRD_FILE",
+    "EventLog",
+    "Recorder",
+    "RerunLogger",
+    "SessionInfo",
+    "default_blueprint",
+    "list_sessions",
+    "read_events",
+    "record",
+    "recorder_for",
+    "replay",
+    "resolve_session",
+    "stop_recording",
+    "wait_recording",
+]
+
 FORMAT = "tpgmm-workbench-session"
 FORMAT_VERSION = 1
 EVENTS_FILE = "events.jsonl"
@@ -722,7 +742,8 @@ class Recorder:
             footer["rrd_error"] = repr(self._error)
         self.events.write(footer)
         self.events.close()
-        _RECORDERS.pop(self.folder.resolve(), None)
+        with _RECORDERS_LOCK:
+            _RECORDERS.pop(self.folder.resolve(), None)
 
     def __enter__(self) -> Recorder:
         return self
@@ -786,9 +807,9 @@ def record(
         The session folder. Stop with :func:`stop_recording` (folder or session); open recorders
         are closed cleanly at interpreter exit.
     """
+    folder = _new_folder(Path(sessions_dir))
+    recorder = Recorder(session, folder, rrd=rrd, threaded=threaded)  # mkdir: fails if taken
     with _RECORDERS_LOCK:
-        folder = _new_folder(Path(sessions_dir))
-        recorder = Recorder(session, folder, rrd=rrd, threaded=threaded)
         _RECORDERS[folder.resolve()] = recorder
     return folder
 
