@@ -25,6 +25,7 @@ This module imports the Session; the Session never imports it.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import datetime as _dt
 import hashlib
 import inspect
@@ -611,6 +612,12 @@ class _EventFile:
         self._thread.join(timeout=5)
 
 
+def _session_lock(session: Any) -> Any:
+    """The Session's (re-entrant) lock, or a no-op context for sessions without one."""
+    lock = getattr(session, "lock", None) or getattr(session, "_lock", None)
+    return lock if lock is not None else contextlib.nullcontext()
+
+
 class Recorder:
     """Records one Session into a folder; see the module docstring for the format.
 
@@ -636,27 +643,29 @@ class Recorder:
         self._n_events = 0
         self._last_seq: int | None = None
         self._snapshots = SnapshotTaker()
-        self.events = _EventFile(self.folder / EVENTS_FILE)
-        started = _time.time()
-        self.events.write(header(session, self.session_id, started, RRD_FILE if rrd else None))
         self._queue: queue.Queue | None = None
         self._worker: threading.Thread | None = None
         self._error: BaseException | None = None
+        self.events = _EventFile(self.folder / EVENTS_FILE)
         self.logger = (
             RerunLogger(self.folder / RRD_FILE, self.session_id, yield_gil=threaded)
             if rrd
             else None
         )
-        if self.logger is not None:
-            initial = self._snapshots.take(-1, started, "record", {}, session)
-            if threaded:
-                self._queue = queue.Queue()
-                self._worker = threading.Thread(
-                    target=self._work, name=f"rerun-{self.session_id}", daemon=True
-                )
-                self._worker.start()
-            self._submit(initial)
-        self._unsubscribe = session.subscribe(self._on_event)
+        if self.logger is not None and threaded:
+            self._queue = queue.Queue()
+            self._worker = threading.Thread(
+                target=self._work, name=f"rerun-{self.session_id}", daemon=True
+            )
+            self._worker.start()
+        # Header, initial snapshot and subscription under the session's lock: no event can slip
+        # in between (the Session notifies subscribers while holding it).
+        with _session_lock(session):
+            started = _time.time()
+            self.events.write(header(session, self.session_id, started, RRD_FILE if rrd else None))
+            if self.logger is not None:
+                self._submit(self._snapshots.take(-1, started, "record", {}, session))
+            self._unsubscribe = session.subscribe(self._on_event)
 
     # events -------------------------------------------------------------
     def _on_event(self, event: Any, session: Any) -> None:
