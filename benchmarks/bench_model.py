@@ -33,15 +33,21 @@ def main() -> None:
     args = parser.parse_args()
 
     demos = load_dataset().demos
-    data, A, b, available = (np.concatenate([getattr(m, k) for m in demos]) for k in ("data", "A", "b", "available"))
+    data, A, b, available = (
+        np.concatenate([getattr(m, key) for m in demos]) for key in ("data", "A", "b", "available")
+    )
     n, p = available.shape
-    print(f"dust data: N = {n}, P = {p}, d = {data.shape[1]}, K = 6, hidden (step, frame) pairs = {(~available).sum()}")
+    print(f"dust data: N = {n}, P = {p}, d = {data.shape[1]}, K = 6, "
+          f"hidden steps x frames: {(~available).sum()}")
 
     for e_step in ("paper", "frames"):
         model = TPGMM(n_components=6, e_step=e_step)
         fit_s = best_of(lambda model=model: model.fit(demos), max(3, args.repeat // 4))
         per_iter = fit_s / model.n_iter_
-        print(f"fit  e_step={e_step:6s}: {fit_s * 1e3:8.1f} ms  ({model.n_iter_} iterations, {per_iter * 1e3:.2f} ms each)")
+        print(
+            f"fit  e_step={e_step:6s}: {fit_s * 1e3:8.1f} ms  "
+            f"({model.n_iter_} iterations, {per_iter * 1e3:.2f} ms each)"
+        )
 
     model = TPGMM(n_components=6).fit(demos)
     task, t = demos[0].task, demos[0].data[:, 0]
@@ -52,20 +58,26 @@ def main() -> None:
     # the slow reference: one EM iteration (E-step + M-step) and one reproduction
     training = TrainingSet.from_demos(demos)
     marginal = frame_marginals(training, model.reg)
+    params = (model.priors_, model.means_, model.covariances_)
     fast_iter = best_of(
-        lambda: model._m_step(training, model._e_step(training, model.priors_, model.means_, model.covariances_)[0], marginal),
-        args.repeat,
+        lambda: model._m_step(training, model._e_step(training, *params)[0], marginal), args.repeat
     )
     start = time.perf_counter()
-    gamma, _ = reference.e_step(data, A, b, available, model.priors_, model.means_, model.covariances_)
+    gamma, _ = reference.e_step(data, A, b, available, *params)
     reference.m_step(data, A, b, available, gamma, model.reg)
     slow_iter = time.perf_counter() - start
-    print(f"one EM iteration: core {fast_iter * 1e3:.2f} ms, reference {slow_iter * 1e3:.0f} ms, ratio x{slow_iter / fast_iter:.0f}")
+    print(
+        f"one EM iteration: core {fast_iter * 1e3:.2f} ms, reference {slow_iter * 1e3:.0f} ms, "
+        f"ratio x{slow_iter / fast_iter:.0f}"
+    )
     fast_rep = best_of(lambda: model.reproduce(t, task), args.repeat)
     start = time.perf_counter()
-    reference.reproduce(t, task.A, task.b, task.available, model.priors_, model.means_, model.covariances_)
+    reference.reproduce(t, task.A, task.b, task.available, *params)
     slow_rep = time.perf_counter() - start
-    print(f"reproduce T=200: core {fast_rep * 1e3:.2f} ms, reference {slow_rep * 1e3:.0f} ms, ratio x{slow_rep / fast_rep:.0f}")
+    print(
+        f"reproduce T=200: core {fast_rep * 1e3:.2f} ms, reference {slow_rep * 1e3:.0f} ms, "
+        f"ratio x{slow_rep / fast_rep:.0f}"
+    )
     print("targets: reproduce T=200 < 5 ms, full fit < 500 ms")
 
 
