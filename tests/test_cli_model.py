@@ -192,6 +192,31 @@ def test_reproduce_bad_input(model_path, tmp_path, capsys, extra, message):
     assert not (tmp_path / "r.npz").exists()
 
 
+def test_reproduce_a_training_demonstration(model_path, tmp_path, capsys):
+    out = tmp_path / "demo.npz"
+    assert main(["reproduce", str(model_path), "--demo", "3", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    line = next(line for line in text.splitlines() if "RMSE to demonstration 3" in line)
+    position = float(line.rsplit("position", 1)[1])
+    assert 0.0 < position < 0.08
+    demo, pose = io.load_dataset().demos[3], io.load_dataset().poses[3]
+    with np.load(out) as npz:
+        np.testing.assert_array_equal(npz["t"], demo.data[:, 0])
+    side = json.loads((tmp_path / "demo.json").read_text())
+    assert side["demo"] == 3 and side["poses"]["dust_1"] == pytest.approx(list(pose["dust_1"]))
+    saved = tmp_path / "d.npz"
+    assert main(["demos", "--n", "2", "--seed", "4", "--out", str(saved)]) == 0
+    argv = ["reproduce", str(model_path), "--demo", "1", "--dataset", str(saved), "--out", str(out)]
+    assert main(argv) == 0
+    side = json.loads((tmp_path / "demo.json").read_text())
+    assert side["poses"]["dust_2"] == pytest.approx(list(io.load_dataset(saved).poses[1]["dust_2"]))
+    capsys.readouterr()
+    assert main(["reproduce", str(model_path), "--demo", "6", "--out", str(out)]) == 2
+    assert "demonstrations 0..5" in capsys.readouterr().err
+    assert main(["reproduce", str(model_path), "--dataset", str(saved), "--out", str(out)]) == 2
+    assert "only used with --demo" in capsys.readouterr().err
+
+
 def test_reproduce_missing_model_and_bad_out(model_path, tmp_path, capsys):
     assert main(["reproduce", str(tmp_path / "none.npz"), "--out", str(tmp_path / "r.npz")]) == 2
     assert "none.npz: file not found" in capsys.readouterr().err

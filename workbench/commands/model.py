@@ -92,7 +92,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="paper",
         help="eq 7's sum phi^2 [...] (default) or the law of total covariance",
     )
-    rep.add_argument("--steps", type=int, default=200, help="time steps (default 200)")
+    rep.add_argument("--steps", type=int, help="time steps (default 200, or the demonstration's)")
+    rep.add_argument(
+        "--demo",
+        type=int,
+        metavar="M",
+        help="start from the frame poses of training demonstration M (from 0) and report the RMSE to it",
+    )
+    rep.add_argument(
+        "--dataset",
+        type=Path,
+        help="dataset of --demo (default: the one the model was fitted on)",
+    )
     rep.add_argument(
         "--task-params",
         type=Path,
@@ -226,7 +237,7 @@ def run_demos(args: argparse.Namespace) -> int:
 # -- fit -----------------------------------------------------------------------------------------
 
 
-def _fit_meta(demoset, dataset_label: str) -> dict:
+def _fit_meta(demoset, dataset_label: str, dataset_path: Path | None) -> dict:
     times = np.concatenate([demo.data[:, 0] for demo in demoset.demos])
     return {
         "frame_names": list(demoset.frame_names),
@@ -236,6 +247,7 @@ def _fit_meta(demoset, dataset_label: str) -> dict:
         "time_range": [float(times.min()), float(times.max())],
         "n_steps": int(np.median([demo.n_steps for demo in demoset.demos])),
         "dataset": dataset_label,
+        "dataset_path": None if dataset_path is None else str(Path(dataset_path).resolve()),
         "dataset_meta": demoset.meta,
     }
 
@@ -288,7 +300,7 @@ def run_fit(args: argparse.Namespace) -> int:
         f"time {elapsed:.2f} s"
     )
     if args.out is not None:
-        meta = _fit_meta(demoset, label)
+        meta = _fit_meta(demoset, label, args.dataset)
         meta["fit_seconds"] = elapsed
         path = io.save_model(args.out, model, meta)
         print(f"wrote {path} and {io.sidecar_path(path).name}")
@@ -298,10 +310,32 @@ def run_fit(args: argparse.Namespace) -> int:
 # -- reproduce -----------------------------------------------------------------------------------
 
 
-def _dust_task(args: argparse.Namespace, frame_names: list[str], meta: dict, t: np.ndarray):
+def _demonstration(args: argparse.Namespace, meta: dict):
+    """The training demonstration ``--demo M`` and its poses, or (None, None)."""
+    from workbench import io
+
+    if args.demo is None:
+        if args.dataset is not None:
+            raise ValueError("--dataset is only used with --demo M")
+        return None, None
+    path = args.dataset if args.dataset is not None else meta.get("dataset_path")
+    demoset = io.load_dataset(path, time_scale=float((meta.get("dataset_meta") or {}).get("time_scale", 1.0)))
+    if not 0 <= args.demo < demoset.n_demos:
+        raise ValueError(f"--demo {args.demo}: the dataset has demonstrations 0..{demoset.n_demos - 1}")
+    if list(demoset.frame_names) != list(meta["frame_names"]):
+        raise ValueError(
+            f"--demo: the dataset's frames {list(demoset.frame_names)} are not the model's "
+            f"{list(meta['frame_names'])}"
+        )
+    return demoset.demos[args.demo], demoset.poses[args.demo]
+
+
+def _dust_task(
+    args: argparse.Namespace, frame_names: list[str], meta: dict, t: np.ndarray, base_poses: dict | None
+):
     from workbench.tasks import dust
 
-    poses = dust.default_poses()
+    poses = dust.default_poses() if not base_poses else dict(base_poses)
     for item in args.pose:
         name, value = _assignment(item, "--pose")
         if name not in frame_names:
@@ -340,11 +374,17 @@ def run_reproduce(args: argparse.Namespace) -> int:
     if out.suffix != ".npz":
         raise ValueError(f"--out {out}: the file name must end in .npz (a .json sidecar goes beside it)")
     model, meta = io.load_model(args.model)
-    if args.steps < 2:
+    if args.steps is not None and args.steps < 2:
         raise ValueError(f"--steps must be at least 2, got {args.steps}")
-    t0, t1 = meta.get("time_range", [0.0, dust.DURATION])
-    t = np.linspace(float(t0), float(t1), args.steps)
+    demo, demo_poses = _demonstration(args, meta)
+    if demo is not None and args.steps is None:
+        t = demo.data[:, 0].copy()
+    else:
+        t0, t1 = meta.get("time_range", [0.0, dust.DURATION])
+        t = np.linspace(float(t0), float(t1), 200 if args.steps is None else args.steps)
     frame_names = list(meta["frame_names"])
+    if demo is not None and tuple(frame_names) != dust.FRAME_NAMES:
+        raise ValueError("--demo needs a dust-task model (frames with planar poses)")
     if args.task_params is not None:
         if args.pose or args.hide or args.window:
             raise ValueError("--task-params gives the frames; do not combine it with --pose/--hide/--window")
@@ -355,7 +395,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
         task = tasks[args.situation]
         frames = {"task_params": str(args.task_params), "situation": args.situation}
     elif tuple(frame_names) == dust.FRAME_NAMES:
-        task, frames = _dust_task(args, frame_names, meta, t)
+        task, frames = _dust_task(args, frame_names, meta, t, demo_poses)
+        if demo is not None:
+            frames["demo"] = args.demo
     else:
         raise ValueError(
             f"model {args.model} has frames {frame_names}, not the dust task's; "
@@ -385,7 +427,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         "output_units": list(meta["output_units"]),
         "fusion": args.fusion,
         "covariance": args.covariance,
-        "n_steps": int(args.steps),
+        "n_steps": len(t),
         "arrays": {
             "t": "(T,) s",
             "mean": "(T, D)",
@@ -400,6 +442,15 @@ def run_reproduce(args: argparse.Namespace) -> int:
     }
     io.write_sidecar(out, sidecar)
     _print_reproduction(rep, frame_names, list(meta["output_names"]))
+    if demo is not None and np.array_equal(t, demo.data[:, 0]):
+        error = rep.mean - demo.data[:, 1:]
+        rmse = np.sqrt(np.mean(error**2, axis=0))
+        names = list(meta["output_names"])
+        print(
+            f"  RMSE to demonstration {args.demo}: "
+            + ", ".join(f"{n} {v:.4f}" for n, v in zip(names, rmse, strict=True))
+            + f"; position {np.sqrt(np.mean(np.sum(error[:, :3] ** 2, axis=1))):.4f}"
+        )
     print(f"wrote {out} and {io.sidecar_path(out).name}")
     return 0
 
