@@ -234,8 +234,15 @@ def load_dataset(path: str | Path | None = None, time_scale: float = 1.0) -> Dem
     -------
     DemoSet
     """
-    path = bundled_dataset_path() if path is None else Path(path)
     what = "dataset"
+    if path is None:
+        path = bundled_dataset_path()
+        if not path.exists():
+            raise ValueError(
+                f"{what} {path}: the bundled set is missing; regenerate it with "
+                "`workbench demos --out static/dust_sweep.npz --seed 0 --n 6`"
+            )
+    path = Path(path)
     if path.suffix == ".mat":
         demos = load_pbdlib_mat(path, time_scale)
         P, d = demos[0].n_frames, demos[0].dim
