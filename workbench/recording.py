@@ -1090,8 +1090,10 @@ def _restore_state(session: Any, state: Mapping) -> None:
         session.set_confidence_threshold(threshold)
     if float(session.time) != float(state.get("time", session.time)):
         session.set_time(state["time"])
-    if _state(session) != _jsonable(state):
-        raise ValueError("could not restore the recorded initial state on replay")
+    restored = _state(session)
+    if restored != _jsonable(state):
+        differ = sorted(k for k in restored if restored[k] != _jsonable(state).get(k))
+        raise ValueError(f"could not restore the recorded initial state on replay ({differ} differ)")
 
 
 def replay(
@@ -1122,8 +1124,9 @@ def replay(
     Returns
     -------
     Session
-        In the state after the last replayed event (its ``events`` are the replayed ones, with
-        new wall times).
+        In the state after the last replayed event. Its ``events`` are the replayed ones (with
+        new wall times), preceded, for a session recorded mid-way, by the operations that restored
+        the recorded initial state.
     """
     from workbench.session import Session
 
@@ -1163,13 +1166,13 @@ def replay(
                 args = {**args, "path": str(path)}  # the recorded absolute path
             try:
                 session.apply(event["name"], args)
-                if event["name"] == "load_demonstrations":
-                    _check_content(session, event.get("dataset") or {}, f"{where} line {number}")
             except ValueError as error:
                 raise ValueError(
                     f"{where} line {number}: event #{event['seq']} {event['name']} was refused on "
                     f"replay: {error}"
                 ) from None
+            if event["name"] == "load_demonstrations":
+                _check_content(session, event.get("dataset") or {}, f"{where} line {number}")
             if logger is not None:
                 logger.log(
                     snapshots.take(event["seq"], event["time"], event["name"], event["args"], session)
