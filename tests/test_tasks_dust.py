@@ -59,6 +59,25 @@ def test_nearest_angle_branch_across_plus_minus_pi():
     np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
 
 
+def test_nearest_angle_branch_with_half_turn_symmetry():
+    assert dust.nearest_angle_branch(0.4 + np.pi, 0.4, period=np.pi) == pytest.approx(0.4)
+    assert dust.nearest_angle_branch(2.0, 0.0, period=np.pi) == pytest.approx(2.0 - np.pi)
+
+
+def test_dust_area_turned_half_a_turn_is_the_same_task_but_the_pan_is_not():
+    t = np.linspace(0, 10, 20)
+    poses = dust.default_poses()
+    task = dust.task_parameters(poses, t)
+    for name in ("dust_1", "dust_2", "dust_pan"):
+        x, y, yaw = poses[name]
+        for turn in (np.pi, -np.pi, 3 * np.pi):
+            turned = dust.task_parameters({**poses, name: (x, y, yaw + turn)}, t)
+            same = np.allclose(turned.A, task.A, atol=1e-12) and np.allclose(turned.b, task.b, atol=1e-12)
+            assert same == (name != "dust_pan"), (name, turn)
+        full_turn = dust.task_parameters({**poses, name: (x, y, yaw + 2 * np.pi)}, t)
+        np.testing.assert_allclose(full_turn.b, task.b, atol=1e-12)
+
+
 # -- task parameters -----------------------------------------------------------------------------
 
 

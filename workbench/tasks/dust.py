@@ -66,6 +66,15 @@ APPROACH_LENGTH: float = 0.08  # metres: the broom comes down along the axis fro
 NOISE_SCALE: tuple[float, ...] = (0.003, 0.003, 0.002, 0.015)  # smooth noise std of x, y, z, angle
 NOISE_WIDTH: float = 6.0  # time steps
 
+# Rotational symmetry of each frame: a dust area is an ellipse, the same after half a turn, so its
+# yaw is taken modulo pi (the branch nearest the training data); the pan has an opening, 2 pi.
+SYMMETRY_PERIOD: dict[str, float] = {
+    "robot": 2 * np.pi,
+    "dust_pan": 2 * np.pi,
+    "dust_1": np.pi,
+    "dust_2": np.pi,
+}
+
 # Occlusions of the bundled set: demonstration index -> (frame, t0, t1) windows where it is unseen.
 DEFAULT_OCCLUSIONS: dict[int, tuple[tuple[str, float, float], ...]] = {
     1: (("dust_2", 4.0, 7.0),),
@@ -101,20 +110,25 @@ def planar_frame(x: float, y: float, yaw: float, z: float = TABLE_HEIGHT) -> tup
     return A, b
 
 
-def nearest_angle_branch(yaw: float | np.ndarray, reference: float | np.ndarray) -> float | np.ndarray:
-    """``yaw + 2 pi k`` with the integer ``k`` that brings it closest to ``reference``.
+def nearest_angle_branch(
+    yaw: float | np.ndarray, reference: float | np.ndarray, period: float = 2 * np.pi
+) -> float | np.ndarray:
+    """``yaw + period * k`` with the integer ``k`` that brings it closest to ``reference``.
 
     Parameters
     ----------
     yaw, reference : float or arrays of the same shape (rad)
+    period : float
+        The frame's rotational symmetry: ``2 pi`` in general, ``pi`` for a dust area (an ellipse
+        is the same after half a turn).
 
     Returns
     -------
-    float or array like ``yaw``, with ``|result - reference| <= pi``.
+    float or array like ``yaw``, with ``|result - reference| <= period / 2``.
     """
     yaw_a = np.asarray(yaw, dtype=float)
-    k = np.round((np.asarray(reference, dtype=float) - yaw_a) / (2 * np.pi))
-    result = yaw_a + 2 * np.pi * k
+    k = np.round((np.asarray(reference, dtype=float) - yaw_a) / period)
+    result = yaw_a + period * k
     return float(result) if result.ndim == 0 else result
 
 
@@ -163,8 +177,9 @@ def task_parameters(
     reference_yaws : mapping name -> float, optional
         Yaw around which each frame's angle is expressed (e.g. the mean training yaw, see
         ``DemoSet.reference_yaws``); a yaw is replaced by its branch nearest the reference so that
-        a frame turned past +-180 degrees does not make the broom spin a full turn. Default: the
-        nominal yaws of the demonstrator.
+        a frame turned past +-180 degrees does not make the broom spin a full turn. Dust areas are
+        symmetric under half a turn (``SYMMETRY_PERIOD``), so their yaw is taken modulo pi: a dust
+        area turned by 180 degrees is the same task. Default: the nominal yaws of the demonstrator.
 
     Returns
     -------
@@ -216,7 +231,8 @@ def task_parameters(
                 f"task parameters: no pose given for {name!r}, which is observed; "
                 "give its (x, y, yaw) or mark it unavailable"
             )
-        A[j], b[j] = planar_frame(x, y, nearest_angle_branch(yaw, reference[name]))
+        branch = nearest_angle_branch(yaw, reference[name], SYMMETRY_PERIOD[name])
+        A[j], b[j] = planar_frame(x, y, branch)
     return TaskParameters(A, b, avail, n_steps=n_steps)
 
 
