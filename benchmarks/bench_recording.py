@@ -47,16 +47,21 @@ def main() -> None:
         _drag(session, 20)  # warm up
         base = _drag(session, args.events, args.rate)
         rows = [("no recorder", base, 0.0)]
-        for label, threaded in (("recorder, threaded", True), ("recorder, synchronous", False)):
-            folder = recording.record(session, Path(tmp) / "sessions", threaded=threaded)
+        modes = (
+            ("events.jsonl only (rrd=False)", False, True),
+            ("recorder, threaded (default)", True, True),
+            ("recorder, synchronous", True, False),
+        )
+        for label, rrd, threaded in modes:
+            folder = recording.record(session, Path(tmp) / "sessions", rrd=rrd, threaded=threaded)
             times = _drag(session, args.events, args.rate)
             start = time.perf_counter()
             recording.wait_recording(folder)
             catch_up = time.perf_counter() - start
             recording.stop_recording(folder)
-            rrd = folder / recording.RRD_FILE
-            rows.append((f"{label} ({rrd.stat().st_size / args.events / 1e3:.0f} kB/event)",
-                         times, catch_up))
+            path = folder / (recording.RRD_FILE if rrd else recording.EVENTS_FILE)
+            size = path.stat().st_size / args.events / 1e3
+            rows.append((f"{label} ({size:.1f} kB/event)", times, catch_up))
         rate = f"{args.rate:g}/s" if args.rate > 0 else "back to back"
         print(f"{args.events} move_frame events at {rate} (+ reproduction + gate read), ms per event")
         print(f"{'':44s} {'median':>8s} {'p95':>8s} {'extra':>8s} {'catch-up':>9s}")
