@@ -6,6 +6,7 @@ import json
 import math
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -399,3 +400,27 @@ def test_frame_gaussians_follow_the_frame(session: Session) -> None:
     np.testing.assert_allclose(after[:, 1:], before[:, 1:], atol=1e-12)
     robot = s.frame_gaussians["robot"]
     np.testing.assert_allclose(robot.means, s.model.means_[0][:, 1:])
+
+
+class CountingExecutor(ThreadPoolExecutor):
+    """A real executor that counts what it is given."""
+
+    def __init__(self) -> None:
+        super().__init__(max_workers=1)
+        self.submitted: list[str] = []
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.submitted.append(fn.__name__)
+        return super().submit(fn, *args, **kwargs)
+
+
+def test_fits_run_on_the_fit_executor() -> None:
+    executor = CountingExecutor()
+    s = Session(use_cache=False, fit_executor=executor)
+    s.refit(n_components=3)
+    s.select_model_size([2])
+    assert executor.submitted == ["_fit_model", "_fit_model", "select_n_components"]
+    assert s.model.n_components == 3
+    executor.shutdown()
+    s.refit(n_components=4)  # a shut-down executor: the session fits in the calling thread
+    assert s.model.n_components == 4

@@ -28,6 +28,7 @@ import threading
 import time as _time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import BrokenExecutor, Executor
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -266,6 +267,11 @@ def _load(path: str | os.PathLike | None):
     return path, demoset
 
 
+def _fit_model(demos: list, settings: Mapping[str, Any]) -> TPGMM:
+    """Fit a TPGMM (module level so that a process pool can run it)."""
+    return TPGMM(**settings).fit(demos)
+
+
 # --------------------------------------------------------------------------------------------
 # Flow tube
 
@@ -372,6 +378,9 @@ class Session:
     fusion, covariance : reproduction settings (changing one recomputes, never refits)
     random_state : passed to the model
     use_cache : reuse fitted models across sessions of this process (default True)
+    fit_executor : optional ``concurrent.futures.Executor`` that runs the EM fits (e.g. a
+        one-process ``ProcessPoolExecutor``, so a refit does not compete with the GUI for the
+        GIL); None fits in the calling thread. Also settable later as ``session.fit_executor``.
 
     The model is fitted on construction. All public methods are thread-safe; a refit runs its EM
     outside the session lock, so other operations keep working (with the previous model) while
@@ -389,7 +398,9 @@ class Session:
         random_state: int | None = 0,
         *,
         use_cache: bool = True,
+        fit_executor: Executor | None = None,
     ) -> None:
+        self.fit_executor = fit_executor
         self._lock = threading.RLock()
         self._fit_lock = threading.Lock()
         self._use_cache = use_cache
@@ -675,7 +686,7 @@ class Session:
             settings = dict(self._settings)
             demoset, key, dataset_version = self._demoset, self._dataset_key, self._versions.dataset
         kwargs = {k: settings[k] for k in ("reg", "e_step", "random_state")}
-        selection = select_n_components(demoset.demos, ks, **kwargs)
+        selection = self._run(select_n_components, demoset.demos, ks, **kwargs)
         if self._use_cache:
             for k, model in zip(selection.k, selection.models, strict=True):
                 MODEL_CACHE.put((key, *_fit_key({**settings, "n_components": k})), model)
@@ -835,11 +846,27 @@ class Session:
         key = (dataset_key, *_fit_key(settings))
         model = MODEL_CACHE.get(key) if self._use_cache else None
         if model is None:
-            model = TPGMM(**{k: settings[k] for k in FIT_SETTINGS}).fit(demoset.demos)
+            model = self._run(_fit_model, demoset.demos, {k: settings[k] for k in FIT_SETTINGS})
             if self._use_cache:
                 MODEL_CACHE.put(key, model)
         self.stats["fits"] += 1
         return model
+
+    def _run(self, function: Callable, *args: Any, **kwargs: Any) -> Any:
+        """Run a fit on the fit executor if there is one (falling back to this thread if the
+        executor is gone), else here."""
+        executor = self.fit_executor
+        if executor is not None:
+            try:
+                future = executor.submit(function, *args, **kwargs)
+            except RuntimeError:  # shut down or broken: fit here instead
+                log.warning("fit executor unavailable; fitting in the calling thread")
+            else:
+                try:
+                    return future.result()
+                except BrokenExecutor:
+                    log.warning("fit executor broke; fitting in the calling thread")
+        return function(*args, **kwargs)
 
     def _emit(self, name: str, args: dict) -> None:
         """Record an accepted operation and notify the subscribers (state already changed)."""

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import multiprocessing
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Any
 
 import viser
@@ -30,6 +32,13 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def _warm_up() -> bool:
+    """Import the model in the fit worker process."""
+    import workbench.model  # noqa: F401
+
+    return True
+
+
 class WorkbenchApp:
     """Serve the workbench on a viser server: each connecting client gets its own Session.
 
@@ -40,6 +49,9 @@ class WorkbenchApp:
     on_session : called with each new Session before the client sees it (e.g. to record it);
         if it returns an object with a ``close()`` method, that is called when the client leaves
     background : run refits in a background thread (see :class:`ClientView`)
+    fit_in_subprocess : run the EM of refits and model selection in one worker process shared
+        by all clients (default True), so a refit never competes with dragging for the GIL;
+        sessions that already have a ``fit_executor`` keep theirs
     """
 
     def __init__(
@@ -49,8 +61,15 @@ class WorkbenchApp:
         on_session: SessionHook | None = None,
         *,
         background: bool = True,
+        fit_in_subprocess: bool = True,
     ) -> None:
         self.server = server
+        self.fit_executor: Executor | None = None
+        if fit_in_subprocess:
+            self.fit_executor = ProcessPoolExecutor(
+                max_workers=1, mp_context=multiprocessing.get_context("spawn")
+            )
+            self.fit_executor.submit(_warm_up)  # start the worker (imports) before it is needed
         self.make_session = make_session
         self.on_session = on_session
         self.background = background
@@ -67,6 +86,8 @@ class WorkbenchApp:
     def _connect(self, client: viser.ClientHandle) -> None:
         try:
             session = self.make_session()
+            if getattr(session, "fit_executor", None) is None:
+                session.fit_executor = self.fit_executor
             hook = self.on_session(session) if self.on_session is not None else None
             view = ClientView(client, session, background=self.background)
         except Exception as error:
@@ -111,6 +132,8 @@ class WorkbenchApp:
             self._hooks.clear()
         for view in views:
             view.close()
+        if self.fit_executor is not None:
+            self.fit_executor.shutdown(wait=False, cancel_futures=True)
         for hook in hooks:
             close = getattr(hook, "close", None)
             if callable(close):

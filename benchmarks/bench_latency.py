@@ -1,0 +1,174 @@
+"""Latency of the workbench: from a pose change to all updated outputs sent to the browser.
+
+A real viser server on 127.0.0.1 and a real websocket client (what a browser tab does). Each drag
+is a ``TransformControlsUpdateMessage`` sent by the client, paced like the browser (every 50 ms);
+its latency is the time until the client has received the render batch that reflects that pose
+(a sentinel is the last message of every render batch, so everything before it was sent too).
+Scenarios: idle, during background refits (the Refit button pressed again whenever the previous
+fit finished), and the same two with session recording (``workbench.recording``) if available.
+Also the in-process time of the plain drag handler (Session update + render, no network).
+
+Run: ``.venv/bin/python benchmarks/bench_latency.py [--drags 200]``. Model K=6, P=4 frames,
+T=200 steps (the bundled dust set). Target: p95 < 30 ms on a 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+import viser
+
+from workbench.server import WorkbenchApp, geometry
+from workbench.server.wsclient import ViserWebsocketClient, decode_batch
+from workbench.session import Session
+
+FRAME = "dust_1"
+PERIOD = 0.05  # the browser sends gizmo updates at most every 50 ms
+
+
+def percentiles(values: list[float]) -> str:
+    ms = np.asarray(values) * 1e3
+    return (
+        f"p50 {np.percentile(ms, 50):6.1f} ms   p95 {np.percentile(ms, 95):6.1f} ms   "
+        f"max {ms.max():6.1f} ms   mean {ms.mean():6.1f} ms   (n={len(ms)})"
+    )
+
+
+class Probe:
+    """Marks every render batch with the pose it drew and times when the client receives it."""
+
+    def __init__(self) -> None:
+        self.cond = threading.Condition()
+        self.received: dict[str, float] = {}
+
+    def on_frame(self, now: float, frame: bytes) -> None:
+        batch = decode_batch(frame)
+        found = []
+        for message in batch["messages"]:
+            if message.get("type") == "GuiUpdateMessage":
+                content = str(message.get("updates", {}).get("_markdown", ""))
+                match = re.search(r"bench-sentinel x=(\S+)", content)
+                if match:
+                    found.append(match.group(1))
+        if found:
+            with self.cond:
+                for key in found:
+                    self.received.setdefault(key, now)
+                self.cond.notify_all()
+
+    def wait(self, key: str, timeout: float = 10.0) -> float:
+        with self.cond:
+            if not self.cond.wait_for(lambda: key in self.received, timeout):
+                raise TimeoutError(f"no render batch for pose {key} within {timeout} s")
+            return self.received[key]
+
+
+def run_scenario(
+    drags: int, *, refit: bool, record_dir: str | None, label: str
+) -> dict[str, float]:
+    hook = None
+    if record_dir is not None:
+        from workbench.commands.serve import recording_hook
+
+        hook = recording_hook(record_dir)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = WorkbenchApp(server, lambda: Session(n_components=6, use_cache=not refit),
+                       on_session=hook)
+    probe = Probe()
+    client = ViserWebsocketClient(server.get_port(), decode=False, on_frame=probe.on_frame)
+    (view,) = app.wait_for_views(1)
+    view.wait_idle()
+    sentinel = view.client.gui.add_markdown("", visible=False)
+
+    def mark(v) -> None:
+        sentinel.content = f"bench-sentinel x={v.session.poses[FRAME][0]:.6f}"
+
+    view.on_rendered.append(mark)
+    owner = str(view.client.client_id)
+    stop = threading.Event()
+    refits = [0]
+
+    def keep_refitting() -> None:
+        k = 6
+        while not stop.is_set():
+            if not view.busy:
+                if view.session.model.n_components == k:
+                    refits[0] += 1
+                k = 7 if k == 6 else 6
+                view.k_field.value = k
+                view.refit_button.value = True  # press Refit (runs in the background)
+            time.sleep(0.01)
+
+    refitter = threading.Thread(target=keep_refitting, daemon=True) if refit else None
+    if refitter is not None:
+        refitter.start()
+        while not view.busy:
+            time.sleep(0.001)
+    name = f"/frames/{FRAME}"
+    client.send({"type": "TransformControlsDragStartMessage", "name": name, "owner": owner})
+    latencies = []
+    xs = 0.5 + 0.1 * np.sin(np.linspace(0.0, 6 * np.pi, drags)) + 1e-5 * np.arange(drags)
+    next_send = time.perf_counter()
+    for x in xs:
+        now = time.perf_counter()
+        if now < next_send:
+            time.sleep(next_send - now)
+        sent = time.perf_counter()
+        client.send(
+            {
+                "type": "TransformControlsUpdateMessage", "name": name, "owner": owner,
+                "position": [float(x), 0.2, 0.0], "wxyz": list(geometry.yaw_to_wxyz(0.4)),
+            }
+        )
+        latencies.append(probe.wait(f"{x:.6f}") - sent)
+        next_send = sent + PERIOD
+    stop.set()
+    if refitter is not None:
+        refitter.join()
+    client.send({"type": "TransformControlsDragEndMessage", "name": name, "owner": owner})
+    view.wait_idle(60)
+    # The in-process drag handler (Session update + render), for comparison.
+    direct = []
+    for x in xs[: min(drags, 100)]:
+        start = time.perf_counter()
+        view.handle_drag(FRAME, (float(x) + 0.01, 0.2, 0.0), geometry.yaw_to_wxyz(0.4))
+        direct.append(time.perf_counter() - start)
+    client.close()
+    app.close()
+    server.stop()
+    extra = f"   refits completed during the drags: {refits[0]}" if refit else ""
+    print(f"{label:<40} {percentiles(latencies)}{extra}")
+    print(f"{'  in-process drag handler':<40} {percentiles(direct)}")
+    return {"p50": float(np.percentile(latencies, 50)), "p95": float(np.percentile(latencies, 95))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--drags", type=int, default=200)
+    args = parser.parse_args(argv)
+    print(f"workbench drag latency, K=6, P=4, T=200, {args.drags} drags paced at "
+          f"{PERIOD * 1e3:.0f} ms, {os.cpu_count()} CPUs")
+    Session()  # warm the model cache and imports
+    run_scenario(args.drags, refit=False, record_dir=None, label="idle")
+    run_scenario(args.drags, refit=True, record_dir=None, label="during background refits")
+    try:
+        import workbench.recording  # noqa: F401
+    except ImportError:
+        print("workbench.recording not available: recording scenarios skipped")
+        return 0
+    with tempfile.TemporaryDirectory() as folder:
+        run_scenario(args.drags, refit=False, record_dir=folder, label="recording, idle")
+        run_scenario(args.drags, refit=True, record_dir=folder,
+                     label="recording, during background refits")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
