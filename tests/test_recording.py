@@ -115,7 +115,7 @@ def test_rrd_holds_the_entities_and_the_session_outputs(live):
     entities = {c.entity_path for c in chunks(rrd)}
     for entity in (
         "/world/demos", "/world/frames", "/world/frames/heading", "/world/gmr",
-        "/world/gmr/orientation", "/world/tube", "/world/cursor", "/plots/importance",
+        "/world/gmr/orientation", "/world/broom", "/world/tube", "/world/cursor", "/plots/importance",
         "/plots/precision/log10", "/plots/precision/threshold", "/plots/confidence_gate",
         "/cursor/importance", "/cursor/log10_precision", "/state/observed", "/events", "/model",
     ):

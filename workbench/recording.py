@@ -351,13 +351,18 @@ class RerunLogger:
     time) and ``time`` (the reproduction's time axis, seconds). Per-event state is logged at
     ``time = 0`` so that it is visible (latest-at) on the ``time`` timeline too.
 
-    Entities: ``world/demos`` (static line strips), ``world/frames`` (points + heading arrows,
-    grey when unobserved), ``world/gmr`` (GMR mean, line strip), ``world/gmr/orientation`` (broom
-    orientation arrows), ``world/tube`` (1-sigma ellipsoids of the position covariance),
-    ``world/cursor`` (the broom at the time slider), ``plots/importance`` (one series per frame on
-    ``time``), ``plots/precision/log10`` and ``plots/precision/threshold`` on ``time``,
-    ``plots/confidence_gate`` (0/1 on ``time``), ``cursor/importance``, ``cursor/log10_precision``
-    and ``state/observed`` (per event), ``events`` (text log), ``model`` (markdown).
+    Entities (rows of ``plots/*`` and ``world/broom`` carry both ``time`` and ``event``):
+
+    - ``world/demos``: the demonstrations, static line strips
+    - ``world/frames`` (+ ``/heading``): frame positions and yaw arrows, grey when unobserved
+    - ``world/gmr``: GMR mean, line strip; ``world/gmr/orientation``: broom orientation arrows
+    - ``world/tube``: flow tube, 1-sigma ellipsoids of the position covariance
+    - ``world/cursor``: the broom at the session's time slider
+    - ``world/broom``: its transform over the ``time`` axis (playback); ``world/broom/stick``
+    - ``plots/importance`` (one series per frame), ``plots/precision/log10``,
+      ``plots/precision/threshold``, ``plots/confidence_gate`` (1 = gated): over ``time``
+    - ``cursor/importance``, ``cursor/log10_precision``, ``state/observed``: one row per event
+    - ``events``: text log, one line per event; ``model``: the model as markdown
     """
 
     def __init__(
@@ -406,6 +411,12 @@ class RerunLogger:
         orange, brown = (240, 140, 0), (120, 70, 0)
         rec.log("world/gmr", rr.LineStrips3D.from_fields(colors=orange, radii=0.003), static=True)
         rec.log("world/gmr/orientation", rr.Arrows3D.from_fields(colors=brown), static=True)
+        rec.log(
+            "world/broom/stick",
+            rr.Arrows3D(origins=[[0.0, 0.0, 0.0]], vectors=[[0.1, 0.0, 0.0]], colors=brown,
+                        radii=0.008),
+            static=True,
+        )
         rec.log(
             "world/tube",
             rr.Ellipsoids3D.from_fields(colors=(240, 140, 0, 60), fill_mode="solid"),
@@ -493,6 +504,20 @@ class RerunLogger:
             rec.log(
                 "world/gmr/orientation",
                 rr.Arrows3D.from_fields(origins=pos[::step], vectors=vec),
+            )
+            # the broom along the reproduction's time axis: plays back on the `time` timeline
+            half = 0.5 * mean[:, 3]
+            zero = np.zeros_like(half)
+            rec.send_columns(
+                "world/broom",
+                indexes=[
+                    rr.TimeColumn("time", duration=t),
+                    rr.TimeColumn("event", sequence=np.full(t.shape, seq)),
+                ],
+                columns=rr.Transform3D.columns(
+                    translation=pos,
+                    quaternion=np.column_stack([zero, zero, np.sin(half), np.cos(half)]),
+                ),
             )
         step = max(1, len(t) // TUBE_ELLIPSOIDS)
         half, quat = _ellipsoids(np.asarray(rep.covariance)[::step])
