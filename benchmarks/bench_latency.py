@@ -80,7 +80,7 @@ def run_scenario(
         hook = recording_hook(record_dir)
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = WorkbenchApp(server, lambda: Session(n_components=6, use_cache=not refit),
-                       on_session=hook)
+                       on_session=hook, fit_in_subprocess=True)
     probe = Probe()
     client = ViserWebsocketClient(server.get_port(), decode=False, on_frame=probe.on_frame)
     (view,) = app.wait_for_views(1)

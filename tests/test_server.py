@@ -20,7 +20,7 @@ from workbench.tasks import dust
 @pytest.fixture(scope="module")
 def app():
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    application = WorkbenchApp(server)
+    application = WorkbenchApp(server, fit_in_subprocess=True)
     yield application
     application.close()
     server.stop()

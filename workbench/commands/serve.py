@@ -98,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
     server = viser.ViserServer(host=args.host, port=args.port, label="TP-GMM workbench",
                                verbose=False)
     app = WorkbenchApp(
-        server, lambda: Session(dataset=dataset, n_components=args.n_components), on_session=hook
+        server, lambda: Session(dataset=dataset, n_components=args.n_components), on_session=hook,
+        fit_in_subprocess=True,
     )
     shown = "127.0.0.1" if args.host in ("0.0.0.0", "::", "") else args.host
     print(f"workbench: serving on http://{shown}:{server.get_port()} (Ctrl-C to stop)", flush=True)

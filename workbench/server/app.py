@@ -50,8 +50,10 @@ class WorkbenchApp:
         if it returns an object with a ``close()`` method, that is called when the client leaves
     background : run refits in a background thread (see :class:`ClientView`)
     fit_in_subprocess : run the EM of refits and model selection in one worker process shared
-        by all clients (default True), so a refit never competes with dragging for the GIL;
-        sessions that already have a ``fit_executor`` keep theirs
+        by all clients, so a refit never competes with dragging for the GIL (``workbench serve``
+        does this); sessions that already have a ``fit_executor`` keep theirs. The worker is
+        started with the "spawn" method, which re-imports the main module: only enable it from
+        a program whose main module is import-safe (``if __name__ == "__main__":``).
     """
 
     def __init__(
@@ -61,7 +63,7 @@ class WorkbenchApp:
         on_session: SessionHook | None = None,
         *,
         background: bool = True,
-        fit_in_subprocess: bool = True,
+        fit_in_subprocess: bool = False,
     ) -> None:
         self.server = server
         self.fit_executor: Executor | None = None
@@ -77,8 +79,8 @@ class WorkbenchApp:
         self._hooks: dict[int, Any] = {}
         self._lock = threading.Condition()
         server.scene.set_up_direction("+z")
-        server.initial_camera.position = (-0.6, 0.0, 1.3)
-        server.initial_camera.look_at = (0.55, 0.0, 0.0)
+        server.initial_camera.position = (-0.3, 0.0, 0.95)
+        server.initial_camera.look_at = (0.6, 0.0, 0.0)
         server.gui.configure_theme(control_width="large", show_share_button=False)
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)

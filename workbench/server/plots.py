@@ -1,8 +1,9 @@
 """uPlot data and series for the workbench plots (pure numpy; the view only assigns them).
 
 A vertical marker (the current time, or the chosen K) is drawn by inserting three samples at the
-marker's x into every series: the marker series is ``0, 1, 0`` there (on a scale fixed to
-``[0, 1]``) and 0 elsewhere, the other series are interpolated, so their curves are unchanged.
+marker's x into every series: the marker series is ``-1, 2, -1`` there and -1 elsewhere, on a
+scale fixed to ``[0, 1]`` (uPlot clips to the plot area, so only the full-height vertical line
+shows); the other series are interpolated there, so their curves are unchanged.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def with_marker(x: np.ndarray, ys: Sequence[np.ndarray], marker: float) -> tuple
     Returns
     -------
     tuple of (N + 3,) float arrays: x, each y (linearly interpolated at the marker), the marker
-    series (1 at the middle inserted sample, 0 elsewhere).
+    series (2 at the middle inserted sample, -1 elsewhere).
     """
     x = np.asarray(x, dtype=float)
     m = float(np.clip(marker, x[0], x[-1]))
@@ -40,8 +41,8 @@ def with_marker(x: np.ndarray, ys: Sequence[np.ndarray], marker: float) -> tuple
         y = np.asarray(y, dtype=float)
         v = float(np.interp(m, x, y))
         out.append(np.concatenate([y[:i], [v, v, v], y[i:]]))
-    mark = np.zeros(len(new_x))
-    mark[i + 1] = 1.0
+    mark = np.full(len(new_x), -1.0)
+    mark[i + 1] = 2.0
     out.append(mark)
     return tuple(out)
 

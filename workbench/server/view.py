@@ -44,8 +44,9 @@ TRAJECTORY_COLOR = (30, 30, 30)
 SEGMENT_COLOR = (90, 90, 90)
 DEMO_COLOR = (170, 170, 170)
 TABLE_COLOR = (214, 190, 150)
-DUST_AXES = (0.06, 0.025)  # semi-axes of a dust area (m), the long one is its principal axis
+DUST_AXES = (0.07, 0.035)  # semi-axes of a dust area (m), the long one is its principal axis
 LIFT = 0.002  # drawn shapes sit this far above the table
+PLOT_PADDING = (12, 24, 0, 0)  # top, right, bottom, left (px): room for the top tick label
 
 
 class ClientView:
@@ -146,7 +147,7 @@ class ClientView:
         for name in s.movable_frames:
             x, y, yaw = s.poses[name]
             gizmo = scene.add_transform_controls(
-                f"/frames/{name}", scale=0.18, line_width=2.0,
+                f"/frames/{name}", scale=0.14, line_width=2.0,
                 active_axes=(True, True, False), disable_sliders=False,
                 depth_test=False, position=(x, y, h + LIFT), wxyz=geometry.yaw_to_wxyz(yaw),
             )
@@ -226,6 +227,22 @@ class ClientView:
             self.play_button.on_click(self._guarded(self._on_play))
             self.reset_button = gui.add_button("Reset frames", icon=viser.Icon.REFRESH)
             self.reset_button.on_click(self._guarded(self._on_reset))
+        rep = s.reproduction
+        with gui.add_folder("Plots"):
+            data, series, scales = plots.importance_plot(
+                rep.t, rep.importance, s.frame_names, dust.FRAME_COLORS, s.time
+            )
+            self.importance_plot = gui.add_uplot(
+                data, series, scales=scales, title="Frame importance", aspect=1.6,
+                padding=PLOT_PADDING,
+            )
+            data, series, scales = plots.precision_plot(
+                rep.t, s.log10_precision, s.confidence_gate, s.confidence_threshold, s.time
+            )
+            self.precision_plot = gui.add_uplot(
+                data, series, scales=scales, title="log10 precision (gated steps shaded)",
+                aspect=1.6, padding=PLOT_PADDING,
+            )
         self.observed_boxes: dict[str, Any] = {}
         self.window_sliders: dict[str, Any] = {}
         self.pose_fields: dict[str, tuple[Any, Any, Any]] = {}
@@ -253,7 +270,7 @@ class ClientView:
                 self.window_sliders[name] = window
                 self.pose_fields[name] = (fx, fy, fyaw)
         settings = s.settings
-        with gui.add_folder("Model"):
+        with gui.add_folder("Model", expand_by_default=False):
             self.k_field = gui.add_number(
                 "K", settings["n_components"], min=1, max=MAX_COMPONENTS, step=1
             )
@@ -282,7 +299,7 @@ class ClientView:
             data, series, scales = plots.bic_plot([k - 0.5, k + 0.5], [0.0, 0.0], k)
             self.bic_plot = gui.add_uplot(
                 data, series, scales=scales, title="BIC (press Compute BIC)", aspect=1.6,
-                visible=False,
+                padding=PLOT_PADDING, visible=False,
             )
         with gui.add_folder("Confidence"):
             self.threshold_field = gui.add_number(
@@ -290,29 +307,13 @@ class ClientView:
             )
             self.threshold_field.on_update(self._guarded(self._on_threshold))
             self.gate_info = gui.add_markdown("")
-        with gui.add_folder("Overlays"):
+        with gui.add_folder("Overlays", expand_by_default=False):
             self.show_tube = gui.add_checkbox("flow tube", initial_value=True)
             self.show_segments = gui.add_checkbox("broom orientation", initial_value=True)
             self.show_demos = gui.add_checkbox("demonstrations", initial_value=False)
             self.show_gaussians = gui.add_checkbox("frame Gaussians (Fig. 3)", initial_value=False)
             for box in (self.show_tube, self.show_segments, self.show_demos, self.show_gaussians):
                 box.on_update(self._guarded(lambda _e: self.request_render()))
-        rep = s.reproduction
-        with gui.add_folder("Plots"):
-            data, series, scales = plots.importance_plot(
-                rep.t, rep.importance, s.frame_names, dust.FRAME_COLORS, s.time
-            )
-            self.importance_plot = gui.add_uplot(
-                data, series, scales=scales, title="Frame importance", aspect=1.6
-            )
-            data, series, scales = plots.precision_plot(
-                rep.t, s.log10_precision, s.confidence_gate, s.confidence_threshold, s.time
-            )
-            self.precision_plot = gui.add_uplot(
-                data, series, scales=scales, title="log10 precision (gated steps shaded)",
-                aspect=1.6,
-            )
-
     # ------------------------------------------------------------------------------------------
     # GUI callbacks
     def _guarded(self, callback: Callable[[Any], None]) -> Callable[[Any], None]:
