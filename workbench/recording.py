@@ -300,7 +300,8 @@ class SnapshotTaker:
 
 
 def default_blueprint():
-    """The layout a recording opens with: 3D scene | importance, precision, event log."""
+    """The layout a recording opens with: 3D scene | importance, precision, event log (tabs with
+    the confidence gate, values at the time slider, observed flags and the model)."""
     import rerun.blueprint as rrb
 
     return rrb.Blueprint(
@@ -320,7 +321,9 @@ def default_blueprint():
             ),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(timeline="event"),
+        # Opens on the reproduction's time axis (the final state, the broom playing back, the
+        # importance/precision curves over t); switch the timeline to `event` to scrub history.
+        rrb.TimePanel(timeline="time"),
         collapse_panels=False,
     )
 
