@@ -272,6 +272,7 @@ def test_bic_panel_marks_best_k(conn: Connection) -> None:
     x, bic, marker = view.bic_plot.data
     assert x[int(np.argmax(marker))] == selection.best_k
     assert f"best K = {selection.best_k}" in view.bic_plot.title
+    assert f"best K = {selection.best_k}" in view.status.content
     np.testing.assert_allclose(bic[[0, -1]], [selection.bic[0], selection.bic[-1]])
 
 

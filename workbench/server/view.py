@@ -411,13 +411,16 @@ class ClientView:
 
     def _on_bic(self, _event: Any) -> None:
         k0, k1 = (int(v) for v in self.k_range.value)
-        self._run_background(
-            f"Computing BIC for K = {k0}..{k1}...",
-            lambda: self.session.select_model_size(range(k0, k1 + 1)),
-        )
+
+        def job() -> str:
+            best = self.session.select_model_size(range(k0, k1 + 1)).best_k
+            return f"BIC computed: best K = {best} (set K = {best} and press Refit to use it)."
+
+        self._run_background(f"Computing BIC for K = {k0}..{k1}...", job)
 
     def _run_background(self, message: str, job: Callable[[], Any]) -> None:
-        """Run a slow Session call (refit, model selection) off the GUI threads."""
+        """Run a slow Session call (refit, model selection) off the GUI threads; a string it
+        returns becomes the status line."""
         with self._busy_lock:
             self._busy_jobs += 1
         for button in (self.refit_button, self.bic_button):
@@ -426,14 +429,14 @@ class ClientView:
 
         def run() -> None:
             try:
-                job()
+                result = job()
             except ValueError as error:
                 self.refuse(str(error))
             except Exception as error:  # keep serving whatever happens
                 log.exception("background job failed")
                 self.refuse(f"internal error: {error}")
             else:
-                self.set_status("Ready.")
+                self.set_status(result if isinstance(result, str) else "Ready.")
             finally:
                 with self._busy_lock:
                     self._busy_jobs -= 1
@@ -536,7 +539,7 @@ class ClientView:
             )
             with self.client.atomic():
                 if force or drawn.get("frames") != (v.dataset, v.frames):
-                    self._draw_frames(sync_gizmos=True)
+                    self._draw_frames(force)
                     drawn["frames"] = (v.dataset, v.frames)
                 if force or drawn.get("model") != (v.dataset, v.model):
                     self._sync_model_fields()
@@ -549,7 +552,7 @@ class ClientView:
                     drawn["output"], drawn["overlays"] = output_key, overlays
                 time_key = (output_key, v.time, v.threshold)
                 if force or drawn.get("time") != time_key:
-                    self._draw_time()
+                    self._draw_time(force)
                     drawn["time"] = time_key
                 self.render_count += 1
                 for callback in list(self.on_rendered):
@@ -564,13 +567,20 @@ class ClientView:
         finally:
             self._local.syncing = False
 
-    def _draw_frames(self, sync_gizmos: bool) -> None:
+    def _draw_frames(self, force: bool) -> None:
+        """Gizmos and GUI fields of the frames whose state changed (all of them if ``force``)."""
         s = self.session
         poses, observed, windows = s.poses, s.observed, s.windows
         h = float(dust.TABLE_HEIGHT)
+        drawn = self._drawn.setdefault("frame_state", {})
         for name in s.movable_frames:
+            dragging = name in self._dragging
+            key = (poses[name], observed[name], windows[name], dragging)
+            if not force and drawn.get(name) == key:
+                continue
+            drawn[name] = key
             x, y, yaw = poses[name]
-            if sync_gizmos and name not in self._dragging:
+            if not dragging:  # never fight the user's hand: the gizmo is synced at drag end
                 gizmo = self.gizmos[name]
                 gizmo.position = (x, y, h + LIFT)
                 gizmo.wxyz = geometry.yaw_to_wxyz(yaw)
@@ -581,11 +591,15 @@ class ClientView:
             self._sync(self.observed_boxes[name], observed[name])
             self._sync(self.window_sliders[name], tuple(windows[name]))
 
-    def _draw_fading(self) -> None:
+    def _draw_fading(self, force: bool) -> None:
         """Fade each frame that is not observed at the current time."""
         s = self.session
+        drawn = self._drawn.setdefault("seen", {})
         for name in s.movable_frames:
             seen = s.is_observed_at(name)
+            if not force and drawn.get(name) == seen:
+                continue
+            drawn[name] = seen
             color = dust.FRAME_COLORS[name]
             shape = self.shapes[name]
             shape.color = color if seen else geometry.faded(color)
@@ -641,14 +655,14 @@ class ClientView:
                     g.means[:, :3], g.covariances[:, :2, :2]
                 )
 
-    def _draw_time(self) -> None:
+    def _draw_time(self, force: bool) -> None:
         s = self.session
         rep = s.reproduction
         x, y, z, angle = s.output_at()
         self.broom.position = (x, y, z)
         self.broom.wxyz = geometry.yaw_to_wxyz(angle)
         self._sync(self.time_slider, round(s.time, 4))
-        self._draw_fading()
+        self._draw_fading(force)
         gate = s.confidence_gate
         self.importance_plot.data = plots.importance_plot(
             rep.t, rep.importance, s.frame_names, dust.FRAME_COLORS, s.time
