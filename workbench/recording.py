@@ -269,9 +269,7 @@ class SnapshotTaker:
         gate_changed = self._gate is None or not np.array_equal(gate, self._gate)
         model = getattr(session, "model", None)
         model_changed = (
-            self._reproduction is None
-            or (model is not None and model is not self._model)
-            or (model is None and name in _MODEL_EVENTS)
+            self._reproduction is None or model is not self._model or name in _MODEL_EVENTS
         )
         demoset = getattr(session, "demoset", None)
         demos = None
