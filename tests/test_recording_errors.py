@@ -175,3 +175,19 @@ def test_sessions_lists_an_unreadable_session_without_failing(copy, capsys):
     assert info.error is not None and "line 1 is corrupt" in info.error
     assert cli.main(["sessions", "--sessions-dir", str(sessions_dir)]) == 0
     assert "unreadable" in capsys.readouterr().out
+
+
+def test_cli_rrd_without_a_value_regenerates_replay_rrd(copy, capsys):
+    sessions_dir, folder, _ = copy
+    for _ in range(2):  # the default output is regenerated, never session.rrd
+        assert cli.main(["replay", folder.name, "--sessions-dir", str(sessions_dir), "--rrd"]) == 0
+        assert f"wrote {folder / 'replay.rrd'}" in capsys.readouterr().out
+    assert (folder / "session.rrd").stat().st_size > 0
+
+
+def test_cli_spawn_without_a_display(copy, capsys, monkeypatch):
+    sessions_dir, folder, _ = copy
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    code = cli.main(["replay", folder.name, "--sessions-dir", str(sessions_dir), "--spawn"])
+    assert code == 2 and "--spawn needs a display" in capsys.readouterr().err
