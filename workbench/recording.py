@@ -71,6 +71,8 @@ EVENTS_FILE = "events.jsonl"
 RRD_FILE = "session.rrd"
 RRD_FLUSH_INTERVAL = 0.2
 """Seconds between blocking flushes of the rerun stream (a flush is started after every batch)."""
+MAX_BACKLOG = 256
+"""Snapshots the background rerun logger may fall behind by before an event waits for it."""
 FSYNC_INTERVAL = 0.25
 """Seconds between background fsyncs of ``events.jsonl`` (a SIGKILL loses nothing written)."""
 
@@ -679,7 +681,7 @@ class Recorder:
             else None
         )
         if self.logger is not None and threaded:
-            self._queue = queue.Queue()
+            self._queue = queue.Queue(maxsize=MAX_BACKLOG)
             self._worker = threading.Thread(
                 target=self._work, name=f"rerun-{self.session_id}", daemon=True
             )
