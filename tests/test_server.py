@@ -210,6 +210,13 @@ def test_refused_action_shows_message_and_changes_nothing(conn: Connection) -> N
     conn.settle(lambda: view.window_sliders["dust_2"].value == (0.0, dust.DURATION))
     assert s.windows["dust_2"] == (0.0, dust.DURATION)
     assert "t0 < t1" in view.status.content
+    # A refused background refit: the message shows, the model stays.
+    model = s.model
+    view.k_field.value = 0
+    view.refit_button.value = True
+    conn.settle(lambda: "n_components" in view.status.content)
+    assert s.model is model and view.k_field.value == 6
+    assert not view.refit_button.disabled
     # The server keeps serving.
     view.time_slider.value = 1.0
     conn.settle(lambda: s.time == 1.0)
