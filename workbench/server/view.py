@@ -82,8 +82,9 @@ class ClientView:
         self._player: threading.Thread | None = None
         self._drawn: dict[str, Any] = {}
         self._force_sync = True
-        self._build_scene()
-        self._build_gui()
+        with client.atomic():  # the client gets the whole workbench in one batch
+            self._build_scene()
+            self._build_gui()
         self.render()
 
     # ------------------------------------------------------------------------------------------
