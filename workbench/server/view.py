@@ -327,6 +327,9 @@ class ClientView:
                 callback(event)
             except ValueError as error:
                 self.refuse(str(error))
+            except Exception as error:  # a bug must not take the client down; show it
+                log.exception("GUI callback failed")
+                self.refuse(f"internal error: {error!r}")
 
         return wrapper
 
