@@ -96,13 +96,16 @@ def run_scenario(
     refits = [0]
 
     def keep_refitting() -> None:
-        k = 6
+        # Refit K=6 again and again from scratch (cache off), alternating reg, so the model
+        # always has K=6 while a fit runs in the background.
+        regs = (2e-4, 1e-4)
+        i = 0
         while not stop.is_set():
             if not view.busy:
-                if view.session.model.n_components == k:
+                if view.session.settings["reg"] == regs[i % 2]:
                     refits[0] += 1
-                k = 7 if k == 6 else 6
-                view.k_field.value = k
+                    i += 1
+                view.reg_field.value = regs[i % 2]
                 view.refit_button.value = True  # press Refit (runs in the background)
             time.sleep(0.01)
 

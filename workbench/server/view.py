@@ -448,7 +448,6 @@ class ClientView:
                 if idle and not self._closed.is_set():
                     for button in (self.refit_button, self.bic_button):
                         button.disabled = False
-                self._force_sync = True
                 self.request_render()
 
         if self.background:
@@ -548,6 +547,10 @@ class ClientView:
                 if force or drawn.get("model") != (v.dataset, v.model):
                     self._sync_model_fields()
                     drawn["model"] = (v.dataset, v.model)
+                selection = s.model_selection
+                if drawn.get("selection", None) is not selection:
+                    self._draw_bic(selection)
+                    drawn["selection"] = selection
                 if drawn.get("dataset") != v.dataset:
                     self.demos.points = self._demo_segments()
                     drawn["dataset"] = v.dataset
@@ -620,13 +623,16 @@ class ClientView:
         self._sync(self.covariance_field, settings["covariance"])
         self._sync(self.threshold_field, self.session.confidence_threshold)
         self.fit_info.content = self._fit_info()
-        selection = self.session.model_selection
-        if selection is not None:
-            data, series, scales = plots.bic_plot(selection.k, selection.bic, selection.best_k)
-            self.bic_plot.series = series
-            self.bic_plot.data = data
-            self.bic_plot.title = f"BIC, best K = {selection.best_k}"
-            self.bic_plot.visible = True
+
+    def _draw_bic(self, selection: Any) -> None:
+        if selection is None:
+            self.bic_plot.visible = False
+            return
+        data, series, _ = plots.bic_plot(selection.k, selection.bic, selection.best_k)
+        self.bic_plot.series = series
+        self.bic_plot.data = data
+        self.bic_plot.title = f"BIC, best K = {selection.best_k}"
+        self.bic_plot.visible = True
 
     def _fit_info(self) -> str:
         model = self.session.model
