@@ -642,7 +642,7 @@ class _EventFile:
 
 def _session_lock(session: Any) -> Any:
     """The Session's (re-entrant) lock, or a no-op context for sessions without one."""
-    lock = getattr(session, "lock", None) or getattr(session, "_lock", None)
+    lock = getattr(session, "lock", None)
     return lock if lock is not None else contextlib.nullcontext()
 
 

@@ -504,6 +504,12 @@ class Session:
             return list(self._events)
 
     @property
+    def lock(self) -> threading.RLock:
+        """The session's re-entrant lock: hold it to read several properties consistently or to
+        subscribe without missing an event (e.g. the recorder writing its header)."""
+        return self._lock
+
+    @property
     def versions(self) -> Versions:
         return self._versions
 
@@ -706,12 +712,7 @@ class Session:
             cached = self._cache.get("reproduction")
             if cached is not None and cached[0] == key:
                 return cached[1]
-            task = dust.task_parameters(
-                self._poses,
-                self._t,
-                available=dict(zip(self.frame_names, self._availability().T, strict=True)),
-                reference_yaws=self._reference_yaws,
-            )
+            task = self._task(self._t, self._availability())
             rep = self._model.reproduce(
                 self._t,
                 task,
@@ -764,9 +765,10 @@ class Session:
             if cached is not None and cached[0] == key:
                 return cached[1]
             model = self._model
+            frames = self._task(self._t[:1])
             out = {}
             for j, name in enumerate(self.frame_names):
-                A, b = self._frame_matrices(name)
+                A, b = frames.A[0, j], frames.b[0, j]
                 means = model.means_[j] @ A.T + b  # (K, d)
                 covs = A @ model.covariances_[j] @ A.T
                 out[name] = FrameGaussians(means[:, 1:].copy(), covs[:, 1:, 1:].copy())
@@ -815,14 +817,10 @@ class Session:
         available[:, self.frame_names.index(ROBOT)] = True
         return available
 
-    def _frame_matrices(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        x, y, yaw = self._poses[name]
-        if name != ROBOT and name in self._reference_yaws:
-            yaw = dust.nearest_angle_branch(yaw, self._reference_yaws[name])
-        if name == ROBOT:
-            d = self._model.n_features_
-            return np.eye(d), np.zeros(d)
-        return dust.planar_frame(x, y, yaw)
+    def _task(self, t: np.ndarray, available: np.ndarray | None = None):
+        """Task parameters of the current poses (angle branch nearest the training data)."""
+        flags = None if available is None else dict(zip(self.frame_names, available.T, strict=True))
+        return dust.task_parameters(self._poses, t, available=flags, reference_yaws=self._reference_yaws)
 
     def _output_key(self) -> tuple:
         v = self._versions

@@ -1,8 +1,8 @@
 """Per-step products of the linearly transformed component Gaussians (eqs 1-2, 10).
 
 Task frames are usually constant over long stretches (constant per demonstration in the dust
-task), so the products are computed once per distinct ``(A_n, b_n, V_n)`` and gathered back to the
-time steps: exact, and 100x cheaper than one product per step.
+task), so the products are computed once per run of equal consecutive ``(A_n, b_n, V_n)`` and
+gathered back to the time steps: exact, and 100x cheaper than one product per step.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from workbench.model.gaussian import inverse_cholesky, product_of_gaussians
 
 @dataclass(frozen=True)
 class FrameGroups:
-    """Distinct frame configurations of a stack of steps.
+    """Runs of equal consecutive frame configurations of a stack of steps.
 
     Attributes
     ----------
@@ -39,14 +39,8 @@ class FrameGroups:
         A = np.where(available[..., None, None], A, np.eye(d))
         b = np.where(available[..., None], b, 0.0)
         keys = np.concatenate([A.reshape(n, -1), b.reshape(n, -1), available], axis=1)
-        run_first, run_index = constant_runs(keys)
-        # runs of equal rows first (O(N)), then exact de-duplication of the few run heads
-        _, first, run_group = np.unique(
-            keys[run_first], axis=0, return_index=True, return_inverse=True
-        )
-        index = run_group.reshape(-1)[run_index]
-        heads = run_first[first]
-        return cls(A[heads], b[heads], available[heads], index)
+        first, index = constant_runs(keys)
+        return cls(A[first], b[first], available[first], index)
 
     def local(self, data: np.ndarray) -> np.ndarray:
         """``solve(A, xi - b)`` for each step and frame: ``data (N, d)`` -> ``(N, P, d)``."""
