@@ -17,12 +17,15 @@ def random_frames(rng: np.random.Generator, n_frames: int, d: int, time_block: b
     b = np.empty((n_frames, d))
     A[0], b[0] = np.eye(d), 0.0
     for j in range(1, n_frames):
-        q, _ = np.linalg.qr(rng.normal(size=(d, d)))
-        scale = np.diag(rng.uniform(0.5, 2.0, size=d))
-        A[j] = q @ scale
         b[j] = rng.normal(size=d)
-        if time_block:
-            A[j, 0, :], A[j, :, 0], A[j, 0, 0], b[j, 0] = 0.0, 0.0, 1.0, 0.0
+        if time_block:  # a rotation and scaling of the outputs only (condition number <= 4)
+            q, _ = np.linalg.qr(rng.normal(size=(d - 1, d - 1)))
+            A[j] = np.eye(d)
+            A[j, 1:, 1:] = q @ np.diag(rng.uniform(0.5, 2.0, size=d - 1))
+            b[j, 0] = 0.0
+        else:
+            q, _ = np.linalg.qr(rng.normal(size=(d, d)))
+            A[j] = q @ np.diag(rng.uniform(0.5, 2.0, size=d))
     return A, b
 
 

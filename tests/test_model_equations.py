@@ -253,33 +253,54 @@ def test_paper_e_step_log_likelihood_rises_overall():
     assert model.log_likelihood_ >= history[0]
 
 
+def _frame_one_demos(n_demos: int = 4, n_steps: int = 60) -> list[Demonstration]:
+    """Movements fixed in frame 1 (a random rotation and offset per demo): frame 1 explains them."""
+    rng = np.random.default_rng(9)
+    t = np.linspace(0.0, 1.0, n_steps)
+    local = np.column_stack([t, np.sin(3 * t), np.cos(2 * t)])
+    demos = []
+    for _ in range(n_demos):
+        angle = rng.uniform(-np.pi, np.pi)
+        A1 = np.eye(3)
+        A1[1:, 1:] = [[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]
+        b1 = np.array([0.0, *rng.normal(size=2)])
+        data = (local + 0.01 * rng.normal(size=local.shape) * [0, 1, 1]) @ A1.T + b1
+        demos.append(Demonstration(data, np.stack([np.eye(3), A1]), np.stack([np.zeros(3), b1])))
+    return demos
+
+
 def test_low_evidence_component_falls_back_to_the_broad_frame_marginal():
     """Frame 1 hidden in every demo for the whole time bin of component 1: no NaN, the component's
     frame-1 Gaussian is the broad frame marginal, and frame 1 gets little importance there."""
-    demos = random_demos(9, n_demos=4, n_steps=60, n_frames=2, d=3, missing=False)
+    demos = _frame_one_demos()
     hidden = []
     for m in demos:
         available = m.available.copy()
         t = m.data[:, 0]
         available[(t > 0.32) & (t < 0.68), 1] = False
-        hidden.append(type(m)(m.data, m.A, m.b, available))
+        hidden.append(Demonstration(m.data, m.A, m.b, available))
     training = TrainingSet.from_demos(hidden)
     marginal = frame_marginals(training, 1e-4)
     priors, means, covs = TPGMM(n_components=3)._initialise(training, marginal)
     np.testing.assert_allclose(means[1, 1], marginal[0][1], atol=1e-12)
     np.testing.assert_allclose(covs[1, 1], marginal[1][1] + 1e-4 * np.eye(3), atol=1e-12)
 
-    task = hidden[0].task
-    full = TaskParameters(task.A, task.b, np.ones_like(task.available))
-    rep = _fitted(priors, means, covs).reproduce(hidden[0].data[:, 0], full)
+    full = demos[0].task
+    rep = _fitted(priors, means, covs).reproduce(demos[0].data[:, 0], full)
+    seen = TrainingSet.from_demos(demos)
+    seen_params = TPGMM(n_components=3)._initialise(seen, frame_marginals(seen, 1e-4))
+    rep_seen = _fitted(*seen_params).reproduce(demos[0].data[:, 0], full)
     middle = (rep.t > 0.4) & (rep.t < 0.6)
-    edges = (rep.t < 0.25) | (rep.t > 0.75)
-    assert rep.importance[middle, 1].mean() < 0.5 * rep.importance[edges, 1].mean()
+    # the fallback Gaussian is broad (log det -11.5 against -18.6 when seen), so frame 1 carries
+    # less information there: less importance and a less precise reproduction (measured -2.8)
+    assert np.linalg.slogdet(covs[1, 1])[1] > np.linalg.slogdet(seen_params[2][1, 1])[1] + 5
+    assert rep.importance[middle, 1].mean() < rep_seen.importance[middle, 1].mean()
+    assert rep.log_precision[middle].mean() < rep_seen.log_precision[middle].mean() - 2
 
     model = TPGMM(n_components=3, reg=1e-4).fit(hidden)
     for array in (model.priors_, model.means_, model.covariances_):
         assert np.all(np.isfinite(array))
-    rep = model.reproduce(hidden[0].data[:, 0], full)
+    rep = model.reproduce(demos[0].data[:, 0], full)
     assert np.all(np.isfinite(rep.mean)) and np.all(np.isfinite(rep.log_precision))
 
 

@@ -86,9 +86,9 @@ def weighted_frame_statistics(
     A component needs ``d + 1`` points' worth of weight in a frame to estimate a ``d``-dimensional
     covariance. Where it has less (the frame was hidden while the component was active), the
     missing weight is filled with pseudo-points distributed as the frame's marginal (all observed
-    points of that frame): the estimate degrades smoothly to the broad marginal, which carries
-    little information, so that frame gets little importance there instead of a spuriously sharp
-    Gaussian or a NaN. With enough weight the result is exactly eq 4.
+    points of that frame): the estimate degrades smoothly to the broad marginal, which carries only
+    what the frame says about the whole movement, so that frame loses importance there instead of
+    getting a spuriously sharp Gaussian or a NaN. With enough weight the result is exactly eq 4.
 
     Parameters
     ----------
