@@ -1,0 +1,101 @@
+"""Screenshots of the real workbench page for the README (headless Debian Chromium).
+
+Starts ``workbench serve`` on a free loopback port (sessions recorded into a temporary folder),
+opens the page like a person would, and saves
+
+* ``docs/workbench.png``: the workbench as it opens (scene, frames and model panels), zoomed in
+  on the table;
+* ``docs/workbench-hidden-frame.png``: the same with dust 2 not observed (unticked), the broom
+  half-way, and the importance / precision plots in view.
+
+Usage::
+
+    .venv/bin/python scripts/screenshots.py [--out docs] [--width 1600] [--height 1000]
+
+Needs Playwright for Python and Chromium (``apt-get install chromium``); see tests/browser.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "browser"))
+
+from browser_driver import (  # noqa: E402
+    IMPORTANCE_TITLE,
+    WorkbenchPage,
+    WorkbenchServer,
+    launch_chromium,
+    require_playwright,
+)
+
+
+def zoom_in(tab: WorkbenchPage, clicks: int = 2) -> None:
+    """Scroll the mouse wheel over the table, as a person zooming in would."""
+    box = tab.page.evaluate(
+        "() => { const r = window.__viserMutable.canvas.getBoundingClientRect();"
+        " return [r.x, r.y, r.width, r.height]; }"
+    )
+    x, y, width, height = box
+    tab.page.mouse.move(x + 0.6 * width, y + 0.55 * height)  # near the pan: it stays in view
+    for _ in range(clicks):
+        tab.page.mouse.wheel(0, -200)
+        tab.page.wait_for_timeout(300)
+    tab.page.mouse.move(x + 5, y + height - 5)  # no hover highlight in the picture
+    tab.page.wait_for_timeout(1500)
+
+
+def settle(tab: WorkbenchPage) -> None:
+    """Let the scene redraw after the last change (software WebGL is slow)."""
+    tab.page.evaluate("() => window.__viserMutable.requestRender()")
+    tab.page.wait_for_timeout(2000)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default=str(ROOT / "docs"), help="output folder (default docs/)")
+    parser.add_argument("--width", type=int, default=1600)
+    parser.add_argument("--height", type=int, default=1100)
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    with tempfile.TemporaryDirectory() as tmp, WorkbenchServer(Path(tmp) / "sessions") as server:
+        with require_playwright()() as playwright:
+            browser = launch_chromium(playwright)
+            context = browser.new_context(
+                viewport={"width": args.width, "height": args.height}, device_scale_factor=1
+            )
+            tab = WorkbenchPage(context.new_page(), server).open()
+            tab.dismiss_notifications()
+            zoom_in(tab)
+            settle(tab)
+            first = out / "workbench.png"
+            tab.page.screenshot(path=str(first))
+            print(f"wrote {first}")
+
+            tab.checkbox("dust_2", "observed").uncheck()
+            tab.wait_plot(IMPORTANCE_TITLE, lambda p: p["data"][p["labels"].index("dust_2")].max()
+                          == 0.0, "dust_2's importance to drop to 0")
+            time_field = tab.folder("Playback").locator("input[inputmode=decimal]").first
+            time_field.fill("4.5")
+            time_field.press("Enter")
+            tab.wait_event("set_time", lambda a: a["t"] == 4.5)
+            tab.folder("dust_1", expand=False).locator("xpath=./div[1]").click()  # fold dust_1
+            tab.folder("dust_2")
+            tab.page.locator(".u-title", has_text=IMPORTANCE_TITLE).scroll_into_view_if_needed()
+            settle(tab)
+            hidden = out / "workbench-hidden-frame.png"
+            tab.page.screenshot(path=str(hidden))
+            print(f"wrote {hidden}")
+            context.close()
+            browser.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
