@@ -55,17 +55,20 @@ class BrowserUnavailable(RuntimeError):
 def find_chromium() -> str:
     """Path of the real Chromium binary (not Debian's ``chromium`` wrapper script).
 
-    Looks at ``$WORKBENCH_CHROMIUM``, then the files of the Debian ``chromium`` package
-    (``dpkg -L chromium``), then the usual install locations.
+    Takes ``$WORKBENCH_CHROMIUM`` if set (and fails if it is not executable), else the files of
+    the Debian ``chromium`` package (``dpkg -L chromium``), then the usual install locations.
 
     Raises
     ------
     BrowserUnavailable
         when no Chromium binary is found.
     """
+    chosen = os.environ.get("WORKBENCH_CHROMIUM")
+    if chosen:
+        if os.path.isfile(chosen) and os.access(chosen, os.X_OK):
+            return chosen
+        raise BrowserUnavailable(f"WORKBENCH_CHROMIUM={chosen!r} is not an executable file")
     candidates: list[str] = []
-    if os.environ.get("WORKBENCH_CHROMIUM"):
-        candidates.append(os.environ["WORKBENCH_CHROMIUM"])
     if shutil.which("dpkg"):
         try:
             listing = subprocess.run(
