@@ -10,21 +10,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _pbdlib import pbdlib_file
 
 from workbench import io
 from workbench.cli import main
 from workbench.tasks import dust
-
-PBDLIB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pbdlib"
-
-
-def pbdlib_file(name: str) -> Path:
-    path = PBDLIB / name
-    if not path.exists():
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"pbdlib data {path} is missing in CI (it comes with ../shared/data/pbdlib)")
-        pytest.skip(f"pbdlib data {path} not found (it lives in ../shared/data/pbdlib)")
-    return path
 
 
 @pytest.fixture(scope="module")

@@ -2,32 +2,19 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 import pytest
+from _pbdlib import pbdlib_file
 
+from workbench.io import load_pbdlib_mat
 from workbench.model import TPGMM, Demonstration, TaskParameters
 
-PBDLIB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pbdlib"
 PBDLIB_PRIORS = [0.395113, 0.260413, 0.344474]  # EM_tensorGMM.m, K=3, after 6 iterations
-
-
-def _data02() -> list[Demonstration]:
-    path = PBDLIB / "Data02.mat"
-    if not path.exists():
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"conformance data {path} is missing in CI (it comes with ../shared/)")
-        pytest.skip(f"conformance data {path} not found (it lives in ../shared/data/pbdlib)")
-    from workbench.io import load_pbdlib_mat
-
-    return load_pbdlib_mat(path, time_scale=0.1)
 
 
 @pytest.fixture(scope="module")
 def data02() -> list[Demonstration]:
-    return _data02()
+    return load_pbdlib_mat(pbdlib_file("Data02.mat"), time_scale=0.1)
 
 
 def test_em_tensor_gmm_converges_like_pbdlib(data02):

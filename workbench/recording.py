@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from workbench import __version__
+from workbench.session import OPERATIONS
 
 __all__ = [
     "EVENTS_FILE",
@@ -75,19 +76,6 @@ MAX_BACKLOG = 256
 """Snapshots the background rerun logger may fall behind by before an event waits for it."""
 FSYNC_INTERVAL = 0.25
 """Seconds between background fsyncs of ``events.jsonl`` (a SIGKILL loses nothing written)."""
-
-EVENT_NAMES = (
-    "move_frame",
-    "set_observed",
-    "set_observation_window",
-    "set_time",
-    "refit",
-    "reset",
-    "load_demonstrations",
-    "select_model_size",
-    "set_confidence_threshold",
-)
-"""Session operations that replay knows (the Session's own list is used when it has one)."""
 
 _MODEL_EVENTS = frozenset({"refit", "reset", "load_demonstrations", "select_model_size"})
 TUBE_ELLIPSOIDS = 50
@@ -907,14 +895,6 @@ class EventLog:
         return self.footer is not None
 
 
-def _known_event_names() -> tuple[str, ...]:
-    try:
-        from workbench.session import OPERATIONS
-    except ImportError:  # pragma: no cover - an older Session without the list
-        return EVENT_NAMES
-    return tuple(OPERATIONS)
-
-
 def read_events(folder: str | os.PathLike, *, check_names: bool = True) -> EventLog:
     """Parse and validate a session's ``events.jsonl``.
 
@@ -935,7 +915,7 @@ def read_events(folder: str | os.PathLike, *, check_names: bool = True) -> Event
         lines = lines[:-1]
     if not lines or not lines[0].strip():
         raise ValueError(f"{path} is empty: the session has no header line")
-    known = _known_event_names() if check_names else None
+    known = OPERATIONS if check_names else None
     header_obj: dict | None = None
     events: list[tuple[int, dict]] = []
     footer: dict | None = None

@@ -108,12 +108,7 @@ class WorkbenchApp:
             hook = self._hooks.pop(client.client_id, None)
         if view is not None:
             view.close()
-        close = getattr(hook, "close", None)
-        if callable(close):
-            try:
-                close()
-            except Exception:
-                log.exception("closing the session hook failed")
+        _close_hook(hook)
 
     def wait_for_views(self, n: int, timeout: float = 30.0) -> list[ClientView]:
         """Block until ``n`` clients have their view; returns the views in connection order."""
@@ -137,9 +132,15 @@ class WorkbenchApp:
         if self.fit_executor is not None:
             self.fit_executor.shutdown(wait=False, cancel_futures=True)
         for hook in hooks:
-            close = getattr(hook, "close", None)
-            if callable(close):
-                try:
-                    close()
-                except Exception:
-                    log.exception("closing the session hook failed")
+            _close_hook(hook)
+
+
+def _close_hook(hook: object) -> None:
+    """Close a session hook (e.g. a recorder) if it has ``close``; a failure is logged, not raised,
+    so that one broken recorder cannot stop the server from closing the others."""
+    close = getattr(hook, "close", None)
+    if callable(close):
+        try:
+            close()
+        except Exception:
+            log.exception("closing the session hook failed")
