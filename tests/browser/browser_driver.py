@@ -286,8 +286,11 @@ class WorkbenchPage:
         self.server = server
         self.session_folder: Path | None = None
         self.console_errors: list[str] = []
+        """Console messages of type error (e.g. a failed websocket message)."""
+        self.page_errors: list[str] = []
+        """Uncaught exceptions in the page."""
         page.on("console", self._on_console)
-        page.on("pageerror", lambda error: self.console_errors.append(f"pageerror: {error}"))
+        page.on("pageerror", lambda error: self.page_errors.append(str(error)))
 
     def _on_console(self, message: Any) -> None:
         if message.type == "error":

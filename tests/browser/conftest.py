@@ -68,17 +68,19 @@ def browser(chromium_executable: str) -> Iterator[Any]:
 @pytest.fixture
 def open_tab(browser: Any, workbench_server: WorkbenchServer) -> Iterator[Any]:
     """``open_tab()`` opens the workbench in a new browser context (its own session); closed after
-    the test."""
-    contexts = []
+    the test, which fails if the page had an uncaught error."""
+    tabs: list[WorkbenchPage] = []
 
     def open_() -> WorkbenchPage:
         context = browser.new_context(viewport=VIEWPORT)
-        contexts.append(context)
-        return WorkbenchPage(context.new_page(), workbench_server).open()
+        tabs.append(WorkbenchPage(context.new_page(), workbench_server))
+        return tabs[-1].open()
 
     yield open_
-    for context in contexts:
-        context.close()
+    for tab in tabs:
+        tab.page.context.close()
+    errors = [error for tab in tabs for error in tab.page_errors]
+    assert not errors, f"uncaught errors in the page: {errors}"
 
 
 @pytest.fixture

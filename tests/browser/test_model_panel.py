@@ -50,4 +50,6 @@ def test_refit_with_a_new_k_updates_the_fit_readout_and_the_plots(tab: Workbench
     at_k = {int(kk): b for kk, b in zip(k, bic, strict=True) if kk == int(kk)}
     assert best == min(at_k, key=at_k.get)
     assert plot["labels"][-1] == f"best K = {best}"
+    assert f"best K = {best}" in tab.status()
+    assert _fit_info(tab).group(1) == "3"  # computing the BIC does not change the model
     assert tab.plot(IMPORTANCE_TITLE) is not None

@@ -67,6 +67,7 @@ def test_page_loads_connects_renders_and_shows_panels(tab: WorkbenchPage) -> Non
         assert legend.get_by_text(name, exact=True).is_visible()
     assert page.locator(".u-title", has_text=PRECISION_TITLE).is_visible()
     assert not tab.console_errors, tab.console_errors
+    assert not tab.page_errors, tab.page_errors
 
 
 def test_refused_input_shows_why_and_the_page_keeps_working(tab: WorkbenchPage) -> None:
