@@ -424,3 +424,11 @@ def test_fits_run_on_the_fit_executor() -> None:
     executor.shutdown()
     s.refit(n_components=4)  # a shut-down executor: the session fits in the calling thread
     assert s.model.n_components == 4
+
+
+def test_fit_is_refit() -> None:
+    session = Session()
+    session.fit(n_components=4)
+    assert session.settings["n_components"] == 4
+    assert session.model.n_components == 4
+    assert session.events[-1].name == "refit"

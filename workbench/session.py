@@ -556,6 +556,10 @@ class Session:
                     self._bump(model=True)
                 self._emit("refit", dict(new))
 
+    def fit(self, **settings: Any) -> None:
+        """Alias of :meth:`refit` (issue 3 names both): change settings and refit if needed."""
+        self.refit(**settings)
+
     def reset(self) -> None:
         """Restore the frames (default poses, all observed, full windows), time 0 and the default
         confidence threshold. The dataset and model settings are kept."""
