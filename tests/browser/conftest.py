@@ -12,6 +12,7 @@ from typing import Any
 
 import pytest
 from browser_driver import (
+    ACTION_TIMEOUT,
     VIEWPORT,
     BrowserUnavailable,
     WorkbenchPage,
@@ -73,6 +74,7 @@ def open_tab(browser: Any, workbench_server: WorkbenchServer) -> Iterator[Any]:
 
     def open_() -> WorkbenchPage:
         context = browser.new_context(viewport=VIEWPORT)
+        context.set_default_timeout(ACTION_TIMEOUT * 1000)  # software WebGL on a busy machine
         tabs.append(WorkbenchPage(context.new_page(), workbench_server))
         return tabs[-1].open()
 
