@@ -3,8 +3,9 @@
 Starts ``workbench serve`` on a free loopback port and opens it in headless Debian Chromium. For
 each change the clock starts in the page at the DOM ``input`` event of the field (what the
 person's typing or click produces) and stops when the page's "Frame importance" uPlot chart has
-drawn new data (its ``draw`` hook after ``setData``): browser -> websocket -> server (Session,
-GMR, plot data) -> websocket -> React -> uPlot. Two kinds of change, ``--changes`` each (20):
+drawn data whose values differ from before the change (its ``draw`` hook after ``setData``):
+browser -> websocket -> server (Session, GMR, plot data) -> websocket -> React -> uPlot.
+Two kinds of change, ``--changes`` each (20):
 
 * ``yaw``: typing a new yaw for dust 1 in its numeric field (move_frame, new reproduction);
 * ``observed``: ticking / unticking dust 2's "observed" box (set_observed).
@@ -45,8 +46,10 @@ PROBE_JS = """(title) => {
   const find = () => Object.values(window.__viserTestpoints.uplots).map(e => e.chart)
     .find(c => (c.root.querySelector('.u-title') || {}).textContent?.startsWith(title));
   const b = window.__bench = {start: null, end: null, before: null, chart: null};
+  const changed = (data) => data !== b.before && data.some((a, k) => k > 0 && (
+    a.length !== b.before[k].length || a.some((v, i) => v !== b.before[k][i])));
   const hook = (u) => {
-    if (b.start !== null && b.end === null && u.data !== b.before) b.end = performance.now();
+    if (b.start !== null && b.end === null && changed(u.data)) b.end = performance.now();
   };
   b.install = () => {
     const chart = find();
