@@ -41,6 +41,7 @@ CHROMIUM_ARGS = (
 VIEWPORT = {"width": 1400, "height": 900}
 GUI_TIMEOUT = 60.0  # seconds from goto to the workbench's panels (~5 s here, slower when cold)
 STEP_TIMEOUT = 30.0  # seconds for one action to show on the page
+FIT_TIMEOUT = 90.0  # seconds for a refit / BIC (the server fits in a worker process it may spawn)
 ACTION_TIMEOUT = 60.0  # seconds Playwright may wait for an element to be ready (click, fill)
 IMPORTANCE_TITLE = "Frame importance"
 PRECISION_TITLE = "log10 precision"

@@ -6,7 +6,7 @@ import re
 
 import numpy as np
 import pytest
-from browser_driver import BIC_TITLE, IMPORTANCE_TITLE, WorkbenchPage, wait_until
+from browser_driver import BIC_TITLE, FIT_TIMEOUT, IMPORTANCE_TITLE, WorkbenchPage, wait_until
 
 pytestmark = pytest.mark.browser
 
@@ -26,7 +26,8 @@ def test_refit_with_a_new_k_updates_the_fit_readout_and_the_plots(tab: Workbench
     tab.set_number("Model", "K", 3)
     assert _fit_info(tab).group(1) == "6"  # typing K alone does not refit
     tab.click("Model", "Refit")
-    info = wait_until(lambda: (m := _fit_info(tab)) and m.group(1) == "3" and m, "K = 3 in the fit readout")
+    info = wait_until(lambda: (m := _fit_info(tab)) and m.group(1) == "3" and m,
+                      "K = 3 in the fit readout", timeout=FIT_TIMEOUT)
     assert float(info.group(4)) != pytest.approx(float(first.group(4)))
     assert tab.folder("Model").get_by_role("button", name="Refit").is_enabled()
     assert tab.status() == "Status: Ready."
@@ -41,7 +42,7 @@ def test_refit_with_a_new_k_updates_the_fit_readout_and_the_plots(tab: Workbench
     assert tab.plot(BIC_TITLE) is None
     tab.click("Model", "Compute BIC")
     plot = tab.wait_plot(BIC_TITLE, lambda p: p["title"].startswith("BIC, best K ="),
-                         "the BIC plot", timeout=60)
+                         "the BIC plot", timeout=FIT_TIMEOUT)
     best = int(plot["title"].rsplit("=", 1)[1])
     k, bic = plot["data"][0], plot["data"][1]
     ks = sorted(set(k.tolist()))
