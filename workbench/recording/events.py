@@ -1,0 +1,230 @@
+"""The ``events.jsonl`` format: header, event lines and footer, the append-only writer, the reader.
+
+Line 1 is a header (``"kind": "header"``: format version, package version, dataset path and
+sha256, model settings, the state when recording started). Every accepted Session event follows as
+one object ``{"seq", "time", "name", "args"}`` (plus the loaded file's ``"dataset"`` hashes for
+``load_demonstrations``). A clean close appends a footer (``"kind": "footer"``); a session without
+it is *incomplete*.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import threading
+import time as _time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from workbench import __version__
+from workbench.recording.jsonable import dumps, jsonable
+from workbench.recording.provenance import dataset_path, dataset_record
+from workbench.session import OPERATIONS
+
+FORMAT = "tpgmm-workbench-session"
+FORMAT_VERSION = 1
+EVENTS_FILE = "events.jsonl"
+FSYNC_INTERVAL = 0.25
+"""Seconds between background fsyncs of ``events.jsonl`` (a SIGKILL loses nothing written)."""
+
+
+def _utc_iso(unix: float) -> str:
+    return _dt.datetime.fromtimestamp(unix, _dt.UTC).isoformat(timespec="milliseconds")
+
+
+def session_state(session: Any) -> dict:
+    """The user-visible state that events change (what replay must restore before events)."""
+    return jsonable(
+        {
+            "poses": dict(session.poses),
+            "observed": dict(session.observed),
+            "windows": dict(getattr(session, "windows", {}) or {}),
+            "time": float(getattr(session, "time", 0.0)),
+            "confidence_threshold": getattr(session, "confidence_threshold", None),
+        }
+    )
+
+
+def header(session: Any, session_id: str, started: float, rrd: str | None) -> dict:
+    """The first line of ``events.jsonl``."""
+    return {
+        "kind": "header",
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "package": "tpgmm-workbench",
+        "package_version": __version__,
+        "session_id": session_id,
+        "started": started,
+        "started_utc": _utc_iso(started),
+        "dataset": dataset_record(dataset_path(session), getattr(session, "demoset", None)),
+        "settings": jsonable(dict(getattr(session, "settings", {}) or {})),
+        "initial_state": session_state(session),
+        "prior_events": len(getattr(session, "events", ()) or ()),
+        "rrd": rrd,
+    }
+
+
+def event_line(event: Any, session: Any) -> dict:
+    """The ``events.jsonl`` line of an accepted Session ``event`` (after the session applied it)."""
+    line: dict[str, Any] = {
+        "seq": int(event.seq),
+        "time": float(event.time),
+        "name": str(event.name),
+        "args": jsonable(dict(event.args)),
+    }
+    if event.name == "load_demonstrations":
+        line["dataset"] = dataset_record(dataset_path(session), session.demoset)
+    return line
+
+
+def footer(n_events: int, last_seq: int | None, rrd_error: BaseException | None = None) -> dict:
+    """The last line of a cleanly closed ``events.jsonl`` (closing time is now)."""
+    line: dict[str, Any] = {
+        "kind": "footer",
+        "closed": _time.time(),
+        "n_events": n_events,
+        "last_seq": last_seq,
+    }
+    if rrd_error is not None:
+        line["rrd_error"] = repr(rrd_error)
+    return line
+
+
+class EventFile:
+    """``events.jsonl``: one ``os.write`` per line on an O_APPEND descriptor, background fsync."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND, 0o644)
+        self._lock = threading.Lock()
+        self._dirty = threading.Event()
+        self._closed = False
+        self._thread = threading.Thread(target=self._fsync_loop, name="events-fsync", daemon=True)
+        self._thread.start()
+
+    def write(self, obj: Any) -> None:
+        data = dumps(obj)
+        with self._lock:
+            if self._closed:
+                raise ValueError(f"{self.path} is closed; start a new recording")
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self._fd, view) :]
+        self._dirty.set()
+
+    def _fsync_loop(self) -> None:
+        while True:
+            self._dirty.wait()
+            with self._lock:
+                if self._closed:
+                    return
+                self._dirty.clear()
+                os.fsync(self._fd)
+            _time.sleep(FSYNC_INTERVAL)
+
+    def close(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            os.fsync(self._fd)
+            os.close(self._fd)
+        self._dirty.set()
+        self._thread.join(timeout=5)
+
+
+@dataclass(frozen=True)
+class EventLog:
+    """Parsed ``events.jsonl``.
+
+    ``events`` are ``(line_number, dict)``; ``torn_line`` is the number of an incomplete last line
+    (a process killed while writing it), ignored, or None.
+    """
+
+    path: Path
+    header: dict
+    events: tuple[tuple[int, dict], ...]
+    footer: dict | None
+    torn_line: int | None
+
+    @property
+    def complete(self) -> bool:
+        return self.footer is not None
+
+
+def read_events(folder: str | os.PathLike, *, check_names: bool = True) -> EventLog:
+    """Parse and validate a session's ``events.jsonl``.
+
+    Raises
+    ------
+    ValueError
+        Missing file, bad header, a corrupt line (named by number), non-increasing ``seq``, an
+        unknown event name, or lines after the footer. A torn *last* line (no final newline and not
+        valid JSON) is tolerated and reported in ``torn_line``.
+    """
+    path = Path(folder) / EVENTS_FILE
+    if not path.is_file():
+        raise ValueError(f"{path} does not exist; is {folder} a session folder?")
+    raw = path.read_bytes()
+    lines = raw.split(b"\n")
+    ends_with_newline = raw.endswith(b"\n")
+    if ends_with_newline:
+        lines = lines[:-1]
+    if not lines or not lines[0].strip():
+        raise ValueError(f"{path} is empty: the session has no header line")
+    known = OPERATIONS if check_names else None
+    header_obj: dict | None = None
+    events: list[tuple[int, dict]] = []
+    footer: dict | None = None
+    torn: int | None = None
+    last_seq: int | None = None
+    for index, line in enumerate(lines):
+        number = index + 1
+        is_last = index == len(lines) - 1
+        try:
+            obj = json.loads(line)
+            if not isinstance(obj, dict):
+                raise ValueError("not a JSON object")
+        except ValueError as error:
+            if is_last and not ends_with_newline and number > 1:
+                torn = number
+                break
+            raise ValueError(
+                f"{path} line {number} is corrupt ({error}); the session can be replayed only up "
+                f"to line {number - 1} (copy the folder and cut the file there)"
+            ) from None
+        if number == 1:
+            if obj.get("kind") != "header" or obj.get("format") != FORMAT:
+                raise ValueError(f"{path} line 1 is not a {FORMAT} header")
+            if obj.get("format_version") != FORMAT_VERSION:
+                raise ValueError(
+                    f"{path} line 1: format version {obj.get('format_version')!r} is not "
+                    f"supported (this workbench reads version {FORMAT_VERSION})"
+                )
+            header_obj = obj
+            continue
+        if footer is not None:
+            raise ValueError(f"{path} line {number}: data after the footer line")
+        if obj.get("kind") == "footer":
+            footer = obj
+            continue
+        missing = {"seq", "time", "name", "args"} - set(obj)
+        if missing:
+            raise ValueError(f"{path} line {number}: event lacks {sorted(missing)}")
+        if not isinstance(obj["seq"], int) or not isinstance(obj["args"], dict):
+            raise ValueError(f"{path} line {number}: seq must be an integer and args an object")
+        if last_seq is not None and obj["seq"] <= last_seq:
+            raise ValueError(
+                f"{path} line {number}: seq {obj['seq']} does not follow {last_seq}"
+            )
+        if known is not None and obj["name"] not in known:
+            raise ValueError(
+                f"{path} line {number}: unknown event name {obj['name']!r} "
+                f"(known: {', '.join(known)})"
+            )
+        last_seq = obj["seq"]
+        events.append((number, obj))
+    assert header_obj is not None
+    return EventLog(path, header_obj, tuple(events), footer, torn)

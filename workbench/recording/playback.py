@@ -1,0 +1,169 @@
+"""Replay: re-run a recorded ``events.jsonl`` through a fresh headless Session, optionally writing
+a regenerated ``.rrd``; the dataset is checked against the recorded hashes first."""
+
+from __future__ import annotations
+
+import inspect
+import os
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from workbench.recording.catalog import resolve_session
+from workbench.recording.events import read_events, session_state
+from workbench.recording.jsonable import jsonable
+from workbench.recording.provenance import demoset_sha256, file_sha256
+from workbench.recording.rerun_log import RerunLogger
+from workbench.recording.snapshot import SnapshotTaker
+from workbench.session import Session
+
+
+def _check_dataset(record_: Mapping, where: str) -> Path | None:
+    path = record_.get("path")
+    if path is None:
+        return None
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{where}: dataset {path} is missing; restore it to replay this session")
+    digest = file_sha256(path)
+    if record_.get("sha256") and digest != record_["sha256"]:
+        raise ValueError(
+            f"{where}: dataset {path} changed since the session was recorded "
+            f"(sha256 {digest[:12]}… != recorded {str(record_['sha256'])[:12]}…)"
+        )
+    sidecar = path.with_suffix(".json")
+    if record_.get("sidecar_sha256") and (
+        not sidecar.is_file() or file_sha256(sidecar) != record_["sidecar_sha256"]
+    ):
+        raise ValueError(f"{where}: dataset sidecar {sidecar} is missing or changed")
+    return path
+
+
+def _check_content(session: Any, record_: Mapping, where: str) -> None:
+    expected = record_.get("data_sha256")
+    if expected and demoset_sha256(session.demoset) != expected:
+        name = record_.get("path") or "the bundled dataset"
+        raise ValueError(
+            f"{where}: the demonstrations of {name} differ from the recorded ones "
+            f"(content sha256 mismatch); replay needs the dataset the session was recorded with"
+        )
+
+
+def _session_kwargs(session_cls: type, settings: Mapping) -> dict:
+    params = inspect.signature(session_cls).parameters
+    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        return dict(settings)
+    return {k: v for k, v in settings.items() if k in params and k != "dataset"}
+
+
+def _restore_state(session: Any, state: Mapping) -> None:
+    """Bring a fresh session to a recorded ``initial_state`` (sessions recorded mid-way)."""
+    if session_state(session) == jsonable(state):
+        return
+    for name, pose in state.get("poses", {}).items():
+        if list(session.poses[name]) != list(pose):
+            session.move_frame(name, *pose)
+    for name, window in state.get("windows", {}).items():
+        if list(session.windows.get(name, ())) != list(window):
+            session.set_observation_window(name, *window)
+    for name, flag in state.get("observed", {}).items():
+        if bool(session.observed[name]) != bool(flag):
+            session.set_observed(name, flag)
+    threshold = state.get("confidence_threshold")
+    if threshold is not None and session.confidence_threshold != threshold:
+        session.set_confidence_threshold(threshold)
+    if float(session.time) != float(state.get("time", session.time)):
+        session.set_time(state["time"])
+    restored = session_state(session)
+    if restored != jsonable(state):
+        differ = sorted(k for k in restored if restored[k] != jsonable(state).get(k))
+        raise ValueError(f"could not restore the recorded initial state on replay ({differ} differ)")
+
+
+def replay(
+    folder: str | os.PathLike,
+    rrd: str | os.PathLike | None = None,
+    until: int | None = None,
+    *,
+    sessions_dir: str | os.PathLike | None = None,
+    overwrite: bool = False,
+    progress: Callable[[int, dict], None] | None = None,
+) -> Any:
+    """Re-run a recorded session through a fresh headless Session.
+
+    Parameters
+    ----------
+    folder : path
+        The session folder (or, with ``sessions_dir``, its name there).
+    rrd : path, optional
+        Write a regenerated rerun recording there. It never touches ``events.jsonl``; writing onto
+        an existing file (including the session's own ``session.rrd``) needs ``overwrite=True``.
+    until : int, optional
+        Stop after the event with this sequence number (inclusive).
+    sessions_dir : path, optional
+        If given, ``folder`` must lie inside it.
+    overwrite : bool
+        Allow replacing an existing ``rrd`` file.
+
+    Returns
+    -------
+    Session
+        In the state after the last replayed event. Its ``events`` are the replayed ones (with
+        new wall times), preceded, for a session recorded mid-way, by the operations that restored
+        the recorded initial state.
+    """
+    folder = resolve_session(folder, sessions_dir)
+    log = read_events(folder)
+    where = str(log.path)
+    if until is not None and not any(e["seq"] == until for _, e in log.events):
+        seqs = [e["seq"] for _, e in log.events]
+        span = f"{seqs[0]}..{seqs[-1]}" if seqs else "none"
+        raise ValueError(f"--until {until}: no event with that seq in {where} (seqs: {span})")
+    dataset = _check_dataset(log.header.get("dataset") or {}, f"{where} line 1")
+    out: Path | None = None
+    if rrd is not None:
+        out = Path(rrd).resolve()
+        if out == log.path.resolve() or out.suffix != ".rrd":
+            raise ValueError(f"--rrd {rrd}: the output must be a new .rrd file, not {out.name}")
+        if out.exists() and not overwrite:
+            raise ValueError(f"--rrd {rrd}: {out} exists; pass --overwrite to replace it")
+        out.parent.mkdir(parents=True, exist_ok=True)
+    session = Session(dataset=dataset, **_session_kwargs(Session, log.header.get("settings", {})))
+    _check_content(session, log.header.get("dataset") or {}, f"{where} line 1")
+    if log.header.get("prior_events"):
+        _restore_state(session, log.header.get("initial_state", {}))
+    logger = None
+    snapshots = SnapshotTaker()
+    if out is not None:
+        if out.exists():
+            out.unlink()
+        rid = f"{log.header.get('session_id', folder.name)}-replay"
+        logger = RerunLogger(out, rid)
+        logger.log(snapshots.take(-1, float(log.header.get("started", 0.0)), "record", {}, session))
+    try:
+        for number, event in log.events:
+            args = event["args"]
+            if event["name"] == "load_demonstrations" and event.get("dataset"):
+                path = _check_dataset(event["dataset"], f"{where} line {number}")
+                args = {**args, "path": str(path)}  # the recorded absolute path
+            try:
+                session.apply(event["name"], args)
+            except ValueError as error:
+                raise ValueError(
+                    f"{where} line {number}: event #{event['seq']} {event['name']} was refused on "
+                    f"replay: {error}"
+                ) from None
+            if event["name"] == "load_demonstrations":
+                _check_content(session, event.get("dataset") or {}, f"{where} line {number}")
+            if logger is not None:
+                logger.log(
+                    snapshots.take(event["seq"], event["time"], event["name"], event["args"], session)
+                )
+            if progress is not None:
+                progress(number, event)
+            if until is not None and event["seq"] == until:
+                break
+    finally:
+        if logger is not None:
+            logger.close()
+    return session
