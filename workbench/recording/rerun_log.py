@@ -12,32 +12,13 @@ import numpy as np
 
 from workbench.recording.jsonable import jsonable
 from workbench.recording.snapshot import Snapshot, positions
+from workbench.tasks.dust import FRAME_COLORS, TABLE_HEIGHT
 
 RRD_FILE = "session.rrd"
 RRD_FLUSH_INTERVAL = 0.2
 """Seconds between blocking flushes of the rerun stream (a flush is started after every batch)."""
 TUBE_ELLIPSOIDS = 50
 """Ellipsoids (1 sigma of the position covariance) logged along the flow tube per reproduction."""
-_DEFAULT_COLORS = ((0, 0, 0), (0, 0, 255), (255, 0, 0), (0, 160, 0), (200, 120, 0), (140, 0, 200))
-
-
-def _frame_color(name: str, index: int) -> tuple[int, int, int]:
-    try:
-        from workbench.tasks.dust import FRAME_COLORS
-    except ImportError:  # pragma: no cover - tasks helper's module not present
-        FRAME_COLORS = {}
-    color = FRAME_COLORS.get(name)
-    return tuple(color) if color is not None else _DEFAULT_COLORS[index % len(_DEFAULT_COLORS)]
-
-
-def _table_height() -> float:
-    try:
-        from workbench.tasks.dust import TABLE_HEIGHT
-    except ImportError:  # pragma: no cover
-        return 0.0
-    return float(TABLE_HEIGHT)
-
-
 def default_blueprint():
     """The layout a recording opens with: 3D scene | importance, precision, event log (tabs with
     the confidence gate, values at the time slider, observed flags and the model)."""
@@ -138,7 +119,7 @@ class RerunLogger:
         rr, rec = self._rr, self.out
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         names = list(snap.frame_names)
-        colors = [_frame_color(n, i) for i, n in enumerate(names)]
+        colors = [FRAME_COLORS[n] for n in names]
         self._colors = np.array(colors, dtype=np.uint8)
         for path in ("plots/importance", "cursor/importance", "state/observed"):
             rec.log(path, rr.SeriesLines(names=names, colors=colors), static=True)
@@ -214,7 +195,7 @@ class RerunLogger:
 
     def _log_frames(self, snap: Snapshot) -> None:
         rr, rec = self._rr, self.out
-        z = _table_height()
+        z = float(TABLE_HEIGHT)
         names = snap.frame_names
         pose = np.array([snap.poses[n] for n in names], dtype=float)
         pos = np.column_stack([pose[:, :2], np.full(len(names), z)])
