@@ -124,8 +124,10 @@ def test_points_at_t_max_are_left_out_of_the_initialisation():
 
 @pytest.mark.filterwarnings("ignore:EM did not converge")
 @pytest.mark.parametrize("kind", ["paper", "frames"])
-def test_full_em_matches_reference(kind):
-    demos = random_demos(11, n_demos=3, n_steps=30, n_frames=3, d=3)
+@pytest.mark.parametrize("missing", [True, False], ids=["missing-frames", "all-observed-standard-tpgmm"])
+def test_full_em_matches_reference(kind, missing):
+    demos = random_demos(11, n_demos=3, n_steps=24, n_frames=3, d=3, missing=missing)
+    assert any(not m.available.all() for m in demos) == missing
     data, A, b, available = stacked(demos)
     model = TPGMM(n_components=3, reg=1e-3, e_step=kind, max_iter=30).fit(demos)
     priors, means, covs, n_iter, history = reference.fit(data, A, b, available, 3, 1e-3, kind, 30)
