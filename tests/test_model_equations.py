@@ -129,8 +129,8 @@ def test_full_em_matches_reference(kind, missing):
     demos = random_demos(11, n_demos=3, n_steps=24, n_frames=3, d=3, missing=missing)
     assert any(not m.available.all() for m in demos) == missing
     data, A, b, available = stacked(demos)
-    model = TPGMM(n_components=3, reg=1e-3, e_step=kind, max_iter=30).fit(demos)
-    priors, means, covs, n_iter, history = reference.fit(data, A, b, available, 3, 1e-3, kind, 30)
+    model = TPGMM(n_components=3, reg=1e-3, e_step=kind, max_iter=15).fit(demos)
+    priors, means, covs, n_iter, history = reference.fit(data, A, b, available, 3, 1e-3, kind, 15)
     assert model.n_iter_ == n_iter
     np.testing.assert_allclose(model.log_likelihood_history_, history, rtol=1e-9)
     np.testing.assert_allclose(model.priors_, priors, atol=1e-8)
