@@ -319,6 +319,21 @@ def test_select_model_size_uses_bic(session: Session) -> None:
     s.refit(n_components=selection.best_k)
     assert time.perf_counter() - start < 0.2
     assert s.model is selection.models[selection.k.index(selection.best_k)]
+    # ... with their BIC: the current model's BIC is the selection's value for that K.
+    assert s.bic == pytest.approx(selection.bic[selection.k.index(selection.best_k)], rel=1e-12)
+
+
+def test_bic_of_the_current_model_is_computed_once_per_fit() -> None:
+    s = Session(use_cache=False)
+    assert s.bic == pytest.approx(s.model.bic(s.demoset.demos), rel=1e-12)
+    assert s.bic is s.bic  # stored, not recomputed on each read
+    s.move_frame("dust_1", x=0.5)  # the BIC is of the model on the demonstrations: unchanged
+    s.refit(fusion="frames")
+    assert s.bic == pytest.approx(s.model.bic(s.demoset.demos), rel=1e-12)
+    before = s.bic
+    s.refit(n_components=3)
+    assert s.bic != before
+    assert s.bic == pytest.approx(s.model.bic(s.demoset.demos), rel=1e-12)
 
 
 def test_load_demonstrations(session: Session, tmp_path) -> None:

@@ -45,6 +45,7 @@ __all__ = [
     "FUSIONS",
     "MAX_COMPONENTS",
     "Event",
+    "FittedModel",
     "FrameGaussians",
     "Session",
     "Versions",
@@ -201,24 +202,32 @@ def _check_settings(settings: Mapping[str, Any]) -> dict:
 # Fitted-model cache, shared by all sessions of the process (a fitted TPGMM is never mutated)
 
 
+class FittedModel(NamedTuple):
+    """A fitted model and its BIC on the training demonstrations (computed once, at fit time)."""
+
+    model: TPGMM
+    bic: float
+
+
 class _ModelCache:
-    """Small thread-safe LRU of fitted models keyed on (dataset key, fit settings)."""
+    """Small thread-safe LRU of fitted models (with their BIC) keyed on (dataset key, fit
+    settings)."""
 
     def __init__(self, size: int = 16) -> None:
         self._size = size
-        self._items: OrderedDict[tuple, TPGMM] = OrderedDict()
+        self._items: OrderedDict[tuple, FittedModel] = OrderedDict()
         self._lock = threading.Lock()
 
-    def get(self, key: tuple) -> TPGMM | None:
+    def get(self, key: tuple) -> FittedModel | None:
         with self._lock:
-            model = self._items.get(key)
-            if model is not None:
+            fitted = self._items.get(key)
+            if fitted is not None:
                 self._items.move_to_end(key)
-            return model
+            return fitted
 
-    def put(self, key: tuple, model: TPGMM) -> None:
+    def put(self, key: tuple, fitted: FittedModel) -> None:
         with self._lock:
-            self._items[key] = model
+            self._items[key] = fitted
             self._items.move_to_end(key)
             while len(self._items) > self._size:
                 self._items.popitem(last=False)
@@ -266,9 +275,11 @@ def _load(path: str | os.PathLike | None):
     return path, demoset
 
 
-def _fit_model(demos: list, settings: Mapping[str, Any]) -> TPGMM:
-    """Fit a TPGMM (module level so that a process pool can run it)."""
-    return TPGMM(**settings).fit(demos)
+def _fit_model(demos: list, settings: Mapping[str, Any]) -> FittedModel:
+    """Fit a TPGMM and compute its BIC on ``demos`` (module level so that a process pool can
+    run it)."""
+    model = TPGMM(**settings).fit(demos)
+    return FittedModel(model, float(model.bic(demos)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -327,7 +338,7 @@ class Session:
         self._t = np.asarray(self._demoset.demos[0].data[:, 0], dtype=float)
         self.stats = {"fits": 0, "reproductions": 0, "tubes": 0, "gates": 0, "gaussians": 0}
         """How often each output was (re)computed; for tests and benchmarks."""
-        self._model = self._fit(self._demoset, self._dataset_key, self._settings)
+        self._model, self._bic = self._fit(self._demoset, self._dataset_key, self._settings)
         self._events: list[Event] = []
         self._subscribers: list[Callable[[Event, Session], Any]] = []
         self._versions = Versions(0, 0, 0, 0, 0)
@@ -387,6 +398,13 @@ class Session:
     def model(self) -> TPGMM:
         """The fitted model (read only; never mutate it, it may be shared)."""
         return self._model
+
+    @property
+    def bic(self) -> float:
+        """BIC of the current model on the current demonstrations (``model.bic(demos)``; lower
+        is better), computed once when the model was fitted."""
+        with self._lock:
+            return self._bic
 
     @property
     def confidence_threshold(self) -> float:
@@ -542,14 +560,14 @@ class Session:
                 dataset_version = self._versions.dataset
                 demoset, key = self._demoset, self._dataset_key
                 needs_fit = _fit_key(new) != _fit_key(self._settings)
-            model = self._fit(demoset, key, new) if needs_fit else None
+            fitted = self._fit(demoset, key, new) if needs_fit else None
             with self._lock:
                 if self._versions.dataset != dataset_version:
                     raise ValueError(
                         "the demonstrations changed while the model was being fitted; refit again"
                     )
-                if model is not None:
-                    self._model = model
+                if fitted is not None:
+                    self._model, self._bic = fitted
                 reproduce_changed = any(new[k] != self._settings[k] for k in REPRODUCE_SETTINGS)
                 self._settings = new
                 if needs_fit or reproduce_changed:
@@ -578,12 +596,12 @@ class Session:
             key = _dataset_key(path)
             with self._lock:
                 settings = dict(self._settings)
-            model = self._fit(demoset, key, settings)
+            model, bic = self._fit(demoset, key, settings)
             with self._lock:
                 self._dataset_path, self._demoset, self._dataset_key = path, demoset, key
                 self._reference_yaws = dict(demoset.reference_yaws())
                 self._t = np.asarray(demoset.demos[0].data[:, 0], dtype=float)
-                self._model = model
+                self._model, self._bic = model, bic
                 self.model_selection = None
                 self._bump(dataset=True, model=True)
                 self._emit("load_demonstrations", {"path": path})
@@ -605,8 +623,11 @@ class Session:
         kwargs = {k: settings[k] for k in ("reg", "e_step", "random_state")}
         selection = self._run(select_n_components, demoset.demos, ks, **kwargs)
         if self._use_cache:
-            for k, model in zip(selection.k, selection.models, strict=True):
-                MODEL_CACHE.put((key, *_fit_key({**settings, "n_components": k})), model)
+            for k, model, bic in zip(selection.k, selection.models, selection.bic, strict=True):
+                MODEL_CACHE.put(
+                    (key, *_fit_key({**settings, "n_components": k})),
+                    FittedModel(model, float(bic)),
+                )
         with self._lock:
             if self._versions.dataset != dataset_version:
                 raise ValueError("the demonstrations changed during model selection; run it again")
@@ -751,15 +772,16 @@ class Session:
             v.threshold + threshold,
         )
 
-    def _fit(self, demoset, dataset_key: tuple, settings: Mapping[str, Any]) -> TPGMM:
+    def _fit(self, demoset, dataset_key: tuple, settings: Mapping[str, Any]) -> FittedModel:
+        """The fitted model of ``settings`` and its BIC (from the cache when it has them)."""
         key = (dataset_key, *_fit_key(settings))
-        model = MODEL_CACHE.get(key) if self._use_cache else None
-        if model is None:
-            model = self._run(_fit_model, demoset.demos, {k: settings[k] for k in FIT_SETTINGS})
+        fitted = MODEL_CACHE.get(key) if self._use_cache else None
+        if fitted is None:
+            fitted = self._run(_fit_model, demoset.demos, {k: settings[k] for k in FIT_SETTINGS})
             if self._use_cache:
-                MODEL_CACHE.put(key, model)
+                MODEL_CACHE.put(key, fitted)
         self.stats["fits"] += 1
-        return model
+        return fitted
 
     def _run(self, function: Callable, *args: Any, **kwargs: Any) -> Any:
         """Run a fit on the fit executor if there is one (falling back to this thread if the
