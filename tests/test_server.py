@@ -11,9 +11,11 @@ import numpy as np
 import pytest
 import viser
 
-from workbench.server import ClientView, WorkbenchApp, geometry, is_loopback
+from workbench.server import ClientView, WorkbenchApp, geometry, is_loopback, plots
+from workbench.server.app import TABLE_CENTRE
+from workbench.server.view import FADED_OPACITY, bic_range_note
 from workbench.server.wsclient import ViserWebsocketClient
-from workbench.session import Session
+from workbench.session import MAX_COMPONENTS, Session
 from workbench.tasks import dust
 
 
@@ -100,6 +102,22 @@ def test_scene_and_plots_on_connect(conn: Connection) -> None:
     )
     names = {m["name"] for m in conn.client.messages("TransformControlsMessage")}
     assert names == {"/frames/dust_pan", "/frames/dust_1", "/frames/dust_2"}
+    # Plain legends: series names only, no live "--" values under the cursor.
+    for plot in (view.importance_plot, view.precision_plot, view.bic_plot):
+        assert plot.legend == {"live": False}
+    # Cheap, readable lighting: no environment map, no shadows, a hemisphere light instead.
+    assert conn.client.wait_for(lambda: conn.client.messages("EnvironmentMapMessage"))
+    assert conn.client.messages("EnvironmentMapMessage")[-1]["hdri_data"] is None
+    lights = conn.client.messages("EnableLightsMessage")
+    assert lights and lights[-1]["cast_shadow"] is False
+    assert conn.client.messages("HemisphereLightMessage")
+    # The initial camera looks at the table centre from behind the robot and above.
+    look_at = [m for m in conn.client.messages("SetCameraLookAtMessage") if m["initial"]]
+    position = [m for m in conn.client.messages("SetCameraPositionMessage") if m["initial"]]
+    assert look_at and position
+    np.testing.assert_allclose(look_at[-1]["look_at"], TABLE_CENTRE)
+    x, _, z = position[-1]["position"]
+    assert x < 0.0 and z > 0.5  # the robot base (at the origin) is between camera and table
 
 
 def test_injected_drag_updates_session_scene_and_plots(conn: Connection) -> None:
@@ -153,15 +171,22 @@ def test_drags_are_coalesced_newest_wins(conn: Connection) -> None:
 
 def test_gui_observed_window_and_pose_fields(conn: Connection) -> None:
     view, s = conn.view, conn.session
+    assert not view.outlines["dust_2"].visible
     view.observed_boxes["dust_2"].value = False
     conn.settle(lambda: view.shapes["dust_2"].opacity is not None)
     assert s.observed["dust_2"] is False
+    # Not observed: still in its own colour (see-through), with a dashed outline, labelled.
+    assert view.shapes["dust_2"].color == dust.FRAME_COLORS["dust_2"]
+    assert view.shapes["dust_2"].opacity == pytest.approx(FADED_OPACITY)
+    assert 0.25 <= FADED_OPACITY <= 0.5
+    assert view.outlines["dust_2"].visible
     j = s.frame_names.index("dust_2")
     np.testing.assert_array_equal(view.importance_plot.data[1 + j], 0.0)
     assert view.labels["dust_2"].text.endswith("(not observed)")
     view.observed_boxes["dust_2"].value = True
     conn.settle(lambda: view.shapes["dust_2"].opacity is None)
     assert view.shapes["dust_2"].color == dust.FRAME_COLORS["dust_2"]
+    assert not view.outlines["dust_2"].visible
 
     view.window_sliders["dust_1"].value = (2.0, 6.0)
     conn.settle()
@@ -217,9 +242,15 @@ def test_refused_action_shows_message_and_changes_nothing(conn: Connection) -> N
     conn.settle(lambda: "n_components" in view.status.content)
     assert s.model is model and view.k_field.value == 6
     assert not view.refit_button.disabled
-    # The server keeps serving.
+    # The server keeps serving, and the next accepted action clears the stale refusal.
+    assert view.status.content.startswith("**Status:** refused")
     view.time_slider.value = 1.0
     conn.settle(lambda: s.time == 1.0)
+    assert view.status.content == "**Status:** Ready."
+    view.pose_fields["dust_1"][0].value = 5.0
+    conn.settle(lambda: "off the table" in view.status.content)
+    view.handle_drag("dust_1", (0.5, 0.2, 0.0), geometry.yaw_to_wxyz(0.3))  # a drag, accepted
+    conn.settle(lambda: view.status.content == "**Status:** Ready.")
 
 
 def test_two_clients_are_independent(app: WorkbenchApp) -> None:
@@ -265,6 +296,8 @@ def test_background_refit_keeps_dragging_responsive(conn: Connection) -> None:
     assert drags_during_fit >= 1
     assert s.settings["reg"] == 3e-4
     assert "K = 11" in view.fit_info.content
+    assert f"BIC {s.bic:,.0f}" in view.fit_info.content
+    assert s.bic == pytest.approx(s.model.bic(s.demoset.demos))
     assert not view.refit_button.disabled and view.status.content.endswith("Ready.")
     assert view.k_field.value == 11
 
@@ -280,7 +313,22 @@ def test_bic_panel_marks_best_k(conn: Connection) -> None:
     assert x[int(np.argmax(marker))] == selection.best_k
     assert f"best K = {selection.best_k}" in view.bic_plot.title
     assert f"best K = {selection.best_k}" in view.status.content
-    np.testing.assert_allclose(bic[[0, -1]], [selection.bic[0], selection.bic[-1]])
+    # Plotted in thousands (short tick labels), the series label says so.
+    np.testing.assert_allclose(bic[[0, -1]] * plots.BIC_SCALE, [selection.bic[0], selection.bic[-1]])
+    assert view.bic_plot.series[1]["label"] == "BIC / 1,000"
+    # On this data the BIC still falls at K = 4: the readout says to widen the range.
+    assert selection.best_k == 4
+    assert "still falling" in view.status.content and "widen" in view.status.content
+    assert view.bic_info.visible and "still falling at K = 4" in view.bic_info.content
+
+
+def test_bic_range_note() -> None:
+    assert bic_range_note([2, 3, 4, 5], 3) == ""
+    assert "widen the K range" in bic_range_note([2, 3, 4, 5], 5)
+    assert "lower the range's start" in bic_range_note([2, 3, 4, 5], 2)
+    assert bic_range_note([1, 2, 3], 1) == ""  # K = 1 is the smallest there is
+    assert "largest K" in bic_range_note([18, 19, MAX_COMPONENTS], MAX_COMPONENTS)
+    assert "Only K = 3" in bic_range_note([3], 3)
 
 
 def test_reproduce_settings_apply_at_once(conn: Connection) -> None:
@@ -303,6 +351,13 @@ def test_overlays_and_reset(conn: Connection) -> None:
     g = s.frame_gaussians["dust_1"]
     np.testing.assert_allclose(view.gaussians["dust_1"].points[:, 0].reshape(6, 32, 3)
                                .mean(axis=1)[:, :2], g.means[:, :2], atol=1e-3)
+    # Each drawn ellipse is the 1-sigma contour of its component's xy covariance.
+    for name, g in s.frame_gaussians.items():
+        rings = view.gaussians[name].points[:, 0].reshape(6, 32, 3)[:, :, :2] - g.means[:, None, :2]
+        inverse = np.linalg.inv(g.covariances[:, :2, :2])
+        np.testing.assert_allclose(np.einsum("kni,kij,knj->kn", rings, inverse, rings), 1.0,
+                                   rtol=1e-5)
+    assert view.gaussians_info.visible and "1-sigma" in view.gaussians_info.content
     view.handle_drag("dust_1", (0.8, 0.4, 0.0), geometry.yaw_to_wxyz(1.0))
     view.observed_boxes["dust_2"].value = False
     view.reset_button.value = True

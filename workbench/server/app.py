@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import math
 import multiprocessing
 import threading
 import time
@@ -15,6 +16,7 @@ import viser
 
 from workbench.server.view import ClientView
 from workbench.session import Session
+from workbench.tasks import dust
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +39,36 @@ def _warm_up() -> bool:
     import workbench.model  # noqa: F401
 
     return True
+
+
+TABLE_CENTRE = (
+    (dust.TABLE_X[0] + dust.TABLE_X[1]) / 2, (dust.TABLE_Y[0] + dust.TABLE_Y[1]) / 2,
+    float(dust.TABLE_HEIGHT),
+)
+CAMERA_OFFSET = (-0.95, 0.0, 1.15)
+"""Initial camera position relative to the table centre (m): behind the robot and above it,
+so the whole table, the robot base and the frames are in view."""
+CAMERA_FOV = math.radians(50.0)
+
+
+def configure_stage(server: viser.ViserServer) -> None:
+    """What every client shares: +z up, the initial camera on the table, cheap lighting (no
+    environment map, no shadows: software WebGL renders each frame about twice as fast), the
+    control panel docked on the right so that it never covers the table."""
+    server.scene.set_up_direction("+z")
+    camera = server.initial_camera
+    camera.look_at = TABLE_CENTRE
+    camera.position = tuple(c + o for c, o in zip(TABLE_CENTRE, CAMERA_OFFSET, strict=True))
+    camera.up = (0.0, 0.0, 1.0)
+    camera.fov = CAMERA_FOV
+    server.scene.configure_environment_map(None)
+    server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+    server.scene.add_light_hemisphere(
+        "/lights/hemisphere", sky_color=(255, 255, 255), ground_color=(110, 100, 90),
+        intensity=1.6,
+    )
+    server.gui.configure_theme(control_width="large", show_share_button=False)
+    server.gui.main_panel.dock_right()
 
 
 class WorkbenchApp:
@@ -78,10 +110,7 @@ class WorkbenchApp:
         self.views: dict[int, ClientView] = {}
         self._hooks: dict[int, Any] = {}
         self._lock = threading.Condition()
-        server.scene.set_up_direction("+z")
-        server.initial_camera.position = (-0.3, 0.0, 0.95)
-        server.initial_camera.look_at = (0.6, 0.0, 0.0)
-        server.gui.configure_theme(control_width="large", show_share_button=False)
+        configure_stage(server)
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
 

@@ -11,6 +11,7 @@ import numpy as np
 import trimesh
 
 WHITE = np.array([255.0, 255.0, 255.0])
+DUST_PAN_SIZE = (0.16, 0.20, 0.05, 0.006)  # length (x), width (y), wall height, wall thickness (m)
 
 
 def yaw_to_wxyz(yaw: float) -> tuple[float, float, float, float]:
@@ -94,21 +95,66 @@ def ellipse_outline(
     return np.stack([ring[:, :-1], ring[:, 1:]], axis=2).reshape(-1, 2, 3)
 
 
+def closed_outline_segments(points: np.ndarray, n_dashes: int | None = None) -> np.ndarray:
+    """Segments of the closed polygon ``points`` ``(N, 3)``: all ``N`` edges, or ``n_dashes``
+    equal dashes (with equal gaps) spread evenly along its length.
+
+    Returns
+    -------
+    ``(N, 2, 3)`` array, or ``(n_dashes, 2, 3)`` when dashed (a dash's two ends lie on the
+    polygon; it is the chord between them).
+    """
+    points = np.asarray(points, dtype=float)
+    closed = np.concatenate([points, points[:1]])
+    if n_dashes is None:
+        return polyline_segments(closed)
+    if n_dashes < 1:
+        raise ValueError(f"n_dashes must be at least 1, got {n_dashes}")
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))])
+    ends = np.linspace(0.0, arc[-1], 2 * n_dashes + 1)[:-1].reshape(n_dashes, 2)
+    sample = np.stack([np.interp(ends, arc, closed[:, i]) for i in range(3)], axis=-1)
+    return sample  # (n_dashes, 2, 3)
+
+
+def ellipse_points(a: float, b: float, n_points: int = 40, z: float = 0.0) -> np.ndarray:
+    """``n_points`` points ``(n, 3)`` on the ellipse with semi-axes ``a`` (along x) and ``b``."""
+    theta = np.linspace(0.0, 2.0 * np.pi, n_points, endpoint=False)
+    return np.stack([a * np.cos(theta), b * np.sin(theta), np.full(n_points, z)], axis=1)
+
+
+def rectangle_points(x0: float, x1: float, y0: float, y1: float, z: float = 0.0) -> np.ndarray:
+    """The corners ``(4, 3)`` of an axis-aligned rectangle, counter-clockwise."""
+    return np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], dtype=float)
+
+
+def sigma_semi_axes(covariances: np.ndarray) -> np.ndarray:
+    """1-sigma semi-axes ``(K, 2)`` (smaller first) of 2-D Gaussians with ``(K, 2, 2)``
+    covariances."""
+    cov = np.asarray(covariances, dtype=float)
+    cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
+    return np.sqrt(np.clip(np.linalg.eigvalsh(cov), 0.0, None))
+
+
 def ellipse_disc(a: float, b: float, n_points: int = 40, z: float = 0.0):
     """A flat elliptic disc with semi-axes ``a`` (along x) and ``b``: ``vertices (n+1, 3)``,
     ``faces (n, 3)`` facing +z."""
-    theta = np.linspace(0.0, 2.0 * np.pi, n_points, endpoint=False)
-    rim = np.stack([a * np.cos(theta), b * np.sin(theta), np.full(n_points, z)], axis=1)
+    rim = ellipse_points(a, b, n_points, z)
     vertices = np.concatenate([[[0.0, 0.0, z]], rim])
     i = np.arange(n_points)
     faces = np.stack([np.zeros(n_points, int), 1 + i, 1 + (i + 1) % n_points], axis=1)
     return vertices, faces
 
 
+def dust_pan_footprint(z: float = 0.0) -> np.ndarray:
+    """The corners ``(4, 3)`` of the dust pan's footprint on the table, in its own frame."""
+    length, width, _, _ = DUST_PAN_SIZE
+    return rectangle_points(0.0, length, -width / 2, width / 2, z)
+
+
 def dust_pan_mesh() -> trimesh.Trimesh:
     """A dust pan in its own frame: a flat tray open towards -x (the broom comes from there),
     with a back wall at +x and two side walls; the lip is at the origin."""
-    length, width, height, wall = 0.16, 0.20, 0.05, 0.006
+    length, width, height, wall = DUST_PAN_SIZE
     parts = [
         trimesh.creation.box(
             extents=(length, width, wall),

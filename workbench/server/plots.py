@@ -99,14 +99,30 @@ def precision_plot(
     return data, series, scales
 
 
+BIC_SCALE = 1000.0
+"""The BIC plot shows ``BIC / BIC_SCALE`` (short tick labels that fit the narrow panel)."""
+BIC_AXES = ({"incrs": (1, 2, 5, 10)}, {})
+"""Axes of the BIC plot: whole-number K ticks on x; y as uPlot's default."""
+
+
 def bic_plot(
     k: Sequence[int], bic: Sequence[float], chosen: int
 ) -> tuple[tuple[np.ndarray, ...], tuple[dict, ...], dict]:
-    """Data, series and scales of the BIC plot with the chosen ``K`` marked."""
-    data = with_marker(np.asarray(k, dtype=float), [np.asarray(bic, dtype=float)], float(chosen))
+    """Data, series and scales of the BIC plot with the chosen ``K`` marked.
+
+    Parameters
+    ----------
+    k : (N,) increasing K values; bic : (N,) their BIC; chosen : the K to mark
+
+    The y values are ``bic / BIC_SCALE`` (the series label says so).
+    """
+    data = with_marker(
+        np.asarray(k, dtype=float), [np.asarray(bic, dtype=float) / BIC_SCALE], float(chosen)
+    )
     series = (
         {"label": "K"},
-        {"label": "BIC", "stroke": css((0, 0, 0)), "width": 2, "points": {"show": True}},
+        {"label": f"BIC / {BIC_SCALE:,.0f}", "stroke": css((0, 0, 0)), "width": 2,
+         "points": {"show": True}},
         _marker_series(f"best K = {chosen}", "marker"),
     )
     scales = {"x": {"time": False}, "marker": {"range": (0.0, 1.0)}}

@@ -37,8 +37,9 @@ from workbench.tasks import dust
 
 log = logging.getLogger(__name__)
 
+REFUSED = "refused: "  # status line prefix of a refused action
 PLAY_PERIOD = 0.05  # seconds between playback steps
-FADED_OPACITY = 0.3
+FADED_OPACITY = 0.35  # an unobserved frame keeps its colour, see-through, with a crisp outline
 TUBE_COLOR = (120, 120, 140)
 TRAJECTORY_COLOR = (30, 30, 30)
 SEGMENT_COLOR = (90, 90, 90)
@@ -47,6 +48,41 @@ TABLE_COLOR = (214, 190, 150)
 DUST_AXES = (0.07, 0.035)  # semi-axes of a dust area (m), the long one is its principal axis
 LIFT = 0.002  # drawn shapes sit this far above the table
 PLOT_PADDING = (12, 24, 0, 0)  # top, right, bottom, left (px): room for the top tick label
+PLOT_LEGEND = {"live": False}  # a plain legend (no "--" values under the cursor)
+OUTLINE_DASHES = 14  # dashes of an unobserved frame's outline
+ROBOT_BASE = (0.07, 0.04)  # radius, height (m) of the robot base puck at the origin
+GAUSSIANS_HINT = (
+    "The 1-sigma ellipse (xy block of the covariance) of each of the K Gaussians of each frame, "
+    "placed by the frame's current pose (paper Fig. 3). A wide ellipse is the truth, not a "
+    "drawing error: in that phase of the movement the frame does not constrain the position."
+)
+
+
+def bic_range_note(ks: list[int], best_k: int) -> str:
+    """A warning when the best ``K`` of a BIC scan lies at an end of the scanned range (the true
+    minimum may lie outside it), else ``""``.
+
+    Parameters
+    ----------
+    ks : the scanned K values, increasing; best_k : the K with the lowest BIC
+    """
+    if len(ks) < 2:
+        return f"Only K = {best_k} was tried: widen the K range to compare."
+    if best_k == ks[-1]:
+        if ks[-1] >= MAX_COMPONENTS:
+            return (
+                f"The BIC is still falling at K = {best_k}, the largest K the workbench fits."
+            )
+        return (
+            f"The BIC is still falling at K = {best_k}, the end of the range: widen the K range "
+            "(raise its end) to find the minimum."
+        )
+    if best_k == ks[0] and ks[0] > 1:
+        return (
+            f"The BIC is still falling towards K = {best_k}, the start of the range: lower the "
+            "range's start to find the minimum."
+        )
+    return ""
 
 
 class ClientView:
@@ -85,6 +121,7 @@ class ClientView:
         with client.atomic():  # the client gets the whole workbench in one batch
             self._build_scene()
             self._build_gui()
+        self._unsubscribe = session.subscribe(self._on_session_event)
         self.render()
 
     # ------------------------------------------------------------------------------------------
@@ -115,6 +152,7 @@ class ClientView:
         """Stop playback, the worker and the background thread (the client is gone)."""
         self._closed.set()
         self._playing.clear()
+        self._unsubscribe()
         self._worker.close()
         self._background.shutdown(wait=False, cancel_futures=True)
 
@@ -136,14 +174,17 @@ class ClientView:
             position=((x0 + x1) / 2, (y0 + y1) / 2, h - 0.01), cast_shadow=False,
         )
         colors = dust.FRAME_COLORS
+        radius, height = ROBOT_BASE
         self.robot = scene.add_cylinder(
-            "/robot", radius=0.08, height=0.25, color=colors["robot"], position=(0.0, 0.0, h - 0.1)
+            "/robot", radius=radius, height=height, color=colors["robot"],
+            position=(0.0, 0.0, h + height / 2),  # viser's cylinder stands along z
         )
-        scene.add_label("/robot/label", "robot", position=(0.0, 0.0, 0.16))
+        scene.add_label("/robot/label", "robot", position=(0.0, 0.0, height / 2 + 0.04))
         self.gizmos: dict[str, viser.TransformControlsHandle] = {}
         self.shapes: dict[str, Any] = {}
         self.axes: dict[str, Any] = {}
         self.labels: dict[str, Any] = {}
+        self.outlines: dict[str, Any] = {}
         pan = geometry.dust_pan_mesh()
         for name in s.movable_frames:
             x, y, yaw = s.poses[name]
@@ -160,13 +201,22 @@ class ClientView:
                     flat_shading=True,
                 )
                 half = 0.16
+                outline = geometry.dust_pan_footprint(z=2 * LIFT)
             else:
                 vertices, faces = geometry.ellipse_disc(*DUST_AXES, z=LIFT)
                 shape = scene.add_mesh_simple(
                     f"/frames/{name}/shape", vertices, faces, color=colors[name], side="double"
                 )
                 half = DUST_AXES[0] * 1.6
+                outline = geometry.ellipse_points(*DUST_AXES, z=2 * LIFT)
             self.shapes[name] = shape
+            # Shown only while the frame is not observed: a dashed outline in the frame's
+            # colour, so the see-through shape stays easy to find.
+            self.outlines[name] = scene.add_line_segments(
+                f"/frames/{name}/not_observed_outline",
+                geometry.closed_outline_segments(outline, n_dashes=OUTLINE_DASHES),
+                colors=colors[name], thickness=0.004, visible=False,
+            )
             self.axes[name] = scene.add_line_segments(
                 f"/frames/{name}/principal_axis",
                 np.array([[[-half, 0.0, 2 * LIFT], [half, 0.0, 2 * LIFT]]]),
@@ -235,14 +285,14 @@ class ClientView:
             )
             self.importance_plot = gui.add_uplot(
                 data, series, scales=scales, title="Frame importance", aspect=1.6,
-                padding=PLOT_PADDING,
+                padding=PLOT_PADDING, legend=PLOT_LEGEND,
             )
             data, series, scales = plots.precision_plot(
                 rep.t, s.log10_precision, s.confidence_gate, s.confidence_threshold, s.time
             )
             self.precision_plot = gui.add_uplot(
                 data, series, scales=scales, title="log10 precision (gated steps shaded)",
-                aspect=1.6, padding=PLOT_PADDING,
+                aspect=1.6, padding=PLOT_PADDING, legend=PLOT_LEGEND,
             )
         self.observed_boxes: dict[str, Any] = {}
         self.window_sliders: dict[str, Any] = {}
@@ -299,9 +349,11 @@ class ClientView:
             k = settings["n_components"]
             data, series, scales = plots.bic_plot([k - 0.5, k + 0.5], [0.0, 0.0], k)
             self.bic_plot = gui.add_uplot(
-                data, series, scales=scales, title="BIC (press Compute BIC)", aspect=1.6,
-                padding=PLOT_PADDING, visible=False,
+                data, series, scales=scales, axes=plots.BIC_AXES,
+                title="BIC (press Compute BIC)", aspect=1.6, padding=PLOT_PADDING,
+                legend=PLOT_LEGEND, visible=False,
             )
+            self.bic_info = gui.add_markdown("", visible=False)
         with gui.add_folder("Confidence"):
             self.threshold_field = gui.add_number(
                 "gate below log10 precision", s.confidence_threshold, step=0.1
@@ -312,7 +364,10 @@ class ClientView:
             self.show_tube = gui.add_checkbox("flow tube", initial_value=True)
             self.show_segments = gui.add_checkbox("broom orientation", initial_value=True)
             self.show_demos = gui.add_checkbox("demonstrations", initial_value=False)
-            self.show_gaussians = gui.add_checkbox("frame Gaussians (Fig. 3)", initial_value=False)
+            self.show_gaussians = gui.add_checkbox(
+                "frame Gaussians (Fig. 3)", initial_value=False, hint=GAUSSIANS_HINT
+            )
+            self.gaussians_info = gui.add_markdown("", visible=False)
             for box in (self.show_tube, self.show_segments, self.show_demos, self.show_gaussians):
                 box.on_update(self._guarded(lambda _e: self.request_render()))
     # ------------------------------------------------------------------------------------------
@@ -417,8 +472,13 @@ class ClientView:
         k0, k1 = (int(v) for v in self.k_range.value)
 
         def job() -> str:
-            best = self.session.select_model_size(range(k0, k1 + 1)).best_k
-            return f"BIC computed: best K = {best} (set K = {best} and press Refit to use it)."
+            selection = self.session.select_model_size(range(k0, k1 + 1))
+            best = selection.best_k
+            note = bic_range_note(selection.k, best)
+            return (
+                f"BIC computed: best K = {best} (set K = {best} and press Refit to use it)."
+                + (f" {note}" if note else "")
+            )
 
         self._run_background(f"Computing BIC for K = {k0}..{k1}...", job)
 
@@ -505,10 +565,15 @@ class ClientView:
         if not self._closed.is_set():
             self.status.content = f"**Status:** {message}"
 
+    def _on_session_event(self, _event: Any, _session: Session) -> None:
+        """The Session accepted an operation: a refusal shown before is no longer current."""
+        if self.status_message.startswith(REFUSED):
+            self.set_status("Ready.")
+
     def refuse(self, message: str) -> None:
         """Show why the Session refused an action; the GUI goes back to the Session's state."""
         self.last_refusal = message
-        self.set_status(f"refused: {message}")
+        self.set_status(f"{REFUSED}{message}")
         self._force_sync = True
         if not self._closed.is_set():
             try:
@@ -609,9 +674,12 @@ class ClientView:
             drawn[name] = seen
             color = dust.FRAME_COLORS[name]
             shape = self.shapes[name]
-            shape.color = color if seen else geometry.faded(color)
+            shape.color = color  # the frame keeps its colour: see-through, outlined, labelled
             shape.opacity = None if seen else FADED_OPACITY
-            self.axes[name].colors = np.array(color if seen else geometry.faded(color), np.uint8)
+            self.outlines[name].visible = not seen
+            self.axes[name].colors = np.array(
+                color if seen else geometry.faded(color, 0.5), np.uint8
+            )
             self.labels[name].text = name if seen else f"{name} (not observed)"
 
     def _sync_model_fields(self) -> None:
@@ -627,19 +695,28 @@ class ClientView:
     def _draw_bic(self, selection: Any) -> None:
         if selection is None:
             self.bic_plot.visible = False
+            self.bic_info.visible = False
             return
         data, series, _ = plots.bic_plot(selection.k, selection.bic, selection.best_k)
         self.bic_plot.series = series
         self.bic_plot.data = data
         self.bic_plot.title = f"BIC, best K = {selection.best_k}"
         self.bic_plot.visible = True
+        note = bic_range_note(selection.k, selection.best_k)
+        self.bic_info.content = f"**{note}**" if note else (
+            f"The BIC is lowest at K = {selection.best_k}, inside the range "
+            f"{selection.k[0]}..{selection.k[-1]}."
+        )
+        self.bic_info.visible = True
 
     def _fit_info(self) -> str:
-        model = self.session.model
+        s = self.session
+        model = s.model
         return (
             f"K = {model.n_components}, {model.n_iter_} EM iterations "
             f"({'converged' if model.converged_ else 'not converged'}), "
-            f"log-likelihood {model.log_likelihood_:.3f} per point"
+            f"log-likelihood {model.log_likelihood_:.3f} per point, "
+            f"BIC {s.bic:,.0f} (lower is better)"
         )
 
     def _draw_outputs(self, overlays: tuple[bool, bool, bool, bool]) -> None:
@@ -659,11 +736,20 @@ class ClientView:
         self.demos.visible = show_demos
         for handle in self.gaussians.values():
             handle.visible = show_gaussians
+        self.gaussians_info.visible = show_gaussians
         if show_gaussians:
+            widest = {}
             for name, g in s.frame_gaussians.items():
+                xy = g.covariances[:, :2, :2]
                 self.gaussians[name].points = geometry.ellipse_outline(
-                    g.means[:, :3], g.covariances[:, :2, :2]
+                    g.means[:, :3], xy, n_sigma=1.0
                 )
+                widest[name] = float(geometry.sigma_semi_axes(xy)[:, 1].max())
+            self.gaussians_info.content = (
+                "1-sigma ellipses (xy). Widest semi-axis: "
+                + ", ".join(f"{name} {r * 100:.0f} cm" for name, r in widest.items())
+                + ". A wide ellipse: that frame does not constrain that phase."
+            )
 
     def _draw_time(self, force: bool) -> None:
         s = self.session
