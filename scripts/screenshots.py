@@ -3,14 +3,14 @@
 Starts ``workbench serve`` on a free loopback port (sessions recorded into a temporary folder),
 opens the page like a person would, and saves
 
-* ``docs/workbench.png``: the workbench as it opens (scene, frames and model panels), zoomed in
-  on the table;
+* ``docs/workbench.png``: the workbench as it opens (scene, frames and model panels), seen from
+  the server's initial camera (``--zoom N`` scrolls the wheel N times over the table first);
 * ``docs/workbench-hidden-frame.png``: the same with dust 2 not observed (unticked), the broom
   half-way, and the importance / precision plots in view.
 
 Usage::
 
-    .venv/bin/python scripts/screenshots.py [--out docs] [--width 1600] [--height 1000]
+    .venv/bin/python scripts/screenshots.py [--out docs] [--width 1600] [--height 1100] [--zoom 0]
 
 Needs Playwright for Python and Chromium (``apt-get install chromium``); see tests/browser.
 """
@@ -60,6 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=str(ROOT / "docs"), help="output folder (default docs/)")
     parser.add_argument("--width", type=int, default=1600)
     parser.add_argument("--height", type=int, default=1100)
+    parser.add_argument(
+        "--zoom", type=int, default=0,
+        help="mouse-wheel clicks to zoom in on the table (default 0: the initial camera)",
+    )
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -72,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
             )
             tab = WorkbenchPage(context.new_page(), server).open()
             tab.dismiss_notifications()
-            zoom_in(tab)
+            if args.zoom > 0:
+                zoom_in(tab, args.zoom)
             settle(tab)
             first = out / "workbench.png"
             tab.page.screenshot(path=str(first))

@@ -12,7 +12,7 @@ import pytest
 import viser
 
 from workbench.server import ClientView, WorkbenchApp, geometry, is_loopback, plots
-from workbench.server.app import TABLE_CENTRE
+from workbench.server.app import CAMERA_TARGET, TABLE_CENTRE
 from workbench.server.view import FADED_OPACITY, bic_range_note
 from workbench.server.wsclient import ViserWebsocketClient
 from workbench.session import MAX_COMPONENTS, Session
@@ -111,11 +111,12 @@ def test_scene_and_plots_on_connect(conn: Connection) -> None:
     lights = conn.client.messages("EnableLightsMessage")
     assert lights and lights[-1]["cast_shadow"] is False
     assert conn.client.messages("HemisphereLightMessage")
-    # The initial camera looks at the table centre from behind the robot and above.
+    # The initial camera looks at (near) the table centre from behind the robot and above.
     look_at = [m for m in conn.client.messages("SetCameraLookAtMessage") if m["initial"]]
     position = [m for m in conn.client.messages("SetCameraPositionMessage") if m["initial"]]
     assert look_at and position
-    np.testing.assert_allclose(look_at[-1]["look_at"], TABLE_CENTRE)
+    np.testing.assert_allclose(look_at[-1]["look_at"], CAMERA_TARGET)
+    assert np.linalg.norm(np.subtract(CAMERA_TARGET, TABLE_CENTRE)) < 0.1
     x, _, z = position[-1]["position"]
     assert x < 0.0 and z > 0.5  # the robot base (at the origin) is between camera and table
 

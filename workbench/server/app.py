@@ -45,10 +45,12 @@ TABLE_CENTRE = (
     (dust.TABLE_X[0] + dust.TABLE_X[1]) / 2, (dust.TABLE_Y[0] + dust.TABLE_Y[1]) / 2,
     float(dust.TABLE_HEIGHT),
 )
-CAMERA_OFFSET = (-0.95, 0.0, 1.15)
-"""Initial camera position relative to the table centre (m): behind the robot and above it,
-so the whole table, the robot base and the frames are in view."""
-CAMERA_FOV = math.radians(50.0)
+CAMERA_TARGET = (TABLE_CENTRE[0] - 0.07, TABLE_CENTRE[1], TABLE_CENTRE[2])
+"""The initial camera looks at the table centre, moved a little towards the robot base (at the
+origin, just off the table's near edge) so that the table and the robot are centred together."""
+CAMERA_OFFSET = (-0.85, 0.0, 1.65)
+"""Initial camera position relative to :data:`CAMERA_TARGET` (m): behind the robot, high up."""
+CAMERA_FOV = math.radians(40.0)
 
 
 def configure_stage(server: viser.ViserServer) -> None:
@@ -57,8 +59,8 @@ def configure_stage(server: viser.ViserServer) -> None:
     control panel docked on the right so that it never covers the table."""
     server.scene.set_up_direction("+z")
     camera = server.initial_camera
-    camera.look_at = TABLE_CENTRE
-    camera.position = tuple(c + o for c, o in zip(TABLE_CENTRE, CAMERA_OFFSET, strict=True))
+    camera.look_at = CAMERA_TARGET
+    camera.position = tuple(c + o for c, o in zip(CAMERA_TARGET, CAMERA_OFFSET, strict=True))
     camera.up = (0.0, 0.0, 1.0)
     camera.fov = CAMERA_FOV
     server.scene.configure_environment_map(None)

@@ -125,7 +125,10 @@ def bic_plot(
          "points": {"show": True}},
         _marker_series(f"best K = {chosen}", "marker"),
     )
-    scales = {"x": {"time": False}, "marker": {"range": (0.0, 1.0)}}
+    k = np.asarray(k, dtype=float)
+    # Half a step of room on each side: a best K at an end of the range stays visible.
+    x_range = (float(k.min()) - 0.5, float(k.max()) + 0.5)
+    scales = {"x": {"time": False, "range": x_range}, "marker": {"range": (0.0, 1.0)}}
     return data, series, scales
 
 

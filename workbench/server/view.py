@@ -50,7 +50,7 @@ LIFT = 0.002  # drawn shapes sit this far above the table
 PLOT_PADDING = (12, 24, 0, 0)  # top, right, bottom, left (px): room for the top tick label
 PLOT_LEGEND = {"live": False}  # a plain legend (no "--" values under the cursor)
 OUTLINE_DASHES = 14  # dashes of an unobserved frame's outline
-ROBOT_BASE = (0.07, 0.04)  # radius, height (m) of the robot base puck at the origin
+ROBOT_BASE = (0.05, 0.03)  # radius, height (m) of the robot base puck at the origin
 GAUSSIANS_HINT = (
     "The 1-sigma ellipse (xy block of the covariance) of each of the K Gaussians of each frame, "
     "placed by the frame's current pose (paper Fig. 3). A wide ellipse is the truth, not a "
@@ -697,8 +697,9 @@ class ClientView:
             self.bic_plot.visible = False
             self.bic_info.visible = False
             return
-        data, series, _ = plots.bic_plot(selection.k, selection.bic, selection.best_k)
+        data, series, scales = plots.bic_plot(selection.k, selection.bic, selection.best_k)
         self.bic_plot.series = series
+        self.bic_plot.scales = scales
         self.bic_plot.data = data
         self.bic_plot.title = f"BIC, best K = {selection.best_k}"
         self.bic_plot.visible = True
