@@ -10,6 +10,13 @@ from browser_driver import IMPORTANCE_TITLE, WorkbenchPage, wait_until
 
 pytestmark = pytest.mark.browser
 
+_PROPS_JS = """(name) => {
+  const node = window.__viserSceneTree.getState()[name];
+  return node ? {opacity: node.message.props.opacity,
+                 color: Array.from(node.message.props.color)} : null;
+}"""
+_VISIBLE_JS = "(name) => window.__viserMutable.nodeRefFromName[name].visible"
+
 
 def _series(plot: dict, name: str) -> np.ndarray:
     return plot["data"][plot["labels"].index(name)]
@@ -38,6 +45,10 @@ def test_unticking_observed_zeroes_the_importance_and_changes_the_trajectory(
     assert np.abs(hidden - trajectory).max() > 0.01
     assert not box.is_checked()
     assert tab.scene_label("/frames/dust_2/label") == "dust_2 (not observed)"
+    # Drawn see-through in its own colour with a dashed outline, not made to vanish.
+    shape = tab.page.evaluate(_PROPS_JS, "/frames/dust_2/shape")
+    assert 0.25 <= shape["opacity"] <= 0.5 and shape["color"] == [0, 160, 0]
+    assert tab.page.evaluate(_VISIBLE_JS, "/frames/dust_2/not_observed_outline")
     tab.wait_event("set_observed", lambda a: a == {"name": "dust_2", "flag": False})
 
     box.check()
@@ -49,6 +60,8 @@ def test_unticking_observed_zeroes_the_importance_and_changes_the_trajectory(
                "the trajectory to come back")
     assert box.is_checked()
     assert tab.scene_label("/frames/dust_2/label") == "dust_2"
+    assert tab.page.evaluate(_PROPS_JS, "/frames/dust_2/shape")["opacity"] is None
+    assert not tab.page.evaluate(_VISIBLE_JS, "/frames/dust_2/not_observed_outline")
     tab.wait_event("set_observed", lambda a: a == {"name": "dust_2", "flag": True})
 
 

@@ -11,7 +11,7 @@ from browser_driver import BIC_TITLE, FIT_TIMEOUT, IMPORTANCE_TITLE, WorkbenchPa
 pytestmark = pytest.mark.browser
 
 FIT_INFO = re.compile(r"K = (\d+), (\d+) EM iterations \((converged|not converged)\), "
-                      r"log-likelihood (-?[\d.]+) per point")
+                      r"log-likelihood (-?[\d.]+) per point, BIC (-?[\d,]+)")
 
 
 def _fit_info(tab: WorkbenchPage) -> re.Match | None:
@@ -29,6 +29,7 @@ def test_refit_with_a_new_k_updates_the_fit_readout_and_the_plots(tab: Workbench
     info = wait_until(lambda: (m := _fit_info(tab)) and m.group(1) == "3" and m,
                       "K = 3 in the fit readout", timeout=FIT_TIMEOUT)
     assert float(info.group(4)) != pytest.approx(float(first.group(4)))
+    assert info.group(5) != first.group(5)  # the BIC readout is the new model's
     assert tab.folder("Model").get_by_role("button", name="Refit").is_enabled()
     assert tab.status() == "Status: Ready."
     wait_until(
@@ -52,5 +53,7 @@ def test_refit_with_a_new_k_updates_the_fit_readout_and_the_plots(tab: Workbench
     assert best == min(at_k, key=at_k.get)
     assert plot["labels"][-1] == f"best K = {best}"
     assert f"best K = {best}" in tab.status()
+    # A best K at the end of the range: the page says the BIC may fall further, widen the range.
+    assert ("still falling" in tab.status()) == (best == ks[-1]), tab.status()
     assert _fit_info(tab).group(1) == "3"  # computing the BIC does not change the model
     assert tab.plot(IMPORTANCE_TITLE) is not None

@@ -65,6 +65,7 @@ def test_page_loads_connects_renders_and_shows_panels(tab: WorkbenchPage) -> Non
     legend.scroll_into_view_if_needed()
     for name in ("robot", *FRAMES):
         assert legend.get_by_text(name, exact=True).is_visible()
+    assert "--" not in legend.inner_text()  # names only, no empty live values
     assert page.locator(".u-title", has_text=PRECISION_TITLE).is_visible()
     assert not tab.console_errors, tab.console_errors
     assert not tab.page_errors, tab.page_errors
@@ -93,3 +94,5 @@ def test_refused_input_shows_why_and_the_page_keeps_working(tab: WorkbenchPage) 
                "the gizmo to move to x = 0.5")
     tab.wait_event("move_frame", lambda a: a["name"] == "dust_1" and a["x"] == pytest.approx(0.5))
     assert np.abs(tab.trajectory() - trajectory).max() > 1e-3
+    # ... and the accepted action replaces the stale refusal in the status line.
+    wait_until(lambda: tab.status() == "Status: Ready.", "the status line to say Ready.")
