@@ -712,12 +712,13 @@ class ClientView:
 
     def _fit_info(self) -> str:
         s = self.session
-        model = s.model
+        with s.lock:  # the model and its BIC of the same fit
+            model, bic = s.model, s.bic
         return (
             f"K = {model.n_components}, {model.n_iter_} EM iterations "
             f"({'converged' if model.converged_ else 'not converged'}), "
             f"log-likelihood {model.log_likelihood_:.3f} per point, "
-            f"BIC {s.bic:,.0f} (lower is better)"
+            f"BIC {bic:,.0f} (lower is better)"
         )
 
     def _draw_outputs(self, overlays: tuple[bool, bool, bool, bool]) -> None:
