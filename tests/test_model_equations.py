@@ -13,7 +13,7 @@ from workbench.model.products import FrameGroups, component_products
 from workbench.model.tpgmm import TrainingSet, frame_marginals, weighted_frame_statistics
 
 seeds = st.integers(min_value=0, max_value=10_000)
-SETTINGS = settings(max_examples=15, deadline=None)
+SETTINGS = settings(max_examples=15, deadline=None, derandomize=True)  # same examples every run
 
 
 def test_product_of_one_frame_is_that_frames_gaussian():

@@ -57,6 +57,10 @@ def test_task_parameters_need_steps_for_constant_frames():
         ({"reg": np.nan}, "reg must be"),
         ({"e_step": "magic"}, "e_step must be one of"),
         ({"max_iter": 0}, "max_iter"),
+        ({"max_iter": None}, "max_iter must be an integer"),
+        ({"min_iter": -1}, "min_iter must be an integer >= 0"),
+        ({"reg": "a"}, "reg must be a number"),
+        ({"tol": None}, "tol must be a number"),
         ({"n_components": 1000}, "more than the .* data points"),
     ],
 )
@@ -146,3 +150,27 @@ def test_get_set_params_round_trip():
     assert model.set_params(n_components=5) is model and model.n_components == 5
     with pytest.raises(ValueError, match="unknown parameter"):
         model.set_params(k=3)
+
+
+def test_min_iter_zero_runs_em():
+    model = TPGMM(n_components=2, min_iter=0).fit(random_demos(0, n_demos=2, n_steps=20))
+    assert model.n_iter_ >= 2 and model.converged_
+
+
+def test_frames_fusion_refuses_frames_that_transform_time():
+    demos = random_demos(3, n_demos=1, n_steps=20, time_block=False)
+    model = TPGMM(n_components=2).fit(demos)
+    with pytest.raises(ValueError, match='fusion="frames" needs frames that do not transform time'):
+        model.reproduce(demos[0].data[:, 0], demos[0].task, fusion="frames")
+    assert np.all(np.isfinite(model.reproduce(demos[0].data[:, 0], demos[0].task).mean))
+
+
+def test_frames_absurdly_far_from_the_training_data_are_refused_not_nan():
+    demos = random_demos(4, n_demos=2, n_steps=20, missing=False)
+    model = TPGMM(n_components=2).fit(demos)
+    task = demos[0].task
+    b = task.b.copy()
+    b[:, 1, 1] = 1e160  # one frame absurdly far away
+    far = TaskParameters(task.A, b, task.available)
+    with pytest.raises(ValueError, match="too far outside the range of the training data"):
+        model.reproduce(demos[0].data[:, 0], far)

@@ -28,6 +28,11 @@ def cholesky(cov: np.ndarray, what: str = "covariance") -> np.ndarray:
         ) from error
 
 
+def cholesky_logdet(chol: np.ndarray) -> np.ndarray:
+    """``log |L L^T|`` from lower Cholesky factors ``(..., d, d)`` -> ``(...)``."""
+    return 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)
+
+
 def inverse_cholesky(cov: np.ndarray, what: str = "covariance") -> tuple[np.ndarray, np.ndarray]:
     """Inverse Cholesky factor ``L^-1`` and log-determinant of a stack of SPD matrices.
 
@@ -38,15 +43,12 @@ def inverse_cholesky(cov: np.ndarray, what: str = "covariance") -> tuple[np.ndar
     """
     chol = cholesky(cov, what)
     eye = np.broadcast_to(np.eye(cov.shape[-1]), cov.shape)
-    inv_chol = np.linalg.solve(chol, eye)
-    logdet = 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)
-    return inv_chol, logdet
+    return np.linalg.solve(chol, eye), cholesky_logdet(chol)
 
 
 def spd_logdet(matrix: np.ndarray, what: str = "covariance") -> np.ndarray:
     """``log |matrix|`` of a stack of SPD matrices ``(..., d, d)`` -> ``(...)``."""
-    chol = cholesky(matrix, what)
-    return 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)
+    return cholesky_logdet(cholesky(matrix, what))
 
 
 def spd_solve_identity(matrix: np.ndarray, what: str = "precision") -> np.ndarray:
@@ -117,5 +119,4 @@ def product_of_gaussians(
     chol = cholesky(precision, "summed precision")
     half = np.linalg.solve(chol, information[..., None])
     mean = np.linalg.solve(np.swapaxes(chol, -1, -2), half)[..., 0]
-    logdet = 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)
-    return mean, precision, logdet
+    return mean, precision, cholesky_logdet(chol)

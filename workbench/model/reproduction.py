@@ -86,6 +86,23 @@ def _importance(logdet_cov: np.ndarray, available: np.ndarray) -> np.ndarray:
     return np.where(available, importance, 0.0)
 
 
+def _check_time_block(groups: FrameGroups) -> None:
+    """``fusion="frames"`` runs GMR on time inside each frame, so each observed frame must leave
+    time alone: ``A[0] = e_0``, ``A[1:, 0] = 0`` and ``b[0] = 0`` (true of the dust task)."""
+    d = groups.A.shape[-1]
+    e0 = np.eye(d)[0]
+    row_ok = np.all(np.isclose(groups.A[..., 0, :], e0), axis=-1)
+    column_ok = np.all(np.isclose(groups.A[..., 1:, 0], 0.0), axis=-1)
+    offset_ok = np.isclose(groups.b[..., 0], 0.0)
+    bad = groups.available & ~(row_ok & column_ok & offset_ok)
+    if bad.any():
+        j = int(np.argwhere(bad)[0][1])
+        raise ValueError(
+            f'fusion="frames" needs frames that do not transform time (A[0] = e_0, A[1:, 0] = 0, '
+            f'b[0] = 0); frame {j} does. Use fusion="components", which works with any frames'
+        )
+
+
 def reproduce(
     priors: np.ndarray,
     means: np.ndarray,
@@ -119,6 +136,8 @@ def reproduce(
     if covariance not in COVARIANCES:
         raise ValueError(f"covariance must be one of {COVARIANCES}, got {covariance!r}")
     groups = FrameGroups.from_frames(task.A, task.b, task.available)
+    if fusion == "frames":
+        _check_time_block(groups)
     g = groups.index
     log_prior = np.log(np.maximum(priors, np.finfo(float).tiny))
     if fusion == "components":
@@ -155,6 +174,12 @@ def reproduce(
         used = task.available.astype(float)
         weights = np.einsum("np,npk->nk", used, h) / used.sum(1, keepdims=True)
     logdet = spd_logdet(out_cov, "GMR covariance")
+    finite = (np.all(np.isfinite(x)) for x in (out_mean, logdet, importance))
+    if not all(finite):
+        raise ValueError(
+            "the reproduction is not finite: the task's frames are too far outside the range of the "
+            "training data (e.g. a pose of 1e100 m); move the frames closer to where they were demonstrated"
+        )
     return Reproduction(
         t=t.copy(),
         mean=out_mean,

@@ -127,6 +127,14 @@ def weighted_frame_statistics(
     return centred_mean + training.centre[:, None, :], cov + reg * np.eye(d)
 
 
+def _check_number(value: object, name: str, minimum: float) -> None:
+    """Raise ``ValueError`` unless ``value`` is a finite real number ``>= minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if not (np.isfinite(value) and value >= minimum):
+        raise ValueError(f"{name} must be a finite number >= {minimum}, got {value!r}")
+
+
 class TPGMM:
     """Task-parameterized GMM whose frames may be unobserved at some time steps.
 
@@ -199,14 +207,14 @@ class TPGMM:
         k = self.n_components
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
             raise ValueError(f"n_components must be a positive integer, got {k!r}")
-        if not (np.isfinite(self.reg) and self.reg >= 0):
-            raise ValueError(f"reg must be a finite number >= 0, got {self.reg!r}")
+        _check_number(self.reg, "reg", minimum=0.0)
         if self.e_step not in E_STEPS:
             raise ValueError(f"e_step must be one of {E_STEPS}, got {self.e_step!r}")
-        if int(self.max_iter) < 1 or int(self.min_iter) < 0:
-            raise ValueError(f"need max_iter >= 1 and min_iter >= 0, got {self.max_iter}, {self.min_iter}")
-        if not (np.isfinite(self.tol) and self.tol >= 0):
-            raise ValueError(f"tol must be a finite number >= 0, got {self.tol!r}")
+        for name, minimum in (("max_iter", 1), ("min_iter", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+                raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        _check_number(self.tol, "tol", minimum=0.0)
 
     # -- EM ----------------------------------------------------------------------------------
     def fit(self, demos: Sequence[Demonstration] | Demonstration) -> TPGMM:
@@ -238,7 +246,7 @@ class TPGMM:
             gamma, ll = self._e_step(training, priors, means, covs)
             history.append(ll)
             priors, means, covs = self._m_step(training, gamma, marginal)
-            if iteration > self.min_iter and history[-1] - history[-2] < self.tol:
+            if iteration > max(self.min_iter, 1) and history[-1] - history[-2] < self.tol:
                 converged = True
                 break
         self.priors_, self.means_, self.covariances_ = priors, means, covs
@@ -368,6 +376,8 @@ class TPGMM:
             raise ValueError(f"t must have shape ({task.n_steps},) to match the task, got {t.shape}")
         if not np.all(np.isfinite(t)):
             raise ValueError("t has a non-finite value")
-        return reproduce(
-            self.priors_, self.means_, self.covariances_, t, task, fusion, covariance, self.reg
-        )
+        # overflow far from the training data is caught as a ValueError by the finiteness check
+        with np.errstate(over="ignore", invalid="ignore"):
+            return reproduce(
+                self.priors_, self.means_, self.covariances_, t, task, fusion, covariance, self.reg
+            )
