@@ -57,11 +57,45 @@ def test_dataset_sidecar_describes_the_set(tmp_path, demoset):
         assert set(npz.files) == {"data", "A", "b", "available", "lengths", "frame_names"}
 
 
-def test_reference_yaws_are_the_mean_training_yaws(demoset):
+def _circular_mean(yaws, period):
+    phase = 2 * np.pi * np.asarray(yaws) / period
+    return np.arctan2(np.sin(phase).mean(), np.cos(phase).mean()) * period / (2 * np.pi)
+
+
+def test_reference_yaws_are_the_circular_mean_training_yaws(demoset):
     reference = demoset.reference_yaws()
     assert set(reference) == set(dust.FRAME_NAMES)
-    assert reference["dust_1"] == pytest.approx(np.mean([p["dust_1"][2] for p in demoset.poses]))
+    for name in ("dust_pan", "dust_1", "dust_2"):
+        yaws = [p[name][2] for p in demoset.poses]
+        assert reference[name] == pytest.approx(_circular_mean(yaws, dust.SYMMETRY_PERIOD[name]))
     assert reference["robot"] == 0.0
+
+
+def _with_yaws(demoset, name, yaws):
+    poses = [
+        dict(pose, **{name: (*pose[name][:2], yaw)})
+        for pose, yaw in zip(demoset.poses, yaws, strict=True)
+    ]
+    return io.DemoSet(demoset.demos, demoset.frame_names, demoset.output_names, demoset.output_units, poses)
+
+
+def test_reference_yaws_straddling_180_degrees_average_to_180_not_0(demoset):
+    deg = np.pi / 180
+    # the pan (period 2 pi): 179, -179, 178, -178 degrees -> 180 degrees, not the arithmetic 0
+    pan = _with_yaws(demoset, "dust_pan", [179 * deg, -179 * deg, 178 * deg, -178 * deg]).reference_yaws()
+    assert abs(abs(pan["dust_pan"]) - np.pi) < 1e-9
+    # a dust area (period pi): 89 and -89 degrees straddle its wrap at +-90 degrees -> 90 degrees
+    dust_1 = _with_yaws(demoset, "dust_1", [89 * deg, -89 * deg, 88 * deg, -88 * deg]).reference_yaws()
+    assert abs(abs(dust_1["dust_1"]) - np.pi / 2) < 1e-9
+    # ... and 179 and -179 degrees are 1 degree either side of 0 for a dust area (half-turn symmetric)
+    dust_2 = _with_yaws(demoset, "dust_2", [179 * deg, -179 * deg, 177 * deg, -177 * deg]).reference_yaws()
+    assert dust_2["dust_2"] == pytest.approx(0.0, abs=1e-9)
+    # a pan turned to 181 (= -179) or 179 degrees is put on the branch next to the training yaws
+    t = np.linspace(0, 10, 5)
+    for yaw in (-179 * deg, 179 * deg):
+        task = dust.task_parameters(dict(dust.default_poses(), dust_pan=(0.45, -0.38, yaw)), t,
+                                    reference_yaws=pan)
+        assert abs(task.b[0, 1, 4] - pan["dust_pan"]) == pytest.approx(deg)
 
 
 def test_bundled_dataset_loads_by_default():

@@ -91,9 +91,32 @@ class DemoSet:
         return self.demos[0].dim
 
     def reference_yaws(self) -> dict[str, float]:
-        """Mean training yaw of each frame that has a pose in every demonstration: ``{name: rad}``."""
+        """Circular mean training yaw of each frame that has a pose in every demonstration.
+
+        The mean is taken on the circle of each frame's symmetry period ``p``
+        (``workbench.tasks.dust.SYMMETRY_PERIOD``: pi for the dust areas, 2 pi otherwise):
+        ``atan2(mean sin(2 pi th / p), mean cos(2 pi th / p)) * p / (2 pi)``, so yaws straddling
+        +-180 degrees (179 and -179 degrees) average to 180 degrees, not to 0. When the yaws
+        cancel out (no mean direction), the first demonstration's yaw is used.
+
+        Returns
+        -------
+        dict name -> float
+            Radians, in ``(-p/2, p/2]``.
+        """
+        from workbench.tasks.dust import SYMMETRY_PERIOD  # dust imports this module
+
         names = [name for name in self.frame_names if all(name in pose for pose in self.poses)]
-        return {name: float(np.mean([pose[name][2] for pose in self.poses])) for name in names}
+        result = {}
+        for name in names:
+            period = float(SYMMETRY_PERIOD.get(name, 2 * np.pi))
+            yaws = np.array([pose[name][2] for pose in self.poses], dtype=float)
+            phase = 2 * np.pi * yaws / period
+            s, c = float(np.mean(np.sin(phase))), float(np.mean(np.cos(phase)))
+            if np.hypot(s, c) < 1e-12:
+                s, c = float(np.sin(phase[0])), float(np.cos(phase[0]))
+            result[name] = float(np.arctan2(s, c) * period / (2 * np.pi))
+        return result
 
     def unobserved_windows(self) -> list[dict[str, list[tuple[float, float]]]]:
         """Per demonstration, the time windows ``(t_first, t_last)`` in which each frame is not observed."""
