@@ -331,3 +331,37 @@ def test_missing_pbdlib_data_fails_in_ci_and_skips_elsewhere(monkeypatch):
     monkeypatch.delenv("CI")
     with pytest.raises(pytest.skip.Exception, match="not found"):
         pbdlib_file("no_such_file.mat")
+
+
+def _write_mat(path: Path, data0: list, frames: list[list[tuple]], variable: str = "s") -> Path:
+    """A small pbdlib-layout .mat written by scipy: ``variable(n).Data0``, ``.p(j).A``, ``.p(j).b``."""
+    from scipy.io import savemat
+
+    items = np.zeros((len(frames),), dtype=[("Data0", "O"), ("p", "O")])
+    for n, demo_frames in enumerate(frames):
+        p = np.zeros((len(demo_frames),), dtype=[("A", "O"), ("b", "O")])
+        for j, (A, b) in enumerate(demo_frames):
+            p[j]["A"], p[j]["b"] = A, b
+        items[n]["Data0"], items[n]["p"] = data0[n], p
+    savemat(path, {variable: items})
+    return path
+
+
+def test_pbdlib_text_fields_name_the_file_and_the_field(tmp_path):
+    rng = np.random.default_rng(0)
+    data = [np.vstack([np.linspace(0, 1, 20), rng.normal(size=(2, 20))]) for _ in range(2)]
+    frame = (np.eye(3), np.zeros(3))
+    good = _write_mat(tmp_path / "good.mat", data, [[frame, frame], [frame, frame]])
+    assert [demo.data.shape for demo in io.load_pbdlib_mat(good)] == [(20, 3), (20, 3)]
+    bad_data = _write_mat(tmp_path / "data.mat", [data[0], "not numbers"], [[frame, frame]] * 2)
+    with pytest.raises(ValueError, match=r"data\.mat: field s\(2\)\.Data0 must hold numbers"):
+        io.load_pbdlib_mat(bad_data)
+    bad_a = _write_mat(tmp_path / "a.mat", data, [[frame, frame], [("eye(3)", np.zeros(3)), frame]])
+    with pytest.raises(ValueError, match=r"a\.mat: field s\(2\)\.p\(1\)\.A must hold numbers"):
+        io.load_pbdlib_mat(bad_a)
+    bad_b = _write_mat(tmp_path / "b.mat", data, [[frame, (np.eye(3), "zero")], [frame, frame]])
+    with pytest.raises(ValueError, match=r"b\.mat: field s\(1\)\.p\(2\)\.b must hold numbers"):
+        io.load_pbdlib_mat(bad_b)
+    bad_task = _write_mat(tmp_path / "task.mat", data, [[frame, ("I", np.zeros(3))]], "taskParams")
+    with pytest.raises(ValueError, match=r"task\.mat: field taskParams\(1\)\.p\(2\)\.A must hold"):
+        io.load_pbdlib_task_params(bad_task, 10)

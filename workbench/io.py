@@ -474,6 +474,17 @@ def _loadmat(path: str | Path, variable: str, what: str) -> np.ndarray:
     return np.atleast_1d(content[variable])
 
 
+def _float_array(value: object, path: Path, what: str, field: str) -> np.ndarray:
+    """``value`` as a float array, or a ValueError naming the file and the MATLAB field."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        kind = type(value).__name__
+        raise ValueError(
+            f"{what} {path}: field {field} must hold numbers, got a {kind} ({error})"
+        ) from None
+
+
 def _frames(item: object, path: Path, what: str, where: str, dim: int | None) -> tuple[np.ndarray, ...]:
     frames = getattr(item, "p", None)
     if frames is None:
@@ -482,8 +493,8 @@ def _frames(item: object, path: Path, what: str, where: str, dim: int | None) ->
     for j, frame in enumerate(np.atleast_1d(frames)):
         if not hasattr(frame, "A") or not hasattr(frame, "b"):
             raise ValueError(f"{what} {path}: {where}, frame {j + 1} lacks field 'A' or 'b'")
-        A.append(np.asarray(frame.A, dtype=float))
-        b.append(np.asarray(frame.b, dtype=float).reshape(-1))
+        A.append(_float_array(frame.A, path, what, f"{where}.p({j + 1}).A"))
+        b.append(_float_array(frame.b, path, what, f"{where}.p({j + 1}).b").reshape(-1))
     d = dim if dim is not None else A[0].shape[0]
     for j, (a, v) in enumerate(zip(A, b, strict=True)):
         if a.shape != (d, d) or v.shape != (d,):
@@ -527,7 +538,7 @@ def load_pbdlib_mat(path: str | Path, time_scale: float = 1.0) -> list[Demonstra
         raw = getattr(sample, "Data0", None)
         if raw is None:
             raise ValueError(f"{what} {path}: s({n + 1}) has no field 'Data0'")
-        raw = np.asarray(raw, dtype=float)
+        raw = _float_array(raw, path, what, f"s({n + 1}).Data0")
         if raw.ndim != 2 or raw.shape[0] < 2:
             raise ValueError(f"{what} {path}: s({n + 1}).Data0 must be (d, T) with d >= 2, got {raw.shape}")
         data = raw.T.copy()
