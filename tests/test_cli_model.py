@@ -62,6 +62,7 @@ def test_demos_options(tmp_path, capsys):
         (["demos", "--occlude", "0:dust_1=2,1"], "t0 <= t1"),
         (["demos", "--no-occlusions", "--occlude", "0:dust_1=1,2"], "contradict"),
         (["demos", "--n", "0"], "positive integer"),
+        (["demos", "--seed", "-1"], "--seed must be a non-negative integer, got -1"),
         (["demos", "--show", "a.npz", "--out", "b.npz"], "give one"),
         (["demos", "--show", "missing.npz"], "missing.npz: file not found"),
         (["fit", "missing.npz"], "missing.npz: file not found"),
@@ -173,7 +174,8 @@ def test_reproduce_writes_the_outputs(model_path, tmp_path, capsys):
         (["--window", "dust_1=5,2"], "T0 must not be after T1"),
         (["--window", "dust_1"], "expected NAME=VALUES"),
         (["--hide", "dust_1", "--window", "dust_1=1,2"], "also hidden"),
-        (["--steps", "1"], "at least 2"),
+        (["--steps", "1"], "--steps must be between 2 and 100000"),
+        (["--steps", "100000000"], "--steps must be between 2 and 100000"),
     ],
 )
 def test_reproduce_bad_input(model_path, tmp_path, capsys, extra, message):

@@ -13,6 +13,9 @@ import numpy as np
 from workbench import __version__
 
 REPRODUCTION_FORMAT = "workbench-reproduction"
+MIN_STEPS = 2
+MAX_STEPS = 100_000
+"""Bounds of ``reproduce --steps``: a reproduction holds (T, D, D) covariances and (T, K) weights."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -92,7 +95,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="paper",
         help="eq 7's sum phi^2 [...] (default) or the law of total covariance",
     )
-    rep.add_argument("--steps", type=int, help="time steps (default 200, or the demonstration's)")
+    rep.add_argument(
+        "--steps", type=int, help="time steps, 2..100000 (default 200, or the demonstration's)"
+    )
     rep.add_argument(
         "--demo",
         type=int,
@@ -216,6 +221,8 @@ def run_demos(args: argparse.Namespace) -> int:
             raise ValueError("--show summarises a saved set and --out writes a new one; give one")
         _print_demoset(io.load_dataset(args.show), str(args.show))
         return 0
+    if args.seed < 0:
+        raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
     if args.no_occlusions and args.occlude:
         raise ValueError("--no-occlusions and --occlude contradict each other; give one")
     if args.occlude:
@@ -374,8 +381,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
     if out.suffix != ".npz":
         raise ValueError(f"--out {out}: the file name must end in .npz (a .json sidecar goes beside it)")
     model, meta = io.load_model(args.model)
-    if args.steps is not None and args.steps < 2:
-        raise ValueError(f"--steps must be at least 2, got {args.steps}")
+    if args.steps is not None and not MIN_STEPS <= args.steps <= MAX_STEPS:
+        raise ValueError(
+            f"--steps must be between {MIN_STEPS} and {MAX_STEPS} (at least 2, and at most "
+            f"{MAX_STEPS} so that the (T, D, D) covariances fit in memory), got {args.steps}"
+        )
     demo, demo_poses = _demonstration(args, meta)
     if demo is not None and args.steps is None:
         t = demo.data[:, 0].copy()
