@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -191,3 +192,69 @@ def test_cli_spawn_without_a_display(copy, capsys, monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     code = cli.main(["replay", folder.name, "--sessions-dir", str(sessions_dir), "--spawn"])
     assert code == 2 and "--spawn needs a display" in capsys.readouterr().err
+
+
+def _set(folder: Path, number: int, key: str, value) -> None:
+    """Hand-edit line ``number`` (1-based) of events.jsonl: ``obj[key] = value``."""
+
+    def edit(lines):
+        obj = json.loads(lines[number - 1])
+        obj[key] = value
+        return [*lines[: number - 1], json.dumps(obj), *lines[number:]]
+
+    _edit(folder, edit)
+
+
+@pytest.mark.parametrize("value", ["noon", None, True, [1.0]])
+def test_an_event_time_that_is_not_a_number_is_named_with_its_line(copy, capsys, value):
+    sessions_dir, folder, _ = copy
+    _set(folder, 3, "time", value)
+    message = rf"events.jsonl line 3: the event's 'time' must be a finite number .*got {value!r}"
+    with pytest.raises(ValueError, match=message.replace("[", r"\[")):
+        recording.read_events(folder)
+    with pytest.raises(ValueError, match="line 3: the event's 'time'"):
+        recording.replay(folder)
+    (info,) = recording.list_sessions(sessions_dir)
+    assert info.error is not None and "line 3: the event's 'time'" in info.error
+    assert cli.main(["sessions", "--sessions-dir", str(sessions_dir)]) == 0
+    assert "unreadable" in capsys.readouterr().out
+
+
+def test_non_finite_times_in_the_header_and_footer_are_named(copy):
+    _, folder, _ = copy
+    original = (folder / "events.jsonl").read_text()
+    _set(folder, 1, "started", "yesterday")
+    with pytest.raises(ValueError, match=r"line 1: the header's 'started' must be a finite number"):
+        recording.read_events(folder)
+    n = len(original.splitlines())
+    (folder / "events.jsonl").write_text(original)
+    _set(folder, n, "closed", "later")
+    with pytest.raises(ValueError, match=rf"line {n}: the footer's 'closed' must be a finite number"):
+        recording.read_events(folder)
+    # json.loads accepts the non-standard NaN/Infinity tokens: they are refused too
+    lines = original.splitlines()
+    lines[1], n_subs = re.subn(r'"time": ?[0-9.e+]+', '"time": NaN', lines[1])
+    assert n_subs == 1
+    (folder / "events.jsonl").write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=r"line 2: the event's 'time' must be a finite number"):
+        recording.read_events(folder)
+
+
+def test_one_bad_folder_does_not_hide_the_other_sessions(copy, capsys):
+    sessions_dir, folder, _ = copy
+    bad = [Path(shutil.copytree(folder, sessions_dir / f"{folder.name}-{i}")) for i in range(3)]
+    _set(bad[0], 2, "time", "noon")
+    _set(bad[1], 1, "dataset", "not an object")
+    _set(bad[2], 1, "started", 1e300)  # a finite number, but no date
+    infos = {info.path: info for info in recording.list_sessions(sessions_dir)}
+    assert infos[folder].error is None and infos[folder].complete
+    assert "line 2: the event's 'time'" in infos[bad[0]].error
+    assert "line 1: 'dataset' must be an object" in infos[bad[1]].error
+    assert str(bad[2] / "events.jsonl") in infos[bad[2]].error
+    assert cli.main(["sessions", "--sessions-dir", str(sessions_dir)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    good_row = next(line for line in out if line.startswith(folder.name + " "))
+    assert good_row.rstrip().endswith("yes")
+    for path in bad:
+        row = next(line for line in out if line.startswith(path.name + " "))
+        assert "unreadable: " in row and str(path / "events.jsonl") in row

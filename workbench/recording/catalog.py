@@ -45,6 +45,27 @@ class SessionInfo:
     error: str | None = None
 
 
+def _session_info(folder: Path) -> SessionInfo:
+    """The :class:`SessionInfo` of one session folder (raises on an unreadable one)."""
+    log = read_events(folder, check_names=False)
+    start = float(log.header["started"])
+    times = [float(e["time"]) for _, e in log.events]
+    end = float(log.footer["closed"]) if log.footer else (max(times) if times else start)
+    dataset = log.header.get("dataset") or {}
+    if not isinstance(dataset, dict):
+        raise ValueError(f"{log.path} line 1: 'dataset' must be an object, got {dataset!r}")
+    return SessionInfo(
+        path=folder,
+        session_id=str(log.header.get("session_id", folder.name)),
+        start=_dt.datetime.fromtimestamp(start, _dt.UTC),
+        duration=max(0.0, end - start),
+        n_events=len(log.events),
+        dataset=dataset.get("path"),
+        complete=log.complete,
+        torn_line=log.torn_line,
+    )
+
+
 def list_sessions(sessions_dir: str | os.PathLike = "sessions") -> list[SessionInfo]:
     """The recorded sessions under ``sessions_dir``, oldest first.
 
@@ -57,25 +78,12 @@ def list_sessions(sessions_dir: str | os.PathLike = "sessions") -> list[SessionI
     infos = []
     for folder in sorted(p for p in root.iterdir() if (p / EVENTS_FILE).is_file()):
         try:
-            log = read_events(folder, check_names=False)
-        except ValueError as error:
-            infos.append(SessionInfo(folder, folder.name, None, 0.0, 0, None, False, error=str(error)))
-            continue
-        start = float(log.header.get("started", 0.0))
-        times = [e["time"] for _, e in log.events]
-        end = float(log.footer["closed"]) if log.footer else (max(times) if times else start)
-        infos.append(
-            SessionInfo(
-                path=folder,
-                session_id=str(log.header.get("session_id", folder.name)),
-                start=_dt.datetime.fromtimestamp(start, _dt.UTC),
-                duration=max(0.0, end - start),
-                n_events=len(log.events),
-                dataset=(log.header.get("dataset") or {}).get("path"),
-                complete=log.complete,
-                torn_line=log.torn_line,
-            )
-        )
+            infos.append(_session_info(folder))
+        except Exception as error:  # one bad folder must not hide the others: report it
+            reason = str(error)
+            if str(folder / EVENTS_FILE) not in reason:
+                reason = f"{folder / EVENTS_FILE}: {type(error).__name__}: {reason}"
+            infos.append(SessionInfo(folder, folder.name, None, 0.0, 0, None, False, error=reason))
     return infos
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import math
 import os
 import threading
 import time as _time
@@ -154,14 +155,26 @@ class EventLog:
         return self.footer is not None
 
 
+def _require_time(obj: dict, key: str, path: Path, number: int, what: str) -> None:
+    """``obj[key]`` must be a finite number (unix seconds), else a ValueError naming the line."""
+    value = obj.get(key)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(
+            f"{path} line {number}: {what}'s {key!r} must be a finite number (unix seconds), "
+            f"got {value!r}; the file was edited or is corrupt"
+        )
+
+
 def read_events(folder: str | os.PathLike, *, check_names: bool = True) -> EventLog:
     """Parse and validate a session's ``events.jsonl``.
 
     Raises
     ------
     ValueError
-        Missing file, bad header, a corrupt line (named by number), non-increasing ``seq``, an
-        unknown event name, or lines after the footer. A torn *last* line (no final newline and not
+        Missing file, bad header (or its ``started`` not a finite number), a corrupt line (named
+        by number), an event whose ``time`` is not a finite number, non-increasing ``seq``, an
+        unknown event name, a footer whose ``closed`` is not a finite number, or lines after the
+        footer. A torn *last* line (no final newline and not
         valid JSON) is tolerated and reported in ``torn_line``.
     """
     path = Path(folder) / EVENTS_FILE
@@ -203,18 +216,28 @@ def read_events(folder: str | os.PathLike, *, check_names: bool = True) -> Event
                     f"{path} line 1: format version {obj.get('format_version')!r} is not "
                     f"supported (this workbench reads version {FORMAT_VERSION})"
                 )
+            _require_time(obj, "started", path, number, "the header")
             header_obj = obj
             continue
         if footer is not None:
             raise ValueError(f"{path} line {number}: data after the footer line")
         if obj.get("kind") == "footer":
+            _require_time(obj, "closed", path, number, "the footer")
             footer = obj
             continue
         missing = {"seq", "time", "name", "args"} - set(obj)
         if missing:
             raise ValueError(f"{path} line {number}: event lacks {sorted(missing)}")
-        if not isinstance(obj["seq"], int) or not isinstance(obj["args"], dict):
-            raise ValueError(f"{path} line {number}: seq must be an integer and args an object")
+        if (
+            not isinstance(obj["seq"], int)
+            or isinstance(obj["seq"], bool)
+            or not isinstance(obj["args"], dict)
+            or not isinstance(obj["name"], str)
+        ):
+            raise ValueError(
+                f"{path} line {number}: seq must be an integer, name a string and args an object"
+            )
+        _require_time(obj, "time", path, number, "the event")
         if last_seq is not None and obj["seq"] <= last_seq:
             raise ValueError(
                 f"{path} line {number}: seq {obj['seq']} does not follow {last_seq}"
