@@ -5,6 +5,7 @@ the client's ``TransformControlsUpdateMessage`` or through the plain drag handle
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import numpy as np
@@ -390,3 +391,83 @@ def test_disconnect_closes_view(app: WorkbenchApp) -> None:
     while client_id in app.views and time.monotonic() < deadline:
         time.sleep(0.02)
     assert client_id not in app.views
+
+
+class Hook:
+    """What ``on_session`` returns (e.g. a recorder): must be closed when the client leaves."""
+
+    def __init__(self, session: Session) -> None:
+        self.session = session
+        self.closed = threading.Event()
+
+    def close(self) -> None:
+        self.closed.set()
+
+
+def _wait_until(predicate, timeout: float = 30.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+def test_tab_closed_while_its_session_is_built_leaks_nothing() -> None:
+    building, release = threading.Event(), threading.Event()
+    hooks: list[Hook] = []
+
+    def slow_session() -> Session:
+        building.set()
+        assert release.wait(60), "the test never released the session"
+        return Session()
+
+    def on_session(session: Session) -> Hook:
+        hooks.append(Hook(session))
+        return hooks[-1]
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    application = WorkbenchApp(server, slow_session, on_session=on_session)
+    try:
+        client = ViserWebsocketClient(server.get_port())
+        assert building.wait(30)
+        client.close()  # the tab closes while its session is being built
+        assert _wait_until(lambda: application._gone), "the disconnect was not seen"
+        release.set()
+        assert _wait_until(lambda: hooks and hooks[0].closed.is_set())
+        assert application.views == {} and application._gone == set()
+        assert hooks[0].session.events == []
+    finally:
+        release.set()
+        application.close()
+        server.stop()
+
+
+class BrokenViewSession(Session):
+    """A session the view cannot subscribe to: building the ClientView raises."""
+
+    def subscribe(self, callback):
+        raise RuntimeError("cannot subscribe")
+
+
+def test_failed_view_closes_the_session_hook() -> None:
+    hooks: list[Hook] = []
+
+    def on_session(session: Session) -> Hook:
+        hooks.append(Hook(session))
+        return hooks[-1]
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    application = WorkbenchApp(server, BrokenViewSession, on_session=on_session)
+    client = ViserWebsocketClient(server.get_port())
+    try:
+        assert client.wait_for(
+            lambda: any("could not open a session" in str(m.get("props"))
+                        for m in client.messages("NotificationShowMessage")), 30
+        )
+        assert len(hooks) == 1 and hooks[0].closed.is_set()
+        assert application.views == {}
+    finally:
+        client.close()
+        application.close()
+        server.stop()

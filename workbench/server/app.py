@@ -6,6 +6,7 @@ import ipaddress
 import logging
 import math
 import multiprocessing
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -32,6 +33,13 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+def _ignore_sigint() -> None:
+    """Fit-worker initializer: ignore SIGINT. Ctrl-C in a terminal signals the whole process
+    group; the server shuts the worker down itself, so the worker must not die on its own
+    (printing a ``KeyboardInterrupt`` traceback)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _warm_up() -> bool:
@@ -103,7 +111,8 @@ class WorkbenchApp:
         self.fit_executor: Executor | None = None
         if fit_in_subprocess:
             self.fit_executor = ProcessPoolExecutor(
-                max_workers=1, mp_context=multiprocessing.get_context("spawn")
+                max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                initializer=_ignore_sigint,
             )
             self.fit_executor.submit(_warm_up)  # start the worker (imports) before it is needed
         self.make_session = make_session
@@ -111,12 +120,19 @@ class WorkbenchApp:
         self.background = background
         self.views: dict[int, ClientView] = {}
         self._hooks: dict[int, Any] = {}
+        self._gone: set[int] = set()
+        """Clients that disconnected before their view was stored (guarded by ``_lock``)."""
         self._lock = threading.Condition()
         configure_stage(server)
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
 
     def _connect(self, client: viser.ClientHandle) -> None:
+        # viser runs connect and disconnect callbacks on its thread pool: a tab closed while its
+        # session is being built gets its _disconnect *during* this call (it finds no view and
+        # marks the id gone), so check for that before storing the view.
+        client_id = client.client_id
+        hook = None
         try:
             session = self.make_session()
             if getattr(session, "fit_executor", None) is None:
@@ -124,19 +140,32 @@ class WorkbenchApp:
             hook = self.on_session(session) if self.on_session is not None else None
             view = ClientView(client, session, background=self.background)
         except Exception as error:
-            log.exception("could not open a session for client %s", client.client_id)
-            client.add_notification("Workbench error", f"could not open a session: {error}",
-                                    color="red")
+            _close_hook(hook)  # e.g. stop a recorder started for a view that never opened
+            with self._lock:
+                gone = client_id in self._gone
+                self._gone.discard(client_id)
+            log.exception("could not open a session for client %s", client_id)
+            if not gone:
+                client.add_notification("Workbench error", f"could not open a session: {error}",
+                                        color="red")
             return
         with self._lock:
-            self.views[client.client_id] = view
-            self._hooks[client.client_id] = hook
-            self._lock.notify_all()
+            gone = client_id in self._gone
+            self._gone.discard(client_id)
+            if not gone:
+                self.views[client_id] = view
+                self._hooks[client_id] = hook
+                self._lock.notify_all()
+        if gone:  # the client left while its session was being built
+            view.close()
+            _close_hook(hook)
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             view = self.views.pop(client.client_id, None)
             hook = self._hooks.pop(client.client_id, None)
+            if view is None:  # its _connect is still building (or failed): tell it
+                self._gone.add(client.client_id)
         if view is not None:
             view.close()
         _close_hook(hook)
@@ -158,6 +187,7 @@ class WorkbenchApp:
             hooks = list(self._hooks.values())
             self.views.clear()
             self._hooks.clear()
+            self._gone.clear()
         for view in views:
             view.close()
         if self.fit_executor is not None:
