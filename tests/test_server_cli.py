@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 import os
+import queue
 import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -18,32 +20,74 @@ from workbench.server import geometry
 from workbench.server.wsclient import ViserWebsocketClient
 
 
-def start(*args: str, cwd: Path) -> tuple[subprocess.Popen, int]:
-    process = subprocess.Popen(
-        [sys.executable, "-m", "workbench", "serve", "--port", "0", *args],
-        cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        line = process.stdout.readline()
-        if not line:
-            break
-        match = re.search(r"serving on http://127\.0\.0\.1:(\d+)", line)
-        if match:
-            return process, int(match.group(1))
-    process.kill()
-    raise AssertionError(f"serve did not print its URL: {process.communicate()}")
+class Served:
+    """A running ``workbench serve`` in its own process group (as a terminal runs it), its
+    stdout and stderr read by threads so that no read can block past a deadline."""
 
+    def __init__(self, *args: str, cwd: Path, timeout: float = 60.0) -> None:
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "workbench", "serve", "--port", "0", *args],
+            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"}, start_new_session=True,
+        )
+        self.out: list[str] = []
+        self.err: list[str] = []
+        self._lines: queue.Queue[str | None] = queue.Queue()
+        self._readers = [
+            threading.Thread(target=self._read, args=(self.process.stdout, self.out, self._lines),
+                             daemon=True),
+            threading.Thread(target=self._read, args=(self.process.stderr, self.err, None),
+                             daemon=True),
+        ]
+        for reader in self._readers:
+            reader.start()
+        self.port = self._wait_for_url(timeout)
 
-def stop(process: subprocess.Popen, sig: int = signal.SIGINT) -> tuple[int, str, str]:
-    process.send_signal(sig)
-    try:
-        out, err = process.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        raise
-    return process.returncode, out, err
+    @staticmethod
+    def _read(stream, into: list[str], lines: queue.Queue | None) -> None:
+        for line in stream:
+            into.append(line)
+            if lines is not None:
+                lines.put(line)
+        if lines is not None:
+            lines.put(None)  # end of output
+
+    def _wait_for_url(self, timeout: float) -> int:
+        deadline = time.monotonic() + timeout
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                line = self._lines.get(timeout=left)
+            except queue.Empty:
+                break
+            if line is None:
+                break
+            match = re.search(r"serving on http://127\.0\.0\.1:(\d+)", line)
+            if match:
+                return int(match.group(1))
+        self.process.kill()
+        code, out, err = self._finish()
+        raise AssertionError(f"serve did not print its URL (exit {code}): {out!r} {err!r}")
+
+    def _finish(self, timeout: float = 20.0) -> tuple[int, str, str]:
+        try:
+            self.process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.process.pid, signal.SIGKILL)
+            self.process.wait()
+            raise
+        finally:
+            for reader in self._readers:
+                reader.join(5)
+        return self.process.returncode, "".join(self.out), "".join(self.err)
+
+    def stop(self, sig: int = signal.SIGINT, group: bool = False) -> tuple[int, str, str]:
+        """Send ``sig`` to the server (``group``: to its whole process group, like Ctrl-C in a
+        terminal) and wait; returns (exit code, stdout, stderr)."""
+        if group:
+            os.killpg(self.process.pid, sig)
+        else:
+            self.process.send_signal(sig)
+        return self._finish()
 
 
 def events(tmp_path: Path) -> list[dict]:
@@ -54,9 +98,9 @@ def events(tmp_path: Path) -> list[dict]:
 
 
 def test_serve_records_and_stops_on_sigterm(tmp_path: Path) -> None:
-    process, port = start("--sessions-dir", "recorded", "-k", "5", cwd=tmp_path)
+    served = Served("--sessions-dir", "recorded", "-k", "5", cwd=tmp_path)
     try:
-        client = ViserWebsocketClient(port)
+        client = ViserWebsocketClient(served.port)
         assert client.wait_for(lambda: len(client.messages("TransformControlsMessage")) == 3, 30)
         client.send_transform_update(
             "/frames/dust_1", (0.6, 0.1, 0.0), geometry.yaw_to_wxyz(0.5), owner="0", phase="start"
@@ -70,7 +114,7 @@ def test_serve_records_and_stops_on_sigterm(tmp_path: Path) -> None:
             time.sleep(0.05)
         client.close()
     finally:
-        code, out, err = stop(process, signal.SIGTERM)
+        code, out, err = served.stop(signal.SIGTERM)
     assert code == 0, err
     assert "shutting down" in out
     assert len(list((tmp_path / "recorded").iterdir())) == 1
@@ -82,14 +126,16 @@ def test_serve_records_and_stops_on_sigterm(tmp_path: Path) -> None:
 
 
 def test_serve_no_record_stops_on_ctrl_c(tmp_path: Path) -> None:
-    process, port = start("--no-record", cwd=tmp_path)
+    served = Served("--no-record", cwd=tmp_path)
     try:
-        client = ViserWebsocketClient(port)
+        client = ViserWebsocketClient(served.port)
         assert client.wait_for(lambda: client.frames > 0, 30)
         client.close()
     finally:
-        code, out, err = stop(process, signal.SIGINT)
+        # Ctrl-C in a terminal: SIGINT to the whole process group, the fit worker included.
+        code, out, err = served.stop(signal.SIGINT, group=True)
     assert code == 0, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert "shutting down" in out
     assert not (tmp_path / "sessions").exists()
 

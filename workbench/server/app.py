@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 import logging
 import math
@@ -9,7 +10,7 @@ import multiprocessing
 import signal
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Any
 
@@ -40,6 +41,28 @@ def _ignore_sigint() -> None:
     group; the server shuts the worker down itself, so the worker must not die on its own
     (printing a ``KeyboardInterrupt`` traceback)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Ignore SIGINT in this process while starting the fit worker (main thread only).
+
+    A spawned Python keeps an ignored SIGINT ignored, so the worker is immune to Ctrl-C from its
+    very first instruction, before :func:`_ignore_sigint` runs. Elsewhere than the main thread
+    (signal handlers cannot be set there) this does nothing and the initializer alone applies.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is None:  # a handler installed outside Python: leave it alone
+        yield
+        return
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _warm_up() -> bool:
@@ -110,11 +133,13 @@ class WorkbenchApp:
         self.server = server
         self.fit_executor: Executor | None = None
         if fit_in_subprocess:
-            self.fit_executor = ProcessPoolExecutor(
-                max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                initializer=_ignore_sigint,
-            )
-            self.fit_executor.submit(_warm_up)  # start the worker (imports) before it is needed
+            with _sigint_ignored():  # the worker starts ignoring SIGINT (no startup window)
+                self.fit_executor = ProcessPoolExecutor(
+                    max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                    initializer=_ignore_sigint,
+                )
+                # Start the worker (imports) before it is needed; submit spawns it right here.
+                self.fit_executor.submit(_warm_up)
         self.make_session = make_session
         self.on_session = on_session
         self.background = background
