@@ -160,6 +160,10 @@ def test_apply_refuses_unknown_operation_and_bad_arguments(session: Session) -> 
         session.apply("delete_everything", {})
     with pytest.raises(ValueError, match="bad arguments"):
         session.apply("set_time", {"when": 1.0})
+    with pytest.raises(ValueError, match="mapping of keyword arguments"):
+        session.apply("set_time", [1.0])
+    with pytest.raises(ValueError, match="mapping of keyword arguments"):
+        session.apply("reset", "{}")
     assert state(session) == before
 
 
@@ -314,10 +318,10 @@ def test_select_model_size_uses_bic(session: Session) -> None:
     assert s.model_selection is selection
     assert s.settings["n_components"] == 6  # the current model is unchanged
     assert s.events[-1].name == "select_model_size" and s.events[-1].args == {"k_range": [2, 3, 4]}
-    # The selection's models are cached: choosing one is instant.
-    start = time.perf_counter()
+    # The selection's models are cached: choosing one fits nothing.
+    fits = s.stats["fits"]
     s.refit(n_components=selection.best_k)
-    assert time.perf_counter() - start < 0.2
+    assert s.stats["fits"] == fits
     assert s.model is selection.models[selection.k.index(selection.best_k)]
     # ... with their BIC: the current model's BIC is the selection's value for that K.
     assert s.bic == pytest.approx(selection.bic[selection.k.index(selection.best_k)], rel=1e-12)
@@ -368,22 +372,132 @@ def test_subscribe_unsubscribe_and_broken_subscriber(session: Session) -> None:
         s.subscribe("not callable")
 
 
+class HeldExecutor(ThreadPoolExecutor):
+    """A real one-thread fit executor that, after :meth:`hold`, keeps each job waiting until
+    :meth:`release`: a fit "in progress" for exactly as long as a test needs, with no timing."""
+
+    def __init__(self) -> None:
+        super().__init__(max_workers=1)
+        self.started = threading.Event()
+        """Set when a held job is running (and waiting for :meth:`release`)."""
+        self._holding = False
+        self._release = threading.Event()
+
+    def hold(self) -> None:
+        self._holding = True
+        self._release.clear()
+        self.started.clear()
+
+    def release(self) -> None:
+        self._holding = False
+        self._release.set()
+
+    def submit(self, fn, /, *args, **kwargs):
+        if not self._holding:
+            return super().submit(fn, *args, **kwargs)
+
+        def held():
+            self.started.set()
+            if not self._release.wait(120):
+                raise TimeoutError("the test never released the held fit")
+            return fn(*args, **kwargs)
+
+        return super().submit(held)
+
+
 def test_operations_work_while_a_refit_runs() -> None:
-    s = Session(use_cache=False)
-    done_during_fit = []
+    executor = HeldExecutor()
+    s = Session(use_cache=False, fit_executor=executor)
+    executor.hold()
     thread = threading.Thread(target=lambda: s.refit(n_components=9))
     thread.start()
-    x = 0.5
-    while thread.is_alive():
-        x = 0.5 if x > 0.6 else x + 0.01
-        s.move_frame("dust_1", x=x)
-        s.reproduction  # noqa: B018
-        if thread.is_alive():
-            done_during_fit.append(s.model.n_components)
-    thread.join()
-    assert done_during_fit and set(done_during_fit) == {6}  # the old model served meanwhile
-    assert s.model.n_components == 9
+    try:
+        assert executor.started.wait(60)  # the fit is in progress, and stays so until released
+        for x in np.linspace(0.5, 0.6, 5):
+            s.move_frame("dust_1", x=float(x))
+            assert s.reproduction.weights.shape[1] == 6  # the old model serves meanwhile
+        s.set_observed("dust_2", False)
+        s.set_time(2.0)
+        assert s.confidence_gate.shape == (len(s.t),)
+        assert thread.is_alive() and s.model.n_components == 6
+        assert s.settings["n_components"] == 6
+    finally:
+        executor.release()
+        thread.join()
+    executor.shutdown()
+    assert s.model.n_components == 9 and s.settings["n_components"] == 9
     assert s.reproduction.weights.shape[1] == 9
+    assert s.poses["dust_1"][0] == 0.6 and not s.observed["dust_2"] and s.time == 2.0
+    assert [e.name for e in s.events] == ["move_frame"] * 5 + ["set_observed", "set_time", "refit"]
+
+
+def test_reproduce_settings_apply_while_a_refit_runs() -> None:
+    executor = HeldExecutor()
+    s = Session(use_cache=False, fit_executor=executor)
+    before = s.reproduction.mean.copy()
+    executor.hold()
+    fitting = threading.Thread(target=lambda: s.refit(n_components=4))
+    fitting.start()
+    try:
+        assert executor.started.wait(60)
+        changed = threading.Event()
+        changer = threading.Thread(
+            target=lambda: (s.refit(fusion="frames"), changed.set()), daemon=True
+        )
+        changer.start()
+        assert changed.wait(60), "refit(fusion=...) waited for the running fit"
+        assert fitting.is_alive() and s.model.n_components == 6  # the fit is still held
+        assert s.settings["fusion"] == "frames" and s.settings["n_components"] == 6
+        assert not np.allclose(s.reproduction.mean, before)
+        assert s.stats["fits"] == 1
+    finally:
+        executor.release()
+        fitting.join()
+    executor.shutdown()
+    # The fit landed keeping the fusion chosen meanwhile; the events replay to the same state.
+    assert s.model.n_components == 4 and s.settings["fusion"] == "frames"
+    assert [(e.args["n_components"], e.args["fusion"]) for e in s.events] == [
+        (6, "frames"), (4, "frames"),
+    ]
+    copy = Session()
+    for event in s.events:
+        copy.apply(event.name, event.args)
+    assert copy.settings == s.settings
+    np.testing.assert_allclose(copy.reproduction.mean, s.reproduction.mean)
+
+
+def test_fits_count_only_fits_that_ran() -> None:
+    Session(n_components=5)  # in the process-wide model cache now (if it was not already)
+    s = Session(n_components=5)
+    assert s.stats["fits"] == 0  # a cache hit is no fit
+    s.refit(n_components=5, fusion="frames")
+    assert s.stats["fits"] == 0
+    fresh = Session(n_components=5, use_cache=False)
+    assert fresh.stats["fits"] == 1
+
+
+def test_default_threshold_follows_the_current_model() -> None:
+    s = Session()
+    initial = s.default_confidence_threshold
+    assert s.confidence_threshold == initial
+    s.move_frame("dust_1", x=0.7)
+    s.set_observed("dust_2", False)
+    assert s.default_confidence_threshold == initial  # not from the frames' current state
+    s.refit(n_components=3)
+    mark = len(s.events)  # a recording started here: its header has the settings below
+    s.set_confidence_threshold(30.0)
+    s.reset()
+    fresh = Session(n_components=3)
+    assert s.default_confidence_threshold == fresh.default_confidence_threshold != initial
+    assert s.confidence_threshold == fresh.confidence_threshold
+    # A session recorded mid-way replays ``reset`` with the same default threshold.
+    replayed = Session(**s.settings)
+    replayed.move_frame("dust_1", x=0.7)
+    replayed.set_observed("dust_2", False)
+    for event in s.events[mark:]:
+        replayed.apply(event.name, event.args)
+    assert replayed.confidence_threshold == s.confidence_threshold
+    np.testing.assert_array_equal(replayed.confidence_gate, s.confidence_gate)
 
 
 def test_flow_tube_geometry() -> None:

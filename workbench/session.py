@@ -36,6 +36,8 @@ import numpy as np
 import trimesh
 
 from workbench.model import TPGMM, Reproduction, select_n_components
+from workbench.model.reproduction import COVARIANCES, FUSIONS
+from workbench.model.tpgmm import E_STEPS
 from workbench.tasks import dust
 from workbench.tube import flow_tube
 
@@ -54,9 +56,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-E_STEPS = ("paper", "frames")
-FUSIONS = ("components", "frames")
-COVARIANCES = ("paper", "moment")
 MAX_COMPONENTS = 20
 """Largest number of Gaussian components a Session accepts."""
 MAX_REG = 1.0
@@ -346,8 +345,7 @@ class Session:
         self.model_selection = None
         """The last :meth:`select_model_size` result (``ModelSelection``) or None."""
         self._set_interactive_defaults()
-        self._default_threshold = self._initial_threshold()
-        self._threshold = self._default_threshold
+        self._threshold = self.default_confidence_threshold
 
     # -- state (read-only views) ------------------------------------------------------------
     @property
@@ -413,7 +411,38 @@ class Session:
 
     @property
     def default_confidence_threshold(self) -> float:
-        return self._default_threshold
+        """The threshold :meth:`reset` restores (and a new Session starts with): one decade below
+        the least precise step of the *current* model with every frame at its default pose and
+        observed throughout, rounded down to a tenth -- nothing is gated until information goes
+        missing.
+
+        It is derived from the current dataset, model and reproduction settings only (not from
+        the construction-time model, not from the frames' current poses), so replaying a
+        session's events -- even of a session recorded mid-way, after refits -- restores the
+        same value at every ``reset``. Cached until the dataset or model changes.
+        """
+        with self._lock:
+            key = (self._versions.dataset, self._versions.model)
+            cached = self._cache.get("default_threshold")
+            if cached is not None and cached[0] == key:
+                return cached[1]
+            if self._is_default_state():
+                log10 = self.log10_precision  # the (cached) reproduction is the default one
+            else:
+                poses = self._default_frames()[0]
+                available = np.ones((len(self._t), len(self.frame_names)), dtype=bool)
+                task = dust.task_parameters(
+                    poses, self._t, available=dict(zip(self.frame_names, available.T, strict=True)),
+                    reference_yaws=self._reference_yaws,
+                )
+                rep = self._model.reproduce(
+                    self._t, task, fusion=self._settings["fusion"],
+                    covariance=self._settings["covariance"],
+                )
+                log10 = rep.log_precision / math.log(10.0)
+            value = math.floor((float(np.min(log10)) - 1.0) * 10.0) / 10.0
+            self._cache["default_threshold"] = (key, value)
+            return value
 
     @property
     def dataset_path(self) -> str | None:
@@ -470,7 +499,14 @@ class Session:
         """Repeat an operation from its event ``name`` and ``args`` (used by replay)."""
         if name not in OPERATIONS:
             raise ValueError(f"unknown operation {name!r}; known operations are {list(OPERATIONS)}")
-        args = dict(args or {})
+        if args is None:
+            args = {}
+        if not isinstance(args, Mapping):
+            raise ValueError(
+                f"bad arguments for {name}: {args!r}; give a mapping of keyword arguments, "
+                f"e.g. {{'t': 1.0}}"
+            )
+        args = dict(args)
         try:
             return getattr(self, name)(**args)
         except TypeError as error:
@@ -550,10 +586,16 @@ class Session:
 
         ``n_components``, ``reg``, ``e_step``, ``random_state`` refit (the EM runs outside the
         session lock, so other operations stay responsive); ``fusion`` and ``covariance`` only
-        recompute the reproduction. Fitting is deterministic, so settings equal to the current
-        ones reuse the current model. The event's args are the full settings afterwards.
+        recompute the reproduction, at once, even while another refit's EM runs (it then lands
+        with the reproduction settings changed meanwhile). Fitting is deterministic, so settings
+        equal to the current ones reuse the current model. The event's args are the full
+        settings afterwards.
         """
         changes = _check_settings(settings)
+        with self._lock:
+            if _fit_key({**self._settings, **changes}) == _fit_key(self._settings):
+                self._apply_settings(changes, None)  # nothing to fit: never wait for a fit
+                return
         with self._fit_lock:
             with self._lock:
                 new = {**self._settings, **changes}
@@ -566,13 +608,21 @@ class Session:
                     raise ValueError(
                         "the demonstrations changed while the model was being fitted; refit again"
                     )
-                if fitted is not None:
-                    self._model, self._bic = fitted
-                reproduce_changed = any(new[k] != self._settings[k] for k in REPRODUCE_SETTINGS)
-                self._settings = new
-                if needs_fit or reproduce_changed:
-                    self._bump(model=True)
-                self._emit("refit", dict(new))
+                self._apply_settings(changes, fitted)
+
+    def _apply_settings(self, changes: Mapping[str, Any], fitted: FittedModel | None) -> None:
+        """Apply validated setting ``changes`` (and the model fitted for them) and emit the
+        event; hold ``self._lock``. The fit settings only change under ``_fit_lock``, so the
+        current settings merged with ``changes`` are the ones ``fitted`` was fitted for, and the
+        reproduction settings changed during the fit are kept unless ``changes`` names them."""
+        new = {**self._settings, **changes}
+        if fitted is not None:
+            self._model, self._bic = fitted
+        reproduce_changed = any(new[k] != self._settings[k] for k in REPRODUCE_SETTINGS)
+        self._settings = new
+        if fitted is not None or reproduce_changed:
+            self._bump(model=True)
+        self._emit("refit", dict(new))
 
     def fit(self, **settings: Any) -> None:
         """Alias of :meth:`refit` (issue 3 names both): change settings and refit if needed."""
@@ -583,7 +633,7 @@ class Session:
         confidence threshold. The dataset and model settings are kept."""
         with self._lock:
             self._set_interactive_defaults()
-            self._threshold = self._default_threshold
+            self._threshold = self.default_confidence_threshold
             self._bump(frames=True, time=True, threshold=True)
             self._emit("reset", {})
 
@@ -715,21 +765,24 @@ class Session:
         return np.array([np.interp(t, rep.t, rep.mean[:, i]) for i in range(rep.mean.shape[1])])
 
     # -- internals ------------------------------------------------------------------------------
-    def _set_interactive_defaults(self) -> None:
+    def _default_frames(self) -> tuple[dict, dict, dict]:
+        """Default ``(poses, observed, windows)`` of the frames."""
         poses = dust.default_poses()
-        self._poses = {
-            n: (float(poses[n][0]), float(poses[n][1]), _wrap_angle(float(poses[n][2])))
-            for n in self.frame_names
-        }
-        self._observed = {n: True for n in self.frame_names}
-        self._windows = {n: (0.0, self.duration) for n in self.frame_names}
-        self._time = 0.0
+        return (
+            {
+                n: (float(poses[n][0]), float(poses[n][1]), _wrap_angle(float(poses[n][2])))
+                for n in self.frame_names
+            },
+            {n: True for n in self.frame_names},
+            {n: (0.0, self.duration) for n in self.frame_names},
+        )
 
-    def _initial_threshold(self) -> float:
-        """Default gate: one decade below the least precise step with every frame observed,
-        rounded down to a tenth -- nothing is gated until information goes missing."""
-        value = float(np.min(self.log10_precision)) - 1.0
-        return math.floor(value * 10.0) / 10.0
+    def _is_default_state(self) -> bool:
+        return (self._poses, self._observed, self._windows) == self._default_frames()
+
+    def _set_interactive_defaults(self) -> None:
+        self._poses, self._observed, self._windows = self._default_frames()
+        self._time = 0.0
 
     def _check_frame(self, name: Any, movable: bool = True) -> None:
         if name not in self.frame_names:
@@ -778,9 +831,9 @@ class Session:
         fitted = MODEL_CACHE.get(key) if self._use_cache else None
         if fitted is None:
             fitted = self._run(_fit_model, demoset.demos, {k: settings[k] for k in FIT_SETTINGS})
+            self.stats["fits"] += 1  # only fits that really ran (not cache hits)
             if self._use_cache:
                 MODEL_CACHE.put(key, fitted)
-        self.stats["fits"] += 1
         return fitted
 
     def _run(self, function: Callable, *args: Any, **kwargs: Any) -> Any:

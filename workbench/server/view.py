@@ -457,12 +457,12 @@ class ClientView:
         self.request_render()
 
     def _on_refit(self, _event: Any) -> None:
+        # Only the fit settings: fusion and covariance apply as soon as their dropdowns change
+        # (also while this fit runs), and this refit must not undo such a change when it lands.
         settings = dict(
             n_components=int(round(float(self.k_field.value))),
             reg=float(self.reg_field.value),
             e_step=self.e_step_field.value,
-            fusion=self.fusion_field.value,
-            covariance=self.covariance_field.value,
         )
         self._run_background(
             f"Fitting K={settings['n_components']}...", lambda: self.session.refit(**settings)
