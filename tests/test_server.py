@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 import viser
+from test_session import HeldExecutor
 
 from workbench.server import ClientView, WorkbenchApp, geometry, is_loopback, plots
 from workbench.server.app import CAMERA_TARGET, TABLE_CENTRE
@@ -279,29 +280,56 @@ def test_two_clients_are_independent(app: WorkbenchApp) -> None:
 
 def test_background_refit_keeps_dragging_responsive(conn: Connection) -> None:
     view, s = conn.view, conn.session
-    view.k_field.value = 11
-    view.reg_field.value = 3e-4
-    view.refit_button.value = True  # click
-    assert view.busy and view.refit_button.disabled
-    assert "Fitting K=11" in view.status.content
-    drags_during_fit = 0
-    x = 0.5
-    while view.busy:
-        x = 0.5 if x > 0.6 else x + 0.01
-        start = time.perf_counter()
-        view.handle_drag("dust_1", (x, 0.2, 0.0), geometry.yaw_to_wxyz(0.4))
-        assert time.perf_counter() - start < 1.0
-        if view.busy:
-            drags_during_fit += 1
+    executor = HeldExecutor()  # the fit stays in progress until this test releases it
+    s.fit_executor = executor
+    executor.hold()
+    try:
+        view.k_field.value = 11
+        view.reg_field.value = 3e-4
+        view.refit_button.value = True  # click
+        assert view.busy and view.refit_button.disabled
+        assert "Fitting K=11" in view.status.content
+        assert executor.started.wait(60), "the refit did not reach the fit executor"
+        renders = view.render_count
+        for x in np.linspace(0.5, 0.6, 6):
+            view.handle_drag("dust_1", (float(x), 0.2, 0.0), geometry.yaw_to_wxyz(0.4))
+            assert s.poses["dust_1"][0] == pytest.approx(x)
             assert s.model.n_components == 6  # the previous model serves until the new one lands
+        assert view.busy and view.refit_button.disabled  # the fit is still held
+        assert view.render_count >= renders + 6
+        np.testing.assert_allclose(view.tube.vertices, s.tube.vertices, atol=1e-6)
+    finally:
+        executor.release()
     conn.settle(lambda: s.model.n_components == 11)
-    assert drags_during_fit >= 1
+    executor.shutdown()
     assert s.settings["reg"] == 3e-4
     assert "K = 11" in view.fit_info.content
     assert f"BIC {s.bic:,.0f}" in view.fit_info.content
     assert s.bic == pytest.approx(s.model.bic(s.demoset.demos))
     assert not view.refit_button.disabled and view.status.content.endswith("Ready.")
     assert view.k_field.value == 11
+    assert s.poses["dust_1"][0] == pytest.approx(0.6)
+
+
+def test_reproduce_setting_applies_while_a_refit_runs(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    executor = HeldExecutor()
+    s.fit_executor = executor
+    executor.hold()
+    tube = view.tube.vertices.copy()
+    try:
+        view.k_field.value = 7
+        view.refit_button.value = True
+        assert executor.started.wait(60)
+        view.fusion_field.value = "frames"
+        assert _wait_until(lambda: s.settings["fusion"] == "frames"), "fusion waited for the fit"
+        assert _wait_until(lambda: not np.allclose(view.tube.vertices, tube))  # redrawn
+        assert view.busy and s.model.n_components == 6  # the fit is still held
+    finally:
+        executor.release()
+    conn.settle(lambda: s.model.n_components == 7)
+    executor.shutdown()
+    assert s.settings["fusion"] == "frames" and view.fusion_field.value == "frames"
 
 
 def test_bic_panel_marks_best_k(conn: Connection) -> None:
@@ -376,11 +404,12 @@ def test_play_pause(conn: Connection) -> None:
     conn.settle(lambda: s.time >= 0.3, timeout=10)
     view.play_button.value = True
     assert view.play_button.label == "Play"
-    time.sleep(0.15)
+    player = view._player
+    player.join(10)  # paused: the playback thread ends (after at most one more step)
+    assert not player.is_alive()
     t = s.time
-    time.sleep(0.15)
-    assert s.time == t
-    conn.settle(lambda: view.time_slider.value == pytest.approx(s.time))
+    conn.settle(lambda: view.time_slider.value == pytest.approx(t))
+    assert s.time == t and s.events[-1].name == "set_time"
 
 
 def test_disconnect_closes_view(app: WorkbenchApp) -> None:
