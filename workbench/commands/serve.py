@@ -45,15 +45,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def recording_hook(sessions_dir: str) -> Callable[[Any], Any] | None:
-    """``on_session`` hook that records each Session (None if ``workbench.recording`` is missing).
+def recording_hook(sessions_dir: str) -> Callable[[Any], Any]:
+    """``on_session`` hook that records each Session under ``sessions_dir``.
 
     The returned hook gives back an object whose ``close()`` stops that Session's recording.
     """
-    try:
-        from workbench import recording
-    except ImportError:
-        return None
+    from workbench import recording
 
     class _Recording:
         def __init__(self, session: Any) -> None:
@@ -83,12 +80,7 @@ def run(args: argparse.Namespace) -> int:
     # every browser tab opens instantly.
     Session(dataset=dataset, n_components=args.n_components)
 
-    hook = None
-    if not args.no_record:
-        hook = recording_hook(args.sessions_dir)
-        if hook is None:
-            print("workbench serve: workbench.recording is not available; not recording",
-                  file=sys.stderr)
+    hook = None if args.no_record else recording_hook(args.sessions_dir)
     if not is_loopback(args.host):
         print(
             f"workbench serve: warning: binding {args.host!r} makes the workbench reachable from "
