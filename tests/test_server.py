@@ -442,6 +442,7 @@ def _wait_until(predicate, timeout: float = 30.0) -> bool:
     return True
 
 
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection:UserWarning")
 def test_tab_closed_while_its_session_is_built_leaks_nothing() -> None:
     building, release = threading.Event(), threading.Event()
     hooks: list[Hook] = []
