@@ -31,6 +31,7 @@ __all__ = [
     "save_dataset",
     "save_model",
     "sidecar_path",
+    "to_json",
     "write_sidecar",
 ]
 
@@ -64,23 +65,33 @@ def _npz_path(path: str | Path, what: str) -> Path:
     return path
 
 
-def _to_json(value: object) -> object:
-    """Numpy scalars and arrays, tuples and Paths to plain JSON types; reject non-finite floats."""
+def to_json(value: object) -> object:
+    """Plain JSON values from numpy scalars/arrays, tuples, Paths and mappings (keys as str).
+
+    The one converter of the package (sidecars here, ``events.jsonl`` and the rerun event log in
+    :mod:`workbench.recording`): strict, so what is written is standard JSON that reads back as
+    it was.
+
+    Raises
+    ------
+    ValueError
+        For a non-finite float (NaN or +-inf has no JSON spelling) or a value of another type.
+    """
     if isinstance(value, Mapping):
-        return {str(k): _to_json(v) for k, v in value.items()}
+        return {str(k): to_json(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_to_json(v) for v in value]
+        return [to_json(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _to_json(value.tolist())
+        return to_json(value.tolist())
     if isinstance(value, np.generic):
-        return _to_json(value.item())
+        return to_json(value.item())
     if isinstance(value, Path):
         return str(value)
     if isinstance(value, float) and not math.isfinite(value):
-        raise ValueError(f"cannot store the non-finite number {value} in a JSON sidecar")
+        raise ValueError(f"cannot store the non-finite number {value} as JSON (it has no JSON spelling)")
     if value is None or isinstance(value, bool | int | float | str):
         return value
-    raise ValueError(f"cannot store a {type(value).__name__} in a JSON sidecar: {value!r}")
+    raise ValueError(f"cannot store a {type(value).__name__} as JSON: {value!r}")
 
 
 def _dumps(value: object, level: int = 0) -> str:
@@ -98,12 +109,12 @@ def write_sidecar(path: str | Path, sidecar: Mapping) -> Path:
     """Write ``sidecar`` as JSON beside ``path`` (same stem, ``.json``); returns the sidecar's path."""
     side = sidecar_path(path)
     side.parent.mkdir(parents=True, exist_ok=True)
-    side.write_text(_dumps(_to_json(sidecar)) + "\n", encoding="utf-8")
+    side.write_text(_dumps(to_json(sidecar)) + "\n", encoding="utf-8")
     return side
 
 
 def _write_pair(path: Path, arrays: Mapping[str, np.ndarray], sidecar: Mapping) -> None:
-    text = _dumps(_to_json(sidecar))
+    text = _dumps(to_json(sidecar))
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "wb") as handle:  # a file object: numpy must not append another .npz
         np.savez_compressed(handle, **arrays)

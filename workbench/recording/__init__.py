@@ -21,9 +21,9 @@ checked against the recorded hash) and optionally writes a regenerated ``.rrd``.
 
 Modules (each imports only modules listed above it, never names from this ``__init__``):
 
-- :mod:`~workbench.recording.jsonable`: plain JSON values and one JSON line
 - :mod:`~workbench.recording.provenance`: dataset file and content hashes
-- :mod:`~workbench.recording.events`: the ``events.jsonl`` format, its writer and reader
+- :mod:`~workbench.recording.events`: the ``events.jsonl`` format, its writer and reader (JSON
+  values via :func:`workbench.io.to_json`, strict: the Session accepts finite numbers only)
 - :mod:`~workbench.recording.catalog`: the sessions directory (new folders, list, resolve)
 - :mod:`~workbench.recording.snapshot`: what the rerun logger needs from one event
 - :mod:`~workbench.recording.rerun_log`: ``session.rrd`` (entities, timelines, blueprint)

@@ -20,9 +20,9 @@ from pathlib import Path
 from typing import Any
 
 from workbench import __version__
-from workbench.recording.jsonable import dumps, jsonable
+from workbench.io import to_json
 from workbench.recording.provenance import dataset_path, dataset_record
-from workbench.session import OPERATIONS
+from workbench.session import OPERATIONS, Event, Session
 
 FORMAT = "tpgmm-workbench-session"
 FORMAT_VERSION = 1
@@ -31,24 +31,33 @@ FSYNC_INTERVAL = 0.25
 """Seconds between background fsyncs of ``events.jsonl`` (a SIGKILL loses nothing written)."""
 
 
+def dumps(obj: Any) -> bytes:
+    """``obj`` as one compact JSON line (UTF-8, trailing newline), via :func:`workbench.io.to_json`.
+
+    Strict: NaN/inf or an unknown type raise ValueError. The recorder never meets one, because the
+    Session accepts finite numbers only (poses, windows, time, threshold, settings).
+    """
+    return (json.dumps(to_json(obj), allow_nan=False, separators=(",", ":")) + "\n").encode()
+
+
 def _utc_iso(unix: float) -> str:
     return _dt.datetime.fromtimestamp(unix, _dt.UTC).isoformat(timespec="milliseconds")
 
 
-def session_state(session: Any) -> dict:
+def session_state(session: Session) -> dict:
     """The user-visible state that events change (what replay must restore before events)."""
-    return jsonable(
+    return to_json(
         {
             "poses": dict(session.poses),
             "observed": dict(session.observed),
-            "windows": dict(getattr(session, "windows", {}) or {}),
-            "time": float(getattr(session, "time", 0.0)),
-            "confidence_threshold": getattr(session, "confidence_threshold", None),
+            "windows": dict(session.windows),
+            "time": float(session.time),
+            "confidence_threshold": float(session.confidence_threshold),
         }
     )
 
 
-def header(session: Any, session_id: str, started: float, rrd: str | None) -> dict:
+def header(session: Session, session_id: str, started: float, rrd: str | None) -> dict:
     """The first line of ``events.jsonl``."""
     return {
         "kind": "header",
@@ -59,21 +68,21 @@ def header(session: Any, session_id: str, started: float, rrd: str | None) -> di
         "session_id": session_id,
         "started": started,
         "started_utc": _utc_iso(started),
-        "dataset": dataset_record(dataset_path(session), getattr(session, "demoset", None)),
-        "settings": jsonable(dict(getattr(session, "settings", {}) or {})),
+        "dataset": dataset_record(dataset_path(session), session.demoset),
+        "settings": to_json(dict(session.settings)),
         "initial_state": session_state(session),
-        "prior_events": len(getattr(session, "events", ()) or ()),
+        "prior_events": len(session.events),
         "rrd": rrd,
     }
 
 
-def event_line(event: Any, session: Any) -> dict:
+def event_line(event: Event, session: Session) -> dict:
     """The ``events.jsonl`` line of an accepted Session ``event`` (after the session applied it)."""
     line: dict[str, Any] = {
         "seq": int(event.seq),
         "time": float(event.time),
         "name": str(event.name),
-        "args": jsonable(dict(event.args)),
+        "args": to_json(dict(event.args)),
     }
     if event.name == "load_demonstrations":
         line["dataset"] = dataset_record(dataset_path(session), session.demoset)
@@ -94,7 +103,16 @@ def footer(n_events: int, last_seq: int | None, rrd_error: BaseException | None 
 
 
 class EventFile:
-    """``events.jsonl``: one ``os.write`` per line on an O_APPEND descriptor, background fsync."""
+    """``events.jsonl``: one ``os.write`` per line on an O_APPEND descriptor, background fsync.
+
+    Writers only take the lock around ``os.write`` (a few microseconds). The background thread
+    fsyncs a duplicate of the descriptor (``os.dup``, taken under the lock) *outside* the lock, so
+    an event written while a slow disk is syncing never waits for it (events are written inside
+    ``Session._emit``, with the session's lock held). A line is in the kernel's page cache as soon
+    as its ``write`` returns, so a SIGKILL loses at most the line being written; the fsyncs only
+    bound what a power loss can take. ``close`` fsyncs and closes the descriptor; an fsync still
+    in flight on the duplicate finishes on its own descriptor.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -102,6 +120,8 @@ class EventFile:
         self._lock = threading.Lock()
         self._dirty = threading.Event()
         self._closed = False
+        self.fsync_error: OSError | None = None
+        """The last error of a background fsync (the writes go on), or None."""
         self._thread = threading.Thread(target=self._fsync_loop, name="events-fsync", daemon=True)
         self._thread.start()
 
@@ -122,7 +142,13 @@ class EventFile:
                 if self._closed:
                     return
                 self._dirty.clear()
-                os.fsync(self._fd)
+                fd = os.dup(self._fd)  # same open file: fsync-ing it syncs events.jsonl
+            try:
+                os.fsync(fd)  # outside the lock: writers never wait for the disk
+            except OSError as error:  # pragma: no cover - disk errors; the writes go on
+                self.fsync_error = error
+            finally:
+                os.close(fd)
             _time.sleep(FSYNC_INTERVAL)
 
     def close(self) -> None:
@@ -130,9 +156,12 @@ class EventFile:
             if self._closed:
                 return
             self._closed = True
-            os.fsync(self._fd)
-            os.close(self._fd)
+            fd = self._fd
         self._dirty.set()
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         self._thread.join(timeout=5)
 
 

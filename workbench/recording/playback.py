@@ -9,9 +9,9 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from workbench.io import to_json
 from workbench.recording.catalog import resolve_session
 from workbench.recording.events import read_events, session_state
-from workbench.recording.jsonable import jsonable
 from workbench.recording.provenance import demoset_sha256, file_sha256
 from workbench.recording.rerun_log import RerunLogger
 from workbench.recording.snapshot import SnapshotTaker
@@ -58,7 +58,7 @@ def _session_kwargs(session_cls: type, settings: Mapping) -> dict:
 
 def _restore_state(session: Any, state: Mapping) -> None:
     """Bring a fresh session to a recorded ``initial_state`` (sessions recorded mid-way)."""
-    if session_state(session) == jsonable(state):
+    if session_state(session) == to_json(state):
         return
     for name, pose in state.get("poses", {}).items():
         if list(session.poses[name]) != list(pose):
@@ -75,8 +75,8 @@ def _restore_state(session: Any, state: Mapping) -> None:
     if float(session.time) != float(state.get("time", session.time)):
         session.set_time(state["time"])
     restored = session_state(session)
-    if restored != jsonable(state):
-        differ = sorted(k for k in restored if restored[k] != jsonable(state).get(k))
+    if restored != to_json(state):
+        differ = sorted(k for k in restored if restored[k] != to_json(state).get(k))
         raise ValueError(f"could not restore the recorded initial state on replay ({differ} differ)")
 
 

@@ -33,7 +33,7 @@ def demoset_sha256(demoset: Any) -> str:
 
 def dataset_path(session: Any) -> Path | None:
     """The session's dataset file, resolved (None if it has none)."""
-    path = getattr(session, "dataset_path", None)
+    path = session.dataset_path
     return None if path is None else Path(path).resolve()
 
 

@@ -7,7 +7,6 @@ closes it (footer, finished rrd); recorders still open are closed cleanly at int
 from __future__ import annotations
 
 import atexit
-import contextlib
 import os
 import queue
 import threading
@@ -22,12 +21,6 @@ from workbench.recording.snapshot import Snapshot, SnapshotTaker
 
 MAX_BACKLOG = 256
 """Snapshots the background rerun logger may fall behind by before an event waits for it."""
-
-
-def _session_lock(session: Any) -> Any:
-    """The Session's (re-entrant) lock, or a no-op context for sessions without one."""
-    lock = getattr(session, "lock", None)
-    return lock if lock is not None else contextlib.nullcontext()
 
 
 class Recorder:
@@ -72,7 +65,7 @@ class Recorder:
             self._worker.start()
         # Header, initial snapshot and subscription under the session's lock: no event can slip
         # in between (the Session notifies subscribers while holding it).
-        with _session_lock(session):
+        with session.lock:
             started = _time.time()
             self.events.write(header(session, self.session_id, started, RRD_FILE if rrd else None))
             if self.logger is not None:
@@ -88,47 +81,81 @@ class Recorder:
             self.events.write(line)
             self._n_events += 1
             self._last_seq = line["seq"]
-            if self.logger is not None:
-                self._submit(
-                    self._snapshots.take(event.seq, event.time, event.name, event.args, session)
-                )
+            if self.logger is not None and self._error is None:
+                try:
+                    snap = self._snapshots.take(event.seq, event.time, event.name, event.args, session)
+                except Exception as error:  # the rerun side only: events.jsonl goes on
+                    self._error = error
+                    return
+                self._submit(snap)
+
+    @property
+    def rrd_error(self) -> BaseException | None:
+        """The error that stopped the rerun side, or None.
+
+        Once set, snapshots are no longer taken or queued (``session.rrd`` ends there; replay
+        regenerates it) while every event is still written to ``events.jsonl``; the footer
+        records it as ``rrd_error``.
+        """
+        return self._error
 
     def _submit(self, snap: Snapshot) -> None:
+        if self._error is not None:
+            return
         if self._queue is None:
-            self.logger.log(snap)
-            self.logger.flush()
-        else:
-            self._queue.put(snap)
+            try:
+                self.logger.log(snap)
+                self.logger.flush()
+            except Exception as error:  # keep recording events; report at close
+                self._error = error
+        elif not self._put(snap):
+            self._error = RuntimeError("the rerun logger thread stopped; session.rrd ends here")
+
+    def _put(self, item: Snapshot | None) -> bool:
+        """Queue ``item`` for the worker; False (not queued) if the worker thread is gone."""
+        assert self._queue is not None and self._worker is not None
+        while True:
+            try:
+                self._queue.put(item, timeout=0.5)
+                return True
+            except queue.Full:
+                if not self._worker.is_alive():
+                    return False
 
     def _work(self) -> None:
+        """Log queued snapshots in batches, one flush per batch. After an error nothing is logged
+        any more, but the queue is still drained, so a producer never blocks on a full queue."""
         assert self._queue is not None and self.logger is not None
         while True:
-            item = self._queue.get()
-            batch = [item]
+            batch = [self._queue.get()]
             while True:  # drain what is waiting, then flush once per batch
                 try:
                     batch.append(self._queue.get_nowait())
                 except queue.Empty:
                     break
-            stop = False
-            for snap in batch:
-                if snap is None:
-                    stop = True
-                    continue
-                try:
-                    self.logger.log(snap)
-                except Exception as error:  # keep recording events; report at close
-                    self._error = error
-            self.logger.flush()
-            for _ in batch:
-                self._queue.task_done()
-            if stop:
+            try:
+                if self._error is None:
+                    for snap in batch:
+                        if snap is not None:
+                            self.logger.log(snap)
+                    self.logger.flush()
+            except Exception as error:  # keep recording events; report at close
+                self._error = error
+            finally:
+                for _ in batch:
+                    self._queue.task_done()
+            if any(snap is None for snap in batch):
                 return
 
     def wait(self) -> None:
-        """Block until every submitted event has been logged to rerun and flushed."""
-        if self._queue is not None:
-            self._queue.join()
+        """Block until every submitted event has been logged to rerun and flushed (or dropped
+        after an error of the rerun side); returns at once if the worker thread is gone."""
+        if self._queue is None:
+            return
+        done = self._queue.all_tasks_done
+        with done:
+            while self._queue.unfinished_tasks and self._worker.is_alive():
+                done.wait(timeout=0.5)
 
     @property
     def n_events(self) -> int:
@@ -142,10 +169,14 @@ class Recorder:
             self._closed = True
         self._unsubscribe()
         if self._worker is not None:
-            self._queue.put(None)
-            self._worker.join()
+            if self._put(None):
+                self._worker.join()
         if self.logger is not None:
-            self.logger.close()
+            try:
+                self.logger.close()
+            except Exception as error:  # a broken rrd must not cost the footer
+                if self._error is None:
+                    self._error = error
         self.events.write(footer(self._n_events, self._last_seq, self._error))
         self.events.close()
         with _RECORDERS_LOCK:

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.recording.jsonable import jsonable
+from workbench.io import to_json
 from workbench.recording.snapshot import Snapshot, positions
 from workbench.tasks.dust import FRAME_COLORS, TABLE_HEIGHT
 
@@ -165,7 +165,7 @@ class RerunLogger:
         rec.set_time("wall_time", timestamp=snap.time)
         rec.set_time("time", duration=0.0)
         text = "recording started" if snap.seq < 0 else f"#{snap.seq} {snap.name}"
-        rec.log("events", rr.TextLog(f"{text} {json.dumps(jsonable(snap.args))}", level="INFO"))
+        rec.log("events", rr.TextLog(f"{text} {json.dumps(to_json(snap.args))}", level="INFO"))
         if snap.poses != self._poses or snap.observed != self._observed:
             self._log_frames(snap)
         if snap.model_text is not None:

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from workbench.session import Session
 
 _MODEL_EVENTS = frozenset({"refit", "reset", "load_demonstrations", "select_model_size"})
 """Events after which the model text is taken again even if the model object is the same."""
@@ -43,30 +46,28 @@ class Snapshot:
     demos: tuple[np.ndarray, ...] | None = None
 
 
-def model_text(session: Any) -> str:
+def model_text(session: Session) -> str:
     """Markdown of the session's model settings and fitted parameters."""
     lines = ["# TP-GMM model", "", "## Settings", ""]
-    for key, value in (getattr(session, "settings", {}) or {}).items():
+    for key, value in session.settings.items():
         lines.append(f"- `{key}` = {value!r}")
-    model = getattr(session, "model", None)
-    if model is not None and hasattr(model, "priors_"):
-        names = list(session.frame_names)
-        lines += ["", "## Fit", ""]
-        for attr in ("n_iter_", "converged_", "log_likelihood_"):
-            if hasattr(model, attr):
-                lines.append(f"- `{attr}` = {getattr(model, attr)!r}")
-        with np.printoptions(precision=4, suppress=True, linewidth=120):
-            lines += ["", "## Priors", "", f"    {np.asarray(model.priors_)}", ""]
-            means = np.asarray(model.means_)
-            covs = np.asarray(model.covariances_)
-            for j in range(means.shape[0]):
-                name = names[j] if j < len(names) else str(j)
-                lines += [f"## Frame `{name}`", "", "means (K, d):", ""]
-                lines += ["    " + row for row in str(means[j]).splitlines()]
-                std = np.sqrt(np.clip(np.diagonal(covs[j], axis1=-2, axis2=-1), 0.0, None))
-                lines += ["", "standard deviations (K, d):", ""]
-                lines += ["    " + row for row in str(std).splitlines()]
-                lines.append("")
+    model = session.model
+    names = list(session.frame_names)
+    lines += ["", "## Fit", ""]
+    for attr in ("n_iter_", "converged_", "log_likelihood_"):
+        lines.append(f"- `{attr}` = {getattr(model, attr)!r}")
+    with np.printoptions(precision=4, suppress=True, linewidth=120):
+        lines += ["", "## Priors", "", f"    {np.asarray(model.priors_)}", ""]
+        means = np.asarray(model.means_)
+        covs = np.asarray(model.covariances_)
+        for j in range(means.shape[0]):
+            name = names[j] if j < len(names) else str(j)
+            lines += [f"## Frame `{name}`", "", "means (K, d):", ""]
+            lines += ["    " + row for row in str(means[j]).splitlines()]
+            std = np.sqrt(np.clip(np.diagonal(covs[j], axis1=-2, axis2=-1), 0.0, None))
+            lines += ["", "standard deviations (K, d):", ""]
+            lines += ["    " + row for row in str(std).splitlines()]
+            lines.append("")
     return "\n".join(lines)
 
 
@@ -79,18 +80,18 @@ class SnapshotTaker:
         self._model: Any = None
         self._demoset: Any = None
 
-    def take(self, seq: int, time: float, name: str, args: dict, session: Any) -> Snapshot:
+    def take(self, seq: int, time: float, name: str, args: dict, session: Session) -> Snapshot:
         rep = session.reproduction
         gate = np.array(session.confidence_gate, dtype=bool, copy=True)
         rep_changed = rep is not self._reproduction
         gate_changed = self._gate is None or not np.array_equal(gate, self._gate)
-        model = getattr(session, "model", None)
+        model = session.model
         model_changed = (
             self._reproduction is None or model is not self._model or name in _MODEL_EVENTS
         )
-        demoset = getattr(session, "demoset", None)
+        demoset = session.demoset
         demos = None
-        if demoset is not None and demoset is not self._demoset:
+        if demoset is not self._demoset:
             demos = tuple(positions(np.asarray(d.data)[:, 1:]) for d in demoset.demos)
         self._reproduction, self._gate, self._model, self._demoset = rep, gate, model, demoset
         return Snapshot(
@@ -101,9 +102,9 @@ class SnapshotTaker:
             frame_names=tuple(session.frame_names),
             poses={k: tuple(float(x) for x in v) for k, v in session.poses.items()},
             observed={k: bool(v) for k, v in session.observed.items()},
-            windows={k: tuple(v) for k, v in (getattr(session, "windows", {}) or {}).items()},
-            cursor=float(getattr(session, "time", 0.0)),
-            threshold=getattr(session, "confidence_threshold", None),
+            windows={k: tuple(v) for k, v in session.windows.items()},
+            cursor=float(session.time),
+            threshold=float(session.confidence_threshold),
             reproduction=rep if rep_changed else None,
             gate=gate if gate_changed else None,
             model_text=model_text(session) if model_changed else None,
