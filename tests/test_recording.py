@@ -13,7 +13,7 @@ from rerun.chunk import RrdReader
 
 from workbench import cli, recording
 from workbench.io import save_dataset
-from workbench.session import Session
+from workbench.session import MODEL_CACHE, Session
 from workbench.tasks.dust import generate_dataset
 
 
@@ -159,7 +159,9 @@ def test_rrd_holds_the_entities_and_the_session_outputs(live):
 def test_replay_reproduces_the_live_outputs(live, tmp_path):
     session, folder, _ = live
     out = tmp_path / "replay.rrd"
+    MODEL_CACHE.clear()  # the replay refits: fitting is deterministic, not a shared model object
     again = recording.replay(folder, rrd=out)
+    assert again.model is not session.model
     a, b = session.reproduction, again.reproduction
     for name in ("t", "mean", "covariance", "weights", "importance", "log_precision"):
         np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=0, atol=1e-12)
