@@ -36,6 +36,13 @@ class Recorder:
     threaded : bool
         Log to rerun on a background thread (the calling thread only writes the event line and
         takes a :class:`Snapshot`).
+
+    Notes
+    -----
+    If the rerun side fails (taking a snapshot, logging, flushing or finishing ``session.rrd``,
+    e.g. a full disk), :attr:`rrd_error` is set, no more snapshots are taken or queued and every
+    event is still written to ``events.jsonl``; :meth:`wait` and :meth:`close` never block on the
+    dead rerun side, and the footer records the error (``rrd_error``).
     """
 
     def __init__(self, session: Any, folder: Path, *, rrd: bool = True, threaded: bool = True):
