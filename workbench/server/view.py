@@ -487,8 +487,8 @@ class ClientView:
         returns becomes the status line."""
         with self._busy_lock:
             self._busy_jobs += 1
-        for button in (self.refit_button, self.bic_button):
-            button.disabled = True
+            for button in (self.refit_button, self.bic_button):
+                button.disabled = True
         self.set_status(message)
 
         def run() -> None:
@@ -502,13 +502,14 @@ class ClientView:
             else:
                 self.set_status(result if isinstance(result, str) else "Ready.")
             finally:
+                # Buttons back and the redraw requested *before* the job stops counting as busy,
+                # so that :meth:`wait_idle` never returns between the two with the result undrawn.
                 with self._busy_lock:
+                    if self._busy_jobs == 1 and not self._closed.is_set():
+                        for button in (self.refit_button, self.bic_button):
+                            button.disabled = False
+                    self.request_render()
                     self._busy_jobs -= 1
-                    idle = self._busy_jobs == 0
-                if idle and not self._closed.is_set():
-                    for button in (self.refit_button, self.bic_button):
-                        button.disabled = False
-                self.request_render()
 
         if self.background:
             self._background.submit(run)
