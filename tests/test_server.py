@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 import viser
-from test_session import HeldExecutor
+from _executors import HeldExecutor
 
 from workbench.server import ClientView, WorkbenchApp, geometry, is_loopback, plots
 from workbench.server.app import CAMERA_TARGET, TABLE_CENTRE

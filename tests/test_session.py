@@ -10,6 +10,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
+from _executors import HeldExecutor
 
 from workbench import io
 from workbench.session import MAX_COMPONENTS, Event, Session, flow_tube
@@ -370,39 +371,6 @@ def test_subscribe_unsubscribe_and_broken_subscriber(session: Session) -> None:
     assert [e.seq for e in s.events] == [0, 1]
     with pytest.raises(ValueError):
         s.subscribe("not callable")
-
-
-class HeldExecutor(ThreadPoolExecutor):
-    """A real one-thread fit executor that, after :meth:`hold`, keeps each job waiting until
-    :meth:`release`: a fit "in progress" for exactly as long as a test needs, with no timing."""
-
-    def __init__(self) -> None:
-        super().__init__(max_workers=1)
-        self.started = threading.Event()
-        """Set when a held job is running (and waiting for :meth:`release`)."""
-        self._holding = False
-        self._release = threading.Event()
-
-    def hold(self) -> None:
-        self._holding = True
-        self._release.clear()
-        self.started.clear()
-
-    def release(self) -> None:
-        self._holding = False
-        self._release.set()
-
-    def submit(self, fn, /, *args, **kwargs):
-        if not self._holding:
-            return super().submit(fn, *args, **kwargs)
-
-        def held():
-            self.started.set()
-            if not self._release.wait(120):
-                raise TimeoutError("the test never released the held fit")
-            return fn(*args, **kwargs)
-
-        return super().submit(held)
 
 
 def test_operations_work_while_a_refit_runs() -> None:
