@@ -223,40 +223,16 @@ def test_pbdlib_fit_and_reproduce_with_task_params(tmp_path, capsys):
     assert main(argv) == 0
     assert "K = 3: 6 iterations, converged" in capsys.readouterr().out
     out = tmp_path / "rep.npz"
-    assert (
-        main(
-            [
-                "reproduce",
-                str(model),
-                "--task-params",
-                str(task_params),
-                "--situation",
-                "2",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
+
+    def reproduce(*extra: str) -> int:
+        return main(["reproduce", str(model), *extra, "--out", str(out)])
+
+    assert reproduce("--task-params", str(task_params), "--situation", "2") == 0
     with np.load(out) as npz:
         assert npz["mean"].shape == (200, 2)
-    assert main(["reproduce", str(model), "--out", str(out)]) == 2
+    assert reproduce() == 2
     assert "--task-params" in capsys.readouterr().err
-    assert (
-        main(
-            [
-                "reproduce",
-                str(model),
-                "--task-params",
-                str(task_params),
-                "--situation",
-                "4",
-                "--out",
-                str(out),
-            ]
-        )
-        == 2
-    )
+    assert reproduce("--task-params", str(task_params), "--situation", "4") == 2  # 4 situations: 0..3
 
 
 def test_python_dash_m_workbench(tmp_path):
