@@ -76,7 +76,8 @@ def constant_runs(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _check_invertible(A: np.ndarray, available: np.ndarray, what: str) -> None:
-    """Raise if an observed frame's ``A`` is singular. Unique matrices only, for speed."""
+    """Raise if an observed frame's ``A`` is singular; checks the first step of each run of equal
+    frames only, for speed."""
     T, P, d, _ = A.shape
     # frames are piecewise constant in time: check the first step of each run of equal frames
     keys = np.where(available[..., None, None], A, np.eye(d)).reshape(T, -1)

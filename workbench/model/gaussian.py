@@ -58,19 +58,6 @@ def spd_solve_identity(matrix: np.ndarray, what: str = "precision") -> np.ndarra
     return np.swapaxes(inv_chol, -1, -2) @ inv_chol
 
 
-def log_gauss_whitened(whitened: np.ndarray, logdet: np.ndarray) -> np.ndarray:
-    """``log N`` from whitened residuals ``(..., d)`` and ``log |cov|`` ``(...)``."""
-    d = whitened.shape[-1]
-    return -0.5 * (np.einsum("...d,...d->...", whitened, whitened) + logdet + d * LOG_2PI)
-
-
-def log_gauss(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
-    """``log N(x | mean, cov)`` broadcast over leading axes; ``x, mean (..., d)``, ``cov (..., d, d)``."""
-    inv_chol, logdet = inverse_cholesky(cov)
-    whitened = np.einsum("...de,...e->...d", inv_chol, x - mean)
-    return log_gauss_whitened(whitened, logdet)
-
-
 def log_gauss_precision(
     x: np.ndarray, mean: np.ndarray, precision: np.ndarray, logdet_precision: np.ndarray
 ) -> np.ndarray:
