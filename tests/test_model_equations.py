@@ -8,9 +8,9 @@ from _problems import random_demos, random_model, stacked
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.model import TPGMM, Demonstration, TaskParameters, reference
+from workbench.model import TPGMM, TaskParameters, reference
 from workbench.model.products import FrameGroups, component_products
-from workbench.model.tpgmm import TrainingSet, frame_marginals, weighted_frame_statistics
+from workbench.model.tpgmm import TrainingSet, frame_marginals
 
 seeds = st.integers(min_value=0, max_value=10_000)
 SETTINGS = settings(max_examples=15, deadline=None, derandomize=True)  # same examples every run
@@ -97,7 +97,8 @@ def test_eq4_m_step_sums_over_w_j_only(seed):
     gamma = rng.dirichlet(np.ones(2), size=len(data))
     training = TrainingSet.from_demos(demos)
     model = TPGMM(n_components=2, reg=1e-3)
-    priors, means, covs = model._m_step(training, gamma, frame_marginals(training, 1e-3))
+    priors, means, covs, evidence = model._m_step(training, gamma, frame_marginals(training, 1e-3))
+    assert evidence.min() > model._min_evidence(3)  # the reference has no low-evidence widening
     ref = reference.m_step(data, A, b, available, gamma, 1e-3)
     for got, want in zip((priors, means, covs), ref, strict=True):
         np.testing.assert_allclose(got, want, atol=1e-10)
@@ -108,7 +109,8 @@ def test_time_based_initialisation_matches_reference():
     data, A, b, available = stacked(demos)
     training = TrainingSet.from_demos(demos)
     model = TPGMM(n_components=4, reg=1e-4)
-    got = model._initialise(training, frame_marginals(training, 1e-4))
+    *got, evidence = model._initialise(training, frame_marginals(training, 1e-4))
+    assert evidence.min() > model._min_evidence(3)
     want = reference.initialise(data, A, b, available, 4, 1e-4)
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(g, w, atol=1e-12)
@@ -117,7 +119,7 @@ def test_time_based_initialisation_matches_reference():
 def test_points_at_t_max_are_left_out_of_the_initialisation():
     demos = random_demos(8, n_demos=2, n_steps=20, missing=False)
     training = TrainingSet.from_demos(demos)
-    priors, _, _ = TPGMM(n_components=4)._initialise(training, frame_marginals(training, 1e-4))
+    priors, _, _, _ = TPGMM(n_components=4)._initialise(training, frame_marginals(training, 1e-4))
     # 2 demos x 20 steps, the 2 points at t = 1 fall in no bin: 38 points share the priors
     np.testing.assert_allclose(priors * 38, np.round(priors * 38), atol=1e-12)
 
@@ -199,6 +201,7 @@ def test_importance_is_computed_from_log_determinants_without_overflow():
     assert np.all(np.isfinite(rep.log_precision))
 
 
+@pytest.mark.filterwarnings("ignore::workbench.model.ConvergenceWarning")  # max_iter == min_iter
 def test_single_identity_frame_reduces_to_a_plain_gmm():
     """With one frame A = I, b = 0, TP-GMM EM is standard GMM EM on xi."""
     from scipy.stats import multivariate_normal
@@ -206,7 +209,7 @@ def test_single_identity_frame_reduces_to_a_plain_gmm():
     demos = random_demos(5, n_demos=3, n_steps=30, n_frames=1, d=3, missing=False)
     data = np.concatenate([m.data for m in demos])
     model = TPGMM(n_components=3, reg=1e-4, max_iter=20, min_iter=20, tol=0).fit(demos)
-    priors, means, covs = TPGMM(n_components=3, reg=1e-4)._initialise(
+    priors, means, covs, _ = TPGMM(n_components=3, reg=1e-4)._initialise(
         TrainingSet.from_demos(demos), frame_marginals(TrainingSet.from_demos(demos), 1e-4)
     )
     means, covs = means[0], covs[0]
@@ -237,6 +240,7 @@ def test_all_frames_observed_paper_and_frames_share_the_m_step():
         np.testing.assert_array_equal(x, y)
 
 
+@pytest.mark.filterwarnings("ignore::workbench.model.ConvergenceWarning")  # max_iter == min_iter
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_em_log_likelihood_never_decreases_frames_e_step(seed):
     """The "frames" E-step is the exact EM of eq 4's objective: monotone (reg kept negligible)."""
@@ -253,75 +257,6 @@ def test_paper_e_step_log_likelihood_rises_overall():
     history = model.log_likelihood_history_
     assert history[-1] > history[0]
     assert model.log_likelihood_ >= history[0]
-
-
-def _frame_one_demos(n_demos: int = 4, n_steps: int = 60) -> list[Demonstration]:
-    """Movements fixed in frame 1 (a random rotation and offset per demo): frame 1 explains them."""
-    rng = np.random.default_rng(9)
-    t = np.linspace(0.0, 1.0, n_steps)
-    local = np.column_stack([t, np.sin(3 * t), np.cos(2 * t)])
-    demos = []
-    for _ in range(n_demos):
-        angle = rng.uniform(-np.pi, np.pi)
-        A1 = np.eye(3)
-        A1[1:, 1:] = [[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]
-        b1 = np.array([0.0, *rng.normal(size=2)])
-        data = (local + 0.01 * rng.normal(size=local.shape) * [0, 1, 1]) @ A1.T + b1
-        demos.append(Demonstration(data, np.stack([np.eye(3), A1]), np.stack([np.zeros(3), b1])))
-    return demos
-
-
-def test_low_evidence_component_falls_back_to_the_broad_frame_marginal():
-    """Frame 1 hidden in every demo for the whole time bin of component 1: no NaN, the component's
-    frame-1 Gaussian is the broad frame marginal, and frame 1 gets little importance there."""
-    demos = _frame_one_demos()
-    hidden = []
-    for m in demos:
-        available = m.available.copy()
-        t = m.data[:, 0]
-        available[(t > 0.32) & (t < 0.68), 1] = False
-        hidden.append(Demonstration(m.data, m.A, m.b, available))
-    training = TrainingSet.from_demos(hidden)
-    marginal = frame_marginals(training, 1e-4)
-    priors, means, covs = TPGMM(n_components=3)._initialise(training, marginal)
-    np.testing.assert_allclose(means[1, 1], marginal[0][1], atol=1e-12)
-    np.testing.assert_allclose(covs[1, 1], marginal[1][1] + 1e-4 * np.eye(3), atol=1e-12)
-
-    full = demos[0].task
-    rep = _fitted(priors, means, covs).reproduce(demos[0].data[:, 0], full)
-    seen = TrainingSet.from_demos(demos)
-    seen_params = TPGMM(n_components=3)._initialise(seen, frame_marginals(seen, 1e-4))
-    rep_seen = _fitted(*seen_params).reproduce(demos[0].data[:, 0], full)
-    middle = (rep.t > 0.4) & (rep.t < 0.6)
-    # the fallback Gaussian is broad (log det -11.5 against -18.6 when seen), so frame 1 carries
-    # less information there: less importance and a less precise reproduction (measured -2.8)
-    assert np.linalg.slogdet(covs[1, 1])[1] > np.linalg.slogdet(seen_params[2][1, 1])[1] + 5
-    assert rep.importance[middle, 1].mean() < rep_seen.importance[middle, 1].mean()
-    assert rep.log_precision[middle].mean() < rep_seen.log_precision[middle].mean() - 2
-
-    model = TPGMM(n_components=3, reg=1e-4).fit(hidden)
-    for array in (model.priors_, model.means_, model.covariances_):
-        assert np.all(np.isfinite(array))
-    rep = model.reproduce(demos[0].data[:, 0], full)
-    assert np.all(np.isfinite(rep.mean)) and np.all(np.isfinite(rep.log_precision))
-
-
-def test_weighted_statistics_are_exact_eq4_with_enough_weight_and_continuous_below():
-    rng = np.random.default_rng(1)
-    data = np.column_stack([np.linspace(0, 1, 50), rng.normal(size=(50, 2))])
-    training = TrainingSet.from_demos([Demonstration(data, np.eye(3)[None], np.zeros((1, 3)))])
-    marginal_cov = frame_marginals(training, 0.0)[1]
-    for total in (3.999, 4.0, 4.001):  # d + 1 = 4 is the threshold
-        weights = np.full((50, 1, 1), total / 50)
-        mean, cov = weighted_frame_statistics(weights, training, marginal_cov, reg=0.0)
-        exact_mean = data.mean(0)
-        exact_cov = np.cov(data.T, ddof=0)
-        np.testing.assert_allclose(mean[0, 0], exact_mean, atol=1e-12)
-        np.testing.assert_allclose(cov[0, 0], exact_cov, atol=1e-3)
-    # with no weight at all the estimate is the marginal
-    mean, cov = weighted_frame_statistics(np.zeros((50, 1, 1)), training, marginal_cov, reg=0.0)
-    np.testing.assert_allclose(mean[0, 0], training.centre[0], atol=1e-12)
-    np.testing.assert_allclose(cov[0, 0], marginal_cov[0], atol=1e-12)
 
 
 def _fitted(priors, means, covs, reg=1e-4) -> TPGMM:

@@ -1,12 +1,16 @@
 """Numerical core: TP-GMM with partially observable frames, GMR, importance. numpy/scipy only."""
 
 from workbench.model.data import Demonstration, TaskParameters
+from workbench.model.exceptions import ConvergenceWarning, DeadComponentWarning, ExtrapolationWarning
 from workbench.model.reproduction import Reproduction
 from workbench.model.selection import ModelSelection, select_n_components
 from workbench.model.tpgmm import TPGMM
 
 __all__ = [
     "TPGMM",
+    "ConvergenceWarning",
+    "DeadComponentWarning",
+    "ExtrapolationWarning",
     "Demonstration",
     "ModelSelection",
     "Reproduction",

@@ -1,5 +1,5 @@
-"""Gaussian mixture regression on time over the available frames (eqs 5-7), frame importance
-(eqs 8-10) and precision (Fig. 8)."""
+"""Gaussian mixture regression over the available frames (eqs 5-7), frame importance (eqs 8-10)
+and precision (Fig. 8). The input is time by default, or any subset of the coordinates."""
 
 from __future__ import annotations
 
@@ -7,14 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.model.conditioning import Conditioner, Split, gmr_logdet, mix
 from workbench.model.data import TaskParameters
-from workbench.model.gaussian import (
-    LOG_2PI,
-    log_normalize,
-    product_of_gaussians,
-    spd_logdet,
-    spd_solve_identity,
-)
+from workbench.model.gaussian import log_normalize, product_of_gaussians, spd_logdet, spd_solve_identity
 from workbench.model.products import FrameGroups, component_products, transformed_covariances
 
 FUSIONS = ("components", "frames")
@@ -27,13 +22,17 @@ class Reproduction:
 
     Attributes
     ----------
-    t : (T,) array
-    mean : (T, D) array, ``mu_hat_n``
+    t : (T,) array, the first input (the time, by default)
+    mean : (T, D) array, ``mu_hat_n`` (the output coordinates, in order)
     covariance : (T, D, D) array, ``Sigma_hat_n``
     weights : (T, K) array, ``phi_i(t_n)`` of eq 7
     importance : (T, P) array, ``F_{n,j}`` of eq 8; 0 for an unobserved frame, rows sum to 1
-    log_precision : (T,) array, ``log |Sigma_hat_n^-1|``
+    log_precision : (T,) array, ``log |Sigma_hat_n^-1|``, lowered outside the training range by
+        ``D * (log p(x_n) - log p(clip(x_n)))``, ``p`` the model's density of the inputs: 0 inside
+        the range, and falling as fast as the data's density beyond it
     available : (T, P) bool array, the frames used at each step
+    inputs : (T, I) array, the inputs conditioned on;  input_dims, output_dims : tuples of ints
+    extrapolated : (T,) bool array, inputs beyond the training range by more than the margin
     """
 
     t: np.ndarray
@@ -43,40 +42,39 @@ class Reproduction:
     importance: np.ndarray
     log_precision: np.ndarray
     available: np.ndarray
+    inputs: np.ndarray
+    input_dims: tuple[int, ...]
+    output_dims: tuple[int, ...]
+    extrapolated: np.ndarray
 
     @property
     def precision(self) -> np.ndarray:
-        """``|Sigma_hat_n^-1|`` (Fig. 8), ``(T,)``; may overflow to inf, use ``log_precision``."""
+        """``exp(log_precision)`` (``|Sigma_hat_n^-1|`` inside the training range, Fig. 8), ``(T,)``;
+        may overflow to inf, use ``log_precision``."""
         with np.errstate(over="ignore"):
             return np.exp(self.log_precision)
 
 
-def _gaussian_conditioning(mean: np.ndarray, cov: np.ndarray, t: np.ndarray):
-    """Condition ``N(mean, cov)`` (``(..., d)``, ``(..., d, d)``) on its first coordinate ``= t``.
+@dataclass(frozen=True)
+class GMRProblem:
+    """What a reproduction needs of the model besides the task and the inputs.
 
-    ``t`` broadcasts against ``mean[..., 0]``. Returns the log marginal density of ``t``, the
-    conditional mean ``(..., D)`` and the conditional covariance ``(..., D, D)``.
+    Attributes
+    ----------
+    priors : (K,);  means : (P, K, d);  covariances : (P, K, d, d)
+    reg : (P, d) array, the regularisation of the local coordinates (``fusion="frames"`` adds its
+        output part to each frame's GMR covariance, as pbdlib)
+    share : (P, K) array or None, each component's evidence in each frame relative to
+        ``min_evidence`` (clipped to ``[1e-10, 1]``); None counts as 1 (plenty)
+    input_range : (2, I) array or None, min and max of the training inputs
     """
-    var_in = cov[..., 0, 0]
-    gain = cov[..., 1:, 0] / var_in[..., None]
-    residual = t - mean[..., 0]
-    log_marginal = -0.5 * (residual**2 / var_in + np.log(var_in) + LOG_2PI)
-    cond_mean = mean[..., 1:] + gain * residual[..., None]
-    cond_cov = cov[..., 1:, 1:] - gain[..., :, None] * cov[..., None, 0, 1:]
-    return log_marginal, cond_mean, cond_cov
 
-
-def _mix(weights: np.ndarray, means: np.ndarray, covs: np.ndarray, covariance: str):
-    """GMR output from component weights ``(..., K)``, conditional means and covariances."""
-    mean = np.einsum("...k,...kd->...d", weights, means)
-    if covariance == "paper":
-        cov = np.einsum("...k,...kde->...de", weights**2, covs)
-    else:
-        second = covs + np.einsum("...kd,...ke->...kde", means, means)
-        cov = np.einsum("...k,...kde->...de", weights, second) - np.einsum(
-            "...d,...e->...de", mean, mean
-        )
-    return mean, cov
+    priors: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+    reg: np.ndarray
+    share: np.ndarray | None = None
+    input_range: np.ndarray | None = None
 
 
 def _importance(logdet_cov: np.ndarray, available: np.ndarray) -> np.ndarray:
@@ -86,50 +84,119 @@ def _importance(logdet_cov: np.ndarray, available: np.ndarray) -> np.ndarray:
     return np.where(available, importance, 0.0)
 
 
-def _check_time_block(groups: FrameGroups) -> None:
-    """``fusion="frames"`` runs GMR on time inside each frame, so each observed frame must leave
-    time alone: ``A[0] = e_0``, ``A[1:, 0] = 0`` and ``b[0] = 0`` (true of the dust task)."""
+def _evidence_weights(weights: np.ndarray, share: np.ndarray | None) -> np.ndarray:
+    """Component weights ``(T, P, K)`` of a frame's own mixture: ``w_i * share_ij``, normalised.
+
+    A component speaks for a frame in proportion to its evidence there, as its precision does: a
+    component that never saw the frame, however active, adds ``~ w_i Psi_j`` (its widened
+    covariance times its share), never ``w_i * 1e10 Psi_j``. With plenty of evidence this is ``w``.
+    """
+    if share is None or np.all(share == 1.0):
+        return weights if weights.ndim == 3 else weights[:, None, :]
+    weighted = weights * share if weights.ndim == 3 else weights[:, None, :] * share[None]
+    return weighted / weighted.sum(-1, keepdims=True)
+
+
+def _check_untransformed_inputs(groups: FrameGroups, split: Split) -> None:
+    """``fusion="frames"`` runs GMR on the inputs inside each frame, so each observed frame must
+    leave them alone: ``A[in] = e_in``, ``A[out, in] = 0`` and ``b[in] = 0`` (true of time in the
+    dust task)."""
+    inputs, outputs = list(split.inputs), list(split.outputs)
     d = groups.A.shape[-1]
-    e0 = np.eye(d)[0]
-    row_ok = np.all(np.isclose(groups.A[..., 0, :], e0), axis=-1)
-    column_ok = np.all(np.isclose(groups.A[..., 1:, 0], 0.0), axis=-1)
-    offset_ok = np.isclose(groups.b[..., 0], 0.0)
+    rows = groups.A[..., inputs, :]
+    row_ok = np.all(np.isclose(rows, np.eye(d)[inputs]), axis=(-2, -1))
+    column_ok = np.all(np.isclose(groups.A[..., outputs, :][..., inputs], 0.0), axis=(-2, -1))
+    offset_ok = np.all(np.isclose(groups.b[..., inputs], 0.0), axis=-1)
     bad = groups.available & ~(row_ok & column_ok & offset_ok)
     if bad.any():
         j = int(np.argwhere(bad)[0][1])
+        what = "time" if split.inputs == (0,) else f"the input coordinates {split.inputs}"
         raise ValueError(
-            f'fusion="frames" needs frames that do not transform time (A[0] = e_0, A[1:, 0] = 0, '
-            f'b[0] = 0); frame {j} does. Use fusion="components", which works with any frames'
+            f'fusion="frames" needs frames that do not transform {what} (A[in] = e_in, A[out, in] = 0, '
+            f'b[in] = 0); frame {j} does. Use fusion="components", which works with any frames'
         )
 
 
+def _components(model: GMRProblem, inputs, task, split, groups, covariance):
+    """Paper fusion: products over the available frames (eqs 1-2), then GMR (eqs 5-7);
+    importance from ``phi_i`` and each observed frame's ``A Z^Sigma A^T`` (eqs 8-10)."""
+    g = groups.index
+    log_prior = np.log(np.maximum(model.priors, np.finfo(float).tiny))
+    mean, precision, _ = component_products(groups, model.means, model.covariances)
+    cov = spd_solve_identity(precision)  # (U, K, d, d): Sigma_{n,i} of eq 2
+    conditioner = Conditioner.of(mean, cov, split, "component covariance (eq 2)").take(g)
+    x = inputs[:, None, :]
+    phi, log_norm = log_normalize(log_prior + conditioner.log_marginal(x), axis=-1)
+    out_mean, out_cov = mix(phi, conditioner.mean(x), conditioner.cond_cov, covariance)
+
+    frame_cov = transformed_covariances(groups, model.covariances)  # (U, P, K, d, d)
+    frame_cond = Conditioner.of(
+        np.zeros(frame_cov.shape[:-1]), frame_cov, split, "frame covariance (eq 10)"
+    ).cond_cov
+    per_frame = np.einsum("npk,npkde->npde", _evidence_weights(phi, model.share), frame_cond[g])
+    importance = _importance(spd_logdet(per_frame, "frame covariance (eq 9)"), task.available)
+
+    def input_log_density(points: np.ndarray) -> np.ndarray:
+        return log_normalize(log_prior + conditioner.log_marginal(points[:, None, :]), axis=-1)[1]
+
+    return out_mean, out_cov, phi, importance, log_norm, input_log_density
+
+
+def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
+    """pbdlib ``demo_TPGMR01.m``: GMR in each frame, mapped by the output block of ``A`` and
+    ``b``, fused by the product over the available frames."""
+    g = groups.index
+    outputs = list(split.outputs)
+    log_prior = np.log(np.maximum(model.priors, np.finfo(float).tiny))
+    conditioner = Conditioner.of(model.means, model.covariances, split, "local covariance Z^Sigma")
+    x = inputs[:, None, None, :]
+    h, _ = log_normalize(log_prior + conditioner.log_marginal(x), axis=-1)  # (T, P, K)
+    local_mean, local_cov = mix(
+        _evidence_weights(h, model.share), conditioner.mean(x), conditioner.cond_cov[None], covariance
+    )
+    local_cov = local_cov + model.reg[:, outputs][..., :, None] * np.eye(len(outputs))
+    A_out = groups.A[g][..., outputs, :][..., outputs]
+    frame_mean = np.einsum("npde,npe->npd", A_out, local_mean) + groups.b[g][..., outputs]
+    frame_cov = A_out @ local_cov @ np.swapaxes(A_out, -1, -2)
+    frame_precision = spd_solve_identity(frame_cov, "frame covariance")
+    precision_mean = np.einsum("npde,npe->npd", frame_precision, frame_mean)
+    out_mean, precision, _ = product_of_gaussians(frame_precision, precision_mean, task.available)
+    out_cov = spd_solve_identity(precision)
+    importance = _importance(spd_logdet(frame_cov), task.available)
+    used = task.available.astype(float)
+    weights = np.einsum("np,npk->nk", used, h) / used.sum(1, keepdims=True)
+
+    def input_log_density(points: np.ndarray) -> np.ndarray:
+        per_frame = log_normalize(log_prior + conditioner.log_marginal(points[:, None, None, :]), axis=-1)[1]
+        return (used * per_frame).sum(1) / used.sum(1)
+
+    log_norm = input_log_density(inputs)
+    return out_mean, out_cov, weights, importance, log_norm, input_log_density
+
+
 def reproduce(
-    priors: np.ndarray,
-    means: np.ndarray,
-    covariances: np.ndarray,
-    t: np.ndarray,
+    model: GMRProblem,
+    inputs: np.ndarray,
     task: TaskParameters,
+    split: Split,
     fusion: str = "components",
     covariance: str = "paper",
-    reg: float = 0.0,
+    margin: float = 0.05,
 ) -> Reproduction:
-    """GMR for a task.
+    """GMR for a task, conditioned on ``inputs (T, I)`` at the coordinates ``split.inputs``.
 
     ``fusion="components"`` (paper): per step and component the product over the available
-    frames (eqs 1-2), then GMR on time (eqs 5-7); importance from ``phi_i`` and each observed
-    frame's ``A Z^Sigma A^T`` (eqs 8-10).
+    frames (eqs 1-2), then GMR (eqs 5-7); importance from ``phi_i`` and each observed frame's
+    ``A Z^Sigma A^T`` (eqs 8-10), each component weighted by its evidence in the frame.
 
-    ``fusion="frames"`` (pbdlib ``demo_TPGMR01.m``): GMR on time in each frame with its own
-    weights ``h_{i,j}``, covariance ``sum h^2 S`` ("paper") or moment-matched
-    ``sum h (S + m m^T) - m m^T`` ("moment", pbdlib's choice), ``+ reg * I``; mapped by the output
+    ``fusion="frames"`` (pbdlib ``demo_TPGMR01.m``): GMR in each frame with its own weights
+    ``h_{i,j}``, covariance ``sum h^2 S`` ("paper") or moment-matched
+    ``sum h (S + (m_i - m)(m_i - m)^T)`` ("moment", pbdlib's choice), ``+ reg``; mapped by the output
     block of ``A`` and ``b``, then fused by the product over the available frames. ``weights`` is
     the mean of ``h`` over the available frames; importance is eq 8 on the mapped per-frame
     covariances.
 
-    Parameters
-    ----------
-    priors : (K,);  means : (P, K, d);  covariances : (P, K, d, d)
-    t : (T,);  task : TaskParameters with T steps
+    ``margin`` : fraction of each input's training range beyond which a step is ``extrapolated``.
     """
     if fusion not in FUSIONS:
         raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
@@ -137,55 +204,38 @@ def reproduce(
         raise ValueError(f"covariance must be one of {COVARIANCES}, got {covariance!r}")
     groups = FrameGroups.from_frames(task.A, task.b, task.available)
     if fusion == "frames":
-        _check_time_block(groups)
-    g = groups.index
-    log_prior = np.log(np.maximum(priors, np.finfo(float).tiny))
-    if fusion == "components":
-        mean, precision, _ = component_products(groups, means, covariances)
-        cov = spd_solve_identity(precision)  # (U, K, d, d): Sigma_{n,i} of eq 2
-        log_marginal, cond_mean, cond_cov = _gaussian_conditioning(mean[g], cov[g], t[:, None])
-        phi, _ = log_normalize(log_prior + log_marginal, axis=-1)
-        out_mean, out_cov = _mix(phi, cond_mean, cond_cov, covariance)
-
-        frame_cov = transformed_covariances(groups, covariances)  # (U, P, K, d, d)
-        frame_cond = frame_cov[..., 1:, 1:] - (
-            frame_cov[..., 1:, :1] @ frame_cov[..., :1, 1:] / frame_cov[..., :1, :1]
-        )
-        per_frame = np.einsum("nk,npkde->npde", phi, frame_cond[g])
-        importance = _importance(spd_logdet(per_frame, "frame covariance (eq 9)"), task.available)
-        weights = phi
-    else:
-        log_marginal, cond_mean, cond_cov = _gaussian_conditioning(
-            means, covariances, t[:, None, None]
-        )  # (T, P, K), (T, P, K, D), (P, K, D, D)
-        h, _ = log_normalize(log_prior + log_marginal, axis=-1)
-        local_mean, local_cov = _mix(h, cond_mean, cond_cov[None], covariance)
-        local_cov = local_cov + reg * np.eye(local_cov.shape[-1])
-        A_out = groups.A[g][..., 1:, 1:]
-        frame_mean = np.einsum("npde,npe->npd", A_out, local_mean) + groups.b[g][..., 1:]
-        frame_cov = A_out @ local_cov @ np.swapaxes(A_out, -1, -2)
-        frame_precision = spd_solve_identity(frame_cov, "frame covariance")
-        precision_mean = np.einsum("npde,npe->npd", frame_precision, frame_mean)
-        out_mean, precision, _ = product_of_gaussians(
-            frame_precision, precision_mean, task.available
-        )
-        out_cov = spd_solve_identity(precision)
-        importance = _importance(spd_logdet(frame_cov), task.available)
-        used = task.available.astype(float)
-        weights = np.einsum("np,npk->nk", used, h) / used.sum(1, keepdims=True)
-    logdet = spd_logdet(out_cov, "GMR covariance")
-    finite = (np.all(np.isfinite(x)) for x in (out_mean, logdet, importance))
+        _check_untransformed_inputs(groups, split)
+    run = _components if fusion == "components" else _frames
+    out_mean, out_cov, weights, importance, log_norm, input_log_density = run(
+        model, inputs, task, split, groups, covariance
+    )
+    log_precision = -gmr_logdet(out_cov) if np.all(np.isfinite(out_cov)) else np.full(len(inputs), np.nan)
+    extrapolated = np.zeros(len(inputs), dtype=bool)
+    if model.input_range is not None:
+        low, high = model.input_range
+        clipped = np.clip(inputs, low, high)
+        beyond = np.any(clipped != inputs, axis=1)
+        if beyond.any():
+            drop = np.minimum(log_norm - input_log_density(clipped), 0.0)
+            log_precision = log_precision + len(split.outputs) * np.where(beyond, drop, 0.0)
+        slack = margin * (high - low)
+        extrapolated = np.any((inputs < low - slack) | (inputs > high + slack), axis=1)
+    finite = (np.all(np.isfinite(x)) for x in (out_mean, log_precision, importance))
     if not all(finite):
         raise ValueError(
             "the reproduction is not finite: the task's frames are too far outside the range of the "
             "training data (e.g. a pose of 1e100 m); move the frames closer to where they were demonstrated"
         )
     return Reproduction(
-        t=t.copy(),
+        t=inputs[:, 0].copy(),
         mean=out_mean,
         covariance=out_cov,
         weights=weights,
         importance=importance,
-        log_precision=-logdet,
+        log_precision=log_precision,
         available=task.available.copy(),
+        inputs=inputs.copy(),
+        input_dims=split.inputs,
+        output_dims=split.outputs,
+        extrapolated=extrapolated,
     )

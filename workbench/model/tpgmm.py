@@ -5,10 +5,19 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from workbench.model.data import Demonstration, TaskParameters, stack
+from workbench.model.checks import check_spread, check_time_bins
+from workbench.model.data import Demonstration, stack
+from workbench.model.evidence import (
+    FramePrior,
+    default_min_evidence,
+    frame_marginals,
+    weighted_frame_statistics,
+)
+from workbench.model.exceptions import ConvergenceWarning, DeadComponentWarning
 from workbench.model.gaussian import (
     LOG_2PI,
     inverse_cholesky,
@@ -16,9 +25,10 @@ from workbench.model.gaussian import (
     logsumexp,
 )
 from workbench.model.products import FrameGroups, component_products
-from workbench.model.reproduction import Reproduction, reproduce
+from workbench.model.regression import Regression
 
 E_STEPS = ("paper", "frames")
+REG_MODES = ("absolute", "relative", "relative_time")
 # Smallest log prior used in the E-step: a component whose prior underflows to 0 stays finite.
 _LOG_TINY = float(np.log(np.finfo(float).tiny))
 
@@ -34,9 +44,8 @@ class TrainingSet:
     groups : FrameGroups of the N steps
     local : (N, P, d) array, ``A_{n,j}^-1 (xi_n - b_{n,j})``
     centre : (P, d) array, mean of the observed local points of each frame
-    centred : (P, N, d) array, ``local - centre`` (centring keeps the M-step's second moments
-        free of cancellation)
-    centred_outer : (P, N, d * d) array, outer products of ``centred``
+    centred : (P, N, d) array, ``local - centre`` (centring keeps the second moments free of
+        cancellation far from the origin)
     """
 
     data: np.ndarray
@@ -45,7 +54,6 @@ class TrainingSet:
     local: np.ndarray
     centre: np.ndarray
     centred: np.ndarray
-    centred_outer: np.ndarray
 
     @classmethod
     def from_demos(cls, demos: Sequence[Demonstration] | Demonstration) -> TrainingSet:
@@ -56,75 +64,17 @@ class TrainingSet:
         counts = np.maximum(weights.sum(0), 1.0)
         centre = np.einsum("np,npd->pd", weights, local) / counts[:, None]
         centred = np.ascontiguousarray((local - centre).transpose(1, 0, 2))
-        outer = (centred[..., :, None] * centred[..., None, :]).reshape(*centred.shape[:2], -1)
-        return cls(data, available, groups, local, centre, centred, outer)
+        return cls(data, available, groups, local, centre, centred)
+
+    @cached_property
+    def centred_outer(self) -> np.ndarray:
+        """``(P, N, d * d)`` outer products of ``centred`` (for the expanded quadratic forms)."""
+        c = self.centred
+        return (c[..., :, None] * c[..., None, :]).reshape(*c.shape[:2], -1)
 
     @property
     def n_points(self) -> int:
         return self.data.shape[0]
-
-
-def frame_marginals(training: TrainingSet, reg: float) -> tuple[np.ndarray, np.ndarray]:
-    """Mean ``(P, d)`` and covariance ``(P, d, d)`` (``+ reg * I``) of each frame's observed
-    local points: the broad Gaussian a component falls back to where it saw a frame too little."""
-    weights = training.available.T.astype(float)  # (P, N)
-    counts = np.maximum(weights.sum(1), 1.0)
-    d = training.data.shape[1]
-    second = np.einsum("pn,pnf->pf", weights, training.centred_outer).reshape(-1, d, d)
-    return training.centre, second / counts[:, None, None] + reg * np.eye(d)
-
-
-def weighted_frame_statistics(
-    weights: np.ndarray,
-    training: TrainingSet,
-    marginal_cov: np.ndarray,
-    reg: float,
-    ddof: float = 0.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per frame and component weighted mean and covariance of the local points (eq 4).
-
-    A component needs ``d + 1`` points' worth of weight in a frame to estimate a ``d``-dimensional
-    covariance. Where it has less (the frame was hidden while the component was active), the
-    missing weight is filled with pseudo-points distributed as the frame's marginal (all observed
-    points of that frame): the estimate degrades smoothly to the broad marginal, which carries only
-    what the frame says about the whole movement, so that frame loses importance there instead of
-    getting a spuriously sharp Gaussian or a NaN. With enough weight the result is exactly eq 4.
-
-    Parameters
-    ----------
-    weights : (N, P, K) array, ``gamma_{n,i}`` for ``n in W_j``, else 0
-    training : TrainingSet (its centred local points and their outer products)
-    marginal_cov : (P, d, d) array, the frames' marginal covariances (``frame_marginals``)
-    ddof : 0 for the M-step, 1 for the initialisation (sample covariance, as pbdlib)
-
-    Returns
-    -------
-    means : (P, K, d) array;  covariances : (P, K, d, d) array (``+ reg * I``)
-    """
-    d = training.data.shape[1]
-    min_weight = d + 1.0
-    by_frame = np.ascontiguousarray(weights.transpose(1, 2, 0))  # (P, K, N)
-    total = by_frame.sum(-1)
-    safe_total = np.maximum(total, np.finfo(float).tiny)
-    centred_mean = (by_frame @ training.centred) / safe_total[..., None]  # (P, K, d)
-    second = (by_frame @ training.centred_outer).reshape(*total.shape, d, d)
-    scatter = second - total[..., None, None] * np.einsum("pkd,pke->pkde", centred_mean, centred_mean)
-    cov = scatter / np.maximum(total - ddof, np.finfo(float).tiny)[..., None, None]
-
-    short = total < min_weight
-    if short.any():
-        # pseudo-points from the marginal sit at centred mean 0 with covariance marginal_cov
-        pseudo = (min_weight - total)[..., None]
-        blended = total[..., None] * centred_mean / min_weight
-        own = centred_mean - blended
-        blended_cov = (
-            scatter
-            + total[..., None, None] * np.einsum("pkd,pke->pkde", own, own)
-            + pseudo[..., None] * (marginal_cov[:, None] + np.einsum("pkd,pke->pkde", blended, blended))
-        ) / min_weight
-        centred_mean = np.where(short[..., None], blended, centred_mean)
-        cov = np.where(short[..., None, None], blended_cov, cov)
-    return centred_mean + training.centre[:, None, :], cov + reg * np.eye(d)
 
 
 def _check_number(value: object, name: str, minimum: float) -> None:
@@ -135,7 +85,7 @@ def _check_number(value: object, name: str, minimum: float) -> None:
         raise ValueError(f"{name} must be a finite number >= {minimum}, got {value!r}")
 
 
-class TPGMM:
+class TPGMM(Regression):
     """Task-parameterized GMM whose frames may be unobserved at some time steps.
 
     Parameters
@@ -143,25 +93,44 @@ class TPGMM:
     n_components : int
         Number of Gaussian components ``K``.
     reg : float
-        ``reg * I`` is added to every local covariance after each M-step (and at init).
+        Regularisation added to the diagonal of every local covariance after each M-step (and at
+        init); how depends on ``reg_mode``.
     e_step : {"paper", "frames"}
         ``"paper"``: responsibilities from the product Gaussian ``N(xi_n | mu_{n,i}, Sigma_{n,i})``
         over the available frames (eqs 1-3). ``"frames"``: from the product of the local
         likelihoods ``prod_{j in V_n} N(A^-1 (xi_n - b) | Z^mu, Z^Sigma)``, as pbdlib-matlab's
-        ``EM_tensorGMM.m``; this is the exact EM of the M-step's objective, so its
-        log-likelihood never decreases.
+        ``EM_tensorGMM.m``; its M-step maximises the expected log-likelihood exactly, so its
+        log-likelihood does not decrease as long as ``reg`` is negligible and every component has
+        ``min_evidence`` in every frame (``reg`` and the low-evidence widening can lower it
+        slightly: pbdlib's Data02 run with ``reg = 1e-4`` stops because ``LL_6 < LL_5``).
     max_iter, min_iter, tol
         EM stops after iteration ``k`` when ``k > min_iter`` and ``LL_k - LL_{k-1} < tol``, or at
-        ``max_iter`` (pbdlib's rule; ``LL_k`` is computed in iteration ``k``'s E-step).
+        ``max_iter`` (pbdlib's rule; ``LL_k`` is computed in iteration ``k``'s E-step); stopping
+        at ``max_iter`` unconverged warns with a ``ConvergenceWarning``.
     random_state : int or None
         Accepted for scikit-learn compatibility; the equal-time-interval initialisation of the
-        paper is deterministic, so no randomness is used.
+        paper is deterministic, so no randomness is used (``sample`` takes its own seed).
+    min_evidence : float or None
+        Weight of observed points from which a component's frame Gaussian is eq 4 unchanged; with
+        less its covariance is widened so that its precision falls to 0 with the evidence
+        (``workbench.model.evidence``). Default ``d + d (d + 1) / 2``; at least ``d + 1``.
+    reg_mode : {"absolute", "relative", "relative_time"}
+        ``"absolute"`` (pbdlib): ``reg`` on every local coordinate, time included. ``"relative"``:
+        ``reg`` times the data's spread along each output coordinate of each frame (the diagonal
+        of ``FramePrior.scale``) and nothing on time, so results do not depend on units;
+        ``"relative_time"`` also regularises time, by its spread.
 
     Attributes
     ----------
     priors_ : (K,) array
     means_ : (P, K, d) array, ``Z^mu`` in local frame coordinates
     covariances_ : (P, K, d, d) array, ``Z^Sigma``
+    frame_evidence_ : (K, P) array, weight of the observed points of frame ``j`` in component ``i``
+        (``sum_{n in W_j} gamma_{n,i}`` of the final M-step); below ``min_evidence_`` the frame's
+        Gaussian is widened
+    min_evidence_ : float, the ``min_evidence`` used
+    n_live_components_ : int, components with at least one point's worth of responsibility
+    data_min_, data_max_ : (d,) arrays, range of the training data (global coordinates)
     n_iter_ : int;  converged_ : bool
     log_likelihood_ : float, mean log-likelihood per point at the final parameters
     log_likelihood_history_ : (n_iter_,) array, ``LL_k`` of each iteration
@@ -177,6 +146,8 @@ class TPGMM:
         min_iter: int = 5,
         tol: float = 1e-5,
         random_state: int | None = None,
+        min_evidence: float | None = None,
+        reg_mode: str = "absolute",
     ) -> None:
         self.n_components = n_components
         self.reg = reg
@@ -185,9 +156,14 @@ class TPGMM:
         self.min_iter = min_iter
         self.tol = tol
         self.random_state = random_state
+        self.min_evidence = min_evidence
+        self.reg_mode = reg_mode
 
     # -- scikit-learn style parameters -------------------------------------------------------
-    _PARAM_NAMES = ("n_components", "reg", "e_step", "max_iter", "min_iter", "tol", "random_state")
+    _PARAM_NAMES = (
+        "n_components", "reg", "e_step", "max_iter", "min_iter", "tol", "random_state",
+        "min_evidence", "reg_mode",
+    )
 
     def get_params(self, deep: bool = True) -> dict:
         return {name: getattr(self, name) for name in self._PARAM_NAMES}
@@ -215,6 +191,25 @@ class TPGMM:
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
                 raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
         _check_number(self.tol, "tol", minimum=0.0)
+        if self.reg_mode not in REG_MODES:
+            raise ValueError(f"reg_mode must be one of {REG_MODES}, got {self.reg_mode!r}")
+
+    def _min_evidence(self, d: int) -> float:
+        """The evidence from which eq 4 is used unchanged, validated against the dimension."""
+        if self.min_evidence is None:
+            return default_min_evidence(d)
+        _check_number(self.min_evidence, "min_evidence", minimum=d + 1.0)
+        return float(self.min_evidence)
+
+    def _reg_diagonal(self, prior: FramePrior) -> np.ndarray:
+        """Regularisation of each frame's local coordinates, ``(P, d)`` (see ``reg_mode``)."""
+        n_frames, d = prior.centre.shape
+        if self.reg_mode == "absolute":
+            return np.full((n_frames, d), float(self.reg))
+        spread = np.diagonal(prior.scale, axis1=-2, axis2=-1).copy()
+        if self.reg_mode == "relative":
+            spread[:, 0] = 0.0
+        return self.reg * spread
 
     # -- EM ----------------------------------------------------------------------------------
     def fit(self, demos: Sequence[Demonstration] | Demonstration) -> TPGMM:
@@ -227,45 +222,63 @@ class TPGMM:
         self._check_params()
         training = TrainingSet.from_demos(demos)
         n_points, n_frames = training.available.shape
-        if self.n_components > n_points:
-            raise ValueError(
-                f"n_components={self.n_components} is more than the {n_points} data points; "
-                "use fewer components"
-            )
+        d = training.data.shape[1]
+        min_evidence = self._min_evidence(d)
+        check_time_bins(training.data[:, 0], int(self.n_components))
         never = np.flatnonzero(~training.available.any(0))
         if never.size:
             raise ValueError(
                 f"frame {int(never[0])} is never observed in any demonstration; every frame must be "
                 "observed at least once to be learned (drop it or add a demonstration that sees it)"
             )
-        marginal = frame_marginals(training, self.reg)
-        priors, means, covs = self._initialise(training, marginal)
+        prior = frame_marginals(training, self.reg)
+        check_spread(prior, self.reg_mode)
+        priors, means, covs, evidence = self._initialise(training, prior)
         history: list[float] = []
         converged = False
         for iteration in range(1, int(self.max_iter) + 1):
             gamma, ll = self._e_step(training, priors, means, covs)
             history.append(ll)
-            priors, means, covs = self._m_step(training, gamma, marginal)
+            priors, means, covs, evidence = self._m_step(training, gamma, prior)
             if iteration > max(self.min_iter, 1) and history[-1] - history[-2] < self.tol:
                 converged = True
                 break
         self.priors_, self.means_, self.covariances_ = priors, means, covs
+        self.frame_evidence_ = evidence.T.copy()
+        self.min_evidence_ = min_evidence
         self.n_iter_ = iteration
         self.converged_ = converged
         self.log_likelihood_history_ = np.asarray(history)
         self.log_likelihood_ = float(self._e_step(training, priors, means, covs)[1])
         self.n_frames_ = n_frames
-        self.n_features_ = training.data.shape[1]
-        if not converged and self.max_iter > self.min_iter:
+        self.n_features_ = d
+        self.data_min_, self.data_max_ = training.data.min(0), training.data.max(0)
+        self.reg_diagonal_ = self._reg_diagonal(prior)
+        self.n_live_components_ = int(np.sum(priors * n_points >= 1.0))
+        if not converged:
             warnings.warn(
-                f"EM did not converge in {self.max_iter} iterations (tol={self.tol}); "
-                "raise max_iter or tol",
+                f"EM did not converge in {self.max_iter} iterations (tol={self.tol}, "
+                f"min_iter={self.min_iter}); raise max_iter above min_iter, or raise tol",
+                ConvergenceWarning,
+                stacklevel=2,
+            )
+        dead = self.n_components - self.n_live_components_
+        if dead:
+            warnings.warn(
+                f"{dead} of the {self.n_components} components ended EM with less than one point's "
+                f"worth of responsibility (dead); use fewer components (e.g. "
+                f"n_components={self.n_live_components_}); BIC counts only the live ones",
+                DeadComponentWarning,
                 stacklevel=2,
             )
         return self
 
-    def _initialise(self, training: TrainingSet, marginal) -> tuple[np.ndarray, ...]:
-        """Equal time intervals: bin ``i`` holds ``edges[i] <= t < edges[i+1]``."""
+    def _initialise(self, training: TrainingSet, prior: FramePrior) -> tuple[np.ndarray, ...]:
+        """Equal time intervals: bin ``i`` holds ``edges[i] <= t < edges[i+1]``.
+
+        Returns priors ``(K,)``, means ``(P, K, d)``, covariances ``(P, K, d, d)`` and the
+        evidence ``(P, K)`` (observed points of each frame in each bin).
+        """
         time = training.data[:, 0]
         edges = np.linspace(time.min(), time.max(), self.n_components + 1)
         member = (time[:, None] >= edges[:-1]) & (time[:, None] < edges[1:])
@@ -273,10 +286,11 @@ class TPGMM:
         if counts.sum() == 0:
             raise ValueError("all time stamps are equal; the time-based initialisation needs a time range")
         weights = member[:, None, :] * training.available[:, :, None]
-        means, covs = weighted_frame_statistics(
-            weights.astype(float), training, marginal[1], self.reg, ddof=1.0
+        means, covs, evidence = weighted_frame_statistics(
+            weights.astype(float), training, prior.scale, self._reg_diagonal(prior),
+            self._min_evidence(training.data.shape[1]), ddof=1.0,
         )
-        return counts / counts.sum(), means, covs
+        return counts / counts.sum(), means, covs, evidence
 
     def _log_components(self, training: TrainingSet, means, covs) -> np.ndarray:
         """``log N_{n,i}`` of the chosen E-step: ``(N, K)``."""
@@ -306,11 +320,15 @@ class TPGMM:
         log_norm = logsumexp(joint, axis=1, keepdims=True)
         return np.exp(joint - log_norm), float(log_norm.mean())
 
-    def _m_step(self, training: TrainingSet, gamma: np.ndarray, marginal) -> tuple[np.ndarray, ...]:
-        """Eq 4: priors over all points, frame statistics over ``W_j`` only."""
+    def _m_step(self, training: TrainingSet, gamma: np.ndarray, prior: FramePrior) -> tuple[np.ndarray, ...]:
+        """Eq 4: priors over all points, frame statistics over ``W_j`` only (widened where the
+        evidence is low). Returns priors, means, covariances and the evidence ``(P, K)``."""
         weights = gamma[:, None, :] * training.available[:, :, None]
-        means, covs = weighted_frame_statistics(weights, training, marginal[1], self.reg)
-        return gamma.sum(0) / training.n_points, means, covs
+        means, covs, evidence = weighted_frame_statistics(
+            weights, training, prior.scale, self._reg_diagonal(prior),
+            self._min_evidence(training.data.shape[1]),
+        )
+        return gamma.sum(0) / training.n_points, means, covs, evidence
 
     # -- evaluation --------------------------------------------------------------------------
     def _check_fitted(self) -> None:
@@ -339,45 +357,14 @@ class TPGMM:
 
     @property
     def n_parameters(self) -> int:
-        """Free parameters: ``K - 1`` priors and, per component and frame, a mean and a covariance."""
+        """Free parameters of the live components: ``K_live - 1`` priors and, per live component and
+        frame, a mean and a covariance (a dead component, ``n_live_components_``, has none)."""
         self._check_fitted()
         d = self.n_features_
-        return (self.n_components - 1) + self.n_components * self.n_frames_ * (d + d * (d + 1) // 2)
+        live = getattr(self, "n_live_components_", self.n_components)
+        return (live - 1) + live * self.n_frames_ * (d + d * (d + 1) // 2)
 
     def bic(self, demos: Sequence[Demonstration] | Demonstration) -> float:
         """Bayesian information criterion ``-2 log L + n_parameters log N`` (lower is better)."""
         log_lik = self.score_samples(demos)
         return float(-2.0 * log_lik.sum() + self.n_parameters * np.log(log_lik.size))
-
-    def reproduce(
-        self,
-        t: np.ndarray,
-        task: TaskParameters | Demonstration,
-        fusion: str = "components",
-        covariance: str = "paper",
-    ) -> Reproduction:
-        """GMR on time for new task parameters (eqs 5-10); see ``workbench.model.reproduction``.
-
-        Parameters
-        ----------
-        t : (T,) array of times
-        task : TaskParameters with T steps (a Demonstration reproduces its own frames)
-        fusion : "components" (paper) or "frames" (pbdlib demo_TPGMR01)
-        covariance : "paper" (eq 7, ``sum phi^2 [...]``) or "moment" (law of total covariance)
-        """
-        self._check_fitted()
-        if isinstance(task, Demonstration):
-            task = task.task
-        if not isinstance(task, TaskParameters):
-            raise ValueError(f"task must be TaskParameters, got {type(task).__name__}")
-        self._check_compatible(task.n_frames, task.dim, "the task")
-        t = np.asarray(t, dtype=float)
-        if t.ndim != 1 or t.shape[0] != task.n_steps:
-            raise ValueError(f"t must have shape ({task.n_steps},) to match the task, got {t.shape}")
-        if not np.all(np.isfinite(t)):
-            raise ValueError("t has a non-finite value")
-        # overflow far from the training data is caught as a ValueError by the finiteness check
-        with np.errstate(over="ignore", invalid="ignore"):
-            return reproduce(
-                self.priors_, self.means_, self.covariances_, t, task, fusion, covariance, self.reg
-            )

@@ -1,0 +1,51 @@
+"""Fit-time checks that turn a model that cannot be learned into a ``ValueError`` saying why."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.model.evidence import FramePrior
+
+
+def empty_time_bins(distinct_times: np.ndarray, n_components: int) -> int:
+    """Number of the equal time intervals of the initialisation (``edges[i] <= t < edges[i+1]``,
+    points at ``t_max`` left out) that hold no time stamp; ``distinct_times`` sorted."""
+    edges = np.linspace(distinct_times[0], distinct_times[-1], n_components + 1)
+    bins = np.searchsorted(edges, distinct_times, side="right") - 1
+    counts = np.bincount(bins[bins < n_components], minlength=n_components)
+    return int(np.sum(counts == 0))
+
+
+def check_time_bins(time: np.ndarray, n_components: int) -> None:
+    """Raise if ``n_components`` leaves a time bin of the initialisation empty (a component that
+    cannot be initialised), naming the largest number of components that works."""
+    if n_components > time.size:
+        raise ValueError(
+            f"n_components={n_components} is more than the {time.size} data points; use fewer components"
+        )
+    distinct = np.unique(time)
+    if distinct.size < 2:
+        raise ValueError("all time stamps are equal; the time-based initialisation needs a time range")
+    empty = empty_time_bins(distinct, n_components)
+    if empty:
+        usable = next(k for k in range(n_components - 1, 0, -1) if empty_time_bins(distinct, k) == 0)
+        raise ValueError(
+            f"n_components={n_components} leaves {empty} of the equal time intervals of the "
+            f"initialisation without data (the data has {distinct.size} distinct time stamps); "
+            f"the largest usable n_components is {usable}"
+        )
+
+
+def check_spread(prior: FramePrior, reg_mode: str) -> None:
+    """``reg_mode="relative"`` scales ``reg`` by the data's spread: it must not be 0."""
+    if reg_mode == "absolute":
+        return
+    spread = np.diagonal(prior.scale, axis1=-2, axis2=-1)
+    first = 0 if reg_mode == "relative_time" else 1
+    flat = np.argwhere(~(spread[:, first:] > 0.0))
+    if flat.size:
+        j, k = flat[0]
+        raise ValueError(
+            f'reg_mode="{reg_mode}" scales reg by the data\'s spread, but the data does not vary along '
+            f'local coordinate {k + first} of frame {j}; use reg_mode="absolute"'
+        )

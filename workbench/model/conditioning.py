@@ -1,0 +1,134 @@
+"""Gaussian conditioning on any subset of coordinates, and mixing of conditioned components (GMR).
+
+Conditioning goes through the Cholesky factor of the covariance with the input coordinates first:
+with ``L = chol(Sigma[in + out, in + out])`` the conditional covariance is ``L_oo L_oo^T``, positive
+definite by construction (no Schur complement ``Sigma_oo - Sigma_oi Sigma_ii^-1 Sigma_io`` that
+cancels when the output is almost a function of the input).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.model.gaussian import LOG_2PI, CovarianceError, cholesky
+
+
+@dataclass(frozen=True)
+class Split:
+    """Input and output coordinates of a regression on ``d``-dimensional points."""
+
+    inputs: tuple[int, ...]
+    outputs: tuple[int, ...]
+
+    @classmethod
+    def of(cls, input_dims, d: int) -> Split:
+        """Validate ``input_dims`` (distinct coordinates in ``0..d-1``, at least one left out)."""
+        try:
+            inputs = tuple(int(k) for k in np.atleast_1d(np.asarray(input_dims)))
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"input_dims must be a sequence of coordinate indices, got {input_dims!r}"
+            ) from None
+        if not inputs or len(set(inputs)) != len(inputs) or not all(0 <= k < d for k in inputs):
+            raise ValueError(
+                f"input_dims must be distinct coordinates in 0..{d - 1}, got {input_dims!r}"
+            )
+        outputs = tuple(k for k in range(d) if k not in inputs)
+        if not outputs:
+            raise ValueError(f"input_dims={input_dims!r} leaves no output coordinate; condition on fewer")
+        return cls(inputs, outputs)
+
+    @property
+    def order(self) -> list[int]:
+        return [*self.inputs, *self.outputs]
+
+
+@dataclass(frozen=True)
+class Conditioner:
+    """Stacked Gaussians prepared for conditioning on their input coordinates.
+
+    Attributes
+    ----------
+    mean_in : (..., I) array;  mean_out : (..., D) array
+    chol_in : (..., I, I) array, ``L_ii``;  gain : (..., D, I) array, ``L_oi``
+    cond_cov : (..., D, D) array, ``L_oo L_oo^T`` (independent of the input value)
+    logdet_in : (...) array, ``log |Sigma_ii|``
+    """
+
+    mean_in: np.ndarray
+    mean_out: np.ndarray
+    chol_in: np.ndarray
+    gain: np.ndarray
+    cond_cov: np.ndarray
+    logdet_in: np.ndarray
+
+    @classmethod
+    def of(cls, mean: np.ndarray, cov: np.ndarray, split: Split, what: str) -> Conditioner:
+        order = split.order
+        n_in = len(split.inputs)
+        chol = cholesky(cov[..., order, :][..., :, order], what)
+        chol_in = chol[..., :n_in, :n_in]
+        out = chol[..., n_in:, n_in:]
+        logdet_in = 2.0 * np.log(np.diagonal(chol_in, axis1=-2, axis2=-1)).sum(-1)
+        return cls(
+            mean[..., list(split.inputs)], mean[..., list(split.outputs)], chol_in,
+            chol[..., n_in:, :n_in], out @ np.swapaxes(out, -1, -2), logdet_in,
+        )
+
+    def take(self, index: np.ndarray) -> Conditioner:
+        """The Gaussians of ``index`` along the first axis (e.g. a group per time step)."""
+        return Conditioner(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
+
+    def whiten(self, x: np.ndarray) -> np.ndarray:
+        """``L_ii^-1 (x - mean_in)``; ``x`` broadcasts against ``mean_in``."""
+        residual = x - self.mean_in
+        if residual.shape[-1] == 1:
+            return residual / self.chol_in[..., 0]
+        chol = np.broadcast_to(self.chol_in, (*residual.shape, residual.shape[-1]))
+        return np.linalg.solve(chol, residual[..., None])[..., 0]
+
+    def log_marginal(self, x: np.ndarray) -> np.ndarray:
+        """``log N(x | mean_in, Sigma_ii)``."""
+        z = self.whiten(x)
+        return -0.5 * ((z * z).sum(-1) + self.logdet_in + z.shape[-1] * LOG_2PI)
+
+    def mean(self, x: np.ndarray) -> np.ndarray:
+        """Conditional mean ``mean_out + L_oi L_ii^-1 (x - mean_in)``."""
+        return self.mean_out + np.einsum("...di,...i->...d", self.gain, self.whiten(x))
+
+
+def mix(weights: np.ndarray, means: np.ndarray, covs: np.ndarray, covariance: str):
+    """GMR output from component weights ``(..., K)``, conditional means ``(..., K, D)`` and
+    covariances ``(..., K, D, D)``. ``"moment"`` sums ``w (S + (m_i - m)(m_i - m)^T)`` around the
+    mixture mean (no ``E[m m^T] - m m^T`` cancellation far from the origin)."""
+    mean = np.einsum("...k,...kd->...d", weights, means)
+    if covariance == "paper":
+        return mean, np.einsum("...k,...kde->...de", weights**2, covs)
+    deviation = means - mean[..., None, :]
+    spread = np.einsum("...k,...kd,...ke->...de", weights, deviation, deviation)
+    return mean, np.einsum("...k,...kde->...de", weights, covs) + spread
+
+
+def gmr_logdet(cov: np.ndarray) -> np.ndarray:
+    """``log |cov|`` of the GMR covariances ``(T, D, D)``, with an error that says what is wrong."""
+    try:
+        chol = np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        finite = np.all(np.isfinite(cov), axis=(-2, -1))
+        smallest = np.where(finite, np.linalg.eigvalsh(np.where(finite[:, None, None], cov, 1.0))[:, 0], -1.0)
+        n = int(np.argmax(smallest <= 0.0))
+        if not np.all(np.isfinite(cov[n])):
+            raise ValueError(
+                f"the GMR covariance at step {n} is not finite: the task's frames are too far from "
+                "the training data; move them closer to where they were demonstrated"
+            ) from None
+        cond = np.linalg.cond(cov[n])
+        raise CovarianceError(
+            f"the GMR covariance at step {n} is not positive definite (condition number "
+            f"{cond:.3g}): it is below double precision's resolution relative to its largest "
+            "direction, because the components' conditional covariances span too many orders of "
+            "magnitude; regularise relative to the data (reg_mode='relative') or rescale the data"
+        ) from None
+    return 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)

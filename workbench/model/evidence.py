@@ -1,0 +1,117 @@
+"""What the model knows of each frame: the weighted statistics of eq 4 and their evidence.
+
+"No evidence, no say": a component's Gaussian in frame ``j`` is estimated from the points where
+frame ``j`` was observed, weighted by the responsibilities. Their total weight is the evidence
+``n_ij``. With plenty of it (``n_ij >= min_evidence``) the estimate is exactly eq 4; with less, the
+covariance is widened so that its precision falls to 0 with ``n_ij`` (notes/MODEL.md).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from workbench.model.tpgmm import TrainingSet
+
+
+class FramePrior(NamedTuple):
+    """What the model knows of each frame before EM, from all its observed local points.
+
+    Attributes
+    ----------
+    centre : (P, d) array, mean of frame ``j``'s observed local points
+    covariance : (P, d, d) array, their covariance (``1/|W_j|``) plus ``reg * I``
+    scale : (P, d, d) array, ``Psi_j``: the broad scale of the low-evidence widening, the
+        covariance of frame ``j``'s observed local points plus the covariance of all the data seen
+        through frame ``j`` (``A_{n,j}^-1 C A_{n,j}^-T`` averaged over ``W_j``), so that it is broad
+        even for a frame observed at a single step
+    """
+
+    centre: np.ndarray
+    covariance: np.ndarray
+    scale: np.ndarray
+
+
+def frame_marginals(training: TrainingSet, reg: float) -> FramePrior:
+    """Centre, covariance (``+ reg * I``) and broad scale of each frame's observed local points."""
+    weights = training.available.T.astype(float)  # (P, N)
+    counts = np.maximum(weights.sum(1), 1.0)
+    d = training.data.shape[1]
+    centred = training.centred
+    marginal = (centred * weights[..., None]).transpose(0, 2, 1) @ centred / counts[:, None, None]
+
+    data_centred = training.data - training.data.mean(0)
+    data_cov = data_centred.T @ data_centred / training.n_points  # (d, d), global coordinates
+    groups = training.groups
+    steps = np.bincount(groups.index, minlength=groups.A.shape[0]).astype(float)
+    per_group = steps[:, None] * groups.available  # (U, P): observed steps of each group
+    inverse = groups.inverse_A()
+    seen = np.einsum("up,upde,ef,upgf->pdg", per_group, inverse, data_cov, inverse)
+    scale = marginal + seen / counts[:, None, None]
+    return FramePrior(training.centre, marginal + reg * np.eye(d), scale)
+
+
+def default_min_evidence(d: int) -> float:
+    """Free parameters of one ``d``-dimensional Gaussian, ``d + d (d + 1) / 2``: from this much
+    weight of observed points a component's frame Gaussian is eq 4 unchanged."""
+    return d + d * (d + 1) / 2.0
+
+
+# Evidence below min_evidence * EVIDENCE_FLOOR counts as that much, so that a component that never
+# saw a frame gets a finite covariance whose precision is 1e-10 of the broad scale's: negligible.
+EVIDENCE_FLOOR = 1e-10
+
+
+def weighted_frame_statistics(
+    weights: np.ndarray,
+    training: TrainingSet,
+    scale: np.ndarray,
+    reg: np.ndarray | float,
+    min_evidence: float,
+    ddof: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per frame and component weighted mean and covariance of the local points (eq 4), widened
+    where the evidence is low ("no evidence, no say").
+
+    The evidence ``n_ij`` is the weight of the observed points (the sum over ``W_j``). Where
+    ``n_ij >= min_evidence`` the result is exactly eq 4. Below, the covariance is widened by
+    ``(min_evidence / n_ij - 1) * Psi_j``: continuous at ``min_evidence`` and with a precision that
+    falls to 0 in proportion to ``n_ij`` (``Sigma^-1 ~ (n_ij / min_evidence) Psi_j^-1``), so a frame
+    that a component saw at no or few points has (almost) no say in the products, the importance
+    and the reproduction. The scatter is summed around each component's own mean (no cancellation).
+
+    Parameters
+    ----------
+    weights : (N, P, K) array, ``gamma_{n,i}`` for ``n in W_j``, else 0
+    training : TrainingSet (its centred local points)
+    scale : (P, d, d) array, ``Psi_j`` (``FramePrior.scale``)
+    reg : float or (P, d) array, added to the diagonal of every covariance
+    min_evidence : float >= d + 1, the evidence from which eq 4 is used unchanged
+    ddof : 0 for the M-step, 1 for the initialisation (sample covariance, as pbdlib)
+
+    Returns
+    -------
+    means : (P, K, d) array;  covariances : (P, K, d, d) array;  evidence : (P, K) array, ``n_ij``
+    """
+    centred = training.centred  # (P, N, d)
+    n_frames, _, d = centred.shape
+    by_frame = np.ascontiguousarray(weights.transpose(1, 2, 0))  # (P, K, N)
+    total = by_frame.sum(-1)
+    tiny = np.finfo(float).tiny
+    centred_mean = (by_frame @ centred) / np.maximum(total, tiny)[..., None]  # (P, K, d)
+    scatter = np.empty((*total.shape, d, d))
+    for i in range(total.shape[1]):  # a weighted matmul per component: memory stays (P, N, d)
+        diff = centred - centred_mean[:, i, None, :]
+        scatter[:, i] = (diff * by_frame[:, i, :, None]).transpose(0, 2, 1) @ diff
+    cov = scatter / np.maximum(total - ddof, tiny)[..., None, None]
+    widen = np.maximum(min_evidence / np.maximum(total, min_evidence * EVIDENCE_FLOOR) - 1.0, 0.0)
+    reg_diag = np.broadcast_to(np.asarray(reg, dtype=float), (n_frames, d))
+    cov = cov + widen[..., None, None] * scale[:, None] + _diagonal(reg_diag)[:, None]
+    return centred_mean + training.centre[:, None, :], cov, total
+
+
+def _diagonal(values: np.ndarray) -> np.ndarray:
+    """Diagonal matrices ``(..., d, d)`` from their diagonals ``(..., d)``."""
+    return values[..., :, None] * np.eye(values.shape[-1])

@@ -1,0 +1,16 @@
+"""Warnings of the numerical core, as classes so that users can filter them
+(``warnings.simplefilter("ignore", ConvergenceWarning)``)."""
+
+from __future__ import annotations
+
+
+class ConvergenceWarning(UserWarning):
+    """EM stopped at ``max_iter`` without meeting its convergence rule."""
+
+
+class ExtrapolationWarning(UserWarning):
+    """A reproduction was asked for inputs (e.g. times) outside the range of the training data."""
+
+
+class DeadComponentWarning(UserWarning):
+    """Some components ended EM with (almost) no responsibility; they carry no information."""

@@ -1,0 +1,129 @@
+"""The regression side of a fitted TPGMM: ``reproduce`` (GMR on any inputs), ``predict`` and
+``sample``, scikit-learn style. Mixed into ``TPGMM``; reads only its fitted attributes."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from workbench.model.conditioning import Split
+from workbench.model.data import Demonstration, TaskParameters
+from workbench.model.evidence import EVIDENCE_FLOOR
+from workbench.model.exceptions import ExtrapolationWarning
+from workbench.model.reproduction import GMRProblem, Reproduction, reproduce
+
+EXTRAPOLATION_MARGIN = 0.05
+"""Inputs beyond the training range by more than this fraction of it warn (``ExtrapolationWarning``)."""
+
+
+class Regression:
+    """``reproduce``, ``predict`` and ``sample`` for a fitted model with ``priors_``, ``means_``,
+    ``covariances_``, ``n_frames_``, ``n_features_`` (and, when fitted by EM, ``frame_evidence_``,
+    ``min_evidence_``, ``data_min_``, ``data_max_``)."""
+
+    def _gmr_problem(self, split: Split) -> GMRProblem:
+        d = self.n_features_
+        reg = getattr(self, "reg_diagonal_", None)
+        if reg is None:
+            reg = np.full((self.n_frames_, d), float(self.reg))
+        evidence = getattr(self, "frame_evidence_", None)
+        share = None
+        if evidence is not None:
+            share = np.clip(evidence.T / self.min_evidence_, EVIDENCE_FLOOR, 1.0)
+        input_range = None
+        if hasattr(self, "data_min_"):
+            inputs = list(split.inputs)
+            input_range = np.stack([self.data_min_[inputs], self.data_max_[inputs]])
+        return GMRProblem(self.priors_, self.means_, self.covariances_, reg, share, input_range)
+
+    def _prepare(self, inputs, task, input_dims) -> tuple[np.ndarray, TaskParameters, Split]:
+        self._check_fitted()
+        if isinstance(task, Demonstration):
+            task = task.task
+        if not isinstance(task, TaskParameters):
+            raise ValueError(f"task must be TaskParameters, got {type(task).__name__}")
+        self._check_compatible(task.n_frames, task.dim, "the task")
+        split = Split.of(input_dims, self.n_features_)
+        inputs = np.asarray(inputs, dtype=float)
+        n_in = len(split.inputs)
+        name = "t" if split.inputs == (0,) else "inputs"
+        if inputs.ndim == 1 and n_in == 1:
+            inputs = inputs[:, None]
+        if inputs.ndim != 2 or inputs.shape != (task.n_steps, n_in):
+            want = f"({task.n_steps},)" if n_in == 1 else f"({task.n_steps}, {n_in})"
+            raise ValueError(f"{name} must have shape {want} to match the task, got {np.shape(inputs)}")
+        if not np.all(np.isfinite(inputs)):
+            raise ValueError(f"{name} has a non-finite value")
+        return inputs, task, split
+
+    def reproduce(
+        self,
+        inputs: np.ndarray,
+        task: TaskParameters | Demonstration,
+        input_dims=(0,),
+        fusion: str = "components",
+        covariance: str = "paper",
+    ) -> Reproduction:
+        """GMR for new task parameters (eqs 5-10); see ``workbench.model.reproduction``.
+
+        Parameters
+        ----------
+        inputs : (T,) array of times, or (T, I) array of the coordinates ``input_dims``
+        task : TaskParameters with T steps (a Demonstration reproduces its own frames)
+        input_dims : coordinates to condition on (default ``(0,)``, time); the outputs are the
+            other coordinates in order
+        fusion : "components" (paper) or "frames" (pbdlib demo_TPGMR01)
+        covariance : "paper" (eq 7, ``sum phi^2 [...]``) or "moment" (law of total covariance)
+
+        Warns ``ExtrapolationWarning`` when inputs lie beyond the training range by more than
+        ``EXTRAPOLATION_MARGIN`` of it; the reproduction's ``log_precision`` falls there.
+        """
+        inputs, task, split = self._prepare(inputs, task, input_dims)
+        problem = self._gmr_problem(split)
+        # overflow far from the training data is caught as a ValueError by the finiteness check
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            rep = reproduce(problem, inputs, task, split, fusion, covariance, EXTRAPOLATION_MARGIN)
+        if rep.extrapolated.any():
+            message = _extrapolation_message(rep, problem.input_range)
+            warnings.warn(message, ExtrapolationWarning, stacklevel=2)
+        return rep
+
+    def predict(self, inputs: np.ndarray, task, input_dims=(0,), **kwargs) -> np.ndarray:
+        """The GMR mean only, ``(T, D)`` (``reproduce(...).mean``)."""
+        return self.reproduce(inputs, task, input_dims, **kwargs).mean
+
+    def sample(
+        self, n_samples: int, inputs: np.ndarray, task, input_dims=(0,), random_state=None, **kwargs
+    ) -> np.ndarray:
+        """Trajectories drawn from the GMR distribution: ``(n_samples, T, D)``.
+
+        Each trajectory is ``mean_n + L_n z`` with ``L_n`` the Cholesky factor of the GMR
+        covariance at step ``n`` and one standard normal ``z`` per trajectory: at every step it is
+        distributed exactly as ``N(mean_n, Sigma_hat_n)``, and it is as smooth as the mean and the
+        covariance (a fresh ``z`` per step would give white noise around the mean).
+
+        ``random_state`` : int, ``numpy.random.Generator`` or None (seeds the draws).
+        """
+        if isinstance(n_samples, bool) or not isinstance(n_samples, int | np.integer) or n_samples < 1:
+            raise ValueError(f"n_samples must be a positive integer, got {n_samples!r}")
+        rep = self.reproduce(inputs, task, input_dims, **kwargs)
+        rng = np.random.default_rng(random_state)
+        z = rng.standard_normal((n_samples, rep.mean.shape[1]))
+        chol = np.linalg.cholesky(rep.covariance)
+        return rep.mean[None] + np.einsum("tde,se->std", chol, z)
+
+
+def _extrapolation_message(rep: Reproduction, input_range: np.ndarray) -> str:
+    """Which inputs lie outside which training range, for the ``ExtrapolationWarning``."""
+    low, high = input_range
+    outside = rep.inputs[rep.extrapolated]
+    worst = outside[np.argmax(np.abs(outside - (low + high) / 2).max(1))]
+    ranges = ", ".join(
+        f"coordinate {k} in [{lo:.4g}, {hi:.4g}]" for k, lo, hi in zip(rep.input_dims, low, high, strict=True)
+    )
+    return (
+        f"{int(rep.extrapolated.sum())} of {len(rep.inputs)} inputs lie outside the training range "
+        f"({ranges}), e.g. {np.array2string(worst, precision=4)}; the reproduction extrapolates there "
+        "and its log_precision is lowered accordingly"
+    )
