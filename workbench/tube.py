@@ -14,16 +14,19 @@ def flow_tube(
 ) -> trimesh.Trimesh:
     """A closed tube along ``mean`` whose cross-sections are the ``n_sigma`` covariance ellipses.
 
-    Each cross-section lies in the plane normal to the direction of motion (``up`` = +z projected
-    on that plane, +x where the motion is vertical); its ellipse is the covariance projected on
-    that plane. The cross-section is parametrised through a Cholesky factor, which varies
-    continuously along the path, so the tube does not twist. Both ends are closed by triangle
-    fans over the ring vertices, so the mesh is watertight.
+    Each cross-section lies in the plane normal to the direction of motion. Its in-plane axes are
+    parallel-transported along the centreline (rotation-minimising frames: each ring's axes are the
+    previous ring's, turned by the smallest rotation that takes the previous tangent to this one),
+    so the rings never twist, whichever way the path turns. The first ring's first axis is +z
+    projected on its plane (+x where the motion starts vertical). The ellipse is the covariance
+    projected on the plane, parametrised through its Cholesky factor in those axes, which varies
+    continuously along the path. Both ends are closed by triangle fans over the ring vertices, so
+    the mesh is watertight.
 
     Parameters
     ----------
-    mean : (T, 3) array, positions
-    covariance : (T, 3, 3) array, position covariances
+    mean : (T, 3) array, positions (finite)
+    covariance : (T, 3, 3) array, position covariances (finite, symmetric positive definite)
     ring : int, vertices per cross-section (>= 3)
     n_sigma : float, ellipse scale in standard deviations
 
@@ -39,37 +42,93 @@ def flow_tube(
             f"flow_tube needs mean (T, 3), covariance (T, 3, 3), T >= 2, ring >= 3; "
             f"got {mean.shape}, {covariance.shape}, ring={ring}"
         )
-    tangent = np.gradient(mean, axis=0)
-    norm = np.linalg.norm(tangent, axis=1)
-    scale = max(float(np.max(norm)), 1e-12)
-    moving = norm > 1e-6 * scale
-    if not moving.any():
-        tangent = np.tile([1.0, 0.0, 0.0], (T, 1))
-    else:
-        # Where the mean stands still, use the direction of the nearest moving step.
-        index = np.flatnonzero(moving)
-        nearest = index[np.clip(np.searchsorted(index, np.arange(T)), 0, len(index) - 1)]
-        tangent = tangent[nearest] / norm[nearest, None]
-    up = np.tile([0.0, 0.0, 1.0], (T, 1))
-    vertical = np.abs(tangent[:, 2]) > 0.95
-    up[vertical] = [1.0, 0.0, 0.0]
-    u1 = up - np.sum(up * tangent, axis=1, keepdims=True) * tangent
-    u1 /= np.linalg.norm(u1, axis=1, keepdims=True)
+    _check_inputs(mean, covariance)
+    tangent = _unit_tangents(mean)
+    u1 = _transported_normals(tangent)
     u2 = np.cross(tangent, u1)
     basis = np.stack([u1, u2], axis=2)  # (T, 3, 2)
     plane = np.einsum("tai,tab,tbj->tij", basis, covariance, basis)
-    plane = 0.5 * (plane + np.swapaxes(plane, 1, 2)) + 1e-12 * np.eye(2)
-    try:
-        factor = np.linalg.cholesky(plane)
-    except np.linalg.LinAlgError:
-        w, v = np.linalg.eigh(plane)
-        plane = np.einsum("tij,tj,tkj->tik", v, np.clip(w, 1e-12, None), v)
-        factor = np.linalg.cholesky(plane)
+    factor = np.linalg.cholesky(0.5 * (plane + np.swapaxes(plane, 1, 2)))
     theta = np.linspace(0.0, 2.0 * np.pi, ring, endpoint=False)
     circle = np.stack([np.cos(theta), np.sin(theta)])  # (2, R)
     offsets = np.einsum("tai,tij,jr->tra", basis, factor, circle) * n_sigma
     vertices = (mean[:, None, :] + offsets).reshape(T * ring, 3)
     return trimesh.Trimesh(vertices=vertices, faces=_tube_faces(T, ring), process=False)
+
+
+def _check_inputs(mean: np.ndarray, covariance: np.ndarray) -> None:
+    """A ``ValueError`` naming the first step whose mean or covariance cannot make a ring."""
+    finite = np.isfinite(mean).all(1) & np.isfinite(covariance).all((1, 2))
+    if not finite.all():
+        n = int(np.argmin(finite))
+        raise ValueError(f"flow_tube: the mean or covariance at step {n} is not finite")
+    symmetric = 0.5 * (covariance + np.swapaxes(covariance, 1, 2))
+    smallest = np.linalg.eigvalsh(symmetric)[:, 0]
+    scale = np.abs(symmetric).max((1, 2))
+    asymmetric = np.abs(covariance - symmetric).max((1, 2)) > 1e-8 * scale
+    bad = ~(smallest > 1e-12 * scale) | asymmetric
+    if bad.any():
+        n = int(np.argmax(bad))
+        raise ValueError(
+            f"flow_tube: the covariance at step {n} is not symmetric positive definite "
+            f"(smallest eigenvalue {smallest[n]:.3g}); a tube needs a positive spread in every direction"
+        )
+
+
+def _unit_tangents(mean: np.ndarray) -> np.ndarray:
+    """Unit directions of motion ``(T, 3)``; where the mean stands still, the nearest moving one."""
+    tangent = np.gradient(mean, axis=0)
+    norm = np.linalg.norm(tangent, axis=1)
+    moving = norm > 1e-6 * max(float(np.max(norm)), 1e-12)
+    if not moving.any():
+        return np.tile([1.0, 0.0, 0.0], (len(mean), 1))
+    index = np.flatnonzero(moving)
+    position = np.clip(np.searchsorted(index, np.arange(len(mean))), 0, len(index) - 1)
+    before = index[np.maximum(position - 1, 0)]
+    after = index[position]
+    steps = np.arange(len(mean))
+    nearest = np.where(np.abs(steps - before) < np.abs(after - steps), before, after)
+    return tangent[nearest] / norm[nearest, None]
+
+
+def _minimal_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Smallest rotations ``(n, 3, 3)`` taking unit vectors ``a`` to ``b`` (``(n, 3)`` each); a
+    half turn about an axis normal to ``a`` where ``b = -a``."""
+    v = np.cross(a, b)
+    c = np.sum(a * b, axis=1)
+    skew = np.zeros((len(a), 3, 3))
+    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    skew = skew - np.swapaxes(skew, 1, 2)
+    reverse = c < -1.0 + 1e-9
+    safe = np.where(reverse, 1.0, 1.0 + c)
+    rotation = np.eye(3) + skew + skew @ skew / safe[:, None, None]
+    if reverse.any():
+        helper = np.where(np.abs(a[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+        axis = np.cross(a, helper)
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        half_turn = 2.0 * axis[:, :, None] * axis[:, None, :] - np.eye(3)
+        rotation = np.where(reverse[:, None, None], half_turn, rotation)
+    return rotation
+
+
+def _transported_normals(tangent: np.ndarray) -> np.ndarray:
+    """First in-plane axis of each ring ``(T, 3)``, parallel-transported from the first ring.
+
+    The cumulative products of the per-step minimal rotations are a prefix scan (``log2 T``
+    batched matrix products), so there is no loop over the steps.
+    """
+    T = len(tangent)
+    up = np.array([0.0, 0.0, 1.0]) if abs(tangent[0, 2]) < 0.95 else np.array([1.0, 0.0, 0.0])
+    first = up - (up @ tangent[0]) * tangent[0]
+    first /= np.linalg.norm(first)
+    cumulative = np.concatenate([np.eye(3)[None], _minimal_rotations(tangent[:-1], tangent[1:])])
+    shift = 1
+    while shift < T:  # Hillis-Steele scan: cumulative[n] = R_n @ ... @ R_1
+        cumulative[shift:] = cumulative[shift:] @ cumulative[:-shift]
+        shift *= 2
+    normal = cumulative @ first
+    normal -= np.sum(normal * tangent, axis=1, keepdims=True) * tangent  # remove round-off drift
+    return normal / np.linalg.norm(normal, axis=1, keepdims=True)
 
 
 _FACES_CACHE: dict[tuple[int, int], np.ndarray] = {}

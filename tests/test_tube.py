@@ -1,0 +1,95 @@
+"""The flow tube never twists (parallel-transported rings) and refuses covariances it cannot draw."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.tube import flow_tube
+
+RADIUS = 0.02
+RING = 16
+
+
+def _ring_jumps(mean: np.ndarray) -> np.ndarray:
+    """Distance of each vertex to the same vertex of the next ring, for a round tube of RADIUS."""
+    cov = np.broadcast_to(RADIUS**2 * np.eye(3), (len(mean), 3, 3))
+    rings = flow_tube(mean, cov, ring=RING).vertices.reshape(len(mean), RING, 3)
+    return np.linalg.norm(np.diff(rings, axis=0), axis=2)
+
+
+def _quarter_circle(n: int = 200) -> np.ndarray:
+    """Horizontal to vertical in the x-z plane: the tangent's z crosses 0.95 at s = 1.25 rad."""
+    s = np.linspace(0.0, np.pi / 2, n)
+    return np.column_stack([np.sin(s), np.zeros(n), 1.0 - np.cos(s)])
+
+
+def _steepening_helix(n: int = 300) -> np.ndarray:
+    """A helix whose climb steepens from flat to almost vertical (|t_z| from 0 to 0.99)."""
+    s = np.linspace(0.0, 4 * np.pi, n)
+    climb = np.cumsum(np.linspace(0.0, 7.0, n)) * (s[1] - s[0])
+    return np.column_stack([np.cos(s), np.sin(s), climb])
+
+
+@pytest.mark.parametrize("path", [_quarter_circle, _steepening_helix])
+def test_no_ring_to_ring_jump_where_the_tangent_crosses_tz_0_95_issue_0_041_vs_0_010(path):
+    """Issue 13: the "up" vector switched at |t_z| = 0.95, a vertex jump of 0.041 against a median
+    of 0.010 for a tube of radius 0.02 (the ring turned half a turn)."""
+    mean = path()
+    tangent_z = np.abs(np.gradient(mean, axis=0)[:, 2] / np.linalg.norm(np.gradient(mean, axis=0), axis=1))
+    assert tangent_z.min() < 0.95 < tangent_z.max()
+    jumps = _ring_jumps(mean)
+    step = np.linalg.norm(np.diff(mean, axis=0), axis=1)
+    # a twist-free ring moves each vertex by the step of the centreline plus a little turning;
+    # the old half turn moved them by 2 * RADIUS more
+    excess = jumps - step[:, None]
+    assert excess.max() < 0.25 * RADIUS, f"vertex jump {excess.max():.4f} beyond the step (was 0.031)"
+    if path is _quarter_circle:  # uniform steps: the issue's measure
+        assert jumps.max() < 1.5 * np.median(jumps), (
+            f"jump {jumps.max():.4f} vs median {np.median(jumps):.4f}"
+        )
+
+
+def test_rings_turn_with_the_path_but_never_about_it():
+    """Rotation-minimising: the in-plane axes change only as much as the tangent does."""
+    mean = _steepening_helix()
+    rings = flow_tube(mean, np.broadcast_to(RADIUS**2 * np.eye(3), (len(mean), 3, 3)), ring=RING)
+    axes = rings.vertices.reshape(len(mean), RING, 3)[:, 0] - mean
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    tangent = np.gradient(mean, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    turn = np.arccos(np.clip(np.sum(tangent[1:] * tangent[:-1], axis=1), -1, 1))
+    axis_turn = np.arccos(np.clip(np.sum(axes[1:] * axes[:-1], axis=1), -1, 1))
+    assert np.all(axis_turn <= turn + 1e-9)
+
+
+def test_a_path_that_reverses_keeps_a_closed_finite_tube():
+    mean = np.column_stack([np.r_[np.linspace(0, 1, 20), np.linspace(1, 0, 20)], np.zeros(40), np.zeros(40)])
+    mesh = flow_tube(mean, np.broadcast_to(1e-4 * np.eye(3), (40, 3, 3)))
+    assert np.all(np.isfinite(mesh.vertices)) and mesh.is_watertight
+
+
+@pytest.mark.parametrize(
+    ("broken", "message"),
+    [
+        (lambda c: c.__setitem__((5, 0, 0), np.nan), "step 5 is not finite"),
+        (
+            lambda c: c.__setitem__((7, slice(None), slice(None)), np.diag([1e-4, 1e-4, 0.0])),
+            "step 7 is not symmetric positive definite",
+        ),
+        (
+            lambda c: c.__setitem__((3, slice(None), slice(None)), np.diag([1e-4, -1e-4, 1e-4])),
+            "step 3 is not symmetric positive definite",
+        ),
+    ],
+    ids=["nan", "flat", "negative"],
+)
+def test_non_finite_or_non_positive_definite_covariance_is_a_value_error(broken, message):
+    """Before: a NaN covariance gave NaN rings, a flat one flat rings, silently."""
+    mean = _quarter_circle(20)
+    cov = np.tile(1e-4 * np.eye(3), (20, 1, 1))
+    broken(cov)
+    with pytest.raises(ValueError, match=message):
+        flow_tube(mean, cov)
+    with pytest.raises(ValueError, match="step 2 is not finite"):
+        flow_tube(np.where(np.arange(20)[:, None] == 2, np.inf, mean), np.tile(1e-4 * np.eye(3), (20, 1, 1)))
