@@ -19,9 +19,12 @@ _MAX_CONDITION = 1e12
 def _broadcast_frames(
     A: np.ndarray, b: np.ndarray, available: np.ndarray | None, n_steps: int | None, what: str
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Validate and broadcast ``A``, ``b``, ``available`` to ``(T, P, d, d)``, ``(T, P, d)``, ``(T, P)``."""
-    A = np.asarray(A, dtype=float)
-    b = np.asarray(b, dtype=float)
+    """Validate and broadcast ``A``, ``b``, ``available`` to ``(T, P, d, d)``, ``(T, P, d)``, ``(T, P)``.
+
+    The results are read-only copies: changing the caller's arrays later cannot bypass the checks.
+    """
+    A = _owned(A, float)
+    b = _owned(b, float)
     if A.ndim == 3:
         if n_steps is None:
             raise ValueError(
@@ -42,7 +45,7 @@ def _broadcast_frames(
     if available is None:
         available = np.ones((T, P), dtype=bool)
     else:
-        available = np.asarray(available)
+        available = _owned(available, None)
         if available.dtype != bool:
             if not np.all(np.isin(available, (0, 1))):
                 raise ValueError(f"{what}: available must be boolean (True where a frame is observed)")
@@ -65,7 +68,19 @@ def _broadcast_frames(
             "at least one frame (e.g. the fixed robot frame) must be observed at every step"
         )
     _check_invertible(A, available, what)
-    return A, b, available
+    return _read_only(A), _read_only(b), _read_only(available)
+
+
+def _owned(array, dtype) -> np.ndarray:
+    """A private copy of ``array`` (never a view of the caller's memory)."""
+    return np.array(array, dtype=dtype, copy=True)
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """``array`` made read-only (broadcast views of a private copy already are)."""
+    if array.flags.writeable:
+        array.setflags(write=False)
+    return array
 
 
 def constant_runs(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -95,7 +110,8 @@ def _check_invertible(A: np.ndarray, available: np.ndarray, what: str) -> None:
 
 @dataclass(frozen=True, init=False)
 class TaskParameters:
-    """The frames of one reproduction: ``A (T, P, d, d)``, ``b (T, P, d)``, ``available (T, P)``."""
+    """The frames of one reproduction: ``A (T, P, d, d)``, ``b (T, P, d)``, ``available (T, P)``,
+    read-only copies of the arrays given."""
 
     A: np.ndarray
     b: np.ndarray
@@ -114,6 +130,15 @@ class TaskParameters:
         object.__setattr__(self, "b", b)
         object.__setattr__(self, "available", available)
 
+    @classmethod
+    def _validated(cls, A: np.ndarray, b: np.ndarray, available: np.ndarray) -> TaskParameters:
+        """Task parameters from arrays that are already validated and read-only (no copy)."""
+        task = object.__new__(cls)
+        object.__setattr__(task, "A", A)
+        object.__setattr__(task, "b", b)
+        object.__setattr__(task, "available", available)
+        return task
+
     @property
     def n_steps(self) -> int:
         return self.A.shape[0]
@@ -129,7 +154,8 @@ class TaskParameters:
 
 @dataclass(frozen=True, init=False)
 class Demonstration:
-    """One demonstration: ``data (T, d)`` with column 0 the time, and its frames.
+    """One demonstration: ``data (T, d)`` with column 0 the time, and its frames (read-only
+    copies of the arrays given, so that later changes to them cannot bypass the validation).
 
     Parameters
     ----------
@@ -152,7 +178,7 @@ class Demonstration:
         available: np.ndarray | None = None,
         name: str = "demonstration",
     ) -> None:
-        data = np.asarray(data, dtype=float)
+        data = _owned(data, float)
         if data.ndim != 2 or data.shape[1] < 2 or data.shape[0] < 1:
             raise ValueError(
                 f"{name}: data must have shape (T, d) with d >= 2 (time first), got {data.shape}"
@@ -163,7 +189,7 @@ class Demonstration:
         if np.ndim(A) >= 2 and np.shape(A)[-1] != data.shape[1]:
             raise ValueError(f"{name}: data has dimension {data.shape[1]} but A acts on {np.shape(A)[-1]}")
         A, b, available = _broadcast_frames(A, b, available, data.shape[0], name)
-        object.__setattr__(self, "data", data)
+        object.__setattr__(self, "data", _read_only(data))
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "b", b)
         object.__setattr__(self, "available", available)
@@ -183,7 +209,7 @@ class Demonstration:
     @property
     def task(self) -> TaskParameters:
         """The task parameters of this demonstration (for reproducing it)."""
-        return TaskParameters(self.A, self.b, self.available)
+        return TaskParameters._validated(self.A, self.b, self.available)
 
     def local(self) -> np.ndarray:
         """The data seen from each frame, ``solve(A, xi - b)``: shape ``(T, P, d)``."""
