@@ -112,6 +112,7 @@ def test_degenerate_data_with_zero_reg_says_to_raise_reg():
     assert np.all(np.isfinite(model.reproduce(data[:, 0], constant.task).mean))
 
 
+@pytest.mark.filterwarnings("ignore::workbench.model.ExtrapolationWarning")  # t up to 1e6, on purpose
 def test_far_away_points_do_not_underflow_to_nan():
     """Likelihoods of 1e-300 and below: the log domain keeps gamma and the reproduction finite."""
     demos = random_demos(1, n_demos=2, n_steps=30)

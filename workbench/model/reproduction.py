@@ -174,6 +174,22 @@ def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
     return out_mean, out_cov, weights, importance, log_norm, input_log_density
 
 
+def _outside_range(input_range, inputs, log_norm, input_log_density, margin: float):
+    """Per step: the drop ``min(0, log p(x) - log p(clip(x)))`` of the inputs' log density beyond
+    the training range (0 inside it), and whether the input is beyond it by more than ``margin``
+    of the range. ``(T,)`` float and ``(T,)`` bool arrays."""
+    drop = np.zeros(len(inputs))
+    if input_range is None:
+        return drop, np.zeros(len(inputs), dtype=bool)
+    low, high = input_range
+    clipped = np.clip(inputs, low, high)
+    beyond = np.any(clipped != inputs, axis=1)
+    if beyond.any():
+        drop = np.where(beyond, np.minimum(log_norm - input_log_density(clipped), 0.0), 0.0)
+    slack = margin * (high - low)
+    return drop, np.any((inputs < low - slack) | (inputs > high + slack), axis=1)
+
+
 def reproduce(
     model: GMRProblem,
     inputs: np.ndarray,
@@ -210,16 +226,8 @@ def reproduce(
         model, inputs, task, split, groups, covariance
     )
     log_precision = -gmr_logdet(out_cov) if np.all(np.isfinite(out_cov)) else np.full(len(inputs), np.nan)
-    extrapolated = np.zeros(len(inputs), dtype=bool)
-    if model.input_range is not None:
-        low, high = model.input_range
-        clipped = np.clip(inputs, low, high)
-        beyond = np.any(clipped != inputs, axis=1)
-        if beyond.any():
-            drop = np.minimum(log_norm - input_log_density(clipped), 0.0)
-            log_precision = log_precision + len(split.outputs) * np.where(beyond, drop, 0.0)
-        slack = margin * (high - low)
-        extrapolated = np.any((inputs < low - slack) | (inputs > high + slack), axis=1)
+    drop, extrapolated = _outside_range(model.input_range, inputs, log_norm, input_log_density, margin)
+    log_precision = log_precision + len(split.outputs) * drop
     finite = (np.all(np.isfinite(x)) for x in (out_mean, log_precision, importance))
     if not all(finite):
         raise ValueError(

@@ -255,12 +255,18 @@ class TPGMM(Regression):
         self.data_min_, self.data_max_ = training.data.min(0), training.data.max(0)
         self.reg_diagonal_ = self._reg_diagonal(prior)
         self.n_live_components_ = int(np.sum(priors * n_points >= 1.0))
-        if not converged:
+        self._warn_fit_problems()
+        return self
+
+    def _warn_fit_problems(self) -> None:
+        """``ConvergenceWarning`` when EM stopped at ``max_iter`` unconverged (whatever
+        ``min_iter``), ``DeadComponentWarning`` with the count of dead components."""
+        if not self.converged_:
             warnings.warn(
                 f"EM did not converge in {self.max_iter} iterations (tol={self.tol}, "
                 f"min_iter={self.min_iter}); raise max_iter above min_iter, or raise tol",
                 ConvergenceWarning,
-                stacklevel=2,
+                stacklevel=3,
             )
         dead = self.n_components - self.n_live_components_
         if dead:
@@ -269,9 +275,8 @@ class TPGMM(Regression):
                 f"worth of responsibility (dead); use fewer components (e.g. "
                 f"n_components={self.n_live_components_}); BIC counts only the live ones",
                 DeadComponentWarning,
-                stacklevel=2,
+                stacklevel=3,
             )
-        return self
 
     def _initialise(self, training: TrainingSet, prior: FramePrior) -> tuple[np.ndarray, ...]:
         """Equal time intervals: bin ``i`` holds ``edges[i] <= t < edges[i+1]``.
