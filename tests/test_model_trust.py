@@ -188,3 +188,4 @@ def test_frame_evidence_is_the_weight_of_observed_points_per_component_and_frame
     np.testing.assert_allclose(model.frame_evidence_.sum(0), observed, rtol=1e-10)
     assert observed[START] == 120
     assert model.min_evidence_ == 3 + 6  # d + d (d + 1) / 2 for d = 3
+    np.testing.assert_array_equal(model.evidence_share_, np.minimum(model.frame_evidence_ / 9.0, 1.0))

@@ -48,7 +48,8 @@ def frame_marginals(training: TrainingSet, reg: float) -> FramePrior:
     steps = np.bincount(groups.index, minlength=groups.A.shape[0]).astype(float)
     per_group = steps[:, None] * groups.available  # (U, P): observed steps of each group
     inverse = groups.inverse_A()
-    seen = np.einsum("up,upde,ef,upgf->pdg", per_group, inverse, data_cov, inverse)
+    mapped = inverse @ data_cov @ np.swapaxes(inverse, -1, -2)  # (U, P, d, d)
+    seen = np.einsum("up,upde->pde", per_group, mapped)
     scale = marginal + seen / counts[:, None, None]
     return FramePrior(training.centre, marginal + reg * np.eye(d), scale)
 
@@ -102,9 +103,10 @@ def weighted_frame_statistics(
     tiny = np.finfo(float).tiny
     centred_mean = (by_frame @ centred) / np.maximum(total, tiny)[..., None]  # (P, K, d)
     scatter = np.empty((*total.shape, d, d))
-    for i in range(total.shape[1]):  # a weighted matmul per component: memory stays (P, N, d)
-        diff = centred - centred_mean[:, i, None, :]
-        scatter[:, i] = (diff * by_frame[:, i, :, None]).transpose(0, 2, 1) @ diff
+    by_coordinate = training.centred_by_coordinate  # (P, d, N): the matmuls below run on rows
+    for i in range(total.shape[1]):  # a weighted matmul per component: memory stays (P, d, N)
+        diff = by_coordinate - centred_mean[:, i, :, None]
+        scatter[:, i] = (diff * by_frame[:, i, None, :]) @ np.swapaxes(diff, 1, 2)
     cov = scatter / np.maximum(total - ddof, tiny)[..., None, None]
     widen = np.maximum(min_evidence / np.maximum(total, min_evidence * EVIDENCE_FLOOR) - 1.0, 0.0)
     reg_diag = np.broadcast_to(np.asarray(reg, dtype=float), (n_frames, d))

@@ -19,18 +19,18 @@ EXTRAPOLATION_MARGIN = 0.05
 
 class Regression:
     """``reproduce``, ``predict`` and ``sample`` for a fitted model with ``priors_``, ``means_``,
-    ``covariances_``, ``n_frames_``, ``n_features_`` (and, when fitted by EM, ``frame_evidence_``,
-    ``min_evidence_``, ``data_min_``, ``data_max_``)."""
+    ``covariances_``, ``n_frames_``, ``n_features_`` (and, when fitted by EM, ``evidence_share_``,
+    ``data_min_``, ``data_max_``, ``reg_diagonal_``; a model without them counts as having plenty
+    of evidence, no known input range and ``reg * I``)."""
 
     def _gmr_problem(self, split: Split) -> GMRProblem:
         d = self.n_features_
         reg = getattr(self, "reg_diagonal_", None)
         if reg is None:
             reg = np.full((self.n_frames_, d), float(self.reg))
-        evidence = getattr(self, "frame_evidence_", None)
-        share = None
-        if evidence is not None:
-            share = np.clip(evidence.T / self.min_evidence_, EVIDENCE_FLOOR, 1.0)
+        share = getattr(self, "evidence_share_", None)
+        if share is not None:
+            share = np.maximum(share.T, EVIDENCE_FLOOR)
         input_range = None
         if hasattr(self, "data_min_"):
             inputs = list(split.inputs)

@@ -72,6 +72,11 @@ class TrainingSet:
         c = self.centred
         return (c[..., :, None] * c[..., None, :]).reshape(*c.shape[:2], -1)
 
+    @cached_property
+    def centred_by_coordinate(self) -> np.ndarray:
+        """``(P, d, N)`` contiguous transpose of ``centred`` (for the M-step's weighted matmuls)."""
+        return np.ascontiguousarray(self.centred.transpose(0, 2, 1))
+
     @property
     def n_points(self) -> int:
         return self.data.shape[0]
@@ -129,6 +134,9 @@ class TPGMM(Regression):
         (``sum_{n in W_j} gamma_{n,i}`` of the final M-step); below ``min_evidence_`` the frame's
         Gaussian is widened
     min_evidence_ : float, the ``min_evidence`` used
+    evidence_share_ : (K, P) array in [0, 1], ``min(1, frame_evidence_ / min_evidence_)``: 1 where
+        the frame Gaussian is eq 4, towards 0 where it is widened (e.g. the opacity of a drawn
+        Gaussian)
     n_live_components_ : int, components with at least one point's worth of responsibility
     data_min_, data_max_ : (d,) arrays, range of the training data (global coordinates)
     n_iter_ : int;  converged_ : bool
@@ -246,6 +254,7 @@ class TPGMM(Regression):
         self.priors_, self.means_, self.covariances_ = priors, means, covs
         self.frame_evidence_ = evidence.T.copy()
         self.min_evidence_ = min_evidence
+        self.evidence_share_ = np.clip(self.frame_evidence_ / min_evidence, 0.0, 1.0)
         self.n_iter_ = iteration
         self.converged_ = converged
         self.log_likelihood_history_ = np.asarray(history)
