@@ -76,7 +76,10 @@ def _with_yaws(demoset, name, yaws):
         dict(pose, **{name: (*pose[name][:2], yaw)})
         for pose, yaw in zip(demoset.poses, yaws, strict=True)
     ]
-    return io.DemoSet(demoset.demos, demoset.frame_names, demoset.output_names, demoset.output_units, poses)
+    return io.DemoSet(
+        demoset.demos, demoset.frame_names, demoset.output_names, demoset.output_units, poses,
+        task=demoset.task,
+    )
 
 
 def test_reference_yaws_straddling_180_degrees_average_to_180_not_0(demoset):

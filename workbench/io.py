@@ -18,7 +18,9 @@ import numpy as np
 
 from workbench import __version__
 from workbench.model import TPGMM, Demonstration, TaskParameters
+from workbench.tasks import dust
 from workbench.tasks.demoset import DemoSet
+from workbench.tasks.task import Task
 
 __all__ = [
     "DemoSet",
@@ -226,6 +228,8 @@ def save_dataset(path: str | Path, demoset: DemoSet) -> Path:
         "unobserved": demoset.unobserved_windows(),
         "meta": demoset.meta,
     }
+    if demoset.task is not None:
+        sidecar["task"] = demoset.task.to_json()
     _write_pair(path, arrays, sidecar)
     return path
 
@@ -318,9 +322,23 @@ def load_dataset(path: str | Path | None = None, time_scale: float = 1.0) -> Dem
             output_units=_names(side["output_units"], "output_units", path, what),
             poses=[dict(pose) for pose in side["poses"]],
             meta=dict(side.get("meta") or {}),
+            task=_stored_task(side, path, what),
         )
     except (TypeError, ValueError) as error:
         raise ValueError(f"{what} {path}: {error}") from None
+
+
+def _stored_task(side: Mapping, path: Path, what: str) -> Task | None:
+    """The task a sidecar carries: its ``"task"`` description, the dust task for the project's
+    earlier dust files (``meta.task == "dust_sweep"``), else None (inferred from the frames)."""
+    if side.get("task") is not None:
+        try:
+            return Task.from_json(side["task"])
+        except ValueError as error:
+            raise ValueError(f"{what} {path}: {error}") from None
+    if (side.get("meta") or {}).get("task") == "dust_sweep":
+        return dust.TASK
+    return None
 
 
 # -- models --------------------------------------------------------------------------------------

@@ -21,7 +21,7 @@ from typing import Any
 
 from workbench import __version__
 from workbench.io import to_json
-from workbench.recording.provenance import dataset_path, dataset_record
+from workbench.recording.provenance import session_dataset_record
 from workbench.session import OPERATIONS, Event, Session
 
 FORMAT = "tpgmm-workbench-session"
@@ -53,6 +53,7 @@ def session_state(session: Session) -> dict:
             "windows": dict(session.windows),
             "time": float(session.time),
             "confidence_threshold": float(session.confidence_threshold),
+            "demonstrations": session.training_record,
         }
     )
 
@@ -68,7 +69,7 @@ def header(session: Session, session_id: str, started: float, rrd: str | None) -
         "session_id": session_id,
         "started": started,
         "started_utc": _utc_iso(started),
-        "dataset": dataset_record(dataset_path(session), session.demoset),
+        "dataset": session_dataset_record(session),
         "settings": to_json(dict(session.settings)),
         "initial_state": session_state(session),
         "prior_events": len(session.events),
@@ -85,7 +86,7 @@ def event_line(event: Event, session: Session) -> dict:
         "args": to_json(dict(event.args)),
     }
     if event.name == "load_demonstrations":
-        line["dataset"] = dataset_record(dataset_path(session), session.demoset)
+        line["dataset"] = session_dataset_record(session)
     return line
 
 

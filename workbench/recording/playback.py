@@ -56,10 +56,26 @@ def _session_kwargs(session_cls: type, settings: Mapping) -> dict:
     return {k: v for k, v in settings.items() if k in params and k != "dataset"}
 
 
+def _restore_training(session: Any, record: list | None) -> None:
+    """Rebuild a recorded training list (see ``Session.training_record``): teach the taught
+    demonstrations, then remove the dataset demonstrations that had been removed."""
+    if record is None or session.training_record == record:
+        return
+    for entry in record:
+        if "taught" in entry:
+            session.add_demonstration(**entry["taught"])
+    kept = {entry["dataset"] for entry in record if "dataset" in entry}
+    for index in sorted((e["dataset"] for e in session.training_record if "dataset" in e), reverse=True):
+        if index not in kept:
+            session.remove_demonstration(index)
+
+
 def _restore_state(session: Any, state: Mapping) -> None:
     """Bring a fresh session to a recorded ``initial_state`` (sessions recorded mid-way)."""
-    if session_state(session) == to_json(state):
+    state = {k: v for k, v in to_json(state).items() if k in session_state(session)}
+    if session_state(session) == state:
         return
+    _restore_training(session, state.get("demonstrations"))
     for name, pose in state.get("poses", {}).items():
         if list(session.poses[name]) != list(pose):
             session.move_frame(name, *pose)
@@ -74,9 +90,9 @@ def _restore_state(session: Any, state: Mapping) -> None:
         session.set_confidence_threshold(threshold)
     if float(session.time) != float(state.get("time", session.time)):
         session.set_time(state["time"])
-    restored = session_state(session)
-    if restored != to_json(state):
-        differ = sorted(k for k in restored if restored[k] != to_json(state).get(k))
+    restored = {k: v for k, v in session_state(session).items() if k in state}
+    if restored != state:
+        differ = sorted(k for k in restored if restored[k] != state.get(k))
         raise ValueError(f"could not restore the recorded initial state on replay ({differ} differ)")
 
 
@@ -128,7 +144,10 @@ def replay(
         if out.exists() and not overwrite:
             raise ValueError(f"--rrd {rrd}: {out} exists; pass --overwrite to replace it")
         out.parent.mkdir(parents=True, exist_ok=True)
-    session = Session(dataset=dataset, **_session_kwargs(Session, log.header.get("settings", {})))
+    time_scale = float((log.header.get("dataset") or {}).get("time_scale", 1.0))
+    session = Session(
+        dataset=dataset, time_scale=time_scale, **_session_kwargs(Session, log.header.get("settings", {}))
+    )
     _check_content(session, log.header.get("dataset") or {}, f"{where} line 1")
     if log.header.get("prior_events"):
         _restore_state(session, log.header.get("initial_state", {}))

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.model.data import Demonstration
+from workbench.tasks.task import Task
 
 
 @dataclass
@@ -25,6 +26,9 @@ class DemoSet:
         Planar frame poses where the task has them (the dust task); empty dicts otherwise.
     meta : dict
         JSON-serialisable information (how the set was made).
+    task : Task or None
+        The task description the set was made for (the dust task's files carry it); None when
+        it is to be inferred from the frames (``workbench.tasks.planar.task_for``).
     """
 
     demos: list[Demonstration]
@@ -33,6 +37,7 @@ class DemoSet:
     output_units: tuple[str, ...]
     poses: list[dict[str, tuple[float, float, float]]] = field(default_factory=list)
     meta: dict = field(default_factory=dict)
+    task: Task | None = None
 
     def __post_init__(self) -> None:
         self.demos = list(self.demos)
@@ -77,6 +82,13 @@ class DemoSet:
             poses.append(clean)
         self.poses = poses
         self.meta = dict(self.meta)
+        if self.task is not None and (
+            self.task.frame_names != self.frame_names or self.task.dim != dim
+        ):
+            raise ValueError(
+                f"demo set: the task's frames {list(self.task.frame_names)} and dimension "
+                f"{self.task.dim} do not match the demonstrations' {list(self.frame_names)} and {dim}"
+            )
 
     @property
     def n_demos(self) -> int:
@@ -93,8 +105,8 @@ class DemoSet:
     def reference_yaws(self) -> dict[str, float]:
         """Circular mean training yaw of each frame that has a pose in every demonstration.
 
-        The mean is taken on the circle of each frame's symmetry period ``p``
-        (``workbench.tasks.dust.SYMMETRY_PERIOD``: pi for the dust areas, 2 pi otherwise):
+        The mean is taken on the circle of each frame's symmetry period ``p`` (the task's
+        ``FrameSpec.symmetry_period``: pi for the dust areas, 2 pi otherwise):
         ``atan2(mean sin(2 pi th / p), mean cos(2 pi th / p)) * p / (2 pi)``, so yaws straddling
         +-180 degrees (179 and -179 degrees) average to 180 degrees, not to 0. When the yaws
         cancel out (no mean direction), the first demonstration's yaw is used.
@@ -104,12 +116,11 @@ class DemoSet:
         dict name -> float
             Radians, in ``(-p/2, p/2]``.
         """
-        from workbench.tasks.dust import SYMMETRY_PERIOD  # dust imports this module
-
+        periods = {} if self.task is None else {f.name: f.symmetry_period for f in self.task.frames}
         names = [name for name in self.frame_names if all(name in pose for pose in self.poses)]
         result = {}
         for name in names:
-            period = float(SYMMETRY_PERIOD.get(name, 2 * np.pi))
+            period = float(periods.get(name, 2 * np.pi))
             yaws = np.array([pose[name][2] for pose in self.poses], dtype=float)
             phase = 2 * np.pi * yaws / period
             s, c = float(np.mean(np.sin(phase))), float(np.mean(np.cos(phase)))

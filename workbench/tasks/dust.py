@@ -23,6 +23,7 @@ import numpy as np
 from workbench.model.data import Demonstration, TaskParameters
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.motion import smooth_noise, submovements
+from workbench.tasks.task import FrameSpec, Task, nearest_angle_branch  # noqa: F401 (re-exported)
 
 FRAME_NAMES: tuple[str, ...] = ("robot", "dust_pan", "dust_1", "dust_2")
 TARGET_NAMES: tuple[str, ...] = ("dust_1", "dust_2", "dust_pan")  # in the order they are visited
@@ -83,6 +84,37 @@ DEFAULT_OCCLUSIONS: dict[int, tuple[tuple[str, float, float], ...]] = {
 }
 
 
+GLYPHS: dict[str, str] = {
+    "robot": "robot_base", "dust_pan": "dust_pan", "dust_1": "dust_area", "dust_2": "dust_area",
+}
+
+TASK = Task(
+    kind="dust",
+    name="dust sweeping (Alizadeh et al. 2014)",
+    frames=tuple(
+        FrameSpec(
+            name=name, color=FRAME_COLORS[name], movable=name != "robot", glyph=GLYPHS[name],
+            symmetry_period=float(SYMMETRY_PERIOD[name]),
+            offset=(0.0, 0.0, 0.0, TABLE_HEIGHT, 0.0),
+        )
+        for name in FRAME_NAMES
+    ),
+    output_names=OUTPUT_NAMES,
+    output_units=OUTPUT_UNITS,
+    position_dims=(0, 1, 2),
+    heading_dim=3,
+    workspace=(TABLE_X, TABLE_Y),
+    surface_height=TABLE_HEIGHT,
+    has_table=True,
+    time_range=(0.0, DURATION),
+    n_steps=N_STEPS,
+    default_poses={name: tuple(float(v) for v in NOMINAL_POSES[name]) for name in FRAME_NAMES},
+    tool="broom",
+    default_n_components=6,
+)
+"""The dust task's description: what the Session, the view and the recorder read."""
+
+
 def planar_frame(x: float, y: float, yaw: float, z: float = TABLE_HEIGHT) -> tuple[np.ndarray, np.ndarray]:
     """Frame of a planar pose on the table.
 
@@ -110,28 +142,6 @@ def planar_frame(x: float, y: float, yaw: float, z: float = TABLE_HEIGHT) -> tup
     return A, b
 
 
-def nearest_angle_branch(
-    yaw: float | np.ndarray, reference: float | np.ndarray, period: float = 2 * np.pi
-) -> float | np.ndarray:
-    """``yaw + period * k`` with the integer ``k`` that brings it closest to ``reference``.
-
-    Parameters
-    ----------
-    yaw, reference : float or arrays of the same shape (rad)
-    period : float
-        The frame's rotational symmetry: ``2 pi`` in general, ``pi`` for a dust area (an ellipse
-        is the same after half a turn).
-
-    Returns
-    -------
-    float or array like ``yaw``, with ``|result - reference| <= period / 2``.
-    """
-    yaw_a = np.asarray(yaw, dtype=float)
-    k = np.round((np.asarray(reference, dtype=float) - yaw_a) / period)
-    result = yaw_a + period * k
-    return float(result) if result.ndim == 0 else result
-
-
 def default_poses() -> dict[str, tuple[float, float, float]]:
     """The nominal frame poses ``{name: (x, y, yaw)}``; the robot is at ``(0, 0, 0)`` and fixed."""
     return {name: tuple(float(v) for v in NOMINAL_POSES[name]) for name in FRAME_NAMES}
@@ -147,14 +157,6 @@ def _pose(name: str, value: object) -> tuple[float, float, float]:
     return x, y, yaw
 
 
-def _check_names(mapping: Mapping[str, object], what: str) -> None:
-    unknown = sorted(set(mapping) - set(FRAME_NAMES))
-    if unknown:
-        raise ValueError(
-            f"{what}: unknown frame(s) {unknown}; the dust task's frames are {list(FRAME_NAMES)}"
-        )
-
-
 def task_parameters(
     poses: Mapping[str, Sequence[float]],
     t: np.ndarray,
@@ -163,77 +165,16 @@ def task_parameters(
 ) -> TaskParameters:
     """Task parameters of the dust task for given frame poses and availability.
 
-    Parameters
-    ----------
-    poses : mapping name -> (x, y, yaw)
-        Poses of ``dust_pan``, ``dust_1``, ``dust_2``. The robot frame is fixed (``A = I``,
-        ``b = 0``); it may be given only as ``(0, 0, 0)``. A frame that is never observed may be
-        left out (its nominal pose is used; it has no effect on the reproduction).
-    t : (T,) array
-        Times of the reproduction (only the number of steps is used: the frames are constant).
-    available : mapping name -> bool or (T,) bool array, optional
-        Where each frame is observed; missing names are observed throughout. The robot frame is
-        always observed.
-    reference_yaws : mapping name -> float, optional
-        Yaw around which each frame's angle is expressed (e.g. the mean training yaw, see
-        ``DemoSet.reference_yaws``); a yaw is replaced by its branch nearest the reference so that
-        a frame turned past +-180 degrees does not make the broom spin a full turn. Dust areas are
-        symmetric under half a turn (``SYMMETRY_PERIOD``), so their yaw is taken modulo pi: a dust
-        area turned by 180 degrees is the same task. Default: the nominal yaws of the demonstrator.
+    :meth:`Task.task_parameters` of :data:`TASK`: poses of ``dust_pan``, ``dust_1``, ``dust_2``
+    (the robot frame is fixed at ``(0, 0, 0)`` and always observed), availability per frame, and
+    reference yaws around which each frame's angle branch is chosen (dust areas are symmetric under
+    half a turn, so their yaw is taken modulo pi). Default reference: the nominal yaws.
 
     Returns
     -------
     TaskParameters with ``A (T, 4, 5, 5)``, ``b (T, 4, 5)``, ``available (T, 4)``.
     """
-    t = np.asarray(t, dtype=float)
-    if t.ndim != 1 or len(t) < 1:
-        raise ValueError(f"task parameters: t must be a non-empty 1-D array of times, got shape {t.shape}")
-    n_steps = len(t)
-    _check_names(poses, "task parameters: poses")
-    available = {} if available is None else available
-    _check_names(available, "task parameters: available")
-    reference = {name: NOMINAL_POSES[name][2] for name in FRAME_NAMES}
-    if reference_yaws is not None:
-        _check_names(reference_yaws, "task parameters: reference_yaws")
-        for name, value in reference_yaws.items():
-            if not np.isfinite(float(value)):
-                raise ValueError(f"task parameters: reference yaw of {name!r} is not finite")
-            reference[name] = float(value)
-
-    avail = np.ones((n_steps, len(FRAME_NAMES)), dtype=bool)
-    for name, flag in available.items():
-        value = np.asarray(flag)
-        if value.dtype != bool:
-            raise ValueError(f"task parameters: availability of {name!r} must be boolean, got {value.dtype}")
-        if value.ndim == 0:
-            value = np.full(n_steps, bool(value))
-        if value.shape != (n_steps,):
-            raise ValueError(
-                f"task parameters: availability of {name!r} must be a bool or shape ({n_steps},), "
-                f"got {value.shape}"
-            )
-        avail[:, FRAME_NAMES.index(name)] = value
-    if not avail[:, 0].all():
-        raise ValueError("task parameters: the robot frame is fixed and always observed; it cannot be hidden")
-
-    if "robot" in poses and not np.allclose(_pose("robot", poses["robot"]), 0.0, atol=1e-9):
-        raise ValueError(f"task parameters: the robot frame is fixed at (0, 0, 0), got {poses['robot']}")
-    A = np.empty((len(FRAME_NAMES), DIM, DIM))
-    b = np.empty((len(FRAME_NAMES), DIM))
-    A[0], b[0] = np.eye(DIM), np.zeros(DIM)
-    for j, name in enumerate(FRAME_NAMES[1:], start=1):
-        if name in poses:
-            x, y, yaw = _pose(name, poses[name])
-        elif not avail[:, j].any():
-            x, y, yaw = NOMINAL_POSES[name]
-        else:
-            raise ValueError(
-                f"task parameters: no pose given for {name!r}, which is observed; "
-                "give its (x, y, yaw) or mark it unavailable"
-            )
-        branch = nearest_angle_branch(yaw, reference[name], SYMMETRY_PERIOD[name])
-        A[j], b[j] = planar_frame(x, y, branch)
-    return TaskParameters(A, b, avail, n_steps=n_steps)
+    return TASK.task_parameters(poses, t, available=available, reference_yaws=reference_yaws)
 
 
 def poses_from_frames(b: np.ndarray) -> dict[str, tuple[float, float, float]]:
@@ -466,6 +407,7 @@ def generate_dataset(
         output_units=OUTPUT_UNITS,
         poses=poses,
         meta={"task": "dust_sweep", **generation_meta(n, seed, occlusions)},
+        task=TASK,
     )
 
 

@@ -1,0 +1,44 @@
+"""Headless Session: the state of one user of the workbench, every change as an event.
+
+- :mod:`~workbench.session.core`: :class:`Session` (state and operations) and :class:`Event`
+- :mod:`~workbench.session.outputs`: reproduction, flow tube, confidence gate, frame Gaussians
+- :mod:`~workbench.session.teaching`: taught demonstrations, removing them, saving the set
+- :mod:`~workbench.session.fitting`: loading datasets with their task, the fitted-model cache
+- :mod:`~workbench.session.checks`: argument validation and the accepted model settings
+"""
+
+from workbench.session.checks import (
+    COVARIANCES,
+    E_STEPS,
+    FIT_SETTINGS,
+    FUSIONS,
+    MAX_COMPONENTS,
+    MAX_REG,
+    REPRODUCE_SETTINGS,
+    SETTINGS,
+)
+from workbench.session.core import OPERATIONS, Event, Session
+from workbench.session.fitting import MODEL_CACHE, FittedModel
+from workbench.session.outputs import FrameGaussians, Versions
+from workbench.session.teaching import DemonstrationInfo
+from workbench.tube import flow_tube
+
+__all__ = [
+    "COVARIANCES",
+    "E_STEPS",
+    "FIT_SETTINGS",
+    "FUSIONS",
+    "MAX_COMPONENTS",
+    "MAX_REG",
+    "MODEL_CACHE",
+    "OPERATIONS",
+    "REPRODUCE_SETTINGS",
+    "SETTINGS",
+    "DemonstrationInfo",
+    "Event",
+    "FittedModel",
+    "FrameGaussians",
+    "Session",
+    "Versions",
+    "flow_tube",
+]

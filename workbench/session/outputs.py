@@ -1,0 +1,158 @@
+"""What a Session computes from its state: reproduction, flow tube, confidence gate, frame
+Gaussians. Each is cached on the version counters it depends on (see :class:`Versions`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import trimesh
+
+from workbench.model import Reproduction
+from workbench.session.checks import number
+from workbench.tube import flow_tube
+
+__all__ = ["FrameGaussians", "OutputsMixin", "Versions"]
+
+
+class Versions(NamedTuple):
+    """Version counters; an output is stale when a counter it depends on moved."""
+
+    dataset: int
+    model: int  # fitted model or reproduction settings (fusion, covariance)
+    frames: int  # poses, observed flags, observation windows
+    time: int
+    threshold: int
+
+
+@dataclass(frozen=True)
+class FrameGaussians:
+    """The model's Gaussians of one frame mapped to the workspace by the frame's current pose
+    (Fig. 3 style), outputs only.
+
+    Attributes
+    ----------
+    means : (K, D) array, ``A Z^mu + b`` output block
+    covariances : (K, D, D) array, ``A Z^Sigma A^T`` output block
+    """
+
+    means: np.ndarray
+    covariances: np.ndarray
+
+
+class OutputsMixin:
+    """The Session's outputs; the state (``_model``, ``_poses``, ``_versions``, ...) lives in
+    :class:`workbench.session.core.Session`."""
+
+    def _cached(self, name: str, key: tuple, compute):
+        cached = self._cache.get(name)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        value = compute()
+        self._cache[name] = (key, value)
+        return value
+
+    @property
+    def reproduction(self) -> Reproduction:
+        """The GMR reproduction for the current frames and settings (cached)."""
+        with self._lock:
+            return self._cached("reproduction", self._output_key(), self._compute_reproduction)
+
+    def _compute_reproduction(self) -> Reproduction:
+        task = self._task_parameters(self._t, self._availability())
+        rep = self._model.reproduce(
+            self._t, task, fusion=self._settings["fusion"], covariance=self._settings["covariance"]
+        )
+        self.stats["reproductions"] += 1
+        return rep
+
+    @property
+    def tube(self) -> trimesh.Trimesh:
+        """Flow tube of the reproduction: 1-sigma position covariance ellipses along the mean
+        (positions as drawn: ``task.position``; a 2-D task's tube lies at the surface height)."""
+        with self._lock:
+            return self._cached("tube", self._output_key(), self._compute_tube)
+
+    def _compute_tube(self) -> trimesh.Trimesh:
+        rep = self.reproduction
+        dims = list(self.task.position_dims)
+        covariance = np.zeros((len(rep.t), 3, 3))
+        covariance[:, : len(dims), : len(dims)] = rep.covariance[:, dims][:, :, dims]
+        if len(dims) == 2:  # a flat ribbon has no height: give it a hair of thickness to stay a tube
+            covariance[:, 2, 2] = 1e-8
+        mesh = flow_tube(self.task.position(rep.mean), covariance)
+        self.stats["tubes"] += 1
+        return mesh
+
+    @property
+    def log10_precision(self) -> np.ndarray:
+        """``log10 |Sigma_hat_n^-1|``, ``(T,)``."""
+        return self.reproduction.log_precision / math.log(10.0)
+
+    @property
+    def confidence_gate(self) -> np.ndarray:
+        """``(T,)`` bool: steps whose ``log10`` precision is below the confidence threshold,
+        where a robot should wait (e.g. for an occluded frame to reappear)."""
+        with self._lock:
+            key = (*self._output_key(), self._versions.threshold)
+
+            def compute() -> np.ndarray:
+                self.stats["gates"] += 1
+                return self.log10_precision < self._threshold
+
+            return self._cached("gate", key, compute).copy()
+
+    @property
+    def frame_gaussians(self) -> dict[str, FrameGaussians]:
+        """Each frame's Gaussians mapped to the workspace by its current pose (Fig. 3), cached."""
+        with self._lock:
+            return self._cached("gaussians", self._output_key(), self._compute_gaussians)
+
+    def _compute_gaussians(self) -> dict[str, FrameGaussians]:
+        model = self._model
+        frames = self._task_parameters(self._t[:1])
+        out = {}
+        for j, name in enumerate(self.frame_names):
+            A, b = frames.A[0, j], frames.b[0, j]
+            means = model.means_[j] @ A.T + b  # (K, d)
+            covs = A @ model.covariances_[j] @ A.T
+            out[name] = FrameGaussians(means[:, 1:].copy(), covs[:, 1:, 1:].copy())
+        self.stats["gaussians"] += 1
+        return out
+
+    def output_at(self, t: float | None = None) -> np.ndarray:
+        """The reproduced outputs at time ``t`` (default: playback time), ``(D,)``, linearly
+        interpolated between the reproduction's steps."""
+        t = self._time if t is None else number(t, "t")
+        rep = self.reproduction
+        return np.array([np.interp(t, rep.t, rep.mean[:, i]) for i in range(rep.mean.shape[1])])
+
+    @property
+    def default_confidence_threshold(self) -> float:
+        """The threshold :meth:`reset` restores (and a new Session starts with): one decade below
+        the least precise step of the *current* model with every frame at its default pose and
+        observed throughout, rounded down to a tenth -- nothing is gated until information goes
+        missing.
+
+        It is derived from the current dataset, model and reproduction settings only (not from
+        the construction-time model, not from the frames' current poses), so replaying a
+        session's events -- even of a session recorded mid-way, after refits -- restores the
+        same value at every ``reset``. Cached until the dataset or model changes.
+        """
+        with self._lock:
+            key = (self._versions.dataset, self._versions.model)
+            return self._cached("default_threshold", key, self._compute_default_threshold)
+
+    def _compute_default_threshold(self) -> float:
+        if self._is_default_state():
+            log10 = self.log10_precision  # the (cached) reproduction is the default one
+        else:
+            poses = self._default_frames()[0]
+            task = self.task.task_parameters(poses, self._t, reference_yaws=self._reference_yaws)
+            rep = self._model.reproduce(
+                self._t, task, fusion=self._settings["fusion"], covariance=self._settings["covariance"]
+            )
+            log10 = rep.log_precision / math.log(10.0)
+        return math.floor((float(np.min(log10)) - 1.0) * 10.0) / 10.0

@@ -1,0 +1,445 @@
+"""The task description: everything task-specific that the Session, the view, the recorder and the
+CLI read, instead of a task module's constants.
+
+A task is a set of planar frames acting on the outputs ``[x, y, (z), (heading)]`` of a data point
+``xi = [t, outputs...]``. A frame at pose ``(x, y, yaw)`` is
+
+    A = G(yaw) @ S_j,        b = c_j + x e_x + y e_y + yaw e_heading,
+
+where ``G(yaw)`` rotates the ``(x, y)`` rows by ``yaw`` (identity elsewhere), ``S_j`` is the frame's
+fixed *shape* (a scale or a reflection of its ``(x, y)`` block, the other blocks of its ``A``) and
+``c_j`` its fixed *offset* (height, heading offset). The dust task has ``S_j = I`` and
+``c_j = [0, 0, 0, TABLE_HEIGHT, 0]``; a task inferred from data (:func:`infer_planar_task`) reads
+``S_j`` and ``c_j`` from the first demonstration, so a scale or reflection in the data (pbdlib's
+Data02) is kept when the user moves the frame. The yaw of a frame is the direction of its x axis,
+the first column of the ``(x, y)`` block of ``A``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from workbench.model.data import TaskParameters
+
+__all__ = ["GLYPHS", "TOOLS", "FrameSpec", "Task", "nearest_angle_branch", "wrap_angle"]
+
+GLYPHS = ("robot_base", "dust_pan", "dust_area", "frame")
+"""How a frame is drawn: the dust task's three shapes, or plain axes with a heading tick."""
+TOOLS = ("broom", "marker")
+"""How the tool (the reproduced output) is drawn."""
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(angle: float) -> float:
+    """``angle`` wrapped to ``[-pi, pi)`` (unchanged, bit for bit, when already inside)."""
+    if -math.pi <= angle < math.pi:
+        return float(angle)
+    return float((angle + math.pi) % TWO_PI - math.pi)
+
+
+def nearest_angle_branch(
+    yaw: float | np.ndarray, reference: float | np.ndarray, period: float = TWO_PI
+) -> float | np.ndarray:
+    """``yaw + period * k`` with the integer ``k`` that brings it closest to ``reference``.
+
+    Parameters
+    ----------
+    yaw, reference : float or arrays of the same shape (rad)
+    period : float
+        The frame's rotational symmetry: ``2 pi`` in general, ``pi`` for an ellipse.
+
+    Returns
+    -------
+    float or array like ``yaw``, with ``|result - reference| <= period / 2``.
+    """
+    yaw_a = np.asarray(yaw, dtype=float)
+    k = np.round((np.asarray(reference, dtype=float) - yaw_a) / period)
+    result = yaw_a + period * k
+    return float(result) if result.ndim == 0 else result
+
+
+@dataclass(frozen=True)
+class FrameSpec:
+    """One task frame.
+
+    Attributes
+    ----------
+    name : str
+    color : (3,) tuple of int, 0-255 RGB
+    movable : bool
+        False for a fixed frame that is always observed (the dust task's robot base).
+    glyph : str, one of :data:`GLYPHS`
+    symmetry_period : float
+        The frame's rotational symmetry (rad): ``2 pi``, or ``pi`` for an ellipse.
+    shape : (d, d) nested tuple or None
+        ``S_j``; None is the identity.
+    offset : (d,) tuple or None
+        ``c_j``; None is zero.
+    """
+
+    name: str
+    color: tuple[int, int, int]
+    movable: bool = True
+    glyph: str = "frame"
+    symmetry_period: float = TWO_PI
+    shape: tuple[tuple[float, ...], ...] | None = None
+    offset: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.glyph not in GLYPHS:
+            raise ValueError(f"frame {self.name!r}: glyph must be one of {GLYPHS}, got {self.glyph!r}")
+        if len(self.color) != 3 or not all(0 <= int(c) <= 255 for c in self.color):
+            raise ValueError(f"frame {self.name!r}: color must be three integers 0-255, got {self.color}")
+        if not (self.symmetry_period > 0 and math.isfinite(self.symmetry_period)):
+            raise ValueError(f"frame {self.name!r}: symmetry_period must be positive")
+
+
+@dataclass(frozen=True)
+class Task:
+    """A task description (see the module docstring for the pose-to-frame map).
+
+    Attributes
+    ----------
+    kind : str
+        ``"dust"`` (the paper's experiment) or ``"planar"`` (inferred from data).
+    frames : tuple of FrameSpec, ``P`` of them, in the data's frame order
+    output_names, output_units : (D,) tuples of str
+    position_dims : tuple of int
+        Output indices of ``x, y`` (and ``z``): ``(0, 1, 2)`` for the dust task.
+    heading_dim : int or None
+        Output index of a heading shifted by the frame's yaw (the broom angle), if any.
+    workspace : ((x0, x1), (y0, y1))
+        Where frames may be placed and demonstrations drawn.
+    surface_height : float
+        Height of the frames (the table) in the scene; 0 for 2-D outputs.
+    has_table : bool
+        Draw a table (dust) or only the workspace rectangle.
+    time_range : (t_start, t_end)
+    n_steps : int
+        Steps of a reproduction over ``time_range``.
+    default_poses : dict name -> (x, y, yaw)
+    tool : str, one of :data:`TOOLS`
+    default_n_components : int
+    name : str
+        A human-readable title.
+    """
+
+    kind: str
+    frames: tuple[FrameSpec, ...]
+    output_names: tuple[str, ...]
+    output_units: tuple[str, ...]
+    position_dims: tuple[int, ...]
+    heading_dim: int | None
+    workspace: tuple[tuple[float, float], tuple[float, float]]
+    surface_height: float
+    has_table: bool
+    time_range: tuple[float, float]
+    n_steps: int
+    default_poses: Mapping[str, tuple[float, float, float]]
+    tool: str = "marker"
+    default_n_components: int = 6
+    name: str = ""
+    _index: dict[str, int] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        names = [f.name for f in self.frames]
+        if not names or len(set(names)) != len(names):
+            raise ValueError(f"task: frames need distinct names, got {names}")
+        dim = self.dim
+        if len(self.output_units) != dim - 1:
+            raise ValueError(f"task: {dim - 1} outputs need as many units, got {list(self.output_units)}")
+        if len(self.position_dims) not in (2, 3) or not all(0 <= i < dim - 1 for i in self.position_dims):
+            raise ValueError(f"task: position_dims must be 2 or 3 output indices, got {self.position_dims}")
+        if self.heading_dim is not None and not 0 <= self.heading_dim < dim - 1:
+            raise ValueError(f"task: heading_dim {self.heading_dim} is not an output index")
+        if self.tool not in TOOLS:
+            raise ValueError(f"task: tool must be one of {TOOLS}, got {self.tool!r}")
+        (x0, x1), (y0, y1) = self.workspace
+        t0, t1 = self.time_range
+        if not (x0 < x1 and y0 < y1 and t0 < t1 and self.n_steps >= 2):
+            raise ValueError(
+                f"task: need x0 < x1, y0 < y1, t_start < t_end and n_steps >= 2, got workspace "
+                f"{self.workspace}, time_range {self.time_range}, n_steps {self.n_steps}"
+            )
+        missing = sorted(set(names) - set(self.default_poses))
+        if missing:
+            raise ValueError(f"task: no default pose for frame(s) {missing}")
+        for spec in self.frames:
+            if spec.shape is not None and np.shape(spec.shape) != (dim, dim):
+                raise ValueError(f"task: shape of frame {spec.name!r} must be ({dim}, {dim})")
+            if spec.offset is not None and np.shape(spec.offset) != (dim,):
+                raise ValueError(f"task: offset of frame {spec.name!r} must be ({dim},)")
+        object.__setattr__(
+            self, "default_poses", {n: tuple(map(float, p)) for n, p in self.default_poses.items()}
+        )
+        self._index.update({name: j for j, name in enumerate(names)})
+
+    # -- names and axes ------------------------------------------------------------------------
+    @property
+    def dim(self) -> int:
+        """``d = 1 + D``, the dimension of a data point (time first)."""
+        return 1 + len(self.output_names)
+
+    @property
+    def frame_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.frames)
+
+    @property
+    def movable_frames(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.frames if f.movable)
+
+    @property
+    def fixed_frames(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.frames if not f.movable)
+
+    @property
+    def colors(self) -> dict[str, tuple[int, int, int]]:
+        return {f.name: tuple(int(c) for c in f.color) for f in self.frames}
+
+    @property
+    def duration(self) -> float:
+        return float(self.time_range[1] - self.time_range[0])
+
+    def frame(self, name: str) -> FrameSpec:
+        """The :class:`FrameSpec` of ``name`` (``ValueError`` naming the frames if unknown)."""
+        if name not in self._index:
+            raise ValueError(f"unknown frame {name!r}; the frames are {list(self.frame_names)}")
+        return self.frames[self._index[name]]
+
+    def times(self) -> np.ndarray:
+        """The reproduction time grid, ``(n_steps,)``."""
+        return np.linspace(self.time_range[0], self.time_range[1], self.n_steps)
+
+    def position(self, outputs: np.ndarray) -> np.ndarray:
+        """Scene positions of outputs ``(..., D)``: ``(..., 3)``, ``z = surface_height`` when 2-D."""
+        outputs = np.asarray(outputs, dtype=float)
+        xyz = np.full(outputs.shape[:-1] + (3,), float(self.surface_height))
+        xyz[..., : len(self.position_dims)] = outputs[..., list(self.position_dims)]
+        return xyz
+
+    def heading(self, outputs: np.ndarray) -> np.ndarray | None:
+        """The heading of outputs ``(..., D)``, ``(...,)``, or None when the task has none."""
+        if self.heading_dim is None:
+            return None
+        return np.asarray(outputs, dtype=float)[..., self.heading_dim]
+
+    def in_workspace(self, x: float, y: float) -> bool:
+        (x0, x1), (y0, y1) = self.workspace
+        return bool(x0 <= x <= x1 and y0 <= y <= y1)
+
+    # -- poses and frames ----------------------------------------------------------------------
+    def frame_transform(self, name: str, pose: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """``(A (d, d), b (d,))`` of frame ``name`` at ``pose = (x, y, yaw)``."""
+        spec = self.frame(name)
+        x, y, yaw = (float(v) for v in pose)
+        if not all(math.isfinite(v) for v in (x, y, yaw)):
+            raise ValueError(f"pose of {name!r} must be finite, got {(x, y, yaw)}")
+        d = self.dim
+        ix, iy = 1 + self.position_dims[0], 1 + self.position_dims[1]
+        rotation = np.eye(d)
+        c, s = math.cos(yaw), math.sin(yaw)
+        rotation[ix, ix], rotation[ix, iy], rotation[iy, ix], rotation[iy, iy] = c, -s, s, c
+        A = rotation if spec.shape is None else rotation @ np.asarray(spec.shape, dtype=float)
+        b = np.zeros(d) if spec.offset is None else np.array(spec.offset, dtype=float)
+        b[ix] += x
+        b[iy] += y
+        if self.heading_dim is not None:
+            b[1 + self.heading_dim] += yaw
+        return A, b
+
+    def poses_of(self, A: np.ndarray, b: np.ndarray) -> dict[str, tuple[float, float, float]]:
+        """Read the poses ``{name: (x, y, yaw)}`` back from frames ``A (P, d, d)``, ``b (P, d)``."""
+        A, b = np.asarray(A, dtype=float), np.asarray(b, dtype=float)
+        ix, iy = 1 + self.position_dims[0], 1 + self.position_dims[1]
+        poses = {}
+        for j, name in enumerate(self.frame_names):
+            yaw = math.atan2(A[j, iy, ix], A[j, ix, ix])
+            x, y = b[j, ix], b[j, iy]
+            spec = self.frames[j]
+            if spec.offset is not None:
+                x, y = x - spec.offset[ix], y - spec.offset[iy]
+            poses[name] = (float(x), float(y), float(yaw))
+        return poses
+
+    def task_parameters(
+        self,
+        poses: Mapping[str, Sequence[float]],
+        t: np.ndarray,
+        available: Mapping[str, bool | np.ndarray] | None = None,
+        reference_yaws: Mapping[str, float] | None = None,
+    ) -> TaskParameters:
+        """Task parameters for given frame poses and availability.
+
+        Parameters
+        ----------
+        poses : mapping name -> (x, y, yaw)
+            Poses of the movable frames (a fixed frame may be given only at its default pose). A
+            frame that is never observed may be left out (its default pose is used).
+        t : (T,) array
+            Times of the reproduction (only the number of steps is used: the frames are constant).
+        available : mapping name -> bool or (T,) bool array, optional
+            Where each frame is observed; missing names are observed throughout. Fixed frames are
+            always observed.
+        reference_yaws : mapping name -> float, optional
+            Yaw around which each frame's angle is expressed (e.g. the mean training yaw); a yaw is
+            replaced by its branch nearest the reference (modulo the frame's symmetry period) so
+            that a frame turned past +-180 degrees does not make a heading output spin a full turn.
+            Default: the default poses' yaws.
+
+        Returns
+        -------
+        TaskParameters with ``A (T, P, d, d)``, ``b (T, P, d)``, ``available (T, P)``.
+        """
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 1 or len(t) < 1:
+            raise ValueError(
+                f"task parameters: t must be a non-empty 1-D array of times, got shape {t.shape}"
+            )
+        n_steps = len(t)
+        available = {} if available is None else available
+        for mapping, what in (
+            (poses, "poses"),
+            (available, "available"),
+            (reference_yaws or {}, "reference_yaws"),
+        ):
+            unknown = sorted(set(mapping) - set(self.frame_names))
+            if unknown:
+                raise ValueError(
+                    f"task parameters: {what}: unknown frame(s) {unknown}; "
+                    f"the frames are {list(self.frame_names)}"
+                )
+        avail = self._availability(available, n_steps)
+        reference = {name: self.default_poses[name][2] for name in self.frame_names}
+        for name, value in (reference_yaws or {}).items():
+            if not math.isfinite(float(value)):
+                raise ValueError(f"task parameters: reference yaw of {name!r} is not finite")
+            reference[name] = float(value)
+        P, d = len(self.frames), self.dim
+        A, b = np.empty((P, d, d)), np.empty((P, d))
+        for j, spec in enumerate(self.frames):
+            pose = self._pose_of(spec, poses, avail[:, j])
+            branch = nearest_angle_branch(pose[2], reference[spec.name], spec.symmetry_period)
+            A[j], b[j] = self.frame_transform(spec.name, (pose[0], pose[1], branch))
+        return TaskParameters(A, b, avail, n_steps=n_steps)
+
+    def _availability(self, available: Mapping[str, bool | np.ndarray], n_steps: int) -> np.ndarray:
+        avail = np.ones((n_steps, len(self.frames)), dtype=bool)
+        for name, flag in available.items():
+            value = np.asarray(flag)
+            if value.dtype != bool:
+                raise ValueError(
+                    f"task parameters: availability of {name!r} must be boolean, got {value.dtype}"
+                )
+            if value.ndim == 0:
+                value = np.full(n_steps, bool(value))
+            if value.shape != (n_steps,):
+                raise ValueError(
+                    f"task parameters: availability of {name!r} must be a bool or shape ({n_steps},), "
+                    f"got {value.shape}"
+                )
+            avail[:, self._index[name]] = value
+        for name in self.fixed_frames:
+            if not avail[:, self._index[name]].all():
+                raise ValueError(
+                    f"task parameters: the {name} frame is fixed and always observed; it cannot be hidden"
+                )
+        return avail
+
+    def _pose_of(self, spec: FrameSpec, poses: Mapping, observed: np.ndarray) -> tuple[float, float, float]:
+        default = self.default_poses[spec.name]
+        if spec.name not in poses:
+            if spec.movable and observed.any():
+                raise ValueError(
+                    f"task parameters: no pose given for {spec.name!r}, which is observed; "
+                    "give its (x, y, yaw) or mark it unavailable"
+                )
+            return default
+        value = poses[spec.name]
+        try:
+            x, y, yaw = (float(v) for v in value)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"pose of {spec.name!r} must be three numbers (x, y, yaw), got {value!r}"
+            ) from None
+        if not all(math.isfinite(v) for v in (x, y, yaw)):
+            raise ValueError(f"pose of {spec.name!r} must be finite, got {(x, y, yaw)}")
+        if not spec.movable and not np.allclose((x, y, yaw), default, atol=1e-9):
+            raise ValueError(f"task parameters: the {spec.name} frame is fixed at {default}, got {value}")
+        return x, y, yaw
+
+    # -- files ---------------------------------------------------------------------------------
+    def to_json(self) -> dict:
+        """A JSON-serialisable description (the dataset sidecar's ``"task"``)."""
+        return {
+            "kind": self.kind,
+            "name": self.name,
+            "frames": [
+                {
+                    "name": f.name,
+                    "color": list(f.color),
+                    "movable": f.movable,
+                    "glyph": f.glyph,
+                    "symmetry_period": f.symmetry_period,
+                    "shape": None if f.shape is None else [list(row) for row in f.shape],
+                    "offset": None if f.offset is None else list(f.offset),
+                }
+                for f in self.frames
+            ],
+            "output_names": list(self.output_names),
+            "output_units": list(self.output_units),
+            "position_dims": list(self.position_dims),
+            "heading_dim": self.heading_dim,
+            "workspace": [list(self.workspace[0]), list(self.workspace[1])],
+            "surface_height": self.surface_height,
+            "has_table": self.has_table,
+            "time_range": list(self.time_range),
+            "n_steps": self.n_steps,
+            "default_poses": {n: list(p) for n, p in self.default_poses.items()},
+            "tool": self.tool,
+            "default_n_components": self.default_n_components,
+        }
+
+    @classmethod
+    def from_json(cls, value: Mapping) -> Task:
+        """Inverse of :meth:`to_json`; ``ValueError`` saying which field is wrong."""
+        try:
+            frames = tuple(
+                FrameSpec(
+                    name=str(f["name"]),
+                    color=tuple(int(c) for c in f["color"]),
+                    movable=bool(f["movable"]),
+                    glyph=str(f["glyph"]),
+                    symmetry_period=float(f["symmetry_period"]),
+                    shape=None
+                    if f.get("shape") is None
+                    else tuple(tuple(float(v) for v in r) for r in f["shape"]),
+                    offset=None if f.get("offset") is None else tuple(float(v) for v in f["offset"]),
+                )
+                for f in value["frames"]
+            )
+            (x0, x1), (y0, y1) = value["workspace"]
+            t0, t1 = value["time_range"]
+            heading = value.get("heading_dim")
+            return cls(
+                kind=str(value["kind"]),
+                name=str(value.get("name", "")),
+                frames=frames,
+                output_names=tuple(str(n) for n in value["output_names"]),
+                output_units=tuple(str(u) for u in value["output_units"]),
+                position_dims=tuple(int(i) for i in value["position_dims"]),
+                heading_dim=None if heading is None else int(heading),
+                workspace=((float(x0), float(x1)), (float(y0), float(y1))),
+                surface_height=float(value["surface_height"]),
+                has_table=bool(value["has_table"]),
+                time_range=(float(t0), float(t1)),
+                n_steps=int(value["n_steps"]),
+                default_poses={str(n): tuple(float(v) for v in p) for n, p in value["default_poses"].items()},
+                tool=str(value.get("tool", "marker")),
+                default_n_components=int(value.get("default_n_components", 6)),
+            )
+        except (KeyError, TypeError, ValueError) as error:
+            raise ValueError(f"task description: missing or malformed field ({error!r})") from None
