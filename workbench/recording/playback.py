@@ -41,7 +41,7 @@ def _check_dataset(record_: Mapping, where: str) -> Path | None:
 
 def _check_content(session: Any, record_: Mapping, where: str) -> None:
     expected = record_.get("data_sha256")
-    if expected and demoset_sha256(session.demoset) != expected:
+    if expected and demoset_sha256(getattr(session, "loaded_demoset", session.demoset)) != expected:
         name = record_.get("path") or "the bundled dataset"
         raise ValueError(
             f"{where}: the demonstrations of {name} differ from the recorded ones "

@@ -52,7 +52,7 @@ def dataset_record(path: Path | None, demoset: Any = None) -> dict:
 
 def session_dataset_record(session: Any) -> dict:
     """:func:`dataset_record` of a session's dataset, with the ``time_scale`` of a ``.mat`` import."""
-    record = dataset_record(dataset_path(session), session.demoset)
+    record = dataset_record(dataset_path(session), getattr(session, "loaded_demoset", session.demoset))
     time_scale = float(getattr(session, "time_scale", 1.0))
     if time_scale != 1.0:
         record["time_scale"] = time_scale

@@ -141,7 +141,7 @@ class Session(OutputsMixin, TeachingMixin):
         )
         self.stats = {"fits": 0, "reproductions": 0, "tubes": 0, "gates": 0, "gaussians": 0}
         """How often each output was (re)computed; for tests and benchmarks."""
-        self._dataset_path = path
+        self._dataset_path, self._loaded_demoset = path, demoset
         self._set_demoset(demoset, self._fit(demoset, demoset_key(demoset), self._settings))
         self._events: list[Event] = []
         self._subscribers: list[Callable[[Event, Session], Any]] = []
@@ -237,6 +237,12 @@ class Session(OutputsMixin, TeachingMixin):
     def demoset(self) -> DemoSet:
         """The training set (dataset and taught demonstrations) with its task."""
         return self._demoset
+
+    @property
+    def loaded_demoset(self) -> DemoSet:
+        """The training set as loaded from the dataset, before any demonstration was taught or
+        removed (what the recorder hashes to check a replay's dataset)."""
+        return self._loaded_demoset
 
     @property
     def events(self) -> list[Event]:
@@ -447,6 +453,7 @@ class Session(OutputsMixin, TeachingMixin):
             with self._lock:
                 same_task = demoset.task == self.task
                 self._dataset_path, self._time_scale = path, time_scale
+                self._loaded_demoset = demoset
                 self._set_demoset(demoset, fitted)
                 self.model_selection = None
                 self._bump(dataset=True, model=True)

@@ -1,0 +1,188 @@
+"""Sessions on other tasks (pbdlib's Data02) and demonstrations taught through the Session API."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from _pbdlib import pbdlib_file
+
+from workbench import io
+from workbench.model import TPGMM
+from workbench.recording import record, replay, stop_recording
+from workbench.session import Session
+
+
+@pytest.fixture(scope="module")
+def data02():
+    return str(pbdlib_file("Data02.mat"))
+
+
+def test_a_session_on_data02_has_its_two_frames_and_a_2d_reproduction(data02):
+    s = Session(dataset=data02, time_scale=0.1, n_components=3)
+    assert s.frame_names == ("frame_1", "frame_2") and s.movable_frames == s.frame_names
+    assert s.settings["n_components"] == 3 and s.time_range == pytest.approx((0.001, 0.2))
+    rep = s.reproduction
+    assert rep.mean.shape == (200, 2)
+    # the default poses are the first demonstration's: the reproduction is the model's own
+    demos = io.load_dataset(data02, time_scale=0.1).demos
+    model = TPGMM(n_components=3).fit(demos)
+    expected = model.reproduce(demos[0].data[:, 0], demos[0].task)
+    assert rep.mean == pytest.approx(expected.mean, abs=1e-10)
+    assert s.tube.is_watertight or len(s.tube.vertices) > 0
+
+
+def test_data02_frames_move_within_the_workspace_and_keep_their_reflection(data02):
+    s = Session(dataset=data02, time_scale=0.1, n_components=3)
+    s.move_frame("frame_2", x=0.1, y=0.2, yaw=0.3)
+    A = s.reproduction  # recomputed
+    assert A.mean.shape == (200, 2)
+    (x0, x1), _ = s.task.workspace
+    with pytest.raises(ValueError, match="outside the workspace"):
+        s.move_frame("frame_2", x=x1 + 1.0)
+    assert s.poses["frame_2"] == pytest.approx((0.1, 0.2, 0.3))
+
+
+def test_hiding_the_last_observed_frame_is_refused(data02):
+    s = Session(dataset=data02, time_scale=0.1, n_components=3)
+    s.set_observed("frame_1", False)
+    n_events = len(s.events)
+    with pytest.raises(ValueError, match="no observed frame"):
+        s.set_observed("frame_2", False)
+    with pytest.raises(ValueError, match="no observed frame"):
+        s.set_observation_window("frame_2", 0.05, 0.2)
+    assert s.observed["frame_2"] and len(s.events) == n_events
+
+
+def _take(session: Session, n: int = 60) -> np.ndarray:
+    """A taught movement near the first demonstration: its samples, a little shifted."""
+    demo = session.demoset.demos[0]
+    rows = np.linspace(0, demo.n_steps - 1, n).astype(int)
+    samples = demo.data[rows].copy()
+    samples[:, 1:3] += 0.01
+    return samples
+
+
+def test_a_taught_demonstration_joins_with_the_current_frames_and_availability():
+    s = Session()
+    before = s.demoset.n_demos
+    s.move_frame("dust_1", x=0.5, y=0.3, yaw=0.2)
+    s.set_observation_window("dust_2", 2.0, 6.0)
+    samples = _take(s)
+    s.add_demonstration(samples)
+    demo = s.demoset.demos[-1]
+    assert s.demoset.n_demos == before + 1
+    assert np.array_equal(demo.data, samples)
+    j1, j2 = s.frame_names.index("dust_1"), s.frame_names.index("dust_2")
+    # the current pose of dust_1 is its task parameter (A = blockdiag(1, R(0.2), 1), b = pose)
+    assert demo.b[0, j1, 1:3] == pytest.approx([0.5, 0.3]) and demo.b[0, j1, 4] == pytest.approx(0.2)
+    t = samples[:, 0]
+    assert np.array_equal(demo.available[:, j2], (t >= 2.0) & (t <= 6.0))
+    info = s.demonstrations[-1]
+    assert info.origin == "taught" and info.frames_missing == ("dust_2",)
+    assert s.events[-1].name == "add_demonstration"
+    assert s.settings["n_components"] == s.model.n_components
+
+
+def test_a_frame_hidden_while_teaching_is_missing_in_that_demonstration():
+    s = Session()
+    s.set_observed("dust_1", False)
+    s.add_demonstration(_take(s))
+    j = s.frame_names.index("dust_1")
+    assert not s.demoset.demos[-1].available[:, j].any()
+    assert "dust_1" not in s.demonstrations[-1].frames_seen
+
+
+@pytest.mark.parametrize(
+    ("samples", "message"),
+    [
+        (np.zeros((1, 5)), "at least two samples"),
+        (np.zeros((5, 4)), r"shape \(T, 5\)"),
+        (np.array([[0.0, 0.5, 0.0, 0.1, 0.0], [0.0, 0.5, 0.0, 0.1, 0.0]]), "strictly increasing"),
+        (np.array([[0.0, 0.5, 0.0, 0.1, 0.0], [1.0, np.nan, 0.0, 0.1, 0.0]]), "finite"),
+        (np.array([[0.0, 0.5, 0.0, 0.1, 0.0], [1.0, 50.0, 0.0, 0.1, 0.0]]), "far outside the workspace"),
+        ("abc", "rows"),
+    ],
+)
+def test_bad_samples_are_refused_changing_nothing(samples, message):
+    s = Session()
+    n_events, n_demos = len(s.events), s.demoset.n_demos
+    with pytest.raises(ValueError, match=message):
+        s.add_demonstration(samples)
+    assert len(s.events) == n_events and s.demoset.n_demos == n_demos
+
+
+def test_removing_a_demonstration_refits_and_refuses_what_would_break_the_model(data02):
+    s = Session(dataset=data02, time_scale=0.1, n_components=3)
+    s.remove_demonstration(3)
+    assert s.demoset.n_demos == 3 and s.events[-1].name == "remove_demonstration"
+    expected = TPGMM(n_components=3).fit(io.load_dataset(data02, time_scale=0.1).demos[:3])
+    assert s.model.priors_ == pytest.approx(expected.priors_, abs=1e-12)
+    with pytest.raises(ValueError, match="no demonstration 7"):
+        s.remove_demonstration(7)
+    one = Session(dataset=data02, time_scale=0.1, n_components=3)
+    for _ in range(3):
+        one.remove_demonstration(0)
+    with pytest.raises(ValueError, match="only demonstration"):
+        one.remove_demonstration(0)
+
+
+def test_removing_the_only_demonstration_that_saw_a_frame_is_refused():
+    s = Session()
+    s.set_observed("dust_2", False)
+    s.add_demonstration(_take(s))
+    for _ in range(s.demoset.n_demos - 2):
+        s.remove_demonstration(0)
+    # left: bundled demo 5 (sees dust_2) and the taught one (does not)
+    with pytest.raises(ValueError, match=r"never observed"):
+        s.remove_demonstration(0)
+
+
+def test_save_dataset_reads_back_with_the_same_demonstrations(tmp_path):
+    s = Session()
+    s.add_demonstration(_take(s))
+    path = s.save_dataset(tmp_path / "taught.npz")
+    again = Session(dataset=path)
+    assert again.demoset.n_demos == s.demoset.n_demos
+    assert [d.origin for d in again.demonstrations] == [d.origin for d in s.demonstrations]
+    for a, b in zip(again.demoset.demos, s.demoset.demos, strict=True):
+        assert np.array_equal(a.data, b.data) and np.array_equal(a.available, b.available)
+    assert again.model.priors_ == pytest.approx(s.model.priors_, abs=1e-12)
+    assert json.loads((tmp_path / "taught.json").read_text())["task"]["kind"] == "dust"
+
+
+def test_teaching_replays_to_the_same_training_set_and_model(tmp_path):
+    s = Session()
+    folder = record(s, sessions_dir=tmp_path)
+    s.set_observed("dust_2", False)
+    s.add_demonstration(_take(s))
+    s.set_observed("dust_2", True)
+    s.remove_demonstration(0)
+    stop_recording(folder)
+    replayed = replay(folder)
+    assert replayed.training_record == s.training_record
+    assert replayed.model.priors_ == pytest.approx(s.model.priors_, abs=1e-12)
+    assert replayed.reproduction.mean == pytest.approx(s.reproduction.mean, abs=1e-12)
+
+
+def test_a_recording_started_after_teaching_restores_the_training_set(tmp_path):
+    s = Session()
+    s.add_demonstration(_take(s))
+    s.remove_demonstration(1)
+    folder = record(s, sessions_dir=tmp_path)
+    s.move_frame("dust_1", x=0.6)
+    stop_recording(folder)
+    replayed = replay(folder)
+    assert replayed.training_record == s.training_record
+    assert replayed.reproduction.mean == pytest.approx(s.reproduction.mean, abs=1e-12)
+
+
+def test_a_data02_session_records_its_time_scale_and_replays(tmp_path, data02):
+    s = Session(dataset=data02, time_scale=0.1, n_components=3)
+    folder = record(s, sessions_dir=tmp_path)
+    s.move_frame("frame_2", x=0.0, y=0.1, yaw=0.2)
+    stop_recording(folder)
+    replayed = replay(folder)
+    assert replayed.time_scale == 0.1
+    assert replayed.reproduction.mean == pytest.approx(s.reproduction.mean, abs=1e-12)
