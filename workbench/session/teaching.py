@@ -130,6 +130,7 @@ class TeachingMixin:
         poses: Mapping[str, Sequence[float]] | None = None,
         observed: Mapping[str, bool] | None = None,
         windows: Mapping[str, Sequence[float]] | None = None,
+        available: Mapping[str, Sequence[bool]] | None = None,
     ) -> None:
         """Teach a demonstration and refit the model with the current settings.
 
@@ -140,6 +141,10 @@ class TeachingMixin:
         poses, observed, windows : optional
             The frames it was taught with; default the current ones (the event records them, so
             that replay rebuilds the same demonstration whatever the state then).
+        available : mapping name -> (T_m,) bools, optional
+            Where each named frame was observed at each sample, e.g. a frame unticked for part of a
+            take recorded in the browser. It replaces that frame's ``observed`` flag (the window
+            still applies); frames not named use their flag.
 
         Refused (``ValueError``, nothing changes, no event): fewer than two samples, non-finite
         values, time not strictly increasing, the wrong number of columns, positions far outside
@@ -151,7 +156,8 @@ class TeachingMixin:
                 array = _samples_array(samples, task.dim, task.output_names)
                 self._check_in_workspace(array)
                 poses, observed, windows = self._teaching_frames(poses, observed, windows)
-                available = self._available_at(array[:, 0], observed, windows)
+                per_sample = self._per_sample_availability(available, len(array))
+                available = self._available_at(array[:, 0], observed, windows, per_sample)
                 try:
                     frames = task.task_parameters(
                         poses,
@@ -181,6 +187,8 @@ class TeachingMixin:
                     "observed": dict(observed),
                     "windows": {n: list(w) for n, w in windows.items()},
                 }
+                if per_sample:
+                    args["available"] = {n: a.tolist() for n, a in per_sample.items()}
             self._swap_demoset(new, "add_demonstration", args, [*self._training, {"taught": args}])
 
     def remove_demonstration(self, index: int) -> None:
@@ -273,12 +281,40 @@ class TeachingMixin:
             full_windows[name] = (t0, t1)
         return full_poses, full_observed, full_windows
 
-    def _available_at(self, t: np.ndarray, observed: Mapping, windows: Mapping) -> np.ndarray:
-        """``(T_m, P)`` availability at times ``t`` (fixed frames always observed)."""
+    def _per_sample_availability(self, available: Any, n_samples: int) -> dict[str, np.ndarray]:
+        """Validated ``{name: (T_m,) bool array}`` of :meth:`add_demonstration`'s ``available``."""
+        if available is None:
+            return {}
+        if not isinstance(available, Mapping):
+            raise ValueError(f"available must map frame names to lists of booleans, got {available!r}")
+        out = {}
+        for name, flags in available.items():
+            if name not in self.movable_frames:
+                raise ValueError(
+                    f"available: {name!r} is not a frame the user may hide; those are "
+                    f"{list(self.movable_frames)}"
+                )
+            values = list(flags) if isinstance(flags, Sequence | np.ndarray) else None
+            if values is None or len(values) != n_samples or not all(
+                isinstance(v, bool | np.bool_) for v in values
+            ):
+                raise ValueError(
+                    f"available[{name!r}] must be {n_samples} booleans, one per sample, got {flags!r}"
+                )
+            out[name] = np.array(values, dtype=bool)
+        return out
+
+    def _available_at(
+        self, t: np.ndarray, observed: Mapping, windows: Mapping, per_sample: Mapping | None = None
+    ) -> np.ndarray:
+        """``(T_m, P)`` availability at times ``t`` (fixed frames always observed); a frame of
+        ``per_sample`` takes its flags per sample instead of its ``observed`` flag."""
         available = np.empty((len(t), len(self.frame_names)), dtype=bool)
+        per_sample = per_sample or {}
         for j, spec in enumerate(self.task.frames):
             t0, t1 = windows[spec.name]
-            available[:, j] = (not spec.movable) or (observed[spec.name] & (t >= t0) & (t <= t1))
+            flag = per_sample.get(spec.name, observed[spec.name])
+            available[:, j] = (not spec.movable) or (flag & (t >= t0) & (t <= t1))
         if not available.any(axis=1).all():
             row = int(np.argmin(available.any(axis=1)))
             raise ValueError(
