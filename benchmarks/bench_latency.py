@@ -105,8 +105,8 @@ def run_scenario(
                 if view.session.settings["reg"] == regs[i % 2]:
                     refits[0] += 1
                     i += 1
-                view.reg_field.value = regs[i % 2]
-                view.refit_button.value = True  # press Refit (runs in the background)
+                view.model.reg_field.value = regs[i % 2]
+                view.model.refit_button.value = True  # press Refit (runs in the background)
             time.sleep(0.01)
 
     refitter = threading.Thread(target=keep_refitting, daemon=True) if refit else None

@@ -14,7 +14,6 @@ import viser
 from _executors import HeldExecutor
 
 from workbench.server import ClientView, WorkbenchApp, geometry, is_loopback, plots
-from workbench.server.app import CAMERA_TARGET, TABLE_CENTRE
 from workbench.server.view import FADED_OPACITY, bic_range_note
 from workbench.server.wsclient import ViserWebsocketClient
 from workbench.session import MAX_COMPONENTS, Session
@@ -81,22 +80,22 @@ def test_loopback_detection() -> None:
 def test_scene_and_plots_on_connect(conn: Connection) -> None:
     view, s = conn.view, conn.session
     # The gizmos: only the non-robot frames, translation in the table plane, yaw only.
-    assert set(view.gizmos) == {"dust_pan", "dust_1", "dust_2"}
-    for name, gizmo in view.gizmos.items():
+    assert set(view.scene.gizmos) == {"dust_pan", "dust_1", "dust_2"}
+    for name, gizmo in view.scene.gizmos.items():
         assert gizmo.active_axes == (True, True, False)
         x, y, yaw = s.poses[name]
         np.testing.assert_allclose(gizmo.position[:2], (x, y))
         assert geometry.wxyz_to_yaw(gizmo.wxyz) == pytest.approx(yaw)
-        assert view.shapes[name].color == dust.FRAME_COLORS[name]
-    assert view.robot.color == dust.FRAME_COLORS["robot"]
+        assert view.scene.shapes[name].color == dust.FRAME_COLORS[name]
+    assert view.scene.robot.color == dust.FRAME_COLORS["robot"]
     # The paper's colours in the importance plot, one line per frame.
-    strokes = [series.get("stroke") for series in view.importance_plot.series[1:5]]
+    strokes = [series.get("stroke") for series in view.plots.importance_plot.series[1:5]]
     assert strokes == [geometry.css(dust.FRAME_COLORS[n]) for n in dust.FRAME_NAMES]
     # Drawn outputs match the session.
-    np.testing.assert_allclose(view.tube.vertices, s.tube.vertices, atol=1e-6)
-    np.testing.assert_allclose(view.trajectory.points[:, 0], s.reproduction.mean[:-1, :3],
+    np.testing.assert_allclose(view.scene.tube.vertices, s.tube.vertices, atol=1e-6)
+    np.testing.assert_allclose(view.scene.trajectory.points[:, 0], s.reproduction.mean[:-1, :3],
                                atol=1e-6)
-    assert view.tube.opacity is not None and view.tube.opacity < 1
+    assert view.scene.tube.opacity is not None and view.scene.tube.opacity < 1
     # The browser received the scene: transform controls for each frame, the plots.
     assert conn.client.wait_for(
         lambda: len(conn.client.messages("TransformControlsMessage")) == 3
@@ -105,7 +104,7 @@ def test_scene_and_plots_on_connect(conn: Connection) -> None:
     names = {m["name"] for m in conn.client.messages("TransformControlsMessage")}
     assert names == {"/frames/dust_pan", "/frames/dust_1", "/frames/dust_2"}
     # Plain legends: series names only, no live "--" values under the cursor.
-    for plot in (view.importance_plot, view.precision_plot, view.bic_plot):
+    for plot in (view.plots.importance_plot, view.plots.precision_plot, view.model.bic_plot):
         assert plot.legend == {"live": False}
     # Cheap, readable lighting: no environment map, no shadows, a hemisphere light instead.
     assert conn.client.wait_for(lambda: conn.client.messages("EnvironmentMapMessage"))
@@ -117,31 +116,31 @@ def test_scene_and_plots_on_connect(conn: Connection) -> None:
     look_at = [m for m in conn.client.messages("SetCameraLookAtMessage") if m["initial"]]
     position = [m for m in conn.client.messages("SetCameraPositionMessage") if m["initial"]]
     assert look_at and position
-    np.testing.assert_allclose(look_at[-1]["look_at"], CAMERA_TARGET)
-    assert np.linalg.norm(np.subtract(CAMERA_TARGET, TABLE_CENTRE)) < 0.1
+    table_centre = (np.mean(dust.TABLE_X), np.mean(dust.TABLE_Y), dust.TABLE_HEIGHT)
+    assert np.linalg.norm(np.subtract(look_at[-1]["look_at"], table_centre)) < 0.1
     x, _, z = position[-1]["position"]
     assert x < 0.0 and z > 0.5  # the robot base (at the origin) is between camera and table
 
 
 def test_injected_drag_updates_session_scene_and_plots(conn: Connection) -> None:
     view, s = conn.view, conn.session
-    tube = view.tube.vertices.copy()
-    importance = [a.copy() for a in view.importance_plot.data]
-    trajectory = view.trajectory.points.copy()
+    tube = view.scene.tube.vertices.copy()
+    importance = [a.copy() for a in view.plots.importance_plot.data]
+    trajectory = view.scene.trajectory.points.copy()
     received = conn.client.frames
     conn.drag("dust_1", (0.62, 0.12, 0.0), 0.9, phase="start")
     conn.drag("dust_1", (0.62, 0.12, 0.0), 0.9, phase="end")
     conn.settle(lambda: s.poses["dust_1"][:2] == (0.62, 0.12))
     x, y, yaw = s.poses["dust_1"]
     assert yaw == pytest.approx(0.9)
-    assert not np.allclose(view.tube.vertices, tube)
-    assert not np.allclose(view.trajectory.points, trajectory)
-    assert any(not np.allclose(a, b) for a, b in zip(view.importance_plot.data, importance,
+    assert not np.allclose(view.scene.tube.vertices, tube)
+    assert not np.allclose(view.scene.trajectory.points, trajectory)
+    assert any(not np.allclose(a, b) for a, b in zip(view.plots.importance_plot.data, importance,
                                                      strict=True))
-    fx, fy, fyaw = view.pose_fields["dust_1"]
+    fx, fy, fyaw = view.frames.pose_fields["dust_1"]
     assert (fx.value, fy.value, fyaw.value) == pytest.approx((0.62, 0.12, math.degrees(0.9)),
                                                              abs=1e-3)
-    np.testing.assert_allclose(view.tube.vertices, s.tube.vertices, atol=1e-6)
+    np.testing.assert_allclose(view.scene.tube.vertices, s.tube.vertices, atol=1e-6)
     # The updated outputs were sent to the browser.
     assert conn.client.wait_for(lambda: conn.client.frames > received)
     assert s.events[-1].name == "move_frame"
@@ -151,7 +150,7 @@ def test_plain_drag_handler_clamps_to_table(conn: Connection) -> None:
     view, s = conn.view, conn.session
     view.handle_drag("dust_2", (5.0, -5.0, 0.3), geometry.yaw_to_wxyz(-2.0))
     assert s.poses["dust_2"] == pytest.approx((dust.TABLE_X[1], dust.TABLE_Y[0], -2.0))
-    np.testing.assert_allclose(view.gizmos["dust_2"].position[:2],
+    np.testing.assert_allclose(view.scene.gizmos["dust_2"].position[:2],
                                (dust.TABLE_X[1], dust.TABLE_Y[0]))
     events = len(s.events)
     view.handle_drag("dust_2", (5.0, -5.0, 0.3), geometry.yaw_to_wxyz(-2.0))
@@ -174,83 +173,83 @@ def test_drags_are_coalesced_newest_wins(conn: Connection) -> None:
 
 def test_gui_observed_window_and_pose_fields(conn: Connection) -> None:
     view, s = conn.view, conn.session
-    assert not view.outlines["dust_2"].visible
-    view.observed_boxes["dust_2"].value = False
-    conn.settle(lambda: view.shapes["dust_2"].opacity is not None)
+    assert not view.scene.outlines["dust_2"].visible
+    view.frames.observed_boxes["dust_2"].value = False
+    conn.settle(lambda: view.scene.shapes["dust_2"].opacity is not None)
     assert s.observed["dust_2"] is False
     # Not observed: still in its own colour (see-through), with a dashed outline, labelled.
-    assert view.shapes["dust_2"].color == dust.FRAME_COLORS["dust_2"]
-    assert view.shapes["dust_2"].opacity == pytest.approx(FADED_OPACITY)
+    assert view.scene.shapes["dust_2"].color == dust.FRAME_COLORS["dust_2"]
+    assert view.scene.shapes["dust_2"].opacity == pytest.approx(FADED_OPACITY)
     assert 0.25 <= FADED_OPACITY <= 0.5
-    assert view.outlines["dust_2"].visible
+    assert view.scene.outlines["dust_2"].visible
     j = s.frame_names.index("dust_2")
-    np.testing.assert_array_equal(view.importance_plot.data[1 + j], 0.0)
-    assert view.labels["dust_2"].text.endswith("(not observed)")
-    view.observed_boxes["dust_2"].value = True
-    conn.settle(lambda: view.shapes["dust_2"].opacity is None)
-    assert view.shapes["dust_2"].color == dust.FRAME_COLORS["dust_2"]
-    assert not view.outlines["dust_2"].visible
+    np.testing.assert_array_equal(view.plots.importance_plot.data[1 + j], 0.0)
+    assert view.scene.labels["dust_2"].text.endswith("(not observed)")
+    view.frames.observed_boxes["dust_2"].value = True
+    conn.settle(lambda: view.scene.shapes["dust_2"].opacity is None)
+    assert view.scene.shapes["dust_2"].color == dust.FRAME_COLORS["dust_2"]
+    assert not view.scene.outlines["dust_2"].visible
 
-    view.window_sliders["dust_1"].value = (2.0, 6.0)
+    view.frames.window_sliders["dust_1"].value = (2.0, 6.0)
     conn.settle()
     assert s.windows["dust_1"] == (2.0, 6.0)
-    view.time_slider.value = 8.0  # outside dust 1's window: drawn faded
-    conn.settle(lambda: view.shapes["dust_1"].opacity is not None)
+    view.playback.time_slider.value = 8.0  # outside dust 1's window: drawn faded
+    conn.settle(lambda: view.scene.shapes["dust_1"].opacity is not None)
     assert s.time == 8.0
-    np.testing.assert_allclose(view.broom.position, s.output_at()[:3], atol=1e-6)
-    marker = view.precision_plot.data[-1]
-    assert view.precision_plot.data[0][int(np.argmax(marker))] == pytest.approx(8.0)
+    np.testing.assert_allclose(view.scene.broom.position, s.output_at()[:3], atol=1e-6)
+    marker = view.plots.precision_plot.data[-1]
+    assert view.plots.precision_plot.data[0][int(np.argmax(marker))] == pytest.approx(8.0)
 
-    fx, fy, fyaw = view.pose_fields["dust_pan"]
+    fx, fy, fyaw = view.frames.pose_fields["dust_pan"]
     fx.value = 0.5
     fyaw.value = 45.0
-    conn.settle(lambda: view.gizmos["dust_pan"].position[0] == pytest.approx(0.5))
+    conn.settle(lambda: view.scene.gizmos["dust_pan"].position[0] == pytest.approx(0.5))
     assert s.poses["dust_pan"][0] == 0.5
     assert s.poses["dust_pan"][2] == pytest.approx(math.radians(45.0))
-    assert geometry.wxyz_to_yaw(view.gizmos["dust_pan"].wxyz) == pytest.approx(math.radians(45))
+    assert geometry.wxyz_to_yaw(view.scene.gizmos["dust_pan"].wxyz) == pytest.approx(math.radians(45))
 
 
 def test_threshold_gate_highlighted(conn: Connection) -> None:
     view, s = conn.view, conn.session
-    gated = view.precision_plot.data[3]
+    gated = view.plots.precision_plot.data[3]
     assert not gated.any()
     high = float(np.median(s.log10_precision))
-    view.threshold_field.value = high
-    conn.settle(lambda: view.precision_plot.data[3].any())
+    view.confidence.threshold_field.value = high
+    conn.settle(lambda: view.plots.precision_plot.data[3].any())
     assert s.confidence_threshold == high
-    np.testing.assert_allclose(view.precision_plot.data[2], high)
-    assert f"{int(s.confidence_gate.sum())} of" in view.gate_info.content
+    np.testing.assert_allclose(view.plots.precision_plot.data[2], high)
+    assert f"{int(s.confidence_gate.sum())} of" in view.confidence.gate_info.content
 
 
 def test_refused_action_shows_message_and_changes_nothing(conn: Connection) -> None:
     view, s = conn.view, conn.session
     before = (s.poses, len(s.events))
     notifications = len(conn.client.messages("NotificationShowMessage"))
-    view.pose_fields["dust_1"][0].value = 5.0  # off the table
-    conn.settle(lambda: view.pose_fields["dust_1"][0].value == pytest.approx(s.poses["dust_1"][0]))
+    view.frames.pose_fields["dust_1"][0].value = 5.0  # off the table
+    conn.settle(lambda: view.frames.pose_fields["dust_1"][0].value == pytest.approx(s.poses["dust_1"][0]))
     assert (s.poses, len(s.events)) == before
     assert "refused" in view.status.content and "off the table" in view.status.content
     assert view.last_refusal and "x must be in" in view.last_refusal
     assert conn.client.wait_for(
         lambda: len(conn.client.messages("NotificationShowMessage")) > notifications
     )
-    view.window_sliders["dust_2"].value = (4.0, 4.0)  # empty window
-    conn.settle(lambda: view.window_sliders["dust_2"].value == (0.0, dust.DURATION))
+    view.frames.window_sliders["dust_2"].value = (4.0, 4.0)  # empty window
+    conn.settle(lambda: view.frames.window_sliders["dust_2"].value == (0.0, dust.DURATION))
     assert s.windows["dust_2"] == (0.0, dust.DURATION)
     assert "t0 < t1" in view.status.content
     # A refused background refit: the message shows, the model stays.
     model = s.model
-    view.k_field.value = 0
-    view.refit_button.value = True
+    view.model.k_field.value = 0
+    view.model.refit_button.value = True
     conn.settle(lambda: "n_components" in view.status.content)
-    assert s.model is model and view.k_field.value == 6
-    assert not view.refit_button.disabled
+    assert s.model is model and view.model.k_field.value == 6
+    assert not view.model.refit_button.disabled
     # The server keeps serving, and the next accepted action clears the stale refusal.
     assert view.status.content.startswith("**Status:** refused")
-    view.time_slider.value = 1.0
+    view.playback.time_slider.value = 1.0
     conn.settle(lambda: s.time == 1.0)
     assert view.status.content == "**Status:** Ready."
-    view.pose_fields["dust_1"][0].value = 5.0
+    view.frames.pose_fields["dust_1"][0].value = 5.0
     conn.settle(lambda: "off the table" in view.status.content)
     view.handle_drag("dust_1", (0.5, 0.2, 0.0), geometry.yaw_to_wxyz(0.3))  # a drag, accepted
     conn.settle(lambda: view.status.content == "**Status:** Ready.")
@@ -261,17 +260,17 @@ def test_two_clients_are_independent(app: WorkbenchApp) -> None:
     try:
         assert a.session is not b.session
         b_pose = b.session.poses["dust_1"]
-        b_tube = b.view.tube.vertices.copy()
+        b_tube = b.view.scene.tube.vertices.copy()
         a.drag("dust_1", (0.7, -0.1, 0.0), 0.3, phase="start")
         a.drag("dust_1", (0.7, -0.1, 0.0), 0.3, phase="end")
         a.settle(lambda: a.session.poses["dust_1"][:2] == (0.7, -0.1))
-        a.view.observed_boxes["dust_pan"].value = False
+        a.view.frames.observed_boxes["dust_pan"].value = False
         a.settle()
         b.settle()
         assert b.session.poses["dust_1"] == b_pose
         assert b.session.observed["dust_pan"] is True
-        np.testing.assert_array_equal(b.view.tube.vertices, b_tube)
-        np.testing.assert_allclose(b.view.gizmos["dust_1"].position[:2], b_pose[:2])
+        np.testing.assert_array_equal(b.view.scene.tube.vertices, b_tube)
+        np.testing.assert_allclose(b.view.scene.gizmos["dust_1"].position[:2], b_pose[:2])
         assert b.session.events == []
     finally:
         a.close()
@@ -284,10 +283,10 @@ def test_background_refit_keeps_dragging_responsive(conn: Connection) -> None:
     s.fit_executor = executor
     executor.hold()
     try:
-        view.k_field.value = 11
-        view.reg_field.value = 3e-4
-        view.refit_button.value = True  # click
-        assert view.busy and view.refit_button.disabled
+        view.model.k_field.value = 11
+        view.model.reg_field.value = 3e-4
+        view.model.refit_button.value = True  # click
+        assert view.busy and view.model.refit_button.disabled
         assert "Fitting K=11" in view.status.content
         assert executor.started.wait(60), "the refit did not reach the fit executor"
         renders = view.render_count
@@ -295,19 +294,19 @@ def test_background_refit_keeps_dragging_responsive(conn: Connection) -> None:
             view.handle_drag("dust_1", (float(x), 0.2, 0.0), geometry.yaw_to_wxyz(0.4))
             assert s.poses["dust_1"][0] == pytest.approx(x)
             assert s.model.n_components == 6  # the previous model serves until the new one lands
-        assert view.busy and view.refit_button.disabled  # the fit is still held
+        assert view.busy and view.model.refit_button.disabled  # the fit is still held
         assert view.render_count >= renders + 6
-        np.testing.assert_allclose(view.tube.vertices, s.tube.vertices, atol=1e-6)
+        np.testing.assert_allclose(view.scene.tube.vertices, s.tube.vertices, atol=1e-6)
     finally:
         executor.release()
     conn.settle(lambda: s.model.n_components == 11)
     executor.shutdown()
     assert s.settings["reg"] == 3e-4
-    assert "K = 11" in view.fit_info.content
-    assert f"BIC {s.bic:,.0f}" in view.fit_info.content
+    assert "K = 11" in view.model.fit_info.content
+    assert f"BIC {s.bic:,.0f}" in view.model.fit_info.content
     assert s.bic == pytest.approx(s.model.bic(s.demoset.demos))
-    assert not view.refit_button.disabled and view.status.content.endswith("Ready.")
-    assert view.k_field.value == 11
+    assert not view.model.refit_button.disabled and view.status.content.endswith("Ready.")
+    assert view.model.k_field.value == 11
     assert s.poses["dust_1"][0] == pytest.approx(0.6)
 
 
@@ -316,40 +315,40 @@ def test_reproduce_setting_applies_while_a_refit_runs(conn: Connection) -> None:
     executor = HeldExecutor()
     s.fit_executor = executor
     executor.hold()
-    tube = view.tube.vertices.copy()
+    tube = view.scene.tube.vertices.copy()
     try:
-        view.k_field.value = 7
-        view.refit_button.value = True
+        view.model.k_field.value = 7
+        view.model.refit_button.value = True
         assert executor.started.wait(60)
-        view.fusion_field.value = "frames"
+        view.model.fusion_field.value = "frames"
         assert _wait_until(lambda: s.settings["fusion"] == "frames"), "fusion waited for the fit"
-        assert _wait_until(lambda: not np.allclose(view.tube.vertices, tube))  # redrawn
+        assert _wait_until(lambda: not np.allclose(view.scene.tube.vertices, tube))  # redrawn
         assert view.busy and s.model.n_components == 6  # the fit is still held
     finally:
         executor.release()
     conn.settle(lambda: s.model.n_components == 7)
     executor.shutdown()
-    assert s.settings["fusion"] == "frames" and view.fusion_field.value == "frames"
+    assert s.settings["fusion"] == "frames" and view.model.fusion_field.value == "frames"
 
 
 def test_bic_panel_marks_best_k(conn: Connection) -> None:
     view, s = conn.view, conn.session
-    view.k_range.value = (2, 4)
-    view.bic_button.value = True
-    conn.settle(lambda: view.bic_plot.visible)
+    view.model.k_range.value = (2, 4)
+    view.model.bic_button.value = True
+    conn.settle(lambda: view.model.bic_plot.visible)
     selection = s.model_selection
     assert selection.k == [2, 3, 4]
-    x, bic, marker = view.bic_plot.data
+    x, bic, marker = view.model.bic_plot.data
     assert x[int(np.argmax(marker))] == selection.best_k
-    assert f"best K = {selection.best_k}" in view.bic_plot.title
+    assert f"best K = {selection.best_k}" in view.model.bic_plot.title
     assert f"best K = {selection.best_k}" in view.status.content
     # Plotted in thousands (short tick labels), the series label says so.
     np.testing.assert_allclose(bic[[0, -1]] * plots.BIC_SCALE, [selection.bic[0], selection.bic[-1]])
-    assert view.bic_plot.series[1]["label"] == "BIC / 1,000"
+    assert view.model.bic_plot.series[1]["label"] == "BIC / 1,000"
     # On this data the BIC still falls at K = 4: the readout says to widen the range.
     assert selection.best_k == 4
     assert "still falling" in view.status.content and "widen" in view.status.content
-    assert view.bic_info.visible and "still falling at K = 4" in view.bic_info.content
+    assert view.model.bic_info.visible and "still falling at K = 4" in view.model.bic_info.content
 
 
 def test_bic_range_note() -> None:
@@ -364,51 +363,51 @@ def test_bic_range_note() -> None:
 def test_reproduce_settings_apply_at_once(conn: Connection) -> None:
     view, s = conn.view, conn.session
     fits = s.stats["fits"]
-    tube = view.tube.vertices.copy()
-    view.covariance_field.value = "moment"
-    conn.settle(lambda: not np.allclose(view.tube.vertices, tube))
+    tube = view.scene.tube.vertices.copy()
+    view.model.covariance_field.value = "moment"
+    conn.settle(lambda: not np.allclose(view.scene.tube.vertices, tube))
     assert s.settings["covariance"] == "moment" and s.stats["fits"] == fits
 
 
 def test_overlays_and_reset(conn: Connection) -> None:
     view, s = conn.view, conn.session
-    assert not view.demos.visible and not view.gaussians["dust_1"].visible
-    view.show_demos.value = True
-    view.show_gaussians.value = True
-    view.show_tube.value = False
-    conn.settle(lambda: view.gaussians["dust_1"].visible)
-    assert view.demos.visible and not view.tube.visible
+    assert not view.scene.demos.visible and not view.scene.gaussians["dust_1"].visible
+    view.overlays.show_demos.value = True
+    view.overlays.show_gaussians.value = True
+    view.overlays.show_tube.value = False
+    conn.settle(lambda: view.scene.gaussians["dust_1"].visible)
+    assert view.scene.demos.visible and not view.scene.tube.visible
     g = s.frame_gaussians["dust_1"]
-    np.testing.assert_allclose(view.gaussians["dust_1"].points[:, 0].reshape(6, 32, 3)
+    np.testing.assert_allclose(view.scene.gaussians["dust_1"].points[:, 0].reshape(6, 32, 3)
                                .mean(axis=1)[:, :2], g.means[:, :2], atol=1e-3)
     # Each drawn ellipse is the 1-sigma contour of its component's xy covariance.
     for name, g in s.frame_gaussians.items():
-        rings = view.gaussians[name].points[:, 0].reshape(6, 32, 3)[:, :, :2] - g.means[:, None, :2]
+        rings = view.scene.gaussians[name].points[:, 0].reshape(6, 32, 3)[:, :, :2] - g.means[:, None, :2]
         inverse = np.linalg.inv(g.covariances[:, :2, :2])
         np.testing.assert_allclose(np.einsum("kni,kij,knj->kn", rings, inverse, rings), 1.0,
                                    rtol=1e-5)
-    assert view.gaussians_info.visible and "1-sigma" in view.gaussians_info.content
+    assert view.overlays.gaussians_info.visible and "1-sigma" in view.overlays.gaussians_info.content
     view.handle_drag("dust_1", (0.8, 0.4, 0.0), geometry.yaw_to_wxyz(1.0))
-    view.observed_boxes["dust_2"].value = False
-    view.reset_button.value = True
-    conn.settle(lambda: view.observed_boxes["dust_2"].value is True)
+    view.frames.observed_boxes["dust_2"].value = False
+    view.playback.reset_button.value = True
+    conn.settle(lambda: view.frames.observed_boxes["dust_2"].value is True)
     assert s.poses == Session().poses
-    np.testing.assert_allclose(view.gizmos["dust_1"].position[:2], dust.default_poses()["dust_1"][:2])
-    assert view.pose_fields["dust_1"][0].value == pytest.approx(dust.default_poses()["dust_1"][0])
+    np.testing.assert_allclose(view.scene.gizmos["dust_1"].position[:2], dust.default_poses()["dust_1"][:2])
+    assert view.frames.pose_fields["dust_1"][0].value == pytest.approx(dust.default_poses()["dust_1"][0])
 
 
 def test_play_pause(conn: Connection) -> None:
     view, s = conn.view, conn.session
-    view.play_button.value = True
-    assert view.play_button.label == "Pause"
+    view.playback.play_button.value = True
+    assert view.playback.play_button.label == "Pause"
     conn.settle(lambda: s.time >= 0.3, timeout=10)
-    view.play_button.value = True
-    assert view.play_button.label == "Play"
-    player = view._player
+    view.playback.play_button.value = True
+    assert view.playback.play_button.label == "Play"
+    player = view.playback._player
     player.join(10)  # paused: the playback thread ends (after at most one more step)
     assert not player.is_alive()
     t = s.time
-    conn.settle(lambda: view.time_slider.value == pytest.approx(t))
+    conn.settle(lambda: view.playback.time_slider.value == pytest.approx(t))
     assert s.time == t and s.events[-1].name == "set_time"
 
 

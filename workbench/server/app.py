@@ -5,7 +5,6 @@ from __future__ import annotations
 import contextlib
 import ipaddress
 import logging
-import math
 import multiprocessing
 import signal
 import threading
@@ -16,9 +15,10 @@ from typing import Any
 
 import viser
 
+from workbench.server.scene import CAMERA_FOV, camera_for
 from workbench.server.view import ClientView
 from workbench.session import Session
-from workbench.tasks import dust
+from workbench.tasks.task import Task
 
 log = logging.getLogger(__name__)
 
@@ -72,28 +72,13 @@ def _warm_up() -> bool:
     return True
 
 
-TABLE_CENTRE = (
-    (dust.TABLE_X[0] + dust.TABLE_X[1]) / 2, (dust.TABLE_Y[0] + dust.TABLE_Y[1]) / 2,
-    float(dust.TABLE_HEIGHT),
-)
-CAMERA_TARGET = (TABLE_CENTRE[0] - 0.07, TABLE_CENTRE[1], TABLE_CENTRE[2])
-"""The initial camera looks at the table centre, moved a little towards the robot base (at the
-origin, just off the table's near edge) so that the table and the robot are centred together."""
-CAMERA_OFFSET = (-0.85, 0.0, 1.65)
-"""Initial camera position relative to :data:`CAMERA_TARGET` (m): behind the robot, high up."""
-CAMERA_FOV = math.radians(40.0)
-
-
-def configure_stage(server: viser.ViserServer) -> None:
-    """What every client shares: +z up, the initial camera on the table, cheap lighting (no
-    environment map, no shadows: software WebGL renders each frame about twice as fast), the
-    control panel docked on the right so that it never covers the table."""
+def configure_stage(server: viser.ViserServer, task: Task | None = None) -> None:
+    """What every client shares: +z up, cheap lighting (no environment map, no shadows: software
+    WebGL renders each frame about twice as fast), the control panel docked on the right so that
+    it never covers the scene, and, given a task, the initial camera (:func:`frame_camera`)."""
     server.scene.set_up_direction("+z")
-    camera = server.initial_camera
-    camera.look_at = CAMERA_TARGET
-    camera.position = tuple(c + o for c, o in zip(CAMERA_TARGET, CAMERA_OFFSET, strict=True))
-    camera.up = (0.0, 0.0, 1.0)
-    camera.fov = CAMERA_FOV
+    if task is not None:
+        frame_camera(server, task)
     server.scene.configure_environment_map(None)
     server.scene.configure_default_lights(enabled=True, cast_shadow=False)
     server.scene.add_light_hemisphere(
@@ -102,6 +87,17 @@ def configure_stage(server: viser.ViserServer) -> None:
     )
     server.gui.configure_theme(control_width="large", show_share_button=False)
     server.gui.main_panel.dock_right()
+
+
+def frame_camera(server: viser.ViserServer, task: Task) -> None:
+    """Point the initial camera at the task's workspace (see :func:`~workbench.server.scene.camera_for`).
+    A client whose camera is still the default one moves there too."""
+    look_at, position = camera_for(task)
+    camera = server.initial_camera
+    camera.look_at = look_at
+    camera.position = position
+    camera.up = (0.0, 0.0, 1.0)
+    camera.fov = CAMERA_FOV
 
 
 class WorkbenchApp:
@@ -114,6 +110,8 @@ class WorkbenchApp:
     on_session : called with each new Session before the client sees it (e.g. to record it);
         if it returns an object with a ``close()`` method, that is called when the client leaves
     background : run refits in a background thread (see :class:`ClientView`)
+    task : the task every client's session has, to frame the initial camera on its workspace
+        before anyone connects; None frames it on the first session's task when it is built
     fit_in_subprocess : run the EM of refits and model selection in one worker process shared
         by all clients, so a refit never competes with dragging for the GIL (``workbench serve``
         does this); sessions that already have a ``fit_executor`` keep theirs. The worker is
@@ -129,8 +127,10 @@ class WorkbenchApp:
         *,
         background: bool = True,
         fit_in_subprocess: bool = False,
+        task: Task | None = None,
     ) -> None:
         self.server = server
+        self._camera_framed = task is not None
         self.fit_executor: Executor | None = None
         if fit_in_subprocess:
             with _sigint_ignored():  # the worker starts ignoring SIGINT (no startup window)
@@ -148,7 +148,7 @@ class WorkbenchApp:
         self._gone: set[int] = set()
         """Clients that disconnected before their view was stored (guarded by ``_lock``)."""
         self._lock = threading.Condition()
-        configure_stage(server)
+        configure_stage(server, task)
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
 
@@ -163,6 +163,10 @@ class WorkbenchApp:
             if getattr(session, "fit_executor", None) is None:
                 session.fit_executor = self.fit_executor
             hook = self.on_session(session) if self.on_session is not None else None
+            with self._lock:
+                frame, self._camera_framed = not self._camera_framed, True
+            if frame:
+                frame_camera(self.server, session.task)
             view = ClientView(client, session, background=self.background)
         except Exception as error:
             _close_hook(hook)  # e.g. stop a recorder started for a view that never opened

@@ -1,0 +1,234 @@
+"""The 3D scene of one client: the table (or the workspace rectangle), the frames with their
+gizmos, the reproduction (trajectory, orientation ticks, flow tube), the tool, and the
+demonstrations, Gaussians and taught-take overlays. Everything task-specific is read from the
+Session's :class:`~workbench.tasks.task.Task`; nodes are created once and updated in place.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import viser
+
+from workbench.server import geometry, glyphs
+from workbench.tasks.task import Task
+
+__all__ = ["FADED_OPACITY", "Scene", "camera_for"]
+
+FADED_OPACITY = 0.35  # an unobserved frame keeps its colour, see-through, with a crisp outline
+TUBE_COLOR = (120, 120, 140)
+TRAJECTORY_COLOR = (30, 30, 30)
+SEGMENT_COLOR = (90, 90, 90)
+DEMO_COLOR = (170, 170, 170)
+TAKE_COLOR = (230, 60, 160)  # a take being recorded or previewed
+TABLE_COLOR = (214, 190, 150)
+WORKSPACE_COLOR = (236, 232, 222)
+WORKSPACE_EDGE = (140, 130, 110)
+ORIENTATION_EVERY = 5  # one orientation tick every this many steps
+ROBOT_VIEW_OFFSET = (-0.85, 0.0, 1.65)
+"""Camera offset from its target for a task with a table (m at the dust table's size): behind the
+fixed frames (the robot at the origin), high up."""
+PLAN_VIEW_OFFSET = (0.0, -0.5, 1.9)
+"""Camera offset for a task without a table: nearly from above, x to the right and y up."""
+CAMERA_FOV = math.radians(40.0)
+
+
+def camera_for(task: Task) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """``(look_at, position)`` of an initial camera that frames the workspace and the fixed frames.
+
+    Parameters
+    ----------
+    task : the task; its workspace, fixed frames' default poses and surface height are used
+    """
+    (x0, x1), (y0, y1) = task.workspace
+    for name in task.fixed_frames:
+        x, y, _ = task.default_poses[name]
+        x0, x1, y0, y1 = min(x0, x), max(x1, x), min(y0, y), max(y1, y)
+    scale = max(x1 - x0, y1 - y0) / glyphs.REFERENCE_EXTENT
+    target = ((x0 + x1) / 2, (y0 + y1) / 2, float(task.surface_height))
+    offset = ROBOT_VIEW_OFFSET if task.has_table else PLAN_VIEW_OFFSET
+    position = tuple(t + scale * o for t, o in zip(target, offset, strict=True))
+    return target, position
+
+
+class Scene:
+    """The scene nodes of one client (see the module docstring).
+
+    Parameters
+    ----------
+    scene : the client's ``viser`` scene API
+    session : the Session drawn (read once here for the task and the initial state)
+    """
+
+    def __init__(self, scene: Any, session: Any) -> None:
+        self.api = scene
+        task: Task = session.task
+        self.task = task
+        self.scale = scale = glyphs.scene_scale(task)
+        self.height = h = float(task.surface_height)
+        self.lift = glyphs.LIFT * scale
+        self._build_surface()
+        self.fixed = {
+            spec.name: glyphs.add_fixed_frame(scene, spec, task.default_poses[spec.name], h, scale)
+            for spec in task.frames if not spec.movable
+        }
+        self.robot = self.fixed.get("robot")
+        self.gizmos: dict[str, viser.TransformControlsHandle] = {}
+        self.glyphs: dict[str, glyphs.FrameGlyph] = {}
+        for name in task.movable_frames:
+            x, y, yaw = session.poses[name]
+            self.gizmos[name] = scene.add_transform_controls(
+                f"/frames/{name}", scale=0.14 * scale, line_width=2.0,
+                active_axes=(True, True, False), disable_sliders=False,
+                depth_test=False, position=(x, y, h + self.lift), wxyz=geometry.yaw_to_wxyz(yaw),
+            )
+            self.glyphs[name] = glyphs.add_frame_glyph(scene, f"/frames/{name}", task.frame(name), scale)
+        self.shapes = {n: g.shape for n, g in self.glyphs.items()}
+        self.outlines = {n: g.outline for n, g in self.glyphs.items()}
+        self.axes = {n: g.axis for n, g in self.glyphs.items()}
+        self.labels = {n: g.label for n, g in self.glyphs.items()}
+        T = task.n_steps if len(session.t) == 0 else len(session.t)
+        self.trajectory = scene.add_line_segments(
+            "/reproduction/trajectory", np.zeros((T - 1, 2, 3)), colors=TRAJECTORY_COLOR,
+            thickness=0.004,
+        )
+        self.segments = scene.add_line_segments(
+            "/reproduction/orientation", np.zeros((len(range(0, T, ORIENTATION_EVERY)), 2, 3)),
+            colors=SEGMENT_COLOR, thickness=0.003, visible=task.heading_dim is not None,
+        )
+        tube = session.tube
+        self.tube = scene.add_mesh_simple(
+            "/reproduction/tube", tube.vertices, tube.faces, color=TUBE_COLOR, opacity=0.25,
+            side="double", cast_shadow=False, receive_shadow=False,
+        )
+        self.tool = glyphs.add_tool(scene, task, scale)
+        self.broom = self.tool
+        self.demos = scene.add_line_segments(
+            "/overlays/demonstrations", self.demo_segments(session.demoset), colors=DEMO_COLOR,
+            thickness=0.002, visible=False,
+        )
+        self.gaussians = {
+            name: scene.add_line_segments(
+                f"/overlays/gaussians/{name}", np.zeros((session.model.n_components * 32, 2, 3)),
+                colors=task.colors[name], thickness=0.002, visible=False,
+            )
+            for name in task.frame_names
+        }
+        self.take_line = scene.add_line_segments(
+            "/teach/take", np.zeros((1, 2, 3)), colors=TAKE_COLOR, thickness=0.006, visible=False
+        )
+        self.take_gizmo: viser.TransformControlsHandle | None = None
+        """The tool's gizmo while teaching (:meth:`add_take_gizmo`, created on the first take)."""
+
+    def add_take_gizmo(self) -> viser.TransformControlsHandle:
+        """The tool's gizmo for teaching: translation in the plane (and height for 3-D positions),
+        rotation about the vertical where the task has a heading. Created once, then reused."""
+        if self.take_gizmo is None:
+            task = self.task
+            self.take_gizmo = self.api.add_transform_controls(
+                "/teach/tool", scale=0.12 * self.scale, line_width=3.0,
+                active_axes=(True, True, len(task.position_dims) == 3),
+                disable_rotations=task.heading_dim is None, depth_test=False, visible=False,
+            )
+        return self.take_gizmo
+
+    def _build_surface(self) -> None:
+        (x0, x1), (y0, y1) = self.task.workspace
+        h = self.height
+        centre = ((x0 + x1) / 2, (y0 + y1) / 2)
+        if self.task.has_table:
+            self.table = self.api.add_box(
+                "/table", color=TABLE_COLOR, dimensions=(x1 - x0, y1 - y0, 0.02),
+                position=(centre[0], centre[1], h - 0.01), cast_shadow=False,
+            )
+            return
+        corners = geometry.rectangle_points(x0, x1, y0, y1, z=h)
+        self.table = self.api.add_mesh_simple(
+            "/workspace", corners, np.array([[0, 1, 2], [0, 2, 3]]), color=WORKSPACE_COLOR,
+            side="double", cast_shadow=False, receive_shadow=False,
+        )
+        self.api.add_line_segments(
+            "/workspace/edge", geometry.closed_outline_segments(corners + [0, 0, self.lift]),
+            colors=WORKSPACE_EDGE, thickness=0.003,
+        )
+
+    # -- drawing ------------------------------------------------------------------------------
+    def positions(self, outputs: np.ndarray) -> np.ndarray:
+        """Scene points ``(..., 3)`` of outputs ``(..., D)``, lifted off a 2-D surface."""
+        xyz = self.task.position(outputs)
+        if len(self.task.position_dims) == 2:
+            xyz[..., 2] += 2 * self.lift
+        return xyz
+
+    def demo_segments(self, demoset: Any) -> np.ndarray:
+        """Segments ``(N, 2, 3)`` of every demonstration's path."""
+        return np.concatenate(
+            [geometry.polyline_segments(self.positions(d.data[:, 1:])) for d in demoset.demos]
+        )
+
+    def draw_frame_pose(self, name: str, pose: tuple[float, float, float]) -> None:
+        x, y, yaw = pose
+        gizmo = self.gizmos[name]
+        gizmo.position = (x, y, self.height + self.lift)
+        gizmo.wxyz = geometry.yaw_to_wxyz(yaw)
+
+    def draw_fading(self, name: str, seen: bool) -> None:
+        """Fade frame ``name`` while it is not observed: see-through, outlined, labelled so."""
+        glyph = self.glyphs[name]
+        glyph.shape.color = glyph.color
+        glyph.shape.opacity = None if seen else FADED_OPACITY
+        glyph.outline.visible = not seen
+        glyph.axis.colors = glyph.axis_colors(seen)
+        glyph.label.text = name if seen else f"{name} (not observed)"
+
+    def orientation_segments(self, mean: np.ndarray) -> np.ndarray:
+        heading = self.task.heading(mean)
+        xyz_heading = np.concatenate([self.positions(mean), heading[:, None]], axis=1)
+        return geometry.orientation_segments(
+            xyz_heading, every=ORIENTATION_EVERY, half_length=0.03 * self.scale
+        )
+
+    def draw_outputs(self, session: Any, show_tube: bool, show_segments: bool) -> None:
+        """Trajectory, orientation ticks and flow tube of the current reproduction."""
+        rep = session.reproduction
+        self.trajectory.points = geometry.polyline_segments(self.positions(rep.mean))
+        show_segments = show_segments and self.task.heading_dim is not None
+        self.segments.visible = show_segments
+        if show_segments:
+            self.segments.points = self.orientation_segments(rep.mean)
+        self.tube.visible = show_tube
+        if show_tube:
+            tube = session.tube
+            if self.tube.faces.shape != tube.faces.shape:
+                self.tube.faces = tube.faces
+            self.tube.vertices = tube.vertices
+
+    def draw_gaussians(self, session: Any, show: bool) -> dict[str, float]:
+        """The frames' 1-sigma ellipses (xy); returns each frame's widest semi-axis."""
+        for handle in self.gaussians.values():
+            handle.visible = show
+        if not show:
+            return {}
+        ix, iy = self.task.position_dims[:2]
+        widest = {}
+        for name, g in session.frame_gaussians.items():
+            xy = g.covariances[:, [ix, iy]][:, :, [ix, iy]]
+            self.gaussians[name].points = geometry.ellipse_outline(self.positions(g.means), xy)
+            widest[name] = float(geometry.sigma_semi_axes(xy)[:, 1].max())
+        return widest
+
+    def draw_tool(self, outputs: np.ndarray) -> None:
+        """Put the tool at outputs ``(D,)`` (its heading turns it, when the task has one)."""
+        self.tool.position = tuple(float(v) for v in self.task.position(outputs))
+        heading = self.task.heading(outputs)
+        self.tool.wxyz = geometry.yaw_to_wxyz(0.0 if heading is None else float(heading))
+
+    def draw_take(self, outputs: np.ndarray | None) -> None:
+        """Show the path of a take ``(N, D)`` (None hides it)."""
+        if outputs is None or len(outputs) < 2:
+            self.take_line.visible = False
+            return
+        self.take_line.points = geometry.polyline_segments(self.positions(outputs))
+        self.take_line.visible = True
