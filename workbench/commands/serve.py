@@ -17,15 +17,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "serve",
         help="open the interactive workbench (viser) in the browser",
         description=(
-            "Serve the TP-GMM workbench: move the dust pan and dust areas on the table, hide "
-            "frames or limit when they are observed, and watch the reproduction, its flow tube, "
-            "the frames' importance and the precision update live. Each browser tab gets its own "
-            "session, recorded under --sessions-dir unless --no-record."
+            "Serve the TP-GMM workbench: move the task's frames (the dust pan and dust areas of "
+            "the bundled task, or the frames of your own dataset), hide frames or limit when "
+            "they are observed, teach demonstrations with the mouse, and watch the reproduction, "
+            "its flow tube, the frames' importance and the precision update live. Each browser "
+            "tab gets its own session, recorded under --sessions-dir unless --no-record."
         ),
     )
     parser.add_argument(
         "dataset", nargs="?", default=None, metavar="DATASET",
-        help="demonstrations .npz (default: the bundled dust-sweeping set)",
+        help="demonstrations: a dataset .npz (with its .json) or a pbdlib-matlab .mat "
+        "(default: the bundled dust-sweeping set)",
+    )
+    parser.add_argument(
+        "--time-scale", type=float, default=1.0,
+        help="multiply the time of a .mat import by this (pbdlib's demo_TPGMR01 uses 0.1)",
     )
     parser.add_argument(
         "--host", default="127.0.0.1",
@@ -40,7 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--no-record", action="store_true", help="do not record sessions (events.jsonl, .rrd)"
     )
     parser.add_argument(
-        "-k", "--n-components", type=int, default=6, help="number of Gaussians K (default 6)"
+        "-k", "--n-components", type=int, default=None,
+        help="number of Gaussians K (default: the task's, 6 for the dust task)",
     )
     parser.set_defaults(func=run)
 
@@ -69,7 +76,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--port must be between 0 and 65535, got {args.port}")
     dataset = args.dataset
     if dataset is not None and not os.path.isfile(dataset):
-        raise ValueError(f"no dataset at {dataset!r}; give a demonstrations .npz or omit it")
+        raise ValueError(
+            f"no dataset at {dataset!r}; give a dataset .npz or a pbdlib .mat, or omit it"
+        )
 
     import viser
 
@@ -78,7 +87,12 @@ def run(args: argparse.Namespace) -> int:
 
     # Fit once before serving: validates the arguments and warms the shared model cache, so
     # every browser tab opens instantly.
-    Session(dataset=dataset, n_components=args.n_components)
+    def make_session() -> Session:
+        return Session(
+            dataset=dataset, n_components=args.n_components, time_scale=args.time_scale
+        )
+
+    task = make_session().task
 
     hook = None if args.no_record else recording_hook(args.sessions_dir)
     if not is_loopback(args.host):
@@ -90,8 +104,8 @@ def run(args: argparse.Namespace) -> int:
     server = viser.ViserServer(host=args.host, port=args.port, label="TP-GMM workbench",
                                verbose=False)
     app = WorkbenchApp(
-        server, lambda: Session(dataset=dataset, n_components=args.n_components), on_session=hook,
-        fit_in_subprocess=True,
+        server, make_session, on_session=hook, fit_in_subprocess=True, task=task,
+        save_dir=args.sessions_dir,
     )
     shown = "127.0.0.1" if args.host in ("0.0.0.0", "::", "") else args.host
     print(f"workbench: serving on http://{shown}:{server.get_port()} (Ctrl-C to stop)", flush=True)
