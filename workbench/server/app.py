@@ -6,6 +6,7 @@ import contextlib
 import ipaddress
 import logging
 import multiprocessing
+import os
 import signal
 import threading
 import time
@@ -112,6 +113,8 @@ class WorkbenchApp:
     background : run refits in a background thread (see :class:`ClientView`)
     task : the task every client's session has, to frame the initial camera on its workspace
         before anyone connects; None frames it on the first session's task when it is built
+    save_dir : where a client's "Save dataset" writes when its session is not recorded (the
+        folder of a recorded session otherwise; default the current directory)
     fit_in_subprocess : run the EM of refits and model selection in one worker process shared
         by all clients, so a refit never competes with dragging for the GIL (``workbench serve``
         does this); sessions that already have a ``fit_executor`` keep theirs. The worker is
@@ -128,9 +131,11 @@ class WorkbenchApp:
         background: bool = True,
         fit_in_subprocess: bool = False,
         task: Task | None = None,
+        save_dir: str | os.PathLike | None = None,
     ) -> None:
         self.server = server
         self._camera_framed = task is not None
+        self.save_dir = save_dir
         self.fit_executor: Executor | None = None
         if fit_in_subprocess:
             with _sigint_ignored():  # the worker starts ignoring SIGINT (no startup window)
@@ -167,7 +172,9 @@ class WorkbenchApp:
                 frame, self._camera_framed = not self._camera_framed, True
             if frame:
                 frame_camera(self.server, session.task)
-            view = ClientView(client, session, background=self.background)
+            # "Save dataset" writes into the session's recording folder when there is one.
+            save_dir = getattr(hook, "folder", None) or self.save_dir
+            view = ClientView(client, session, background=self.background, save_dir=save_dir)
         except Exception as error:
             _close_hook(hook)  # e.g. stop a recorder started for a view that never opened
             with self._lock:

@@ -21,10 +21,12 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import threading
 import time as _time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 from typing import Any
 
 from workbench.server import geometry
@@ -35,6 +37,7 @@ from workbench.server.panels.model import ModelPanel, bic_range_note
 from workbench.server.panels.overlays import OverlaysPanel
 from workbench.server.panels.playback import PLAY_PERIOD, PlaybackPanel
 from workbench.server.panels.plots import PlotsPanel
+from workbench.server.panels.teach import TeachPanel, default_save_path
 from workbench.server.scene import FADED_OPACITY, Scene
 from workbench.session import Session
 
@@ -55,17 +58,22 @@ class ClientView:
     session : the Session this client drives
     background : run refits and model selection on a background thread (default True); False
         runs them synchronously (for scripts)
+    save_dir : where "Save dataset" writes (default: the current directory)
 
     Attributes
     ----------
     scene : :class:`~workbench.server.scene.Scene`
-    playback, plots, frames, model, confidence, overlays : the panels
+    playback, plots, frames, model, confidence, overlays, teach : the panels
         (:mod:`workbench.server.panels`), in the order they are shown
     panels : all panels in that order (the render loop draws each)
     """
 
-    def __init__(self, client: Any, session: Session, *, background: bool = True) -> None:
+    def __init__(
+        self, client: Any, session: Session, *, background: bool = True,
+        save_dir: str | os.PathLike | None = None,
+    ) -> None:
         self.client = client
+        self.save_dir = Path(save_dir) if save_dir is not None else Path.cwd()
         self.session = session
         self.background = background
         self.status_message = "Ready."
@@ -96,8 +104,10 @@ class ClientView:
             self.model = ModelPanel(self)
             self.confidence = ConfidencePanel(self)
             self.overlays = OverlaysPanel(self)
+            self.teach = TeachPanel(self)
         self.panels = [
             self.playback, self.plots, self.frames, self.model, self.confidence, self.overlays,
+            self.teach,
         ]
         self._unsubscribe = session.subscribe(self._on_session_event)
         self.render()
@@ -130,9 +140,14 @@ class ClientView:
         """Stop playback, a take, the worker and the background thread (the client is gone)."""
         self._closed.set()
         self.playback.stop()
+        self.teach.close()
         self._unsubscribe()
         self._worker.close()
         self._background.shutdown(wait=False, cancel_futures=True)
+
+    def save_path(self) -> Path:
+        """A new path for "Save dataset" in :attr:`save_dir`."""
+        return default_save_path(self.save_dir, getattr(self.client, "client_id", 0))
 
     @property
     def closed(self) -> bool:
@@ -308,7 +323,8 @@ class ClientView:
                     drawn["output"], drawn["overlays"] = output_key, overlays
                 time_key = (output_key, v.time, v.threshold)
                 if force or drawn.get("time") != time_key:
-                    self.scene.draw_tool(s.output_at())
+                    if not self.teach.recording:  # while teaching, the tool follows its gizmo
+                        self.scene.draw_tool(s.output_at())
                     self._draw_fading(force)
                     drawn["time"] = time_key
                 for panel in self.panels:
