@@ -99,7 +99,7 @@ def test_a_take_with_a_frame_unticked_midway_is_kept_listed_removed_and_saved(
     event = [e for e in s.events if e.name == "add_demonstration"][-1]
     assert event.args["available"]["dust_2"] == available.tolist()
     np.testing.assert_allclose(event.args["samples"], preview)
-    conn.settle(lambda: f"{n_before + 1}. taught" in teach.demos_info.content)
+    conn.settle(lambda: f"{n_before + 1}: taught" in teach.demos_info.content)
     assert "missing dust_2" in teach.demos_info.content
     assert f"{n_before + 1} demonstrations" in view.model.fit_info.content
     assert not view.scene.take_line.visible

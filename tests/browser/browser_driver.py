@@ -274,6 +274,46 @@ _GUI_READY_JS = """(title) => {
 }"""
 
 
+_CAMERA_JS = """() => {
+  const m = window.__viserMutable;
+  const cam = m && m.camera;
+  const root = m && m.nodeRefFromName[""];
+  if (!cam) return null;
+  cam.updateMatrixWorld();
+  const r = m.canvas.getBoundingClientRect();
+  return {view: Array.from(cam.matrixWorldInverse.elements),
+          projection: Array.from(cam.projectionMatrix.elements),
+          root: root ? Array.from(root.matrixWorld.elements) : null,
+          rect: [r.x, r.y, r.width, r.height]};
+}"""
+
+
+def project(camera: dict, points: np.ndarray) -> np.ndarray:
+    """Page pixel coordinates ``(N, 2)`` of scene points ``(N, 3)`` (the workbench's coordinates,
+    +z up) seen by ``camera`` (what :meth:`WorkbenchPage.camera` returns: three.js column-major
+    matrices, the scene root's transform that turns +z up, and the canvas box)."""
+    view = np.asarray(camera["view"], dtype=float).reshape(4, 4).T
+    if camera.get("root") is not None:
+        view = view @ np.asarray(camera["root"], dtype=float).reshape(4, 4).T
+    projection = np.asarray(camera["projection"], dtype=float).reshape(4, 4).T
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    clip = np.c_[points, np.ones(len(points))] @ (projection @ view).T
+    ndc = clip[:, :3] / clip[:, 3:4]
+    x, y, width, height = camera["rect"]
+    return np.stack([x + (ndc[:, 0] + 1) / 2 * width, y + (1 - ndc[:, 1]) / 2 * height], axis=1)
+
+
+_WORLD_MATRIX_JS = """(name) => {
+  const m = window.__viserMutable;
+  const obj = m && m.nodeRefFromName[name];
+  const root = m && m.nodeRefFromName[""];
+  if (!obj) return null;
+  obj.updateWorldMatrix(true, false);
+  return {matrix: Array.from(obj.matrixWorld.elements),
+          root: root ? Array.from(root.matrixWorld.elements) : null};
+}"""
+
+
 class WorkbenchPage:
     """One browser tab on the workbench, driven like a person and read from what it shows.
 
@@ -429,6 +469,51 @@ class WorkbenchPage:
         png = self.page.screenshot(clip=box)
         return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
 
+    # -- real mouse input on the 3D canvas --------------------------------------------------------
+    def camera(self) -> dict:
+        """The page's camera (view and projection matrices) and the canvas box, for :func:`project`."""
+        camera = self.page.evaluate(_CAMERA_JS)
+        assert camera is not None, "the page exposes no camera"
+        return camera
+
+    def gizmo_arrow(self, node: str, axis: int, scale: float, fraction: float = 0.9) -> np.ndarray:
+        """Page pixel ``(2,)`` of a transform control's translation arrow: the point at
+        ``fraction`` of its length (``scale``, world units) along its local axis (0 x, 1 y)."""
+        pose = self.page.evaluate(_NODE_POSE_JS, node)
+        assert pose is not None, f"the scene has no transform control {node}"
+        qx, qy, qz, qw = pose["xyzw"]
+        yaw = 2.0 * math.atan2(qz, qw) + (math.pi / 2 if axis == 1 else 0.0)
+        point = np.asarray(pose["position"]) + fraction * scale * np.array(
+            [math.cos(yaw), math.sin(yaw), 0.0]
+        )
+        return project(self.camera(), point)[0]
+
+    def drawn_pose(self, node: str) -> tuple[float, float, float]:
+        """``(x, y, yaw)`` where the page draws scene node ``node`` (e.g. a frame's shape, a child
+        of its gizmo), from its world matrix: what the user sees, also during and after a drag."""
+        out = self.page.evaluate(_WORLD_MATRIX_JS, node)
+        assert out is not None, f"the scene has no node {node}"
+        matrix = np.asarray(out["matrix"], dtype=float).reshape(4, 4).T
+        if out["root"] is not None:
+            matrix = np.linalg.inv(np.asarray(out["root"], dtype=float).reshape(4, 4).T) @ matrix
+        return float(matrix[0, 3]), float(matrix[1, 3]), float(math.atan2(matrix[1, 0], matrix[0, 0]))
+
+    def mouse_drag(
+        self, start: Sequence[float], end: Sequence[float], steps: int = 20, pause_ms: int = 0
+    ) -> None:
+        """Press the left button at page pixel ``start``, move to ``end`` in ``steps`` moves
+        (``pause_ms`` apart), release: a person dragging with the mouse."""
+        mouse = self.page.mouse
+        mouse.move(float(start[0]), float(start[1]))
+        mouse.down()
+        for k in range(1, steps + 1):
+            u = k / steps
+            mouse.move(float(start[0] + u * (end[0] - start[0])),
+                       float(start[1] + u * (end[1] - start[1])))
+            if pause_ms:
+                self.page.wait_for_timeout(pause_ms)
+        mouse.up()
+
     # -- the server's record of this tab ----------------------------------------------------------
     def events(self) -> list[dict]:
         """The actions the server recorded for this tab's session."""
@@ -447,3 +532,4 @@ class WorkbenchPage:
 
 def percentiles(values: Iterable[float], qs: Sequence[float] = (50, 95)) -> list[float]:
     return [float(np.percentile(np.asarray(list(values), dtype=float), q)) for q in qs]
+

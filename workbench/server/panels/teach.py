@@ -282,7 +282,7 @@ def demonstrations_markdown(infos: list[Any]) -> str:
     for info in infos:
         missing = f"; missing {', '.join(info.frames_missing)}" if info.frames_missing else ""
         lines.append(
-            f"{info.index + 1}. {info.origin}, {info.duration:.3g} s: saw "
+            f"- {info.index + 1}: {info.origin}, {info.duration:.3g} s, saw "
             f"{', '.join(info.frames_seen)}{missing}"
         )
     return "\n".join(lines)

@@ -1,0 +1,140 @@
+"""Real mouse input on the 3D canvas: dragging a frame's gizmo, teaching a take by dragging the
+tool, and a pbdlib dataset (Data02.mat) served with its two frames and a 2-D trajectory.
+
+The mouse presses a gizmo's translation arrow where the page's own camera projects it (the
+arrow's length is the gizmo's scale: 0.14 for a frame, 0.12 for the tool on the dust table).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from browser_driver import (
+    ACTION_TIMEOUT,
+    FIT_TIMEOUT,
+    IMPORTANCE_TITLE,
+    VIEWPORT,
+    WorkbenchPage,
+    WorkbenchServer,
+    wait_until,
+)
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from _pbdlib import pbdlib_file  # noqa: E402
+
+pytestmark = pytest.mark.browser
+
+FRAME_GIZMO = 0.14  # gizmo scale of a frame on the dust table (workbench.server.scene)
+TOOL_GIZMO = 0.12  # gizmo scale of the tool while teaching
+
+
+def _drag_arrow(tab: WorkbenchPage, node: str, axis: int, scale: float, pixels: float,
+                pause_ms: int = 0) -> None:
+    """Press the gizmo's ``axis`` arrow and drag it ``pixels`` along its on-screen direction."""
+    grip = tab.gizmo_arrow(node, axis, scale)
+    origin = tab.gizmo_arrow(node, axis, scale, fraction=0.0)
+    direction = (grip - origin) / np.linalg.norm(grip - origin)
+    tab.mouse_drag(grip, grip + pixels * direction, steps=20, pause_ms=pause_ms)
+
+
+def test_dragging_a_frame_gizmo_moves_the_frame_its_fields_and_the_trajectory(
+    tab: WorkbenchPage,
+) -> None:
+    tab.dismiss_notifications()
+    x0, y0, yaw0 = tab.drawn_pose("/frames/dust_1/shape")
+    trajectory = tab.trajectory()
+
+    _drag_arrow(tab, "/frames/dust_1", 0, FRAME_GIZMO, 80)  # along dust_1's own x axis
+
+    event = tab.wait_event("move_frame", lambda a: a["name"] == "dust_1")
+    moved = wait_until(
+        lambda: (p := tab.drawn_pose("/frames/dust_1/shape")) and np.hypot(p[0] - x0, p[1] - y0) > 0.03
+        and p, "the dust_1 shape to move with the mouse",
+    )
+    # Along the arrow: the displacement is parallel to the frame's x axis, the yaw unchanged.
+    dx, dy = np.subtract(moved[:2], (x0, y0)) / np.hypot(moved[0] - x0, moved[1] - y0)
+    assert abs(dx * np.sin(yaw0) - dy * np.cos(yaw0)) < 0.05  # no sideways component
+    assert moved[2] == pytest.approx(yaw0, abs=1e-6)
+    last = wait_until(lambda: [e for e in tab.events() if e["name"] == "move_frame"][-1:]
+                      and tab.events()[-1], "the last move_frame")
+    assert event["args"]["name"] == "dust_1"
+    wait_until(lambda: abs(float(tab.number("dust_1", "x [m]")) - last["args"]["x"]) < 1e-3,
+               "the x field to show the dragged pose")
+    assert float(tab.number("dust_1", "y [m]")) == pytest.approx(last["args"]["y"], abs=1e-3)
+    wait_until(lambda: np.abs(tab.trajectory() - trajectory).max() > 0.02,
+               "the trajectory to follow the dragged frame")
+
+
+def test_a_take_dragged_with_the_tool_is_kept_listed_refitted_and_recorded(
+    tab: WorkbenchPage,
+) -> None:
+    tab.dismiss_notifications()
+    n_before = len(tab.folder("Teach").inner_text().split(": dataset,")) - 1
+    assert n_before > 0, tab.folder("Teach").inner_text()
+    tab.click("Teach", "Record")
+    wait_until(lambda: tab.page.evaluate(
+        "() => { const o = window.__viserMutable.nodeRefFromName['/teach/tool'];"
+        " return !!o && o.visible; }"), "the tool's gizmo to appear")
+    start = tab.drawn_pose("/broom")
+    _drag_arrow(tab, "/teach/tool", 0, TOOL_GIZMO, 120, pause_ms=25)  # forward across the table
+    _drag_arrow(tab, "/teach/tool", 1, TOOL_GIZMO, 100, pause_ms=25)  # then sideways
+    end = wait_until(lambda: (p := tab.drawn_pose("/broom")) and np.hypot(
+        p[0] - start[0], p[1] - start[1]) > 0.1 and p, "the broom to follow its gizmo")
+    tab.click("Teach", "Stop")
+    wait_until(lambda: "resampled to 200 steps" in tab.folder("Teach").inner_text(),
+               "the take's summary")
+    tab.click("Teach", "Keep")
+    n = n_before + 1
+    wait_until(lambda: f"{n}: taught" in tab.folder("Teach").inner_text(),
+               "the taught demonstration in the list", timeout=FIT_TIMEOUT)
+    wait_until(lambda: f"{n} demonstrations" in tab.folder("Model").inner_text(),
+               "the model readout to count it", timeout=FIT_TIMEOUT)
+    event = tab.wait_event("add_demonstration")
+    samples = np.asarray(event["args"]["samples"])
+    assert samples.shape == (200, 5)
+    np.testing.assert_allclose(samples[[0, -1], 0], [0.0, 10.0])
+    # The taught path runs from where the tool was to where the mouse left it.
+    np.testing.assert_allclose(samples[0, 1:3], start[:2], atol=0.01)
+    np.testing.assert_allclose(samples[-1, 1:3], end[:2], atol=0.01)
+    assert np.hypot(*(samples[-1, 1:3] - samples[0, 1:3])) > 0.1
+
+
+@pytest.fixture(scope="module")
+def data02_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[WorkbenchServer]:
+    """``workbench serve Data02.mat`` (pbdlib's planar demonstrations, two frames)."""
+    path = pbdlib_file("Data02.mat")
+    server = WorkbenchServer(tmp_path_factory.mktemp("data02") / "sessions", [str(path)]).start()
+    try:
+        yield server
+    finally:
+        code = server.stop()
+    assert code == 0, "".join(server.output)
+
+
+def test_data02_shows_its_two_frames_and_a_planar_trajectory(
+    browser: Any, data02_server: WorkbenchServer
+) -> None:
+    context = browser.new_context(viewport=VIEWPORT)
+    context.set_default_timeout(ACTION_TIMEOUT * 1000)
+    try:
+        tab = WorkbenchPage(context.new_page(), data02_server).open()
+        assert set(tab.importance()) == {"t", "frame_1", "frame_2", "now"}
+        for name in ("frame_1", "frame_2"):
+            tab.frame_pose(name)  # each frame has its transform control
+            assert tab.scene_label(f"/frames/{name}/label") == name
+        points = tab.trajectory()
+        assert len(points) == 200
+        assert np.ptp(points[:, 2]) < 1e-9  # flat: a 2-D trajectory on the workspace
+        assert np.ptp(points[:, 0]) > 0.5 and np.ptp(points[:, 1]) > 0.5
+        state = tab.page.evaluate("() => Object.keys(window.__viserSceneTree.getState())")
+        assert "/workspace" in state and "/table" not in state
+        plot = tab.plot(IMPORTANCE_TITLE)
+        assert plot["data"][0][0] == pytest.approx(0.01) and plot["data"][0][-1] == pytest.approx(2.0)
+        assert not tab.page_errors
+    finally:
+        context.close()
