@@ -158,13 +158,30 @@ def reproduce(t, A, b, available, priors, means, covs, covariance="paper"):
 
 
 def reproduce_frames(t, A, b, available, priors, means, covs, reg, covariance="moment"):
-    """pbdlib ``demo_TPGMR01.m``: GMR on time in each frame, mapped, then the product over frames."""
+    """pbdlib ``demo_TPGMR01.m``: GMR on time in each frame, mapped, then the product over frames.
+
+    Returns the mean ``(T, D)`` and covariance ``(T, D, D)``; see ``reproduce_frames_detailed``.
+    """
+    mean, cov, _, _, _ = reproduce_frames_detailed(t, A, b, available, priors, means, covs, reg, covariance)
+    return mean, cov
+
+
+def reproduce_frames_detailed(t, A, b, available, priors, means, covs, reg, covariance="moment"):
+    """``fusion="frames"`` with every output: mean, covariance, weights, importance, log precision.
+
+    ``weights[n]`` is the average over the observed frames of each frame's GMR weights ``h_{i,j}``;
+    ``importance[n, j]`` is eq 8 applied to the mapped per-frame covariances that are fused,
+    ``|Sigma_j|^-1 / sum_l |Sigma_l|^-1`` over the observed frames (0 for a hidden one).
+    """
     n_steps, n_frames = available.shape
     n_comp = priors.shape[0]
-    out_mean = np.zeros((n_steps, means.shape[-1] - 1))
-    out_cov = np.zeros((n_steps, means.shape[-1] - 1, means.shape[-1] - 1))
+    D = means.shape[-1] - 1
+    out_mean = np.zeros((n_steps, D))
+    out_cov = np.zeros((n_steps, D, D))
+    weights = np.zeros((n_steps, n_comp))
+    importance = np.zeros((n_steps, n_frames))
     for n in range(n_steps):
-        mus, sigmas = [], []
+        mus, sigmas, observed = [], [], []
         for j in range(n_frames):
             if not available[n, j]:
                 continue
@@ -175,6 +192,7 @@ def reproduce_frames(t, A, b, available, priors, means, covs, reg, covariance="m
                 ]
             )
             h = act / act.sum()
+            weights[n] += h
             conds = [_condition(means[j, i], covs[j, i], t[n]) for i in range(n_comp)]
             m = sum(h[i] * conds[i][0] for i in range(n_comp))
             if covariance == "moment":
@@ -186,5 +204,10 @@ def reproduce_frames(t, A, b, available, priors, means, covs, reg, covariance="m
             a_out = A[n, j][1:, 1:]
             mus.append(a_out @ m + b[n, j][1:])
             sigmas.append(a_out @ s @ a_out.T)
+            observed.append(j)
+        weights[n] /= len(observed)
         out_mean[n], out_cov[n] = product(mus, sigmas)
-    return out_mean, out_cov
+        dets = np.array([np.linalg.det(np.linalg.inv(sigma)) for sigma in sigmas])  # eq 8 numerators
+        importance[n, observed] = dets / dets.sum()
+    log_precision = np.log([np.linalg.det(np.linalg.inv(c)) for c in out_cov])
+    return out_mean, out_cov, weights, importance, log_precision
