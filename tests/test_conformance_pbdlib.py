@@ -1,12 +1,33 @@
-"""Conformance with the authors' lab code (pbdlib-matlab) on its Data02 demonstrations."""
+"""Conformance with the authors' lab code (pbdlib-matlab) on its Data02 demonstrations.
+
+The expected values come from ``_pbdlib_port``, a line-by-line numpy port of pbdlib-matlab's
+``init_tensorGMM_timeBased`` + ``EM_tensorGMM`` + ``demo_TPGMR01`` that reads the ``.mat`` files
+itself; the port is first checked against the numbers pbdlib's own run prints (6 iterations, the
+three priors), then the workbench is checked against the port: the fitted Gaussians, the
+log-likelihood of every iteration, and the demo_TPGMR01 reproductions of the four training
+situations and of taskParams.mat's four new ones (``fusion="frames"``, ``covariance="moment"``).
+"""
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 import pytest
 from _pbdlib import pbdlib_file
+from _pbdlib_port import (
+    PbdlibModel,
+    demo_tpgmr01,
+    em_tensor_gmm,
+    init_tensor_gmm_time_based,
+    load_samples,
+    load_task_params,
+    observations,
+)
+from _pbdlib_port import reproduce as pbdlib_reproduce
 
-from workbench.io import load_pbdlib_mat
+from workbench.cli import main
+from workbench.io import load_pbdlib_mat, load_pbdlib_task_params
 from workbench.model import TPGMM, Demonstration, TaskParameters
 
 PBDLIB_PRIORS = [0.395113, 0.260413, 0.344474]  # EM_tensorGMM.m, K=3, after 6 iterations
@@ -17,18 +38,106 @@ def data02() -> list[Demonstration]:
     return load_pbdlib_mat(pbdlib_file("Data02.mat"), time_scale=0.1)
 
 
-def test_em_tensor_gmm_converges_like_pbdlib(data02):
-    model = TPGMM(n_components=3, reg=1e-4, e_step="frames").fit(data02)
+@pytest.fixture(scope="module")
+def port():
+    return demo_tpgmr01(pbdlib_file("Data02.mat"))
+
+
+@pytest.fixture(scope="module")
+def model(data02) -> TPGMM:
+    return TPGMM(n_components=3, reg=1e-4, e_step="frames").fit(data02)
+
+
+def test_the_port_reproduces_pbdlibs_own_run(port):
+    """What pbdlib-matlab prints for this demo: EM converges after 6 iterations, these priors."""
+    assert port.model.nbIter == 6
+    np.testing.assert_allclose(port.model.Priors, PBDLIB_PRIORS, atol=1e-6)
+
+
+def test_em_tensor_gmm_converges_like_pbdlib(model):
     assert model.n_iter_ == 6
     assert model.converged_
     np.testing.assert_allclose(model.priors_, PBDLIB_PRIORS, atol=1e-5)
 
 
-def test_data02_shapes(data02):
-    assert len(data02) == 4
-    for demo in data02:
-        assert demo.data.shape == (200, 3) and demo.A.shape == (200, 2, 3, 3)
-        np.testing.assert_allclose(demo.data[-1, 0], 0.2)  # time runs to 2 s, x 0.1
+def test_data02_is_read_as_pbdlib_reads_it(data02):
+    samples = load_samples(pbdlib_file("Data02.mat"))
+    assert len(data02) == len(samples) == 4
+    for demo, sample in zip(data02, samples, strict=True):
+        expected = sample["Data0"].T.copy()
+        expected[:, 0] *= 0.1
+        np.testing.assert_array_equal(demo.data, expected)
+        for m, p in enumerate(sample["p"]):
+            np.testing.assert_array_equal(demo.A[:, m], np.broadcast_to(p["A"], (200, 3, 3)))
+            np.testing.assert_array_equal(demo.b[:, m], np.broadcast_to(p["b"] * [0.1, 1, 1], (200, 3)))
+        assert demo.available.all()
+
+
+def test_fitted_gaussians_and_log_likelihood_history_match_pbdlib(model, port):
+    pbd = port.model
+    np.testing.assert_allclose(model.priors_, pbd.Priors, rtol=1e-9)
+    np.testing.assert_allclose(model.means_, pbd.Mu.transpose(1, 2, 0), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(
+        model.covariances_, pbd.Sigma.transpose(2, 3, 0, 1), rtol=1e-8, atol=1e-11
+    )
+    np.testing.assert_allclose(model.log_likelihood_history_, pbd.LL, rtol=1e-10)
+
+
+def test_first_em_iteration_matches_pbdlib(data02):
+    """One iteration: the initialisation (through LL_1, computed from it) and one M-step."""
+    pbd = PbdlibModel(nbStates=3, nbFrames=2, nbVar=3, params_nbMaxSteps=1)
+    data = observations(load_samples(pbdlib_file("Data02.mat")), pbd)
+    pbd = em_tensor_gmm(data, init_tensor_gmm_time_based(data, pbd))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # one iteration does not converge, as asked
+        model = TPGMM(n_components=3, reg=1e-4, e_step="frames", max_iter=1, min_iter=0).fit(data02)
+    np.testing.assert_allclose(model.log_likelihood_history_, pbd.LL, rtol=1e-12)
+    np.testing.assert_allclose(model.priors_, pbd.Priors, rtol=1e-12)
+    np.testing.assert_allclose(model.means_, pbd.Mu.transpose(1, 2, 0), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(model.covariances_, pbd.Sigma.transpose(2, 3, 0, 1), rtol=1e-10, atol=1e-13)
+
+
+def _check_reproduction(rep, expected_data, expected_sigma) -> None:
+    np.testing.assert_allclose(rep.mean, expected_data.T, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(rep.covariance, expected_sigma.transpose(2, 0, 1), rtol=1e-7, atol=1e-12)
+
+
+def test_demo_tpgmr01_reproductions_of_the_training_situations(model, port, data02):
+    t = port.data_in
+    for demo, sample in zip(data02, port.samples, strict=True):
+        rep = model.reproduce(t, TaskParameters(demo.A, demo.b), fusion="frames", covariance="moment")
+        _check_reproduction(rep, *pbdlib_reproduce(port.mu_gmr, port.sigma_gmr, sample["p"]))
+
+
+def test_demo_tpgmr01_reproductions_of_the_new_situations(model, port):
+    t = port.data_in
+    path = pbdlib_file("taskParams.mat")
+    situations = load_task_params(path)
+    tasks = load_pbdlib_task_params(path, t, time_scale=0.1)
+    assert len(tasks) == len(situations) == 4
+    for task, p in zip(tasks, situations, strict=True):
+        rep = model.reproduce(t, task, fusion="frames", covariance="moment")
+        _check_reproduction(rep, *pbdlib_reproduce(port.mu_gmr, port.sigma_gmr, p))
+
+
+def test_cli_fit_and_reproduce_with_task_params_gives_pbdlibs_values(tmp_path, capsys, port):
+    data02, task_params = pbdlib_file("Data02.mat"), pbdlib_file("taskParams.mat")
+    model_path, out = tmp_path / "pbd.npz", tmp_path / "rep.npz"
+    argv = ["fit", str(data02), "-k", "3", "--e-step", "frames", "--time-scale", "0.1",
+            "--out", str(model_path)]
+    assert main(argv) == 0
+    argv = ["reproduce", str(model_path), "--task-params", str(task_params), "--situation", "2",
+            "--fusion", "frames", "--covariance", "moment", "--out", str(out)]
+    assert main(argv) == 0
+    capsys.readouterr()
+    with np.load(out) as npz:
+        t, mean, covariance = npz["t"], npz["mean"], npz["covariance"]
+    np.testing.assert_allclose(t, port.data_in, rtol=1e-12, atol=1e-15)
+    expected_data, expected_sigma = pbdlib_reproduce(
+        port.mu_gmr, port.sigma_gmr, load_task_params(task_params)[2]
+    )
+    np.testing.assert_allclose(mean, expected_data.T, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(covariance, expected_sigma.transpose(2, 0, 1), rtol=1e-7, atol=1e-12)
 
 
 def test_masking_frame_2_in_two_demos(data02):
