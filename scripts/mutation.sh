@@ -1,0 +1,164 @@
+#!/usr/bin/env bash
+# Mutation testing (mutmut) of the numerical core, the Session and the event log against the fast
+# tests that exercise each. Not part of CI: it takes tens of minutes on 2 cores.
+#
+#   scripts/mutation.sh [model] [session] [events]      (default: all three)
+#
+# Each target runs in its own scratch copy of the working tree (uncommitted changes included; the
+# repository itself is never touched), with ../shared linked beside it so the pbdlib conformance
+# tests find their data. For each target it prints the survivors with their diffs, then the score:
+#   killed / (mutants - skipped - equivalent), timeouts counted as killed,
+# where the equivalent mutants are those listed in scripts/mutation-equivalent.txt (matched on the
+# function and the mutated line, so the list survives unrelated edits; a listed mutant that no
+# longer exists or is killed is reported as stale).
+#
+# Environment: PYTHON (default .venv/bin/python, which needs the `mutation` extra),
+# MUTATION_JOBS (parallel mutants, default: number of CPUs), MUTATION_KEEP=1 keeps the scratch
+# copies (their path is printed; `cd` there and run `python -m mutmut show NAME` or `browse`).
+set -euo pipefail
+
+repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+python=${PYTHON:-$repo/.venv/bin/python}
+jobs=${MUTATION_JOBS:-$(nproc)}
+equivalent=$repo/scripts/mutation-equivalent.txt
+targets=("$@")
+[ ${#targets[@]} -gt 0 ] || targets=(model session events)
+
+if ! "$python" -c "import mutmut" 2>/dev/null; then
+    echo "mutation.sh: mutmut is not installed for $python; run: $python -m pip install -e '.[mutation]'" >&2
+    exit 2
+fi
+
+# the tests of each target: the fast ones that exercise it (browser and slow tests excluded)
+tests_for() {
+    case $1 in
+    model) echo tests/test_model_equations.py tests/test_model_errors.py tests/test_reference_frames.py \
+        tests/test_reference_checks.py tests/test_conformance_pbdlib.py tests/test_paper_dust.py ;;
+    session) echo tests/test_session.py tests/test_session_equivalence.py ;;
+    events) echo tests/test_recording.py tests/test_recording_errors.py tests/test_recording_roundtrip.py \
+        tests/test_recording_events.py ;;
+    *) return 1 ;;
+    esac
+}
+
+only_for() {
+    case $1 in
+    model) echo '"workbench/model/*.py"' ;;
+    session) echo '"workbench/session.py"' ;;
+    events) echo '"workbench/recording/events.py"' ;;
+    esac
+}
+
+status=0
+summary=()
+for target in "${targets[@]}"; do
+    if ! tests=$(tests_for "$target"); then
+        echo "mutation.sh: unknown target '$target'; choose from: model session events" >&2
+        exit 2
+    fi
+    scratch=$(mktemp -d "${TMPDIR:-/tmp}/mutation-$target.XXXXXX")
+    copy=$scratch/repo
+    mkdir -p "$copy"
+    (cd "$repo" && git ls-files -co --exclude-standard -z | xargs -0 cp --parents -t "$copy" 2>/dev/null || true)
+    if [ -d "$repo/../shared" ]; then
+        ln -s "$(cd "$repo/../shared" && pwd)" "$copy/shared"  # mutants/tests look at ../shared
+    fi
+    existing_tests=()
+    for file in $tests; do [ -f "$copy/$file" ] && existing_tests+=("\"$file\"")
+    done
+    # this target's mutmut section replaces the repository's defaults
+    "$python" - "$copy/pyproject.toml" "$(only_for "$target")" "$(IFS=,; echo "${existing_tests[*]}")" <<'EOF'
+import re, sys
+path, only, tests = sys.argv[1:]
+text = open(path).read()
+text = re.sub(r"\n\[tool\.mutmut\]\n(?:(?!\n\[).)*", "\n", text, flags=re.S)
+text += (
+    "\n[tool.mutmut]\n"
+    'source_paths = ["workbench/"]\n'
+    f"only_mutate = [{only}]\n"
+    'do_not_mutate = ["workbench/model/reference.py"]\n'  # the tests' loop-by-loop oracle
+    'also_copy = ["static/"]\n'
+    'pytest_add_cli_args = ["-p", "no:cacheprovider", "-m", "not browser and not slow"]\n'
+    f"pytest_add_cli_args_test_selection = [{tests}]\n"
+)
+open(path, "w").write(text)
+EOF
+    # a failing hypothesis test would shrink its example for a minute: a killed mutant needs no
+    # minimal example, so the scratch copy's tests run without the shrink phase
+    cat >>"$copy/tests/conftest.py" <<'CONFTEST'
+
+from hypothesis import Phase, settings as _hypothesis_settings  # noqa: E402
+
+_hypothesis_settings.register_profile(
+    "mutation", phases=[Phase.explicit, Phase.reuse, Phase.generate], database=None
+)
+_hypothesis_settings.load_profile("mutation")
+CONFTEST
+    echo "== $target: mutating $(only_for "$target") against$(printf ' %s' "${existing_tests[@]}") ($copy)"
+    if ! (cd "$copy" && "$python" -m mutmut run --max-children "$jobs" >"$scratch/run.log" 2>&1); then
+        echo "mutation.sh: mutmut run failed for $target; see $scratch/run.log" >&2
+        tail -30 "$scratch/run.log" >&2
+        status=1
+        continue
+    fi
+    line=$(cd "$copy" && "$python" - "$equivalent" "$target" <<'EOF'
+"""Classify the mutants of this run; print survivors (with diffs) and the score line."""
+import re, subprocess, sys
+equivalent_file, target = sys.argv[1:]
+out = subprocess.run([sys.executable, "-m", "mutmut", "results", "--all", "true"],
+                     capture_output=True, text=True, check=True).stdout
+status = dict(re.findall(r"^\s+(\S+): (.+)$", out, flags=re.M))
+
+def key(name: str) -> tuple[str, str]:
+    """(module.function, mutated line) of a mutant, stable across unrelated edits."""
+    diff = subprocess.run([sys.executable, "-m", "mutmut", "show", name],
+                          capture_output=True, text=True).stdout
+    added = [l[1:].strip() for l in diff.splitlines() if l.startswith("+") and not l.startswith("+++")]
+    function = re.sub(r"__mutmut_\d+$", "", name).replace("x_", "", 1).replace("xǁ", "").replace("ǁ", ".")
+    return function, (added[0] if added else ""), diff
+
+listed = []
+try:
+    for raw in open(equivalent_file, encoding="utf-8"):
+        if raw.strip() and not raw.startswith("#"):
+            function, line, reason = (part.strip() for part in raw.rstrip("\n").split(" | ", 2))
+            listed.append((function, line, reason))
+except FileNotFoundError:
+    pass
+counts = {}
+for s in status.values():
+    counts[s] = counts.get(s, 0) + 1
+survivors = [n for n, s in status.items() if s in ("survived", "no tests", "suspicious")]
+used = set()
+real = []
+for name in survivors:
+    function, line, diff = key(name)
+    match = next((i for i, (f, l, _) in enumerate(listed) if f == function and l == line), None)
+    if match is None:
+        real.append((name, status[name], diff))
+    else:
+        used.add(match)
+for name, s, diff in real:
+    print(f"--- SURVIVED ({s}) {name}", file=sys.stderr)
+    print(diff.strip(), file=sys.stderr)
+for i, (f, l, _) in enumerate(listed):
+    if i not in used and f.startswith({"model": "workbench.model.", "session": "workbench.session.",
+                                       "events": "workbench.recording.events."}[target]):
+        print(f"note: equivalent-list entry not matched (stale?): {f} | {l}", file=sys.stderr)
+total = len(status)
+skipped = counts.get("skipped", 0)
+killed = counts.get("killed", 0) + counts.get("timeout", 0)
+n_equivalent = len(survivors) - len(real)
+scored = total - skipped - n_equivalent
+score = 100.0 * killed / scored if scored else 0.0
+print(f"{target}: {score:.1f}% killed ({killed} of {scored} non-equivalent; {total} mutants, "
+      f"{n_equivalent} equivalent, {skipped} skipped, {len(real)} surviving)")
+EOF
+    )
+    echo "$line"
+    summary+=("$line")
+    if [ "${MUTATION_KEEP:-0}" != 1 ]; then rm -rf "$scratch"; else echo "   kept $copy"; fi
+done
+echo "== mutation scores"
+printf '%s\n' "${summary[@]}"
+exit $status
