@@ -155,7 +155,7 @@ def test_eq5_10_reproduction_matches_reference(seed, covariance):
     np.testing.assert_allclose(rep.weights, phi, atol=1e-10)
     np.testing.assert_allclose(rep.importance, importance, atol=1e-9)
     np.testing.assert_allclose(rep.log_precision, log_precision, rtol=1e-8)
-    np.testing.assert_allclose(rep.precision, np.exp(log_precision), rtol=1e-8)
+    np.testing.assert_allclose(rep.precision, 1.0 / np.linalg.det(cov), rtol=1e-8)
 
 
 @SETTINGS

@@ -217,8 +217,8 @@ def test_set_time_does_not_recompute(session: Session) -> None:
     s.set_time(2.5)
     assert s.time == 2.5
     assert s.reproduction is rep and s.stats["reproductions"] == count
-    expected = [np.interp(2.5, rep.t, rep.mean[:, i]) for i in range(4)]
-    np.testing.assert_allclose(s.output_at(), expected)
+    # 2.5 s is step 49.75 of the 200-step grid: a hand interpolation (see test_reference_checks)
+    np.testing.assert_allclose(s.output_at(), 0.25 * rep.mean[49] + 0.75 * rep.mean[50], atol=1e-12)
     assert s.events[-1].args == {"t": 2.5}
 
 
@@ -315,7 +315,7 @@ def test_select_model_size_uses_bic(session: Session) -> None:
     selection = s.select_model_size(range(2, 5))
     assert selection.k == [2, 3, 4]
     assert len(selection.bic) == 3 and np.all(np.isfinite(selection.bic))
-    assert selection.best_k == selection.k[int(np.argmin(selection.bic))]
+    assert selection.bic[selection.k.index(selection.best_k)] == min(selection.bic)
     assert s.model_selection is selection
     assert s.settings["n_components"] == 6  # the current model is unchanged
     assert s.events[-1].name == "select_model_size" and s.events[-1].args == {"k_range": [2, 3, 4]}
