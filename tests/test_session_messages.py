@@ -1,0 +1,152 @@
+"""Each refused Session operation says exactly what is wrong and how to fix it (the full message),
+and the accepted edge values land exactly (closed windows, wrapped yaws, integral floats)."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+from workbench.session import MAX_COMPONENTS, OPERATIONS, Session
+from workbench.tasks import dust
+
+FRAMES = "['robot', 'dust_pan', 'dust_1', 'dust_2']"
+SETTINGS = "['n_components', 'reg', 'e_step', 'random_state', 'fusion', 'covariance']"
+
+MESSAGES = [
+    ("move_frame", {"name": "robot", "x": 0.5},
+     "the robot frame is fixed at the origin and always observed; "
+     "move or hide one of ['dust_pan', 'dust_1', 'dust_2']"),
+    ("move_frame", {"name": "dust_9", "x": 0.5}, f"unknown frame 'dust_9'; the frames are {FRAMES}"),
+    ("move_frame", {"name": "dust_1"}, "move_frame('dust_1') needs at least one of x, y, yaw"),
+    ("move_frame", {"name": "dust_1", "x": 1.01},
+     "pose (1.010, 0.250) of 'dust_1' is off the table; x must be in [0.15, 1.0] m and y in [-0.6, 0.6] m"),
+    ("move_frame", {"name": "dust_1", "y": -0.61},
+     "pose (0.550, -0.610) of 'dust_1' is off the table; x must be in [0.15, 1.0] m and y in [-0.6, 0.6] m"),
+    ("move_frame", {"name": "dust_1", "x": float("nan")}, "x must be a finite number, got nan"),
+    ("move_frame", {"name": "dust_1", "y": "0.5"}, "y must be a number, got '0.5'"),
+    ("move_frame", {"name": "dust_1", "yaw": float("inf")}, "yaw must be a finite number, got inf"),
+    ("move_frame", {"name": "dust_1", "x": True}, "x must be a number, got True"),
+    ("set_observed", {"name": "robot", "flag": False},
+     "the robot frame is fixed at the origin and always observed; "
+     "move or hide one of ['dust_pan', 'dust_1', 'dust_2']"),
+    ("set_observed", {"name": "dust_1", "flag": "no"}, "flag must be True or False, got 'no'"),
+    ("set_observed", {"name": "dust_1", "flag": 0}, "flag must be True or False, got 0"),
+    ("set_observation_window", {"name": "dust_1", "t0": 5.0, "t1": 5.0},
+     "observation window (5.0, 5.0) of 'dust_1' is invalid; need 0 <= t0 < t1 <= 10.0 s"),
+    ("set_observation_window", {"name": "dust_1", "t0": -1.0, "t1": 2.0},
+     "observation window (-1.0, 2.0) of 'dust_1' is invalid; need 0 <= t0 < t1 <= 10.0 s"),
+    ("set_observation_window", {"name": "dust_1", "t0": 1.0, "t1": 10.5},
+     "observation window (1.0, 10.5) of 'dust_1' is invalid; need 0 <= t0 < t1 <= 10.0 s"),
+    ("set_observation_window", {"name": "dust_1", "t0": 1.0, "t1": float("nan")},
+     "t1 must be a finite number, got nan"),
+    ("set_observation_window", {"name": "dust_1", "t0": "a", "t1": 2.0}, "t0 must be a number, got 'a'"),
+    ("set_time", {"t": -0.1}, "time -0.1 s is outside the movement; need 0 <= t <= 10.0"),
+    ("set_time", {"t": 10.1}, "time 10.1 s is outside the movement; need 0 <= t <= 10.0"),
+    ("set_time", {"t": None}, "t must be a number, got None"),
+    ("refit", {"n_components": 0}, f"n_components (K) must be between 1 and {MAX_COMPONENTS}, got 0"),
+    ("refit", {"n_components": 21}, f"n_components (K) must be between 1 and {MAX_COMPONENTS}, got 21"),
+    ("refit", {"n_components": 2.5}, "n_components (K) must be an integer, got 2.5"),
+    ("refit", {"n_components": True}, "n_components (K) must be an integer, got True"),
+    ("refit", {"reg": 0.0}, "reg must be in (0, 1.0], got 0.0; e.g. 1e-4"),
+    ("refit", {"reg": 1.5}, "reg must be in (0, 1.0], got 1.5; e.g. 1e-4"),
+    ("refit", {"reg": float("nan")}, "reg must be a finite number, got nan"),
+    ("refit", {"e_step": "magic"}, "e_step must be one of ('paper', 'frames'), got 'magic'"),
+    ("refit", {"fusion": "sum"}, "fusion must be one of ('components', 'frames'), got 'sum'"),
+    ("refit", {"covariance": "full"}, "covariance must be one of ('paper', 'moment'), got 'full'"),
+    ("refit", {"random_state": "x"}, "random_state must be an integer, got 'x'"),
+    ("refit", {"colour": "red", "size": 1},
+     f"unknown model setting(s) ['colour', 'size']; known settings are {SETTINGS}"),
+    ("set_confidence_threshold", {"log10_value": float("nan")},
+     "confidence threshold (log10 precision) must be a finite number, got nan"),
+    ("set_confidence_threshold", {"log10_value": "high"},
+     "confidence threshold (log10 precision) must be a number, got 'high'"),
+    ("select_model_size", {"k_range": []}, "k_range is empty; give e.g. range(2, 11)"),
+    ("select_model_size", {"k_range": [0, 2]},
+     f"every K of k_range must be between 1 and {MAX_COMPONENTS}, got [0, 2]"),
+    ("select_model_size", {"k_range": [2, 21]},
+     f"every K of k_range must be between 1 and {MAX_COMPONENTS}, got [2, 21]"),
+    ("select_model_size", {"k_range": "2-5"}, "k_range must be a sequence of integers, got '2-5'"),
+    ("select_model_size", {"k_range": 5}, "k_range must be a sequence of integers, got 5"),
+    ("select_model_size", {"k_range": [2.5]}, "each K of k_range must be an integer, got 2.5"),
+    ("load_demonstrations", {"path": "/nonexistent/demos.npz"},
+     "no demonstration file at '/nonexistent/demos.npz'; give the path of a dataset .npz"),
+    ("load_demonstrations", {"path": None}, "load_demonstrations needs a path to a dataset .npz"),
+]
+
+
+@pytest.fixture(scope="module")
+def session() -> Session:
+    return Session()
+
+
+@pytest.mark.parametrize(("name", "args", "message"), MESSAGES, ids=[f"{n}-{a}" for n, a, _ in MESSAGES])
+def test_refusal_message(session, name, args, message):
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        session.apply(name, args)
+
+
+def test_apply_messages(session):
+    known = ", ".join(repr(n) for n in OPERATIONS)
+    unknown = f"unknown operation 'fly'; known operations are [{known}]"
+    with pytest.raises(ValueError, match=re.escape(unknown)):
+        session.apply("fly", {})
+    with pytest.raises(ValueError, match=r"^bad arguments for set_time: \{'when': 1.0\} \(.*when.*\)$"):
+        session.apply("set_time", {"when": 1.0})
+    with pytest.raises(ValueError, match=re.escape("bad arguments for reset: [1]; give a mapping")):
+        session.apply("reset", [1])
+    with pytest.raises(ValueError, match="^subscribe needs a callable, got 3$"):
+        session.subscribe(3)
+
+
+def test_apply_without_arguments_and_its_return_value():
+    s = Session()
+    s.move_frame("dust_1", x=0.7)
+    assert s.apply("reset") is None and s.events[-1].name == "reset" and s.events[-1].args == {}
+    selection = s.apply("select_model_size", {"k_range": [6]})
+    assert selection is s.model_selection and selection.k == [6]
+
+
+def test_integral_floats_are_accepted_as_integers():
+    s = Session()
+    s.refit(n_components=6.0, random_state=0.0)  # same settings: nothing refits
+    assert s.settings["n_components"] == 6 and type(s.settings["n_components"]) is int
+    assert type(s.settings["random_state"]) is int
+    s.refit(random_state=None)
+    assert s.settings["random_state"] is None
+    assert s.select_model_size([6.0, 6]).k == [6]
+
+
+@pytest.mark.parametrize(
+    ("yaw", "wrapped"),
+    [(1.0, 1.0), (-math.pi, -math.pi), (math.pi, -math.pi), (3 * math.pi, -math.pi),
+     (math.pi / 2 + 2 * math.pi, math.pi / 2), (-math.pi - 0.5, math.pi - 0.5)],
+)
+def test_yaw_is_wrapped_to_minus_pi_pi(yaw, wrapped):
+    s = Session()
+    s.move_frame("dust_1", yaw=yaw)
+    assert s.poses["dust_1"][2] == pytest.approx(wrapped, abs=1e-12)
+    assert -math.pi <= s.poses["dust_1"][2] < math.pi
+    if -math.pi <= yaw < math.pi:
+        assert s.poses["dust_1"][2] == yaw  # bit for bit
+    assert s.events[-1].args["yaw"] == s.poses["dust_1"][2]
+
+
+def test_windows_are_closed_intervals_and_flags_combine():
+    s = Session()
+    t = s.t
+    s.set_observation_window("dust_1", float(t[40]), float(t[80]))
+    available = s.availability()[:, s.frame_names.index("dust_1")]
+    np.testing.assert_array_equal(np.flatnonzero(available), np.arange(40, 81))
+    s.set_time(float(t[40]))
+    assert s.is_observed_at("dust_1") and s.is_observed_at("dust_1", float(t[80]))
+    assert not s.is_observed_at("dust_1", float(t[81])) and not s.is_observed_at("dust_1", 0.0)
+    s.set_observed("dust_1", False)
+    assert not s.availability()[:, s.frame_names.index("dust_1")].any()
+    assert not s.is_observed_at("dust_1")
+    assert s.is_observed_at("robot", 10.0) and s.availability()[:, 0].all()
+    with pytest.raises(ValueError, match="unknown frame 'dust_7'"):
+        s.is_observed_at("dust_7")
+    assert s.frame_names == dust.FRAME_NAMES and s.movable_frames == ("dust_pan", "dust_1", "dust_2")
