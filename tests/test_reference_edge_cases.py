@@ -116,3 +116,20 @@ def test_demonstration_local_is_each_frames_view_by_hand():
     local = Demonstration(data, A, b).local()
     np.testing.assert_allclose(local[:, 0], data)
     np.testing.assert_allclose(local[:, 1], [[0.0, 0.0, 0.25], [0.5, 1.0, -0.5]])
+
+
+def test_spd_helpers_name_the_matrix_that_is_not_positive_definite():
+    from workbench.model.gaussian import CovarianceError, spd_logdet, spd_solve_identity
+
+    bad = np.array([[1.0, 2.0], [2.0, 1.0]])
+    np.testing.assert_allclose(spd_logdet(np.diag([2.0, 3.0])), np.log(6.0), rtol=1e-14)
+    np.testing.assert_allclose(spd_solve_identity(np.diag([2.0, 4.0])), np.diag([0.5, 0.25]), rtol=1e-14)
+    fix = r" is not positive definite; increase the regularisation `reg` \(e\.g\. to 1e-3\)"
+    for call, what in [
+        (lambda: spd_logdet(bad), "a covariance"),
+        (lambda: spd_logdet(bad, "GMR covariance"), "a GMR covariance"),
+        (lambda: spd_solve_identity(bad), "a precision"),
+        (lambda: spd_solve_identity(bad, "frame covariance"), "a frame covariance"),
+    ]:
+        with pytest.raises(CovarianceError, match=f"^{what}{fix}"):
+            call()
