@@ -133,3 +133,21 @@ def test_spd_helpers_name_the_matrix_that_is_not_positive_definite():
     ]:
         with pytest.raises(CovarianceError, match=f"^{what}{fix}"):
             call()
+
+
+def test_reproduce_function_defaults_are_the_papers_components_fusion_without_reg():
+    from workbench.model.reproduction import reproduce
+
+    demos = random_demos(6, n_demos=2, n_steps=20)
+    model = TPGMM(n_components=2, reg=1e-3).fit(demos)
+    t, task = demos[0].data[:, 0], demos[0].task
+    args = (model.priors_, model.means_, model.covariances_, t, task)
+    default = reproduce(*args)
+    explicit = model.reproduce(t, task, fusion="components", covariance="paper")
+    np.testing.assert_array_equal(default.mean, explicit.mean)
+    np.testing.assert_array_equal(default.covariance, explicit.covariance)
+    frames = reproduce(*args, fusion="frames")
+    no_reg = TPGMM(n_components=2, reg=0.0)
+    no_reg.priors_, no_reg.means_, no_reg.covariances_ = model.priors_, model.means_, model.covariances_
+    no_reg.n_frames_, no_reg.n_features_ = 3, 3
+    np.testing.assert_array_equal(frames.covariance, no_reg.reproduce(t, task, fusion="frames").covariance)
