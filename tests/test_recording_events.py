@@ -176,9 +176,9 @@ def test_a_torn_first_event_is_tolerated(tmp_path):
         ([{**_header(), "format": "other"}], r"line 1 is not a tpgmm-workbench-session header"),
         ([{**_header(), "format_version": 2}],
          r"line 1: format version 2 is not supported \(this workbench reads version 1\)"),
-        ([{**_header(), "started": "noon"}], r"line 1: the header's 'started' must be a finite number"),
+        ([{**_header(), "started": "noon"}], r"events.jsonl line 1: the header's 'started' must be a finite number"),
         ([_header(), {"kind": "footer", "closed": 1.0}, _event(0)], r"line 3: data after the footer line"),
-        ([_header(), {"kind": "footer"}], r"line 2: the footer's 'closed' must be a finite number"),
+        ([_header(), {"kind": "footer"}], r"events.jsonl line 2: the footer's 'closed' must be a finite number"),
         ([_header(), {"seq": 0, "time": 1.0, "name": "reset"}], r"line 2: event lacks \['args'\]"),
         ([_header(), {"seq": 0}], r"line 2: event lacks \['args', 'name', 'time'\]"),
         ([_header(), _event("0")], r"line 2: seq must be an integer, name a string and args an object"),
@@ -193,6 +193,12 @@ def test_a_torn_first_event_is_tolerated(tmp_path):
 def test_read_events_refuses_bad_files_naming_the_line(tmp_path, lines, message):
     _write(tmp_path, *lines, newline=bool(lines))
     with pytest.raises(ValueError, match=message):
+        events.read_events(tmp_path)
+
+
+def test_a_torn_header_is_not_tolerated(tmp_path):
+    _write(tmp_path, '{"kind": "header", "form', newline=False)
+    with pytest.raises(ValueError, match=r"events.jsonl line 1 is corrupt"):
         events.read_events(tmp_path)
 
 
