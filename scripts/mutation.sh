@@ -35,7 +35,8 @@ tests_for() {
     model) echo tests/test_model_equations.py tests/test_model_errors.py tests/test_reference_frames.py \
         tests/test_reference_checks.py tests/test_reference_edge_cases.py tests/test_conformance_pbdlib.py \
         tests/test_paper_dust.py ;;
-    session) echo tests/test_session.py tests/test_session_equivalence.py tests/test_session_messages.py ;;
+    session) echo tests/test_session.py tests/test_session_equivalence.py tests/test_session_messages.py \
+        tests/test_reference_checks.py ;;
     events) echo tests/test_recording.py tests/test_recording_errors.py tests/test_recording_roundtrip.py \
         tests/test_recording_events.py ;;
     *) return 1 ;;

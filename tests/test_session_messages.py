@@ -5,12 +5,17 @@ from __future__ import annotations
 
 import math
 import re
+import threading
 
 import numpy as np
 import pytest
+from _executors import HeldExecutor
 
-from workbench.session import MAX_COMPONENTS, OPERATIONS, Session
+from workbench import io
+from workbench.model import Demonstration
+from workbench.session import MAX_COMPONENTS, MODEL_CACHE, OPERATIONS, FittedModel, Session, _ModelCache
 from workbench.tasks import dust
+from workbench.tasks.demoset import DemoSet
 
 FRAMES = "['robot', 'dust_pan', 'dust_1', 'dust_2']"
 SETTINGS = "['n_components', 'reg', 'e_step', 'random_state', 'fusion', 'covariance']"
@@ -150,3 +155,113 @@ def test_windows_are_closed_intervals_and_flags_combine():
     with pytest.raises(ValueError, match="unknown frame 'dust_7'"):
         s.is_observed_at("dust_7")
     assert s.frame_names == dust.FRAME_NAMES and s.movable_frames == ("dust_pan", "dust_1", "dust_2")
+
+
+def test_edges_of_the_table_and_of_the_movement_are_accepted():
+    s = Session()
+    (x0, x1), (y0, y1) = dust.TABLE_X, dust.TABLE_Y
+    for x, y in [(x0, y0), (x1, y1), (x0, y1), (x1, y0)]:
+        s.move_frame("dust_2", x=x, y=y)
+        assert s.poses["dust_2"][:2] == (x, y)
+    for t in (0.0, 0.5, s.duration):
+        s.set_time(t)
+        assert s.time == t
+    with pytest.raises(ValueError, match=r"^t must be a number, got 'x'$"):
+        s.is_observed_at("dust_1", "x")
+    with pytest.raises(ValueError, match=r"^t must be a finite number, got inf$"):
+        s.output_at(float("inf"))
+    with pytest.raises(ValueError, match=r"^t must be a number, got 'x'$"):
+        s.output_at("x")
+
+
+def test_model_size_selection_accepts_the_whole_range_and_uses_the_current_settings():
+    s = Session(reg=1e-3)
+    selection = s.select_model_size([1, MAX_COMPONENTS])
+    assert selection.k == [1, MAX_COMPONENTS]
+    assert all(m.reg == 1e-3 and m.e_step == "paper" for m in selection.models)
+
+
+def test_version_counters_move_with_what_changed(tmp_path):
+    s = Session()
+    v = s.versions
+    s.set_time(1.0)
+    assert s.versions == v._replace(time=v.time + 1)
+    v = s.versions
+    s.set_confidence_threshold(3.0)
+    assert s.versions == v._replace(threshold=v.threshold + 1)
+    v = s.versions
+    s.reset()
+    assert s.versions == v._replace(frames=v.frames + 1, time=v.time + 1, threshold=v.threshold + 1)
+    v = s.versions
+    s.select_model_size([6])
+    path = io.save_dataset(tmp_path / "same.npz", io.load_dataset())
+    s.load_demonstrations(path)
+    assert s.versions == v._replace(dataset=v.dataset + 1, model=v.model + 1)
+    assert s.model_selection is None  # the selection was of the old demonstrations
+
+
+def test_loaded_demonstrations_set_the_time_grid_from_the_first_one(tmp_path):
+    bundled = io.load_dataset()
+    first, second = bundled.demos[0], bundled.demos[1]
+    short = Demonstration(second.data[:150], second.A[:150], second.b[:150], second.available[:150])
+    demoset = DemoSet([first, short, *bundled.demos[2:]], bundled.frame_names, bundled.output_names,
+                      bundled.output_units, bundled.poses)
+    path = io.save_dataset(tmp_path / "uneven.npz", demoset)
+    s = Session()
+    s.load_demonstrations(path)
+    np.testing.assert_array_equal(s.t, first.data[:, 0])
+    assert s.t.dtype == np.float64 and s.reproduction.mean.shape == (200, 4)
+
+
+def test_a_dataset_loaded_during_model_selection_makes_it_fail():
+    executor = HeldExecutor()
+    s = Session(fit_executor=executor)
+    executor.hold()
+    errors = []
+
+    def select():
+        try:
+            s.select_model_size([3])
+        except ValueError as error:
+            errors.append(str(error))
+
+    thread = threading.Thread(target=select)
+    thread.start()
+    assert executor.started.wait(60)
+    s.fit_executor = None  # the load fits here, while the selection's fit is held
+    s.load_demonstrations(io.bundled_dataset_path())
+    executor.release()
+    thread.join(60)
+    executor.shutdown()
+    assert errors == ["the demonstrations changed during model selection; run it again"]
+    assert s.model_selection is None and s.events[-1].name == "load_demonstrations"
+
+
+def test_model_cache_is_a_small_lru():
+    cache = _ModelCache(size=2)
+    a, b, c = (FittedModel(None, float(i)) for i in range(3))
+    cache.put(("a",), a)
+    cache.put(("b",), b)
+    assert cache.get(("a",)) is a  # a is now the most recent
+    cache.put(("c",), c)
+    assert cache.get(("b",)) is None and cache.get(("a",)) is a and cache.get(("c",)) is c
+    cache.put(("c",), b)  # replacing keeps the size
+    assert cache.get(("a",)) is a and cache.get(("c",)) is b
+    cache.clear()
+    assert cache.get(("a",)) is None
+    assert MODEL_CACHE._size == 16
+
+
+def test_reference_yaws_of_a_loaded_dataset_choose_the_angle_branch(tmp_path):
+    """A dust area turned half a turn is the same area; after a load the branch nearest the new
+    demonstrations is chosen, as a fresh session on that dataset does."""
+    bundled = io.load_dataset()
+    path = io.save_dataset(tmp_path / "same.npz", bundled)
+    s = Session()
+    s.load_demonstrations(path)
+    x, y, yaw = s.poses["dust_1"]
+    s.move_frame("dust_1", yaw=yaw + math.pi)
+    fresh = Session(dataset=path)
+    fresh.move_frame("dust_1", yaw=yaw + math.pi)
+    np.testing.assert_allclose(s.reproduction.mean, fresh.reproduction.mean, atol=1e-12)
+    np.testing.assert_allclose(s.reproduction.mean, Session(dataset=path).reproduction.mean, atol=1e-9)
