@@ -55,6 +55,7 @@ def test_header_holds_what_replay_needs(session):
         "windows": {name: list(window) for name, window in session.windows.items()},
         "time": session.time,
         "confidence_threshold": session.confidence_threshold,
+        "demonstrations": [{"dataset": m} for m in range(session.demoset.n_demos)],
     }
     assert state["windows"]["dust_pan"] == [1.0, 9.0]
     json.loads(events.dumps(line))  # a valid JSON line

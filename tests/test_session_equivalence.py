@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from workbench import io
+from workbench.model import Demonstration
 from workbench.session import OPERATIONS, Session
 from workbench.tasks import dust
 from workbench.tasks.demoset import DemoSet
@@ -41,6 +42,7 @@ class Expected:
     threshold: float | None = None
     dataset: str | None = None
     default_state: bool = False  # reset: everything back to the defaults of a fresh session
+    same_path: bool = True  # False: the fresh session reads the expected training set from a file
 
 
 @dataclass
@@ -50,7 +52,15 @@ class Case:
     expected: Expected
 
 
-def cases(subset_path: str) -> list[Case]:
+TAKE_ROWS = slice(0, 200, 4)  # a taught take: every 4th sample of demonstration 0, shifted
+TAKE_SHIFT = (0.0, 0.01, -0.01, 0.0, 0.0)
+
+
+def take() -> np.ndarray:
+    return io.load_dataset().demos[0].data[TAKE_ROWS] + np.array(TAKE_SHIFT)
+
+
+def cases(subset_path: str, taught_path: str = "", removed_path: str = "") -> list[Case]:
     return [
         Case("move_frame", {"name": "dust_1", "x": 0.62, "y": 0.2, "yaw": 0.5},
              Expected(poses={"dust_1": (0.62, 0.2, 0.5)})),
@@ -73,6 +83,8 @@ def cases(subset_path: str) -> list[Case]:
         Case("set_confidence_threshold", {"log10_value": 9.5}, Expected(threshold=9.5)),
         Case("select_model_size", {"k_range": [5, 6]}, Expected()),
         Case("load_demonstrations", {"path": subset_path}, Expected(dataset=subset_path)),
+        Case("add_demonstration", {"samples": take()}, Expected(dataset=taught_path, same_path=False)),
+        Case("remove_demonstration", {"index": 0}, Expected(dataset=removed_path, same_path=False)),
     ]
 
 
@@ -138,9 +150,41 @@ def subset_path(tmp_path_factory) -> str:
     bundled = io.load_dataset()
     subset = DemoSet(
         bundled.demos[:4], bundled.frame_names, bundled.output_names, bundled.output_units,
-        bundled.poses[:4],
+        bundled.poses[:4], task=bundled.task,
     )
     return str(io.save_dataset(tmp_path_factory.mktemp("subset") / "subset.npz", subset))
+
+
+@pytest.fixture(scope="module")
+def taught_path(tmp_path_factory) -> str:
+    """The bundled set plus the take taught in the busy state, built by hand from the dust frames:
+    the busy poses, dust_2 unobserved, dust_1 observed in its busy window only."""
+    bundled = io.load_dataset()
+    samples = take()
+    t = samples[:, 0]
+    poses = {**dust.default_poses(), **BUSY_POSES}
+    available = {"dust_2": np.zeros(len(t), dtype=bool), "dust_1": (t >= 1.0) & (t <= 6.0)}
+    frames = dust.task_parameters(
+        {n: p for n, p in poses.items() if n != "robot"}, t, available,
+        reference_yaws=bundled.reference_yaws(),
+    )
+    demo = Demonstration(samples, frames.A, frames.b, frames.available)
+    taught = DemoSet(
+        [*bundled.demos, demo], bundled.frame_names, bundled.output_names, bundled.output_units,
+        [*bundled.poses, poses], task=bundled.task,
+    )
+    return str(io.save_dataset(tmp_path_factory.mktemp("taught") / "taught.npz", taught))
+
+
+@pytest.fixture(scope="module")
+def removed_path(tmp_path_factory) -> str:
+    """The bundled set without its first demonstration."""
+    bundled = io.load_dataset()
+    rest = DemoSet(
+        bundled.demos[1:], bundled.frame_names, bundled.output_names, bundled.output_units,
+        bundled.poses[1:], task=bundled.task,
+    )
+    return str(io.save_dataset(tmp_path_factory.mktemp("removed") / "removed.npz", rest))
 
 
 @pytest.fixture(scope="module")
@@ -158,9 +202,9 @@ def _case_ids() -> list[str]:
 
 @pytest.mark.parametrize("index", range(len(cases(""))), ids=_case_ids())
 def test_operation_after_reading_outputs_equals_a_fresh_session_in_that_state(
-    index, subset_path, threshold
+    index, subset_path, taught_path, removed_path, threshold
 ):
-    case = cases(subset_path)[index]
+    case = cases(subset_path, taught_path, removed_path)[index]
     s = Session()
     busy(s, threshold)
     before = outputs(s)  # warm every cache
@@ -171,7 +215,8 @@ def test_operation_after_reading_outputs_equals_a_fresh_session_in_that_state(
     want_state, want = state(fresh), outputs(fresh)
 
     for key in ("observed", "windows", "settings", "dataset"):
-        assert got_state[key] == want_state[key], key
+        if key != "dataset" or case.expected.same_path:
+            assert got_state[key] == want_state[key], key
     for name in want_state["poses"]:
         np.testing.assert_allclose(got_state["poses"][name], want_state["poses"][name], atol=1e-12)
     assert got_state["time"] == pytest.approx(want_state["time"], abs=1e-12)
@@ -179,7 +224,7 @@ def test_operation_after_reading_outputs_equals_a_fresh_session_in_that_state(
     for key, value in want.items():
         np.testing.assert_allclose(got[key], value, rtol=1e-10, atol=1e-10, err_msg=key)
     if case.name in ("move_frame", "set_observed", "set_observation_window", "refit", "reset",
-                     "load_demonstrations"):
+                     "load_demonstrations", "add_demonstration", "remove_demonstration"):
         # the operation changes what the user sees: a stale cache would have passed otherwise
         assert not np.allclose(before["mean"], got["mean"]) or not np.allclose(
             before["covariance"], got["covariance"]

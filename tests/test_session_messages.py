@@ -13,7 +13,8 @@ from _executors import HeldExecutor
 
 from workbench import io
 from workbench.model import Demonstration
-from workbench.session import MAX_COMPONENTS, MODEL_CACHE, OPERATIONS, FittedModel, Session, _ModelCache
+from workbench.session import MAX_COMPONENTS, MODEL_CACHE, OPERATIONS, FittedModel, Session
+from workbench.session.fitting import ModelCache as _ModelCache
 from workbench.tasks import dust
 from workbench.tasks.demoset import DemoSet
 
@@ -22,34 +23,34 @@ SETTINGS = "['n_components', 'reg', 'e_step', 'random_state', 'fusion', 'covaria
 
 MESSAGES = [
     ("move_frame", {"name": "robot", "x": 0.5},
-     "the robot frame is fixed at the origin and always observed; "
+     "the robot frame is fixed and always observed; "
      "move or hide one of ['dust_pan', 'dust_1', 'dust_2']"),
     ("move_frame", {"name": "dust_9", "x": 0.5}, f"unknown frame 'dust_9'; the frames are {FRAMES}"),
     ("move_frame", {"name": "dust_1"}, "move_frame('dust_1') needs at least one of x, y, yaw"),
     ("move_frame", {"name": "dust_1", "x": 1.01},
-     "pose (1.010, 0.250) of 'dust_1' is off the table; x must be in [0.15, 1.0] m and y in [-0.6, 0.6] m"),
+     "pose (1.010, 0.250) of 'dust_1' is off the table; x must be in [0.15, 1] m and y in [-0.6, 0.6] m"),
     ("move_frame", {"name": "dust_1", "y": -0.61},
-     "pose (0.550, -0.610) of 'dust_1' is off the table; x must be in [0.15, 1.0] m and y in [-0.6, 0.6] m"),
+     "pose (0.550, -0.610) of 'dust_1' is off the table; x must be in [0.15, 1] m and y in [-0.6, 0.6] m"),
     ("move_frame", {"name": "dust_1", "x": float("nan")}, "x must be a finite number, got nan"),
     ("move_frame", {"name": "dust_1", "y": "0.5"}, "y must be a number, got '0.5'"),
     ("move_frame", {"name": "dust_1", "yaw": float("inf")}, "yaw must be a finite number, got inf"),
     ("move_frame", {"name": "dust_1", "x": True}, "x must be a number, got True"),
     ("set_observed", {"name": "robot", "flag": False},
-     "the robot frame is fixed at the origin and always observed; "
+     "the robot frame is fixed and always observed; "
      "move or hide one of ['dust_pan', 'dust_1', 'dust_2']"),
     ("set_observed", {"name": "dust_1", "flag": "no"}, "flag must be True or False, got 'no'"),
     ("set_observed", {"name": "dust_1", "flag": 0}, "flag must be True or False, got 0"),
     ("set_observation_window", {"name": "dust_1", "t0": 5.0, "t1": 5.0},
-     "observation window (5.0, 5.0) of 'dust_1' is invalid; need 0 <= t0 < t1 <= 10.0 s"),
+     "observation window (5.0, 5.0) of 'dust_1' is invalid; need 0 <= t0 < t1 <= 10 s"),
     ("set_observation_window", {"name": "dust_1", "t0": -1.0, "t1": 2.0},
-     "observation window (-1.0, 2.0) of 'dust_1' is invalid; need 0 <= t0 < t1 <= 10.0 s"),
+     "observation window (-1.0, 2.0) of 'dust_1' is invalid; need 0 <= t0 < t1 <= 10 s"),
     ("set_observation_window", {"name": "dust_1", "t0": 1.0, "t1": 10.5},
-     "observation window (1.0, 10.5) of 'dust_1' is invalid; need 0 <= t0 < t1 <= 10.0 s"),
+     "observation window (1.0, 10.5) of 'dust_1' is invalid; need 0 <= t0 < t1 <= 10 s"),
     ("set_observation_window", {"name": "dust_1", "t0": 1.0, "t1": float("nan")},
      "t1 must be a finite number, got nan"),
     ("set_observation_window", {"name": "dust_1", "t0": "a", "t1": 2.0}, "t0 must be a number, got 'a'"),
-    ("set_time", {"t": -0.1}, "time -0.1 s is outside the movement; need 0 <= t <= 10.0"),
-    ("set_time", {"t": 10.1}, "time 10.1 s is outside the movement; need 0 <= t <= 10.0"),
+    ("set_time", {"t": -0.1}, "time -0.1 s is outside the movement; need 0 <= t <= 10"),
+    ("set_time", {"t": 10.1}, "time 10.1 s is outside the movement; need 0 <= t <= 10"),
     ("set_time", {"t": None}, "t must be a number, got None"),
     ("refit", {"n_components": 0}, f"n_components (K) must be between 1 and {MAX_COMPONENTS}, got 0"),
     ("refit", {"n_components": 21}, f"n_components (K) must be between 1 and {MAX_COMPONENTS}, got 21"),
@@ -77,8 +78,8 @@ MESSAGES = [
     ("select_model_size", {"k_range": 5}, "k_range must be a sequence of integers, got 5"),
     ("select_model_size", {"k_range": [2.5]}, "each K of k_range must be an integer, got 2.5"),
     ("load_demonstrations", {"path": "/nonexistent/demos.npz"},
-     "no demonstration file at '/nonexistent/demos.npz'; give the path of a dataset .npz"),
-    ("load_demonstrations", {"path": None}, "load_demonstrations needs a path to a dataset .npz"),
+     "no demonstration file at '/nonexistent/demos.npz'; give the path of a dataset .npz or a pbdlib .mat"),
+    ("load_demonstrations", {"path": None}, "load_demonstrations needs a path to a dataset .npz or a pbdlib .mat"),
 ]
 
 
