@@ -79,7 +79,8 @@ MESSAGES = [
     ("select_model_size", {"k_range": [2.5]}, "each K of k_range must be an integer, got 2.5"),
     ("load_demonstrations", {"path": "/nonexistent/demos.npz"},
      "no demonstration file at '/nonexistent/demos.npz'; give the path of a dataset .npz or a pbdlib .mat"),
-    ("load_demonstrations", {"path": None}, "load_demonstrations needs a path to a dataset .npz or a pbdlib .mat"),
+    ("load_demonstrations", {"path": None},
+     "load_demonstrations needs a path to a dataset .npz or a pbdlib .mat"),
 ]
 
 
