@@ -11,7 +11,7 @@ from workbench.model.conditioning import Split
 from workbench.model.data import Demonstration, TaskParameters
 from workbench.model.evidence import EVIDENCE_FLOOR
 from workbench.model.exceptions import ExtrapolationWarning
-from workbench.model.reproduction import GMRProblem, Reproduction, reproduce
+from workbench.model.reproduction import Reproduction, reproduce
 
 EXTRAPOLATION_MARGIN = 0.05
 """Inputs beyond the training range by more than this fraction of it warn (``ExtrapolationWarning``)."""
@@ -23,19 +23,20 @@ class Regression:
     ``data_min_``, ``data_max_``, ``reg_diagonal_``; a model without them counts as having plenty
     of evidence, no known input range and ``reg * I``)."""
 
-    def _gmr_problem(self, split: Split) -> GMRProblem:
-        d = self.n_features_
+    def _evidence_and_range(self, split: Split) -> dict:
+        """The fitted evidence shares ``(P, K)``, input range ``(2, I)`` and regularisation
+        ``(P, d)`` for ``reproduce``."""
         reg = getattr(self, "reg_diagonal_", None)
-        if reg is None:
-            reg = np.full((self.n_frames_, d), float(self.reg))
         share = getattr(self, "evidence_share_", None)
-        if share is not None:
-            share = np.maximum(share.T, EVIDENCE_FLOOR)
         input_range = None
         if hasattr(self, "data_min_"):
             inputs = list(split.inputs)
             input_range = np.stack([self.data_min_[inputs], self.data_max_[inputs]])
-        return GMRProblem(self.priors_, self.means_, self.covariances_, reg, share, input_range)
+        return {
+            "reg": float(self.reg) if reg is None else reg,
+            "share": None if share is None else np.maximum(share.T, EVIDENCE_FLOOR),
+            "input_range": input_range,
+        }
 
     def _prepare(self, inputs, task, input_dims) -> tuple[np.ndarray, TaskParameters, Split]:
         self._check_fitted()
@@ -80,12 +81,15 @@ class Regression:
         ``EXTRAPOLATION_MARGIN`` of it; the reproduction's ``log_precision`` falls there.
         """
         inputs, task, split = self._prepare(inputs, task, input_dims)
-        problem = self._gmr_problem(split)
+        known = self._evidence_and_range(split)
         # overflow far from the training data is caught as a ValueError by the finiteness check
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            rep = reproduce(problem, inputs, task, split, fusion, covariance, EXTRAPOLATION_MARGIN)
+            rep = reproduce(
+                self.priors_, self.means_, self.covariances_, inputs, task, fusion, covariance,
+                input_dims=split.inputs, margin=EXTRAPOLATION_MARGIN, **known,
+            )
         if rep.extrapolated.any():
-            message = _extrapolation_message(rep, problem.input_range)
+            message = _extrapolation_message(rep, known["input_range"])
             warnings.warn(message, ExtrapolationWarning, stacklevel=2)
         return rep
 

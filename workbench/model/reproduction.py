@@ -57,7 +57,7 @@ class Reproduction:
 
 @dataclass(frozen=True)
 class GMRProblem:
-    """What a reproduction needs of the model besides the task and the inputs.
+    """What a reproduction needs of the model besides the task and the inputs (see ``reproduce``).
 
     Attributes
     ----------
@@ -110,10 +110,13 @@ def _check_untransformed_inputs(groups: FrameGroups, split: Split) -> None:
     bad = groups.available & ~(row_ok & column_ok & offset_ok)
     if bad.any():
         j = int(np.argwhere(bad)[0][1])
-        what = "time" if split.inputs == (0,) else f"the input coordinates {split.inputs}"
+        if split.inputs == (0,):
+            what, rule = "time", "A[0] = e_0, A[1:, 0] = 0, b[0] = 0"
+        else:
+            what, rule = f"the input coordinates {split.inputs}", "A[in] = e_in, A[out, in] = 0, b[in] = 0"
         raise ValueError(
-            f'fusion="frames" needs frames that do not transform {what} (A[in] = e_in, A[out, in] = 0, '
-            f'b[in] = 0); frame {j} does. Use fusion="components", which works with any frames'
+            f'fusion="frames" needs frames that do not transform {what} ({rule}); frame {j} does. '
+            'Use fusion="components", which works with any frames'
         )
 
 
@@ -191,15 +194,22 @@ def _outside_range(input_range, inputs, log_norm, input_log_density, margin: flo
 
 
 def reproduce(
-    model: GMRProblem,
-    inputs: np.ndarray,
+    priors: np.ndarray,
+    means: np.ndarray,
+    covariances: np.ndarray,
+    t: np.ndarray,
     task: TaskParameters,
-    split: Split,
     fusion: str = "components",
     covariance: str = "paper",
+    reg: np.ndarray | float = 0.0,
+    *,
+    input_dims=(0,),
+    share: np.ndarray | None = None,
+    input_range: np.ndarray | None = None,
     margin: float = 0.05,
 ) -> Reproduction:
-    """GMR for a task, conditioned on ``inputs (T, I)`` at the coordinates ``split.inputs``.
+    """GMR for a task, conditioned on ``t`` (times ``(T,)``, or ``(T, I)`` values of the
+    coordinates ``input_dims``).
 
     ``fusion="components"`` (paper): per step and component the product over the available
     frames (eqs 1-2), then GMR (eqs 5-7); importance from ``phi_i`` and each observed frame's
@@ -212,8 +222,23 @@ def reproduce(
     the mean of ``h`` over the available frames; importance is eq 8 on the mapped per-frame
     covariances.
 
-    ``margin`` : fraction of each input's training range beyond which a step is ``extrapolated``.
+    Parameters
+    ----------
+    priors : (K,);  means : (P, K, d);  covariances : (P, K, d, d)
+    t : (T,) or (T, I);  task : TaskParameters with T steps
+    reg : float or (P, d) array, the regularisation of the local coordinates (``fusion="frames"``
+        adds its output part to each frame's GMR covariance)
+    share : (P, K) array or None, each component's evidence relative to ``min_evidence``
+        (``[1e-10, 1]``); None counts as plenty
+    input_range : (2, I) array or None, min and max of the training inputs; beyond it
+        ``log_precision`` falls, and beyond it by more than ``margin`` of it a step is
+        ``extrapolated``
     """
+    d = means.shape[-1]
+    split = Split.of(input_dims, d)
+    inputs = np.asarray(t, dtype=float).reshape(len(t), -1)
+    reg = np.broadcast_to(np.asarray(reg, dtype=float), (means.shape[0], d))
+    model = GMRProblem(priors, means, covariances, reg, share, input_range)
     if fusion not in FUSIONS:
         raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
     if covariance not in COVARIANCES:
@@ -226,7 +251,7 @@ def reproduce(
         model, inputs, task, split, groups, covariance
     )
     log_precision = -gmr_logdet(out_cov) if np.all(np.isfinite(out_cov)) else np.full(len(inputs), np.nan)
-    drop, extrapolated = _outside_range(model.input_range, inputs, log_norm, input_log_density, margin)
+    drop, extrapolated = _outside_range(input_range, inputs, log_norm, input_log_density, margin)
     log_precision = log_precision + len(split.outputs) * drop
     finite = (np.all(np.isfinite(x)) for x in (out_mean, log_precision, importance))
     if not all(finite):
