@@ -37,6 +37,7 @@ def test_more_components_than_time_bins_is_a_value_error_naming_the_largest_k_is
         TPGMM(n_components=150).fit(demos)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeadComponentWarning)
+        warnings.simplefilter("ignore", ConvergenceWarning)
         TPGMM(n_components=usable, max_iter=3, min_iter=1).fit(demos)  # that one can be initialised
 
 
