@@ -296,12 +296,12 @@ def test_load_pbdlib_mat_shapes_and_time_scale():
 def test_load_pbdlib_task_params_shapes():
     path = pbdlib_file("taskParams.mat")
     t = np.linspace(0, 2, 50)
-    tasks = io.load_pbdlib_task_params(path, t)
+    tasks = io.load_pbdlib_task_params(path, t)  # unscaled time: 0..2 as in the file
     assert len(tasks) == 4
     for task in tasks:
         assert task.A.shape == (50, 2, 3, 3) and task.b.shape == (50, 2, 3) and task.available.all()
     assert io.load_pbdlib_task_params(path, 7)[0].n_steps == 7
-    demos = io.load_pbdlib_mat(pbdlib_file("Data02.mat"), 0.1)
+    demos = io.load_pbdlib_mat(pbdlib_file("Data02.mat"))  # trained on the same unscaled time
     model = TPGMM(3, e_step="frames").fit(demos)
     rep = model.reproduce(t, tasks[1])
     assert rep.mean.shape == (50, 2) and np.all(np.isfinite(rep.mean))
