@@ -1,18 +1,39 @@
 """Per-step products of the linearly transformed component Gaussians (eqs 1-2, 10).
 
-Task frames are usually constant over long stretches (constant per demonstration in the dust
-task), so the products are computed once per run of equal consecutive ``(A_n, b_n, V_n)`` and
-gathered back to the time steps: exact, and 100x cheaper than one product per step.
+Task frames are often constant over long stretches (constant per demonstration in the dust task),
+so the products are computed once per run of equal consecutive ``(A_n, b_n, V_n)`` and gathered
+back to the time steps. Tracked frames change at every step; then every step is its own run, and
+the products are formed for a chunk of steps at a time, in precision form, frame by frame:
+
+    Lambda_{n,i} = sum_{j in V_n} A_nj^-T Lambda_ij A_nj^-1,
+    eta_{n,i}    = sum_{j in V_n} A_nj^-T Lambda_ij (Z^mu_ij + A_nj^-1 b_nj),
+
+as two matrix products per chunk (one GEMM per frame, one stacked matmul per step), followed by a
+batched Cholesky factorisation of ``Lambda`` (``workbench.model.batched``) that gives the mean,
+the log-determinant and the quadratic form of the product Gaussian. Memory stays bounded by the
+chunk size (``workbench.model.chunks``), whatever the number of steps.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
+from workbench.model.batched import (
+    cholesky_entries,
+    logdet_entries,
+    quadratic_lower,
+    solve_lower,
+    solve_upper_transposed,
+)
+from workbench.model.chunks import chunk_slices, points_per_chunk
 from workbench.model.data import constant_runs
-from workbench.model.gaussian import inverse_cholesky, product_of_gaussians
+from workbench.model.gaussian import LOG_2PI, inverse_cholesky
+
+# OpenBLAS multithreads a GEMM with m * n * k above about 4 * 65536.
+GEMM_SINGLE_THREAD = 200_000
 
 
 @dataclass(frozen=True)
@@ -24,7 +45,7 @@ class FrameGroups:
     A : (U, P, d, d) array; unobserved frames are replaced by the identity
     b : (U, P, d) array; unobserved frames are replaced by 0
     available : (U, P) bool array
-    index : (N,) int array, the group of each step
+    index : (N,) int array, the group of each step (non-decreasing, runs are consecutive)
     """
 
     A: np.ndarray
@@ -40,40 +61,138 @@ class FrameGroups:
         b = np.where(available[..., None], b, 0.0)
         keys = np.concatenate([A.reshape(n, -1), b.reshape(n, -1), available], axis=1)
         first, index = constant_runs(keys)
+        if first.size == n:  # every step is its own group: no gathered copies
+            return cls(A, b, np.ascontiguousarray(available), index)
         return cls(A[first], b[first], available[first], index)
+
+    @property
+    def n_groups(self) -> int:
+        return self.A.shape[0]
 
     def local(self, data: np.ndarray) -> np.ndarray:
         """``solve(A, xi - b)`` for each step and frame: ``data (N, d)`` -> ``(N, P, d)``."""
+        inverse = self.inverse_A()[self.index] if self.n_groups < len(self.index) else self.inverse_A()
         diff = data[:, None, :] - self.b[self.index]
-        return np.linalg.solve(self.A[self.index], diff[..., None])[..., 0]
+        return (inverse @ diff[..., None])[..., 0]
 
     def inverse_A(self) -> np.ndarray:
-        """``A^-1`` of each group and frame, ``(U, P, d, d)`` (only U * P small solves)."""
-        eye = np.broadcast_to(np.eye(self.A.shape[-1]), self.A.shape)
-        return np.linalg.solve(self.A, eye)
+        """``A^-1`` of each group and frame, ``(U, P, d, d)`` (a view of the cached inverses)."""
+        return np.swapaxes(self.extended_inverse[:, :, :-1, :], -1, -2).transpose(1, 0, 2, 3)
+
+    @cached_property
+    def extended_inverse(self) -> np.ndarray:
+        """``[A^-T; (A^-1 b)^T]`` of each frame and group, ``(P, U, d + 1, d)``, computed once.
+
+        Frame-major so that a chunk of groups of one frame is one contiguous ``(U_c (d + 1), d)``
+        matrix for a GEMM.
+        """
+        d = self.A.shape[-1]
+        eye = np.broadcast_to(np.eye(d), self.A.shape)
+        inverse = np.linalg.solve(self.A, eye)  # (U, P, d, d), U * P small solves, once per fit
+        offset = (inverse @ self.b[..., None])[..., 0]
+        extended = np.concatenate([np.swapaxes(inverse, -1, -2), offset[..., None, :]], axis=-2)
+        return np.ascontiguousarray(extended.transpose(1, 0, 2, 3))
+
+    def group_span(self, start: int, stop: int) -> tuple[int, int]:
+        """The groups ``[first, last)`` of the steps ``start..stop - 1``."""
+        return int(self.index[start]), int(self.index[stop - 1]) + 1
 
 
-def transformed_precisions(
-    groups: FrameGroups, means: np.ndarray, covariances: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Precision and precision-weighted mean of ``N(A Z^mu + b, A Z^Sigma A^T)`` (eq 1).
+@dataclass(frozen=True)
+class LocalPrecisions:
+    """The component Gaussians of each frame in precision form, computed once per E-step.
 
-    Parameters
+    Attributes
     ----------
-    means : (P, K, d) array, ``Z^mu``
-    covariances : (P, K, d, d) array, ``Z^Sigma``
+    stacked : (P, d, K d) array, ``Lambda_ij[b, a]`` at ``[j, b, i d + a]``
+    precision_mean : (P, K, d) array, ``Lambda_ij Z^mu_ij``
+    """
+
+    stacked: np.ndarray
+    precision_mean: np.ndarray
+
+    @classmethod
+    def from_model(cls, means: np.ndarray, covariances: np.ndarray) -> LocalPrecisions:
+        """From ``Z^mu (P, K, d)`` and ``Z^Sigma (P, K, d, d)`` (through their Cholesky factors)."""
+        inv_chol, _ = inverse_cholesky(covariances, "local covariance Z^Sigma")
+        precision = np.swapaxes(inv_chol, -1, -2) @ inv_chol
+        p, k, d, _ = precision.shape
+        stacked = np.ascontiguousarray(precision.transpose(0, 2, 1, 3)).reshape(p, d, k * d)
+        return cls(stacked, (precision @ means[..., None])[..., 0])
+
+    @property
+    def n_components(self) -> int:
+        return self.precision_mean.shape[1]
+
+
+def _gemm_rows(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """``left @ right`` in blocks of rows small enough that OpenBLAS runs each on one thread: its
+    threads cost more than they save on these thin products, and far more on a busy machine."""
+    rows = max(1, GEMM_SINGLE_THREAD // (left.shape[1] * right.shape[1]))
+    if left.shape[0] <= rows:
+        return left @ right
+    out = np.empty((left.shape[0], right.shape[1]))
+    for start in range(0, left.shape[0], rows):
+        np.matmul(left[start : start + rows], right, out=out[start : start + rows])
+    return out
+
+
+def summed_precisions(
+    groups: FrameGroups, local: LocalPrecisions, first: int, last: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """``Lambda_{u,i}`` and ``eta_{u,i}`` of the groups ``first..last - 1`` (eqs 1-2, information form).
 
     Returns
     -------
-    precisions : (U, K, P, d, d) array, ``(A Z^Sigma A^T)^-1 = A^-T Z^Sigma^-1 A^-1``
-    precision_means : (U, K, P, d) array, ``(A Z^Sigma A^T)^-1 (A Z^mu + b)``
+    precision : (d, d, U_c, K) entry-major view, ``sum_{j in V_u} A^-T Lambda_ij A^-1``
+    information : (d, U_c, K) view, ``sum_{j in V_u} A^-T Lambda_ij (Z^mu_ij + A^-1 b)``
     """
-    inv_chol, _ = inverse_cholesky(covariances, "local covariance Z^Sigma")
-    whitener = np.einsum("pkde,upef->ukpdf", inv_chol, groups.inverse_A())
-    precisions = np.swapaxes(whitener, -1, -2) @ whitener
-    global_means = np.einsum("upde,pke->ukpd", groups.A, means) + groups.b[:, None, :, :]
-    precision_means = np.einsum("ukpde,ukpe->ukpd", precisions, global_means)
-    return precisions, precision_means
+    extended = groups.extended_inverse[:, first:last]  # (P, U_c, d + 1, d)
+    p, n_groups, rows, d = extended.shape
+    k = local.n_components
+    seen = groups.available[first:last]
+    summed = np.zeros((n_groups, rows * k, d))
+    masked = np.empty((n_groups, d, d))  # contiguous, so that the stacked matmul runs on BLAS
+    for j in range(p):
+        # [u, (r, i), a] = ([A^-T; c^T] Lambda_ij)[r, a], r = d adding Lambda_ij Z^mu_ij: one GEMM
+        left = _gemm_rows(extended[j].reshape(n_groups * rows, d), local.stacked[j])
+        left = left.reshape(n_groups, rows, k, d)
+        left[:, d] += local.precision_mean[j]
+        # times v_uj A_uj^-1, summed over the frames: a hidden frame contributes nothing
+        np.multiply(np.swapaxes(extended[j, :, :d], -1, -2), seen[:, j, None, None], out=masked)
+        summed += left.reshape(n_groups, rows * k, d) @ masked
+    summed = summed.reshape(n_groups, rows, k, d)
+    return summed[:, :d].transpose(1, 3, 0, 2), summed[:, d].transpose(2, 0, 1)
+
+
+def product_factors(precision: np.ndarray, information: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cholesky factor and mean of products in information form (``summed_precisions``' output).
+
+    Returns
+    -------
+    factor : (d, d, *batch) entry-major lower factor ``L`` with ``Sigma_{u,i}^-1 = L L^T``
+    mean : (d, *batch) array, ``mu_{u,i}`` of eq 2
+    """
+    factor = cholesky_entries(precision, "summed precision")
+    return factor, solve_upper_transposed(factor, solve_lower(factor, information))
+
+
+def log_product_densities(
+    groups: FrameGroups, local: LocalPrecisions, data: np.ndarray, start: int, stop: int
+) -> np.ndarray:
+    """``log N(xi_n | mu_{n,i}, Sigma_{n,i})`` of the steps ``start..stop - 1``: ``(stop - start, K)``.
+
+    ``data`` is ``(N, d)``, all steps; the products are formed once per group in the span.
+    """
+    first, last = groups.group_span(start, stop)
+    factor, mean = product_factors(*summed_precisions(groups, local, first, last))
+    logdet_precision = logdet_entries(factor)  # (U_c, K)
+    if last - first != stop - start:  # runs of equal frames: gather the groups' products
+        within = groups.index[start:stop] - first
+        factor, mean, logdet_precision = factor[:, :, within], mean[:, within], logdet_precision[within]
+    d = data.shape[1]
+    diff = data[start:stop].T[:, :, None] - mean
+    return -0.5 * (quadratic_lower(factor, diff) - logdet_precision + d * LOG_2PI)
 
 
 def component_products(
@@ -87,10 +206,22 @@ def component_products(
     precision : (U, K, d, d) array, ``Sigma_{n,i}^-1``
     logdet_precision : (U, K) array
     """
-    precisions, precision_means = transformed_precisions(groups, means, covariances)
-    return product_of_gaussians(precisions, precision_means, groups.available[:, None, :])
+    local = LocalPrecisions.from_model(means, covariances)
+    p, k, d = local.precision_mean.shape
+    n_groups = groups.n_groups
+    mean = np.empty((n_groups, k, d))
+    precision = np.empty((n_groups, k, d, d))
+    logdet = np.empty((n_groups, k))
+    for part in chunk_slices(n_groups, points_per_chunk(k, p, d)):
+        summed, information = summed_precisions(groups, local, part.start, part.stop)
+        factor, part_mean = product_factors(summed, information)
+        mean[part] = part_mean.transpose(1, 2, 0)
+        precision[part] = summed.transpose(2, 3, 0, 1)
+        logdet[part] = logdet_entries(factor)
+    return mean, precision, logdet
 
 
 def transformed_covariances(groups: FrameGroups, covariances: np.ndarray) -> np.ndarray:
     """``Sigma_{n,i,j} = A_{n,j} Z^Sigma_{i,j} A_{n,j}^T`` (eq 10): ``(U, P, K, d, d)``."""
-    return np.einsum("upde,pkef,upgf->upkdg", groups.A, covariances, groups.A)
+    A = groups.A[:, :, None]
+    return A @ covariances[None] @ np.swapaxes(A, -1, -2)

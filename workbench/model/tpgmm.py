@@ -8,14 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.model.chunks import chunk_slices, points_per_chunk
 from workbench.model.data import Demonstration, TaskParameters, stack
-from workbench.model.gaussian import (
-    LOG_2PI,
-    inverse_cholesky,
-    log_gauss_precision,
-    logsumexp,
-)
-from workbench.model.products import FrameGroups, component_products
+from workbench.model.gaussian import LOG_2PI, inverse_cholesky, logsumexp
+from workbench.model.products import FrameGroups, LocalPrecisions, log_product_densities
 from workbench.model.reproduction import Reproduction, reproduce
 
 E_STEPS = ("paper", "frames")
@@ -279,32 +275,45 @@ class TPGMM:
         return counts / counts.sum(), means, covs
 
     def _log_components(self, training: TrainingSet, means, covs) -> np.ndarray:
-        """``log N_{n,i}`` of the chosen E-step: ``(N, K)``."""
+        """``log N_{n,i}`` of the chosen E-step: ``(N, K)``, computed in chunks of points so that
+        the temporaries do not grow with N."""
+        n_points = training.n_points
+        n_frames, k, d = means.shape
+        out = np.empty((n_points, k))
+        chunks = chunk_slices(n_points, points_per_chunk(k, n_frames, d))
         if self.e_step == "paper":
-            mean, precision, logdet = component_products(training.groups, means, covs)
-            g = training.groups.index
-            return log_gauss_precision(training.data[:, None, :], mean[g], precision[g], logdet[g])
+            local = LocalPrecisions.from_model(means, covs)
+            for part in chunks:
+                out[part] = log_product_densities(
+                    training.groups, local, training.data, part.start, part.stop
+                )
+            return out
         # quadratic forms expanded around each frame's centre, so that they are two matrix
-        # products over the N points instead of N * P * K small solves
+        # products over the points instead of N * P * K small solves
         inv_chol, logdet = inverse_cholesky(covs, "local covariance Z^Sigma")
         precision = np.swapaxes(inv_chol, -1, -2) @ inv_chol  # (P, K, d, d)
-        d = means.shape[-1]
         centred_means = means - training.centre[:, None, :]
-        weighted_means = np.einsum("pkde,pke->pkd", precision, centred_means)
-        quad = (
-            training.centred_outer @ np.swapaxes(precision.reshape(*precision.shape[:2], d * d), 1, 2)
-            - 2.0 * training.centred @ np.swapaxes(weighted_means, 1, 2)
-            + np.einsum("pkd,pkd->pk", centred_means, weighted_means)[:, None, :]
-        )  # (P, N, K)
-        per_frame = -0.5 * (quad + logdet[:, None, :] + d * LOG_2PI)
-        return np.einsum("np,pnk->nk", training.available.astype(float), per_frame)
+        weighted_means = (precision @ centred_means[..., None])[..., 0]
+        flat_precision = np.swapaxes(precision.reshape(n_frames, k, d * d), 1, 2)
+        constant = (centred_means * weighted_means).sum(-1)[:, None, :] + logdet[:, None, :] + d * LOG_2PI
+        seen = training.available.astype(float)
+        for part in chunks:
+            quad = (
+                training.centred_outer[:, part] @ flat_precision
+                - 2.0 * training.centred[:, part] @ np.swapaxes(weighted_means, 1, 2)
+            )  # (P, n, K)
+            per_frame = -0.5 * (quad + constant)
+            out[part] = (seen[part].T[:, :, None] * per_frame).sum(0)
+        return out
 
     def _e_step(self, training: TrainingSet, priors, means, covs) -> tuple[np.ndarray, float]:
         """Responsibilities ``gamma (N, K)`` (eq 3) and the mean log-likelihood per point."""
         log_prior = np.log(np.maximum(priors, np.finfo(float).tiny))
-        joint = log_prior + self._log_components(training, means, covs)
+        joint = self._log_components(training, means, covs)
+        joint += log_prior
         log_norm = logsumexp(joint, axis=1, keepdims=True)
-        return np.exp(joint - log_norm), float(log_norm.mean())
+        joint -= log_norm
+        return np.exp(joint, out=joint), float(log_norm.mean())
 
     def _m_step(self, training: TrainingSet, gamma: np.ndarray, marginal) -> tuple[np.ndarray, ...]:
         """Eq 4: priors over all points, frame statistics over ``W_j`` only."""

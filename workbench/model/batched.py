@@ -1,0 +1,88 @@
+"""Cholesky factors, triangular solves and quadratic forms of many small SPD matrices at once.
+
+The matrices are held entry-major: ``matrix[r, c]`` is the ``(r, c)`` entry of every matrix in the
+batch, an array of the batch's shape (a strided view is fine). Each step of the algorithms is then
+one numpy operation over the whole batch, so a factorisation of ``M`` matrices of size ``d`` costs
+``O(d^3)`` vector operations of length ``M`` instead of ``M`` LAPACK calls (``np.linalg.cholesky``
+on a stack of 5 x 5 matrices spends most of its time per matrix, not in arithmetic), and
+``scipy.linalg.solve_triangular`` does not batch at all.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.model.gaussian import CovarianceError
+
+
+def cholesky_entries(matrix: np.ndarray, what: str = "summed precision") -> np.ndarray:
+    """Lower Cholesky factors of a batch of SPD matrices.
+
+    Parameters
+    ----------
+    matrix : (d, d, *batch) array, entry-major (only the lower triangle is read)
+
+    Returns
+    -------
+    (d, d, *batch) array ``L`` with ``matrix = L L^T``, zero above the diagonal.
+    """
+    d = matrix.shape[0]
+    factor = np.zeros(matrix.shape)
+    for j in range(d):
+        pivot = matrix[j, j].copy()
+        for k in range(j):
+            pivot -= factor[j, k] * factor[j, k]
+        if not np.all(pivot > 0.0) or not np.all(np.isfinite(pivot)):
+            raise CovarianceError(
+                f"a {what} is not positive definite; increase the regularisation `reg` "
+                "(e.g. to 1e-3) or check the data for repeated or degenerate points"
+            )
+        factor[j, j] = np.sqrt(pivot)
+        inverse_pivot = 1.0 / factor[j, j]
+        for i in range(j + 1, d):
+            row = matrix[i, j].copy()
+            for k in range(j):
+                row -= factor[i, k] * factor[j, k]
+            factor[i, j] = row * inverse_pivot
+    return factor
+
+
+def logdet_entries(factor: np.ndarray) -> np.ndarray:
+    """``log |L L^T|`` from entry-major lower factors ``(d, d, *batch)`` -> ``batch``."""
+    return 2.0 * np.log(np.diagonal(factor, axis1=0, axis2=1)).sum(-1)
+
+
+def solve_lower(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``L^-1 rhs`` by forward substitution: ``factor (d, d, *batch)``, ``rhs (d, *batch)``."""
+    d = factor.shape[0]
+    out = np.empty(np.broadcast_shapes(rhs.shape, factor.shape[1:]))
+    for i in range(d):
+        row = rhs[i].copy()
+        for k in range(i):
+            row -= factor[i, k] * out[k]
+        out[i] = row / factor[i, i]
+    return out
+
+
+def solve_upper_transposed(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``L^-T rhs`` by back substitution: ``factor (d, d, *batch)``, ``rhs (d, *batch)``."""
+    d = factor.shape[0]
+    out = np.empty(np.broadcast_shapes(rhs.shape, factor.shape[1:]))
+    for i in reversed(range(d)):
+        row = rhs[i].copy()
+        for k in range(i + 1, d):
+            row -= factor[k, i] * out[k]
+        out[i] = row / factor[i, i]
+    return out
+
+
+def quadratic_lower(factor: np.ndarray, diff: np.ndarray) -> np.ndarray:
+    """``diff^T L L^T diff = |L^T diff|^2``: ``factor (d, d, *batch)``, ``diff (d, *batch)``."""
+    d = factor.shape[0]
+    total = np.zeros(np.broadcast_shapes(diff.shape[1:], factor.shape[2:]))
+    for k in range(d):
+        projected = factor[k, k] * diff[k]
+        for r in range(k + 1, d):
+            projected += factor[r, k] * diff[r]
+        total += projected * projected
+    return total
