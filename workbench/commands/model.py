@@ -164,6 +164,27 @@ def _progress(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+PROGRESS_AFTER = 1.0
+"""Seconds after which ``workbench fit`` shows the iterations of a fit (then once a second)."""
+
+
+def _iteration_printer(start: float):
+    """A ``TPGMM.fit`` progress callback that prints iteration and log-likelihood to stderr once
+    the fit has run for ``PROGRESS_AFTER`` seconds, then at most once a second."""
+    next_print = [start + PROGRESS_AFTER]
+
+    def show(iteration: int, log_likelihood: float) -> None:
+        now = time.perf_counter()
+        if now >= next_print[0]:
+            next_print[0] = now + 1.0
+            _progress(
+                f"  iteration {iteration}: log-likelihood {log_likelihood:.4f} per point "
+                f"({now - start:.1f} s)"
+            )
+
+    return show
+
+
 # -- demos ---------------------------------------------------------------------------------------
 
 
@@ -296,7 +317,9 @@ def run_fit(args: argparse.Namespace) -> int:
                 print(f"  {k:2d} {bic:12.1f}{mark}")
         else:
             _progress(f"fitting K = {args.n_components} ...")
-            model = TPGMM(n_components=args.n_components, **settings).fit(demos)
+            model = TPGMM(n_components=args.n_components, **settings).fit(
+                demos, progress=_iteration_printer(start)
+            )
     elapsed = time.perf_counter() - start
     for warning in caught:
         _progress(f"warning: {warning.message}")

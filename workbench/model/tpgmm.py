@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -213,12 +213,19 @@ class TPGMM:
         _check_number(self.tol, "tol", minimum=0.0)
 
     # -- EM ----------------------------------------------------------------------------------
-    def fit(self, demos: Sequence[Demonstration] | Demonstration) -> TPGMM:
+    def fit(
+        self,
+        demos: Sequence[Demonstration] | Demonstration,
+        progress: Callable[[int, float], None] | None = None,
+    ) -> TPGMM:
         """Fit by EM over the available frames only (eqs 1-4). Returns ``self``.
 
         Parameters
         ----------
         demos : sequence of Demonstration, all with the same number of frames and dimension
+        progress : callable, optional
+            Called after each iteration's E-step as ``progress(iteration, log_likelihood)``
+            (iterations from 1, ``LL_k`` mean per point), e.g. to show a long fit's progress.
         """
         self._check_params()
         training = TrainingSet.from_demos(demos)
@@ -241,6 +248,8 @@ class TPGMM:
         for iteration in range(1, int(self.max_iter) + 1):
             gamma, ll = self._e_step(training, priors, means, covs)
             history.append(ll)
+            if progress is not None:
+                progress(iteration, ll)
             priors, means, covs = self._m_step(training, gamma, marginal)
             if iteration > max(self.min_iter, 1) and history[-1] - history[-2] < self.tol:
                 converged = True

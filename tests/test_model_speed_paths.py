@@ -1,0 +1,175 @@
+"""The fast paths of the products and the E-step against the loop-by-loop reference.
+
+Tracked frames (a little noise at every step), flickering availability (steps where only one frame
+is observed, not always the same one) and a stretch of equal frames (the grouped path), split in
+chunks that cut runs of equal frames. Equality at 1e-10, never timing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _problems import random_frames, random_model, stacked
+
+from workbench.cli import main
+from workbench.commands import model as model_command
+from workbench.model import TPGMM, Demonstration, TaskParameters, reference
+from workbench.model import chunks as chunks_module
+from workbench.model.batched import (
+    cholesky_entries,
+    logdet_entries,
+    quadratic_lower,
+    solve_lower,
+    solve_upper_transposed,
+)
+from workbench.model.gaussian import CovarianceError
+from workbench.model.products import (
+    FrameGroups,
+    LocalPrecisions,
+    component_products,
+    log_product_densities,
+)
+from workbench.model.tpgmm import TrainingSet
+
+N_FRAMES, DIM = 3, 3
+
+
+def tracked_frames(rng: np.random.Generator, n_steps: int):
+    """Per-step frames ``A (T, P, d, d)``, ``b (T, P, d)`` and flickering ``available (T, P)``.
+
+    Steps 10..19 share one configuration (a run of equal frames); steps 3, 7, 25, 31 see only one
+    frame (frame 1, 2, 0, 2).
+    """
+    A0, b0 = random_frames(rng, N_FRAMES, DIM)
+    A = np.repeat(A0[None], n_steps, axis=0)
+    b = np.repeat(b0[None], n_steps, axis=0)
+    A[:, 1:, 1:, 1:] += 0.05 * rng.normal(size=(n_steps, N_FRAMES - 1, DIM - 1, DIM - 1))
+    b[:, 1:, 1:] += 0.05 * rng.normal(size=(n_steps, N_FRAMES - 1, DIM - 1))
+    available = rng.random((n_steps, N_FRAMES)) > 0.3
+    available[~available.any(1), 0] = True
+    A[10:20], b[10:20], available[10:20] = A[10], b[10], available[10]
+    for step, frame in ((3, 1), (7, 2), (25, 0), (31, 2)):
+        available[step] = False
+        available[step, frame] = True
+    return A, b, available
+
+
+def tracked_demos(seed: int, n_demos: int = 2, n_steps: int = 40) -> list[Demonstration]:
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, n_steps)
+    demos = []
+    for _ in range(n_demos):
+        A, b, available = tracked_frames(rng, n_steps)
+        curve = np.sin(2.5 * t[:, None] + rng.uniform(0, np.pi, size=DIM - 1)) + 0.3 * b[0, -1, 1:]
+        data = np.column_stack([t, curve + 0.05 * rng.normal(size=(n_steps, DIM - 1))])
+        demos.append(Demonstration(data, A, b, available))
+    return demos
+
+
+@pytest.fixture
+def small_chunks(monkeypatch):
+    """Chunks of 7 points, so that chunk borders cut runs of equal frames."""
+    monkeypatch.setattr(chunks_module, "CHUNK_BYTES", 1)
+    monkeypatch.setattr(chunks_module, "MIN_POINTS", 7)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_products_of_tracked_frames_match_the_reference_at_every_step(seed):
+    demos = tracked_demos(seed)
+    data, A, b, available = stacked(demos)
+    _, means, covs = random_model(seed + 10, N_FRAMES, 4, DIM)
+    groups = FrameGroups.from_frames(A, b, available)
+    assert groups.n_groups < len(data)  # the run of equal frames is one group
+    mean, precision, logdet = component_products(groups, means, covs)
+    for n in range(0, len(data), 3):
+        for i in range(4):
+            mu, sigma = reference.step_product(A, b, available, means, covs, n, i)
+            u = groups.index[n]
+            np.testing.assert_allclose(mean[u, i], mu, rtol=0, atol=1e-10)
+            np.testing.assert_allclose(precision[u, i], np.linalg.inv(sigma), rtol=1e-10, atol=1e-10)
+            np.testing.assert_allclose(logdet[u, i], -np.linalg.slogdet(sigma)[1], rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("kind", ["paper", "frames"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_e_step_on_tracked_frames_in_small_chunks_matches_the_reference(seed, kind, small_chunks):
+    demos = tracked_demos(seed)
+    data, A, b, available = stacked(demos)
+    priors, means, covs = random_model(seed + 20, N_FRAMES, 3, DIM)
+    model = TPGMM(n_components=3, e_step=kind)
+    gamma, ll = model._e_step(TrainingSet.from_demos(demos), priors, means, covs)
+    want_gamma, want_ll = reference.e_step(data, A, b, available, priors, means, covs, kind)
+    np.testing.assert_allclose(gamma, want_gamma, rtol=0, atol=1e-10)
+    assert ll == pytest.approx(want_ll, abs=1e-10)
+
+
+def test_log_densities_of_any_span_of_steps_match_the_whole():
+    """A span that starts and ends inside runs of equal frames gives the same rows as all steps."""
+    demos = tracked_demos(3)
+    training = TrainingSet.from_demos(demos)
+    _, means, covs = random_model(4, N_FRAMES, 3, DIM)
+    local = LocalPrecisions.from_model(means, covs)
+    whole = log_product_densities(training.groups, local, training.data, 0, training.n_points)
+    for start, stop in ((12, 17), (0, 1), (15, 45), (79, 80)):
+        part = log_product_densities(training.groups, local, training.data, start, stop)
+        np.testing.assert_allclose(part, whole[start:stop], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("covariance", ["paper", "moment"])
+def test_reproduction_with_tracked_flickering_frames_matches_the_reference(covariance):
+    rng = np.random.default_rng(5)
+    A, b, available = tracked_frames(rng, 40)
+    priors, means, covs = random_model(6, N_FRAMES, 3, DIM)
+    model = TPGMM(n_components=3)
+    model.priors_, model.means_, model.covariances_ = priors, means, covs
+    model.n_frames_, model.n_features_ = N_FRAMES, DIM
+    t = np.linspace(0.0, 1.0, 40)
+    rep = model.reproduce(t, TaskParameters(A, b, available), covariance=covariance)
+    mean, cov, phi, importance, log_precision = reference.reproduce(
+        t, A, b, available, priors, means, covs, covariance
+    )
+    np.testing.assert_allclose(rep.mean, mean, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(rep.covariance, cov, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(rep.weights, phi, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(rep.importance, importance, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rep.log_precision, log_precision, rtol=1e-10, atol=1e-9)
+
+
+def test_batched_cholesky_and_solves_match_numpy_linalg():
+    rng = np.random.default_rng(7)
+    root = rng.normal(size=(4, 6, 5, 5))
+    matrices = root @ np.swapaxes(root, -1, -2) + 0.1 * np.eye(5)  # (4, 6) batch of SPD 5 x 5
+    rhs = rng.normal(size=(4, 6, 5))
+    entries = matrices.transpose(2, 3, 0, 1)  # entry-major view, (5, 5, 4, 6)
+    factor = cholesky_entries(entries)
+    np.testing.assert_allclose(factor.transpose(2, 3, 0, 1), np.linalg.cholesky(matrices), atol=1e-12)
+    np.testing.assert_allclose(logdet_entries(factor), np.linalg.slogdet(matrices)[1], atol=1e-12)
+    solved = solve_upper_transposed(factor, solve_lower(factor, rhs.transpose(2, 0, 1)))
+    np.testing.assert_allclose(
+        solved.transpose(1, 2, 0), np.linalg.solve(matrices, rhs[..., None])[..., 0], atol=1e-10
+    )
+    quad = np.einsum("...d,...de,...e->...", rhs, matrices, rhs)
+    np.testing.assert_allclose(quadratic_lower(factor, rhs.transpose(2, 0, 1)), quad, rtol=1e-12)
+
+
+def test_batched_cholesky_refuses_a_matrix_that_is_not_positive_definite():
+    matrices = np.broadcast_to(np.eye(3), (4, 3, 3)).copy()
+    matrices[2, 1, 1] = -1.0
+    with pytest.raises(CovarianceError, match="not positive definite; increase the regularisation"):
+        cholesky_entries(matrices.transpose(1, 2, 0))
+
+
+def test_fit_reports_each_iteration_and_its_log_likelihood():
+    demos = tracked_demos(8, n_demos=3)
+    seen = []
+    model = TPGMM(n_components=3, max_iter=8, min_iter=8)
+    model.fit(demos, progress=lambda k, ll: seen.append((k, ll)))
+    assert [k for k, _ in seen] == list(range(1, model.n_iter_ + 1))
+    np.testing.assert_array_equal([ll for _, ll in seen], model.log_likelihood_history_)
+
+
+def test_workbench_fit_prints_progress_of_a_long_fit(monkeypatch, capsys):
+    monkeypatch.setattr(model_command, "PROGRESS_AFTER", 0.0)  # every fit counts as long
+    assert main(["fit", "-k", "4", "--max-iter", "8"]) == 0
+    err = capsys.readouterr().err
+    assert "iteration 1: log-likelihood" in err and "per point" in err
