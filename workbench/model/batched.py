@@ -86,3 +86,25 @@ def quadratic_lower(factor: np.ndarray, diff: np.ndarray) -> np.ndarray:
             projected += factor[r, k] * diff[r]
         total += projected * projected
     return total
+
+
+def inverse_from_factor(factor: np.ndarray) -> np.ndarray:
+    """``(L L^T)^-1 = L^-T L^-1`` from entry-major lower factors ``(d, d, *batch)``, same layout."""
+    d = factor.shape[0]
+    inverse_factor = np.zeros(factor.shape)  # L^-1, lower triangular
+    for i in range(d):
+        inverse_pivot = 1.0 / factor[i, i]
+        inverse_factor[i, i] = inverse_pivot
+        for j in range(i):
+            total = factor[i, j] * inverse_factor[j, j]
+            for k in range(j + 1, i):
+                total += factor[i, k] * inverse_factor[k, j]
+            inverse_factor[i, j] = -total * inverse_pivot
+    out = np.empty(factor.shape)
+    for r in range(d):
+        for c in range(r + 1):
+            total = inverse_factor[r, r] * inverse_factor[r, c]
+            for k in range(r + 1, d):
+                total += inverse_factor[k, r] * inverse_factor[k, c]
+            out[r, c] = out[c, r] = total
+    return out

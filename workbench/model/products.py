@@ -23,13 +23,13 @@ import numpy as np
 
 from workbench.model.batched import (
     cholesky_entries,
+    inverse_from_factor,
     logdet_entries,
     quadratic_lower,
     solve_lower,
     solve_upper_transposed,
 )
 from workbench.model.chunks import chunk_slices, points_per_chunk
-from workbench.model.data import constant_runs
 from workbench.model.gaussian import LOG_2PI, inverse_cholesky
 
 # OpenBLAS multithreads a GEMM with m * n * k above about 4 * 65536.
@@ -59,8 +59,7 @@ class FrameGroups:
         n, p, d, _ = A.shape
         A = np.where(available[..., None, None], A, np.eye(d))
         b = np.where(available[..., None], b, 0.0)
-        keys = np.concatenate([A.reshape(n, -1), b.reshape(n, -1), available], axis=1)
-        first, index = constant_runs(keys)
+        first, index = _runs(A, b, available)
         if first.size == n:  # every step is its own group: no gathered copies
             return cls(A, b, np.ascontiguousarray(available), index)
         return cls(A[first], b[first], available[first], index)
@@ -70,10 +69,17 @@ class FrameGroups:
         return self.A.shape[0]
 
     def local(self, data: np.ndarray) -> np.ndarray:
-        """``solve(A, xi - b)`` for each step and frame: ``data (N, d)`` -> ``(N, P, d)``."""
-        inverse = self.inverse_A()[self.index] if self.n_groups < len(self.index) else self.inverse_A()
-        diff = data[:, None, :] - self.b[self.index]
-        return (inverse @ diff[..., None])[..., 0]
+        """``A^-1 (xi - b)`` for each step and frame: ``data (N, d)`` -> ``(N, P, d)``."""
+        n_steps = len(self.index)
+        n_frames, dim = self.A.shape[1], data.shape[1]
+        out = np.empty((n_steps, n_frames, dim))
+        for part in chunk_slices(n_steps, points_per_chunk(1, n_frames, dim)):
+            group = self.index[part]
+            extended = self.extended_inverse[:, group]  # (P, n, d + 1, d)
+            # A^-1 xi - A^-1 b, with A^-T and (A^-1 b)^T the rows of the extended inverse
+            moved = (data[part][None, :, None, :] @ extended[:, :, :dim])[:, :, 0] - extended[:, :, dim]
+            out[part] = moved.transpose(1, 0, 2)
+        return out
 
     def inverse_A(self) -> np.ndarray:
         """``A^-1`` of each group and frame, ``(U, P, d, d)`` (a view of the cached inverses)."""
@@ -86,16 +92,30 @@ class FrameGroups:
         Frame-major so that a chunk of groups of one frame is one contiguous ``(U_c (d + 1), d)``
         matrix for a GEMM.
         """
-        d = self.A.shape[-1]
-        eye = np.broadcast_to(np.eye(d), self.A.shape)
-        inverse = np.linalg.solve(self.A, eye)  # (U, P, d, d), U * P small solves, once per fit
-        offset = (inverse @ self.b[..., None])[..., 0]
-        extended = np.concatenate([np.swapaxes(inverse, -1, -2), offset[..., None, :]], axis=-2)
-        return np.ascontiguousarray(extended.transpose(1, 0, 2, 3))
+        n_groups, n_frames, d, _ = self.A.shape
+        extended = np.empty((n_frames, n_groups, d + 1, d))
+        for part in chunk_slices(n_groups, points_per_chunk(1, n_frames, d)):
+            inverse = np.linalg.inv(self.A[part])  # (n, P, d, d): U * P small inverses, once per fit
+            offset = (inverse @ self.b[part][..., None])[..., 0]
+            extended[:, part, :d] = np.swapaxes(inverse, -1, -2).transpose(1, 0, 2, 3)
+            extended[:, part, d] = offset.transpose(1, 0, 2)
+        return extended
 
     def group_span(self, start: int, stop: int) -> tuple[int, int]:
         """The groups ``[first, last)`` of the steps ``start..stop - 1``."""
         return int(self.index[start]), int(self.index[stop - 1]) + 1
+
+
+def _runs(A: np.ndarray, b: np.ndarray, available: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Runs of equal consecutive ``(A_n, b_n, V_n)``: first step of each run, run of each step."""
+    n = A.shape[0]
+    change = np.ones(n, dtype=bool)
+    change[1:] = (
+        (A[1:] != A[:-1]).any(axis=(1, 2, 3))
+        | (b[1:] != b[:-1]).any(axis=(1, 2))
+        | (available[1:] != available[:-1]).any(axis=1)
+    )
+    return np.flatnonzero(change), np.cumsum(change) - 1
 
 
 @dataclass(frozen=True)
@@ -221,7 +241,57 @@ def component_products(
     return mean, precision, logdet
 
 
+def component_moments(
+    groups: FrameGroups, means: np.ndarray, covariances: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mean ``(U, K, d)`` and covariance ``(U, K, d, d)`` of the product of each group (eq 2),
+    the covariance from the Cholesky factor of the summed precision (no second factorisation)."""
+    local = LocalPrecisions.from_model(means, covariances)
+    p, k, d = local.precision_mean.shape
+    n_groups = groups.n_groups
+    mean = np.empty((n_groups, k, d))
+    covariance = np.empty((n_groups, k, d, d))
+    for part in chunk_slices(n_groups, points_per_chunk(k, p, d)):
+        factor, part_mean = product_factors(*summed_precisions(groups, local, part.start, part.stop))
+        mean[part] = part_mean.transpose(1, 2, 0)
+        covariance[part] = inverse_from_factor(factor).transpose(2, 3, 0, 1)
+    return mean, covariance
+
+
 def transformed_covariances(groups: FrameGroups, covariances: np.ndarray) -> np.ndarray:
-    """``Sigma_{n,i,j} = A_{n,j} Z^Sigma_{i,j} A_{n,j}^T`` (eq 10): ``(U, P, K, d, d)``."""
-    A = groups.A[:, :, None]
-    return A @ covariances[None] @ np.swapaxes(A, -1, -2)
+    """``Sigma_{n,i,j} = A_{n,j} Z^Sigma_{i,j} A_{n,j}^T`` (eq 10): ``(U, P, K, d, d)``.
+
+    Per frame one GEMM ``A Z^Sigma`` over all groups and components, then one stacked matmul by
+    ``A^T`` per group.
+    """
+    n_groups, p, d, _ = groups.A.shape
+    k = covariances.shape[1]
+    stacked = np.ascontiguousarray(covariances.transpose(0, 2, 1, 3)).reshape(p, d, k * d)
+    out = np.empty((n_groups, p, k, d, d))
+    for j in range(p):
+        A = np.ascontiguousarray(groups.A[:, j])
+        left = _gemm_rows(A.reshape(n_groups * d, d), stacked[j]).reshape(n_groups, d * k, d)
+        out[:, j] = (left @ np.swapaxes(A, -1, -2)).reshape(n_groups, d, k, d).transpose(0, 2, 1, 3)
+    return out
+
+
+def weighted_frame_covariances(
+    groups: FrameGroups, covariances: np.ndarray, weights: np.ndarray
+) -> np.ndarray:
+    """``sum_i phi_{n,i} Sigma^out_{n,i,j}`` (eq 9): each frame's ``A Z^Sigma A^T`` conditioned on
+    time (its output block given the time coordinate), weighted by ``weights (T, K)``.
+
+    Returns
+    -------
+    (T, P, D, D) array, ``D = d - 1``
+    """
+    frame_cov = transformed_covariances(groups, covariances)  # (U, P, K, d, d)
+    conditional = frame_cov[..., 1:, 1:] - (
+        frame_cov[..., 1:, :1] @ frame_cov[..., :1, 1:] / frame_cov[..., :1, :1]
+    )
+    n_groups, p, k, out_dim, _ = conditional.shape
+    flat = conditional.reshape(n_groups, p, k, out_dim * out_dim)
+    if n_groups != len(groups.index):
+        flat = flat[groups.index]
+    summed = weights[:, None, None, :] @ flat  # (T, P, 1, D * D)
+    return summed.reshape(len(groups.index), p, out_dim, out_dim)

@@ -15,7 +15,7 @@ from workbench.model.gaussian import (
     spd_logdet,
     spd_solve_identity,
 )
-from workbench.model.products import FrameGroups, component_products, transformed_covariances
+from workbench.model.products import FrameGroups, component_moments, weighted_frame_covariances
 
 FUSIONS = ("components", "frames")
 COVARIANCES = ("paper", "moment")
@@ -141,17 +141,12 @@ def reproduce(
     g = groups.index
     log_prior = np.log(np.maximum(priors, np.finfo(float).tiny))
     if fusion == "components":
-        mean, precision, _ = component_products(groups, means, covariances)
-        cov = spd_solve_identity(precision)  # (U, K, d, d): Sigma_{n,i} of eq 2
+        mean, cov = component_moments(groups, means, covariances)  # (U, K, d, d): Sigma_{n,i} of eq 2
         log_marginal, cond_mean, cond_cov = _gaussian_conditioning(mean[g], cov[g], t[:, None])
         phi, _ = log_normalize(log_prior + log_marginal, axis=-1)
         out_mean, out_cov = _mix(phi, cond_mean, cond_cov, covariance)
 
-        frame_cov = transformed_covariances(groups, covariances)  # (U, P, K, d, d)
-        frame_cond = frame_cov[..., 1:, 1:] - (
-            frame_cov[..., 1:, :1] @ frame_cov[..., :1, 1:] / frame_cov[..., :1, :1]
-        )
-        per_frame = np.einsum("nk,npkde->npde", phi, frame_cond[g])
+        per_frame = weighted_frame_covariances(groups, covariances, phi)  # eq 9, (T, P, D, D)
         importance = _importance(spd_logdet(per_frame, "frame covariance (eq 9)"), task.available)
         weights = phi
     else:
