@@ -92,17 +92,22 @@ def make_demos(
     return demos
 
 
-def best_of(fn, repeat: int) -> float:
-    """Fastest wall time of ``repeat`` calls, in seconds."""
-    times = []
+def best_of(fn, repeat: int) -> tuple[float, float]:
+    """Fastest wall time and fastest CPU time (this process, all threads) of ``repeat`` calls, s.
+
+    On a busy machine the wall time of the best call still includes waiting for a core; the CPU
+    time does not (it is the better figure there, for single-threaded work).
+    """
+    walls, cpus = [], []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
+        walls.append(time.perf_counter() - start)
+        cpus.append(time.process_time() - start_cpu)
+    return min(walls), min(cpus)
 
 
-def em_iteration_seconds(model: TPGMM, demos: list[Demonstration], repeat: int) -> float:
+def em_iteration_seconds(model: TPGMM, demos: list[Demonstration], repeat: int) -> tuple[float, float]:
     """One E-step + M-step at the initial parameters (the same work as one iteration of fit)."""
     model._check_params()
     training = TrainingSet.from_demos(demos)
@@ -132,11 +137,13 @@ def side_by_side(repeat: int) -> None:
         A, b, available, _ = make_task(rng, 1000, n_frames, tracked)
         task, t = TaskParameters(A, b, available), np.linspace(0.0, 10.0, 1000)
         rep[tracked] = best_of(lambda model=model, task=task, t=t: model.reproduce(t, task), repeat)
-    print(f"{'':28s}{'constant':>12s}{'tracked':>12s}{'ratio':>8s}")
+    print(f"{'':24s}{'constant':>18s}{'tracked':>18s}{'ratio':>8s}   (wall / CPU, best of {repeat})")
     for name, values in (("one EM iteration", em), ("reproduce T = 1000", rep)):
+        (wall_c, cpu_c), (wall_t, cpu_t) = values[False], values[True]
         print(
-            f"  {name:26s}{values[False] * 1e3:9.1f} ms{values[True] * 1e3:9.1f} ms"
-            f"{values[True] / values[False]:7.2f}x"
+            f"  {name:22s}{wall_c * 1e3:8.1f} /{cpu_c * 1e3:6.1f} ms"
+            f"{wall_t * 1e3:8.1f} /{cpu_t * 1e3:6.1f} ms"
+            f"  {wall_t / wall_c:5.2f}x / {cpu_t / cpu_c:4.2f}x"
         )
 
 
@@ -148,7 +155,8 @@ def child(n_points: int, mode: str, fit_iter: int, repeat: int) -> None:
     """
     demos = make_demos(n_points // 1000, 1000, 6, tracked=True)
     if mode == "iteration":
-        print(json.dumps({"iteration": em_iteration_seconds(TPGMM(n_components=10), demos, repeat)}))
+        wall, cpu = em_iteration_seconds(TPGMM(n_components=10), demos, repeat)
+        print(json.dumps({"iteration": wall, "iteration_cpu": cpu}))
         return
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # kB on Linux
     start = time.perf_counter()
@@ -174,12 +182,14 @@ def scaling(fit_iter: int, repeat: int) -> None:
         results[n_points].update(run_child(n_points, "fit", fit_iter, 1))
     for n_points, r in results.items():
         print(
-            f"  N = {n_points:>7d}: one EM iteration {r['iteration'] * 1e3:8.1f} ms, "
+            f"  N = {n_points:>7d}: one EM iteration {r['iteration'] * 1e3:7.0f} ms "
+            f"(CPU {r['iteration_cpu'] * 1e3:5.0f} ms), "
             f"fit {r['fit']:6.2f} s, peak RSS {r['peak_kb'] / 1024:6.0f} MB "
             f"(data and interpreter before the fit: {r['baseline_kb'] / 1024:.0f} MB)"
         )
     ratio = results[100_000]["iteration"] / results[10_000]["iteration"]
-    print(f"  iteration time ratio N = 100k / 10k: {ratio:.1f}x")
+    ratio_cpu = results[100_000]["iteration_cpu"] / results[10_000]["iteration_cpu"]
+    print(f"  iteration time ratio N = 100k / 10k: {ratio:.1f}x wall, {ratio_cpu:.1f}x CPU")
 
 
 def main() -> None:

@@ -95,7 +95,7 @@ class FrameGroups:
         n_groups, n_frames, d, _ = self.A.shape
         extended = np.empty((n_frames, n_groups, d + 1, d))
         for part in chunk_slices(n_groups, points_per_chunk(1, n_frames, d)):
-            inverse = np.linalg.inv(self.A[part])  # (n, P, d, d): U * P small inverses, once per fit
+            inverse = _inverse_frames(self.A[part])
             offset = (inverse @ self.b[part][..., None])[..., 0]
             extended[:, part, :d] = np.swapaxes(inverse, -1, -2).transpose(1, 0, 2, 3)
             extended[:, part, d] = offset.transpose(1, 0, 2)
@@ -104,6 +104,16 @@ class FrameGroups:
     def group_span(self, start: int, stop: int) -> tuple[int, int]:
         """The groups ``[first, last)`` of the steps ``start..stop - 1``."""
         return int(self.index[start]), int(self.index[stop - 1]) + 1
+
+
+def _inverse_frames(A: np.ndarray) -> np.ndarray:
+    """``A^-1`` of frames ``(..., d, d)``; identity frames (a fixed base frame, and every hidden
+    frame, which is replaced by the identity) are not inverted."""
+    eye = np.eye(A.shape[-1])
+    moving = ~(A == eye).all(axis=(-2, -1))
+    inverse = np.broadcast_to(eye, A.shape).copy()
+    inverse[moving] = np.linalg.inv(A[moving])
+    return inverse
 
 
 def _runs(A: np.ndarray, b: np.ndarray, available: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -275,23 +285,52 @@ def transformed_covariances(groups: FrameGroups, covariances: np.ndarray) -> np.
     return out
 
 
+# Below this many steps per run of equal frames, eq 9 is summed step by step, not per group.
+RUNS_PER_STEP_GATHER = 8
+
+
+def _weighted_group_covariances(
+    groups: FrameGroups, covariances: np.ndarray, weights: np.ndarray
+) -> np.ndarray:
+    """``weighted_frame_covariances`` for long runs of equal frames: the conditional covariances
+    once per group, gathered to the steps and weighted."""
+    frame_cov = transformed_covariances(groups, covariances)  # (U, P, K, d, d)
+    conditional = frame_cov[..., 1:, 1:] - (
+        frame_cov[..., 1:, :1] @ frame_cov[..., :1, 1:] / frame_cov[..., :1, :1]
+    )
+    n_groups, p, k, out_dim, _ = conditional.shape
+    flat = conditional.reshape(n_groups, p, k, out_dim * out_dim)[groups.index]
+    return (weights[:, None, None, :] @ flat).reshape(len(groups.index), p, out_dim, out_dim)
+
+
 def weighted_frame_covariances(
     groups: FrameGroups, covariances: np.ndarray, weights: np.ndarray
 ) -> np.ndarray:
     """``sum_i phi_{n,i} Sigma^out_{n,i,j}`` (eq 9): each frame's ``A Z^Sigma A^T`` conditioned on
     time (its output block given the time coordinate), weighted by ``weights (T, K)``.
 
+    The conditional is ``S_oo - S_o0 S_0o / S_00``; its first term is linear in ``Z^Sigma``, so
+    its weighted sum is ``A_o (sum_i phi_i Z^Sigma_i) A_o^T``, one GEMM and two stacked matmuls
+    per frame; the second needs only ``Z^Sigma_i a_0`` (``a_0`` the time row of ``A``).
+
     Returns
     -------
     (T, P, D, D) array, ``D = d - 1``
     """
-    frame_cov = transformed_covariances(groups, covariances)  # (U, P, K, d, d)
-    conditional = frame_cov[..., 1:, 1:] - (
-        frame_cov[..., 1:, :1] @ frame_cov[..., :1, 1:] / frame_cov[..., :1, :1]
-    )
-    n_groups, p, k, out_dim, _ = conditional.shape
-    flat = conditional.reshape(n_groups, p, k, out_dim * out_dim)
-    if n_groups != len(groups.index):
-        flat = flat[groups.index]
-    summed = weights[:, None, None, :] @ flat  # (T, P, 1, D * D)
-    return summed.reshape(len(groups.index), p, out_dim, out_dim)
+    n_groups, p, d, _ = groups.A.shape
+    k = covariances.shape[1]
+    if n_groups * RUNS_PER_STEP_GATHER < len(groups.index):
+        return _weighted_group_covariances(groups, covariances, weights)
+    steps = groups.A if n_groups == len(groups.index) else groups.A[groups.index]
+    out = np.empty((len(steps), p, d - 1, d - 1))
+    for j in range(p):
+        A = steps[:, j]
+        output_rows = A[:, 1:]  # (T, D, d)
+        mixed = (weights @ covariances[j].reshape(k, d * d)).reshape(-1, d, d)
+        linear = output_rows @ mixed @ np.swapaxes(output_rows, -1, -2)
+        time_row = A[:, 0]  # (T, d)
+        spread = (time_row @ covariances[j].transpose(1, 0, 2).reshape(d, k * d)).reshape(-1, k, d)
+        time_variance = (spread * time_row[:, None, :]).sum(-1)  # (T, K), S_00
+        cross = output_rows @ np.swapaxes(spread, 1, 2)  # (T, D, K), S_o0
+        out[:, j] = linear - (cross * (weights / time_variance)[:, None, :]) @ np.swapaxes(cross, 1, 2)
+    return out
