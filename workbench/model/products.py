@@ -167,6 +167,23 @@ def _gemm_rows(left: np.ndarray, right: np.ndarray) -> np.ndarray:
     return out
 
 
+def _frame_term(
+    extended: np.ndarray, local: LocalPrecisions, j: int, inverse: np.ndarray | None = None
+) -> np.ndarray:
+    """Frame ``j``'s term of the summed precision and information of groups with extended inverses
+    ``extended (U_c, d + 1, d)``: ``(U_c, (d + 1) K, d)``, row ``(r, i)``; ``inverse`` is the
+    (masked) ``A^-1 (U_c, d, d)``, by default unmasked from ``extended``."""
+    n_groups, rows, d = extended.shape
+    k = local.n_components
+    # [u, (r, i), a] = ([A^-T; c^T] Lambda_ij)[r, a], r = d adding Lambda_ij Z^mu_ij: one GEMM
+    left = _gemm_rows(extended.reshape(n_groups * rows, d), local.stacked[j])
+    left = left.reshape(n_groups, rows, k, d)
+    left[:, d] += local.precision_mean[j]
+    if inverse is None:
+        inverse = np.swapaxes(extended[:, :d], -1, -2)
+    return left.reshape(n_groups, rows * k, d) @ inverse
+
+
 def summed_precisions(
     groups: FrameGroups, local: LocalPrecisions, first: int, last: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -184,13 +201,12 @@ def summed_precisions(
     summed = np.zeros((n_groups, rows * k, d))
     masked = np.empty((n_groups, d, d))  # contiguous, so that the stacked matmul runs on BLAS
     for j in range(p):
-        # [u, (r, i), a] = ([A^-T; c^T] Lambda_ij)[r, a], r = d adding Lambda_ij Z^mu_ij: one GEMM
-        left = _gemm_rows(extended[j].reshape(n_groups * rows, d), local.stacked[j])
-        left = left.reshape(n_groups, rows, k, d)
-        left[:, d] += local.precision_mean[j]
-        # times v_uj A_uj^-1, summed over the frames: a hidden frame contributes nothing
+        if np.all(extended[j] == extended[j, :1]):  # a frame that does not move in this span
+            term = _frame_term(extended[j, :1], local, j)[0]  # (d + 1) K x d
+            summed += seen[:, j, None, None] * term
+            continue
         np.multiply(np.swapaxes(extended[j, :, :d], -1, -2), seen[:, j, None, None], out=masked)
-        summed += left.reshape(n_groups, rows * k, d) @ masked
+        summed += _frame_term(extended[j], local, j, masked)
     summed = summed.reshape(n_groups, rows, k, d)
     return summed[:, :d].transpose(1, 3, 0, 2), summed[:, d].transpose(2, 0, 1)
 
