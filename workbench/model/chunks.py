@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 # Bytes of the largest per-chunk temporaries of the products (two (U_c, (d + 1) K, P d) arrays).
-CHUNK_BYTES = 16 * 2**20
+CHUNK_BYTES = 8 * 2**20
 MIN_POINTS = 256
 
 
