@@ -198,15 +198,18 @@ def summed_precisions(
     p, n_groups, rows, d = extended.shape
     k = local.n_components
     seen = groups.available[first:last]
-    summed = np.zeros((n_groups, rows * k, d))
+    summed = None
     masked = np.empty((n_groups, d, d))  # contiguous, so that the stacked matmul runs on BLAS
     for j in range(p):
         if np.all(extended[j] == extended[j, :1]):  # a frame that does not move in this span
-            term = _frame_term(extended[j, :1], local, j)[0]  # (d + 1) K x d
-            summed += seen[:, j, None, None] * term
-            continue
-        np.multiply(np.swapaxes(extended[j, :, :d], -1, -2), seen[:, j, None, None], out=masked)
-        summed += _frame_term(extended[j], local, j, masked)
+            term = seen[:, j, None, None] * _frame_term(extended[j, :1], local, j)
+        else:
+            np.multiply(np.swapaxes(extended[j, :, :d], -1, -2), seen[:, j, None, None], out=masked)
+            term = _frame_term(extended[j], local, j, masked)
+        if summed is None:
+            summed = term
+        else:
+            summed += term
     summed = summed.reshape(n_groups, rows, k, d)
     return summed[:, :d].transpose(1, 3, 0, 2), summed[:, d].transpose(2, 0, 1)
 
