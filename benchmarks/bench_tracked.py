@@ -16,7 +16,10 @@ its data, fits, and reports its own peak resident set size (``resource.getrusage
 .ru_maxrss``: everything the process held at its peak, interpreter, numpy and the data included);
 the child's baseline RSS just before the fit is printed beside it.
 
-Run: ``python benchmarks/bench_tracked.py [--repeat 5] [--fit-iter 5]``.
+Times are the best of ``--repeat`` calls, as wall time and as CPU time of the process (on a busy
+machine the wall time includes waiting for a core; the CPU time is then the figure to compare).
+
+Run: ``python benchmarks/bench_tracked.py [--repeat 5] [--fit-iter 5] [--only ratio|scaling]``.
 Targets (2-core machine): tracked / constant EM iteration <= 3 (goal 1.5), reproduction <= 5
 (goal 2); a fit at N = 100k under 1.5 GB (goal 500 MB); N = 100k iteration <= 12x N = 10k.
 """
