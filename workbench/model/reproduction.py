@@ -10,7 +10,12 @@ import numpy as np
 from workbench.model.conditioning import Conditioner, Split, gmr_logdet, mix
 from workbench.model.data import TaskParameters
 from workbench.model.gaussian import log_normalize, product_of_gaussians, spd_logdet, spd_solve_identity
-from workbench.model.products import FrameGroups, component_products, transformed_covariances
+from workbench.model.products import (
+    FrameGroups,
+    component_moments,
+    transformed_covariances,
+    weighted_frame_covariances,
+)
 
 FUSIONS = ("components", "frames")
 COVARIANCES = ("paper", "moment")
@@ -125,18 +130,21 @@ def _components(model: GMRProblem, inputs, task, split, groups, covariance):
     importance from ``phi_i`` and each observed frame's ``A Z^Sigma A^T`` (eqs 8-10)."""
     g = groups.index
     log_prior = np.log(np.maximum(model.priors, np.finfo(float).tiny))
-    mean, precision, _ = component_products(groups, model.means, model.covariances)
-    cov = spd_solve_identity(precision)  # (U, K, d, d): Sigma_{n,i} of eq 2
+    mean, cov = component_moments(groups, model.means, model.covariances)  # (U, K, d, d): eq 2
     conditioner = Conditioner.of(mean, cov, split, "component covariance (eq 2)").take(g)
     x = inputs[:, None, :]
     phi, log_norm = log_normalize(log_prior + conditioner.log_marginal(x), axis=-1)
     out_mean, out_cov = mix(phi, conditioner.mean(x), conditioner.cond_cov, covariance)
 
-    frame_cov = transformed_covariances(groups, model.covariances)  # (U, P, K, d, d)
-    frame_cond = Conditioner.of(
-        np.zeros(frame_cov.shape[:-1]), frame_cov, split, "frame covariance (eq 10)"
-    ).cond_cov
-    per_frame = np.einsum("npk,npkde->npde", _evidence_weights(phi, model.share), frame_cond[g])
+    weights = _evidence_weights(phi, model.share)  # (T, P, K)
+    if split.inputs == (0,):  # time: eq 9 by GEMMs from the linear part of the conditional
+        per_frame = weighted_frame_covariances(groups, model.covariances, weights)
+    else:
+        frame_cov = transformed_covariances(groups, model.covariances)  # (U, P, K, d, d)
+        frame_cond = Conditioner.of(
+            np.zeros(frame_cov.shape[:-1]), frame_cov, split, "frame covariance (eq 10)"
+        ).cond_cov
+        per_frame = np.einsum("npk,npkde->npde", weights, frame_cond[g])
     importance = _importance(spd_logdet(per_frame, "frame covariance (eq 9)"), task.available)
 
     def input_log_density(points: np.ndarray) -> np.ndarray:

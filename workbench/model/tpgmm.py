@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
 from workbench.model.checks import check_spread, check_time_bins
+from workbench.model.chunks import chunk_slices, points_per_chunk
 from workbench.model.data import Demonstration, stack
 from workbench.model.evidence import (
     FramePrior,
@@ -18,13 +19,8 @@ from workbench.model.evidence import (
     weighted_frame_statistics,
 )
 from workbench.model.exceptions import ConvergenceWarning, DeadComponentWarning
-from workbench.model.gaussian import (
-    LOG_2PI,
-    inverse_cholesky,
-    log_gauss_precision,
-    logsumexp,
-)
-from workbench.model.products import FrameGroups, component_products
+from workbench.model.gaussian import LOG_2PI, inverse_cholesky, logsumexp
+from workbench.model.products import FrameGroups, LocalPrecisions, log_product_densities
 from workbench.model.regression import Regression
 
 E_STEPS = ("paper", "frames")
@@ -220,12 +216,19 @@ class TPGMM(Regression):
         return self.reg * spread
 
     # -- EM ----------------------------------------------------------------------------------
-    def fit(self, demos: Sequence[Demonstration] | Demonstration) -> TPGMM:
+    def fit(
+        self,
+        demos: Sequence[Demonstration] | Demonstration,
+        progress: Callable[[int, float], None] | None = None,
+    ) -> TPGMM:
         """Fit by EM over the available frames only (eqs 1-4). Returns ``self``.
 
         Parameters
         ----------
         demos : sequence of Demonstration, all with the same number of frames and dimension
+        progress : callable, optional
+            Called after each iteration's E-step as ``progress(iteration, log_likelihood)``
+            (iterations from 1, ``LL_k`` mean per point), e.g. to show a long fit's progress.
         """
         self._check_params()
         training = TrainingSet.from_demos(demos)
@@ -247,6 +250,8 @@ class TPGMM(Regression):
         for iteration in range(1, int(self.max_iter) + 1):
             gamma, ll = self._e_step(training, priors, means, covs)
             history.append(ll)
+            if progress is not None:
+                progress(iteration, ll)
             priors, means, covs, evidence = self._m_step(training, gamma, prior)
             if iteration > max(self.min_iter, 1) and history[-1] - history[-2] < self.tol:
                 converged = True
@@ -307,32 +312,45 @@ class TPGMM(Regression):
         return counts / counts.sum(), means, covs, evidence
 
     def _log_components(self, training: TrainingSet, means, covs) -> np.ndarray:
-        """``log N_{n,i}`` of the chosen E-step: ``(N, K)``."""
+        """``log N_{n,i}`` of the chosen E-step: ``(N, K)``, computed in chunks of points so that
+        the temporaries do not grow with N."""
+        n_points = training.n_points
+        n_frames, k, d = means.shape
+        out = np.empty((n_points, k))
+        chunks = chunk_slices(n_points, points_per_chunk(k, n_frames, d))
         if self.e_step == "paper":
-            mean, precision, logdet = component_products(training.groups, means, covs)
-            g = training.groups.index
-            return log_gauss_precision(training.data[:, None, :], mean[g], precision[g], logdet[g])
+            local = LocalPrecisions.from_model(means, covs)
+            for part in chunks:
+                out[part] = log_product_densities(
+                    training.groups, local, training.data, part.start, part.stop
+                )
+            return out
         # quadratic forms expanded around each frame's centre, so that they are two matrix
-        # products over the N points instead of N * P * K small solves
+        # products over the points instead of N * P * K small solves
         inv_chol, logdet = inverse_cholesky(covs, "local covariance Z^Sigma")
         precision = np.swapaxes(inv_chol, -1, -2) @ inv_chol  # (P, K, d, d)
-        d = means.shape[-1]
         centred_means = means - training.centre[:, None, :]
-        weighted_means = np.einsum("pkde,pke->pkd", precision, centred_means)
-        quad = (
-            training.centred_outer @ np.swapaxes(precision.reshape(*precision.shape[:2], d * d), 1, 2)
-            - 2.0 * training.centred @ np.swapaxes(weighted_means, 1, 2)
-            + np.einsum("pkd,pkd->pk", centred_means, weighted_means)[:, None, :]
-        )  # (P, N, K)
-        per_frame = -0.5 * (quad + logdet[:, None, :] + d * LOG_2PI)
-        return np.einsum("np,pnk->nk", training.available.astype(float), per_frame)
+        weighted_means = (precision @ centred_means[..., None])[..., 0]
+        flat_precision = np.swapaxes(precision.reshape(n_frames, k, d * d), 1, 2)
+        constant = (centred_means * weighted_means).sum(-1)[:, None, :] + logdet[:, None, :] + d * LOG_2PI
+        seen = training.available.astype(float)
+        for part in chunks:
+            quad = (
+                training.centred_outer[:, part] @ flat_precision
+                - 2.0 * training.centred[:, part] @ np.swapaxes(weighted_means, 1, 2)
+            )  # (P, n, K)
+            per_frame = -0.5 * (quad + constant)
+            out[part] = (seen[part].T[:, :, None] * per_frame).sum(0)
+        return out
 
     def _e_step(self, training: TrainingSet, priors, means, covs) -> tuple[np.ndarray, float]:
         """Responsibilities ``gamma (N, K)`` (eq 3) and the mean log-likelihood per point."""
         log_prior = np.log(np.maximum(priors, np.finfo(float).tiny))
-        joint = log_prior + self._log_components(training, means, covs)
+        joint = self._log_components(training, means, covs)
+        joint += log_prior
         log_norm = logsumexp(joint, axis=1, keepdims=True)
-        return np.exp(joint - log_norm), float(log_norm.mean())
+        joint -= log_norm
+        return np.exp(joint, out=joint), float(log_norm.mean())
 
     def _m_step(self, training: TrainingSet, gamma: np.ndarray, prior: FramePrior) -> tuple[np.ndarray, ...]:
         """Eq 4: priors over all points, frame statistics over ``W_j`` only (widened where the
