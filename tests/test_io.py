@@ -368,3 +368,26 @@ def test_pbdlib_text_fields_name_the_file_and_the_field(tmp_path):
     bad_task = _write_mat(tmp_path / "task.mat", data, [[frame, ("I", np.zeros(3))]], "taskParams")
     with pytest.raises(ValueError, match=r"task\.mat: field taskParams\(1\)\.p\(2\)\.A must hold"):
         io.load_pbdlib_task_params(bad_task, 10)
+
+
+def test_model_round_trip_keeps_what_the_model_knows_about_its_evidence(tmp_path):
+    # frame 1 seen only while t < 0.2: low evidence later, and time outside [0, 1] is extrapolation
+    from _two_frames import start_frame_seen_until, two_frame_demos
+
+    demos = start_frame_seen_until(two_frame_demos(seed=3), 0.2)
+    model = TPGMM(n_components=4).fit(demos)
+    assert model.evidence_share_.min() < 0.5  # the case where the saved evidence matters
+    loaded, _ = io.load_model(io.save_model(tmp_path / "m.npz", model))
+    for name in ("frame_evidence_", "evidence_share_", "data_min_", "data_max_", "reg_diagonal_"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(model, name))
+    assert loaded.min_evidence_ == model.min_evidence_ and loaded.n_live_components_ == model.n_live_components_
+    t = np.linspace(-0.5, 1.5, 60)
+    task = demos[0].task  # reproduction over the first demonstration's frames, beyond the data range
+    task = type(task)(task.A[0], task.b[0], n_steps=len(t))
+    with pytest.warns(UserWarning):
+        expected = model.reproduce(t, task)
+    with pytest.warns(UserWarning):
+        got = loaded.reproduce(t, task)
+    np.testing.assert_array_equal(got.mean, expected.mean)
+    np.testing.assert_array_equal(got.importance, expected.importance)
+    np.testing.assert_array_equal(got.log_precision, expected.log_precision)

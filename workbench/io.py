@@ -353,6 +353,13 @@ _MODEL_ARRAYS = (
     "log_likelihood_history",
     "frame_names",
 )
+_EVIDENCE_ARRAYS = (
+    "frame_evidence", "evidence_share", "min_evidence", "n_live_components", "data_min", "data_max",
+    "reg_diagonal",
+)
+"""Fitted attributes (without the trailing ``_``) saved when the model has them: what the model
+knows about its evidence, its input range and its regularisation. Older files lack them; such a
+model counts as having plenty of evidence, no input range and ``reg * I``."""
 
 
 def save_model(path: str | Path, model: TPGMM, meta: Mapping | None = None) -> Path:
@@ -395,6 +402,9 @@ def save_model(path: str | Path, model: TPGMM, meta: Mapping | None = None) -> P
         "log_likelihood_history": np.asarray(model.log_likelihood_history_, dtype=float),
         "frame_names": np.array(frame_names),
     }
+    for name in _EVIDENCE_ARRAYS:
+        if hasattr(model, name + "_"):
+            arrays[name] = np.asarray(getattr(model, name + "_"))
     sidecar = {
         "format": MODEL_FORMAT,
         "format_version": FORMAT_VERSION,
@@ -476,12 +486,38 @@ def load_model(path: str | Path) -> tuple[TPGMM, dict]:
     model.log_likelihood_history_ = np.asarray(arrays["log_likelihood_history"], dtype=float)
     model.n_frames_ = P
     model.n_features_ = d
+    _restore_evidence(model, arrays, (K, P, d), path, what)
     meta = side["meta"] if isinstance(side["meta"], dict) else {}
     meta = dict(meta)
     meta.setdefault("frame_names", list(frame_names))
     meta.setdefault("output_names", side.get("output_names", [f"x{i + 1}" for i in range(d - 1)]))
     meta.setdefault("output_units", side.get("output_units", [""] * (d - 1)))
     return model, meta
+
+
+def _restore_evidence(
+    model: TPGMM, arrays: Mapping[str, np.ndarray], sizes: tuple, path: Path, what: str
+) -> None:
+    """Set the saved evidence, input-range and regularisation attributes, checking their shapes."""
+    K, P, d = sizes
+    shapes = {
+        "frame_evidence": (K, P), "evidence_share": (K, P), "min_evidence": (), "n_live_components": (),
+        "data_min": (d,), "data_max": (d,), "reg_diagonal": (P, d),
+    }
+    for name, shape in shapes.items():
+        if name not in arrays:
+            continue
+        value = arrays[name]
+        _shape(value, shape, name, path, what)
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"{what} {path}: array {name!r} must hold finite numbers")
+        if name == "n_live_components":
+            value = int(value)
+        elif name == "min_evidence":
+            value = float(value)
+        else:
+            value = value.astype(float)
+        setattr(model, name + "_", value)
 
 
 # -- pbdlib-matlab -------------------------------------------------------------------------------
