@@ -45,6 +45,7 @@ from workbench.session.checks import (
     number,
     wrap_angle,
 )
+from workbench.session.execution import ExecutionMixin
 from workbench.session.fitting import MODEL_CACHE, FittedModel, _fit_model, demoset_key, fit_key, load_demoset
 from workbench.session.outputs import OutputsMixin, Versions
 from workbench.session.teaching import TeachingMixin
@@ -89,7 +90,7 @@ class Event:
     args: dict = field(default_factory=dict)
 
 
-class Session(OutputsMixin, TeachingMixin):
+class Session(OutputsMixin, TeachingMixin, ExecutionMixin):
     """The state of one user: dataset and task, model, frames, time; outputs computed on demand.
 
     Parameters
