@@ -60,6 +60,18 @@ def main() -> None:
     seen = np.ones(len(session.frame_names), dtype=bool)
     one, _ = best_of(lambda: [gmr.evaluate(2.5, seen) for _ in range(1000)], args.repeat)
     print(f"  one cached GMR evaluation at a single phase: {one * 1e3:.1f} us")
+    free = session.execute(dt=args.dt)
+    task = session._task_parameters(free.phase)
+    reference = session.model.reproduce(free.phase, task).mean
+    dims = list(session.task.position_dims)
+    error = np.linalg.norm(free.position[:, dims] - reference[:, dims], axis=1)
+    speed = np.linalg.norm(np.diff(reference[:, dims], axis=0), axis=1) / args.dt
+    print(
+        f"free run vs the reproduction at the same phase: position error max {error.max() * 100:.1f} cm "
+        f"(at phase {free.phase[np.argmax(error)]:.2f} s), median {np.median(error) * 100:.2f} cm, "
+        f"at the end {error[-1] * 1000:.2f} mm; reference speed max {speed.max():.2f} m/s, "
+        f"median {np.median(speed):.2f} m/s (lag 2 u / omega, omega = {free.omega:g} rad/s)"
+    )
 
 
 if __name__ == "__main__":
