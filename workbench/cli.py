@@ -1,4 +1,4 @@
-"""Command line: ``workbench serve | fit | reproduce | replay | sessions | demos``.
+"""Command line: ``workbench serve | fit | reproduce | execute | replay | sessions | demos``.
 
 Each sub-command lives in ``workbench/commands/<group>.py`` with ``register(subparsers)``, which adds
 its parsers and sets ``func`` (called with the parsed ``argparse.Namespace``, returns an exit code).
@@ -14,16 +14,17 @@ from workbench import __version__
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from workbench.commands import model, recording, serve
+    from workbench.commands import execute, model, recording, serve
 
     parser = argparse.ArgumentParser(
         prog="workbench",
-        description="TP-GMM with partially observable task frames: fit, reproduce, serve, replay.",
+        description="TP-GMM with partially observable task frames: fit, reproduce, execute, serve, replay.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     serve.register(subparsers)
     model.register(subparsers)
+    execute.register(subparsers)
     recording.register(subparsers)
     return parser
 

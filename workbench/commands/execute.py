@@ -1,0 +1,208 @@
+"""``workbench execute``: run the simulated robot with a saved model, waiting for occluded frames."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from workbench import __version__
+from workbench.commands.model import _assignment, _numbers
+
+EXECUTION_FORMAT = "workbench-execution"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``execute``."""
+    run = subparsers.add_parser(
+        "execute",
+        help="run the simulated robot; it waits while an occluded frame leaves the model unsure",
+        description="Simulate the robot executing the reproduction in wall time: the reference is "
+        "recomputed at every control step with the frames seen now, and the robot holds while the "
+        "confidence (log10 precision) at the next step is below the threshold. Writes wall_time, "
+        "phase, position, velocity, reference, confidence, waiting to an .npz (+ .json sidecar).",
+    )
+    run.add_argument("model", type=Path, help="model .npz written by `workbench fit --out`")
+    run.add_argument(
+        "--pose",
+        action="append",
+        default=[],
+        metavar="FRAME=X,Y,YAW",
+        help="frame pose in the task's units and radians (append 'deg' to YAW for degrees); "
+        "repeatable; others keep their default pose",
+    )
+    run.add_argument("--hide", action="append", default=[], metavar="FRAME", help="frame never seen")
+    run.add_argument(
+        "--occlude",
+        action="append",
+        default=[],
+        metavar="FRAME=W0,W1",
+        help="FRAME is not seen from W0 to W1 seconds of wall time (W1 'inf': never again); repeatable",
+    )
+    run.add_argument("--dt", type=float, default=0.05, help="control step in seconds (default 0.05)")
+    run.add_argument(
+        "--max-duration", type=float, help="stop an unfinished run here (s; default 3x the movement)"
+    )
+    run.add_argument(
+        "--threshold",
+        type=float,
+        help="confidence threshold on log10 |Sigma^-1| (default: the workbench's, one decade below the "
+        "least precise step with every frame seen at its default pose)",
+    )
+    run.add_argument(
+        "--dataset",
+        type=Path,
+        help="the model's dataset, for its task (default: the one the model was fitted on)",
+    )
+    run.add_argument("--out", type=Path, required=True, help="output .npz (with a .json sidecar)")
+    run.set_defaults(func=run_execute)
+
+
+def _occlusions(items: list[str], frame_names: tuple[str, ...]) -> dict[str, list[tuple[float, float]]]:
+    occlusions: dict[str, list[tuple[float, float]]] = {}
+    for item in items:
+        name, value = _assignment(item, "--occlude")
+        if name not in frame_names:
+            raise ValueError(f"--occlude: unknown frame {name!r}; frames are {list(frame_names)}")
+        start, sep, end = value.rpartition(",")
+        if sep and end.strip().lower() == "inf":
+            (w0,) = _numbers(start, 1, f"--occlude {item}")
+            w1 = math.inf
+        else:
+            w0, w1 = _numbers(value, 2, f"--occlude {item}")
+        if w1 < w0:
+            raise ValueError(f"--occlude {item}: W0 must not be after W1")
+        occlusions.setdefault(name, []).append((w0, w1))
+    return occlusions
+
+
+def _poses(args: argparse.Namespace, task) -> dict[str, tuple[float, float, float]]:
+    poses = dict(task.default_poses)
+    for item in args.pose:
+        name, value = _assignment(item, "--pose")
+        task.frame(name)  # ValueError naming the frames if unknown
+        if name not in task.movable_frames:
+            raise ValueError(f"--pose: the {name} frame is fixed at {task.default_poses[name]}")
+        x, y, yaw = _numbers(value, 3, f"--pose {item}", allow_deg_last=True)
+        if not task.in_workspace(x, y):
+            raise ValueError(f"--pose {item}: ({x:g}, {y:g}) is outside the workspace {task.workspace}")
+        poses[name] = (x, y, yaw)
+    return poses
+
+
+def _default_threshold(gmr, task, available: np.ndarray) -> float:
+    """The workbench's default: one decade below the least precise step of the default
+    reproduction (every frame seen), rounded down to a tenth."""
+    log10 = [gmr.evaluate(t, available)[1] for t in task.times()]
+    return math.floor((min(log10) - 1.0) * 10.0) / 10.0
+
+
+def run_execute(args: argparse.Namespace) -> int:
+    from workbench import io
+    from workbench.session.execution import (
+        DEFAULT_OMEGA,
+        SETTLE_FRACTION,
+        ReferenceField,
+        check_occlusions,
+        simulate,
+    )
+    from workbench.session.fitting import load_demoset
+
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise ValueError(f"--out {out}: the file name must end in .npz (a .json sidecar goes beside it)")
+    model, meta = io.load_model(args.model)
+    dataset = args.dataset if args.dataset is not None else meta.get("dataset_path")
+    time_scale = float((meta.get("dataset_meta") or {}).get("time_scale", 1.0))
+    _, demoset = load_demoset(dataset, time_scale)
+    task = demoset.task
+    if list(task.frame_names) != list(meta["frame_names"]):
+        raise ValueError(
+            f"the dataset's frames {list(task.frame_names)} are not the model's {list(meta['frame_names'])}; "
+            "give the model's dataset with --dataset"
+        )
+    poses = _poses(args, task)
+    for name in args.hide:
+        task.frame(name)
+        if name not in task.movable_frames:
+            raise ValueError(f"--hide: the {name} frame is fixed and always observed")
+    occlusions = check_occlusions(
+        _occlusions(args.occlude, task.frame_names), task.frame_names, task.movable_frames
+    )
+    frames = task.task_parameters(poses, task.times()[:1], reference_yaws=meta.get("reference_yaws") or None)
+    gmr = ReferenceField(
+        model.priors_, model.means_, model.covariances_, frames.A[0], frames.b[0], reg=model.reg
+    )
+    flags = np.array([name not in args.hide for name in task.frame_names])
+    threshold = args.threshold
+    if threshold is None:
+        default_frames = task.task_parameters(
+            task.default_poses, task.times()[:1], reference_yaws=meta.get("reference_yaws") or None
+        )
+        default_gmr = ReferenceField(
+            model.priors_, model.means_, model.covariances_, default_frames.A[0], default_frames.b[0]
+        )
+        threshold = _default_threshold(default_gmr, task, np.ones(len(flags), dtype=bool))
+    elif not math.isfinite(threshold):
+        raise ValueError(f"--threshold must be a finite number, got {threshold}")
+    outputs = np.concatenate([demo.data[:, 1:] for demo in demoset.demos])
+    extent = np.ptp(outputs, axis=0)
+    run = simulate(
+        gmr, lambda phase: flags.copy(), occlusions, frame_names=task.frame_names,
+        movable=np.array([f.movable for f in task.frames]), time_range=task.time_range, dt=args.dt,
+        max_duration=3.0 * task.duration if args.max_duration is None else args.max_duration,
+        threshold=threshold, omega=DEFAULT_OMEGA,
+        tolerance=SETTLE_FRACTION * np.where(extent > 0, extent, 1.0),
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "wb") as handle:
+        np.savez_compressed(handle, **run.arrays())
+    io.write_sidecar(out, {
+        "format": EXECUTION_FORMAT,
+        "format_version": io.FORMAT_VERSION,
+        "workbench_version": __version__,
+        "model": str(args.model),
+        "frame_names": list(task.frame_names),
+        "output_names": list(task.output_names),
+        "output_units": list(task.output_units),
+        "poses": {name: list(pose) for name, pose in poses.items()},
+        "hidden": list(args.hide),
+        "occlusions": {  # an occlusion that never ends ends at null
+            name: [[w0, w1 if math.isfinite(w1) else None] for w0, w1 in spans.tolist()]
+            for name, spans in occlusions.items()
+        },
+        "dt": run.dt,
+        "omega": run.omega,
+        "threshold": run.threshold,
+        "completed": run.completed,
+        "duration": run.duration,
+        "waits": [{"frame": name, "from": w0, "to": w1} for name, (w0, w1) in run.waits],
+        "arrays": {
+            "wall_time": "(W,) s from the start of the run",
+            "phase": "(W,) the model's time input",
+            "position": "(W, D) the robot's outputs",
+            "velocity": "(W, D)",
+            "reference": "(W, D) the command tracked from this sample on",
+            "confidence": "(W,) log10 |Sigma_hat^-1| at the next phase (-inf: no frame seen)",
+            "waiting": "(W,) bool, the robot holds from this sample on",
+        },
+    })
+    _print_execution(run, task.time_range)
+    print(f"wrote {out} and {io.sidecar_path(out).name}")
+    return 0
+
+
+def _print_execution(run, time_range: tuple[float, float]) -> None:
+    how = "completed"
+    if not run.completed:
+        how = f"stopped unfinished at phase {run.phase[-1]:.2f} of {time_range[1]:g}"
+    print(
+        f"executed in {run.duration:.2f} s of wall time ({len(run.wall_time)} control steps of "
+        f"{run.dt:g} s, threshold {run.threshold:g}): {how}"
+    )
+    if not run.waits:
+        print("  never waited")
+    for name, (w0, w1) in run.waits:
+        print(f"  waited for {name} from {w0:.2f} to {w1:.2f} s ({w1 - w0:.2f} s)")
