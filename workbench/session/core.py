@@ -45,9 +45,9 @@ from workbench.session.checks import (
     number,
     wrap_angle,
 )
-from workbench.session.execution import ExecutionMixin
 from workbench.session.fitting import MODEL_CACHE, FittedModel, _fit_model, demoset_key, fit_key, load_demoset
 from workbench.session.outputs import OutputsMixin, Versions
+from workbench.session.robot import ExecutionMixin
 from workbench.session.teaching import TeachingMixin
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.task import Task
@@ -68,6 +68,8 @@ OPERATIONS = (
     "set_confidence_threshold",
     "add_demonstration",
     "remove_demonstration",
+    "start_robot",
+    "stop_robot",
 )
 """Names of the operations :meth:`Session.apply` dispatches (the event names)."""
 

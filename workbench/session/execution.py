@@ -54,10 +54,10 @@ __all__ = [
     "DEFAULT_OMEGA",
     "MAX_CONTROL_STEPS",
     "Execution",
-    "ExecutionMixin",
     "ReferenceField",
     "RobotStepper",
     "check_occlusions",
+    "positive",
     "simulate",
     "step_response",
 ]
@@ -262,7 +262,7 @@ class RobotStepper:
     ) -> None:
         self.gmr = gmr
         self.time_range = (float(time_range[0]), float(time_range[1]))
-        self.dt, self.omega = _positive(dt, "dt"), _positive(omega, "omega")
+        self.dt, self.omega = positive(dt, "dt"), positive(omega, "omega")
         self.threshold = float(threshold)
         self.tolerance = np.asarray(tolerance, dtype=float)
         self.frame_names, self.movable = tuple(frame_names), np.asarray(movable, dtype=bool)
@@ -467,8 +467,8 @@ def simulate(
     ``observed_at(phase) -> (P,)`` bool is the session's availability (flags and windows);
     ``occlusions`` (from :func:`check_occlusions`) removes frames in wall-time intervals.
     """
-    dt = _positive(dt, "dt")
-    max_duration = _positive(max_duration, "max_duration")
+    dt = positive(dt, "dt")
+    max_duration = positive(max_duration, "max_duration")
     last_step = round(max_duration / dt)
     if last_step > MAX_CONTROL_STEPS:
         raise ValueError(
@@ -496,91 +496,10 @@ def simulate(
     return stepper.result()
 
 
-def _positive(value: Any, what: str) -> float:
+def positive(value: Any, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         raise ValueError(f"{what} must be a positive number of seconds, got {value!r}")
     value = float(value)
     if not (math.isfinite(value) and value > 0.0):
         raise ValueError(f"{what} must be a finite positive number, got {value!r}")
     return value
-
-
-class ExecutionMixin:
-    """:meth:`execute` for :class:`workbench.session.core.Session` (state lives there)."""
-
-    def reference_field(self) -> ReferenceField:
-        """The GMR of the current model and frame poses at single phases (for a robot run)."""
-        with self._lock:
-            model, settings = self._model, self._settings
-            frames = self._task_parameters(self._t[:1])
-        return ReferenceField(
-            model.priors_, model.means_, model.covariances_, frames.A[0], frames.b[0],
-            fusion=settings["fusion"], covariance=settings["covariance"], reg=model.reg,
-        )
-
-    def observed_at(self) -> Callable[[float], np.ndarray]:
-        """``available(phase) -> (P,)`` bool of the current flags and windows (a snapshot)."""
-        with self._lock:
-            names = self.frame_names
-            flags = np.array([self._observed[n] or n not in self.movable_frames for n in names])
-            windows = np.array([self._windows[n] for n in names], dtype=float)
-        fixed = np.array([n not in self.movable_frames for n in names])
-
-        def available(phase: float) -> np.ndarray:
-            inside = (windows[:, 0] <= phase) & (phase <= windows[:, 1])
-            return flags & (inside | fixed)
-
-        return available
-
-    def settle_tolerance(self) -> np.ndarray:
-        """``(D,)``: :data:`SETTLE_FRACTION` of the demonstrations' extent in each output."""
-        outputs = np.concatenate([demo.data[:, 1:] for demo in self.demoset.demos])
-        extent = np.ptp(outputs, axis=0)
-        return SETTLE_FRACTION * np.where(extent > 0, extent, 1.0)
-
-    def execute(
-        self,
-        occlusions: Mapping[str, Sequence[Sequence[float]]] | None = None,
-        dt: float = 0.05,
-        max_duration: float | None = None,
-        omega: float = DEFAULT_OMEGA,
-        tolerance: Sequence[float] | None = None,
-    ) -> Execution:
-        """Simulate the robot executing the current reproduction, waiting where the model is
-        not confident (see :mod:`workbench.session.execution`).
-
-        Parameters
-        ----------
-        occlusions : mapping frame -> list of (w0, w1)
-            Wall-clock intervals (s from the start of the run, closed; ``w1`` may be ``inf``) in
-            which the frame is not seen, on top of the session's observed flags and windows.
-        dt : control step (s)
-        max_duration : wall time at which an unfinished run stops (default 3x the task's duration)
-        omega : natural frequency of the tracking spring-damper (rad/s)
-        tolerance : (D,) settling tolerance per output (default :meth:`settle_tolerance`)
-
-        Returns
-        -------
-        Execution. A computation: no state changes and no event is emitted.
-        """
-        dt = _positive(dt, "dt")
-        max_duration = 3.0 * self.task.duration if max_duration is None else _positive(
-            max_duration, "max_duration"
-        )
-        checked = check_occlusions(occlusions, self.frame_names, self.movable_frames)
-        if tolerance is None:
-            tol = self.settle_tolerance()
-        else:
-            tol = np.asarray(tolerance, dtype=float)
-            n_outputs = len(self.task.output_names)
-            if tol.shape != (n_outputs,) or not np.all(np.isfinite(tol) & (tol > 0)):
-                raise ValueError(f"tolerance must be {n_outputs} positive numbers, got {tolerance!r}")
-        with self._lock:
-            gmr, observed, threshold = self.reference_field(), self.observed_at(), self._threshold
-        return simulate(
-            gmr, observed, checked, frame_names=self.frame_names,
-            movable=np.array([n in self.movable_frames for n in self.frame_names]),
-            time_range=self.task.time_range, dt=dt, max_duration=max_duration,
-            threshold=threshold, omega=omega, tolerance=tol,
-        )
-

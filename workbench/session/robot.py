@@ -1,0 +1,328 @@
+"""Robot runs of a Session: :meth:`~ExecutionMixin.execute` (a computation), and a live run fed
+the Session's state one control step at a time (the browser's), recorded as ``start_robot`` /
+``stop_robot`` events whose record replay rebuilds exactly.
+
+The live run reads the frames *as they are now* at every step -- the observed flags (unticking a
+frame occludes it from that moment), the windows, the poses (moving a frame changes the reference
+from then on) and the threshold -- and remembers at which step each of them changed. That
+schedule, with ``dt`` and ``omega``, is the run's record; :func:`rebuild` feeds it to a fresh
+:class:`~workbench.session.execution.RobotStepper` and gets the same :class:`Execution`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from workbench.session.execution import (
+    DEFAULT_OMEGA,
+    SETTLE_FRACTION,
+    Execution,
+    ReferenceField,
+    RobotStepper,
+    check_occlusions,
+    positive,
+    simulate,
+)
+
+__all__ = ["STATE_KEYS", "ExecutionMixin", "LiveRun", "rebuild", "waiting_status"]
+
+STATE_KEYS = ("poses", "observed", "windows", "threshold")
+"""What a run reads from the Session at every step."""
+
+
+def availability(
+    frame_names: Sequence[str], fixed: Sequence[str], observed: Mapping[str, bool], windows: Mapping
+) -> Callable[[float], np.ndarray]:
+    """``available(phase) -> (P,)`` bool of observed flags and windows (fixed frames always)."""
+    always = np.array([name in fixed for name in frame_names])
+    flags = np.array([bool(observed[name]) for name in frame_names]) | always
+    spans = np.array([windows[name] for name in frame_names], dtype=float)
+
+    def available(phase: float) -> np.ndarray:
+        return flags & (always | ((spans[:, 0] <= phase) & (phase <= spans[:, 1])))
+
+    return available
+
+
+def _changes(old: Mapping[str, Any] | None, new: Mapping[str, Any]) -> dict[str, Any]:
+    """The parts of state ``new`` that differ from ``old`` (all of it when ``old`` is None), as
+    JSON-ready values: per-frame entries only for the frames that changed."""
+    out: dict[str, Any] = {}
+    for key in STATE_KEYS:
+        value = new[key]
+        if key == "threshold":
+            if old is None or old[key] != value:
+                out[key] = float(value)
+            continue
+        changed = {
+            name: (list(v) if isinstance(v, tuple | list) else bool(v))
+            for name, v in value.items()
+            if old is None or old[key].get(name) != v
+        }
+        if changed:
+            out[key] = changed
+    return out
+
+
+class LiveRun:
+    """A robot run over a Session, advanced with :meth:`step` (one control step each call).
+
+    Parameters
+    ----------
+    session : the Session (its model, settings and task are used; its state is read per step)
+    dt : control step (s);  omega : the spring-damper's natural frequency (rad/s)
+    state : the Session's state at the start (default: read now); see :data:`STATE_KEYS`
+    """
+
+    def __init__(
+        self, session: Any, dt: float = 0.05, omega: float = DEFAULT_OMEGA, state: Mapping | None = None
+    ) -> None:
+        self.session = session
+        self.state = dict(session.robot_state() if state is None else state)
+        self.schedule: list[list] = [[0, _changes(None, self.state)]]
+        self._poses = dict(self.state["poses"])
+        task = session.task
+        self._available = availability(
+            task.frame_names, task.fixed_frames, self.state["observed"], self.state["windows"]
+        )
+        self.stepper = RobotStepper(
+            session.reference_field(self._poses), self._available(task.time_range[0]),
+            task.time_range, dt, self.state["threshold"], omega, session.settle_tolerance(),
+            task.frame_names, np.array([f.movable for f in task.frames]),
+        )
+
+    @property
+    def finished(self) -> bool:
+        return self.stepper.finished
+
+    def step(self, state: Mapping | None = None, end: bool = False) -> bool:
+        """One control step with the Session's ``state`` now (default: read it); ``end`` stops
+        the run after this sample. Returns True while the run goes on."""
+        state = dict(self.session.robot_state() if state is None else state)
+        changes = _changes(self.state, state)
+        if changes:
+            self._apply(changes)
+            self.state = state
+            self.schedule.append([self.stepper.steps, changes])
+        return self.stepper.step(self._available, end=end)
+
+    def _apply(self, changes: Mapping[str, Any]) -> None:
+        task = self.session.task
+        observed = {**self.state["observed"], **changes.get("observed", {})}
+        windows = {**self.state["windows"], **{n: tuple(w) for n, w in changes.get("windows", {}).items()}}
+        self._available = availability(task.frame_names, task.fixed_frames, observed, windows)
+        if "poses" in changes:
+            self._poses.update({n: tuple(p) for n, p in changes["poses"].items()})
+            self.stepper.gmr = self.session.reference_field(self._poses)
+        if "threshold" in changes:
+            self.stepper.threshold = float(changes["threshold"])
+
+    def result(self) -> Execution:
+        return self.stepper.result()
+
+    def record(self) -> dict:
+        """The ``stop_robot`` event's arguments: everything :func:`rebuild` needs."""
+        return {
+            "dt": self.stepper.dt,
+            "omega": self.stepper.omega,
+            "steps": self.stepper.steps,
+            "completed": self.stepper.completed,
+            "schedule": [[step, dict(changes)] for step, changes in self.schedule],
+        }
+
+    def status(self) -> str:
+        """A status line: running, waiting for a frame, completed or stopped."""
+        stepper = self.stepper
+        if stepper.steps == 0:
+            return "Robot: starting."
+        if stepper.completed:
+            return f"Robot: completed in {stepper.wall_time - stepper.dt:.2f} s."
+        waiting = waiting_status(stepper)
+        if stepper.finished:
+            return f"Robot: stopped at phase {stepper.samples['phase'][-1]:.2f} s" + (
+                f" ({waiting})." if waiting else "."
+            )
+        if waiting:
+            return f"Robot: {waiting}"
+        return f"Robot: running, phase {stepper.samples['phase'][-1]:.2f} s at {stepper.wall_time:.2f} s."
+
+
+def waiting_status(stepper: RobotStepper) -> str | None:
+    """``"waiting for dust_1: 10.6 < 10.9"`` while the robot holds (None otherwise)."""
+    if not stepper.waiting:
+        return None
+    frames = " and ".join(stepper.awaited[-1]) or "a frame"
+    confidence = stepper.last_confidence
+    shown = "no frame seen" if not math.isfinite(confidence) else f"{confidence:.1f}"
+    return f"waiting for {frames}: {shown} < {stepper.threshold:.1f}"
+
+
+def rebuild(session: Any, state: Mapping, record: Mapping) -> Execution:
+    """The :class:`Execution` of a recorded run: ``state`` is the Session's at the run's start,
+    ``record`` the ``stop_robot`` event's arguments (:meth:`LiveRun.record`)."""
+    schedule = record["schedule"]
+    run = LiveRun(session, record["dt"], record["omega"], state=_merged(None, schedule[0][1]))
+    changes_at = {int(step): changes for step, changes in schedule[1:]}
+    for k in range(int(record["steps"])):
+        current = run.state
+        if k in changes_at:
+            current = _merged(run.state, changes_at[k])
+        if not run.step(current, end=k == int(record["steps"]) - 1):
+            break
+    return run.result()
+
+
+def _merged(state: Mapping | None, changes: Mapping) -> dict:
+    """``state`` with ``changes`` (JSON lists back to tuples) applied."""
+    out: dict[str, Any] = {k: dict(v) if isinstance(v, dict) else v for k, v in (state or {}).items()}
+    for key, value in changes.items():
+        if key == "threshold":
+            out[key] = float(value)
+        elif key == "observed":
+            out.setdefault(key, {}).update({n: bool(v) for n, v in value.items()})
+        else:
+            out.setdefault(key, {}).update({n: tuple(float(x) for x in v) for n, v in value.items()})
+    return out
+
+
+class ExecutionMixin:
+    """Robot runs for :class:`workbench.session.core.Session` (the state lives there):
+    :meth:`execute` (a computation) and the ``start_robot`` / ``stop_robot`` operations that
+    record a live run (:mod:`workbench.session.live_run`) in the event log."""
+
+    last_execution: Execution | None = None
+    """The run of the last ``stop_robot`` event, rebuilt from its record (replay gets it too)."""
+
+    def reference_field(self, poses: Mapping[str, Sequence[float]] | None = None) -> ReferenceField:
+        """The GMR of the current model at single phases, for the frames at ``poses`` (default:
+        their current poses)."""
+        with self._lock:
+            model, settings = self._model, self._settings
+            poses = self._poses if poses is None else poses
+            frames = self.task.task_parameters(poses, self._t[:1], reference_yaws=self._reference_yaws)
+        return ReferenceField(
+            model.priors_, model.means_, model.covariances_, frames.A[0], frames.b[0],
+            fusion=settings["fusion"], covariance=settings["covariance"], reg=model.reg,
+        )
+
+    def robot_state(self) -> dict[str, Any]:
+        """What a robot run reads from the Session at every step: poses, observed flags,
+        windows and the confidence threshold (a consistent snapshot)."""
+        with self._lock:
+            return {
+                "poses": dict(self._poses),
+                "observed": dict(self._observed),
+                "windows": dict(self._windows),
+                "threshold": float(self._threshold),
+            }
+
+    def observed_at(self) -> Callable[[float], np.ndarray]:
+        """``available(phase) -> (P,)`` bool of the current flags and windows (a snapshot)."""
+        state = self.robot_state()
+        return availability(self.frame_names, self.task.fixed_frames, state["observed"], state["windows"])
+
+    def settle_tolerance(self) -> np.ndarray:
+        """``(D,)``: :data:`SETTLE_FRACTION` of the demonstrations' extent in each output."""
+        outputs = np.concatenate([demo.data[:, 1:] for demo in self.demoset.demos])
+        extent = np.ptp(outputs, axis=0)
+        return SETTLE_FRACTION * np.where(extent > 0, extent, 1.0)
+
+    def execute(
+        self,
+        occlusions: Mapping[str, Sequence[Sequence[float]]] | None = None,
+        dt: float = 0.05,
+        max_duration: float | None = None,
+        omega: float = DEFAULT_OMEGA,
+        tolerance: Sequence[float] | None = None,
+    ) -> Execution:
+        """Simulate the robot executing the current reproduction, waiting where the model is
+        not confident (see :mod:`workbench.session.execution`).
+
+        Parameters
+        ----------
+        occlusions : mapping frame -> list of (w0, w1)
+            Wall-clock intervals (s from the start of the run, closed; ``w1`` may be ``inf``) in
+            which the frame is not seen, on top of the session's observed flags and windows.
+        dt : control step (s)
+        max_duration : wall time at which an unfinished run stops (default 3x the task's duration)
+        omega : natural frequency of the tracking spring-damper (rad/s)
+        tolerance : (D,) settling tolerance per output (default :meth:`settle_tolerance`)
+
+        Returns
+        -------
+        Execution. A computation: no state changes and no event is emitted.
+        """
+        dt = positive(dt, "dt")
+        max_duration = 3.0 * self.task.duration if max_duration is None else positive(
+            max_duration, "max_duration"
+        )
+        checked = check_occlusions(occlusions, self.frame_names, self.movable_frames)
+        if tolerance is None:
+            tol = self.settle_tolerance()
+        else:
+            tol = np.asarray(tolerance, dtype=float)
+            n_outputs = len(self.task.output_names)
+            if tol.shape != (n_outputs,) or not np.all(np.isfinite(tol) & (tol > 0)):
+                raise ValueError(f"tolerance must be {n_outputs} positive numbers, got {tolerance!r}")
+        with self._lock:
+            gmr, observed, threshold = self.reference_field(), self.observed_at(), self._threshold
+        return simulate(
+            gmr, observed, checked, frame_names=self.frame_names,
+            movable=np.array([n in self.movable_frames for n in self.frame_names]),
+            time_range=self.task.time_range, dt=dt, max_duration=max_duration,
+            threshold=threshold, omega=omega, tolerance=tol,
+        )
+
+    def start_robot(self, dt: float = 0.05, omega: float = DEFAULT_OMEGA) -> None:
+        """Record the start of a live robot run (the state now is its start; no state changes)."""
+        dt, omega = positive(dt, "dt"), positive(omega, "omega")
+        with self._lock:
+            self._robot_start = self.robot_state()
+            self._emit("start_robot", {"dt": dt, "omega": omega})
+
+    def stop_robot(
+        self, dt: float, omega: float, steps: int, completed: bool, schedule: Sequence
+    ) -> None:
+        """Record the end of the live run started by the last ``start_robot``: its control
+        ``steps``, whether it ``completed`` and the ``schedule`` of the state it read
+        (:meth:`workbench.session.live_run.LiveRun.record`). The run is rebuilt from them into
+        :attr:`last_execution`; a record that does not rebuild is refused."""
+        with self._lock:
+            start = getattr(self, "_robot_start", None)
+            if start is None:
+                raise ValueError("stop_robot without a start_robot: no robot run is going on")
+            record = _check_record(dt, omega, steps, completed, schedule)
+            run = rebuild(self, start, record)
+            if len(run.wall_time) != record["steps"] or run.completed != record["completed"]:
+                raise ValueError(
+                    f"the robot run record does not rebuild: {len(run.wall_time)} steps "
+                    f"(completed {run.completed}) instead of {record['steps']} ({record['completed']})"
+                )
+            self._robot_start = None
+            self.last_execution = run
+            self._emit("stop_robot", record)
+
+
+def _check_record(dt: Any, omega: Any, steps: Any, completed: Any, schedule: Any) -> dict:
+    """A validated ``stop_robot`` record (JSON-ready), or ``ValueError``."""
+    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
+        raise ValueError(f"stop_robot: steps must be a positive integer, got {steps!r}")
+    if not isinstance(completed, bool | np.bool_):
+        raise ValueError(f"stop_robot: completed must be True or False, got {completed!r}")
+    ok = isinstance(schedule, Sequence) and len(schedule) >= 1 and all(
+        isinstance(item, Sequence) and len(item) == 2 and isinstance(item[0], int)
+        and isinstance(item[1], Mapping) for item in schedule
+    )
+    if not ok or schedule[0][0] != 0:
+        raise ValueError(
+            "stop_robot: schedule must be a list of [step, changes] starting at step 0, "
+            f"got {schedule!r}"
+        )
+    return {
+        "dt": positive(dt, "dt"), "omega": positive(omega, "omega"), "steps": int(steps),
+        "completed": bool(completed), "schedule": [[int(k), dict(c)] for k, c in schedule],
+    }
