@@ -35,6 +35,7 @@ from workbench.server.panels.model import ModelPanel, bic_range_note
 from workbench.server.panels.overlays import OverlaysPanel
 from workbench.server.panels.playback import PLAY_PERIOD, PlaybackPanel
 from workbench.server.panels.plots import PlotsPanel
+from workbench.server.panels.robot import RobotPanel
 from workbench.server.scene import FADED_OPACITY, Scene
 from workbench.session import Session
 
@@ -59,7 +60,7 @@ class ClientView:
     Attributes
     ----------
     scene : :class:`~workbench.server.scene.Scene`
-    playback, plots, frames, model, confidence, overlays : the panels
+    playback, plots, frames, model, confidence, overlays, robot : the panels
         (:mod:`workbench.server.panels`), in the order they are shown
     panels : all panels in that order (the render loop draws each)
     """
@@ -96,8 +97,10 @@ class ClientView:
             self.model = ModelPanel(self)
             self.confidence = ConfidencePanel(self)
             self.overlays = OverlaysPanel(self)
+            self.robot = RobotPanel(self)
         self.panels = [
             self.playback, self.plots, self.frames, self.model, self.confidence, self.overlays,
+            self.robot,
         ]
         self._unsubscribe = session.subscribe(self._on_session_event)
         self.render()
@@ -130,6 +133,7 @@ class ClientView:
         """Stop playback, a take, the worker and the background thread (the client is gone)."""
         self._closed.set()
         self.playback.stop()
+        self.robot.stop()
         self._unsubscribe()
         self._worker.close()
         self._background.shutdown(wait=False, cancel_futures=True)

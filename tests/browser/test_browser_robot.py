@@ -1,0 +1,54 @@
+"""Run robot in the browser: untick a dust area during the run, the robot waits for it, tick it
+again, the run finishes; the run is in events.jsonl."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+from browser_driver import WorkbenchPage, wait_until
+
+pytestmark = pytest.mark.browser
+
+RUN_TIMEOUT = 90.0  # the run takes ~15 s of wall clock plus the wait; generous on a busy machine
+WAITING = re.compile(r"Robot: waiting for dust_1: (\d+\.\d) < (\d+\.\d)")
+_POSITION_JS = "(name) => window.__viserMutable.nodeRefFromName[name].position.toArray()"
+
+
+def test_the_robot_waits_for_an_unticked_frame_and_finishes_once_it_is_seen(tab: WorkbenchPage) -> None:
+    box = tab.checkbox("dust_1", "observed")
+    tab.click("Robot", "Run robot")
+    tab.wait_event("start_robot")
+    box.uncheck()  # well before the phase where dust_1 matters (it gates from ~1.6 s to ~4 s)
+    tab.wait_event("set_observed", lambda a: a == {"name": "dust_1", "flag": False})
+
+    status = wait_until(lambda: WAITING.search(tab.status()), "the waiting status", RUN_TIMEOUT)
+    confidence, threshold = (float(v) for v in status.groups())
+    assert confidence < threshold
+    # while it waits the broom holds still and the phase stays put
+    tool = np.array(tab.page.evaluate(_POSITION_JS, "/broom"))
+    tab.page.wait_for_timeout(1000)
+    assert WAITING.search(tab.status()), "the robot stopped waiting with dust_1 still unticked"
+    np.testing.assert_allclose(tab.page.evaluate(_POSITION_JS, "/broom"), tool, atol=1e-4)
+    phase = tab.plot("Robot: phase")
+    assert phase is not None
+    labels = phase["labels"]
+    waiting = phase["data"][labels.index("waiting")]
+    assert waiting.max() == 1.0  # the waiting interval is shaded
+
+    box.check()
+    wait_until(lambda: "Robot: completed in" in tab.status(), "the run to finish", RUN_TIMEOUT)
+    stop = tab.wait_event("stop_robot")["args"]
+    assert stop["completed"] is True
+    names = [e["name"] for e in tab.events()]
+    assert names[names.index("start_robot"):] == [
+        "start_robot", "set_observed", "set_observed", "stop_robot"
+    ]
+    toggles = [step for step, changes in stop["schedule"] if "observed" in changes]
+    assert len(toggles) == 3 and toggles[0] == 0  # the start state, the untick, the tick
+    path = tab.page.evaluate(
+        "(name) => Array.from(window.__viserSceneTree.getState()[name].message.props.points)",
+        "/robot/path",
+    )
+    assert len(path) == 6 * (stop["steps"] - 1)  # one segment per control step, drawn

@@ -1,0 +1,206 @@
+"""Robot panel: "Run robot" plays a simulated execution live, in wall-clock time.
+
+The run (:class:`workbench.session.robot.LiveRun`) is stepped on a thread, one control step per
+``dt`` of wall-clock time, reading the Session as it is at that moment: unticking a frame's
+"observed" occludes it from then on, ticking it again ends the occlusion, moving a frame changes
+the reference. The tool moves as the simulated robot, its executed path is drawn beside the
+reference, the status line says which frame it waits for and the confidence against the
+threshold, and two plots show the phase and the confidence over wall time with the waiting
+intervals shaded. The run is recorded as ``start_robot`` / ``stop_robot`` events.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time as _time
+from typing import Any
+
+import numpy as np
+import viser
+
+from workbench.server import geometry
+from workbench.server.geometry import css
+from workbench.server.panels import Drawn
+from workbench.server.plots import GATE_COLOR, MARKER_COLOR, with_marker
+from workbench.session.execution import DEFAULT_OMEGA, Execution
+from workbench.session.robot import LiveRun
+
+log = logging.getLogger(__name__)
+
+CONTROL_STEP = 0.05
+"""Control step of a live run (s of wall time)."""
+PATH_COLOR = (30, 110, 230)
+PHASE_TITLE = "Robot: phase over wall time (waiting shaded)"
+CONFIDENCE_TITLE = "Robot: log10 precision at the next step"
+PLOT_PADDING = (12, 24, 0, 0)
+PLOT_LEGEND = {"live": False}
+
+
+class RobotPanel:
+    """Run robot / Stop, the run's status and plots; the executed path in the scene."""
+
+    def __init__(self, view: Any) -> None:
+        gui = view.client.gui
+        self.view = view
+        self._drawn = Drawn()
+        self._lock = threading.Lock()  # guards self.run between the run thread and draws
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.run: LiveRun | None = None
+        self.status_text = "Robot: idle."
+        with gui.add_folder("Robot"):
+            self.run_button = gui.add_button("Run robot", icon=viser.Icon.PLAYER_PLAY)
+            self.run_button.on_click(view.guarded(self._on_run))
+            self.stop_button = gui.add_button("Stop robot", icon=viser.Icon.PLAYER_STOP, disabled=True)
+            self.stop_button.on_click(view.guarded(lambda _e: self.stop()))
+            self.info = gui.add_markdown(self.status_text)
+            phase, confidence = run_plots(_placeholder(view.session), view.session.task.time_range)
+            self.phase_plot = gui.add_uplot(
+                phase[0], phase[1], scales=phase[2], title=PHASE_TITLE, aspect=1.6,
+                padding=PLOT_PADDING, legend=PLOT_LEGEND, visible=False,
+            )
+            self.confidence_plot = gui.add_uplot(
+                confidence[0], confidence[1], scales=confidence[2], title=CONFIDENCE_TITLE,
+                aspect=1.6, padding=PLOT_PADDING, legend=PLOT_LEGEND, visible=False,
+            )
+        self.path = view.scene.api.add_line_segments(
+            "/robot/path", np.zeros((1, 2, 3)), colors=PATH_COLOR, thickness=0.006, visible=False
+        )
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def stop(self) -> None:
+        """End the run (it records its last sample and the stop event); wait for its thread."""
+        self._stop.set()
+        thread = self._thread
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(timeout=5.0)
+
+    def _on_run(self, _event: Any) -> None:
+        if self.running:
+            return
+        s = self.view.session
+        run = LiveRun(s, CONTROL_STEP, DEFAULT_OMEGA)  # ValueError (refused) leaves nothing started
+        s.start_robot(dt=CONTROL_STEP, omega=DEFAULT_OMEGA)
+        with self._lock:
+            self.run = run
+        self._stop.clear()
+        self.run_button.disabled, self.stop_button.disabled = True, False
+        self._thread = threading.Thread(target=self._loop, args=(run,), name="workbench-robot", daemon=True)
+        self._thread.start()
+
+    def _loop(self, run: LiveRun) -> None:
+        """One control step per ``dt`` of wall-clock time until the run ends or is stopped."""
+        view, s = self.view, self.view.session
+        model_key = (s.versions.dataset, s.versions.model)
+        tick = _time.monotonic()
+        reason = None
+        try:
+            while True:
+                closed = view.closed
+                stopping = self._stop.is_set() or closed
+                if (s.versions.dataset, s.versions.model) != model_key:
+                    stopping, reason = True, "the model changed"
+                with self._lock:
+                    going = run.step(end=stopping)
+                self._set_status(run, reason)
+                if closed:
+                    break
+                view.request_render()
+                if not going:
+                    break
+                tick += run.stepper.dt
+                self._stop.wait(max(0.0, tick - _time.monotonic()))
+            s.stop_robot(**run.record())
+        except ValueError as error:
+            view.refuse(str(error))
+        except Exception as error:  # never take the client down
+            log.exception("robot run failed")
+            view.refuse(f"internal error: {error!r}")
+        finally:
+            if not view.closed:
+                self.run_button.disabled, self.stop_button.disabled = False, True
+                view.request_render()
+
+    def _set_status(self, run: LiveRun, reason: str | None) -> None:
+        status = run.status()
+        if reason:
+            status = f"{status} ({reason})"
+        if status != self.status_text:
+            self.status_text = status
+            self.view.set_status(status)
+
+    def draw(self, view: Any, force: bool) -> None:
+        with self._lock:
+            run = self.run
+            if run is None:
+                return
+            result = run.result()
+            finished = run.finished
+        if len(result.wall_time) == 0:
+            return
+        if not finished or force:
+            view.scene.draw_tool(result.position[-1])
+        if not self._drawn.changed("run", (id(run), len(result.wall_time), finished), force):
+            return
+        self.info.content = self.status_text
+        positions = view.scene.positions(result.position)
+        if len(positions) >= 2:
+            self.path.points = geometry.polyline_segments(positions)
+            self.path.visible = True
+        phase, confidence = run_plots(result, view.session.task.time_range)
+        self.phase_plot.data, self.confidence_plot.data = phase[0], confidence[0]
+        self.phase_plot.visible = self.confidence_plot.visible = True
+
+
+def run_plots(run: Execution, time_range: tuple[float, float]) -> tuple[tuple, tuple]:
+    """uPlot ``(data, series, scales)`` of the phase and of the confidence over wall time, the
+    waiting samples shaded and the current sample marked."""
+    wall = run.wall_time if len(run.wall_time) > 1 else np.array([0.0, run.dt])
+    pad = len(wall) - len(run.wall_time)
+    phase = np.concatenate([run.phase, run.phase[-1:]] if pad else [run.phase])
+    waiting = np.concatenate([run.waiting, run.waiting[-1:]] if pad else [run.waiting]).astype(float)
+    floor = run.threshold - 3.0  # a frameless step (-inf) is drawn at the bottom
+    confidence = np.concatenate([run.confidence, run.confidence[-1:]] if pad else [run.confidence])
+    confidence = np.where(np.isfinite(confidence), confidence, floor)
+    now = float(wall[-1])
+    phase_data = with_marker(wall, [phase, waiting], now)
+    confidence_data = with_marker(
+        wall, [confidence, np.full(len(wall), run.threshold), waiting], now
+    )
+    waiting_series = {
+        "label": "waiting", "stroke": css(GATE_COLOR, 0.0), "fill": css(GATE_COLOR, 0.18),
+        "scale": "marker", "points": {"show": False},
+    }
+    marker = {"label": "now", "stroke": css(MARKER_COLOR), "width": 2, "scale": "marker",
+              "points": {"show": False}}
+    phase_series = (
+        {"label": "wall time [s]"},
+        {"label": "phase [s]", "stroke": css(PATH_COLOR), "width": 2, "points": {"show": False}},
+        waiting_series, marker,
+    )
+    confidence_series = (
+        {"label": "wall time [s]"},
+        {"label": "log10 precision", "stroke": css((0, 0, 0)), "width": 2, "points": {"show": False}},
+        {"label": "threshold", "stroke": css(GATE_COLOR), "width": 1, "dash": (6.0, 4.0),
+         "points": {"show": False}},
+        waiting_series, marker,
+    )
+    t0, t1 = time_range
+    scales = {"x": {"time": False}, "marker": {"range": (0.0, 1.0)}}
+    phase_scales = {**scales, "y": {"range": (float(t0), float(t1))}}
+    return (phase_data, phase_series, phase_scales), (confidence_data, confidence_series, scales)
+
+
+def _placeholder(session: Any) -> Execution:
+    """A one-sample run at the start (the plots' shape before the first run; they are hidden)."""
+    zeros = np.zeros((1, len(session.task.output_names)))
+    return Execution(
+        wall_time=np.zeros(1), phase=np.array([session.task.time_range[0]]), position=zeros,
+        velocity=zeros, reference=zeros, confidence=np.array([session.confidence_threshold]),
+        waiting=np.zeros(1, dtype=bool), completed=False, waits=[],
+        threshold=session.confidence_threshold, dt=CONTROL_STEP, omega=DEFAULT_OMEGA,
+    )
