@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from rerun.chunk import RrdReader
 
 from workbench.recording import record, replay, stop_recording
 from workbench.session import Session
@@ -107,6 +108,31 @@ def test_replay_rebuilds_a_browser_run(session: Session, tmp_path) -> None:
     for name, value in live.arrays().items():
         np.testing.assert_array_equal(getattr(replayed.last_execution, name), value, err_msg=name)
     assert replayed.observed == session.observed
+
+
+def scalar_rows(path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    """(wall_time stamps in s, values) of a scalar entity of an .rrd, read with rerun's reader."""
+    reader = RrdReader(path)
+    stamps, values = [], []
+    for chunk in reader.stream(store=reader.recordings()[0]).to_chunks():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        column = next(n for n in batch.schema.names if n.endswith("Scalars:scalars"))
+        stamps.append(batch.column("wall_time").to_numpy().astype("int64") / 1e9)
+        values.extend(v[0] for v in batch.column(column).to_pylist())
+    return np.concatenate(stamps), np.array(values)
+
+
+def test_the_run_is_in_the_rrd_on_the_wall_time_timeline(session: Session, tmp_path) -> None:
+    folder = record(session, sessions_dir=tmp_path, rrd=True, threaded=False)
+    live = drive(session, dust_area(session)).result()
+    stop_recording(folder)
+    stamps, phase = scalar_rows(folder / "session.rrd", "/robot/phase")
+    np.testing.assert_allclose(phase, live.phase)
+    np.testing.assert_allclose(np.diff(stamps), DT, atol=1e-6)  # one row per control step
+    _, waiting = scalar_rows(folder / "session.rrd", "/robot/waiting")
+    np.testing.assert_array_equal(waiting, live.waiting.astype(float))
 
 
 @pytest.mark.parametrize(

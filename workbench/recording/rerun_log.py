@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from workbench.io import to_json
+from workbench.recording.robot_log import log_execution
 from workbench.recording.snapshot import Snapshot, positions
 from workbench.tasks.dust import FRAME_COLORS, TABLE_HEIGHT
 
@@ -179,6 +180,8 @@ class RerunLogger:
             t = self._rep_t[[0, -1]]
             self._series("plots/precision/threshold", snap.seq, np.full(2, snap.threshold), t)
         self._log_cursor(snap)
+        if snap.execution is not None:
+            log_execution(rr, rec, snap.execution, snap.seq, snap.time)
 
     def _series(self, path: str, seq: int, values: np.ndarray, t: np.ndarray | None = None) -> None:
         """Scalars over the reproduction time axis, one batch (``send_columns``)."""

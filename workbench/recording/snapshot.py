@@ -44,6 +44,7 @@ class Snapshot:
     gate: np.ndarray | None = None
     model_text: str | None = None
     demos: tuple[np.ndarray, ...] | None = None
+    execution: Any = None  # the robot run a stop_robot event recorded (Session.last_execution)
 
 
 def model_text(session: Session) -> str:
@@ -109,4 +110,5 @@ class SnapshotTaker:
             gate=gate if gate_changed else None,
             model_text=model_text(session) if model_changed else None,
             demos=demos,
+            execution=getattr(session, "last_execution", None) if name == "stop_robot" else None,
         )
