@@ -1,5 +1,8 @@
 """Run robot in the browser: untick a dust area during the run, the robot waits for it, tick it
-again, the run finishes; the run is in events.jsonl."""
+again, the run finishes; the run is in events.jsonl.
+
+dust_2 is the frame unticked: the model needs it from ~5.3 s of phase on, which leaves the click
+seconds to arrive even on a slow machine."""
 
 from __future__ import annotations
 
@@ -12,16 +15,16 @@ from browser_driver import WorkbenchPage, wait_until
 pytestmark = pytest.mark.browser
 
 RUN_TIMEOUT = 90.0  # the run takes ~15 s of wall clock plus the wait; generous on a busy machine
-WAITING = re.compile(r"Robot: waiting for dust_1: (\d+\.\d) < (\d+\.\d)")
+WAITING = re.compile(r"Robot: waiting for dust_2: (\d+\.\d) < (\d+\.\d)")
 _POSITION_JS = "(name) => window.__viserMutable.nodeRefFromName[name].position.toArray()"
 
 
 def test_the_robot_waits_for_an_unticked_frame_and_finishes_once_it_is_seen(tab: WorkbenchPage) -> None:
-    box = tab.checkbox("dust_1", "observed")
+    box = tab.checkbox("dust_2", "observed")
     tab.click("Robot", "Run robot")
     tab.wait_event("start_robot")
-    box.uncheck()  # well before the phase where dust_1 matters (it gates from ~1.6 s to ~4 s)
-    tab.wait_event("set_observed", lambda a: a == {"name": "dust_1", "flag": False})
+    box.uncheck()  # well before the phase where dust_2 matters
+    tab.wait_event("set_observed", lambda a: a == {"name": "dust_2", "flag": False})
 
     status = wait_until(lambda: WAITING.search(tab.status()), "the waiting status", RUN_TIMEOUT)
     confidence, threshold = (float(v) for v in status.groups())
@@ -29,7 +32,7 @@ def test_the_robot_waits_for_an_unticked_frame_and_finishes_once_it_is_seen(tab:
     # while it waits the broom holds still and the phase stays put
     tool = np.array(tab.page.evaluate(_POSITION_JS, "/broom"))
     tab.page.wait_for_timeout(1000)
-    assert WAITING.search(tab.status()), "the robot stopped waiting with dust_1 still unticked"
+    assert WAITING.search(tab.status()), "the robot stopped waiting with dust_2 still unticked"
     np.testing.assert_allclose(tab.page.evaluate(_POSITION_JS, "/broom"), tool, atol=1e-4)
     phase = tab.plot("Robot: phase")
     assert phase is not None
