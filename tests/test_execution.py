@@ -235,3 +235,21 @@ def test_bad_arguments_are_value_errors(session: Session, kwargs: dict, message:
     with pytest.raises(ValueError, match=message):
         session.execute(**kwargs)
     assert len(session.events) == events
+
+
+def test_a_planar_task_inferred_from_pbdlib_data_runs_too() -> None:
+    from _pbdlib import pbdlib_file
+
+    planar = Session(dataset=pbdlib_file("Data02.mat"), time_scale=0.1, n_components=3)
+    dt = planar.task.duration / 100
+    free = planar.execute(dt=dt)
+    assert free.completed and free.waits == []
+    assert free.position.shape == (len(free.wall_time), len(planar.task.output_names))
+    frame = planar.movable_frames[0]
+    planar.set_observed(frame, False)
+    gated = planar.confidence_gate  # the reproduction without it (the session's own grid)
+    planar.set_observed(frame, True)
+    assert gated.any(), f"hiding {frame} gates no step"
+    run = planar.execute({frame: [(0.0, math.inf)]}, dt=dt, max_duration=2 * planar.task.duration)
+    assert not run.completed and {name for name, _ in run.waits} == {frame}
+    assert run.phase[-1] <= planar.t[np.argmax(gated)]  # it stops before the first gated step
