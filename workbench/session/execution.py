@@ -339,6 +339,10 @@ class RobotStepper:
         self._track()
         return True
 
+    def abort(self) -> None:
+        """End the run here, without a further sample (e.g. the model it follows is gone)."""
+        self.finished = True
+
     def _record(self, phase: float, confidence: float, waiting: bool, awaited: tuple[str, ...]) -> None:
         values = dict(
             wall_time=self.wall_time, phase=phase, position=self.position.copy(),

@@ -97,16 +97,18 @@ class RobotPanel:
         view, s = self.view, self.view.session
         model_key = (s.versions.dataset, s.versions.model)
         tick = _time.monotonic()
-        reason = None
         try:
             while True:
-                closed = view.closed
-                stopping = self._stop.is_set() or closed
                 if (s.versions.dataset, s.versions.model) != model_key:
-                    stopping, reason = True, "the model changed"
+                    # the run's record could not be rebuilt with another model: not recorded
+                    with self._lock:
+                        run.stepper.abort()
+                    self._set_status(run, "the model changed; the run is not recorded")
+                    return
+                closed = view.closed
                 with self._lock:
-                    going = run.step(end=stopping)
-                self._set_status(run, reason)
+                    going = run.step(end=self._stop.is_set() or closed)
+                self._set_status(run, None)
                 if closed:
                     break
                 view.request_render()
