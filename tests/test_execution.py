@@ -174,8 +174,11 @@ def test_a_stepper_fed_the_availability_by_hand_runs_as_execute(session: Session
 
 
 @pytest.mark.parametrize("fusion", ["components", "frames"])
-def test_the_per_step_reference_is_the_models_reproduction(session: Session, fusion: str) -> None:
-    session.refit(fusion=fusion)
+@pytest.mark.parametrize("covariance", ["paper", "moment"])
+def test_the_per_step_reference_is_the_models_reproduction(
+    session: Session, fusion: str, covariance: str
+) -> None:
+    session.refit(fusion=fusion, covariance=covariance)
     try:
         gmr = session.reference_field()
         phases = np.array([0.0, 2.5, 5.0, 7.5, 10.0])
@@ -186,7 +189,7 @@ def test_the_per_step_reference_is_the_models_reproduction(session: Session, fus
                     session.poses, phases, {n: np.zeros(5, dtype=bool) for n in hidden},
                     session.demoset.reference_yaws(),
                 ),
-                fusion=fusion,
+                fusion=fusion, covariance=covariance,
             )
             mask = np.array([n not in hidden for n in session.frame_names])
             for n, phase in enumerate(phases):
@@ -194,7 +197,7 @@ def test_the_per_step_reference_is_the_models_reproduction(session: Session, fus
                 np.testing.assert_allclose(mean, rep.mean[n], atol=1e-10)
                 assert log10 == pytest.approx(rep.log_precision[n] / math.log(10.0), abs=1e-9)
     finally:
-        session.refit(fusion="components")
+        session.refit(fusion="components", covariance="paper")
 
 
 def test_moving_a_frame_changes_the_reference(session: Session) -> None:

@@ -191,10 +191,19 @@ class ReferenceField:
         return cached
 
     def _components_gmr(self, t: float, available: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Eqs 5-7 at one ``t`` from the cached products: weights ``phi (K,)``, then the mix
+        (written out for K components at a single time: the batched helpers' overhead would
+        dominate here)."""
         products = self._products(available)
         log_marginal, cond_mean = products.at(t)
-        phi, _ = log_normalize(self._log_prior + log_marginal)
-        return _mix(phi, cond_mean, products.cond_cov, self._covariance)
+        log_weights = self._log_prior + log_marginal
+        weights = np.exp(log_weights - log_weights.max())
+        phi = weights / weights.sum()
+        mean = phi @ cond_mean
+        if self._covariance == "paper":
+            return mean, np.tensordot(phi * phi, products.cond_cov, axes=1)
+        second = products.cond_cov + cond_mean[:, :, None] * cond_mean[:, None, :]
+        return mean, np.tensordot(phi, second, axes=1) - np.outer(mean, mean)
 
     def _frames_gmr(self, t: float, available: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self._local is None:
