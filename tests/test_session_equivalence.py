@@ -85,7 +85,20 @@ def cases(subset_path: str, taught_path: str = "", removed_path: str = "") -> li
         Case("load_demonstrations", {"path": subset_path}, Expected(dataset=subset_path)),
         Case("add_demonstration", {"samples": take()}, Expected(dataset=taught_path, same_path=False)),
         Case("remove_demonstration", {"index": 0}, Expected(dataset=removed_path, same_path=False)),
+        Case("start_robot", {"dt": 0.05, "omega": 30.0}, Expected()),
+        Case("stop_robot", {"steps": 3}, Expected()),  # args: a 3-step run's record (robot_record)
     ]
+
+
+def robot_record(s: Session, steps: int) -> dict:
+    """Start a robot run on ``s`` and return the record of its first ``steps`` control steps."""
+    from workbench.session.robot import LiveRun
+
+    s.start_robot(dt=0.05)
+    run = LiveRun(s, 0.05)
+    for k in range(steps):
+        run.step(end=k == steps - 1)
+    return run.record()
 
 
 def outputs(s: Session) -> dict[str, Any]:
@@ -209,7 +222,8 @@ def test_operation_after_reading_outputs_equals_a_fresh_session_in_that_state(
     busy(s, threshold)
     before = outputs(s)  # warm every cache
     assert before["gate"].any(), "the busy state should gate some steps"
-    s.apply(case.name, case.args)
+    args = robot_record(s, case.args["steps"]) if case.name == "stop_robot" else case.args
+    s.apply(case.name, args)
     got_state, got = state(s), outputs(s)
     fresh = fresh_in(case.expected, threshold)
     want_state, want = state(fresh), outputs(fresh)
