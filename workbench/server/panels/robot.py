@@ -45,6 +45,7 @@ class RobotPanel:
         self.view = view
         self._drawn = Drawn()
         self._lock = threading.Lock()  # guards self.run between the run thread and draws
+        self._starting = threading.Lock()  # one run at a time, even on a double click
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.run: LiveRun | None = None
@@ -80,22 +81,26 @@ class RobotPanel:
             thread.join(timeout=5.0)
 
     def _on_run(self, _event: Any) -> None:
-        if self.running:
-            return
-        s = self.view.session
-        run = LiveRun(s, CONTROL_STEP, DEFAULT_OMEGA)  # ValueError (refused) leaves nothing started
-        s.start_robot(dt=CONTROL_STEP, omega=DEFAULT_OMEGA)
-        with self._lock:
-            self.run = run
-        self._stop.clear()
-        self.run_button.disabled, self.stop_button.disabled = True, False
-        self._thread = threading.Thread(target=self._loop, args=(run,), name="workbench-robot", daemon=True)
-        self._thread.start()
+        with self._starting:
+            if self.running:
+                return
+            s = self.view.session
+            model_key = (s.versions.dataset, s.versions.model)
+            run = LiveRun(s, CONTROL_STEP, DEFAULT_OMEGA)  # a ValueError (refused) starts nothing
+            s.start_robot(dt=CONTROL_STEP, omega=DEFAULT_OMEGA)
+            with self._lock:
+                self.run = run
+            self._stop.clear()
+            self.run_button.disabled, self.stop_button.disabled = True, False
+            self._thread = threading.Thread(
+                target=self._loop, args=(run, model_key), name="workbench-robot", daemon=True
+            )
+            self._thread.start()
 
-    def _loop(self, run: LiveRun) -> None:
-        """One control step per ``dt`` of wall-clock time until the run ends or is stopped."""
+    def _loop(self, run: LiveRun, model_key: tuple[int, int]) -> None:
+        """One control step per ``dt`` of wall-clock time until the run ends or is stopped (or
+        the model it follows, ``model_key`` = dataset and model versions, changes)."""
         view, s = self.view, self.view.session
-        model_key = (s.versions.dataset, s.versions.model)
         tick = _time.monotonic()
         try:
             while True:
