@@ -132,18 +132,14 @@ def run_execute(args: argparse.Namespace) -> int:
         _occlusions(args.occlude, task.frame_names), task.frame_names, task.movable_frames
     )
     frames = task.task_parameters(poses, task.times()[:1], reference_yaws=meta.get("reference_yaws") or None)
-    gmr = ReferenceField(
-        model.priors_, model.means_, model.covariances_, frames.A[0], frames.b[0], reg=model.reg
-    )
+    gmr = ReferenceField(model, frames.A[0], frames.b[0])
     flags = np.array([name not in args.hide for name in task.frame_names])
     threshold = args.threshold
     if threshold is None:
         default_frames = task.task_parameters(
             task.default_poses, task.times()[:1], reference_yaws=meta.get("reference_yaws") or None
         )
-        default_gmr = ReferenceField(
-            model.priors_, model.means_, model.covariances_, default_frames.A[0], default_frames.b[0]
-        )
+        default_gmr = ReferenceField(model, default_frames.A[0], default_frames.b[0])
         threshold = _default_threshold(default_gmr, task, np.ones(len(flags), dtype=bool))
     elif not math.isfinite(threshold):
         raise ValueError(f"--threshold must be a finite number, got {threshold}")

@@ -40,15 +40,11 @@ from typing import Any
 
 import numpy as np
 
-from workbench.model.gaussian import (
-    LOG_2PI,
-    log_normalize,
-    product_of_gaussians,
-    spd_logdet,
-    spd_solve_identity,
-)
+from workbench.model.conditioning import Conditioner, Split, gmr_logdet, mix
+from workbench.model.data import TaskParameters
+from workbench.model.gaussian import log_normalize, spd_solve_identity
 from workbench.model.products import FrameGroups, component_products
-from workbench.model.reproduction import FUSIONS, _mix
+from workbench.model.reproduction import COVARIANCES, FUSIONS
 
 __all__ = [
     "DEFAULT_OMEGA",
@@ -125,37 +121,38 @@ class Execution:
 
 
 class ReferenceField:
-    """The GMR of a model for fixed frame poses, at single phases and any availability.
+    """The GMR of a fitted model for fixed frame poses, at single phases and any availability.
 
     Parameters
     ----------
-    priors : (K,);  means : (P, K, d);  covariances : (P, K, d, d)  the fitted model
+    model : a fitted :class:`~workbench.model.TPGMM`
     A : (P, d, d);  b : (P, d)  the frames at their current poses
-    fusion, covariance, reg : as :func:`workbench.model.reproduction.reproduce`
+    fusion, covariance : as :meth:`TPGMM.reproduce`
 
-    What depends only on the availability pattern (the frames' Gaussian products for
-    ``fusion="components"``) is computed once per pattern and cached.
+    ``fusion="components"`` (the paper's): the products of the available frames' Gaussians
+    (eqs 1-2) depend only on the availability pattern, so they are computed once per pattern and
+    cached; a step is then the GMR of K components at one phase (eqs 5-7), with the building
+    blocks of :func:`workbench.model.reproduction.reproduce` and its fall of the precision beyond
+    the training range. ``fusion="frames"`` evaluates the model's own ``reproduce`` at the phase
+    (each frame's GMR depends on the phase: nothing is worth caching).
     """
 
     def __init__(
-        self,
-        priors: np.ndarray,
-        means: np.ndarray,
-        covariances: np.ndarray,
-        A: np.ndarray,
-        b: np.ndarray,
-        fusion: str = "components",
-        covariance: str = "paper",
-        reg: float = 0.0,
+        self, model: Any, A: np.ndarray, b: np.ndarray, fusion: str = "components", covariance: str = "paper"
     ) -> None:
         if fusion not in FUSIONS:
             raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
-        self._log_prior = np.log(np.maximum(np.asarray(priors, dtype=float), np.finfo(float).tiny))
-        self._means, self._covariances = np.asarray(means, dtype=float), np.asarray(covariances, dtype=float)
+        if covariance not in COVARIANCES:
+            raise ValueError(f"covariance must be one of {COVARIANCES}, got {covariance!r}")
+        self._model = model
+        self._log_prior = np.log(np.maximum(np.asarray(model.priors_, dtype=float), np.finfo(float).tiny))
         self._A, self._b = np.asarray(A, dtype=float), np.asarray(b, dtype=float)
-        self._fusion, self._covariance, self._reg = fusion, covariance, float(reg)
-        self._patterns: dict[bytes, _Conditioned] = {}
-        self._local: _Conditioned | None = None  # the frames' own Gaussians (fusion="frames")
+        self._fusion, self._covariance = fusion, covariance
+        self._split = Split.of((0,), self._A.shape[-1])
+        self._range = None
+        if hasattr(model, "data_min_"):
+            self._range = (float(model.data_min_[0]), float(model.data_max_[0]))
+        self._patterns: dict[bytes, Conditioner] = {}
         self.n_frames = self._A.shape[0]
         self.n_outputs = self._A.shape[-1] - 1
 
@@ -165,79 +162,47 @@ class ReferenceField:
         available = np.asarray(available, dtype=bool)
         if not available.any():
             return np.full(self.n_outputs, np.nan), -math.inf
-        with np.errstate(over="ignore", invalid="ignore"):
-            if self._fusion == "components":
-                mean, cov = self._components_gmr(float(t), available)
-            else:
-                mean, cov = self._frames_gmr(float(t), available)
-            log10 = -float(spd_logdet(cov, "GMR covariance")) / LN10
-        if not (np.all(np.isfinite(mean)) and math.isfinite(log10)):
+        if self._fusion == "frames":
+            task = TaskParameters(self._A, self._b, available, n_steps=1)
+            rep = self._model.reproduce(
+                np.array([float(t)]), task, fusion="frames", covariance=self._covariance
+            )
+            return rep.mean[0], float(rep.log_precision[0]) / LN10
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            mean, log_precision = self._components_gmr(float(t), available)
+        if not (np.all(np.isfinite(mean)) and math.isfinite(log_precision)):
             raise ValueError(
                 "the reference is not finite: the frames are too far outside the range of the "
                 "training data; move them closer to where they were demonstrated"
             )
-        return mean, log10
+        return mean, log_precision / LN10
 
-    def _products(self, available: np.ndarray) -> _Conditioned:
-        """Per component, the product of the available frames' Gaussians, ready to condition on
-        time (cached per availability pattern)."""
+    def _products(self, available: np.ndarray) -> Conditioner:
+        """Per component, the product of the available frames' Gaussians (eqs 1-2), prepared for
+        conditioning on time (cached per availability pattern)."""
         key = available.tobytes()
         cached = self._patterns.get(key)
         if cached is None:
             groups = FrameGroups.from_frames(self._A[None], self._b[None], available[None])
-            mean, precision, _ = component_products(groups, self._means, self._covariances)
-            cached = _Conditioned(mean[0], spd_solve_identity(precision[0]))
+            mean, precision, _ = component_products(groups, self._model.means_, self._model.covariances_)
+            cov = spd_solve_identity(precision[0])
+            cached = Conditioner.of(mean[0], cov, self._split, "component covariance (eq 2)")
             self._patterns[key] = cached
         return cached
 
-    def _components_gmr(self, t: float, available: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Eqs 5-7 at one ``t`` from the cached products: weights ``phi (K,)``, then the mix
-        (written out for K components at a single time: the batched helpers' overhead would
-        dominate here)."""
+    def _components_gmr(self, t: float, available: np.ndarray) -> tuple[np.ndarray, float]:
+        """Eqs 5-7 at one ``t``: the mean ``(D,)`` and ``log |Sigma_hat^-1|``."""
         products = self._products(available)
-        log_marginal, cond_mean = products.at(t)
-        log_weights = self._log_prior + log_marginal
-        weights = np.exp(log_weights - log_weights.max())
-        phi = weights / weights.sum()
-        mean = phi @ cond_mean
-        if self._covariance == "paper":
-            return mean, np.tensordot(phi * phi, products.cond_cov, axes=1)
-        second = products.cond_cov + cond_mean[:, :, None] * cond_mean[:, None, :]
-        return mean, np.tensordot(phi, second, axes=1) - np.outer(mean, mean)
-
-    def _frames_gmr(self, t: float, available: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self._local is None:
-            self._local = _Conditioned(self._means, self._covariances)
-        log_marginal, cond_mean = self._local.at(t)  # (P, K), (P, K, D)
-        h, _ = log_normalize(self._log_prior + log_marginal)
-        local_mean, local_cov = _mix(h, cond_mean, self._local.cond_cov, self._covariance)
-        local_cov = local_cov + self._reg * np.eye(local_cov.shape[-1])
-        A_out = self._A[:, 1:, 1:]
-        frame_mean = np.einsum("pde,pe->pd", A_out, local_mean) + self._b[:, 1:]
-        frame_cov = A_out @ local_cov @ np.swapaxes(A_out, -1, -2)
-        frame_precision = spd_solve_identity(frame_cov, "frame covariance")
-        precision_mean = np.einsum("pde,pe->pd", frame_precision, frame_mean)
-        mean, precision, _ = product_of_gaussians(frame_precision, precision_mean, available)
-        return mean, spd_solve_identity(precision)
-
-
-class _Conditioned:
-    """Gaussians ``N(mean (..., d), cov (..., d, d))`` prepared for conditioning on their first
-    coordinate (time) at one value at a time: what does not depend on ``t`` is computed once."""
-
-    def __init__(self, mean: np.ndarray, cov: np.ndarray) -> None:
-        self.mean_t = mean[..., 0]
-        self.var_t = cov[..., 0, 0]
-        self.gain = cov[..., 1:, 0] / self.var_t[..., None]
-        self.mean_out = mean[..., 1:]
-        self.cond_cov = cov[..., 1:, 1:] - self.gain[..., :, None] * cov[..., None, 0, 1:]
-        self.log_norm = -0.5 * (np.log(self.var_t) + LOG_2PI)
-
-    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Log marginal density of ``t`` ``(...)`` and conditional means ``(..., D)``."""
-        residual = t - self.mean_t
-        log_marginal = self.log_norm - 0.5 * residual**2 / self.var_t
-        return log_marginal, self.mean_out + self.gain * residual[..., None]
+        x = np.array([t])
+        phi, log_norm = log_normalize(self._log_prior + products.log_marginal(x))
+        mean, cov = mix(phi, products.mean(x), products.cond_cov, self._covariance)
+        log_precision = -float(gmr_logdet(cov[None])[0])
+        if self._range is not None and not self._range[0] <= t <= self._range[1]:
+            # beyond the training inputs the precision falls with their density, as in reproduce
+            inside = np.array([min(max(t, self._range[0]), self._range[1])])
+            _, log_norm_inside = log_normalize(self._log_prior + products.log_marginal(inside))
+            log_precision += self.n_outputs * min(float(log_norm - log_norm_inside), 0.0)
+        return mean, log_precision
 
 
 class RobotStepper:

@@ -205,8 +205,7 @@ class ExecutionMixin:
             poses = self._poses if poses is None else poses
             frames = self.task.task_parameters(poses, self._t[:1], reference_yaws=self._reference_yaws)
         return ReferenceField(
-            model.priors_, model.means_, model.covariances_, frames.A[0], frames.b[0],
-            fusion=settings["fusion"], covariance=settings["covariance"], reg=model.reg,
+            model, frames.A[0], frames.b[0], fusion=settings["fusion"], covariance=settings["covariance"]
         )
 
     def robot_state(self) -> dict[str, Any]:
