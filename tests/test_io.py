@@ -380,7 +380,8 @@ def test_model_round_trip_keeps_what_the_model_knows_about_its_evidence(tmp_path
     loaded, _ = io.load_model(io.save_model(tmp_path / "m.npz", model))
     for name in ("frame_evidence_", "evidence_share_", "data_min_", "data_max_", "reg_diagonal_"):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(model, name))
-    assert loaded.min_evidence_ == model.min_evidence_ and loaded.n_live_components_ == model.n_live_components_
+    assert loaded.min_evidence_ == model.min_evidence_
+    assert loaded.n_live_components_ == model.n_live_components_
     t = np.linspace(-0.5, 1.5, 60)
     task = demos[0].task  # reproduction over the first demonstration's frames, beyond the data range
     task = type(task)(task.A[0], task.b[0], n_steps=len(t))
