@@ -186,3 +186,15 @@ def test_a_data02_session_records_its_time_scale_and_replays(tmp_path, data02):
     replayed = replay(folder)
     assert replayed.time_scale == 0.1
     assert replayed.reproduction.mean == pytest.approx(s.reproduction.mean, abs=1e-12)
+
+
+def test_frame_gaussians_carry_the_evidence_of_each_component():
+    s = Session(n_components=6)
+    gaussians = s.frame_gaussians
+    for name in s.frame_names:
+        evidence = gaussians[name].evidence
+        assert evidence.shape == (6,) and np.all((evidence >= 0) & (evidence <= 1))
+        # by hand: the share is the frame's observed responsibility over min_evidence, capped at 1
+        j = s.frame_names.index(name)
+        expected = np.minimum(1.0, s.model.frame_evidence_[:, j] / s.model.min_evidence_)
+        assert evidence == pytest.approx(expected)

@@ -36,10 +36,14 @@ class FrameGaussians:
     ----------
     means : (K, D) array, ``A Z^mu + b`` output block
     covariances : (K, D, D) array, ``A Z^Sigma A^T`` output block
+    evidence : (K,) array in [0, 1], ``model.evidence_share_[:, j]``: how much of the points a
+        component needs it saw in this frame (1: plenty; near 0: the Gaussian is the broad
+        low-evidence widening and says almost nothing, so a view fades or hides it)
     """
 
     means: np.ndarray
     covariances: np.ndarray
+    evidence: np.ndarray
 
 
 class OutputsMixin:
@@ -113,12 +117,14 @@ class OutputsMixin:
     def _compute_gaussians(self) -> dict[str, FrameGaussians]:
         model = self._model
         frames = self._task_parameters(self._t[:1])
+        share = getattr(model, "evidence_share_", None)
         out = {}
         for j, name in enumerate(self.frame_names):
             A, b = frames.A[0, j], frames.b[0, j]
             means = model.means_[j] @ A.T + b  # (K, d)
             covs = A @ model.covariances_[j] @ A.T
-            out[name] = FrameGaussians(means[:, 1:].copy(), covs[:, 1:, 1:].copy())
+            evidence = np.ones(len(means)) if share is None else share[:, j].copy()
+            out[name] = FrameGaussians(means[:, 1:].copy(), covs[:, 1:, 1:].copy(), evidence)
         self.stats["gaussians"] += 1
         return out
 
