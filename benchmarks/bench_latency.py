@@ -8,8 +8,10 @@ Scenarios: idle, during background refits (the Refit button pressed again whenev
 fit finished), and the same two with session recording (``workbench.recording``) if available.
 Also the in-process time of the plain drag handler (Session update + render, no network).
 
-Run: ``.venv/bin/python benchmarks/bench_latency.py [--drags 200]``. Model K=6, P=4 frames,
-T=200 steps (the bundled dust set). Target: p95 < 30 ms on a 2-core machine.
+Run: ``.venv/bin/python benchmarks/bench_latency.py [--drags 200] [--data02 PATH]``. The
+bundled dust set (K=6, P=4 frames, T=200 steps; target: p95 < 30 ms on a 2-core machine), then
+pbdlib's Data02.mat (K=3, P=2, T=200; ``../shared/data/pbdlib/Data02.mat`` beside the repo by
+default), idle and during background refits.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import sys
 import tempfile
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import viser
@@ -29,7 +32,8 @@ from workbench.server import WorkbenchApp, geometry
 from workbench.server.wsclient import ViserWebsocketClient, decode_batch
 from workbench.session import Session
 
-FRAME = "dust_1"
+ROOT = Path(__file__).resolve().parents[1]
+DATA02 = ROOT.parent / "shared" / "data" / "pbdlib" / "Data02.mat"
 PERIOD = 0.05  # the browser sends gizmo updates at most every 50 ms
 
 
@@ -71,7 +75,7 @@ class Probe:
 
 
 def run_scenario(
-    drags: int, *, refit: bool, record_dir: str | None, label: str
+    drags: int, *, refit: bool, record_dir: str | None, label: str, dataset: str | None = None
 ) -> dict[str, float]:
     hook = None
     if record_dir is not None:
@@ -79,16 +83,22 @@ def run_scenario(
 
         hook = recording_hook(record_dir)
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    app = WorkbenchApp(server, lambda: Session(n_components=6, use_cache=not refit),
+    app = WorkbenchApp(server, lambda: Session(dataset=dataset, use_cache=not refit),
                        on_session=hook, fit_in_subprocess=True)
     probe = Probe()
     client = ViserWebsocketClient(server.get_port(), decode=False, on_frame=probe.on_frame)
     (view,) = app.wait_for_views(1)
     view.wait_idle()
     sentinel = view.client.gui.add_markdown("", visible=False)
+    task = view.session.task
+    frame = next((n for n in task.movable_frames if task.frame(n).glyph == "dust_area"),
+                 task.movable_frames[0])  # dust_1 for the dust task
+    x_home, y_home, yaw = task.default_poses[frame]
+    (x0, x1), _ = task.workspace
+    settings = view.session.settings
 
     def mark(v) -> None:
-        sentinel.content = f"bench-sentinel x={v.session.poses[FRAME][0]:.6f}"
+        sentinel.content = f"bench-sentinel x={v.session.poses[frame][0]:.6f}"
 
     view.on_rendered.append(mark)
     owner = str(view.client.client_id)
@@ -98,7 +108,7 @@ def run_scenario(
     def keep_refitting() -> None:
         # Refit K=6 again and again from scratch (cache off), alternating reg, so the model
         # always has K=6 while a fit runs in the background.
-        regs = (2e-4, 1e-4)
+        regs = (2 * settings["reg"], settings["reg"])
         i = 0
         while not stop.is_set():
             if not view.busy:
@@ -114,10 +124,12 @@ def run_scenario(
         refitter.start()
         while not view.busy:
             time.sleep(0.001)
-    name = f"/frames/{FRAME}"
+    name = f"/frames/{frame}"
     client.send({"type": "TransformControlsDragStartMessage", "name": name, "owner": owner})
     latencies = []
-    xs = 0.5 + 0.1 * np.sin(np.linspace(0.0, 6 * np.pi, drags)) + 1e-5 * np.arange(drags)
+    # Back and forth around the frame's default pose, over an eighth of the workspace's width.
+    span = 0.125 * (x1 - x0)
+    xs = x_home + span * np.sin(np.linspace(0.0, 6 * np.pi, drags)) + 1e-5 * np.arange(drags)
     next_send = time.perf_counter()
     for x in xs:
         now = time.perf_counter()
@@ -127,7 +139,7 @@ def run_scenario(
         client.send(
             {
                 "type": "TransformControlsUpdateMessage", "name": name, "owner": owner,
-                "position": [float(x), 0.2, 0.0], "wxyz": list(geometry.yaw_to_wxyz(0.4)),
+                "position": [float(x), y_home, 0.0], "wxyz": list(geometry.yaw_to_wxyz(yaw)),
             }
         )
         latencies.append(probe.wait(f"{x:.6f}") - sent)
@@ -141,7 +153,7 @@ def run_scenario(
     direct = []
     for x in xs[: min(drags, 100)]:
         start = time.perf_counter()
-        view.handle_drag(FRAME, (float(x) + 0.01, 0.2, 0.0), geometry.yaw_to_wxyz(0.4))
+        view.handle_drag(frame, (float(x) + 0.01 * span, y_home, 0.0), geometry.yaw_to_wxyz(yaw))
         direct.append(time.perf_counter() - start)
     client.close()
     app.close()
@@ -155,21 +167,27 @@ def run_scenario(
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--drags", type=int, default=200)
+    parser.add_argument("--data02", default=str(DATA02), help="pbdlib's Data02.mat")
     args = parser.parse_args(argv)
-    print(f"workbench drag latency, K=6, P=4, T=200, {args.drags} drags paced at "
-          f"{PERIOD * 1e3:.0f} ms, {os.cpu_count()} CPUs")
+    print(f"workbench drag latency, {args.drags} drags paced at {PERIOD * 1e3:.0f} ms, "
+          f"{os.cpu_count()} CPUs")
+    print("dust task: K=6, P=4, T=200")
     Session()  # warm the model cache and imports
     run_scenario(args.drags, refit=False, record_dir=None, label="idle")
     run_scenario(args.drags, refit=True, record_dir=None, label="during background refits")
-    try:
-        import workbench.recording  # noqa: F401
-    except ImportError:
-        print("workbench.recording not available: recording scenarios skipped")
-        return 0
     with tempfile.TemporaryDirectory() as folder:
         run_scenario(args.drags, refit=False, record_dir=folder, label="recording, idle")
         run_scenario(args.drags, refit=True, record_dir=folder,
                      label="recording, during background refits")
+    if not os.path.isfile(args.data02):
+        print(f"no Data02.mat at {args.data02}: the Data02 scenarios are skipped (--data02 PATH)")
+        return 0
+    data02 = Session(dataset=args.data02)
+    print(f"Data02.mat: K={data02.settings['n_components']}, P={len(data02.frame_names)}, "
+          f"T={len(data02.t)}")
+    run_scenario(args.drags, refit=False, record_dir=None, label="Data02, idle", dataset=args.data02)
+    run_scenario(args.drags, refit=True, record_dir=None, label="Data02, during background refits",
+                 dataset=args.data02)
     return 0
 
 

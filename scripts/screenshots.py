@@ -6,11 +6,15 @@ opens the page like a person would, and saves
 * ``docs/workbench.png``: the workbench as it opens (scene, frames and model panels), seen from
   the server's initial camera (``--zoom N`` scrolls the wheel N times over the table first);
 * ``docs/workbench-hidden-frame.png``: the same with dust 2 not observed (unticked), the broom
-  half-way, and the importance / precision plots in view.
+  half-way, and the importance / precision plots in view;
+* ``docs/teach.png``: pbdlib's ``Data02.mat`` served (``--data02``, default
+  ``../shared/data/pbdlib/Data02.mat`` beside the repo) with a take in progress: Record pressed
+  and the tool's gizmo dragged with the mouse, the take's path drawn over the reproduction.
 
 Usage::
 
     .venv/bin/python scripts/screenshots.py [--out docs] [--width 1600] [--height 1100] [--zoom 0]
+        [--data02 PATH]
 
 Needs Playwright for Python and Chromium (``apt-get install chromium``); see tests/browser.
 """
@@ -55,6 +59,32 @@ def settle(tab: WorkbenchPage) -> None:
     tab.page.wait_for_timeout(2000)
 
 
+def teach_screenshot(browser: object, data02: Path, out: Path, size: dict) -> Path:
+    """``docs/teach.png``: Data02.mat served, a take being recorded by dragging the tool."""
+    with tempfile.TemporaryDirectory() as tmp, \
+            WorkbenchServer(Path(tmp) / "sessions", [str(data02)]) as server:
+        context = browser.new_context(viewport=size, device_scale_factor=1)
+        tab = WorkbenchPage(context.new_page(), server).open()
+        tab.dismiss_notifications()
+        tab.folder("Plots", expand=False).locator("xpath=./div[1]").click()  # fold the plots
+        tab.click("Teach", "Record")
+        tab.page.wait_for_function(
+            "() => { const o = window.__viserMutable.nodeRefFromName['/teach/tool'];"
+            " return !!o && o.visible; }"
+        )
+        # Right first: the frame's label sits above the tool's start and would catch the mouse.
+        for axis, pixels in ((0, 130), (1, 140), (0, 150), (1, 110)):
+            tab.drag_gizmo_arrow("/teach/tool", axis, pixels, pause_ms=30, steps=8)
+        tab.page.mouse.move(5, size["height"] - 5)  # no hover highlight in the picture
+        tab.dismiss_notifications()
+        tab.folder("Teach").scroll_into_view_if_needed()
+        settle(tab)
+        path = out / "teach.png"
+        tab.page.screenshot(path=str(path))
+        context.close()
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default=str(ROOT / "docs"), help="output folder (default docs/)")
@@ -63,6 +93,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--zoom", type=int, default=0,
         help="mouse-wheel clicks to zoom in on the table (default 0: the initial camera)",
+    )
+    parser.add_argument(
+        "--data02", default=str(ROOT.parent / "shared" / "data" / "pbdlib" / "Data02.mat"),
+        help="pbdlib's Data02.mat for docs/teach.png",
     )
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -93,11 +127,17 @@ def main(argv: list[str] | None = None) -> int:
             tab.folder("dust_1", expand=False).locator("xpath=./div[1]").click()  # fold dust_1
             tab.folder("dust_2")
             tab.page.locator(".u-title", has_text=IMPORTANCE_TITLE).scroll_into_view_if_needed()
+            tab.dismiss_notifications()  # software WebGL's notice may come late
             settle(tab)
             hidden = out / "workbench-hidden-frame.png"
             tab.page.screenshot(path=str(hidden))
             print(f"wrote {hidden}")
             context.close()
+            if Path(args.data02).is_file():
+                size = {"width": args.width, "height": args.height}
+                print(f"wrote {teach_screenshot(browser, Path(args.data02), out, size)}")
+            else:
+                print(f"no Data02.mat at {args.data02}: docs/teach.png not made (--data02 PATH)")
             browser.close()
     return 0
 

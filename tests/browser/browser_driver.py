@@ -476,27 +476,42 @@ class WorkbenchPage:
         assert camera is not None, "the page exposes no camera"
         return camera
 
-    def gizmo_arrow(self, node: str, axis: int, scale: float, fraction: float = 0.9) -> np.ndarray:
-        """Page pixel ``(2,)`` of a transform control's translation arrow: the point at
-        ``fraction`` of its length (``scale``, world units) along its local axis (0 x, 1 y)."""
-        pose = self.page.evaluate(_NODE_POSE_JS, node)
-        assert pose is not None, f"the scene has no transform control {node}"
-        qx, qy, qz, qw = pose["xyzw"]
-        yaw = 2.0 * math.atan2(qz, qw) + (math.pi / 2 if axis == 1 else 0.0)
-        point = np.asarray(pose["position"]) + fraction * scale * np.array(
-            [math.cos(yaw), math.sin(yaw), 0.0]
-        )
-        return project(self.camera(), point)[0]
-
-    def drawn_pose(self, node: str) -> tuple[float, float, float]:
-        """``(x, y, yaw)`` where the page draws scene node ``node`` (e.g. a frame's shape, a child
-        of its gizmo), from its world matrix: what the user sees, also during and after a drag."""
+    def drawn_matrix(self, node: str) -> np.ndarray:
+        """``(4, 4)`` pose where the page draws scene node ``node``, in the workbench's
+        coordinates (+z up), from its world matrix: what the user sees, also during and after a
+        drag (a transform control's own position attribute keeps its pre-drag value)."""
         out = self.page.evaluate(_WORLD_MATRIX_JS, node)
         assert out is not None, f"the scene has no node {node}"
         matrix = np.asarray(out["matrix"], dtype=float).reshape(4, 4).T
         if out["root"] is not None:
             matrix = np.linalg.inv(np.asarray(out["root"], dtype=float).reshape(4, 4).T) @ matrix
+        return matrix
+
+    def drawn_pose(self, node: str) -> tuple[float, float, float]:
+        """``(x, y, yaw)`` where the page draws scene node ``node`` (see :meth:`drawn_matrix`)."""
+        matrix = self.drawn_matrix(node)
         return float(matrix[0, 3]), float(matrix[1, 3]), float(math.atan2(matrix[1, 0], matrix[0, 0]))
+
+    def gizmo_arrow(self, node: str, axis: int, fraction: float = 0.9) -> np.ndarray:
+        """Page pixel ``(2,)`` of a transform control's translation arrow: the point at
+        ``fraction`` of its length (the control's scale, in world units, as the page has it)
+        along its local axis (0 x, 1 y), where the page draws it."""
+        matrix = self.drawn_matrix(node)
+        scale = self.page.evaluate(
+            "(name) => window.__viserSceneTree.getState()[name].message.props.scale", node
+        )
+        axis_direction = matrix[:3, axis] / np.linalg.norm(matrix[:3, axis])
+        return project(self.camera(), matrix[:3, 3] + fraction * scale * axis_direction)[0]
+
+    def drag_gizmo_arrow(
+        self, node: str, axis: int, pixels: float, pause_ms: int = 0, steps: int = 20
+    ) -> None:
+        """Press transform control ``node``'s ``axis`` arrow (0 x, 1 y) with the mouse and drag
+        it ``pixels`` along its on-screen direction in ``steps`` moves."""
+        grip = self.gizmo_arrow(node, axis)
+        origin = self.gizmo_arrow(node, axis, fraction=0.0)
+        direction = (grip - origin) / np.linalg.norm(grip - origin)
+        self.mouse_drag(grip, grip + pixels * direction, steps=steps, pause_ms=pause_ms)
 
     def mouse_drag(
         self, start: Sequence[float], end: Sequence[float], steps: int = 20, pause_ms: int = 0

@@ -2,7 +2,7 @@
 tool, and a pbdlib dataset (Data02.mat) served with its two frames and a 2-D trajectory.
 
 The mouse presses a gizmo's translation arrow where the page's own camera projects it (the
-arrow's length is the gizmo's scale: 0.14 for a frame, 0.12 for the tool on the dust table).
+arrow's length is the gizmo's scale, read from the page's scene tree).
 """
 
 from __future__ import annotations
@@ -29,17 +29,6 @@ from _pbdlib import pbdlib_file  # noqa: E402
 
 pytestmark = pytest.mark.browser
 
-FRAME_GIZMO = 0.14  # gizmo scale of a frame on the dust table (workbench.server.scene)
-TOOL_GIZMO = 0.12  # gizmo scale of the tool while teaching
-
-
-def _drag_arrow(tab: WorkbenchPage, node: str, axis: int, scale: float, pixels: float,
-                pause_ms: int = 0) -> None:
-    """Press the gizmo's ``axis`` arrow and drag it ``pixels`` along its on-screen direction."""
-    grip = tab.gizmo_arrow(node, axis, scale)
-    origin = tab.gizmo_arrow(node, axis, scale, fraction=0.0)
-    direction = (grip - origin) / np.linalg.norm(grip - origin)
-    tab.mouse_drag(grip, grip + pixels * direction, steps=20, pause_ms=pause_ms)
 
 
 def test_dragging_a_frame_gizmo_moves_the_frame_its_fields_and_the_trajectory(
@@ -49,7 +38,7 @@ def test_dragging_a_frame_gizmo_moves_the_frame_its_fields_and_the_trajectory(
     x0, y0, yaw0 = tab.drawn_pose("/frames/dust_1/shape")
     trajectory = tab.trajectory()
 
-    _drag_arrow(tab, "/frames/dust_1", 0, FRAME_GIZMO, 80)  # along dust_1's own x axis
+    tab.drag_gizmo_arrow("/frames/dust_1", 0, 80)  # along dust_1's own x axis
 
     event = tab.wait_event("move_frame", lambda a: a["name"] == "dust_1")
     moved = wait_until(
@@ -81,8 +70,8 @@ def test_a_take_dragged_with_the_tool_is_kept_listed_refitted_and_recorded(
         "() => { const o = window.__viserMutable.nodeRefFromName['/teach/tool'];"
         " return !!o && o.visible; }"), "the tool's gizmo to appear")
     start = tab.drawn_pose("/broom")
-    _drag_arrow(tab, "/teach/tool", 0, TOOL_GIZMO, 120, pause_ms=25)  # forward across the table
-    _drag_arrow(tab, "/teach/tool", 1, TOOL_GIZMO, 100, pause_ms=25)  # then sideways
+    tab.drag_gizmo_arrow("/teach/tool", 0, 120, pause_ms=25)  # forward across the table
+    tab.drag_gizmo_arrow("/teach/tool", 1, 100, pause_ms=25)  # then sideways
     end = wait_until(lambda: (p := tab.drawn_pose("/broom")) and np.hypot(
         p[0] - start[0], p[1] - start[1]) > 0.1 and p, "the broom to follow its gizmo")
     tab.click("Teach", "Stop")
@@ -101,7 +90,11 @@ def test_a_take_dragged_with_the_tool_is_kept_listed_refitted_and_recorded(
     # The taught path runs from where the tool was to where the mouse left it.
     np.testing.assert_allclose(samples[0, 1:3], start[:2], atol=0.01)
     np.testing.assert_allclose(samples[-1, 1:3], end[:2], atol=0.01)
-    assert np.hypot(*(samples[-1, 1:3] - samples[0, 1:3])) > 0.1
+    # Both drags moved it: forward along the tool's x arrow, then sideways along its y arrow.
+    heading = samples[0, 4]
+    forward, sideways = np.array([[np.cos(heading), np.sin(heading)],
+                                  [-np.sin(heading), np.cos(heading)]]) @ (samples[-1, 1:3] - samples[0, 1:3])
+    assert forward > 0.05 and sideways > 0.05, (forward, sideways)
 
 
 @pytest.fixture(scope="module")

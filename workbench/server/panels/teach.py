@@ -163,7 +163,9 @@ class TeachPanel:
             count += 1
             if count % LIVE_REDRAW_EVERY == 0:
                 view.request_render()
-            next_time += SAMPLE_PERIOD
+            # Steady rate; after a stall (a busy machine) go on from now instead of catching up
+            # with a burst of samples of the same pose.
+            next_time = max(next_time + SAMPLE_PERIOD, _time.monotonic())
             _time.sleep(max(0.0, next_time - _time.monotonic()))
 
     def _on_stop(self, _event: Any) -> None:
