@@ -133,3 +133,49 @@ def test_discard_drops_the_take_and_teaches_nothing(
     conn.settle(lambda: teach.preview is None and not view.scene.take_line.visible)
     assert not teach.record_button.disabled and teach.keep_button.disabled
     assert len(s.events) == n_before  # nothing taught
+
+
+def test_a_pbdlib_task_is_drawn_from_its_description() -> None:
+    from _pbdlib import pbdlib_file
+
+    from workbench.server.scene import camera_for
+
+    path = str(pbdlib_file("Data02.mat"))
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    application = WorkbenchApp(server, lambda: Session(dataset=path))
+    try:
+        conn = Connection(application)
+        view, s = conn.view, conn.session
+        task = s.task
+        assert set(view.scene.gizmos) == {"frame_1", "frame_2"} and view.scene.robot is None
+        assert conn.client.wait_for(lambda: {"/workspace", "/tool/marker"} <= {
+            m.get("name") for m in conn.client.messages()})
+        names = {m.get("name") for m in conn.client.messages()}
+        assert "/table" not in names and "/broom" not in names
+        assert not view.scene.segments.visible  # no heading in Data02: no orientation ticks
+        # A flat trajectory on the workspace: x1, x2 of the reproduction, z just above it.
+        points = view.scene.trajectory.points
+        np.testing.assert_allclose(points[:, 0, :2], s.reproduction.mean[:-1, :2], atol=1e-6)
+        assert np.ptp(points[:, :, 2]) < 1e-9 and points[0, 0, 2] > task.surface_height
+        np.testing.assert_allclose(view.scene.tool.position[:2], s.output_at(), atol=1e-6)
+        # Fields and slider in the task's terms: x1 / x2, its time range, K = 3.
+        assert view.playback.time_slider.min == pytest.approx(task.time_range[0])
+        assert view.playback.time_slider.max == pytest.approx(task.time_range[1])
+        fx, fy, _ = view.frames.pose_fields["frame_2"]
+        assert (fx.label, fy.label) == ("x1", "x2")
+        assert view.model.k_field.value == 3
+        assert [series["label"] for series in view.plots.importance_plot.series[1:3]] == [
+            "frame_1", "frame_2"]
+        # The camera is framed on the workspace, from above.
+        look_at = [m for m in conn.client.messages("SetCameraLookAtMessage") if m["initial"]]
+        target, position = camera_for(task)
+        np.testing.assert_allclose(look_at[-1]["look_at"], target)
+        (x0, x1), (y0, y1) = task.workspace
+        assert x0 < target[0] < x1 and y0 < target[1] < y1 and position[2] > max(x1 - x0, y1 - y0)
+        # Dragging a frame moves it within the workspace (clamped at its edge).
+        view.handle_drag("frame_1", (100.0, -0.5, 0.0), geometry.yaw_to_wxyz(0.3))
+        assert s.poses["frame_1"] == pytest.approx((x1, -0.5, 0.3))
+        conn.close()
+    finally:
+        application.close()
+        server.stop()

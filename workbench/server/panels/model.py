@@ -59,6 +59,7 @@ class ModelPanel:
         gui, s = view.client.gui, view.session
         self.view = view
         self._drawn = Drawn()
+        self._selection = None  # the model selection drawn (the BIC plot starts hidden)
         settings = s.settings
         with gui.add_folder("Model", expand_by_default=False):
             self.k_field = gui.add_number(
@@ -107,7 +108,8 @@ class ModelPanel:
             view.sync(self.covariance_field, settings["covariance"])
             self.fit_info.content = fit_info(s)
         selection = s.model_selection
-        if self._drawn.changed("selection", id(selection)):
+        if selection is not self._selection:
+            self._selection = selection
             self._draw_bic(selection)
 
     def _draw_bic(self, selection: Any) -> None:

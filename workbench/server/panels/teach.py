@@ -39,6 +39,7 @@ class TeachPanel:
         self._take: Take | None = None
         self._preview: tuple[np.ndarray, dict[str, list[bool]], dict] | None = None
         """The stopped take: samples (T, 1 + D), per-frame availability, the frames' state."""
+        self._preview_version = 0  # counts changes of the preview, for the redraw
         self._tool_pose: tuple[tuple[float, float, float], float] | None = None
         self._start_heading = 0.0
         self._recording = threading.Event()
@@ -96,7 +97,7 @@ class TeachPanel:
                 self.take_info.content = (
                     f"Recording: {take.duration:.1f} s, {len(take)} samples. Press Stop to end."
                 )
-        elif self._drawn.changed("preview", id(self._preview), force):
+        elif self._drawn.changed("preview", self._preview_version, force):
             preview = self.preview
             view.scene.draw_take(None if preview is None else preview[:, 1:])
         if self._drawn.changed("demos", s.versions.dataset, force):
@@ -132,6 +133,7 @@ class TeachPanel:
             self._start_heading = heading
             self._take = Take(s.movable_frames)
             self._preview = None
+            self._preview_version += 1
         self._recording.set()
         self._set_buttons(recording=True, previewing=False)
         self.take_info.content = "Recording: drag the tool's gizmo. Press Stop to end."
@@ -200,6 +202,7 @@ class TeachPanel:
         flags = {n: available[:, j].tolist() for j, n in enumerate(take.frame_names)}
         with self._lock:
             self._preview = (samples, flags, frames)
+            self._preview_version += 1
         self._set_buttons(recording=False, previewing=True)
         missing = [n for n, f in flags.items() if not all(f)]
         self.take_info.content = (
@@ -227,6 +230,7 @@ class TeachPanel:
             with self._lock:
                 if self._preview is preview:
                     self._preview = None
+                    self._preview_version += 1
             self._set_buttons(recording=False, previewing=False)
             n = s.demoset.n_demos
             self.take_info.content = f"Kept as demonstration {n}; the model was refitted."
@@ -242,6 +246,7 @@ class TeachPanel:
     def _discard(self) -> None:
         with self._lock:
             self._preview = None
+            self._preview_version += 1
             self._take = None
         self._set_buttons(recording=False, previewing=False)
         if self.view.scene.take_gizmo is not None:
