@@ -147,3 +147,26 @@ def test_serve_no_record_stops_on_ctrl_c(tmp_path: Path) -> None:
 def test_serve_refuses_bad_arguments(capsys, args: list[str], message: str) -> None:
     assert main(["serve", "--no-record", *args]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_serve_a_pbdlib_file_with_a_time_scale(tmp_path: Path) -> None:
+    from _pbdlib import pbdlib_file
+
+    path = pbdlib_file("Data02.mat")
+    served = Served(str(path), "--time-scale", "0.1", "--sessions-dir", "recorded", cwd=tmp_path)
+    try:
+        client = ViserWebsocketClient(served.port)
+        assert client.wait_for(lambda: len(client.messages("TransformControlsMessage")) == 2, 30)
+        names = {m["name"] for m in client.messages("TransformControlsMessage")}
+        assert names == {"/frames/frame_1", "/frames/frame_2"}
+        deadline = time.monotonic() + 20
+        while not events(tmp_path):
+            assert time.monotonic() < deadline, "no session header"
+            time.sleep(0.05)
+        client.close()
+    finally:
+        code, out, err = served.stop(signal.SIGINT)
+    assert code == 0, err
+    header = events(tmp_path)[0]
+    assert header["settings"]["n_components"] == 3  # the inferred task's default K
+    assert header["dataset"]["time_scale"] == pytest.approx(0.1)
