@@ -46,7 +46,8 @@ class FrameGlyph:
     outline : dashed outline, shown only while the frame is not observed
     axis : the principal axis (dust) or the x and y axes (plain frames)
     label : the frame's 3D label
-    axis_colors : callable(seen: bool) -> (N, 2, 3) uint8 colours of ``axis``
+    color : (3,) the frame's colour
+    n_axis_segments : segments of ``axis`` (1 for the dust shapes, 2 for plain axes)
     """
 
     shape: Any
