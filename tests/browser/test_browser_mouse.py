@@ -38,7 +38,7 @@ def test_dragging_a_frame_gizmo_moves_the_frame_its_fields_and_the_trajectory(
     x0, y0, yaw0 = tab.drawn_pose("/frames/dust_1/shape")
     trajectory = tab.trajectory()
 
-    tab.drag_gizmo_arrow("/frames/dust_1", 0, 80)  # along dust_1's own x axis
+    tab.drag_gizmo_arrow("/frames/dust_1", 0, 80, steps=10)  # along dust_1's own x axis
 
     event = tab.wait_event("move_frame", lambda a: a["name"] == "dust_1")
     moved = wait_until(
@@ -70,8 +70,8 @@ def test_a_take_dragged_with_the_tool_is_kept_listed_refitted_and_recorded(
         "() => { const o = window.__viserMutable.nodeRefFromName['/teach/tool'];"
         " return !!o && o.visible; }"), "the tool's gizmo to appear")
     start = tab.drawn_pose("/broom")
-    tab.drag_gizmo_arrow("/teach/tool", 0, 120, pause_ms=25)  # forward across the table
-    tab.drag_gizmo_arrow("/teach/tool", 1, 100, pause_ms=25)  # then sideways
+    tab.drag_gizmo_arrow("/teach/tool", 0, 120, pause_ms=25, steps=8)  # forward across the table
+    tab.drag_gizmo_arrow("/teach/tool", 1, 100, pause_ms=25, steps=8)  # then sideways
     end = wait_until(lambda: (p := tab.drawn_pose("/broom")) and np.hypot(
         p[0] - start[0], p[1] - start[1]) > 0.1 and p, "the broom to follow its gizmo")
     tab.click("Teach", "Stop")
