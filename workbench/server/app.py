@@ -16,6 +16,7 @@ from typing import Any
 
 import viser
 
+from workbench.server.guard import ClientInputGuard
 from workbench.server.view import ClientView
 from workbench.session import Session
 from workbench.tasks import dust
@@ -131,6 +132,8 @@ class WorkbenchApp:
         fit_in_subprocess: bool = False,
     ) -> None:
         self.server = server
+        self.guard = ClientInputGuard(server)
+        """Malformed client input is ignored with one warning line per kind, not a traceback."""
         self.fit_executor: Executor | None = None
         if fit_in_subprocess:
             with _sigint_ignored():  # the worker starts ignoring SIGINT (no startup window)
@@ -215,6 +218,7 @@ class WorkbenchApp:
             self._gone.clear()
         for view in views:
             view.close()
+        self.guard.close()
         if self.fit_executor is not None:
             self.fit_executor.shutdown(wait=False, cancel_futures=True)
         for hook in hooks:

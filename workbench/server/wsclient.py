@@ -114,6 +114,16 @@ class ViserWebsocketClient:
                 self._cond.wait(min(left, 0.05))
         return True
 
+    @property
+    def closed(self) -> bool:
+        """True once the connection is closed (by either side)."""
+        with self._cond:
+            return self._closed
+
+    def send_raw(self, data: bytes | str) -> None:
+        """Send one websocket frame as it is (bytes: a binary frame, str: a text frame)."""
+        self._ws.send(data)
+
     def send(self, message: dict) -> None:
         """Send a client -> server message, e.g. ``{"type": "GuiUpdateMessage", ...}``."""
         self._ws.send(msgspec.msgpack.encode(message))
