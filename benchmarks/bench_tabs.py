@@ -1,0 +1,202 @@
+"""Many tabs on one server: drag-to-redraw latency of one tab against eight, side by side.
+
+Each scenario starts a real ``workbench serve`` (recording every tab's session into a temporary
+folder) and connects headless websocket tabs (:mod:`workbench.server.load`: what a browser tab
+sends), each dragging a frame's gizmo at 20 Hz like a browser (a gizmo update every 50 ms).
+A drag's latency runs from its send to the arrival of the render batch that shows it (or a later
+drag of the same tab). After the drags, the server is stopped with Ctrl-C (SIGINT); the exit
+code, its stderr (tracebacks) and the recorded sessions (a footer and the tab's drags in each
+``events.jsonl``) are checked and printed.
+
+Run: ``.venv/bin/python benchmarks/bench_tabs.py [--tabs 8] [--seconds 10] [--workers N]``.
+``--profile DIR`` runs the server under py-spy (``pip install py-spy``) and writes one
+flamegraph per scenario there. Target (issue: many tabs): p95 of eight tabs at most 4x (goal 2x)
+that of a lone tab, every drag answered, every session recorded, exit code 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import queue
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from workbench.server.load import DraggingTab, drag_together, summary
+
+FRAMES = ("dust_1", "dust_2", "dust_pan")
+
+
+class Server:
+    """``workbench serve`` in its own process group, its output read by threads."""
+
+    def __init__(self, sessions: Path, extra: list[str]) -> None:
+        command = [sys.executable, "-m", "workbench", "serve", "--port", "0",
+                   "--sessions-dir", str(sessions), *extra]
+        self.process = subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"}, start_new_session=True,
+        )
+        self.err: list[str] = []
+        lines: queue.Queue[str | None] = queue.Queue()
+        self._threads = [
+            threading.Thread(target=self._pump, args=(self.process.stdout, lines), daemon=True),
+            threading.Thread(target=self._pump, args=(self.process.stderr, self.err), daemon=True),
+        ]
+        for thread in self._threads:
+            thread.start()
+        self.port = self._wait_for_port(lines)
+
+    def profile(self, out: Path, seconds: float) -> subprocess.Popen:
+        """Start py-spy on the server for ``seconds``: samples of the threads holding the GIL
+        (what keeps the others waiting), a flamegraph (``.svg``) or collapsed stacks (``.txt``)."""
+        py_spy = shutil.which("py-spy") or str(Path(sys.executable).with_name("py-spy"))
+        raw = ["-f", "raw"] if out.suffix == ".txt" else []
+        return subprocess.Popen(
+            [py_spy, "record", "--pid", str(self.process.pid), "--gil", "--nonblocking",
+             "-r", "100", "-d", str(int(seconds)), *raw, "-o", str(out)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )
+
+    @staticmethod
+    def _pump(stream, into) -> None:
+        for line in stream:
+            into.put(line) if isinstance(into, queue.Queue) else into.append(line)
+        if isinstance(into, queue.Queue):
+            into.put(None)
+
+    def _wait_for_port(self, lines: queue.Queue) -> int:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            line = lines.get(timeout=max(0.1, deadline - time.monotonic()))
+            if line is None:
+                break
+            match = re.search(r"serving on http://127\.0\.0\.1:(\d+)", line)
+            if match:
+                return int(match.group(1))
+        self.process.kill()
+        raise RuntimeError("workbench serve did not start: " + "".join(self.err))
+
+    def stop(self) -> tuple[int, str]:
+        os.killpg(self.process.pid, signal.SIGINT)
+        try:
+            code = self.process.wait(60)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.process.pid, signal.SIGKILL)
+            code = self.process.wait()
+        for thread in self._threads:
+            thread.join(5)
+        return code, "".join(self.err)
+
+
+def thread_cpu(pid: int) -> dict[str, tuple[str, float]]:
+    """CPU seconds (user + system) of each thread of process ``pid``: {tid: (name, seconds)}."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            name = Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
+            fields = Path(f"/proc/{pid}/task/{tid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the thread ended meanwhile
+            continue
+        out[tid] = (name, (int(fields[11]) + int(fields[12])) / tick)
+    return out
+
+
+def cpu_by_thread(before: dict, after: dict) -> dict[str, float]:
+    """CPU seconds spent between two :func:`thread_cpu` readings, summed per thread name."""
+    spent: dict[str, float] = {}
+    for tid, (name, seconds) in after.items():
+        spent[name] = spent.get(name, 0.0) + seconds - before.get(tid, (name, 0.0))[1]
+    return spent
+
+
+def recorded_sessions(sessions: Path) -> int:
+    """Sessions closed cleanly (a footer) that hold at least one drag."""
+    count = 0
+    for events in sessions.glob("*/events.jsonl"):
+        lines = [json.loads(line) for line in events.read_text().splitlines() if line.strip()]
+        moved = any(line.get("name") == "move_frame" for line in lines)
+        count += bool(lines) and lines[-1].get("kind") == "footer" and moved
+    return count
+
+
+def run_scenario(n_tabs: int, seconds: float, extra: list[str], profile: Path | None) -> dict:
+    with tempfile.TemporaryDirectory() as folder:
+        sessions = Path(folder) / "sessions"
+        server = Server(sessions, extra)
+        try:
+            tabs = [DraggingTab(server.port, FRAMES[i % len(FRAMES)]) for i in range(n_tabs)]
+            time.sleep(1.0)  # let every tab's first render settle
+            spy = None if profile is None else server.profile(profile, seconds)
+            cpu_before = thread_cpu(server.process.pid)
+            results = drag_together(tabs, seconds, seed=n_tabs)
+            cpu = cpu_by_thread(cpu_before, thread_cpu(server.process.pid))
+            if spy is not None:
+                spy.wait(30)
+            for tab in tabs:
+                tab.close()
+        finally:
+            time.sleep(0.5)  # the server notices the closed tabs and stops their recorders
+            code, err = server.stop()
+        row = summary(results)
+        row["cpu"] = cpu
+        row.update(
+            tabs=n_tabs, sessions=recorded_sessions(sessions), code=code,
+            tracebacks=err.count("Traceback"),
+            disconnected=sum(r.disconnected for r in results),
+        )
+        if row["tracebacks"]:
+            print(err, file=sys.stderr)
+        return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tabs", type=int, default=8)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--workers", type=int, default=None,
+                        help="pass --workers N to workbench serve")
+    parser.add_argument("--profile", type=Path, default=None,
+                        help="record py-spy flamegraphs of the server into this folder")
+    parser.add_argument("--profile-format", choices=("svg", "txt"), default="svg",
+                        help="flamegraph (svg) or collapsed stacks (txt)")
+    args = parser.parse_args(argv)
+    extra = [] if args.workers is None else ["--workers", str(args.workers)]
+    if args.profile is not None:
+        args.profile.mkdir(parents=True, exist_ok=True)
+    print(f"workbench serve with recording, tabs dragging at 20 Hz for {args.seconds:g} s, "
+          f"{os.cpu_count()} CPUs{'' if not extra else ', ' + ' '.join(extra)}")
+    header = (f"{'tabs':>4} {'sent':>6} {'answered':>8} {'p50 ms':>8} {'p95 ms':>8} "
+              f"{'max ms':>8} {'sessions':>8} {'exit':>4} {'tracebacks':>10}")
+    print(header)
+    rows = []
+    for n in (1, args.tabs):
+        profile = None if args.profile is None else args.profile / f"tabs-{n}.{args.profile_format}"
+        row = run_scenario(n, args.seconds, extra, profile)
+        rows.append(row)
+        print(f"{n:>4} {row['sent']:>6.0f} {row['answered']:>8.0f} {row['p50']:>8.1f} "
+              f"{row['p95']:>8.1f} {row['max']:>8.1f} {row['sessions']:>5}/{n:<2} "
+              f"{row['code']:>4} {row['tracebacks']:>10}", flush=True)
+        cpu = row["cpu"]
+        busiest = sorted(cpu.items(), key=lambda item: -item[1])[:6]
+        print(f"     server CPU {sum(cpu.values()) / row['sent'] * 1e3:.1f} ms per drag; by thread: "
+              + ", ".join(f"{name} {seconds:.2f} s" for name, seconds in busiest))
+    one, many = rows
+    print(f"p95 {args.tabs} tabs / 1 tab: x{many['p95'] / one['p95']:.1f} (target <= 4, goal 2); "
+          f"p50 x{many['p50'] / one['p50']:.1f}")
+    ok = all(r["answered"] == r["sent"] and r["sessions"] == r["tabs"] and r["code"] == 0
+             and not r["tracebacks"] for r in rows)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,49 @@
+"""Many tabs on one ``workbench serve`` (the short version of ``benchmarks/bench_tabs.py``): four
+headless tabs drag at 20 Hz for a few seconds; every drag is answered by a redraw, every tab's
+session is recorded with its last pose, the server exits cleanly without a traceback. No timing
+is asserted."""
+
+from __future__ import annotations
+
+import json
+import signal
+from collections import Counter
+from pathlib import Path
+
+from test_server_cli import Served
+
+from workbench.server.load import DraggingTab, drag_together
+
+FRAMES = ("dust_1", "dust_2", "dust_pan", "dust_1")
+
+
+def test_four_tabs_dragging_are_all_answered_and_recorded(tmp_path: Path) -> None:
+    served = Served("--sessions-dir", "recorded", "-k", "4", cwd=tmp_path)
+    tabs: list[DraggingTab] = []
+    try:
+        tabs = [DraggingTab(served.port, frame) for frame in FRAMES]
+        results = drag_together(tabs, seconds=3.0, rate=20.0, seed=4, settle=60.0)
+    finally:
+        for tab in tabs:
+            tab.close()
+        code, _out, err = served.stop(signal.SIGINT, group=True)
+    assert code == 0, err
+    assert "Traceback" not in err, err
+    for frame, result in zip(FRAMES, results, strict=True):
+        assert not result.disconnected, frame
+        assert result.sent == 60
+        assert result.answered == result.sent, f"{frame}: {result.sent - result.answered} unanswered"
+
+    folders = sorted((tmp_path / "recorded").iterdir())
+    assert len(folders) == len(FRAMES)
+    last_poses = Counter()
+    for folder in folders:
+        lines = [json.loads(line) for line in (folder / "events.jsonl").read_text().splitlines()]
+        assert lines[0]["kind"] == "header" and lines[-1]["kind"] == "footer", folder.name
+        moves = [line["args"] for line in lines if line.get("name") == "move_frame"]
+        assert moves, folder.name
+        last_poses[(moves[-1]["name"], round(moves[-1]["x"], 4))] += 1
+    # Each session ends at its tab's last drag (a drag may be overtaken, never the last one).
+    sent_last = Counter((tab.frame, tab.drag_x(result.sent - 1)) for tab, result in
+                        zip(tabs, results, strict=True))
+    assert last_poses == sent_last
