@@ -97,17 +97,35 @@ class Server:
         return code, "".join(self.err)
 
 
+def process_tree(pid: int) -> list[int]:
+    """``pid`` and its descendants (the workers of ``--workers N`` and the fit processes)."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    tree, todo = [], [pid]
+    while todo:
+        tree.append(todo.pop())
+        todo.extend(children.get(tree[-1], []))
+    return tree
+
+
 def thread_cpu(pid: int) -> dict[str, tuple[str, float]]:
-    """CPU seconds (user + system) of each thread of process ``pid``: {tid: (name, seconds)}."""
+    """CPU seconds (user + system) of each thread of process ``pid`` and its descendants:
+    {pid/tid: (thread name, seconds)}."""
     tick = os.sysconf("SC_CLK_TCK")
     out = {}
-    for tid in os.listdir(f"/proc/{pid}/task"):
-        try:
-            name = Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
-            fields = Path(f"/proc/{pid}/task/{tid}/stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:  # the thread ended meanwhile
-            continue
-        out[tid] = (name, (int(fields[11]) + int(fields[12])) / tick)
+    for process in process_tree(pid):
+        for task in Path(f"/proc/{process}/task").glob("*"):
+            try:
+                name = (task / "comm").read_text().strip()
+                fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:  # the thread ended meanwhile
+                continue
+            out[f"{process}/{task.name}"] = (name, (int(fields[11]) + int(fields[12])) / tick)
     return out
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from test_server_cli import Served
 
+from workbench.cli import main
 from workbench.server.load import DraggingTab, drag_together
 
 FRAMES = ("dust_1", "dust_2", "dust_pan", "dust_1")
@@ -47,3 +48,35 @@ def test_four_tabs_dragging_are_all_answered_and_recorded(tmp_path: Path) -> Non
     sent_last = Counter((tab.frame, tab.drag_x(result.sent - 1)) for tab, result in
                         zip(tabs, results, strict=True))
     assert last_poses == sent_last
+
+
+def test_workers_spread_the_tabs_over_processes_behind_one_port(tmp_path: Path) -> None:
+    served = Served("--sessions-dir", "recorded", "-k", "4", "--workers", "2", cwd=tmp_path)
+    tabs: list[DraggingTab] = []
+    try:
+        tabs = [DraggingTab(served.port, frame) for frame in ("dust_1", "dust_2")]
+        results = drag_together(tabs, seconds=1.5, rate=20.0, seed=2, settle=60.0)
+    finally:
+        for tab in tabs:
+            tab.close()
+        # Ctrl-C in a terminal: the front stops each worker, and every one exits cleanly.
+        code, out, err = served.stop(signal.SIGINT, group=True)
+    assert code == 0, err
+    assert "Traceback" not in err, err
+    assert out.count("serving on") == 1, out  # one URL: the front's
+    # Each worker numbers its clients from 0: two tabs owning gizmos of client 0 are in two
+    # different processes.
+    assert [tab.owner for tab in tabs] == ["0", "0"]
+    for result in results:
+        assert result.answered == result.sent == 30
+    folders = sorted((tmp_path / "recorded").iterdir())
+    assert len(folders) == 2
+    for folder in folders:
+        lines = [json.loads(line) for line in (folder / "events.jsonl").read_text().splitlines()]
+        assert lines[-1]["kind"] == "footer"
+        assert any(line.get("name") == "move_frame" for line in lines)
+
+
+def test_serve_refuses_a_bad_worker_count(capsys) -> None:
+    assert main(["serve", "--no-record", "--workers", "0"]) == 2
+    assert "--workers must be between 1 and 64" in capsys.readouterr().err

@@ -49,6 +49,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "-k", "--n-components", type=int, default=None,
         help="number of Gaussians K (default: the task's, 6 for the dust task)",
     )
+    parser.add_argument(
+        "--workers", type=int, default=1, metavar="N",
+        help="spread the tabs over N server processes behind the one port (default 1; use up to "
+        "the number of cores when many tabs are open at once)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -79,6 +84,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(
             f"no dataset at {dataset!r}; give a dataset .npz or a pbdlib .mat, or omit it"
         )
+
+    if not 1 <= args.workers <= 64:
+        raise ValueError(f"--workers must be between 1 and 64, got {args.workers}")
+    if args.workers > 1:
+        return _run_workers(args)
 
     import viser
 
@@ -131,3 +141,24 @@ def run(args: argparse.Namespace) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return 0
+
+
+def _run_workers(args: argparse.Namespace) -> int:
+    """``--workers N``: N ordinary servers behind a forwarding front (workbench.server.workers)."""
+    from workbench.server import is_loopback
+    from workbench.server.workers import serve_workers
+
+    serve_args = ["--sessions-dir", args.sessions_dir, "--time-scale", str(args.time_scale)]
+    if args.dataset is not None:
+        serve_args.insert(0, os.path.abspath(args.dataset))
+    if args.no_record:
+        serve_args.append("--no-record")
+    if args.n_components is not None:
+        serve_args += ["-k", str(args.n_components)]
+    if not is_loopback(args.host):
+        print(
+            f"workbench serve: warning: binding {args.host!r} makes the workbench reachable from "
+            "other machines, without authentication; use --host 127.0.0.1 to keep it local",
+            file=sys.stderr,
+        )
+    return serve_workers(args.host, args.port, args.workers, serve_args)

@@ -80,6 +80,11 @@ class DraggingTab:
             self.client.close()
             raise TimeoutError(f"tab dragging {frame!r}: no workbench within {timeout} s")
 
+    @property
+    def owner(self) -> str:
+        """The client id the server gave this tab (its gizmos' owner)."""
+        return self._gizmo[1]
+
     # -- receiving --------------------------------------------------------------------------
     def _on_frame(self, now: float, frame: bytes) -> None:
         for message in decode_batch(frame)["messages"]:
