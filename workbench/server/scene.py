@@ -53,6 +53,18 @@ def camera_for(task: Task) -> tuple[tuple[float, float, float], tuple[float, flo
     return target, position
 
 
+def _skip_self_sync(scene: Any, gizmo: viser.TransformControlsHandle) -> None:
+    """Drop viser's echo of a dragged pose for a client-scoped gizmo.
+
+    On every drag update viser queues the new pose for the *other* clients of the gizmo's scope
+    (two messages, each waking the event loop). A client-scoped gizmo has no other client, so
+    the messages are only built, queued and filtered out again: per drag, on the event loop
+    that every tab shares. Server-scoped gizmos (a view on ``ViserServer`` itself) keep it.
+    """
+    if getattr(scene, "_owner_id", "") != "":
+        gizmo._impl_aux.sync_cb = None
+
+
 class Scene:
     """The scene nodes of one client (see the module docstring).
 
@@ -84,6 +96,7 @@ class Scene:
                 active_axes=(True, True, False), disable_sliders=False,
                 depth_test=False, position=(x, y, h + self.lift), wxyz=geometry.yaw_to_wxyz(yaw),
             )
+            _skip_self_sync(scene, self.gizmos[name])
             self.glyphs[name] = glyphs.add_frame_glyph(scene, f"/frames/{name}", task.frame(name), scale)
         self.shapes = {n: g.shape for n, g in self.glyphs.items()}
         self.outlines = {n: g.outline for n, g in self.glyphs.items()}

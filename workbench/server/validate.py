@@ -8,6 +8,7 @@ Every check returns ``None`` when the input is fine, else a short reason that a 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import reprlib
 import types
@@ -55,26 +56,34 @@ def message_problem(mapping: object) -> str | None:
     message_type = message_type_of(mapping)
     if message_type is None:
         return f"unknown message type {short(mapping.get('type'))}"
-    hints = get_type_hints_cached(message_type)
-    fields = dataclasses.fields(message_type)
-    wire = {f.name for f in fields if f.name in hints}
-    unknown = sorted(str(k) for k in mapping if k != "type" and k not in wire)
+    hints, required = _fields_of(message_type)
+    unknown = sorted(str(k) for k in mapping if k != "type" and k not in hints)
     if unknown:
         return f"unknown field {short(unknown[0])}"
-    for field in fields:
-        required = (
-            field.init
-            and field.default is dataclasses.MISSING
-            and field.default_factory is dataclasses.MISSING
-        )
-        if required and field.name not in mapping:
-            return f"missing field {field.name!r}"
-    for name in wire:
+    for name in required:
+        if name not in mapping:
+            return f"missing field {name!r}"
+    for name, hint in hints.items():
         if name in mapping:
-            problem = value_problem(mapping[name], hints[name])
+            problem = value_problem(mapping[name], hint)
             if problem is not None:
                 return f"{name}: {problem}"
     return None
+
+
+@functools.cache
+def _fields_of(message_type: type) -> tuple[dict[str, Any], tuple[str, ...]]:
+    """``({wire field: type hint}, required field names)`` of a viser message type (cached:
+    this runs for every message a client sends)."""
+    hints = get_type_hints_cached(message_type)
+    fields = dataclasses.fields(message_type)
+    wire = {f.name: hints[f.name] for f in fields if f.name in hints}
+    required = tuple(
+        f.name for f in fields
+        if f.init and f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+    )
+    return wire, required
 
 
 def value_problem(value: Any, annotation: Any) -> str | None:
