@@ -23,6 +23,7 @@ import queue
 import re
 import shutil
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -185,6 +186,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="pass --workers N to workbench serve")
     parser.add_argument("--profile", type=Path, default=None,
                         help="record py-spy flamegraphs of the server into this folder")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="alternate the two scenarios this many times (ratios per pair)")
     parser.add_argument("--profile-format", choices=("svg", "txt"), default="svg",
                         help="flamegraph (svg) or collapsed stacks (txt)")
     args = parser.parse_args(argv)
@@ -192,28 +195,41 @@ def main(argv: list[str] | None = None) -> int:
     if args.profile is not None:
         args.profile.mkdir(parents=True, exist_ok=True)
     print(f"workbench serve with recording, tabs dragging at 20 Hz for {args.seconds:g} s, "
-          f"{os.cpu_count()} CPUs{'' if not extra else ', ' + ' '.join(extra)}")
+          f"{os.cpu_count()} CPUs{'' if not extra else ', ' + ' '.join(extra)}, load average "
+          f"{' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     header = (f"{'tabs':>4} {'sent':>6} {'answered':>8} {'p50 ms':>8} {'p95 ms':>8} "
               f"{'max ms':>8} {'sessions':>8} {'exit':>4} {'tracebacks':>10}")
     print(header)
     rows = []
-    for n in (1, args.tabs):
-        profile = None if args.profile is None else args.profile / f"tabs-{n}.{args.profile_format}"
-        row = run_scenario(n, args.seconds, extra, profile)
-        rows.append(row)
-        print(f"{n:>4} {row['sent']:>6.0f} {row['answered']:>8.0f} {row['p50']:>8.1f} "
-              f"{row['p95']:>8.1f} {row['max']:>8.1f} {row['sessions']:>5}/{n:<2} "
-              f"{row['code']:>4} {row['tracebacks']:>10}", flush=True)
-        cpu = row["cpu"]
-        busiest = sorted(cpu.items(), key=lambda item: -item[1])[:6]
-        print(f"     server CPU {sum(cpu.values()) / row['sent'] * 1e3:.1f} ms per drag; by thread: "
-              + ", ".join(f"{name} {seconds:.2f} s" for name, seconds in busiest))
-    one, many = rows
-    print(f"p95 {args.tabs} tabs / 1 tab: x{many['p95'] / one['p95']:.1f} (target <= 4, goal 2); "
-          f"p50 x{many['p50'] / one['p50']:.1f}")
+    for _ in range(args.repeat):  # alternate, so that a change in the machine's load hits both
+        for n in (1, args.tabs):
+            profile = None
+            if args.profile is not None:
+                profile = args.profile / f"tabs-{n}-{len(rows)}.{args.profile_format}"
+            row = run_scenario(n, args.seconds, extra, profile)
+            rows.append(row)
+            print_row(row)
+    ones = [r for r in rows if r["tabs"] == 1]
+    manys = [r for r in rows if r["tabs"] == args.tabs]
+    ratios = [m["p95"] / o["p95"] for o, m in zip(ones, manys, strict=True)]
+    print(f"p95 {args.tabs} tabs / 1 tab: " + ", ".join(f"x{r:.1f}" for r in ratios)
+          + f" (median x{statistics.median(ratios):.1f}; target <= 4, goal 2); p50 median "
+          f"x{statistics.median(m['p50'] / o['p50'] for o, m in zip(ones, manys, strict=True)):.1f}")
+    print(f"load average after: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     ok = all(r["answered"] == r["sent"] and r["sessions"] == r["tabs"] and r["code"] == 0
              and not r["tracebacks"] for r in rows)
     return 0 if ok else 1
+
+
+def print_row(row: dict) -> None:
+    n = row["tabs"]
+    print(f"{n:>4} {row['sent']:>6.0f} {row['answered']:>8.0f} {row['p50']:>8.1f} "
+          f"{row['p95']:>8.1f} {row['max']:>8.1f} {row['sessions']:>5}/{n:<2} "
+          f"{row['code']:>4} {row['tracebacks']:>10}", flush=True)
+    cpu = row["cpu"]
+    busiest = sorted(cpu.items(), key=lambda item: -item[1])[:4]
+    print(f"     server CPU {sum(cpu.values()) / row['sent'] * 1e3:.1f} ms per drag; by thread: "
+          + ", ".join(f"{name} {seconds:.2f} s" for name, seconds in busiest))
 
 
 if __name__ == "__main__":
