@@ -37,6 +37,7 @@ from workbench.server.panels.model import ModelPanel, bic_range_note
 from workbench.server.panels.overlays import OverlaysPanel
 from workbench.server.panels.playback import PLAY_PERIOD, PlaybackPanel
 from workbench.server.panels.plots import PlotsPanel
+from workbench.server.panels.robot import RobotPanel
 from workbench.server.panels.teach import TeachPanel, default_save_path
 from workbench.server.scene import FADED_OPACITY, Scene
 from workbench.session import Session
@@ -63,7 +64,7 @@ class ClientView:
     Attributes
     ----------
     scene : :class:`~workbench.server.scene.Scene`
-    playback, plots, frames, model, confidence, overlays, teach : the panels
+    playback, plots, frames, model, confidence, overlays, teach, robot : the panels
         (:mod:`workbench.server.panels`), in the order they are shown
     panels : all panels in that order (the render loop draws each)
     """
@@ -105,9 +106,10 @@ class ClientView:
             self.confidence = ConfidencePanel(self)
             self.overlays = OverlaysPanel(self)
             self.teach = TeachPanel(self)
+            self.robot = RobotPanel(self)
         self.panels = [
             self.playback, self.plots, self.frames, self.model, self.confidence, self.overlays,
-            self.teach,
+            self.teach, self.robot,
         ]
         self._unsubscribe = session.subscribe(self._on_session_event)
         self.render()
@@ -141,6 +143,7 @@ class ClientView:
         self._closed.set()
         self.playback.stop()
         self.teach.close()
+        self.robot.stop()
         self._unsubscribe()
         self._worker.close()
         self._background.shutdown(wait=False, cancel_futures=True)

@@ -47,6 +47,7 @@ from workbench.session.checks import (
 )
 from workbench.session.fitting import MODEL_CACHE, FittedModel, _fit_model, demoset_key, fit_key, load_demoset
 from workbench.session.outputs import OutputsMixin, Versions
+from workbench.session.robot import ExecutionMixin
 from workbench.session.teaching import TeachingMixin
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.task import Task
@@ -67,6 +68,8 @@ OPERATIONS = (
     "set_confidence_threshold",
     "add_demonstration",
     "remove_demonstration",
+    "start_robot",
+    "stop_robot",
 )
 """Names of the operations :meth:`Session.apply` dispatches (the event names)."""
 
@@ -89,7 +92,7 @@ class Event:
     args: dict = field(default_factory=dict)
 
 
-class Session(OutputsMixin, TeachingMixin):
+class Session(OutputsMixin, TeachingMixin, ExecutionMixin):
     """The state of one user: dataset and task, model, frames, time; outputs computed on demand.
 
     Parameters
