@@ -16,6 +16,7 @@ from typing import Any
 
 import viser
 
+from workbench.server.guard import ClientInputGuard
 from workbench.server.scene import CAMERA_FOV, camera_for
 from workbench.server.view import ClientView
 from workbench.session import Session
@@ -134,6 +135,8 @@ class WorkbenchApp:
         save_dir: str | os.PathLike | None = None,
     ) -> None:
         self.server = server
+        self.guard = ClientInputGuard(server)
+        """Malformed client input is ignored with one warning line per kind, not a traceback."""
         self._camera_framed = task is not None
         self.save_dir = save_dir
         self.fit_executor: Executor | None = None
@@ -226,6 +229,7 @@ class WorkbenchApp:
             self._gone.clear()
         for view in views:
             view.close()
+        self.guard.close()
         if self.fit_executor is not None:
             self.fit_executor.shutdown(wait=False, cancel_futures=True)
         for hook in hooks:
