@@ -500,3 +500,29 @@ def test_failed_view_closes_the_session_hook() -> None:
         client.close()
         application.close()
         server.stop()
+
+
+def test_low_evidence_gaussians_fade_and_the_empty_ones_are_not_drawn(conn: Connection) -> None:
+    from types import SimpleNamespace
+
+    from workbench.server.scene import HIDDEN_EVIDENCE, LOW_EVIDENCE_COLOR
+    from workbench.session import FrameGaussians
+
+    view, s = conn.view, conn.session
+    real = s.frame_gaussians
+    evidence = np.array([1.0, 0.5, 0.0, 1.0, 1.0, HIDDEN_EVIDENCE / 2])
+    huge = real["dust_1"].covariances.copy()
+    huge[[2, 5]] *= 1e10  # what a component that never saw the frame looks like
+    frames = dict(real, dust_1=FrameGaussians(real["dust_1"].means, huge, evidence))
+    widest = view.scene.draw_gaussians(SimpleNamespace(frame_gaussians=frames), True)
+    handle = view.scene.gaussians["dust_1"]
+    colours = np.asarray(handle.colors).reshape(6, 32, 2, 3)[:, 0, 0].astype(float)
+    colour, blank = np.array(s.task.colors["dust_1"], float), np.array(LOW_EVIDENCE_COLOR, float)
+    np.testing.assert_allclose(colours[0], colour, atol=0.5)  # plenty of evidence: its colour
+    np.testing.assert_allclose(colours[1], (colour + blank) / 2, atol=1.0)  # half: half faded
+    rings = np.asarray(handle.points).reshape(6, 32, 2, 3)
+    for k in (2, 5):  # no evidence: collapsed to its centre, not drawn 1e5 times too wide
+        centre = np.broadcast_to(real["dust_1"].means[k, :2], (32, 2, 2))
+        np.testing.assert_allclose(rings[k, :, :, :2], centre)
+    widths = np.sqrt(np.linalg.eigvalsh(real["dust_1"].covariances[[0, 1, 3, 4], :2, :2])[:, 1])
+    assert widest["dust_1"] == pytest.approx(widths.max())

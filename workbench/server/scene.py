@@ -26,6 +26,8 @@ TAKE_COLOR = (230, 60, 160)  # a take being recorded or previewed
 TABLE_COLOR = (214, 190, 150)
 WORKSPACE_COLOR = (236, 232, 222)
 WORKSPACE_EDGE = (140, 130, 110)
+LOW_EVIDENCE_COLOR = (235, 235, 235)  # a Gaussian fades towards this as its evidence falls
+HIDDEN_EVIDENCE = 0.05  # below this share of the points it needs, a Gaussian is not drawn
 ORIENTATION_EVERY = 5  # one orientation tick every this many steps
 ROBOT_VIEW_OFFSET = (-0.85, 0.0, 1.65)
 """Camera offset from its target for a task with a table (m at the dust table's size): behind the
@@ -228,8 +230,19 @@ class Scene:
         widest = {}
         for name, g in session.frame_gaussians.items():
             xy = g.covariances[:, [ix, iy]][:, :, [ix, iy]]
-            self.gaussians[name].points = geometry.ellipse_outline(self.positions(g.means), xy)
-            widest[name] = float(geometry.sigma_semi_axes(xy)[:, 1].max())
+            shown = g.evidence >= HIDDEN_EVIDENCE
+            # a Gaussian that saw (almost) no point of this frame is the broad low-evidence
+            # widening: it says nothing, so it is collapsed to its centre, not drawn huge
+            xy = np.where(shown[:, None, None], xy, 0.0)
+            segments = geometry.ellipse_outline(self.positions(g.means), xy)
+            n_points = len(segments) // len(xy)
+            colour = np.asarray(self.task.colors[name], dtype=float)
+            fade = np.repeat(1.0 - g.evidence, n_points)[:, None, None]  # faded with low evidence
+            colours = colour + (np.asarray(LOW_EVIDENCE_COLOR, dtype=float) - colour) * fade
+            handle = self.gaussians[name]
+            handle.points = segments
+            handle.colors = np.broadcast_to(colours, segments.shape).astype(np.uint8)
+            widest[name] = float(geometry.sigma_semi_axes(xy[shown])[:, 1].max()) if shown.any() else 0.0
         return widest
 
     def draw_tool(self, outputs: np.ndarray) -> None:
