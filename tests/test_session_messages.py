@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import re
 import threading
+from concurrent.futures import BrokenExecutor, Future, ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -265,3 +266,48 @@ def test_reference_yaws_of_a_loaded_dataset_choose_the_angle_branch(tmp_path):
     fresh.move_frame("dust_1", yaw=yaw + math.pi)
     np.testing.assert_allclose(s.reproduction.mean, fresh.reproduction.mean, atol=1e-12)
     np.testing.assert_allclose(s.reproduction.mean, Session(dataset=path).reproduction.mean, atol=1e-9)
+
+
+def test_a_broken_subscriber_is_logged_with_its_name_and_the_event(caplog):
+    s = Session()
+
+    def broken(event, session):
+        raise RuntimeError("boom")
+
+    s.subscribe(broken)
+    with caplog.at_level("ERROR", logger="workbench.session"):
+        s.set_time(1.0)
+    assert s.time == 1.0
+    (record,) = [r for r in caplog.records if r.name == "workbench.session"]
+    assert record.getMessage() == f"session subscriber {broken!r} failed on set_time"
+
+
+class _BrokenPool(ThreadPoolExecutor):
+    """A real executor whose jobs fail as a crashed process pool's do."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        future: Future = Future()
+        future.set_exception(BrokenExecutor("the worker died"))
+        return future
+
+
+def test_fits_fall_back_to_the_calling_thread_with_a_warning(caplog):
+    stopped = ThreadPoolExecutor(max_workers=1)
+    stopped.shutdown()
+    for executor, message in [
+        (stopped, "fit executor unavailable; fitting in the calling thread"),
+        (_BrokenPool(max_workers=1), "fit executor broke; fitting in the calling thread"),
+    ]:
+        s = Session(reg=2e-3, use_cache=False, fit_executor=executor)
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="workbench.session"):
+            selection = s.select_model_size([2])
+        assert selection.models[0].reg == 2e-3
+        assert [r.getMessage() for r in caplog.records if r.name == "workbench.session"] == [message]
+
+
+def test_model_selection_on_a_fit_executor_keeps_the_settings():
+    with ThreadPoolExecutor(max_workers=1) as executor:
+        s = Session(reg=1e-3, e_step="frames", fit_executor=executor)
+        selection = s.select_model_size([3])
+    assert selection.models[0].reg == 1e-3 and selection.models[0].e_step == "frames"
