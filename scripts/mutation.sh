@@ -3,6 +3,7 @@
 # tests that exercise each. Not part of CI: it takes tens of minutes on 2 cores.
 #
 #   scripts/mutation.sh [model] [session] [events]      (default: all three)
+#   scripts/mutation.sh --rescore SCRATCH_REPO TARGET     (score a kept copy again)
 #
 # Each target runs in its own scratch copy of the working tree (uncommitted changes included; the
 # repository itself is never touched), with ../shared linked beside it so the pbdlib conformance
@@ -21,12 +22,81 @@ repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 python=${PYTHON:-$repo/.venv/bin/python}
 jobs=${MUTATION_JOBS:-$(nproc)}
 equivalent=$repo/scripts/mutation-equivalent.txt
-targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(model session events)
 
 if ! "$python" -c "import mutmut" 2>/dev/null; then
     echo "mutation.sh: mutmut is not installed for $python; run: $python -m pip install -e '.[mutation]'" >&2
     exit 2
+fi
+
+# score DIR TARGET: classify the mutants of the mutmut run in DIR, print the survivors (with their
+# diffs) on stderr and the score line on stdout
+score() {
+    (cd "$1" && "$python" - "$equivalent" "$2" <<'EOF'
+"""Classify the mutants of this run; print survivors (with diffs) and the score line."""
+import re, subprocess, sys
+equivalent_file, target = sys.argv[1:]
+out = subprocess.run([sys.executable, "-m", "mutmut", "results", "--all", "true"],
+                     capture_output=True, text=True, check=True).stdout
+status = dict(re.findall(r"^\s+(\S+): (.+)$", out, flags=re.M))
+
+def key(name: str) -> tuple[str, str]:
+    """(module.function, mutated line) of a mutant, stable across unrelated edits."""
+    diff = subprocess.run([sys.executable, "-m", "mutmut", "show", name],
+                          capture_output=True, text=True).stdout
+    added = [l[1:].strip() for l in diff.splitlines() if l.startswith("+") and not l.startswith("+++")]
+    function = re.sub(r"__mutmut_\d+$", "", name).replace("x_", "", 1).replace("xǁ", "").replace("ǁ", ".")
+    return function, (added[0] if added else ""), diff
+
+listed = []
+try:
+    for raw in open(equivalent_file, encoding="utf-8"):
+        if raw.strip() and not raw.startswith("#"):
+            function, rest = raw.rstrip("\n").split(" | ", 1)
+            line, reason = rest.rsplit(" | ", 1)  # the mutated line itself may hold " | "
+            listed.append((function.strip(), line.strip(), reason.strip()))
+except FileNotFoundError:
+    pass
+counts = {}
+for s in status.values():
+    counts[s] = counts.get(s, 0) + 1
+survivors = [n for n, s in status.items() if s in ("survived", "no tests", "suspicious", "not checked")]
+used = set()
+real = []
+for name in survivors:
+    function, line, diff = key(name)
+    match = next((i for i, (f, l, _) in enumerate(listed) if f == function and l == line), None)
+    if match is None:
+        real.append((name, status[name], diff))
+    else:
+        used.add(match)
+for name, s, diff in real:
+    print(f"--- SURVIVED ({s}) {name}", file=sys.stderr)
+    print(diff.strip(), file=sys.stderr)
+for i, (f, l, _) in enumerate(listed):
+    if i not in used and f.startswith({"model": "workbench.model.", "session": "workbench.session.",
+                                       "events": "workbench.recording.events."}[target]):
+        print(f"note: equivalent-list entry not matched (stale?): {f} | {l}", file=sys.stderr)
+unchecked = counts.get("not checked", 0)
+if unchecked:
+    print(f"warning: {unchecked} mutants were not checked (an interrupted run?); they count as survivors",
+          file=sys.stderr)
+total = len(status)
+skipped = counts.get("skipped", 0)
+killed = counts.get("killed", 0) + counts.get("timeout", 0)
+n_equivalent = len(survivors) - len(real)
+scored = total - skipped - n_equivalent
+score = 100.0 * killed / scored if scored else 0.0
+print(f"{target}: {score:.1f}% killed ({killed} of {scored} non-equivalent; {total} mutants, "
+      f"{n_equivalent} equivalent, {skipped} skipped, {len(real)} surviving)")
+EOF
+    )
+}
+
+# `--rescore DIR TARGET`: score a kept scratch copy again (e.g. after `python -m mutmut run NAMES`
+# there with new tests copied in)
+if [ "${1:-}" = --rescore ]; then
+    score "$2" "$3"
+    exit
 fi
 
 # the tests of each target: the fast ones that exercise it (browser and slow tests excluded)
@@ -51,6 +121,8 @@ only_for() {
     esac
 }
 
+targets=("$@")
+[ ${#targets[@]} -gt 0 ] || targets=(model session events)
 status=0
 summary=()
 for target in "${targets[@]}"; do
@@ -103,60 +175,7 @@ CONFTEST
         status=1
         continue
     fi
-    line=$(cd "$copy" && "$python" - "$equivalent" "$target" <<'EOF'
-"""Classify the mutants of this run; print survivors (with diffs) and the score line."""
-import re, subprocess, sys
-equivalent_file, target = sys.argv[1:]
-out = subprocess.run([sys.executable, "-m", "mutmut", "results", "--all", "true"],
-                     capture_output=True, text=True, check=True).stdout
-status = dict(re.findall(r"^\s+(\S+): (.+)$", out, flags=re.M))
-
-def key(name: str) -> tuple[str, str]:
-    """(module.function, mutated line) of a mutant, stable across unrelated edits."""
-    diff = subprocess.run([sys.executable, "-m", "mutmut", "show", name],
-                          capture_output=True, text=True).stdout
-    added = [l[1:].strip() for l in diff.splitlines() if l.startswith("+") and not l.startswith("+++")]
-    function = re.sub(r"__mutmut_\d+$", "", name).replace("x_", "", 1).replace("xǁ", "").replace("ǁ", ".")
-    return function, (added[0] if added else ""), diff
-
-listed = []
-try:
-    for raw in open(equivalent_file, encoding="utf-8"):
-        if raw.strip() and not raw.startswith("#"):
-            function, line, reason = (part.strip() for part in raw.rstrip("\n").split(" | ", 2))
-            listed.append((function, line, reason))
-except FileNotFoundError:
-    pass
-counts = {}
-for s in status.values():
-    counts[s] = counts.get(s, 0) + 1
-survivors = [n for n, s in status.items() if s in ("survived", "no tests", "suspicious")]
-used = set()
-real = []
-for name in survivors:
-    function, line, diff = key(name)
-    match = next((i for i, (f, l, _) in enumerate(listed) if f == function and l == line), None)
-    if match is None:
-        real.append((name, status[name], diff))
-    else:
-        used.add(match)
-for name, s, diff in real:
-    print(f"--- SURVIVED ({s}) {name}", file=sys.stderr)
-    print(diff.strip(), file=sys.stderr)
-for i, (f, l, _) in enumerate(listed):
-    if i not in used and f.startswith({"model": "workbench.model.", "session": "workbench.session.",
-                                       "events": "workbench.recording.events."}[target]):
-        print(f"note: equivalent-list entry not matched (stale?): {f} | {l}", file=sys.stderr)
-total = len(status)
-skipped = counts.get("skipped", 0)
-killed = counts.get("killed", 0) + counts.get("timeout", 0)
-n_equivalent = len(survivors) - len(real)
-scored = total - skipped - n_equivalent
-score = 100.0 * killed / scored if scored else 0.0
-print(f"{target}: {score:.1f}% killed ({killed} of {scored} non-equivalent; {total} mutants, "
-      f"{n_equivalent} equivalent, {skipped} skipped, {len(real)} surviving)")
-EOF
-    )
+    line=$(score "$copy" "$target")
     echo "$line"
     summary+=("$line")
     if [ "${MUTATION_KEEP:-0}" != 1 ]; then rm -rf "$scratch"; else echo "   kept $copy"; fi
