@@ -4,6 +4,8 @@ callback, the parameter helpers and ``Demonstration.local``."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from _problems import random_demos, stacked
@@ -151,3 +153,120 @@ def test_reproduce_function_defaults_are_the_papers_components_fusion_without_re
     no_reg.priors_, no_reg.means_, no_reg.covariances_ = model.priors_, model.means_, model.covariances_
     no_reg.n_frames_, no_reg.n_features_ = 3, 3
     np.testing.assert_array_equal(frames.covariance, no_reg.reproduce(t, task, fusion="frames").covariance)
+
+
+EYE = np.broadcast_to(np.eye(3), (2, 3, 3))
+NAN_AT_STEP_4 = np.where(
+    np.arange(10)[:, None, None, None] == 4, np.nan, np.broadcast_to(np.eye(3), (10, 2, 3, 3))
+)
+
+
+def _demo(**overrides) -> dict:
+    args = dict(data=np.column_stack([np.linspace(0, 1, 10), np.ones((10, 2))]), A=EYE, b=np.zeros((2, 3)))
+    return {**args, **overrides}
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"data": np.ones(10)}, "data must have shape (T, d) with d >= 2 (time first), got (10,)"),
+        ({"data": np.ones((0, 3))}, "data must have shape (T, d) with d >= 2 (time first), got (0, 3)"),
+        ({"data": np.full((10, 3), np.nan)}, "data has a non-finite value at step 0"),
+        ({"A": np.eye(3)}, "A must have shape (T, P, d, d) or (P, d, d), got (3, 3)"),
+        ({"A": np.broadcast_to(np.eye(4), (2, 4, 4))}, "data has dimension 3 but A acts on 4"),
+        ({"b": np.zeros((3, 3))}, "b must have shape (10, 2, 3) or (2, 3), got (10, 3, 3)"),
+        ({"b": np.array([[0, 0, 0], [0, np.inf, 0]])}, "b has a non-finite value at step 0, frame 1"),
+        ({"A": NAN_AT_STEP_4}, "A has a non-finite value at step 4, frame 0"),
+        ({"A": np.stack([np.eye(3), np.zeros((3, 3))])},
+         "A is singular (condition number inf) at step 0, frame 1; a frame's A must be invertible "
+         "(e.g. a rotation or a scaled reflection)"),
+        ({"available": np.zeros((10, 2), bool)},
+         "step 0 has no observed frame (10 such steps); at least one frame (e.g. the fixed robot frame) "
+         "must be observed at every step"),
+        ({"available": np.ones((9, 2), bool)}, "available must have shape (10, 2) or (2,), got (9, 2)"),
+        ({"available": np.full((10, 2), 2)}, "available must be boolean (True where a frame is observed)"),
+        ({"A": np.zeros((10, 0, 3, 3)), "b": np.zeros((10, 0, 3))},
+         "at least one frame is needed, got A of shape (10, 0, 3, 3)"),
+    ],
+)
+def test_demonstration_validation_messages(overrides, message):
+    with pytest.raises(ValueError, match=f"^demonstration: {re.escape(message)}$"):
+        Demonstration(**_demo(**overrides))
+
+
+def test_demonstration_accepts_0_1_availability_and_names_itself():
+    demo = Demonstration(**_demo(available=np.array([1, 0])))
+    assert demo.available.dtype == bool and demo.available.shape == (10, 2)
+    assert demo.available[:, 0].all() and not demo.available[:, 1].any()
+    with pytest.raises(ValueError, match=r"^demo 3: data has a non-finite"):
+        Demonstration(**_demo(data=np.full((10, 3), np.nan)), name="demo 3")
+
+
+def test_task_parameters_validation_messages():
+    with pytest.raises(ValueError, match=re.escape(
+        "task parameters: A of shape (2, 3, 3) needs a number of time steps; pass A (T, P, d, d)"
+    )):
+        TaskParameters(EYE, np.zeros((2, 3)))
+    with pytest.raises(ValueError, match=re.escape(
+        "task parameters: A must have shape (T, P, d, d) or (P, d, d), got (2, 3, 3, 2)"
+    )):
+        TaskParameters(np.ones((2, 3, 3, 2)), np.zeros((2, 3)))
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"n_components": 0}, "n_components must be a positive integer, got 0"),
+        ({"n_components": True}, "n_components must be a positive integer, got True"),
+        ({"reg": -1.0}, "reg must be a finite number >= 0.0, got -1.0"),
+        ({"reg": np.nan}, "reg must be a finite number >= 0.0, got nan"),
+        ({"reg": True}, "reg must be a number, got True"),
+        ({"e_step": "magic"}, "e_step must be one of ('paper', 'frames'), got 'magic'"),
+        ({"max_iter": 0}, "max_iter must be an integer >= 1, got 0"),
+        ({"max_iter": None}, "max_iter must be an integer >= 1, got None"),
+        ({"min_iter": -1}, "min_iter must be an integer >= 0, got -1"),
+        ({"min_iter": 1.5}, "min_iter must be an integer >= 0, got 1.5"),
+        ({"tol": None}, "tol must be a number, got None"),
+        ({"tol": -1.0}, "tol must be a finite number >= 0.0, got -1.0"),
+        ({"n_components": 1000}, "n_components=1000 is more than the 20 data points; use fewer components"),
+    ],
+)
+def test_fit_parameter_messages(params, message):
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        TPGMM(**params).fit(random_demos(0, n_demos=1, n_steps=20))
+
+
+def test_fit_and_reproduce_messages():
+    from workbench.model.data import stack
+
+    (demo,) = random_demos(0, n_demos=1, n_steps=20)
+    for call, message in [
+        (lambda: stack([]), "no demonstrations given; pass a non-empty sequence of Demonstration"),
+        (lambda: stack([demo, 1]), "item 1 is a int, not a Demonstration"),
+        (lambda: TPGMM().reproduce(np.zeros(20), demo.task),
+         "this TPGMM is not fitted yet; call fit(demos) first"),
+        (lambda: TPGMM(2).fit([Demonstration(np.column_stack([np.zeros(20), demo.data[:, 1:]]), demo.A,
+                                             demo.b)]),
+         "all time stamps are equal; the time-based initialisation needs a time range"),
+    ]:
+        with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+            call()
+    model = TPGMM(2).fit([demo])
+    for call, message in [
+        (lambda: model.reproduce(np.zeros(19), demo.task),
+         "t must have shape (20,) to match the task, got (19,)"),
+        (lambda: model.reproduce(np.full(20, np.nan), demo.task), "t has a non-finite value"),
+        (lambda: model.reproduce(np.zeros(20), demo.task, fusion="x"),
+         "fusion must be one of ('components', 'frames'), got 'x'"),
+        (lambda: model.reproduce(np.zeros(20), demo.task, covariance="x"),
+         "covariance must be one of ('paper', 'moment'), got 'x'"),
+        (lambda: model.reproduce(np.zeros(20), "task"), "task must be TaskParameters, got str"),
+    ]:
+        with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+            call()
+    rep = model.reproduce(demo.data[:, 0], demo)  # a Demonstration reproduces its own frames
+    np.testing.assert_array_equal(rep.mean, model.reproduce(demo.data[:, 0], demo.task).mean)
+    not_converged = r"^EM did not converge in 6 iterations \(tol=0\); raise max_iter or tol$"
+    with pytest.warns(UserWarning, match=not_converged):
+        unconverged = TPGMM(2, max_iter=6, min_iter=5, tol=0).fit([demo])
+    assert unconverged.n_iter_ == 6 and not unconverged.converged_
