@@ -311,3 +311,54 @@ def test_model_selection_on_a_fit_executor_keeps_the_settings():
         s = Session(reg=1e-3, e_step="frames", fit_executor=executor)
         selection = s.select_model_size([3])
     assert selection.models[0].reg == 1e-3 and selection.models[0].e_step == "frames"
+
+
+def test_a_new_session_starts_from_zero_counters(tmp_path):
+    s = Session()
+    assert s.versions == (0, 0, 0, 0, 0) and s.model_selection is None
+    # the default threshold needed the default reproduction; nothing else was computed yet
+    assert {k: v for k, v in s.stats.items() if k != "fits"} == {
+        "reproductions": 1, "tubes": 0, "gates": 0, "gaussians": 0,
+    }
+    s.tube, s.confidence_gate, s.frame_gaussians  # noqa: B018 - computing them is the point
+    assert {k: v for k, v in s.stats.items() if k != "fits"} == {
+        "reproductions": 1, "tubes": 1, "gates": 1, "gaussians": 1,
+    }
+
+
+def test_fitted_models_are_shared_through_the_cache():
+    MODEL_CACHE.clear()
+    first = Session(n_components=7)
+    assert first.stats["fits"] == 1
+    second = Session(n_components=7)
+    assert second.stats["fits"] == 0 and second.model is first.model and second.bic == first.bic
+
+
+def test_setting_bounds_are_inclusive():
+    s = Session()
+    for settings in ({"n_components": 1}, {"n_components": MAX_COMPONENTS}, {"reg": 1.0}):
+        s.refit(**settings)
+        assert all(s.settings[k] == v for k, v in settings.items())
+
+
+def test_a_session_on_a_dataset_takes_its_time_grid_from_the_first_demonstration(tmp_path):
+    bundled = io.load_dataset()
+    second = bundled.demos[1]
+    short = Demonstration(second.data[:150], second.A[:150], second.b[:150], second.available[:150])
+    demoset = DemoSet([bundled.demos[0], short, *bundled.demos[2:]], bundled.frame_names,
+                      bundled.output_names, bundled.output_units, bundled.poses)
+    s = Session(dataset=io.save_dataset(tmp_path / "uneven.npz", demoset))
+    np.testing.assert_array_equal(s.t, bundled.demos[0].data[:, 0])
+
+
+def test_datasets_that_are_not_the_dust_task_are_refused_with_the_reason(tmp_path):
+    bundled = io.load_dataset()
+    renamed = DemoSet(bundled.demos, ("robot", "pan", "a", "b"), bundled.output_names, bundled.output_units,
+                      bundled.poses and [])
+    path = io.save_dataset(tmp_path / "renamed.npz", renamed)
+    expected = (
+        "the workbench needs the dust-sweeping frames ('robot', 'dust_pan', 'dust_1', 'dust_2'), "
+        f"but {str(path)!r} has frames ('robot', 'pan', 'a', 'b')"
+    )
+    with pytest.raises(ValueError, match=f"^{re.escape(expected)}$"):
+        Session(dataset=path)
