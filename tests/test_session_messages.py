@@ -362,3 +362,37 @@ def test_datasets_that_are_not_the_dust_task_are_refused_with_the_reason(tmp_pat
     )
     with pytest.raises(ValueError, match=f"^{re.escape(expected)}$"):
         Session(dataset=path)
+
+
+def _turned_dataset(path, extra_yaw: float) -> str:
+    """The bundled set with dust 1 turned by ``extra_yaw`` in every demonstration (its reference
+    yaw moves with it)."""
+    bundled = io.load_dataset()
+    j = bundled.frame_names.index("dust_1")
+    demos, poses = [], []
+    for demo, pose in zip(bundled.demos, bundled.poses, strict=True):
+        x, y, yaw = pose["dust_1"]
+        A, b = demo.A.copy(), demo.b.copy()
+        A[:, j], b[:, j] = dust.planar_frame(x, y, yaw + extra_yaw)
+        demos.append(Demonstration(demo.data, A, b, demo.available))
+        poses.append({**pose, "dust_1": (x, y, yaw + extra_yaw)})
+    turned = DemoSet(demos, bundled.frame_names, bundled.output_names, bundled.output_units, poses)
+    return str(io.save_dataset(path, turned))
+
+
+@pytest.mark.parametrize("how", ["constructed", "loaded"])
+def test_the_angle_branch_follows_the_datasets_reference_yaws(tmp_path, how):
+    """Dust 1 demonstrated about 1.2 rad further round: a yaw of 2.5 rad is then the branch the
+    model knows (2.5), where the nominal reference (0.4) would pick 2.5 - pi."""
+    path = _turned_dataset(tmp_path / "turned.npz", 1.2)
+    s = Session(dataset=path) if how == "constructed" else Session()
+    if how == "loaded":
+        s.load_demonstrations(path)
+    s.move_frame("dust_1", yaw=2.5)
+    demoset = io.load_dataset(path)
+    assert demoset.reference_yaws()["dust_1"] == pytest.approx(1.6, abs=0.4)
+    task = dust.task_parameters(s.poses, s.t, reference_yaws=demoset.reference_yaws())
+    expected = s.model.reproduce(s.t, task)
+    np.testing.assert_allclose(s.reproduction.mean, expected.mean, atol=1e-12)
+    nominal = s.model.reproduce(s.t, dust.task_parameters(s.poses, s.t))
+    assert np.abs(nominal.mean - expected.mean).max() > 0.05  # the branch matters here
