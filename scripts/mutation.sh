@@ -70,6 +70,8 @@ for name in survivors:
     else:
         used.add(match)
 for name, s, diff in real:
+    if s == "not checked":
+        continue
     print(f"--- SURVIVED ({s}) {name}", file=sys.stderr)
     print(diff.strip(), file=sys.stderr)
 for i, (f, l, _) in enumerate(listed):
@@ -88,6 +90,10 @@ scored = total - skipped - n_equivalent
 score = 100.0 * killed / scored if scored else 0.0
 print(f"{target}: {score:.1f}% killed ({killed} of {scored} non-equivalent; {total} mutants, "
       f"{n_equivalent} equivalent, {skipped} skipped, {len(real)} surviving)")
+if unchecked:
+    checked = scored - unchecked
+    print(f"{target} (partial, {unchecked} mutants not checked): {100.0 * killed / max(checked, 1):.1f}% "
+          f"of the {checked} checked non-equivalent mutants killed")
 EOF
     )
 }
