@@ -13,7 +13,8 @@
 # function and the mutated line, so the list survives unrelated edits; a listed mutant that no
 # longer exists or is killed is reported as stale).
 #
-# Environment: PYTHON (default .venv/bin/python, which needs the `mutation` extra),
+# Environment: PYTHON (default .venv/bin/python, which needs the `mutation` extra), MUTATION_SHARED
+# (the folder holding data/pbdlib, default ../shared),
 # MUTATION_JOBS (parallel mutants, default: number of CPUs), MUTATION_KEEP=1 keeps the scratch
 # copies (their path is printed; `cd` there and run `python -m mutmut show NAME` or `browse`).
 set -euo pipefail
@@ -140,8 +141,11 @@ for target in "${targets[@]}"; do
     copy=$scratch/repo
     mkdir -p "$copy"
     (cd "$repo" && git ls-files -co --exclude-standard -z | xargs -0 cp --parents -t "$copy" 2>/dev/null || true)
-    if [ -d "$repo/../shared" ]; then
-        ln -s "$(cd "$repo/../shared" && pwd)" "$copy/shared"  # mutants/tests look at ../shared
+    shared=${MUTATION_SHARED:-$repo/../shared}  # the pbdlib conformance data lives in shared/
+    if [ -d "$shared" ]; then
+        ln -s "$(cd "$shared" && pwd)" "$copy/shared"  # mutants/tests look at ../shared
+    else
+        echo "mutation.sh: no $shared: the pbdlib conformance tests will skip (set MUTATION_SHARED)" >&2
     fi
     existing_tests=()
     for file in $tests; do [ -f "$copy/$file" ] && existing_tests+=("\"$file\"")

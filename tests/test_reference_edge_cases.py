@@ -270,3 +270,46 @@ def test_fit_and_reproduce_messages():
     with pytest.warns(UserWarning, match=not_converged):
         unconverged = TPGMM(2, max_iter=6, min_iter=5, tol=0).fit([demo])
     assert unconverged.n_iter_ == 6 and not unconverged.converged_
+
+
+def test_em_stopping_rule_edges():
+    (demo,) = random_demos(0, n_demos=1, n_steps=20)
+    # min_iter=0: the first possible stop is iteration 2 (it needs a previous log-likelihood)
+    assert TPGMM(2, min_iter=0, tol=1e9).fit([demo]).n_iter_ == 2
+    # K = 1 converges exactly (LL_2 == LL_3): a change of exactly 0 is not "< tol = 0", so EM goes on
+    with pytest.warns(UserWarning, match="EM did not converge in 10 iterations"):
+        model = TPGMM(1, min_iter=2, max_iter=10, tol=0).fit([demo])
+    assert model.n_iter_ == 10 and model.converged_ is False
+    with pytest.warns(UserWarning, match="EM did not converge in 1 iterations"):
+        assert TPGMM(2, max_iter=1, min_iter=0).fit([demo]).n_iter_ == 1  # one iteration is allowed
+
+
+def test_two_points_are_enough_for_one_component():
+    """The time bins hold only the first point (t = t_max is in no bin): one point is data."""
+    two = Demonstration(np.array([[0.0, 1.0, 2.0], [1.0, 2.0, 3.0]]), np.eye(3)[None], np.zeros((1, 3)))
+    model = TPGMM(1).fit([two])
+    np.testing.assert_allclose(model.priors_, [1.0])
+    assert np.all(np.isfinite(model.covariances_))
+
+
+def test_reproduction_records_its_availability_and_float_times():
+    (demo,) = random_demos(1, n_demos=1, n_steps=20)
+    model = TPGMM(2).fit([demo])
+    rep = model.reproduce(list(range(20)), demo.task)  # integer times are times in seconds
+    assert rep.t.dtype == np.float64
+    np.testing.assert_array_equal(rep.available, demo.available)
+    assert rep.available is not demo.task.available
+
+
+def test_frames_far_away_are_refused_without_numpy_warnings():
+    import warnings
+
+    demos = random_demos(4, n_demos=2, n_steps=20, missing=False)
+    model = TPGMM(n_components=2).fit(demos)
+    b = demos[0].b.copy()
+    b[:, 1, 1] = 1e160
+    far = TaskParameters(demos[0].A, b, demos[0].available)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an overflow warning would escape as an exception
+        with pytest.raises(ValueError, match="too far outside the range of the training data"):
+            model.reproduce(demos[0].data[:, 0], far)
