@@ -313,3 +313,13 @@ def test_frames_far_away_are_refused_without_numpy_warnings():
         warnings.simplefilter("error")  # an overflow warning would escape as an exception
         with pytest.raises(ValueError, match="too far outside the range of the training data"):
             model.reproduce(demos[0].data[:, 0], far)
+
+
+def test_a_model_with_a_broken_covariance_names_it():
+    """E.g. a hand-edited model file: the reproduction says which covariance is not SPD."""
+    (demo,) = random_demos(1, n_demos=1, n_steps=20)
+    model = TPGMM(2).fit([demo])
+    model.covariances_ = model.covariances_.copy()
+    model.covariances_[1, 0] = -np.eye(3)
+    with pytest.raises(ValueError, match=r"^a local covariance Z\^Sigma is not positive definite; increase"):
+        model.reproduce(demo.data[:, 0], demo.task)
