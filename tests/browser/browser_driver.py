@@ -274,6 +274,46 @@ _GUI_READY_JS = """(title) => {
 }"""
 
 
+_CAMERA_JS = """() => {
+  const m = window.__viserMutable;
+  const cam = m && m.camera;
+  const root = m && m.nodeRefFromName[""];
+  if (!cam) return null;
+  cam.updateMatrixWorld();
+  const r = m.canvas.getBoundingClientRect();
+  return {view: Array.from(cam.matrixWorldInverse.elements),
+          projection: Array.from(cam.projectionMatrix.elements),
+          root: root ? Array.from(root.matrixWorld.elements) : null,
+          rect: [r.x, r.y, r.width, r.height]};
+}"""
+
+
+def project(camera: dict, points: np.ndarray) -> np.ndarray:
+    """Page pixel coordinates ``(N, 2)`` of scene points ``(N, 3)`` (the workbench's coordinates,
+    +z up) seen by ``camera`` (what :meth:`WorkbenchPage.camera` returns: three.js column-major
+    matrices, the scene root's transform that turns +z up, and the canvas box)."""
+    view = np.asarray(camera["view"], dtype=float).reshape(4, 4).T
+    if camera.get("root") is not None:
+        view = view @ np.asarray(camera["root"], dtype=float).reshape(4, 4).T
+    projection = np.asarray(camera["projection"], dtype=float).reshape(4, 4).T
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    clip = np.c_[points, np.ones(len(points))] @ (projection @ view).T
+    ndc = clip[:, :3] / clip[:, 3:4]
+    x, y, width, height = camera["rect"]
+    return np.stack([x + (ndc[:, 0] + 1) / 2 * width, y + (1 - ndc[:, 1]) / 2 * height], axis=1)
+
+
+_WORLD_MATRIX_JS = """(name) => {
+  const m = window.__viserMutable;
+  const obj = m && m.nodeRefFromName[name];
+  const root = m && m.nodeRefFromName[""];
+  if (!obj) return null;
+  obj.updateWorldMatrix(true, false);
+  return {matrix: Array.from(obj.matrixWorld.elements),
+          root: root ? Array.from(root.matrixWorld.elements) : null};
+}"""
+
+
 class WorkbenchPage:
     """One browser tab on the workbench, driven like a person and read from what it shows.
 
@@ -429,6 +469,66 @@ class WorkbenchPage:
         png = self.page.screenshot(clip=box)
         return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
 
+    # -- real mouse input on the 3D canvas --------------------------------------------------------
+    def camera(self) -> dict:
+        """The page's camera (view and projection matrices) and the canvas box, for :func:`project`."""
+        camera = self.page.evaluate(_CAMERA_JS)
+        assert camera is not None, "the page exposes no camera"
+        return camera
+
+    def drawn_matrix(self, node: str) -> np.ndarray:
+        """``(4, 4)`` pose where the page draws scene node ``node``, in the workbench's
+        coordinates (+z up), from its world matrix: what the user sees, also during and after a
+        drag (a transform control's own position attribute keeps its pre-drag value)."""
+        out = self.page.evaluate(_WORLD_MATRIX_JS, node)
+        assert out is not None, f"the scene has no node {node}"
+        matrix = np.asarray(out["matrix"], dtype=float).reshape(4, 4).T
+        if out["root"] is not None:
+            matrix = np.linalg.inv(np.asarray(out["root"], dtype=float).reshape(4, 4).T) @ matrix
+        return matrix
+
+    def drawn_pose(self, node: str) -> tuple[float, float, float]:
+        """``(x, y, yaw)`` where the page draws scene node ``node`` (see :meth:`drawn_matrix`)."""
+        matrix = self.drawn_matrix(node)
+        return float(matrix[0, 3]), float(matrix[1, 3]), float(math.atan2(matrix[1, 0], matrix[0, 0]))
+
+    def gizmo_arrow(self, node: str, axis: int, fraction: float = 0.9) -> np.ndarray:
+        """Page pixel ``(2,)`` of a transform control's translation arrow: the point at
+        ``fraction`` of its length (the control's scale, in world units, as the page has it)
+        along its local axis (0 x, 1 y), where the page draws it."""
+        matrix = self.drawn_matrix(node)
+        scale = self.page.evaluate(
+            "(name) => window.__viserSceneTree.getState()[name].message.props.scale", node
+        )
+        axis_direction = matrix[:3, axis] / np.linalg.norm(matrix[:3, axis])
+        return project(self.camera(), matrix[:3, 3] + fraction * scale * axis_direction)[0]
+
+    def drag_gizmo_arrow(
+        self, node: str, axis: int, pixels: float, pause_ms: int = 0, steps: int = 20
+    ) -> None:
+        """Press transform control ``node``'s ``axis`` arrow (0 x, 1 y) with the mouse and drag
+        it ``pixels`` along its on-screen direction in ``steps`` moves."""
+        grip = self.gizmo_arrow(node, axis)
+        origin = self.gizmo_arrow(node, axis, fraction=0.0)
+        direction = (grip - origin) / np.linalg.norm(grip - origin)
+        self.mouse_drag(grip, grip + pixels * direction, steps=steps, pause_ms=pause_ms)
+
+    def mouse_drag(
+        self, start: Sequence[float], end: Sequence[float], steps: int = 20, pause_ms: int = 0
+    ) -> None:
+        """Press the left button at page pixel ``start``, move to ``end`` in ``steps`` moves
+        (``pause_ms`` apart), release: a person dragging with the mouse."""
+        mouse = self.page.mouse
+        mouse.move(float(start[0]), float(start[1]))
+        mouse.down()
+        for k in range(1, steps + 1):
+            u = k / steps
+            mouse.move(float(start[0] + u * (end[0] - start[0])),
+                       float(start[1] + u * (end[1] - start[1])))
+            if pause_ms:
+                self.page.wait_for_timeout(pause_ms)
+        mouse.up()
+
     # -- the server's record of this tab ----------------------------------------------------------
     def events(self) -> list[dict]:
         """The actions the server recorded for this tab's session."""
@@ -447,3 +547,4 @@ class WorkbenchPage:
 
 def percentiles(values: Iterable[float], qs: Sequence[float] = (50, 95)) -> list[float]:
     return [float(np.percentile(np.asarray(list(values), dtype=float), q)) for q in qs]
+
