@@ -123,7 +123,8 @@ tests_for() {
 only_for() {
     case $1 in
     model) echo '"workbench/model/*.py"' ;;
-    session) echo '"workbench/session.py"' ;;
+    session)  # a module, or a package once it is split
+        if [ -d "$repo/workbench/session" ]; then echo '"workbench/session/*.py"'; else echo '"workbench/session.py"'; fi ;;
     events) echo '"workbench/recording/events.py"' ;;
     esac
 }

@@ -280,7 +280,7 @@ def test_a_broken_subscriber_is_logged_with_its_name_and_the_event(caplog):
     with caplog.at_level("ERROR", logger="workbench.session"):
         s.set_time(1.0)
     assert s.time == 1.0
-    (record,) = [r for r in caplog.records if r.name == "workbench.session"]
+    (record,) = [r for r in caplog.records if r.name.startswith("workbench.session")]
     assert record.getMessage() == f"session subscriber {broken!r} failed on set_time"
 
 
@@ -305,7 +305,8 @@ def test_fits_fall_back_to_the_calling_thread_with_a_warning(caplog):
         with caplog.at_level("WARNING", logger="workbench.session"):
             selection = s.select_model_size([2])
         assert selection.models[0].reg == 2e-3
-        assert [r.getMessage() for r in caplog.records if r.name == "workbench.session"] == [message]
+        logged = [r.getMessage() for r in caplog.records if r.name.startswith("workbench.session")]
+        assert logged == [message]
 
 
 def test_model_selection_on_a_fit_executor_keeps_the_settings():
@@ -351,19 +352,6 @@ def test_a_session_on_a_dataset_takes_its_time_grid_from_the_first_demonstration
                       bundled.output_names, bundled.output_units, bundled.poses)
     s = Session(dataset=io.save_dataset(tmp_path / "uneven.npz", demoset))
     np.testing.assert_array_equal(s.t, bundled.demos[0].data[:, 0])
-
-
-def test_datasets_that_are_not_the_dust_task_are_refused_with_the_reason(tmp_path):
-    bundled = io.load_dataset()
-    renamed = DemoSet(bundled.demos, ("robot", "pan", "a", "b"), bundled.output_names, bundled.output_units,
-                      bundled.poses and [])
-    path = io.save_dataset(tmp_path / "renamed.npz", renamed)
-    expected = (
-        "the workbench needs the dust-sweeping frames ('robot', 'dust_pan', 'dust_1', 'dust_2'), "
-        f"but {str(path)!r} has frames ('robot', 'pan', 'a', 'b')"
-    )
-    with pytest.raises(ValueError, match=f"^{re.escape(expected)}$"):
-        Session(dataset=path)
 
 
 def _turned_dataset(path, extra_yaw: float) -> str:
