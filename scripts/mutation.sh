@@ -64,6 +64,9 @@ survivors = [n for n, s in status.items() if s in ("survived", "no tests", "susp
 used = set()
 real = []
 for name in survivors:
+    if status[name] == "not checked":
+        real.append((name, status[name], ""))
+        continue
     function, line, diff = key(name)
     match = next((i for i, (f, l, _) in enumerate(listed) if f == function and l == line), None)
     if match is None:
