@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import re
 import threading
+from concurrent.futures import BrokenExecutor, Future, ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -267,3 +268,121 @@ def test_reference_yaws_of_a_loaded_dataset_choose_the_angle_branch(tmp_path):
     fresh.move_frame("dust_1", yaw=yaw + math.pi)
     np.testing.assert_allclose(s.reproduction.mean, fresh.reproduction.mean, atol=1e-12)
     np.testing.assert_allclose(s.reproduction.mean, Session(dataset=path).reproduction.mean, atol=1e-9)
+
+
+def test_a_broken_subscriber_is_logged_with_its_name_and_the_event(caplog):
+    s = Session()
+
+    def broken(event, session):
+        raise RuntimeError("boom")
+
+    s.subscribe(broken)
+    with caplog.at_level("ERROR", logger="workbench.session"):
+        s.set_time(1.0)
+    assert s.time == 1.0
+    (record,) = [r for r in caplog.records if r.name.startswith("workbench.session")]
+    assert record.getMessage() == f"session subscriber {broken!r} failed on set_time"
+
+
+class _BrokenPool(ThreadPoolExecutor):
+    """A real executor whose jobs fail as a crashed process pool's do."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        future: Future = Future()
+        future.set_exception(BrokenExecutor("the worker died"))
+        return future
+
+
+def test_fits_fall_back_to_the_calling_thread_with_a_warning(caplog):
+    stopped = ThreadPoolExecutor(max_workers=1)
+    stopped.shutdown()
+    for executor, message in [
+        (stopped, "fit executor unavailable; fitting in the calling thread"),
+        (_BrokenPool(max_workers=1), "fit executor broke; fitting in the calling thread"),
+    ]:
+        s = Session(reg=2e-3, use_cache=False, fit_executor=executor)
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="workbench.session"):
+            selection = s.select_model_size([2])
+        assert selection.models[0].reg == 2e-3
+        logged = [r.getMessage() for r in caplog.records if r.name.startswith("workbench.session")]
+        assert logged == [message]
+
+
+def test_model_selection_on_a_fit_executor_keeps_the_settings():
+    with ThreadPoolExecutor(max_workers=1) as executor:
+        s = Session(reg=1e-3, e_step="frames", fit_executor=executor)
+        selection = s.select_model_size([3])
+    assert selection.models[0].reg == 1e-3 and selection.models[0].e_step == "frames"
+
+
+def test_a_new_session_starts_from_zero_counters(tmp_path):
+    s = Session()
+    assert s.versions == (0, 0, 0, 0, 0) and s.model_selection is None
+    # the default threshold needed the default reproduction; nothing else was computed yet
+    assert {k: v for k, v in s.stats.items() if k != "fits"} == {
+        "reproductions": 1, "tubes": 0, "gates": 0, "gaussians": 0,
+    }
+    s.tube, s.confidence_gate, s.frame_gaussians  # noqa: B018 - computing them is the point
+    assert {k: v for k, v in s.stats.items() if k != "fits"} == {
+        "reproductions": 1, "tubes": 1, "gates": 1, "gaussians": 1,
+    }
+
+
+def test_fitted_models_are_shared_through_the_cache():
+    MODEL_CACHE.clear()
+    first = Session(n_components=7)
+    assert first.stats["fits"] == 1
+    second = Session(n_components=7)
+    assert second.stats["fits"] == 0 and second.model is first.model and second.bic == first.bic
+
+
+def test_setting_bounds_are_inclusive():
+    s = Session()
+    for settings in ({"n_components": 1}, {"n_components": MAX_COMPONENTS}, {"reg": 1.0}):
+        s.refit(**settings)
+        assert all(s.settings[k] == v for k, v in settings.items())
+
+
+def test_a_session_on_a_dataset_takes_its_time_grid_from_the_first_demonstration(tmp_path):
+    bundled = io.load_dataset()
+    second = bundled.demos[1]
+    short = Demonstration(second.data[:150], second.A[:150], second.b[:150], second.available[:150])
+    demoset = DemoSet([bundled.demos[0], short, *bundled.demos[2:]], bundled.frame_names,
+                      bundled.output_names, bundled.output_units, bundled.poses)
+    s = Session(dataset=io.save_dataset(tmp_path / "uneven.npz", demoset))
+    np.testing.assert_array_equal(s.t, bundled.demos[0].data[:, 0])
+
+
+def _turned_dataset(path, extra_yaw: float) -> str:
+    """The bundled set with dust 1 turned by ``extra_yaw`` in every demonstration (its reference
+    yaw moves with it)."""
+    bundled = io.load_dataset()
+    j = bundled.frame_names.index("dust_1")
+    demos, poses = [], []
+    for demo, pose in zip(bundled.demos, bundled.poses, strict=True):
+        x, y, yaw = pose["dust_1"]
+        A, b = demo.A.copy(), demo.b.copy()
+        A[:, j], b[:, j] = dust.planar_frame(x, y, yaw + extra_yaw)
+        demos.append(Demonstration(demo.data, A, b, demo.available))
+        poses.append({**pose, "dust_1": (x, y, yaw + extra_yaw)})
+    turned = DemoSet(demos, bundled.frame_names, bundled.output_names, bundled.output_units, poses)
+    return str(io.save_dataset(path, turned))
+
+
+@pytest.mark.parametrize("how", ["constructed", "loaded"])
+def test_the_angle_branch_follows_the_datasets_reference_yaws(tmp_path, how):
+    """Dust 1 demonstrated about 1.2 rad further round: a yaw of 2.5 rad is then the branch the
+    model knows (2.5), where the nominal reference (0.4) would pick 2.5 - pi."""
+    path = _turned_dataset(tmp_path / "turned.npz", 1.2)
+    s = Session(dataset=path) if how == "constructed" else Session()
+    if how == "loaded":
+        s.load_demonstrations(path)
+    s.move_frame("dust_1", yaw=2.5)
+    demoset = io.load_dataset(path)
+    assert demoset.reference_yaws()["dust_1"] == pytest.approx(1.6, abs=0.4)
+    task = dust.task_parameters(s.poses, s.t, reference_yaws=demoset.reference_yaws())
+    expected = s.model.reproduce(s.t, task)
+    np.testing.assert_allclose(s.reproduction.mean, expected.mean, atol=1e-12)
+    nominal = s.model.reproduce(s.t, dust.task_parameters(s.poses, s.t))
+    assert np.abs(nominal.mean - expected.mean).max() > 0.05  # the branch matters here
