@@ -4,6 +4,7 @@ reader, replaying it, listing sessions, concurrent sessions, and the CLI."""
 from __future__ import annotations
 
 import json
+import math
 import threading
 from pathlib import Path
 
@@ -17,18 +18,17 @@ from workbench.session import MODEL_CACHE, Session
 from workbench.tasks.dust import generate_dataset
 
 
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("data") / "dust.npz"
-    return save_dataset(path, generate_dataset(6, seed=3))
-
-
 def script(session: Session) -> list[dict]:
-    """A user's session; returns the state after each event (poses, observed, settings)."""
+    """A user's session; returns the state after each event (poses, observed, settings, the
+    reproduction and the gate)."""
     states = []
 
     def snap():
-        states.append({"poses": session.poses, "settings": session.settings})
+        states.append({
+            "poses": session.poses, "settings": session.settings,
+            "observed": session.observed, "rep": session.reproduction,
+            "gate": np.array(session.confidence_gate), "time": session.time,
+        })
 
     for i in range(6):
         session.move_frame("dust_1", x=0.45 + 0.02 * i, y=0.2 - 0.01 * i)
@@ -52,14 +52,22 @@ def script(session: Session) -> list[dict]:
     return states
 
 
+FULL_SEQS = [-1, 5, 7, 9, 10, 11, 12]
+"""Where the live recording of :func:`script` holds the full outputs (the recorder's full interval
+set to infinity): the start, the last event of each drag that changed the outputs (5: the last
+move, before the set_time; 9: the threshold after the window; 11: the pan's move) and every other
+event (7 and 12 set_observed, 10 refit); the set_time events change no output."""
+
+
 def chunks(path: Path):
     reader = RrdReader(path)
     return reader.stream(store=reader.recordings()[0]).to_chunks()
 
 
 def rows(path: Path, entity: str, component: str = "Scalars:scalars"):
-    """(event seq (N,), time s (N,) or None, values list) of one entity's temporal rows."""
-    seq, time, values = [], [], []
+    """(event seq (N,), time s (N,) or None, values list) of one entity's temporal rows, in the
+    order they were logged within each event."""
+    seq, time, values, order = [], [], [], []
     for chunk in chunks(path):
         if chunk.entity_path != entity or chunk.is_static:
             continue
@@ -70,13 +78,36 @@ def rows(path: Path, entity: str, component: str = "Scalars:scalars"):
             continue
         keep = np.array([v is not None for v in batch.column(col).to_pylist()], dtype=bool)
         seq.append(batch.column("event").to_numpy()[keep])
+        row_ids = batch.column("rerun.controls.RowId").to_pylist()  # time-ordered ids
+        order.append([r for r, k in zip(row_ids, keep, strict=True) if k])
         if "time" in names:
             time.append(batch.column("time").to_numpy().astype("int64")[keep] / 1e9)
         values.extend(v for v in batch.column(col).to_pylist() if v is not None)
-    order = np.argsort(np.concatenate(seq), kind="stable")
-    seq = np.concatenate(seq)[order]
-    time = np.concatenate(time)[order] if time else None
-    return seq, time, [values[i] for i in order]
+    if not seq:
+        return np.zeros(0, int), None, []
+    row_ids = [o for part in order for o in part]
+    rank = np.argsort(np.argsort(np.array(row_ids, dtype=object)))
+    index = np.lexsort((rank, np.concatenate(seq)))
+    seq = np.concatenate(seq)[index]
+    time = np.concatenate(time)[index] if time else None
+    return seq, time, [values[i] for i in index]
+
+
+def last_per_event(path: Path, entity: str, component: str) -> dict[int, object]:
+    """{event seq: the value logged last at that event} (latest-at on the event timeline)."""
+    seq, _, values = rows(path, entity, component)
+    return {int(k): v for k, v in zip(seq, values, strict=True)}
+
+
+def latest_at(values: dict[int, object], seq: int):
+    """What the viewer shows at event ``seq``: the last value logged at or before it."""
+    return values[max(k for k in values if k <= seq)]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("data") / "dust.npz"
+    return save_dataset(path, generate_dataset(6, seed=3))
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +115,7 @@ def live(dataset, tmp_path_factory):
     """A recorded scripted session: (session, folder, states)."""
     sessions_dir = tmp_path_factory.mktemp("sessions")
     session = Session(dataset=dataset)
-    folder = recording.record(session, sessions_dir)
+    folder = recording.record(session, sessions_dir, full_interval=math.inf)
     states = script(session)
     recording.stop_recording(folder)
     return session, folder, states
@@ -106,50 +137,148 @@ def test_events_jsonl_holds_header_every_event_and_footer(live, dataset):
     assert folder.parent.name != folder.name and folder.name.endswith(header["session_id"])
 
 
-def test_rrd_holds_the_entities_and_the_session_outputs(live):
+def test_rrd_holds_the_scene_the_plots_and_the_blueprint(live):
     session, folder, _ = live
     rrd = folder / "session.rrd"
     reader = RrdReader(rrd)
     assert reader.blueprints(), "the default blueprint is in the file"
     reader.store()  # a cleanly closed recording has its footer/manifest
     entities = {c.entity_path for c in chunks(rrd)}
-    for entity in (
-        "/world/demos", "/world/frames", "/world/frames/heading", "/world/gmr",
-        "/world/gmr/orientation", "/world/broom", "/world/tube", "/world/cursor", "/plots/importance",
-        "/plots/precision/log10", "/plots/precision/threshold", "/plots/confidence_gate",
-        "/cursor/importance", "/cursor/log10_precision", "/state/observed", "/events", "/model",
-    ):
-        assert entity in entities, entity
-    last = session.events[-1].seq
-    rep = session.reproduction
-    # importance per frame over the reproduction's time axis, for the last reproduction logged
-    seq, time, values = rows(rrd, "/plots/importance")
-    final = seq == seq.max()
-    np.testing.assert_array_equal(np.array(values)[final], rep.importance)
-    np.testing.assert_allclose(time[final], rep.t, atol=1e-9)
-    seq, _, values = rows(rrd, "/plots/precision/log10")
-    np.testing.assert_allclose(
-        np.concatenate(values)[seq == seq.max()], session.log10_precision, rtol=1e-12
-    )
-    seq, _, values = rows(rrd, "/plots/confidence_gate")
-    np.testing.assert_array_equal(
-        np.concatenate(values)[seq == seq.max()], session.confidence_gate.astype(float)
-    )
-    # the broom at the time slider (t = 7.5 s) after the last event
-    n = int(np.searchsorted(rep.t, session.time))
-    seq, _, values = rows(rrd, "/cursor/importance")
-    assert seq[-1] == last
-    np.testing.assert_array_equal(values[-1], rep.importance[n])
-    # frame poses as logged after the last move
-    seq, _, values = rows(rrd, "/world/frames", "Points3D:positions")
-    xy = np.array(values[-1])[:, :2]
-    np.testing.assert_allclose(xy, [session.poses[f][:2] for f in session.frame_names], rtol=1e-6)
-    # one text-log line per event plus "recording started"
-    seq, _, values = rows(rrd, "/events", "TextLog:text")
+    expected = {
+        "/world/table", "/world/demos", "/world/gmr", "/world/gmr/ticks", "/world/tube",
+        "/world/broom", "/world/broom/head", "/world/cursor", "/plots/importance/curves",
+        "/plots/importance/axes", "/plots/precision/curve", "/plots/precision/threshold",
+        "/plots/precision/gated", "/plots/precision/axes", "/cursor/importance",
+        "/cursor/log10_precision", "/state/observed", "/events", "/model",
+        "/world/frames/robot/shape", "/world/frames/dust_pan/shape", "/world/frames/dust_1/shape",
+        "/world/frames/dust_1/outline", "/world/frames/dust_2/label",
+    }
+    assert expected <= entities, sorted(expected - entities)
+
+
+def test_every_event_has_a_log_line_saying_what_it_changed(live):
+    session, folder, _ = live
+    seq, _, values = rows(folder / "session.rrd", "/events", "TextLog:text")
     assert list(seq) == [-1] + [e.seq for e in session.events]
-    assert values[1][0].startswith("#0 move_frame")
-    # the model parameters as markdown: logged at the start and after the refit (K = 4)
-    seq, _, values = rows(rrd, "/model", "TextDocument:text")
+    text = [v[0] for v in values]
+    assert text[0].startswith("recording started")
+    # dust_1 starts at yaw 0.4 rad = 22.9 deg; the script moves it to (0.45, 0.20), then (0.47, 0.19)
+    assert text[1] == "#0 move_frame: dust_1 moved to (0.45, 0.20), yaw 23 deg"
+    assert text[2] == "#1 move_frame: dust_1 moved to (0.47, 0.19), yaw 23 deg"
+    assert text[7] == "#6 set_time: time slider at 3.00 s"
+    assert text[8].startswith("#7 set_observed: dust_2 not observed")
+    assert text[9].startswith("#8 set_observation_window: dust_pan observed from 2.00 s to 8.00 s")
+    assert text[12].startswith("#11 move_frame: dust_pan moved to (0.45, -0.38), yaw 172 deg")
+    assert text[13].startswith("#12 set_observed: dust_2 observed")
+
+
+def test_live_rrd_holds_the_full_outputs_at_each_drag_end_and_every_other_event(live):
+    session, folder, _ = live
+    rrd = folder / "session.rrd"
+    for entity, component in (("/world/tube", "Ellipsoids3D:centers"),
+                              ("/plots/importance/curves", "LineStrips2D:strips"),
+                              ("/plots/precision/curve", "LineStrips2D:strips")):
+        seq, _, _ = rows(rrd, entity, component)
+        assert sorted(set(seq)) == FULL_SEQS, entity
+    # the trajectory goes at every event that changed it, compact (25 points) inside a drag
+    trajectory = rows(rrd, "/world/gmr", "LineStrips3D:strips")
+    changed = [k for k in range(len(session.events)) if session.events[k].name != "set_time"]
+    assert sorted(set(trajectory[0])) == [-1] + changed
+    sizes = {int(k): len(v[0]) for k, v in zip(trajectory[0], trajectory[2], strict=True)}
+    assert sizes[0] == 25 and sizes[5] == len(session.t) and sizes[7] == len(session.t)
+
+
+def _yaw(quaternion) -> float:
+    x, y, z, w = quaternion
+    assert abs(x) < 1e-6 and abs(y) < 1e-6  # a rotation about z only
+    return 2.0 * math.atan2(z, w)
+
+
+def _wrapped(angle: np.ndarray) -> np.ndarray:
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def check_values_at(rrd: Path, states: list[dict], seqs: list[int], session: Session) -> None:
+    """The recording's trajectory, tube, broom playback, curves and frames at events ``seqs``
+    equal the session's state after those events (``states``), computed here from the
+    reproduction directly."""
+    tube = last_per_event(rrd, "/world/tube", "Ellipsoids3D:centers")
+    half = last_per_event(rrd, "/world/tube", "Ellipsoids3D:half_sizes")
+    gmr = last_per_event(rrd, "/world/gmr", "LineStrips3D:strips")
+    curves = last_per_event(rrd, "/plots/importance/curves", "LineStrips2D:strips")
+    gated = last_per_event(rrd, "/plots/precision/gated", "LineStrips2D:strips")
+    broom_seq, broom_t, broom_xyz = rows(rrd, "/world/broom", "Transform3D:translation")
+    _, _, broom_q = rows(rrd, "/world/broom", "Transform3D:quaternion")
+    for seq in seqs:
+        rep = states[seq]["rep"]
+        mean, cov = np.asarray(rep.mean), np.asarray(rep.covariance)
+        step = len(rep.t) // recording.TUBE_ELLIPSOIDS
+        np.testing.assert_allclose(tube[seq], mean[::step, :3], atol=1e-6)
+        axes = np.sort(np.sqrt(np.linalg.eigvalsh(cov[::step, :3, :3])), axis=1)
+        np.testing.assert_allclose(np.sort(half[seq], axis=1), axes, rtol=1e-4, atol=1e-7)
+        np.testing.assert_allclose(gmr[seq][0], mean[:, :3], atol=1e-6)
+        # importance curves: x = time (s), y = -importance * 5 (half the 10 s span, y down)
+        for j, strip in enumerate(curves[seq]):
+            np.testing.assert_allclose(np.array(strip)[:, 0], rep.t, atol=1e-5)
+            np.testing.assert_allclose(np.array(strip)[:, 1], -5.0 * rep.importance[:, j],
+                                       atol=1e-5)
+        # the gate: one span per run of gated steps, from its first to its last step
+        gate = states[seq]["gate"]
+        logged = [(s[0][0], s[1][0]) for s in gated.get(seq, [])]
+        expected = [(rep.t[i], rep.t[j]) for i, j in _runs(gate)]
+        np.testing.assert_allclose(np.reshape(logged, (-1, 2)), np.reshape(expected, (-1, 2)),
+                                   atol=1e-5)
+        # the broom playback of this event, along the reproduction's time axis
+        mine = broom_seq == seq
+        np.testing.assert_allclose(broom_t[mine], rep.t, atol=1e-6)
+        np.testing.assert_allclose(np.array(broom_xyz)[mine][:, 0], mean[:, :3], atol=1e-6)
+        yaws = np.array([_yaw(q[0]) for q, m in zip(broom_q, mine, strict=True) if m])
+        np.testing.assert_allclose(_wrapped(yaws - mean[:, 3]), 0.0, atol=1e-5)
+    # frames: their transform at every event, and the observed flags
+    for name in session.frame_names:
+        moves = last_per_event(rrd, f"/world/frames/{name}", "Transform3D:translation")
+        turns = last_per_event(rrd, f"/world/frames/{name}", "Transform3D:quaternion")
+        for seq, state in enumerate(states):
+            x, y, yaw = state["poses"][name]
+            np.testing.assert_allclose(latest_at(moves, seq), [[x, y, 0.0]], atol=1e-6)
+            turned = _yaw(latest_at(turns, seq)[0]) - yaw
+            assert _wrapped(turned) == pytest.approx(0.0, abs=1e-6)
+    observed = last_per_event(rrd, "/state/observed", "Scalars:scalars")
+    labels = last_per_event(rrd, "/world/frames/dust_2/label", "Points3D:labels")
+    for seq, state in enumerate(states):
+        flags = [float(state["observed"][n]) for n in session.frame_names]
+        assert list(latest_at(observed, seq)) == flags
+        hidden = not state["observed"]["dust_2"]
+        assert latest_at(labels, seq) == ["dust_2 (hidden)" if hidden else "dust_2"]
+
+
+def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of each run of true flags, by a plain loop."""
+    out, start = [], None
+    for i, flag in enumerate(list(flags) + [False]):
+        if flag and start is None:
+            start = i
+        elif not flag and start is not None:
+            out.append((start, i - 1))
+            start = None
+    return out
+
+
+def test_live_rrd_values_at_the_full_events(live):
+    session, folder, states = live
+    check_values_at(folder / "session.rrd", states, [s for s in FULL_SEQS if s >= 0], session)
+    # the time slider after the last event (t = 7.5 s): the tool there and the values there
+    rep = session.reproduction
+    n = int(np.searchsorted(rep.t, session.time))
+    cursor = last_per_event(folder / "session.rrd", "/world/cursor", "Points3D:positions")
+    np.testing.assert_allclose(latest_at(cursor, len(states) - 1), [rep.mean[n, :3]], atol=1e-6)
+    importance = last_per_event(folder / "session.rrd", "/cursor/importance", "Scalars:scalars")
+    np.testing.assert_array_equal(latest_at(importance, len(states) - 1), rep.importance[n])
+
+
+def test_model_text_is_logged_at_the_start_and_after_the_refit(live):
+    session, folder, _ = live
+    seq, _, values = rows(folder / "session.rrd", "/model", "TextDocument:text")
     refit = next(e.seq for e in session.events if e.name == "refit")
     assert list(seq) == [-1, refit]
     assert "`n_components` = 4" in values[-1][0] and "## Priors" in values[-1][0]
@@ -157,7 +286,7 @@ def test_rrd_holds_the_entities_and_the_session_outputs(live):
 
 
 def test_replay_reproduces_the_live_outputs(live, tmp_path):
-    session, folder, _ = live
+    session, folder, states = live
     out = tmp_path / "replay.rrd"
     MODEL_CACHE.clear()  # the replay refits: fitting is deterministic, not a shared model object
     again = recording.replay(folder, rrd=out)
@@ -170,11 +299,11 @@ def test_replay_reproduces_the_live_outputs(live, tmp_path):
     assert again.windows == session.windows and again.settings == session.settings
     assert again.time == session.time
     assert [(e.name, e.args) for e in again.events] == [(e.name, e.args) for e in session.events]
-    # the regenerated recording holds the same series as the live one, event for event
-    for entity in ("/plots/importance", "/plots/precision/log10", "/cursor/importance"):
-        live_rows, replay_rows = rows(folder / "session.rrd", entity), rows(out, entity)
-        np.testing.assert_array_equal(live_rows[0], replay_rows[0])
-        np.testing.assert_array_equal(np.array(live_rows[2]), np.array(replay_rows[2]))
+    # the regenerated recording holds every event at full detail, and the same log lines
+    seq, _, _ = rows(out, "/world/tube", "Ellipsoids3D:centers")
+    changed = [e.seq for e in session.events if e.name != "set_time"]  # set_time changes none
+    assert sorted(set(seq)) == [-1] + changed
+    check_values_at(out, states, changed, session)
     assert rows(out, "/events", "TextLog:text")[2] == rows(
         folder / "session.rrd", "/events", "TextLog:text"
     )[2]
@@ -264,8 +393,8 @@ def test_concurrent_sessions_write_separate_folders(dataset, tmp_path):
         assert log.complete
         assert [e["seq"] for _, e in log.events] == list(range(15))
         assert {e["args"]["name"] for _, e in log.events} == {frame}
-        seq, _, _ = rows(folder / "session.rrd", "/plots/importance")
-        assert set(seq) == set(range(-1, 15))
+        seq, _, _ = rows(folder / "session.rrd", "/events", "TextLog:text")
+        assert list(seq) == list(range(-1, 15))
     assert [i.path for i in recording.list_sessions(tmp_path)] == sorted(folders)
 
 

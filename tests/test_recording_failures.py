@@ -75,7 +75,7 @@ session = Session(dataset=sys.argv[1])
 # The disk quota of session.rrd: a write past it fails (EFBIG) and rerun's file writer stops.
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[3]), int(sys.argv[3])))
-folder = record(session, sys.argv[2])
+folder = record(session, sys.argv[2], full_interval=0.0)  # every event in full: the rrd grows fast
 recorder = recorder_for(folder)
 print(folder, flush=True)
 i = 0

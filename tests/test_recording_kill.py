@@ -21,7 +21,7 @@ from workbench.io import save_dataset
 from workbench.tasks.dust import generate_dataset
 
 RECORDING_LOOP = """
-import sys
+import sys, time
 from workbench.recording import record
 from workbench.session import Session
 
@@ -33,6 +33,7 @@ while True:  # a user dragging a frame and scrubbing time until the server is ki
     session.move_frame("dust_1", x=0.40 + 0.002 * (i % 100), y=-0.05)
     session.set_time(0.05 * (i % 200))
     i += 1
+    time.sleep(0.02)  # about 25 drags a second, as a mouse sends them
 """
 
 
@@ -53,7 +54,8 @@ def _readline(stream, deadline: float = 120.0) -> str:
 
 @pytest.fixture(scope="module")
 def killed(tmp_path_factory):
-    """Folder of a session whose recording process was SIGKILLed after >= 40 events."""
+    """Folder of a session whose recording process was SIGKILLed after >= 40 events and a few
+    batches of its rrd."""
     root = tmp_path_factory.mktemp("kill")
     dataset = save_dataset(root / "dust.npz", generate_dataset(6, seed=5))
     sessions_dir = root / "sessions"
@@ -69,7 +71,9 @@ def killed(tmp_path_factory):
         folder = Path(_readline(proc.stdout).strip())
         assert folder.name, stderr_path.read_text()
         deadline = time.monotonic() + 60
-        while _lines(folder / "events.jsonl") < 41:
+        # rerun's batcher writes the rrd every BATCH_TICK s: let it write a few times
+        settled = time.monotonic() + 3 * recording.BATCH_TICK
+        while _lines(folder / "events.jsonl") < 41 or time.monotonic() < settled:
             assert proc.poll() is None, stderr_path.read_text()
             assert time.monotonic() < deadline, "the recording process wrote too few events"
             time.sleep(0.05)

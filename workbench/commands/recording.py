@@ -56,13 +56,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     sessions = subparsers.add_parser(
         "sessions",
-        help="list recorded sessions",
-        description="List recorded sessions: start, duration, events, dataset, complete or not.",
+        help="list recorded sessions, or prune the oldest",
+        description=(
+            "List recorded sessions: start, duration, events, dataset, complete or not. With "
+            "--prune, remove the oldest session folders (--older-than, --keep-size; without "
+            "either: --older-than 30d). A session being recorded and a folder whose events.jsonl "
+            "cannot be read are never removed."
+        ),
     )
     sessions.add_argument(
         "--sessions-dir",
         default=DEFAULT_SESSIONS_DIR,
         help="directory holding the sessions (default: %(default)s)",
+    )
+    sessions.add_argument("--prune", action="store_true", help="remove the oldest sessions")
+    sessions.add_argument(
+        "--older-than", metavar="AGE", default=None,
+        help="with --prune: remove sessions started more than AGE ago (30d, 12h, 2w, 90min)",
+    )
+    sessions.add_argument(
+        "--keep-size", metavar="SIZE", default=None,
+        help="with --prune: then remove the oldest until all sessions take at most SIZE "
+        "(2GB, 500MiB)",
+    )
+    sessions.add_argument(
+        "--dry-run", action="store_true", help="with --prune: say what would go, remove nothing"
     )
     sessions.set_defaults(func=run_sessions)
 
@@ -112,9 +130,34 @@ def _duration(seconds: float) -> str:
     return f"{hours:d}:{minutes:02d}:{secs:02d}"
 
 
+def run_prune(args: argparse.Namespace) -> int:
+    from workbench.recording.retention import parse_age, parse_size, prune, size_text
+
+    older = parse_age(args.older_than) if args.older_than is not None else None
+    keep = parse_size(args.keep_size) if args.keep_size is not None else None
+    if older is None and keep is None:
+        older = parse_age("30d")
+    result = prune(args.sessions_dir, older_than=older, keep_size=keep, dry_run=args.dry_run)
+    verb = "would remove" if args.dry_run else "removed"
+    for entry in result.removed:
+        print(f"{verb} {entry.info.path.name}  {size_text(entry.size)}  ({entry.reason})")
+    for entry in result.kept:
+        print(f"kept {entry.info.path.name}  {size_text(entry.size)}  ({entry.reason})")
+    for entry in result.left_alone:
+        print(f"left alone {entry.info.path.name}  {size_text(entry.size)}  ({entry.reason})")
+    freed = sum(e.size for e in result.removed)
+    print(f"{verb} {len(result.removed)} sessions ({size_text(freed)}), kept "
+          f"{len(result.kept) + len(result.left_alone)} ({size_text(result.kept_size)})")
+    return 0
+
+
 def run_sessions(args: argparse.Namespace) -> int:
     from workbench.recording import list_sessions
 
+    if args.prune:
+        return run_prune(args)
+    if args.older_than is not None or args.keep_size is not None or args.dry_run:
+        raise ValueError("--older-than, --keep-size and --dry-run go with --prune")
     infos = list_sessions(args.sessions_dir)
     if not infos:
         print(f"no sessions in {args.sessions_dir}")

@@ -40,22 +40,35 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--no-record", action="store_true", help="do not record sessions (events.jsonl, .rrd)"
     )
     parser.add_argument(
+        "--max-sessions-size", metavar="SIZE", default=None,
+        help="as each new session starts, remove the oldest sessions beyond SIZE in all (2GB)",
+    )
+    parser.add_argument(
         "-k", "--n-components", type=int, default=6, help="number of Gaussians K (default 6)"
     )
     parser.set_defaults(func=run)
 
 
-def recording_hook(sessions_dir: str) -> Callable[[Any], Any]:
+def recording_hook(sessions_dir: str, max_size: int | None = None) -> Callable[[Any], Any]:
     """``on_session`` hook that records each Session under ``sessions_dir``.
 
-    The returned hook gives back an object whose ``close()`` stops that Session's recording.
+    The returned hook gives back an object whose ``close()`` stops that Session's recording and
+    whose ``set_failure_callback(f)`` has ``f(message)`` called if recording stops on an error.
+    With ``max_size`` (bytes), the oldest sessions beyond it are removed as each one starts.
     """
     from workbench import recording
 
     class _Recording:
         def __init__(self, session: Any) -> None:
             self.session = session
+            if max_size is not None:
+                recording.prune_on_start(sessions_dir, max_size)
             self.folder = recording.record(session, sessions_dir=sessions_dir)
+
+        def set_failure_callback(self, callback: Callable[[str], Any]) -> None:
+            recorder = recording.recorder_for(self.folder)
+            if recorder is not None:
+                recorder.set_failure_callback(callback)
 
         def close(self) -> None:
             recording.stop_recording(self.session)
@@ -80,7 +93,12 @@ def run(args: argparse.Namespace) -> int:
     # every browser tab opens instantly.
     Session(dataset=dataset, n_components=args.n_components)
 
-    hook = None if args.no_record else recording_hook(args.sessions_dir)
+    max_size = None
+    if args.max_sessions_size is not None:
+        from workbench.recording.retention import parse_size
+
+        max_size = parse_size(args.max_sessions_size)
+    hook = None if args.no_record else recording_hook(args.sessions_dir, max_size)
     if not is_loopback(args.host):
         print(
             f"workbench serve: warning: binding {args.host!r} makes the workbench reachable from "

@@ -14,7 +14,9 @@ A recorded session is a folder ``<sessions_dir>/<UTC time YYYYmmddTHHMMSSZ>-<sho
     is *incomplete*.
 ``session.rrd``
     The rerun recording of the same session (rerun-sdk), written as the session goes, off the
-    calling thread; see :class:`RerunLogger` for the entities and timelines.
+    calling thread; see :class:`RerunLogger` for the entities and timelines. It is *light*:
+    during a drag the full outputs go at most once a second and at the drag's end;
+    ``replay(folder, rrd=...)`` writes one with every event at full detail.
 
 ``replay(folder)`` re-runs ``events.jsonl`` through a fresh headless Session (the dataset is
 checked against the recorded hash) and optionally writes a regenerated ``.rrd``.
@@ -25,8 +27,13 @@ Modules (each imports only modules listed above it, never names from this ``__in
 - :mod:`~workbench.recording.events`: the ``events.jsonl`` format, its writer and reader (JSON
   values via :func:`workbench.io.to_json`, strict: the Session accepts finite numbers only)
 - :mod:`~workbench.recording.catalog`: the sessions directory (new folders, list, resolve)
+- :mod:`~workbench.recording.retention`: pruning the oldest sessions (by age, by total size)
+- :mod:`~workbench.recording.scene_spec`: how the task is drawn (from ``session.task``)
 - :mod:`~workbench.recording.snapshot`: what the rerun logger needs from one event
-- :mod:`~workbench.recording.rerun_log`: ``session.rrd`` (entities, timelines, blueprint)
+- :mod:`~workbench.recording.event_text`: each event's log line, in words
+- :mod:`~workbench.recording.rerun_plots`: the importance and precision plots as line strips
+- :mod:`~workbench.recording.rerun_scene`: the static scene and the default blueprint
+- :mod:`~workbench.recording.rerun_log`: ``session.rrd`` (entities, timelines; live vs full)
 - :mod:`~workbench.recording.recorder`: the live :class:`Recorder` and the open recorders
 - :mod:`~workbench.recording.playback`: :func:`replay`
 
@@ -41,6 +48,7 @@ from workbench.recording.events import (
     FSYNC_INTERVAL,
     EventLog,
     header,
+    is_recording,
     read_events,
 )
 from workbench.recording.playback import replay
@@ -54,20 +62,26 @@ from workbench.recording.recorder import (
     wait_recording,
 )
 from workbench.recording.rerun_log import (
+    BATCH_TICK,
+    FULL_INTERVAL,
     RRD_FILE,
     RRD_FLUSH_INTERVAL,
     TUBE_ELLIPSOIDS,
     RerunLogger,
-    default_blueprint,
 )
+from workbench.recording.rerun_scene import default_blueprint
+from workbench.recording.retention import PruneResult, prune, prune_on_start
 from workbench.recording.snapshot import Snapshot, SnapshotTaker, model_text
 
 __all__ = [
+    "BATCH_TICK",
     "EVENTS_FILE",
+    "FULL_INTERVAL",
     "FORMAT",
     "FORMAT_VERSION",
     "FSYNC_INTERVAL",
     "MAX_BACKLOG",
+    "PruneResult",
     "RRD_FILE",
     "RRD_FLUSH_INTERVAL",
     "TUBE_ELLIPSOIDS",
@@ -81,8 +95,11 @@ __all__ = [
     "demoset_sha256",
     "file_sha256",
     "header",
+    "is_recording",
     "list_sessions",
     "model_text",
+    "prune",
+    "prune_on_start",
     "read_events",
     "record",
     "recorder_for",

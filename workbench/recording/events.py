@@ -10,6 +10,7 @@ it is *incomplete*.
 from __future__ import annotations
 
 import datetime as _dt
+import fcntl
 import json
 import math
 import os
@@ -117,6 +118,8 @@ class EventFile:
     def __init__(self, path: Path) -> None:
         self.path = path
         self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND, 0o644)
+        # Held while recording (released when the process ends, even killed): see is_recording.
+        fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         self._lock = threading.Lock()
         self._dirty = threading.Event()
         self._closed = False
@@ -163,6 +166,21 @@ class EventFile:
         finally:
             os.close(fd)
         self._thread.join(timeout=5)
+
+
+def is_recording(folder: str | os.PathLike) -> bool:
+    """Whether a live recorder (of any process on this machine) holds ``folder``'s events.jsonl."""
+    try:
+        fd = os.open(Path(folder) / EVENTS_FILE, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)  # also releases our probe lock
+    return False
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from workbench.recording.catalog import resolve_session
 from workbench.recording.events import read_events, session_state
 from workbench.recording.provenance import demoset_sha256, file_sha256
 from workbench.recording.rerun_log import RerunLogger
+from workbench.recording.scene_spec import scene_spec
 from workbench.recording.snapshot import SnapshotTaker
 from workbench.session import Session
 
@@ -138,7 +139,7 @@ def replay(
         if out.exists():
             out.unlink()
         rid = f"{log.header.get('session_id', folder.name)}-replay"
-        logger = RerunLogger(out, rid)
+        logger = RerunLogger(out, rid, spec=scene_spec(session))  # every event at full detail
         logger.log(snapshots.take(-1, float(log.header.get("started", 0.0)), "record", {}, session))
     try:
         for number, event in log.events:

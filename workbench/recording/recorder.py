@@ -7,8 +7,11 @@ closes it (footer, finished rrd); recorders still open are closed cleanly at int
 from __future__ import annotations
 
 import atexit
+import errno
+import logging
 import os
 import queue
+import shutil
 import threading
 import time as _time
 from pathlib import Path
@@ -16,11 +19,54 @@ from typing import Any
 
 from workbench.recording.catalog import new_folder
 from workbench.recording.events import EVENTS_FILE, EventFile, event_line, footer, header
-from workbench.recording.rerun_log import RRD_FILE, RerunLogger
+from workbench.recording.rerun_log import FULL_INTERVAL, RRD_FILE, RerunLogger
+from workbench.recording.scene_spec import scene_spec
 from workbench.recording.snapshot import Snapshot, SnapshotTaker
+
+log = logging.getLogger(__name__)
 
 MAX_BACKLOG = 256
 """Snapshots the background rerun logger may fall behind by before an event waits for it."""
+SETTLE_DELAY = 0.3
+"""Seconds without a new event after which the logger writes the full outputs it skipped during a
+drag (see :mod:`workbench.recording.rerun_log`)."""
+_SETTLE = object()
+"""Queue marker: log the skipped full outputs now (:meth:`Recorder.wait`)."""
+
+
+def failure_message(error: BaseException, folder: Path | None = None, what: str = "recording") -> str:
+    """What the user is told when writing stops: ``"recording stopped: disk full"``.
+
+    rerun's file writer reports only that its thread stopped, so without an ``errno`` the
+    ``folder`` is looked at: no space left, or not writable.
+    """
+    text = str(error)
+    code = getattr(error, "errno", None)
+    if code is None and folder is not None:
+        code = _folder_trouble(folder)
+    if code == errno.ENOSPC or "No space left" in text:
+        reason = "disk full"
+    elif code in (errno.EACCES, errno.EPERM, errno.EROFS) or "ermission denied" in text:
+        reason = "the sessions folder is not writable"
+    elif code == errno.EFBIG or "File too large" in text:
+        reason = "file size limit reached"
+    else:
+        first = text.splitlines()[0] if text else ""
+        reason = f"{type(error).__name__}: {first}" if first else type(error).__name__
+    return f"{what} stopped: {reason}"
+
+
+def _folder_trouble(folder: Path) -> int | None:
+    """``errno.ENOSPC`` if ``folder``'s disk is (nearly) full, ``errno.EACCES`` if it is not
+    writable, else None."""
+    try:
+        if shutil.disk_usage(folder).free < 64 * 1024:
+            return errno.ENOSPC
+    except OSError:
+        pass
+    if not os.access(folder, os.W_OK):
+        return errno.EACCES
+    return None
 
 
 class Recorder:
@@ -36,16 +82,23 @@ class Recorder:
     threaded : bool
         Log to rerun on a background thread (the calling thread only writes the event line and
         takes a :class:`Snapshot`).
+    full_interval : float
+        Seconds of event time between two full-detail logs during a drag (see
+        :mod:`workbench.recording.rerun_log`); ``math.inf``: only at the end of each drag.
 
     Notes
     -----
+    If writing ``events.jsonl`` fails (a full disk, a folder made read-only), recording stops:
+    what was written stays, the Session goes on, and :attr:`failure` says why (one warning line
+    in the log; :meth:`set_failure_callback` tells the user).
     If the rerun side fails (taking a snapshot, logging, flushing or finishing ``session.rrd``,
     e.g. a full disk), :attr:`rrd_error` is set, no more snapshots are taken or queued and every
     event is still written to ``events.jsonl``; :meth:`wait` and :meth:`close` never block on the
     dead rerun side, and the footer records the error (``rrd_error``).
     """
 
-    def __init__(self, session: Any, folder: Path, *, rrd: bool = True, threaded: bool = True):
+    def __init__(self, session: Any, folder: Path, *, rrd: bool = True, threaded: bool = True,
+                 full_interval: float = FULL_INTERVAL):
         self.session = session
         self.folder = Path(folder)
         self.session_id = self.folder.name.rsplit("-", 1)[-1]
@@ -58,9 +111,15 @@ class Recorder:
         self._queue: queue.Queue | None = None
         self._worker: threading.Thread | None = None
         self._error: BaseException | None = None
+        self._events_error: OSError | None = None
+        self.failure: str | None = None
+        """Why recording (``events.jsonl``, or only ``session.rrd``) stopped, for the user."""
+        self._reported: set[str] = set()
+        self._on_failure: Any = None
         self.events = EventFile(self.folder / EVENTS_FILE)
         self.logger = (
-            RerunLogger(self.folder / RRD_FILE, self.session_id, yield_gil=threaded)
+            RerunLogger(self.folder / RRD_FILE, self.session_id, yield_gil=threaded,
+                        spec=scene_spec(session), full_interval=full_interval)
             if rrd
             else None
         )
@@ -82,19 +141,53 @@ class Recorder:
     # events -------------------------------------------------------------
     def _on_event(self, event: Any, session: Any) -> None:
         with self._lock:
-            if self._closed:
+            if self._closed or self._events_error is not None:
                 return
             line = event_line(event, session)
-            self.events.write(line)
+            try:
+                self.events.write(line)
+            except OSError as error:  # disk full, folder read-only: stop, keep what was written
+                self._events_error = error
+                self._report(error, "recording")
+                return
             self._n_events += 1
             self._last_seq = line["seq"]
             if self.logger is not None and self._error is None:
                 try:
                     snap = self._snapshots.take(event.seq, event.time, event.name, event.args, session)
                 except Exception as error:  # the rerun side only: events.jsonl goes on
-                    self._error = error
+                    self._rrd_failed(error)
                     return
                 self._submit(snap)
+
+    def set_failure_callback(self, callback: Any) -> None:
+        """Call ``callback(message)`` once when recording stops on an error (at once if it has
+        already stopped), e.g. to show "recording stopped: disk full" to the user."""
+        self._on_failure = callback
+        if self.failure is not None:
+            callback(self.failure)
+
+    def _report(self, error: BaseException, what: str) -> None:
+        """Tell the log (one line, no traceback) and the user why ``what`` stopped, once each:
+        ``"recording"`` (events.jsonl) or ``"rerun recording"`` (only session.rrd)."""
+        if what in self._reported or "recording" in self._reported:
+            return
+        self._reported.add(what)
+        message = failure_message(error, self.folder, what)
+        if what != "recording":
+            message += " (events.jsonl goes on; `workbench replay --rrd` rebuilds it)"
+        self.failure = message
+        log.warning("%s (%s): %s", message, self.folder, error)
+        if self._on_failure is not None:
+            try:
+                self._on_failure(message)
+            except Exception as callback_error:  # the user's display must not stop the session
+                log.warning("could not show %r: %s", message, callback_error)
+
+    def _rrd_failed(self, error: BaseException) -> None:
+        if self._error is None:
+            self._error = error
+            self._report(error, "rerun recording")
 
     @property
     def rrd_error(self) -> BaseException | None:
@@ -114,11 +207,11 @@ class Recorder:
                 self.logger.log(snap)
                 self.logger.flush()
             except Exception as error:  # keep recording events; report at close
-                self._error = error
+                self._rrd_failed(error)
         elif not self._put(snap):
-            self._error = RuntimeError("the rerun logger thread stopped; session.rrd ends here")
+            self._rrd_failed(RuntimeError("the rerun logger thread stopped; session.rrd ends here"))
 
-    def _put(self, item: Snapshot | None) -> bool:
+    def _put(self, item: Snapshot | object | None) -> bool:
         """Queue ``item`` for the worker; False (not queued) if the worker thread is gone."""
         assert self._queue is not None and self._worker is not None
         while True:
@@ -130,34 +223,49 @@ class Recorder:
                     return False
 
     def _work(self) -> None:
-        """Log queued snapshots in batches, one flush per batch. After an error nothing is logged
-        any more, but the queue is still drained, so a producer never blocks on a full queue."""
+        """Log queued snapshots in batches, one flush per batch; when no event came for
+        :data:`SETTLE_DELAY` s after a drag, log its skipped full outputs. After an error nothing
+        is logged any more, but the queue is still drained, so a producer never blocks."""
         assert self._queue is not None and self.logger is not None
         while True:
-            batch = [self._queue.get()]
+            try:
+                timeout = SETTLE_DELAY if self._error is None and self.logger.pending else None
+                batch = [self._queue.get(timeout=timeout)]
+            except queue.Empty:
+                self._log_batch([_SETTLE])
+                continue
             while True:  # drain what is waiting, then flush once per batch
                 try:
                     batch.append(self._queue.get_nowait())
                 except queue.Empty:
                     break
             try:
-                if self._error is None:
-                    for snap in batch:
-                        if snap is not None:
-                            self.logger.log(snap)
-                    self.logger.flush()
-            except Exception as error:  # keep recording events; report at close
-                self._error = error
+                self._log_batch(batch)
             finally:
                 for _ in batch:
                     self._queue.task_done()
-            if any(snap is None for snap in batch):
+            if any(item is None for item in batch):
                 return
 
+    def _log_batch(self, batch: list) -> None:
+        try:
+            if self._error is None:
+                for item in batch:
+                    if item is _SETTLE:
+                        self.logger.settle()
+                    elif item is not None:
+                        self.logger.log(item)
+                self.logger.flush(wait=True if _SETTLE in batch else None)
+        except Exception as error:  # keep recording events; report at close
+            self._rrd_failed(error)
+
     def wait(self) -> None:
-        """Block until every submitted event has been logged to rerun and flushed (or dropped
-        after an error of the rerun side); returns at once if the worker thread is gone."""
+        """Block until every submitted event has been logged to rerun at full detail and
+        flushed (or dropped after an error of the rerun side); returns at once if the worker
+        thread is gone."""
         if self._queue is None:
+            return
+        if self._error is None and not self._put(_SETTLE):
             return
         done = self._queue.all_tasks_done
         with done:
@@ -180,12 +288,19 @@ class Recorder:
                 self._worker.join()
         if self.logger is not None:
             try:
-                self.logger.close()
-            except Exception as error:  # a broken rrd must not cost the footer
                 if self._error is None:
-                    self._error = error
-        self.events.write(footer(self._n_events, self._last_seq, self._error))
-        self.events.close()
+                    self.logger.close()
+                else:  # the file is broken: finish what can be, quietly
+                    self.logger.abandon()
+            except Exception as error:  # a broken rrd must not cost the footer
+                self._rrd_failed(error)
+        try:
+            if self._events_error is None:
+                self.events.write(footer(self._n_events, self._last_seq, self._error))
+            self.events.close()
+        except OSError as error:  # the disk filled up at the very end: the events stay
+            self._events_error = error
+            self._report(error, "recording")
         with _RECORDERS_LOCK:
             _RECORDERS.pop(self.folder.resolve(), None)
 
@@ -202,7 +317,7 @@ _RECORDERS_LOCK = threading.Lock()
 
 def record(
     session: Any, sessions_dir: str | os.PathLike = "sessions", rrd: bool = True,
-    *, threaded: bool = True,
+    *, threaded: bool = True, full_interval: float = FULL_INTERVAL,
 ) -> Path:
     """Record ``session`` from now on into a new folder under ``sessions_dir``.
 
@@ -216,6 +331,8 @@ def record(
         Also write ``session.rrd`` (rerun) as the session goes.
     threaded : bool
         Log to rerun off the calling thread (default).
+    full_interval : float
+        See :class:`Recorder`.
 
     Returns
     -------
@@ -224,7 +341,8 @@ def record(
         are closed cleanly at interpreter exit.
     """
     folder = new_folder(Path(sessions_dir))
-    recorder = Recorder(session, folder, rrd=rrd, threaded=threaded)  # mkdir: fails if taken
+    recorder = Recorder(session, folder, rrd=rrd, threaded=threaded,  # mkdir: fails if taken
+                        full_interval=full_interval)
     with _RECORDERS_LOCK:
         _RECORDERS[folder.resolve()] = recorder
     return folder

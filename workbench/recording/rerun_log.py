@@ -1,8 +1,17 @@
-"""The rerun side of a recording: ``session.rrd`` written from :class:`Snapshot` s, its layout."""
+"""The rerun side of a recording: ``session.rrd`` written from :class:`Snapshot` s.
+
+Live and replayed recordings differ in detail only. With ``full_interval`` set (the live
+recorder), events that come in a stream (a drag, a slider: :data:`STREAMED_EVENTS`) log the full
+outputs (flow tube, broom playback, importance, precision, gate) at most once per
+``full_interval`` seconds of event time; what is skipped is logged by :meth:`RerunLogger.settle`
+when the stream stops (the recorder calls it when no event came for a moment, and at close), at
+the last event's sequence number. Every event still logs its log line, the frame poses, the
+trajectory and the time slider. Without it (``workbench replay --rrd``), every event is logged at
+full detail.
+"""
 
 from __future__ import annotations
 
-import json
 import math
 import time as _time
 from pathlib import Path
@@ -10,42 +19,35 @@ from typing import Any
 
 import numpy as np
 
-from workbench.io import to_json
-from workbench.recording.snapshot import Snapshot, positions
-from workbench.tasks.dust import FRAME_COLORS, TABLE_HEIGHT
+from workbench.recording.event_text import describe
+from workbench.recording.rerun_plots import PlotBox, axes, spans, value_range
+from workbench.recording.rerun_scene import default_blueprint, log_glyph_style, log_static
+from workbench.recording.scene_spec import SceneSpec
+from workbench.recording.snapshot import Snapshot
 
 RRD_FILE = "session.rrd"
-RRD_FLUSH_INTERVAL = 0.2
-"""Seconds between blocking flushes of the rerun stream (a flush is started after every batch)."""
+RRD_FLUSH_INTERVAL = 1.0
+"""Seconds between blocking flushes of the rerun stream; in between, rerun's batcher writes the
+file on its own tick (:data:`BATCH_TICK`)."""
+BATCH_TICK = 1.0
+"""Seconds rerun's batcher gathers rows before writing them: each write is one chunk per entity
+with its own Arrow schema (about 1 KiB), so a drag's rows are merged into one chunk a second."""
+FLUSH_TIMEOUT = 10.0
+"""Seconds a blocking flush may take before the file counts as broken (a writer that died on a
+full disk must not hold the recorder, and so the session, up for ever)."""
 TUBE_ELLIPSOIDS = 50
 """Ellipsoids (1 sigma of the position covariance) logged along the flow tube per reproduction."""
-def default_blueprint():
-    """The layout a recording opens with: 3D scene | importance, precision, event log (tabs with
-    the confidence gate, values at the time slider, observed flags and the model)."""
-    import rerun.blueprint as rrb
-
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name="Scene"),
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="plots/importance", name="Importance per frame"),
-                rrb.TimeSeriesView(origin="plots/precision", name="Precision (log10 |Σ⁻¹|)"),
-                rrb.Tabs(
-                    rrb.TextLogView(origin="events", name="Event log"),
-                    rrb.TimeSeriesView(origin="plots/confidence_gate", name="Confidence gate"),
-                    rrb.TimeSeriesView(origin="cursor", name="At the time slider"),
-                    rrb.TimeSeriesView(origin="state/observed", name="Observed flags"),
-                    rrb.TextDocumentView(origin="model", name="Model"),
-                ),
-                row_shares=[2, 2, 1.5],
-            ),
-            column_shares=[3, 2],
-        ),
-        # Opens on the reproduction's time axis (the final state, the broom playing back, the
-        # importance/precision curves over t); switch the timeline to `event` to scrub history.
-        rrb.TimePanel(timeline="time"),
-        collapse_panels=False,
-    )
+TICK_STEPS = 8
+"""Steps between two broom ticks along the trajectory."""
+FULL_INTERVAL = 1.0
+"""Seconds of event time between two full-detail logs during a stream of events (live)."""
+STREAM_TRAJECTORY_STEPS = 25
+"""Points of the trajectory logged at each event of a stream (live); full logs have every step."""
+STREAM_STRIDE = 2
+"""Steps between two points of the curves and of the tube logged during a stream (live)."""
+STREAMED_EVENTS = frozenset({"move_frame", "set_time", "set_observation_window",
+                             "set_confidence_threshold"})
+"""Events that come many per second while the user drags a gizmo or a slider."""
 
 
 class _Yielding:
@@ -70,22 +72,24 @@ class _Yielding:
 class RerunLogger:
     """Writes :class:`Snapshot` s to a rerun ``.rrd`` file.
 
-    Timelines: ``event`` (sequence number of the Session event), ``wall_time`` (the event's unix
-    time) and ``time`` (the reproduction's time axis, seconds). Per-event state is logged at
-    ``time = 0`` so that it is visible (latest-at) on the ``time`` timeline too.
+    Timelines: ``event`` (sequence number of the Session event; -1 = recording started),
+    ``wall_time`` (the event's unix time) and ``time`` (the reproduction's time axis, s). Per-event
+    state is logged at ``time = 0`` so that it is visible (latest-at) on the ``time`` timeline too.
 
-    Entities (rows of ``plots/*`` and ``world/broom`` carry both ``time`` and ``event``):
+    Entities:
 
-    - ``world/demos``: the demonstrations, static line strips
-    - ``world/frames`` (+ ``/heading``): frame positions and yaw arrows, grey when unobserved
-    - ``world/gmr``: GMR mean, line strip; ``world/gmr/orientation``: broom orientation arrows
+    - ``world/table`` (or ``world/workspace``), ``world/demos`` (faded): static
+    - ``world/frames/<name>``: the frame's transform (one per move); its ``shape``, ``outline``,
+      ``axis`` and ``label`` are static, their colour grey while the frame is not observed
+    - ``world/gmr``: trajectory (every event); ``world/gmr/ticks``: the broom's heading along it
     - ``world/tube``: flow tube, 1-sigma ellipsoids of the position covariance
-    - ``world/cursor``: the broom at the session's time slider
-    - ``world/broom``: its transform over the ``time`` axis (playback); ``world/broom/stick``
-    - ``plots/importance`` (one series per frame), ``plots/precision/log10``,
-      ``plots/precision/threshold``, ``plots/confidence_gate`` (1 = gated): over ``time``
-    - ``cursor/importance``, ``cursor/log10_precision``, ``state/observed``: one row per event
-    - ``events``: text log, one line per event; ``model``: the model as markdown
+    - ``world/broom``: the tool's transform over the ``time`` axis (plays back the reproduction)
+    - ``world/cursor``: the tool at the session's time slider
+    - ``plots/importance/curves``: one line strip per frame (x = reproduction time);
+      ``plots/precision/curve``, ``/threshold``, ``/gated`` (spans where the robot waits),
+      ``/axes``; ``plots/*/slider``: the time slider. See :mod:`~workbench.recording.rerun_plots`
+    - ``cursor/importance``, ``cursor/log10_precision``, ``state/observed``: one row per change
+    - ``events``: text log, one line per event saying what it changed; ``model``: markdown
     """
 
     def __init__(
@@ -95,210 +99,269 @@ class RerunLogger:
         *,
         application_id: str = "tpgmm-workbench",
         yield_gil: bool = False,
+        spec: SceneSpec | None = None,
+        full_interval: float | None = None,
     ):
         import rerun as rr
 
         self._rr = rr
         self.path = Path(path)
-        self.rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        self.full_interval = full_interval
+        self.rec = rr.RecordingStream(application_id, recording_id=recording_id,
+                                      batcher_config=rr.ChunkBatcherConfig(flush_tick=BATCH_TICK))
         self.out = _Yielding(self.rec) if yield_gil else self.rec
         self.rec.set_log_tick_enabled(False)
         self.rec.set_log_time_enabled(False)
-        self.rec.save(str(self.path), default_blueprint=default_blueprint())
-        self._static_done = False
-        self._poses: dict | None = None
-        self._observed: dict | None = None
-        self._threshold: float | None = None
+        self.rec.save(str(self.path), default_blueprint=default_blueprint(spec))
+        self._spec: SceneSpec | None = None
+        self._poses: dict = {}
+        self._observed: dict = {}
         self._rep: Any = None
-        self._rep_t = np.zeros(1)
+        self._gate: np.ndarray | None = None
+        self._threshold: float | None = None
+        self._full_state: tuple | None = None
+        self._last_full = -math.inf
+        self._pending: tuple[int, float] | None = None
         self._cursor: tuple | None = None
+        self._slider: float | None = None
+        self._cursor_time = 0.0
         self._last_flush = -math.inf
 
-    def _static(self, snap: Snapshot) -> None:
-        """Names, colours and radii, logged once as static components (not per event)."""
-        rr, rec = self._rr, self.out
-        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        names = list(snap.frame_names)
-        colors = [FRAME_COLORS[n] for n in names]
-        self._colors = np.array(colors, dtype=np.uint8)
-        for path in ("plots/importance", "cursor/importance", "state/observed"):
-            rec.log(path, rr.SeriesLines(names=names, colors=colors), static=True)
-        series = {
-            "plots/precision/log10": ("log10 |Σ⁻¹|", (30, 30, 30)),
-            "plots/precision/threshold": ("threshold", (200, 0, 0)),
-            "plots/confidence_gate": ("gated (wait)", (200, 0, 0)),
-            "cursor/log10_precision": ("log10 |Σ⁻¹| at the slider", (30, 30, 30)),
-        }
-        for path, (label, color) in series.items():
-            rec.log(path, rr.SeriesLines(names=label, colors=color), static=True)
-        orange, brown = (240, 140, 0), (120, 70, 0)
-        rec.log("world/gmr", rr.LineStrips3D.from_fields(colors=orange, radii=0.003), static=True)
-        rec.log("world/gmr/orientation", rr.Arrows3D.from_fields(colors=brown), static=True)
-        rec.log(
-            "world/broom/stick",
-            rr.Arrows3D(origins=[[0.0, 0.0, 0.0]], vectors=[[0.1, 0.0, 0.0]], colors=brown,
-                        radii=0.008),
-            static=True,
-        )
-        rec.log(
-            "world/tube",
-            rr.Ellipsoids3D.from_fields(colors=(240, 140, 0, 60), fill_mode="solid"),
-            static=True,
-        )
-        rec.log("world/cursor", rr.Arrows3D.from_fields(colors=orange, radii=0.006), static=True)
-        rec.log("world/frames", rr.Points3D.from_fields(radii=0.012), static=True)
-        self._static_done = True
+    @property
+    def pending(self) -> bool:
+        """Whether full outputs were skipped and wait for :meth:`settle`."""
+        return self._pending is not None
 
     def log(self, snap: Snapshot) -> None:
-        """Log one snapshot: only what changed since the previous one (call :meth:`flush` after
-        a batch)."""
+        """Log one snapshot: only what changed since the previous one."""
         rr, rec = self._rr, self.out
-        if not self._static_done:
-            self._static(snap)
+        if snap.spec is not None and snap.spec != self._spec:
+            self._spec = snap.spec
+            log_static(rr, rec, snap.spec)
+        spec = self._spec
+        streamed = self.full_interval is not None and snap.name in STREAMED_EVENTS
+        if self._pending is not None and not streamed:
+            self.settle()  # the end of a stream, at its last event, before this event's changes
         if snap.demos is not None:
-            rec.log(
-                "world/demos",
-                rr.LineStrips3D(list(snap.demos), colors=(150, 150, 150), radii=0.002),
-                static=True,
-            )
-        rec.set_time("event", sequence=snap.seq)
-        rec.set_time("wall_time", timestamp=snap.time)
-        rec.set_time("time", duration=0.0)
-        text = "recording started" if snap.seq < 0 else f"#{snap.seq} {snap.name}"
-        rec.log("events", rr.TextLog(f"{text} {json.dumps(to_json(snap.args))}", level="INFO"))
-        if snap.poses != self._poses or snap.observed != self._observed:
-            self._log_frames(snap)
+            strips = [spec.position(d) for d in snap.demos]
+            rec.log("world/demos", rr.LineStrips3D(strips, colors=(120, 120, 120, 90),
+                                                   radii=0.0015), static=True)
+        self._at(snap.seq, snap.time)
+        gated = None  # seconds the robot waits, said in the log line when the gate changed
+        rep = snap.reproduction if snap.reproduction is not None else self._rep
+        if snap.gate is not None and rep is not None and len(rep.t) > 1:
+            gated = float(np.sum(snap.gate) * (rep.t[-1] - rep.t[0]) / (len(rep.t) - 1))
+        text = describe(snap.seq, snap.name, snap.args, gated)
+        rec.log("events", rr.TextLog(text, level="INFO"))
+        self._log_frames(snap)
         if snap.model_text is not None:
             rec.log("model", rr.TextDocument(snap.model_text, media_type="text/markdown"))
         if snap.reproduction is not None:
-            self._log_reproduction(snap.seq, snap.reproduction)
+            self._rep = snap.reproduction
+            if streamed:  # compact: the full trajectory follows with the full outputs
+                mean = np.asarray(self._rep.mean)
+                steps = np.unique(np.linspace(0, len(mean) - 1, STREAM_TRAJECTORY_STEPS).astype(int))
+                self._log_trajectory(mean[steps])
         if snap.gate is not None:
-            self._series("plots/confidence_gate", snap.seq, snap.gate.astype(float))
-        if snap.threshold is not None and snap.threshold != self._threshold:
+            self._gate = snap.gate
+        changed = snap.reproduction is not None or snap.gate is not None or (
+            snap.threshold is not None and snap.threshold != self._threshold)
+        if snap.threshold is not None:
             self._threshold = snap.threshold
-            t = self._rep_t[[0, -1]]
-            self._series("plots/precision/threshold", snap.seq, np.full(2, snap.threshold), t)
-        self._log_cursor(snap)
+        if self._rep is not None and not self._full_is_current():
+            if streamed and snap.time - self._last_full < self.full_interval:
+                if changed:  # the skipped outputs go at the last event that changed them
+                    self._pending = (snap.seq, snap.time)
+            else:
+                # during a stream, the broom playback waits for its end (settle)
+                self._log_full(snap.seq, snap.time, playback=not streamed)
+        self._cursor_time = snap.cursor
+        if not streamed or snap.cursor != self._slider or not self._pending:
+            self._log_cursor(snap.cursor)  # in a stream: when the slider moves, or in full
 
-    def _series(self, path: str, seq: int, values: np.ndarray, t: np.ndarray | None = None) -> None:
-        """Scalars over the reproduction time axis, one batch (``send_columns``)."""
-        rr = self._rr
-        t = self._rep_t if t is None else t
-        self.out.send_columns(
-            path,
-            indexes=[
-                rr.TimeColumn("time", duration=t),
-                rr.TimeColumn("event", sequence=np.full(t.shape, seq)),
-            ],
-            columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)),
-        )
+    def _gate_threshold(self) -> tuple:
+        return (None if self._gate is None else self._gate.tobytes(), self._threshold)
+
+    def _full_is_current(self) -> bool:
+        """Whether the last full outputs show the current reproduction, gate and threshold."""
+        if self._full_state is None:
+            return False
+        rep, rest = self._full_state
+        return rep is self._rep and rest == self._gate_threshold()
+
+    def settle(self) -> None:
+        """Log the full outputs skipped during a stream of events, at its last event."""
+        if self._pending is None:
+            return
+        seq, time = self._pending
+        if self._full_is_current():  # logged in full at seq, without the playback
+            self._pending = None
+            self._at(seq, time)
+            rep = self._rep
+            self._log_playback(seq, np.asarray(rep.t, dtype=float), self._spec.position(rep.mean),
+                               self._spec.heading(rep.mean))
+        else:
+            self._log_full(seq, time, playback=True)
+        self._log_cursor(self._cursor_time)
+
+    def _log_trajectory(self, mean: np.ndarray) -> None:
+        self.out.log("world/gmr", self._rr.LineStrips3D.from_fields(
+            strips=[self._spec.position(mean).astype(np.float32)]))
+
+    def _at(self, seq: int, time: float) -> None:
+        rec = self.out
+        rec.set_time("event", sequence=seq)
+        rec.set_time("wall_time", timestamp=time)
+        rec.set_time("time", duration=0.0)
 
     def _log_frames(self, snap: Snapshot) -> None:
         rr, rec = self._rr, self.out
-        z = float(TABLE_HEIGHT)
-        names = snap.frame_names
-        pose = np.array([snap.poses[n] for n in names], dtype=float)
-        pos = np.column_stack([pose[:, :2], np.full(len(names), z)])
-        yaw = pose[:, 2] if pose.shape[1] > 2 else np.zeros(len(names))
-        heading = 0.08 * np.column_stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)])
-        if snap.observed != self._observed:
-            seen = np.array([snap.observed.get(n, True) for n in names])
-            colors = np.where(seen[:, None], self._colors, np.uint8(170))
-            labels = [n if ok else f"{n} (hidden)" for n, ok in zip(names, seen, strict=True)]
-            rec.log("world/frames", rr.Points3D.from_fields(colors=colors, labels=labels))
-            rec.log("world/frames/heading", rr.Arrows3D.from_fields(colors=colors))
-            rec.log("state/observed", rr.Scalars(seen.astype(float)))
-        if snap.poses != self._poses:
-            rec.log("world/frames", rr.Points3D.from_fields(positions=pos))
-            rec.log("world/frames/heading", rr.Arrows3D.from_fields(origins=pos, vectors=heading))
-        self._poses, self._observed = snap.poses, snap.observed
+        h = self._spec.surface_height
+        for name in snap.frame_names:
+            pose = snap.poses.get(name)
+            if pose is not None and pose != self._poses.get(name):
+                x, y = pose[0], pose[1]
+                yaw = pose[2] if len(pose) > 2 else 0.0
+                rec.log(f"world/frames/{name}", rr.Transform3D(
+                    translation=[x, y, h], quaternion=[0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
+                ))
+            seen = bool(snap.observed.get(name, True))
+            if self._observed.get(name) != seen:
+                log_glyph_style(rr, rec, self._spec, name, seen)
+        seen_all = [bool(snap.observed.get(n, True)) for n in snap.frame_names]
+        if [self._observed.get(n) for n in snap.frame_names] != seen_all:
+            rec.log("state/observed", rr.Scalars(np.array(seen_all, dtype=float)))
+        self._poses, self._observed = dict(snap.poses), dict(snap.observed)
 
-    def _log_reproduction(self, seq: int, rep: Any) -> None:
-        rr, rec = self._rr, self.out
+    def _log_full(self, seq: int, time: float, *, playback: bool) -> None:
+        """Trajectory, ticks, tube, importance and precision curves and the gate of the current
+        reproduction, at event ``seq``; with ``playback``, the broom along it over ``time``."""
+        rr, rec, spec, rep = self._rr, self.out, self._spec, self._rep
+        self._at(seq, time)
+        self._last_full = time
+        self._pending = None if playback else (seq, time)
+        self._full_state = (self._rep, self._gate_threshold())
         t = np.asarray(rep.t, dtype=float)
-        mean = np.asarray(rep.mean, dtype=float)
-        self._rep_t, self._rep = t, rep
-        pos = positions(mean)
-        rec.log("world/gmr", rr.LineStrips3D.from_fields(strips=[pos]))
-        if mean.shape[1] >= 4:
-            step = max(1, len(t) // 25)
-            ang = mean[::step, 3]
-            vec = 0.05 * np.column_stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)])
-            rec.log(
-                "world/gmr/orientation",
-                rr.Arrows3D.from_fields(origins=pos[::step], vectors=vec),
-            )
-            # the broom along the reproduction's time axis: plays back on the `time` timeline
-            half = 0.5 * mean[:, 3]
-            zero = np.zeros_like(half)
-            rec.send_columns(
-                "world/broom",
-                indexes=[
-                    rr.TimeColumn("time", duration=t),
-                    rr.TimeColumn("event", sequence=np.full(t.shape, seq)),
-                ],
-                columns=rr.Transform3D.columns(
-                    translation=pos,
-                    quaternion=np.column_stack([zero, zero, np.sin(half), np.cos(half)]),
-                ),
-            )
-        step = max(1, len(t) // TUBE_ELLIPSOIDS)
-        half, quat = _ellipsoids(np.asarray(rep.covariance)[::step])
-        rec.log(
-            "world/tube",
-            rr.Ellipsoids3D.from_fields(centers=pos[::step], half_sizes=half, quaternions=quat),
-        )
-        self._series("plots/importance", seq, rep.importance)
-        self._series("plots/precision/log10", seq, rep.log_precision / math.log(10.0))
+        pos = spec.position(rep.mean)
+        heading = spec.heading(rep.mean)
+        self._log_trajectory(np.asarray(rep.mean))
+        ticks = slice(None, None, TICK_STEPS)
+        if heading is not None:
+            ang = heading[ticks]
+            vec = 0.03 * spec.size / 1.2 * np.column_stack([np.cos(ang), np.sin(ang), 0 * ang])
+            strips = np.stack([pos[ticks] - vec, pos[ticks] + vec], axis=1).astype(np.float32)
+            rec.log("world/gmr/ticks", rr.LineStrips3D.from_fields(strips=strips))
+        stride = 1 if playback else STREAM_STRIDE  # mid-stream: every other step
+        step = max(1, len(t) // TUBE_ELLIPSOIDS) * stride
+        half, quat = _ellipsoids(np.asarray(rep.covariance)[::step], spec.position_dims)
+        rec.log("world/tube", rr.Ellipsoids3D.from_fields(
+            centers=pos[::step].astype(np.float32), half_sizes=half.astype(np.float32),
+            quaternions=quat.astype(np.float32)))
+        self._log_curves(t, stride)
+        if playback:
+            self._log_playback(seq, t, pos, heading)
 
-    def _log_cursor(self, snap: Snapshot) -> None:
+    def _log_playback(self, seq: int, t: np.ndarray, pos: np.ndarray,
+                      heading: np.ndarray | None) -> None:
+        """The tool along the reproduction on the ``time`` timeline (columns, float32)."""
+        rr = self._rr
+        half_yaw = 0.5 * (heading if heading is not None else np.zeros(len(t)))
+        zero = np.zeros_like(half_yaw)
+        self.out.send_columns(
+            "world/broom",
+            indexes=[rr.TimeColumn("time", duration=t),
+                     rr.TimeColumn("event", sequence=np.full(t.shape, seq))],
+            columns=rr.Transform3D.columns(
+                translation=pos.astype(np.float32),
+                quaternion=np.column_stack([zero, zero, np.sin(half_yaw), np.cos(half_yaw)]
+                                           ).astype(np.float32),
+            ),
+        )
+
+    def _log_curves(self, t: np.ndarray, stride: int = 1) -> None:
+        """Importance and precision curves (every ``stride``-th step, and the last), the threshold
+        and the spans where the gate holds the robot."""
+        rr, rec, spec, rep = self._rr, self.out, self._spec, self._rep
+        names = list(spec.frame_names)
+        box = PlotBox(*spec.time_range, 0.0, 1.0)
+        keep = np.unique(np.r_[np.arange(0, len(t), stride), len(t) - 1])
+        importance = np.asarray(rep.importance, dtype=float)[keep]
+        rec.log("plots/importance/curves", rr.LineStrips2D(
+            [box.points(t[keep], importance[:, j]) for j in range(len(names))],
+            colors=[spec.colors[n] for n in names], labels=names))
+        log10 = np.asarray(rep.log_precision, dtype=float) / math.log(10.0)
+        threshold = self._threshold if self._threshold is not None else math.nan
+        box = PlotBox(*spec.time_range, *value_range(log10, threshold))
+        strips, points, labels = axes(box, "log10 |Σ⁻¹|")
+        rec.log("plots/precision/axes", rr.LineStrips2D(strips))
+        rec.log("plots/precision/axes/labels", rr.Points2D(points, labels=labels))
+        rec.log("plots/precision/curve", rr.LineStrips2D([box.points(t[keep], log10[keep])]))
+        if math.isfinite(threshold):
+            line = box.points(t[[0, -1]], np.full(2, threshold))
+            rec.log("plots/precision/threshold", rr.LineStrips2D([line], labels=["threshold"]))
+        gate = self._gate if self._gate is not None else np.zeros(len(t), dtype=bool)
+        floor = box.points(t[:1], np.array([box.lo]))[0, 1]
+        gated = [np.array([[a, floor], [b, floor]], dtype=np.float32) for a, b in spans(t, gate)]
+        rec.log("plots/precision/gated", rr.LineStrips2D.from_fields(
+            strips=gated, labels=["robot waits"] * len(gated)))
+
+    def _log_cursor(self, cursor: float) -> None:
         rep = self._rep
         if rep is None:
             return
-        rr, rec = self._rr, self.out
-        n = int(np.clip(np.searchsorted(self._rep_t, snap.cursor), 0, len(self._rep_t) - 1))
-        if self._cursor is not None and n == self._cursor[0] and rep is self._cursor[1]:
+        rr, rec, spec = self._rr, self.out, self._spec
+        t = np.asarray(rep.t, dtype=float)
+        n = int(np.clip(np.searchsorted(t, cursor), 0, len(t) - 1))
+        if self._cursor is not None and self._cursor == (n, id(rep), cursor):
             return
-        self._cursor = (n, rep)
-        mean = np.asarray(rep.mean[n], dtype=float)
-        point = positions(mean[None])
-        ang = float(mean[3]) if mean.shape[0] >= 4 else 0.0
-        rec.log(
-            "world/cursor",
-            rr.Arrows3D.from_fields(
-                origins=point, vectors=[[0.1 * math.cos(ang), 0.1 * math.sin(ang), 0.0]]
-            ),
-        )
+        self._cursor = (n, id(rep), cursor)
+        rec.log("world/cursor", rr.Points3D.from_fields(positions=spec.position(rep.mean[n:n + 1])))
         rec.log("cursor/importance", rr.Scalars(np.asarray(rep.importance[n], dtype=float)))
         rec.log("cursor/log10_precision", rr.Scalars(float(rep.log_precision[n]) / math.log(10)))
+        if cursor != self._slider:
+            self._slider = cursor
+            height = PlotBox(*spec.time_range, 0.0, 1.0).height
+            line = np.array([[cursor, 0.0], [cursor, -height]], dtype=np.float32)
+            for path in ("plots/importance/slider", "plots/precision/slider"):
+                rec.log(path, rr.LineStrips2D.from_fields(strips=[line]))
 
     def flush(self, wait: bool | None = None) -> None:
-        """Push logged data to the file. ``wait=None``: wait for it at most every
-        :data:`RRD_FLUSH_INTERVAL` seconds, otherwise only start the flush (cheap per event)."""
+        """Push logged data to the file: ``wait=None`` blocks at most every
+        :data:`RRD_FLUSH_INTERVAL` seconds (else rerun's batcher writes on its own tick)."""
         now = _time.monotonic()
         if wait is None:
             wait = now - self._last_flush >= RRD_FLUSH_INTERVAL
         if wait:
             self._last_flush = now
-            self.rec.flush()
-        else:
-            self.rec.flush(timeout_sec=0.0)
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT)
 
     def close(self) -> None:
-        """Flush and finalize the file (writes the rrd footer)."""
+        """Log what :meth:`settle` holds, flush and finalize the file (writes the rrd footer)."""
         import rerun_bindings as bindings
 
-        self.rec.flush()
+        self.settle()
+        self.rec.flush(timeout_sec=FLUSH_TIMEOUT)
         bindings.finalize_deferred_sinks(recording=self.rec.to_native())
         self.rec.disconnect()
 
 
-def _ellipsoids(cov: np.ndarray, n_sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Half sizes ``(N, 3)`` and quaternions ``(N, 4)`` (x, y, z, w) of the position block of
-    covariances ``(N, D, D)`` (zero padded to 3D)."""
-    n = min(3, cov.shape[-1])
+    def abandon(self) -> None:
+        """Stop after an error of the file (a full disk): disconnect without waiting on it."""
+        try:
+            self.rec.flush(timeout_sec=1.0)
+        except Exception:  # noqa: S110 - the error that broke the file was reported already
+            pass
+        self.rec.disconnect()
+
+
+def _ellipsoids(cov: np.ndarray, dims: tuple[int, ...] = (0, 1, 2),
+                n_sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Half sizes ``(N, 3)`` and quaternions ``(N, 4)`` (x, y, z, w) of the position block
+    (output columns ``dims``) of covariances ``(N, D, D)``, zero padded to 3D."""
+    dims = tuple(dims[:3])
+    n = len(dims)
     block = np.zeros((cov.shape[0], 3, 3))
-    block[:, :n, :n] = cov[:, :n, :n]
+    block[:, :n, :n] = cov[:, dims][:, :, dims]
     evals, rot = np.linalg.eigh(block)
     rot[:, :, 2] *= np.sign(np.linalg.det(rot))[:, None]  # proper rotations
     m = rot

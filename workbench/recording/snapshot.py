@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from workbench.recording.scene_spec import SceneSpec, scene_spec
+
 if TYPE_CHECKING:
     from workbench.session import Session
 
@@ -14,20 +16,13 @@ _MODEL_EVENTS = frozenset({"refit", "reset", "load_demonstrations", "select_mode
 """Events after which the model text is taken again even if the model object is the same."""
 
 
-def positions(points: np.ndarray) -> np.ndarray:
-    """The first three output columns as 3D points, ``(N, D) -> (N, 3)`` (zero padded)."""
-    out = np.zeros((points.shape[0], 3))
-    n = min(3, points.shape[1])
-    out[:, :n] = points[:, :n]
-    return out
-
-
 @dataclass(frozen=True)
 class Snapshot:
     """What the rerun logger needs from one event, taken on the calling thread.
 
-    ``reproduction``/``gate``/``model_text``/``demos`` are ``None`` when unchanged since the previous
-    snapshot, so the logger skips them (cheap set_time / drag events).
+    ``reproduction``/``gate``/``model_text``/``demos``/``spec`` are ``None`` when unchanged since the
+    previous snapshot, so the logger skips them (cheap set_time / drag events). ``demos`` are the
+    demonstrations' outputs ``(T, D)`` each; ``spec`` says how to draw the task.
     """
 
     seq: int
@@ -44,6 +39,7 @@ class Snapshot:
     gate: np.ndarray | None = None
     model_text: str | None = None
     demos: tuple[np.ndarray, ...] | None = None
+    spec: SceneSpec | None = None
 
 
 def model_text(session: Session) -> str:
@@ -90,9 +86,10 @@ class SnapshotTaker:
             self._reproduction is None or model is not self._model or name in _MODEL_EVENTS
         )
         demoset = session.demoset
-        demos = None
+        demos = spec = None
         if demoset is not self._demoset:
-            demos = tuple(positions(np.asarray(d.data)[:, 1:]) for d in demoset.demos)
+            demos = tuple(np.array(d.data, dtype=float)[:, 1:] for d in demoset.demos)
+            spec = scene_spec(session)
         self._reproduction, self._gate, self._model, self._demoset = rep, gate, model, demoset
         return Snapshot(
             seq=int(seq),
@@ -109,4 +106,5 @@ class SnapshotTaker:
             gate=gate if gate_changed else None,
             model_text=model_text(session) if model_changed else None,
             demos=demos,
+            spec=spec,
         )

@@ -184,6 +184,8 @@ class WorkbenchApp:
         if gone:  # the client left while its session was being built
             view.close()
             _close_hook(hook)
+        else:
+            _show_hook_failures(hook, view)
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
@@ -219,6 +221,20 @@ class WorkbenchApp:
             self.fit_executor.shutdown(wait=False, cancel_futures=True)
         for hook in hooks:
             _close_hook(hook)
+
+
+def _show_hook_failures(hook: object, view: ClientView) -> None:
+    """If the session hook reports failures (a recorder: "recording stopped: disk full"), show
+    them in the view's status line and as a notification; the session goes on."""
+    set_callback = getattr(hook, "set_failure_callback", None)
+    if not callable(set_callback):
+        return
+
+    def show(message: str) -> None:
+        view.set_status(message)
+        view.client.add_notification("Recording", message, color="yellow")
+
+    set_callback(show)
 
 
 def _close_hook(hook: object) -> None:

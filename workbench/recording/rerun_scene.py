@@ -1,0 +1,234 @@
+"""The static part of ``session.rrd``: the table (or workspace), the frames' glyphs in their own
+axes, the tool, the plots' axes, styles; and the default blueprint (layout and camera).
+
+Each frame's glyph is static in ``world/frames/<name>`` and placed by that entity's transform, so
+moving a frame logs one small transform, not its shape again.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from workbench.recording.rerun_plots import PlotBox, axes
+from workbench.recording.scene_spec import SceneSpec
+
+TABLE_COLOR = (214, 190, 150)
+HIDDEN_COLOR = (170, 170, 170)
+TRAJECTORY_COLOR = (240, 140, 0)
+TICK_COLOR = (120, 70, 0)
+DEMO_COLOR = (120, 120, 120, 90)
+TUBE_COLOR = (240, 140, 0, 60)
+DUST_AXES = (0.07, 0.035)
+"""Semi-axes of a dust area (m), as the workbench draws it."""
+DUST_PAN_SIZE = (0.16, 0.20, 0.05)
+"""Length (x), width (y), wall height of the dust pan (m)."""
+ROBOT_BASE = (0.05, 0.03)
+"""Radius and height of the robot base puck (m)."""
+GLYPH_PARTS = ("shape", "outline", "axis", "label")
+
+
+def default_blueprint(spec: SceneSpec | None = None):
+    """The layout a recording opens with: the 3D scene from the workbench's camera | importance,
+    precision (2-D plots of the current event), then tabs with the event log, the values at the
+    time slider, the observed flags and the model."""
+    import rerun.blueprint as rrb
+
+    scene = {}
+    plot_bounds = {}
+    if spec is not None:
+        position, target = spec.camera()
+        scene["eye_controls"] = rrb.EyeControls3D(
+            position=position, look_target=target, eye_up=(0.0, 0.0, 1.0)
+        )
+        x_range, y_range = PlotBox(*spec.time_range, 0.0, 1.0).bounds()
+        plot_bounds["visual_bounds"] = rrb.VisualBounds2D(x_range=x_range, y_range=y_range)
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="world", name="Scene", line_grid=False, **scene),
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="plots/importance", name="Importance per frame (this event)",
+                                  **plot_bounds),
+                rrb.Spatial2DView(origin="plots/precision", name="Precision log10 |Σ⁻¹| and gate",
+                                  **plot_bounds),
+                rrb.Tabs(
+                    rrb.TextLogView(origin="events", name="Event log"),
+                    rrb.TimeSeriesView(origin="cursor", name="At the time slider"),
+                    rrb.TimeSeriesView(origin="state/observed", name="Observed flags"),
+                    rrb.TextDocumentView(origin="model", name="Model"),
+                ),
+                row_shares=[2, 2, 1.5],
+            ),
+            column_shares=[3, 2],
+        ),
+        # Opens on the event timeline at the last event: the final state, and the curves of that
+        # event; switch to `time` to play the broom back along the final reproduction.
+        rrb.TimePanel(timeline="event"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+def log_static(rr: Any, rec: Any, spec: SceneSpec) -> None:
+    """Log what never changes: up axis, table or workspace, glyphs, tool, plot axes, styles."""
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    (x0, x1), (y0, y1) = spec.workspace
+    h = spec.surface_height
+    if spec.has_table:
+        rec.log(
+            "world/table",
+            rr.Boxes3D(centers=[[(x0 + x1) / 2, (y0 + y1) / 2, h - 0.01 * spec.size / 1.2]],
+                       half_sizes=[[(x1 - x0) / 2, (y1 - y0) / 2, 0.01 * spec.size / 1.2]],
+                       colors=TABLE_COLOR, fill_mode="solid"),
+            static=True,
+        )
+    else:
+        corners = np.array([[x0, y0, h], [x1, y0, h], [x1, y1, h], [x0, y1, h], [x0, y0, h]])
+        rec.log("world/workspace", rr.LineStrips3D([corners], colors=(90, 90, 90)), static=True)
+    for name in spec.frame_names:
+        _log_glyph(rr, rec, spec, name)
+    _log_tool(rr, rec, spec)
+    rec.log("world/gmr", rr.LineStrips3D.from_fields(colors=TRAJECTORY_COLOR, radii=0.003),
+            static=True)
+    rec.log("world/gmr/ticks", rr.LineStrips3D.from_fields(colors=TICK_COLOR, radii=0.0015),
+            static=True)
+    rec.log("world/tube", rr.Ellipsoids3D.from_fields(colors=TUBE_COLOR, fill_mode="solid"),
+            static=True)
+    rec.log("world/cursor", rr.Points3D.from_fields(colors=TRAJECTORY_COLOR, radii=0.012),
+            static=True)
+    _log_plot_axes(rr, rec, spec)
+    names = list(spec.frame_names)
+    colors = [spec.colors[n] for n in names]
+    for path in ("cursor/importance", "state/observed"):
+        rec.log(path, rr.SeriesLines(names=names, colors=colors), static=True)
+    rec.log("cursor/log10_precision",
+            rr.SeriesLines(names="log10 |Σ⁻¹| at the slider", colors=(30, 30, 30)), static=True)
+
+
+def _log_glyph(rr: Any, rec: Any, spec: SceneSpec, name: str) -> None:
+    """A frame's shape in its own axes (static), drawn in its colour by :func:`log_glyph_style`."""
+    base = f"world/frames/{name}"
+    scale = spec.size / 1.2
+    glyph = spec.glyphs.get(name, "frame")
+    lift = 0.003 * scale
+    if glyph == "robot_base":
+        radius, height = ROBOT_BASE
+        rec.log(f"{base}/shape", rr.Cylinders3D(lengths=[height], radii=[radius],
+                                                 centers=[[0.0, 0.0, height / 2]],
+                                                 fill_mode="solid"), static=True)
+        half = 0.0
+    elif glyph == "dust_pan":
+        vertices, faces = _pan_mesh()
+        rec.log(f"{base}/shape", rr.Mesh3D(vertex_positions=vertices, triangle_indices=faces),
+                static=True)
+        length, width, _ = DUST_PAN_SIZE
+        outline = np.array([[0, -width / 2], [length, -width / 2], [length, width / 2],
+                            [0, width / 2], [0, -width / 2]], dtype=float)
+        rec.log(f"{base}/outline", rr.LineStrips3D([_at(outline, 2 * lift)], radii=0.002),
+                static=True)
+        half = 0.16
+    elif glyph == "dust_area":
+        a, b = DUST_AXES
+        theta = np.linspace(0.0, 2.0 * np.pi, 41)
+        rim = np.column_stack([a * np.cos(theta), b * np.sin(theta)])
+        disc = np.concatenate([[[0.0, 0.0]], rim[:-1]])
+        i = np.arange(40)
+        faces = np.column_stack([np.zeros(40, int), 1 + i, 1 + (i + 1) % 40])
+        rec.log(f"{base}/shape", rr.Mesh3D(vertex_positions=_at(disc, lift), triangle_indices=faces),
+                static=True)
+        rec.log(f"{base}/outline", rr.LineStrips3D([_at(rim, 2 * lift)], radii=0.002), static=True)
+        half = 1.6 * a
+    else:
+        half = 0.08 * scale
+    if half > 0:
+        rec.log(f"{base}/axis",
+                rr.Arrows3D(origins=[[-half, 0.0, 2 * lift]], vectors=[[2 * half, 0.0, 0.0]],
+                            radii=0.002 * scale), static=True)
+    rec.log(f"{base}/label", rr.Points3D([[0.0, 0.0, 0.08 * scale]], radii=0.004 * scale),
+            static=True)
+
+
+def log_glyph_style(rr: Any, rec: Any, spec: SceneSpec, name: str, seen: bool) -> None:
+    """A frame's colour and label: its own colour when observed, grey with "(hidden)" when not."""
+    base = f"world/frames/{name}"
+    color = spec.colors[name] if seen else HIDDEN_COLOR
+    glyph = spec.glyphs.get(name, "frame")
+    if glyph == "robot_base":
+        rec.log(f"{base}/shape", rr.Cylinders3D.from_fields(colors=[color]))
+    elif glyph in ("dust_pan", "dust_area"):
+        rec.log(f"{base}/shape", rr.Mesh3D.from_fields(albedo_factor=color))
+        rec.log(f"{base}/outline", rr.LineStrips3D.from_fields(colors=[color]))
+    if glyph != "robot_base":
+        rec.log(f"{base}/axis", rr.Arrows3D.from_fields(colors=[color]))
+    label = name if seen else f"{name} (hidden)"
+    rec.log(f"{base}/label", rr.Points3D.from_fields(colors=[color], labels=[label]))
+
+
+def _at(xy: np.ndarray, z: float) -> np.ndarray:
+    return np.column_stack([xy, np.full(len(xy), z)]).astype(np.float32)
+
+
+def _pan_mesh() -> tuple[np.ndarray, np.ndarray]:
+    """A dust pan in its own axes: a tray open towards -x, back wall at +x, two side walls."""
+    length, width, height = DUST_PAN_SIZE
+    wall = 0.006
+    boxes = [  # (centre, extents)
+        ((length / 2, 0.0, wall / 2), (length, width, wall)),
+        ((length, 0.0, height / 2), (wall, width, height)),
+        ((length / 2, -width / 2, height / 2), (length, wall, height)),
+        ((length / 2, width / 2, height / 2), (length, wall, height)),
+    ]
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * 0.5
+    # 12 triangles of a box over the 8 corners above (index = 4x + 2y + z of the 0/1 signs)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    faces_one = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
+    vertices, faces = [], []
+    for i, (centre, extents) in enumerate(boxes):
+        vertices.append(np.asarray(centre) + corners * np.asarray(extents))
+        faces.append(faces_one + 8 * i)
+    return np.concatenate(vertices).astype(np.float32), np.concatenate(faces)
+
+
+def _log_tool(rr: Any, rec: Any, spec: SceneSpec) -> None:
+    scale = spec.size / 1.2
+    if spec.tool == "broom":
+        rec.log("world/broom/head", rr.Boxes3D(half_sizes=[[0.0125, 0.06, 0.01]],
+                                               colors=(150, 90, 40), fill_mode="solid"),
+                static=True)
+        rec.log("world/broom/handle", rr.Arrows3D(origins=[[0.0, 0.0, 0.0]],
+                                                  vectors=[[-0.2, 0.0, 0.4]],
+                                                  colors=(120, 80, 40), radii=0.006), static=True)
+    else:
+        rec.log("world/broom/head", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.015 * scale,
+                                                colors=(40, 40, 40)), static=True)
+
+
+def _log_plot_axes(rr: Any, rec: Any, spec: SceneSpec) -> None:
+    """Styles of the plots' entities (line widths in plot units: seconds), the importance axes."""
+    u = (spec.time_range[1] - spec.time_range[0]) / 1000.0
+    grid, label = (200, 200, 200), (150, 150, 150)
+    box = PlotBox(*spec.time_range, 0.0, 1.0)
+    strips, points, labels = axes(box, "importance")
+    rec.log("plots/importance/axes", rr.LineStrips2D(strips, colors=grid, radii=u, draw_order=0.0),
+            static=True)
+    rec.log("plots/importance/axes/labels",
+            rr.Points2D(points, labels=labels, radii=u, colors=label), static=True)
+    rec.log("plots/precision/axes", rr.LineStrips2D.from_fields(colors=grid, radii=u,
+                                                               draw_order=0.0), static=True)
+    rec.log("plots/precision/axes/labels", rr.Points2D.from_fields(radii=u, colors=label),
+            static=True)
+    rec.log("plots/importance/curves", rr.LineStrips2D.from_fields(radii=3 * u, draw_order=2.0),
+            static=True)
+    rec.log("plots/precision/curve",
+            rr.LineStrips2D.from_fields(colors=(30, 30, 30), radii=3 * u, draw_order=2.0),
+            static=True)
+    rec.log("plots/precision/threshold",
+            rr.LineStrips2D.from_fields(colors=(200, 0, 0), radii=2 * u, draw_order=1.5),
+            static=True)
+    rec.log("plots/precision/gated",
+            rr.LineStrips2D.from_fields(colors=(200, 0, 0, 120), radii=12 * u, draw_order=1.0),
+            static=True)
+    for path in ("plots/importance/slider", "plots/precision/slider"):
+        rec.log(path, rr.LineStrips2D.from_fields(colors=TRAJECTORY_COLOR, radii=2 * u,
+                                                  draw_order=3.0), static=True)
