@@ -6,16 +6,20 @@ from __future__ import annotations
 import json
 import math
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _two_frames import two_frame_demos
 from rerun.chunk import RrdReader
 
 from workbench import cli, recording
 from workbench.io import save_dataset
 from workbench.session import MODEL_CACHE, Session
+from workbench.tasks.demoset import DemoSet
 from workbench.tasks.dust import generate_dataset
+from workbench.tasks.planar import with_task
 
 
 def script(session: Session) -> list[dict]:
@@ -413,3 +417,60 @@ def test_loaded_demonstrations_are_hashed_and_checked_on_replay(dataset, tmp_pat
     save_dataset(other, generate_dataset(5, seed=12))
     with pytest.raises(ValueError, match=r"line 2: dataset .*other.npz changed"):
         recording.replay(folder)
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_a_drag_logs_every_event_and_its_full_outputs_when_it_stops(dataset, tmp_path):
+    """The live recorder as `workbench serve` runs it (threaded, full outputs at most once a
+    second): a drag of 30 back-to-back moves, then the user lets go."""
+    session = Session(dataset=dataset)
+    folder = recording.record(session, tmp_path)
+    recorder = recording.recorder_for(folder)
+    for i in range(30):
+        session.move_frame("dust_1", x=0.45 + 0.005 * i, y=0.2)
+    last = session.events[-1].seq
+    rrd = folder / "session.rrd"
+    # no more events: the background logger writes the drag's full outputs on its own
+    deadline = time.monotonic() + 60
+    while last not in set(rows(rrd, "/world/tube", "Ellipsoids3D:centers")[0]):
+        assert time.monotonic() < deadline, "the drag's end never got its full outputs"
+        time.sleep(0.2)
+    recorder.wait()
+    seq, _, _ = rows(rrd, "/events", "TextLog:text")
+    assert list(seq) == [-1] + list(range(30))
+    tube_seqs = sorted(set(rows(rrd, "/world/tube", "Ellipsoids3D:centers")[0]))
+    assert tube_seqs[-1] == last and len(tube_seqs) < 10  # a few, not one per move
+    rep = session.reproduction
+    broom = rows(rrd, "/world/broom", "Transform3D:translation")
+    np.testing.assert_allclose(np.array(broom[2])[broom[0] == last][:, 0], rep.mean[:, :3],
+                               atol=1e-6)
+    recording.stop_recording(folder)
+    assert recording.read_events(folder).footer["n_events"] == 30
+
+
+def test_a_task_without_a_table_draws_its_workspace_and_2d_outputs(tmp_path):
+    """A planar task inferred from data ([t, x, y], two frames): the workspace rectangle instead
+    of the table, the trajectory at the surface height, plain frame glyphs."""
+    demoset = with_task(DemoSet(two_frame_demos(seed=2), ("start", "end"), ("x1", "x2"), ("", "")))
+    path = save_dataset(tmp_path / "planar.npz", demoset)
+    session = Session(dataset=path, n_components=3)
+    task = session.task
+    assert not task.has_table
+    folder = recording.record(session, tmp_path / "sessions", full_interval=math.inf)
+    x, y, yaw = session.poses["end"]
+    session.move_frame("end", x=x + 0.1, y=y, yaw=yaw)
+    recording.stop_recording(folder)
+    rrd = folder / "session.rrd"
+    entities = {c.entity_path for c in chunks(rrd)}
+    assert "/world/workspace" in entities and "/world/table" not in entities
+    static = [c for c in chunks(rrd) if c.entity_path == "/world/workspace"]
+    (strip,) = static[0].to_record_batch().column("LineStrips3D:strips").to_pylist()[0]
+    (x0, x1), (y0, y1) = task.workspace
+    h = task.surface_height
+    assert np.array(strip) == pytest.approx(np.array(
+        [[x0, y0, h], [x1, y0, h], [x1, y1, h], [x0, y1, h], [x0, y0, h]]), abs=1e-6)
+    gmr = last_per_event(rrd, "/world/gmr", "LineStrips3D:strips")
+    mean = session.reproduction.mean
+    expected = np.column_stack([mean[:, 0], mean[:, 1], np.full(len(mean), h)])
+    np.testing.assert_allclose(gmr[0][0], expected, atol=1e-6)
+    assert "/world/frames/end/axis" in entities and "/world/broom/head" in entities

@@ -1,8 +1,6 @@
 """What the rerun recording draws of a session's task: frames (colour, glyph), the table or the
-workspace rectangle, the tool, the output columns that are positions and heading, the camera.
-
-:func:`scene_spec` reads it from ``session.task`` (the task description) when the session has one,
-else from the dust task's constants; that fallback is the only place the recorder reads them.
+workspace rectangle, the tool, the output columns that are positions and heading, the camera;
+read from the session's task description (:class:`workbench.tasks.task.Task`).
 """
 
 from __future__ import annotations
@@ -66,11 +64,8 @@ class SceneSpec:
 
 
 def scene_spec(session: Any) -> SceneSpec:
-    """The :class:`SceneSpec` of ``session``: from its task description if it has one."""
-    task = getattr(session, "task", None)
-    if task is not None:
-        return _from_task(task)
-    return _dust_spec(tuple(session.frame_names), (float(session.t[0]), float(session.t[-1])))
+    """The :class:`SceneSpec` of ``session``, from its task description (``session.task``)."""
+    return _from_task(session.task)
 
 
 def _from_task(task: Any) -> SceneSpec:
@@ -86,23 +81,4 @@ def _from_task(task: Any) -> SceneSpec:
         time_range=(float(task.time_range[0]), float(task.time_range[1])),
         position_dims=tuple(int(d) for d in task.position_dims),
         heading_dim=None if task.heading_dim is None else int(task.heading_dim),
-    )
-
-
-def _dust_spec(names: tuple[str, ...], time_range: tuple[float, float]) -> SceneSpec:
-    """The dust task's drawing, for sessions without a task description."""
-    from workbench.tasks import dust
-
-    glyph = {"robot": "robot_base", "dust_pan": "dust_pan"}
-    return SceneSpec(
-        frame_names=names,
-        colors={n: dust.FRAME_COLORS.get(n, (90, 90, 90)) for n in names},
-        glyphs={n: glyph.get(n, "dust_area" if n.startswith("dust_") else "frame") for n in names},
-        workspace=(tuple(dust.TABLE_X), tuple(dust.TABLE_Y)),
-        surface_height=float(dust.TABLE_HEIGHT),
-        has_table=True,
-        tool="broom",
-        time_range=time_range,
-        position_dims=(0, 1, 2),
-        heading_dim=3,
     )
