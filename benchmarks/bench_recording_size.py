@@ -30,10 +30,11 @@ from workbench.session import Session
 FRAME = "dust_1"
 
 
-def drag(seconds: float, rate: float, sessions_dir: Path) -> tuple[Path, int, float, int, int]:
+def drag(seconds: float, rate: float, sessions_dir: Path) -> tuple[Path, int, float, int, int, int]:
     """Drag ``FRAME`` for ``seconds`` at ``rate`` Hz through a real server and websocket.
 
-    Returns (session folder, drag messages sent, drag seconds, rrd bytes before, rrd bytes after).
+    Returns (session folder, drag messages sent, drag seconds, rrd bytes before, rrd bytes after,
+    events the Session accepted).
     """
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = WorkbenchApp(server, lambda: Session(n_components=6), on_session=recording_hook(
@@ -64,10 +65,14 @@ def drag(seconds: float, rate: float, sessions_dir: Path) -> tuple[Path, int, fl
     time.sleep(0.5)  # the last updates reach the session
     recording.wait_recording(view.session)
     after = rrd.stat().st_size
+    accepted = len(view.session.events)
     client.close()
-    app.close()
+    app.close()  # closes the recorder (footer); a disconnect may be closing it meanwhile
     server.stop()
-    return folder, n, elapsed, before, after
+    deadline = time.monotonic() + 30
+    while not recording.read_events(folder).complete and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return folder, n, elapsed, before, after, accepted
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,14 +83,15 @@ def main(argv: list[str] | None = None) -> int:
     Session(n_components=6)  # warm the model cache
     with tempfile.TemporaryDirectory() as tmp:
         sessions_dir = Path(tmp) / "sessions"
-        folder, sent, elapsed, before, after = drag(args.seconds, args.rate, sessions_dir)
+        folder, sent, elapsed, before, after, accepted = drag(args.seconds, args.rate, sessions_dir)
         log = recording.read_events(folder)
         moves = sum(1 for _, e in log.events if e["name"] == "move_frame")
         live = (after - before) / 1024 / elapsed
+        complete = "complete" if len(log.events) == accepted and log.complete else "INCOMPLETE"
         print(f"dragged {FRAME} for {elapsed:.1f} s at {args.rate:g} Hz: {sent} messages sent, "
-              f"{moves} move_frame events in events.jsonl "
-              f"({(folder / recording.EVENTS_FILE).stat().st_size / 1024:.0f} KiB, "
-              f"footer {'yes' if log.complete else 'no'})")
+              f"{accepted} events accepted by the session (the view coalesces updates that "
+              f"arrive while it renders), {len(log.events)} in events.jsonl ({moves} move_frame; "
+              f"{(folder / recording.EVENTS_FILE).stat().st_size / 1024:.0f} KiB, {complete})")
         print(f"live session.rrd:      {live:7.1f} KiB/s of dragging "
               f"({(after - before) / 1024:.0f} KiB over the drag, {after / 1024:.0f} KiB in all)")
         out = Path(tmp) / "replay.rrd"

@@ -41,7 +41,7 @@ class PlotBox:
     def bounds(self) -> tuple[list[float], list[float]]:
         """``(x_range, y_range)`` of the plot and its tick labels, for the view's visual bounds."""
         pad = 0.08 * (self.t1 - self.t0)
-        return [self.t0 - 1.5 * pad, self.t1 + 0.5 * pad], [-self.height - 0.6 * pad, 1.0 * pad]
+        return [self.t0 - 1.5 * pad, self.t1 + 0.5 * pad], [-self.height - 0.6 * pad, 2.0 * pad]
 
 
 def nice_ticks(lo: float, hi: float, n: int = 4) -> np.ndarray:
