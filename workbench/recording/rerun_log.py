@@ -180,7 +180,7 @@ class RerunLogger:
         if not streamed or snap.cursor != self._slider or not self._pending:
             self._log_cursor(snap.cursor)  # in a stream: when the slider moves, or in full
         if snap.execution is not None:
-            log_execution(rr, rec, snap.execution, snap.seq, snap.time)
+            log_execution(rr, rec, snap.execution, snap.seq, snap.time, spec)
 
     def _gate_threshold(self) -> tuple:
         return (None if self._gate is None else self._gate.tobytes(), self._threshold)

@@ -116,10 +116,12 @@ def prune(
             result.kept.append(Entry(info, size, "being recorded"))
         else:
             candidates.append(Entry(info, size, ""))
+    # oldest first by the recorded start time (folder names only resolve to the second)
+    candidates.sort(key=lambda e: (_started(e, now), e.info.path.name))
     total = sum(e.size for e in candidates) + result.kept_size
     survivors = []
     for entry in candidates:  # oldest first
-        started = entry.info.start.timestamp() if entry.info.start else now
+        started = _started(entry, now)
         if older_than is not None and now - started > older_than:
             reason = f"older than {_age_text(older_than)}"
         elif keep_size is not None and total > keep_size:
@@ -132,8 +134,12 @@ def prune(
         total -= entry.size
         result.removed.append(Entry(entry.info, entry.size, reason))
     result.kept.extend(Entry(e.info, e.size, "kept") for e in survivors)
-    result.kept.sort(key=lambda e: e.info.path.name)
+    result.kept.sort(key=lambda e: (_started(e, now), e.info.path.name))
     return result
+
+
+def _started(entry: Entry, now: float) -> float:
+    return entry.info.start.timestamp() if entry.info.start else now
 
 
 def _size_text(n: int) -> str:

@@ -18,18 +18,21 @@ from typing import Any
 
 import numpy as np
 
-from workbench.recording.snapshot import positions
+from workbench.recording.scene_spec import SceneSpec
 
 PATH_COLOR = (30, 110, 230)
 
 
-def log_execution(rr: Any, out: Any, execution: Any, seq: int, stop_time: float) -> None:
+def log_execution(
+    rr: Any, out: Any, execution: Any, seq: int, stop_time: float, spec: SceneSpec
+) -> None:
     """Log a robot run (an :class:`~workbench.session.execution.Execution`) to ``out``.
 
     Parameters
     ----------
     rr : the ``rerun`` module;  out : its recording stream
     seq : the stop event's sequence number;  stop_time : its unix time (s)
+    spec : the scene (how the task's outputs become 3D points)
     """
     stamps = stop_time - execution.duration + np.asarray(execution.wall_time, dtype=float)
     indexes = [
@@ -45,7 +48,7 @@ def log_execution(rr: Any, out: Any, execution: Any, seq: int, stop_time: float)
     }
     for path, values in scalars.items():
         out.send_columns(path, indexes=indexes, columns=rr.Scalars.columns(scalars=values))
-    xyz = positions(np.asarray(execution.position, dtype=float))
+    xyz = spec.position(np.asarray(execution.position, dtype=float))
     points = rr.Points3D.columns(positions=xyz).partition([1] * len(xyz))
     out.send_columns("world/robot", indexes=indexes, columns=points)
     out.log("world/robot/path", rr.LineStrips3D([xyz], colors=PATH_COLOR, radii=0.004))
