@@ -270,7 +270,7 @@ def test_confidence_gate_follows_threshold_and_missing_frames(session: Session) 
     gate = s.confidence_gate
     np.testing.assert_array_equal(gate, log10 < np.median(log10))
     assert 0 < gate.sum() < len(gate)
-    s.reset()
+    s.reset(all=True)  # the threshold set above goes back to the default
     assert not s.confidence_gate.any()
     s.set_observed("dust_1", False)  # missing information: the robot should wait somewhere
     assert s.confidence_gate.any()
@@ -283,7 +283,7 @@ def test_reset_restores_frames_keeps_model() -> None:
     s.set_observation_window("dust_pan", 1.0, 4.0)
     s.set_time(3.0)
     s.set_confidence_threshold(20.0)
-    s.reset()
+    s.reset(all=True)
     fresh = Session(n_components=5)
     for key in ("poses", "observed", "windows", "time", "threshold", "settings"):
         assert state(s)[key] == state(fresh)[key]
@@ -454,7 +454,7 @@ def test_default_threshold_follows_the_current_model() -> None:
     s.refit(n_components=3)
     mark = len(s.events)  # a recording started here: its header has the settings below
     s.set_confidence_threshold(30.0)
-    s.reset()
+    s.reset(all=True)
     fresh = Session(n_components=3)
     assert s.default_confidence_threshold == fresh.default_confidence_threshold != initial
     assert s.confidence_threshold == fresh.confidence_threshold

@@ -162,6 +162,8 @@ def replay(
     try:
         for number, event in log.events:
             args = event["args"]
+            if event["name"] == "reset" and "all" not in args:
+                args = {**args, "all": True}  # logs from before "Reset all": reset was always all
             if event["name"] == "load_demonstrations" and event.get("dataset"):
                 path = _check_dataset(event["dataset"], f"{where} line {number}")
                 args = {**args, "path": str(path)}  # the recorded absolute path

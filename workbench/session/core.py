@@ -46,7 +46,9 @@ from workbench.session.checks import (
     wrap_angle,
 )
 from workbench.session.fitting import MODEL_CACHE, FittedModel, _fit_model, demoset_key, fit_key, load_demoset
+from workbench.session.novelty import NoveltyMixin
 from workbench.session.outputs import OutputsMixin, Versions
+from workbench.session.playing import PlaybackMixin
 from workbench.session.teaching import TeachingMixin
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.task import Task
@@ -67,6 +69,9 @@ OPERATIONS = (
     "set_confidence_threshold",
     "add_demonstration",
     "remove_demonstration",
+    "play",
+    "pause",
+    "set_novelty_gate",
 )
 """Names of the operations :meth:`Session.apply` dispatches (the event names)."""
 
@@ -89,7 +94,7 @@ class Event:
     args: dict = field(default_factory=dict)
 
 
-class Session(OutputsMixin, TeachingMixin):
+class Session(OutputsMixin, TeachingMixin, PlaybackMixin, NoveltyMixin):
     """The state of one user: dataset and task, model, frames, time; outputs computed on demand.
 
     Parameters
@@ -149,8 +154,11 @@ class Session(OutputsMixin, TeachingMixin):
         self._cache: dict[str, tuple[tuple, Any]] = {}
         self.model_selection = None
         """The last :meth:`select_model_size` result (``ModelSelection``) or None."""
+        self._playing = False
+        self._novelty_gate = False
         self._set_interactive_defaults()
         self._threshold = self.default_confidence_threshold
+        self._threshold_set_by_user = False
 
     # -- state (read-only views) ------------------------------------------------------------
     @property
@@ -357,13 +365,11 @@ class Session(OutputsMixin, TeachingMixin):
             self._emit("set_observation_window", {"name": name, "t0": t0, "t1": t1})
 
     def set_time(self, t: float) -> None:
-        """Set the playback time (``t_start <= t <= t_end`` of the task's time axis)."""
+        """Set the playback time (``t_start <= t <= t_end`` of the task's time axis); while
+        playing, playback goes on from there."""
         with self._lock:
-            t = number(t, "t")
-            start, end = self.time_range
-            if not start <= t <= end:
-                raise ValueError(f"time {t} s is outside the movement; need {start:g} <= t <= {end:g}")
-            self._time = t
+            self._time = self._checked_time(t)
+            t = self._time
             self._bump(time=True)
             self._emit("set_time", {"t": t})
 
@@ -372,6 +378,7 @@ class Session(OutputsMixin, TeachingMixin):
         with self._lock:
             value = number(log10_value, "confidence threshold (log10 precision)")
             self._threshold = value
+            self._threshold_set_by_user = True
             self._bump(threshold=True)
             self._emit("set_confidence_threshold", {"log10_value": value})
 
@@ -422,14 +429,25 @@ class Session(OutputsMixin, TeachingMixin):
         """Alias of :meth:`refit`: change settings and refit if needed."""
         self.refit(**settings)
 
-    def reset(self) -> None:
-        """Restore the frames (default poses, all observed, full windows), time to the start and
-        the default confidence threshold. The dataset and model settings are kept."""
+    def reset(self, all: bool = False) -> None:  # noqa: A002 -- the event's own word
+        """Restore the frames (default poses, all observed, full windows) and the time to the
+        start; the dataset and model settings are kept.
+
+        The confidence threshold is kept when the user set it (:meth:`set_confidence_threshold`)
+        and ``all`` is False; otherwise (``all=True``, "Reset all", or never set) it becomes
+        :attr:`default_confidence_threshold` of the current model. The event's args say which:
+        ``{"all": all}``.
+        """
+        every = flag(all, "all")
         with self._lock:
             self._set_interactive_defaults()
-            self._threshold = self.default_confidence_threshold
+            # Bump before reading the default threshold: it reuses the cached reproduction when
+            # the frames are at their defaults, and that cache must not be the pre-reset one.
             self._bump(frames=True, time=True, threshold=True)
-            self._emit("reset", {})
+            if every or not self._threshold_set_by_user:
+                self._threshold = self.default_confidence_threshold
+                self._threshold_set_by_user = False
+            self._emit("reset", {"all": every})
 
     def load_demonstrations(self, path: str | os.PathLike, time_scale: float = 1.0) -> None:
         """Replace the demonstrations by the dataset at ``path`` and refit with the current
@@ -452,8 +470,9 @@ class Session(OutputsMixin, TeachingMixin):
                 self._bump(dataset=True, model=True)
                 if not same_task:
                     self._set_interactive_defaults()
-                    self._threshold = self.default_confidence_threshold
                     self._bump(frames=True, time=True, threshold=True)
+                    self._threshold = self.default_confidence_threshold
+                    self._threshold_set_by_user = False
                 args = {"path": path} if time_scale == 1.0 else {"path": path, "time_scale": time_scale}
                 self._emit("load_demonstrations", args)
 

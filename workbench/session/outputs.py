@@ -94,13 +94,17 @@ class OutputsMixin:
     @property
     def confidence_gate(self) -> np.ndarray:
         """``(T,)`` bool: steps whose ``log10`` precision is below the confidence threshold,
-        where a robot should wait (e.g. for an occluded frame to reappear)."""
+        where a robot should wait (e.g. for an occluded frame to reappear); with the novelty
+        gate on, also the steps a novel frame placement affects (``novelty_gate_steps``)."""
         with self._lock:
             key = (*self._output_key(), self._versions.threshold)
 
             def compute() -> np.ndarray:
                 self.stats["gates"] += 1
-                return self.log10_precision < self._threshold
+                gate = self.log10_precision < self._threshold
+                if self._novelty_gate:  # a placement no demonstration had closes it too
+                    gate |= self.novelty_gate_steps()
+                return gate
 
             return self._cached("gate", key, compute).copy()
 
