@@ -5,6 +5,9 @@
 - :mod:`~workbench.session.teaching`: taught demonstrations, removing them, saving the set
 - :mod:`~workbench.session.fitting`: loading datasets with their task, the fitted-model cache
 - :mod:`~workbench.session.checks`: argument validation and the accepted model settings
+- :mod:`~workbench.session.limits`: the allowed range of every typed input (for GUI fields)
+- :mod:`~workbench.session.playing`: playback recorded as ``play`` and ``pause`` events
+- :mod:`~workbench.session.novelty`: how far the frame placement is from the demonstrations'
 """
 
 from workbench.session.checks import (

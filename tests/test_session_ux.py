@@ -1,0 +1,135 @@
+"""Session parts of the usable workbench: reset and the user's threshold, play/pause, novelty of
+a frame placement, typed-input limits."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from workbench.session import Session
+from workbench.session.limits import input_limits, parse_input
+from workbench.session.novelty import pair_ranges
+
+
+@pytest.fixture(scope="module")
+def fresh_threshold() -> float:
+    return Session().confidence_threshold
+
+
+def test_reset_after_reading_a_hidden_frame_output_gives_the_fresh_threshold(fresh_threshold) -> None:
+    s = Session()
+    s.set_observed("dust_2", False)
+    assert s.confidence_gate.any()  # a view draws the hidden-frame outputs before Reset
+    s.reset()
+    assert s.confidence_threshold == fresh_threshold
+
+
+def test_reset_keeps_a_threshold_the_user_set_and_reset_all_does_not(fresh_threshold) -> None:
+    s = Session()
+    s.set_confidence_threshold(13.0)
+    s.move_frame("dust_1", x=0.7)
+    s.set_time(2.0)
+    s.reset()
+    assert s.confidence_threshold == 13.0 and s.time == 0.0
+    assert s.poses == Session().poses
+    assert s.events[-1].args == {"all": False}
+    s.reset(all=True)
+    assert s.confidence_threshold == fresh_threshold
+    assert s.events[-1].args == {"all": True}
+    with pytest.raises(ValueError, match="all must be True or False"):
+        s.reset(all="yes")
+
+
+def test_reset_without_a_user_threshold_follows_the_refitted_model() -> None:
+    s = Session()
+    s.refit(n_components=3)
+    s.reset()
+    assert s.confidence_threshold == Session(n_components=3).confidence_threshold
+
+
+def test_play_advance_pause_record_two_events() -> None:
+    s = Session()
+    s.set_time(1.0)
+    seen = []
+    s.subscribe(lambda event, _: seen.append((event.name, event.args)))
+    s.play()
+    s.advance(1.5)
+    s.advance(2.25)
+    assert s.time == 2.25 and s.playing
+    s.pause()
+    assert seen == [("play", {"t": 1.0}), ("pause", {"t": 2.25})]
+    assert not s.playing and s.time == 2.25
+    with pytest.raises(ValueError, match="not running"):
+        s.pause()
+    with pytest.raises(ValueError, match="only while playing"):
+        s.advance(3.0)
+    s.play(0.5)
+    with pytest.raises(ValueError, match="already running"):
+        s.play()
+    with pytest.raises(ValueError, match="outside the movement"):
+        s.advance(11.0)
+    s.pause(4.0)
+    assert s.time == 4.0
+
+
+def test_pair_ranges_by_hand() -> None:
+    demos = [{"a": (0.0, 0.0), "b": (1.0, 0.0)}, {"a": (0.0, 0.0), "b": (0.0, 2.0)}, {"a": (5.0, 5.0)}]
+    # distances 1 and 2 (the third demonstration has no b): range [1, 2], margin 0.1 each side
+    (far,) = pair_ranges(demos, {"a": (0.0, 0.0), "b": (3.0, 4.0)}, [("b", "a")])
+    assert (far.distance, far.low, far.high, far.margin) == (5.0, 1.0, 2.0, pytest.approx(0.1))
+    assert far.outside
+    assert far.message("m") == (
+        "b is farther from a than in any demonstration (5.00 m; demonstrations 1.00-2.00 m)"
+    )
+    (inside,) = pair_ranges(demos, {"a": (1.0, 1.0), "b": (1.0, 3.05)}, [("b", "a")])
+    assert not inside.outside and inside.message() == ""  # 2.05 is within the margin
+    (close,) = pair_ranges(demos, {"a": (0.0, 0.0), "b": (0.0, 0.85)}, [("b", "a")])
+    assert close.outside and close.message().startswith("b is closer to a than in any")
+
+
+def test_session_novelty_against_the_demonstrations_distances() -> None:
+    s = Session()
+    assert not s.novelty.novel and s.novelty.message == ""
+    s.move_frame("dust_2", x=0.98, y=-0.55)
+    # independent path: frame origins are the b columns 1 (x), 2 (y) of each demonstration
+    robot, dust_2 = 0, 3
+    seen = [math.hypot(*(d.b[0, dust_2, 1:3] - d.b[0, robot, 1:3])) for d in s.demoset.demos]
+    pair = next(p for p in s.novelty.pairs if (p.frame, p.other) == ("dust_2", "robot"))
+    assert pair.low == pytest.approx(min(seen)) and pair.high == pytest.approx(max(seen))
+    assert pair.distance == pytest.approx(math.hypot(0.98, -0.55))
+    assert pair.outside and "dust_2 is farther from robot than in any demonstration" in s.novelty.message
+    assert not s.confidence_gate.any()  # reported only ...
+    s.set_novelty_gate(True)
+    assert s.confidence_gate.all()  # ... until the user lets it close the gate
+    s.set_observation_window("dust_2", 2.0, 6.0)  # the gate closes only where dust_2 is seen
+    np.testing.assert_array_equal(s.confidence_gate[s.log10_precision >= s.confidence_threshold],
+                                  ((s.t >= 2.0) & (s.t <= 6.0))[s.log10_precision >= s.confidence_threshold])
+    s.set_observed("dust_2", False)  # a hidden frame's placement does not matter
+    assert not s.novelty.novel
+
+
+def test_typed_inputs_are_refused_with_the_allowed_range_never_clamped() -> None:
+    limits = input_limits(Session())
+    assert parse_input(limits["n_components"], " 7 ") == 7
+    assert parse_input(limits["reg"], "1e-8") == 1e-8
+    assert parse_input(limits["yaw"], "1e9") == 1e9  # the field must not drop the "e"
+    assert parse_input(limits["dust_1.x"], "0.45") == 0.45
+    for key, text, reason in [
+        ("n_components", "-3", r"K must be 1 to 20, whole number; -3 is out of range"),
+        ("n_components", "0", "out of range"),
+        ("n_components", "500", "out of range"),
+        ("n_components", "abc", r"K must be a number, got 'abc' \(1 to 20, whole number\)"),
+        ("n_components", "2.5", "whole number"),
+        ("reg", "-1", r"reg must be > 0 and <= 1; -1 is out of range"),
+        ("reg", "0", "out of range"),
+        ("threshold", "nan", "finite"),
+        ("threshold", "", "empty"),
+        ("dust_1.x", "0", r"dust_1 x must be 0.15 to 1 m; 0 is out of range"),
+        ("dust_1.t1", "11", r"0 to 10 s"),
+    ]:
+        with pytest.raises(ValueError, match=reason):
+            parse_input(limits[key], text)
+    with pytest.raises(ValueError, match="between 1 and 20"):  # the Session refuses them too
+        Session().refit(n_components=500)
