@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from workbench.session import Session
+from workbench.session.comparison import gated_intervals
 from workbench.session.limits import input_limits, parse_input
 from workbench.session.novelty import pair_ranges
 
@@ -133,3 +134,30 @@ def test_typed_inputs_are_refused_with_the_allowed_range_never_clamped() -> None
             parse_input(limits[key], text)
     with pytest.raises(ValueError, match="between 1 and 20"):  # the Session refuses them too
         Session().refit(n_components=500)
+
+
+def test_gated_intervals_by_hand() -> None:
+    t = np.arange(8) * 0.5  # 0, 0.5, ..., 3.5
+    gate = np.array([0, 1, 1, 0, 0, 1, 1, 1], dtype=bool)
+    available = np.ones((8, 3), dtype=bool)
+    available[1:3, 1] = False  # "a" unseen through the first run
+    available[5, 2] = False  # "b" unseen for only part of the second run: seen there
+    first, second = gated_intervals(t, gate, available, ("fixed", "a", "b"), ("a", "b"))
+    assert (first.t0, first.t1, first.steps, first.unseen) == (0.5, 1.0, 2, ("a",))
+    assert first.text == "0.5-1.0 s, a not seen"
+    assert (second.t0, second.t1, second.steps, second.unseen) == (2.5, 3.5, 3, ())
+    assert second.text == "2.5-3.5 s, every frame seen"
+    assert gated_intervals(t, np.zeros(8, bool), available, ("fixed", "a", "b"), ("a", "b")) == ()
+
+
+def test_reference_reproduction_is_every_frame_seen() -> None:
+    s = Session()
+    assert s.reference_reproduction is s.reproduction
+    s.set_observed("dust_1", False)
+    fresh = Session()  # every frame seen at the same poses: an independent session
+    np.testing.assert_allclose(s.reference_reproduction.mean, fresh.reproduction.mean)
+    assert np.abs(s.reproduction.mean - fresh.reproduction.mean).max() > 1e-3
+    s.set_confidence_threshold(float(np.median(s.log10_precision)))
+    intervals = s.gated_intervals()
+    assert intervals and all(i.unseen == ("dust_1",) for i in intervals)
+    assert sum(i.steps for i in intervals) == int(s.confidence_gate.sum())

@@ -7,6 +7,7 @@
 - :mod:`~workbench.session.checks`: argument validation and the accepted model settings
 - :mod:`~workbench.session.limits`: the allowed range of every typed input (for GUI fields)
 - :mod:`~workbench.session.playing`: playback recorded as ``play`` and ``pause`` events
+- :mod:`~workbench.session.comparison`: the "every frame seen" reference, gated intervals
 - :mod:`~workbench.session.novelty`: how far the frame placement is from the demonstrations'
 """
 

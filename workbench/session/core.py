@@ -45,6 +45,7 @@ from workbench.session.checks import (
     number,
     wrap_angle,
 )
+from workbench.session.comparison import ComparisonMixin
 from workbench.session.fitting import MODEL_CACHE, FittedModel, _fit_model, demoset_key, fit_key, load_demoset
 from workbench.session.novelty import NoveltyMixin
 from workbench.session.outputs import OutputsMixin, Versions
@@ -94,7 +95,7 @@ class Event:
     args: dict = field(default_factory=dict)
 
 
-class Session(OutputsMixin, TeachingMixin, PlaybackMixin, NoveltyMixin):
+class Session(OutputsMixin, TeachingMixin, PlaybackMixin, NoveltyMixin, ComparisonMixin):
     """The state of one user: dataset and task, model, frames, time; outputs computed on demand.
 
     Parameters
