@@ -103,9 +103,9 @@ def test_scene_and_plots_on_connect(conn: Connection) -> None:
     )
     names = {m["name"] for m in conn.client.messages("TransformControlsMessage")}
     assert names == {"/frames/dust_pan", "/frames/dust_1", "/frames/dust_2"}
-    # Plain legends: series names only, no live "--" values under the cursor.
+    # Live legends: hovering a plot shows the values under the cursor.
     for plot in (view.plots.importance_plot, view.plots.precision_plot, view.model.bic_plot):
-        assert plot.legend == {"live": False}
+        assert plot.legend == {"live": True}
     # Cheap, readable lighting: no environment map, no shadows, a hemisphere light instead.
     assert conn.client.wait_for(lambda: conn.client.messages("EnvironmentMapMessage"))
     assert conn.client.messages("EnvironmentMapMessage")[-1]["hdri_data"] is None
@@ -201,8 +201,7 @@ def test_gui_observed_window_and_pose_fields(conn: Connection) -> None:
     assert view.plots.precision_plot.data[0][int(np.argmax(marker))] == pytest.approx(8.0)
 
     fx, fy, fyaw = view.frames.pose_fields["dust_pan"]
-    fx.value = 0.5
-    fyaw.value = 45.0
+    assert fx.enter("0.5") and fyaw.enter("45")  # typed, then Enter
     conn.settle(lambda: view.scene.gizmos["dust_pan"].position[0] == pytest.approx(0.5))
     assert s.poses["dust_pan"][0] == 0.5
     assert s.poses["dust_pan"][2] == pytest.approx(math.radians(45.0))
@@ -214,22 +213,24 @@ def test_threshold_gate_highlighted(conn: Connection) -> None:
     gated = view.plots.precision_plot.data[3]
     assert not gated.any()
     high = float(np.median(s.log10_precision))
-    view.confidence.threshold_field.value = high
+    view.confidence.threshold_field.enter(str(high))
     conn.settle(lambda: view.plots.precision_plot.data[3].any())
     assert s.confidence_threshold == high
     np.testing.assert_allclose(view.plots.precision_plot.data[2], high)
-    assert f"{int(s.confidence_gate.sum())} of" in view.confidence.gate_info.content
+    assert f"({int(s.confidence_gate.sum())} of" in view.confidence.gate_info.content
 
 
 def test_refused_action_shows_message_and_changes_nothing(conn: Connection) -> None:
     view, s = conn.view, conn.session
     before = (s.poses, len(s.events))
     notifications = len(conn.client.messages("NotificationShowMessage"))
-    view.frames.pose_fields["dust_1"][0].value = 5.0  # off the table
-    conn.settle(lambda: view.frames.pose_fields["dust_1"][0].value == pytest.approx(s.poses["dust_1"][0]))
+    field = view.frames.pose_fields["dust_1"][0]
+    field.enter("5.0")  # off the table: refused at the field, the typed text stays
+    conn.settle(lambda: "refused" in view.status.content)
     assert (s.poses, len(s.events)) == before
-    assert "refused" in view.status.content and "off the table" in view.status.content
-    assert view.last_refusal and "x must be in" in view.last_refusal
+    assert field.text.value == "5.0" and field.error and field.note.visible
+    assert "dust_1 x must be 0.15 to 1 m" in view.status.content
+    assert view.last_refusal and "out of range" in view.last_refusal
     assert conn.client.wait_for(
         lambda: len(conn.client.messages("NotificationShowMessage")) > notifications
     )
@@ -239,18 +240,18 @@ def test_refused_action_shows_message_and_changes_nothing(conn: Connection) -> N
     assert "t0 < t1" in view.status.content
     # A refused background refit: the message shows, the model stays.
     model = s.model
-    view.model.k_field.value = 0
+    view.model.k_field.text.value = "0"
     view.model.refit_button.value = True
-    conn.settle(lambda: "n_components" in view.status.content)
-    assert s.model is model and view.model.k_field.value == 6
+    conn.settle(lambda: "K must be 1 to 20" in view.status.content)
+    assert s.model is model and view.model.k_field.text.value == "0"
     assert not view.model.refit_button.disabled
     # The server keeps serving, and the next accepted action clears the stale refusal.
     assert view.status.content.startswith("**Status:** refused")
     view.playback.time_slider.value = 1.0
     conn.settle(lambda: s.time == 1.0)
     assert view.status.content == "**Status:** Ready."
-    view.frames.pose_fields["dust_1"][0].value = 5.0
-    conn.settle(lambda: "off the table" in view.status.content)
+    view.frames.pose_fields["dust_1"][0].enter("5.0")
+    conn.settle(lambda: "out of range" in view.status.content)
     view.handle_drag("dust_1", (0.5, 0.2, 0.0), geometry.yaw_to_wxyz(0.3))  # a drag, accepted
     conn.settle(lambda: view.status.content == "**Status:** Ready.")
 
@@ -283,8 +284,8 @@ def test_background_refit_keeps_dragging_responsive(conn: Connection) -> None:
     s.fit_executor = executor
     executor.hold()
     try:
-        view.model.k_field.value = 11
-        view.model.reg_field.value = 3e-4
+        view.model.k_field.text.value = "11"  # typed; the click on Refit applies both
+        view.model.reg_field.text.value = "3e-4"
         view.model.refit_button.value = True  # click
         assert view.busy and view.model.refit_button.disabled
         assert "Fitting K=11" in view.status.content
@@ -317,7 +318,7 @@ def test_reproduce_setting_applies_while_a_refit_runs(conn: Connection) -> None:
     executor.hold()
     tube = view.scene.tube.vertices.copy()
     try:
-        view.model.k_field.value = 7
+        view.model.k_field.text.value = "7"
         view.model.refit_button.value = True
         assert executor.started.wait(60)
         view.model.fusion_field.value = "frames"
@@ -408,7 +409,9 @@ def test_play_pause(conn: Connection) -> None:
     assert not player.is_alive()
     t = s.time
     conn.settle(lambda: view.playback.time_slider.value == pytest.approx(t))
-    assert s.time == t and s.events[-1].name == "set_time"
+    # Recorded as two events, play and pause (with the time it stopped at), not one per tick.
+    assert [e.name for e in s.events[-2:]] == ["play", "pause"] and s.events[-1].args == {"t": t}
+    assert not any(e.name == "set_time" for e in s.events)
 
 
 def test_disconnect_closes_view(app: WorkbenchApp) -> None:

@@ -50,39 +50,60 @@ def with_marker(x: np.ndarray, ys: Sequence[np.ndarray], marker: float) -> tuple
 def importance_plot(
     t: np.ndarray, importance: np.ndarray, frame_names: Sequence[str],
     colors: Mapping[str, tuple[int, int, int]], time: float,
+    unseen: Mapping[str, np.ndarray] | None = None,
 ) -> tuple[tuple[np.ndarray, ...], tuple[dict, ...], dict]:
     """Data, series and scales of the importance plot (one line per frame, paper colours).
 
     Parameters
     ----------
     t : (T,) array; importance : (T, P) array; time : the current time (marked)
+    unseen : optional ``{name: (T,) bool}``, where each frame is not observed (shaded in its
+        colour); give the same names at every call (the series are fixed when the plot is built)
     """
-    data = with_marker(t, [importance[:, j] for j in range(importance.shape[1])], time)
+    unseen = unseen or {}
+    data = with_marker(
+        t,
+        [importance[:, j] for j in range(importance.shape[1])]
+        + [np.asarray(v, dtype=float) for v in unseen.values()],
+        time,
+    )
     series = (
         {"label": "t [s]"},
         *(
             {"label": name, "stroke": css(colors[name]), "width": 2, "points": {"show": False}}
             for name in frame_names
         ),
+        *(_unseen_series(name, colors[name], "y") for name in unseen),
         _marker_series("now", "y"),
     )
     scales = {"x": {"time": False}, "y": {"range": (0.0, 1.0)}}
     return data, series, scales
 
 
+IMPORTANCE_AXES = ({"label": "time [s]"}, {"label": "importance F (eq. 8)"})
+"""Axis labels of the importance plot."""
+PRECISION_AXES = ({"label": "time [s]"}, {"label": "log10 |inverse covariance| (eq. 7)"})
+"""Axis labels of the precision plot."""
+
+
 def precision_plot(
-    t: np.ndarray, log10_precision: np.ndarray, gate: np.ndarray, threshold: float, time: float
+    t: np.ndarray, log10_precision: np.ndarray, gate: np.ndarray, threshold: float, time: float,
+    unseen: Mapping[str, np.ndarray] | None = None,
+    colors: Mapping[str, tuple[int, int, int]] | None = None,
 ) -> tuple[tuple[np.ndarray, ...], tuple[dict, ...], dict]:
     """Data, series and scales of the log10 precision plot: the curve, the threshold, the gated
-    steps as a shaded band and the current time.
+    steps as a shaded band, where each frame is not seen (shaded in its colour) and the time.
 
     Parameters
     ----------
     t, log10_precision : (T,) arrays; gate : (T,) bool; threshold : float; time : float
+    unseen : optional ``{name: (T,) bool}`` as in :func:`importance_plot`; colors : their colours
     """
+    unseen = unseen or {}
     data = with_marker(
         t,
-        [log10_precision, np.full(len(t), float(threshold)), np.asarray(gate, dtype=float)],
+        [log10_precision, np.full(len(t), float(threshold)), np.asarray(gate, dtype=float)]
+        + [np.asarray(v, dtype=float) for v in unseen.values()],
         time,
     )
     series = (
@@ -93,6 +114,8 @@ def precision_plot(
          "points": {"show": False}},
         {"label": "gated", "stroke": css(GATE_COLOR, 0.0), "fill": css(GATE_COLOR, 0.18),
          "scale": "marker", "points": {"show": False}},
+        *(_unseen_series(name, (colors or {}).get(name, (120, 120, 120)), "marker")
+          for name in unseen),
         _marker_series("now", "marker"),
     )
     scales = {"x": {"time": False}, "marker": {"range": (0.0, 1.0)}}
@@ -130,6 +153,12 @@ def bic_plot(
     x_range = (float(k.min()) - 0.5, float(k.max()) + 0.5)
     scales = {"x": {"time": False, "range": x_range}, "marker": {"range": (0.0, 1.0)}}
     return data, series, scales
+
+
+def _unseen_series(name: str, color: tuple[int, int, int], scale: str) -> dict:
+    """A band where frame ``name`` is not observed (1 there, 0 elsewhere), in its colour."""
+    return {"label": f"{name} not seen", "stroke": css(color, 0.0), "fill": css(color, 0.14),
+            "scale": scale, "points": {"show": False}}
 
 
 def _marker_series(label: str, scale: str) -> dict:

@@ -23,6 +23,11 @@ TRAJECTORY_COLOR = (30, 30, 30)
 SEGMENT_COLOR = (90, 90, 90)
 DEMO_COLOR = (170, 170, 170)
 TAKE_COLOR = (230, 60, 160)  # a take being recorded or previewed
+REFERENCE_COLOR = (90, 140, 230)  # the faint "every frame seen" path
+REFERENCE_OPACITY_THICKNESS = 0.0025
+GATED_COLOR = (220, 0, 0)  # gated steps on the trajectory
+GIZMO_SCALE = 0.22  # of the scene scale: a ring large enough to grab
+GIZMO_LINE_WIDTH = 3.0
 TABLE_COLOR = (214, 190, 150)
 WORKSPACE_COLOR = (236, 232, 222)
 WORKSPACE_EDGE = (140, 130, 110)
@@ -79,9 +84,11 @@ class Scene:
         self.glyphs: dict[str, glyphs.FrameGlyph] = {}
         for name in task.movable_frames:
             x, y, yaw = session.poses[name]
+            # No axis arrows: they lay on the frame's own axes (the red one on a red principal
+            # axis). The plane handle moves the frame on the table, the ring turns it.
             self.gizmos[name] = scene.add_transform_controls(
-                f"/frames/{name}", scale=0.14 * scale, line_width=2.0,
-                active_axes=(True, True, False), disable_sliders=False,
+                f"/frames/{name}", scale=GIZMO_SCALE * scale, line_width=GIZMO_LINE_WIDTH,
+                active_axes=(True, True, False), disable_axes=True, disable_sliders=False,
                 depth_test=False, position=(x, y, h + self.lift), wxyz=geometry.yaw_to_wxyz(yaw),
             )
             self.glyphs[name] = glyphs.add_frame_glyph(scene, f"/frames/{name}", task.frame(name), scale)
@@ -97,6 +104,14 @@ class Scene:
         self.segments = scene.add_line_segments(
             "/reproduction/orientation", np.zeros((len(range(0, T, ORIENTATION_EVERY)), 2, 3)),
             colors=SEGMENT_COLOR, thickness=0.003, visible=task.heading_dim is not None,
+        )
+        self.reference = scene.add_line_segments(
+            "/reproduction/reference", np.zeros((T - 1, 2, 3)), colors=REFERENCE_COLOR,
+            thickness=REFERENCE_OPACITY_THICKNESS, visible=False,
+        )
+        self.gated = scene.add_line_segments(
+            "/reproduction/gated", np.zeros((1, 2, 3)), colors=GATED_COLOR, thickness=0.008,
+            visible=False,
         )
         tube = session.tube
         self.tube = scene.add_mesh_simple(
@@ -204,6 +219,22 @@ class Scene:
             if self.tube.faces.shape != tube.faces.shape:
                 self.tube.faces = tube.faces
             self.tube.vertices = tube.vertices
+
+    def draw_comparison(self, session: Any, show_reference: bool) -> None:
+        """The faint "every frame seen" path (when a frame is hidden or windowed and
+        ``show_reference``) and the gated steps in red on the trajectory."""
+        hidden = not session.availability().all()
+        self.reference.visible = show_reference and hidden
+        if self.reference.visible:
+            mean = session.reference_reproduction.mean
+            self.reference.points = geometry.polyline_segments(self.positions(mean))
+        gate = session.confidence_gate
+        steps = np.flatnonzero(gate[:-1] | gate[1:])  # a segment touching a gated step
+        self.gated.visible = len(steps) > 0
+        if len(steps):
+            segments = geometry.polyline_segments(self.positions(session.reproduction.mean))
+            lifted = segments[steps] + np.array([0.0, 0.0, self.lift])  # above the black line
+            self.gated.points = lifted
 
     def draw_gaussians(self, session: Any, show: bool) -> dict[str, float]:
         """The frames' 1-sigma ellipses (xy); returns each frame's widest semi-axis."""

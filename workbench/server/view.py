@@ -35,7 +35,7 @@ from workbench.server.panels.model import ModelPanel, bic_range_note
 from workbench.server.panels.overlays import OverlaysPanel
 from workbench.server.panels.playback import PLAY_PERIOD, PlaybackPanel
 from workbench.server.panels.plots import PlotsPanel
-from workbench.server.scene import FADED_OPACITY, Scene
+from workbench.server.scene import FADED_OPACITY, Scene, camera_for
 from workbench.session import Session
 
 __all__ = ["FADED_OPACITY", "PLAY_PERIOD", "REFUSED", "ClientView", "bic_range_note"]
@@ -89,7 +89,7 @@ class ClientView:
             self.scene = Scene(client.scene, session)
             for name, gizmo in self.scene.gizmos.items():
                 gizmo.on_update(self._gizmo_callback(name))
-            self.status = client.gui.add_markdown(f"**Status:** {self.status_message}")
+            self.status = self._add_status_bar(client.gui)
             self.playback = PlaybackPanel(self)
             self.plots = PlotsPanel(self)
             self.frames = FramesPanel(self)
@@ -252,8 +252,30 @@ class ClientView:
         except ValueError as error:
             self.refuse(str(error))
 
+    def reset_camera(self) -> None:
+        """Put this client's camera back on the workspace (the "Reset view" button)."""
+        camera = getattr(self.client, "camera", None)
+        if camera is None:  # e.g. a ViserServer standing in for a client in scripts
+            return
+        look_at, position = camera_for(self.session.task)
+        camera.up_direction = (0.0, 0.0, 1.0)
+        camera.look_at = look_at
+        camera.position = position
+
     # ------------------------------------------------------------------------------------------
     # status
+    def _add_status_bar(self, gui: Any) -> Any:
+        """The status line in its own small panel floating at the bottom left of the scene, so
+        it stays visible however far the control panel scrolls."""
+        add_panel = getattr(gui, "add_panel", None)
+        if add_panel is None:
+            return gui.add_markdown(f"**Status:** {self.status_message}")
+        self.status_panel = add_panel()
+        with self.status_panel.add_tab("Status"):
+            status = gui.add_markdown(f"**Status:** {self.status_message}")
+        self.status_panel.float(x=12, y=-12, width=420)
+        return status
+
     def set_status(self, message: str) -> None:
         self.status_message = message
         if not self._closed.is_set():
@@ -311,6 +333,10 @@ class ClientView:
                     self.scene.draw_tool(s.output_at())
                     self._draw_fading(force)
                     drawn["time"] = time_key
+                comparison_key = (output_key, v.threshold, self.overlays.show_reference.value)
+                if force or drawn.get("comparison") != comparison_key:
+                    self.scene.draw_comparison(s, bool(self.overlays.show_reference.value))
+                    drawn["comparison"] = comparison_key
                 for panel in self.panels:
                     panel.draw(self, force)
                 self.render_count += 1

@@ -1,43 +1,88 @@
-"""Confidence panel: the gate threshold (log10 precision) and the gate readout."""
+"""Confidence panel: the gate threshold (log10 precision, a typed field), where the gate is
+closed and which frame matters there, and the novelty of the frame placement."""
 
 from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
+from workbench.server.panels import Drawn, hints
+from workbench.server.panels.fields import TypedField
+from workbench.session.limits import input_limits
 
-from workbench.server.panels import Drawn
+MAX_INTERVALS = 4  # the readout names at most this many gated intervals
+
+
+def gate_text(session: Any) -> str:
+    """Where the robot should wait, in words: ``"Gated 2.1-3.8 s, dust_1 not seen (34 of 200
+    steps)."``, or that nothing is gated."""
+    intervals = session.gated_intervals()
+    if not intervals:
+        return "No step gated: the reproduction is confident throughout."
+    steps = sum(i.steps for i in intervals)
+    shown = "; ".join(i.text for i in intervals[:MAX_INTERVALS])
+    more = f"; and {len(intervals) - MAX_INTERVALS} more" if len(intervals) > MAX_INTERVALS else ""
+    return (
+        f"**Gated {shown}{more}** ({steps} of {len(session.t)} steps): the robot should wait "
+        "there (red on the path)."
+    )
+
+
+def novelty_text(session: Any) -> str:
+    """The novelty of the frame placement in words (empty when it is like the demonstrations')."""
+    novelty = session.novelty
+    if not novelty.novel:
+        return ""
+    gate = (
+        " The gate is closed where these frames are seen." if session.novelty_gate
+        else " Precision does not see this; tick below to let it close the gate."
+    )
+    return f"**Unlike the demonstrations:** {novelty.message}.{gate}"
 
 
 class ConfidencePanel:
-    """Threshold field and how many steps the gate holds the robot."""
+    """Threshold field, the gate readout, the novelty readout and its gate option."""
 
     def __init__(self, view: Any) -> None:
         gui, s = view.client.gui, view.session
         self.view = view
         self._drawn = Drawn()
         with gui.add_folder("Confidence"):
-            self.threshold_field = gui.add_number(
-                "gate below log10 precision", s.confidence_threshold, step=0.1
+            self.threshold_field = TypedField(
+                gui, "gate below log10 precision", s.confidence_threshold,
+                input_limits(s)["threshold"], self._set_threshold, view.refuse, digits=2,
+                hint=hints.GATE,
             )
-            self.threshold_field.on_update(view.guarded(self._on_threshold))
+            self.threshold_note = gui.add_markdown("")
             self.gate_info = gui.add_markdown("")
+            self.novelty_info = gui.add_markdown("", visible=False)
+            self.novelty_gate_box = gui.add_checkbox(
+                "novel placement closes the gate", initial_value=s.novelty_gate,
+                hint=hints.NOVELTY_GATE,
+            )
+            self.novelty_gate_box.on_update(view.guarded(self._on_novelty_gate))
 
     def draw(self, view: Any, force: bool) -> None:
         s = view.session
         v = s.versions
         if not self._drawn.changed("gate", (v.dataset, v.model, v.frames, v.threshold), force):
             return
-        view.sync(self.threshold_field, s.confidence_threshold)
-        gate = s.confidence_gate
-        t = s.reproduction.t
-        dt = float(np.mean(np.diff(t))) if len(t) > 1 else 0.0
-        self.gate_info.content = (
-            f"{int(gate.sum())} of {len(gate)} steps gated ({gate.sum() * dt:.1f} s): "
-            "the robot should wait there."
-            if gate.any() else "No step gated: the reproduction is confident throughout."
+        self.threshold_field.show(s.confidence_threshold)
+        self.threshold_note.content = (
+            "Your threshold: Reset keeps it, Reset all restores the default "
+            f"({s.default_confidence_threshold:g})."
+            if s.confidence_threshold != s.default_confidence_threshold
+            else "Default threshold: one decade below the least precise step with every frame seen."
         )
+        self.gate_info.content = gate_text(s)
+        novelty = novelty_text(s)
+        self.novelty_info.content = novelty
+        self.novelty_info.visible = bool(novelty)
+        view.sync(self.novelty_gate_box, s.novelty_gate)
 
-    def _on_threshold(self, _event: Any) -> None:
-        self.view.session.set_confidence_threshold(float(self.threshold_field.value))
+    def _set_threshold(self, value: float) -> None:
+        self.view.session.set_confidence_threshold(value)
+        self.view.request_render()
+
+    def _on_novelty_gate(self, _event: Any) -> None:
+        self.view.session.set_novelty_gate(bool(self.novelty_gate_box.value))
         self.view.request_render()

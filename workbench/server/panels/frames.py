@@ -1,4 +1,5 @@
-"""Frames panel: per movable frame, "observed", its observation window and its x, y, yaw."""
+"""Frames panel: per movable frame, "observed", when it is seen (a readout, the window slider and
+its t0 / t1 fields) and its x, y, yaw fields (typed fields: applied on Enter)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,28 @@ import math
 from typing import Any
 
 from workbench.server.panels import Drawn
+from workbench.server.panels.fields import TypedField
+from workbench.session.limits import input_limits
+
+OBSERVED_HINT = (
+    "Untick to hide the frame from the model (the paper's missing task parameter): its "
+    "importance drops to 0 and the other frames take over."
+)
+WINDOW_HINT = (
+    "The frame is observed only between t0 and t1 (the paper's availability V_n, a closed "
+    "interval); outside it the model reproduces without it."
+)
+
+
+def seen_text(observed: bool, window: tuple[float, float], time_range: tuple[float, float]) -> str:
+    """When a frame is seen, in words: ``"observed 3.0-6.0 s"``, ``"observed throughout
+    (0.0-10.0 s)"`` or ``"hidden: not observed at any time"``."""
+    if not observed:
+        return "hidden: not observed at any time"
+    t0, t1 = window
+    if (t0, t1) == tuple(time_range):
+        return f"observed throughout ({t0:.1f}-{t1:.1f} s)"
+    return f"observed {t0:.1f}-{t1:.1f} s"
 
 
 class FramesPanel:
@@ -17,39 +40,58 @@ class FramesPanel:
         self.view = view
         self._drawn = Drawn()
         self.observed_boxes: dict[str, Any] = {}
+        self.seen_labels: dict[str, Any] = {}
         self.window_sliders: dict[str, Any] = {}
-        self.pose_fields: dict[str, tuple[Any, Any, Any]] = {}
-        (x0, x1), (y0, y1) = task.workspace
+        self.window_fields: dict[str, tuple[TypedField, TypedField]] = {}
+        self.pose_fields: dict[str, tuple[TypedField, TypedField, TypedField]] = {}
+        limits = input_limits(s)
         t0, t1 = s.time_range
         ix, iy = task.position_dims[:2]
         x_label, y_label = (_label(task.output_names[i], task.output_units[i]) for i in (ix, iy))
-        step = float(f"{max(x1 - x0, y1 - y0) / 200:.1g}")  # 0.005 m on the dust table
         time_step = float(f"{(t1 - t0) / 200:.2g}")
         movable = s.movable_frames
         # Open the first target frame (a dust area), else the first movable frame.
         areas = [n for n in movable if task.frame(n).glyph == "dust_area"]
         first_open = (areas or list(movable))[0]
+        refuse = view.refuse
         with gui.add_folder("Frames"):
             for name in movable:
                 with gui.add_folder(name, expand_by_default=name == first_open):
-                    box = gui.add_checkbox("observed", initial_value=s.observed[name])
+                    box = gui.add_checkbox("observed", initial_value=s.observed[name],
+                                           hint=OBSERVED_HINT)
                     box.on_update(view.guarded(lambda _e, n=name: self._on_observed(n)))
+                    self.seen_labels[name] = gui.add_markdown(
+                        seen_text(s.observed[name], s.windows[name], s.time_range)
+                    )
                     window = gui.add_multi_slider(
                         "window [s]", min=t0, max=t1, step=time_step,
-                        initial_value=s.windows[name], min_range=time_step,
+                        initial_value=s.windows[name], min_range=time_step, hint=WINDOW_HINT,
                     )
                     window.on_update(view.guarded(lambda _e, n=name: self._on_window(n)))
+                    w0, w1 = s.windows[name]
+                    f0 = TypedField(
+                        gui, "seen from [s]", w0, limits[f"{name}.t0"],
+                        lambda v, n=name: self._set_window(n, t0=v), refuse, digits=2,
+                        hint="Start of the observation window.",
+                    )
+                    f1 = TypedField(
+                        gui, "seen until [s]", w1, limits[f"{name}.t1"],
+                        lambda v, n=name: self._set_window(n, t1=v), refuse, digits=2,
+                        hint="End of the observation window.",
+                    )
                     x, y, yaw = s.poses[name]
-                    fx = gui.add_number(x_label, x, min=x0, max=x1, step=step)
-                    fy = gui.add_number(y_label, y, min=y0, max=y1, step=step)
-                    fyaw = gui.add_number("yaw [deg]", math.degrees(yaw), min=-180.0,
-                                          max=180.0, step=1.0)
-                    for field, axis in ((fx, "x"), (fy, "y"), (fyaw, "yaw")):
-                        field.on_update(
-                            view.guarded(lambda _e, n=name, a=axis: self._on_pose_field(n, a))
-                        )
+                    fx = TypedField(gui, x_label, x, limits[f"{name}.x"],
+                                    lambda v, n=name: self._move(n, x=v), refuse,
+                                    hint="Position of the frame.")
+                    fy = TypedField(gui, y_label, y, limits[f"{name}.y"],
+                                    lambda v, n=name: self._move(n, y=v), refuse,
+                                    hint="Position of the frame.")
+                    fyaw = TypedField(gui, "yaw [deg]", math.degrees(yaw), limits["yaw"],
+                                      lambda v, n=name: self._move(n, yaw=math.radians(v)), refuse,
+                                      digits=3, hint="Heading of the frame; wrapped to -180..180.")
                 self.observed_boxes[name] = box
                 self.window_sliders[name] = window
+                self.window_fields[name] = (f0, f1)
                 self.pose_fields[name] = (fx, fy, fyaw)
 
     def draw(self, view: Any, force: bool) -> None:
@@ -60,11 +102,14 @@ class FramesPanel:
                 continue
             x, y, yaw = poses[name]
             fx, fy, fyaw = self.pose_fields[name]
-            view.sync(fx, round(x, 4))
-            view.sync(fy, round(y, 4))
-            view.sync(fyaw, round(math.degrees(yaw), 3))
+            fx.show(x)
+            fy.show(y)
+            fyaw.show(math.degrees(yaw))
             view.sync(self.observed_boxes[name], observed[name])
             view.sync(self.window_sliders[name], tuple(windows[name]))
+            for field, value in zip(self.window_fields[name], windows[name], strict=True):
+                field.show(value)
+            self.seen_labels[name].content = seen_text(observed[name], windows[name], s.time_range)
 
     def _on_observed(self, name: str) -> None:
         self.view.session.set_observed(name, bool(self.observed_boxes[name].value))
@@ -75,16 +120,16 @@ class FramesPanel:
         self.view.session.set_observation_window(name, float(t0), float(t1))
         self.view.request_render()
 
-    def _on_pose_field(self, name: str, axis: str) -> None:
+    def _set_window(self, name: str, t0: float | None = None, t1: float | None = None) -> None:
+        old0, old1 = self.view.session.windows[name]
+        self.view.session.set_observation_window(
+            name, old0 if t0 is None else t0, old1 if t1 is None else t1
+        )
+        self.view.request_render()
+
+    def _move(self, name: str, **pose: float) -> None:
         """Move along the edited coordinate only (the others keep their exact values)."""
-        fx, fy, fyaw = self.pose_fields[name]
-        s = self.view.session
-        if axis == "x":
-            s.move_frame(name, x=float(fx.value))
-        elif axis == "y":
-            s.move_frame(name, y=float(fy.value))
-        else:
-            s.move_frame(name, yaw=math.radians(float(fyaw.value)))
+        self.view.session.move_frame(name, **pose)
         self.view.request_render()
 
 

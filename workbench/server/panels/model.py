@@ -1,4 +1,5 @@
-"""Model panel: K, reg, E-step, fusion, covariance, Refit, the fit readout and the BIC scan."""
+"""Model panel: K, reg (typed fields), E-step, fusion, covariance, Refit, the fit readout with a
+"needs Refit" mark, and the BIC scan with its K range fields and a "Use K = N" button."""
 
 from __future__ import annotations
 
@@ -7,9 +8,11 @@ from typing import Any
 import viser
 
 from workbench.server import plots
-from workbench.server.panels import Drawn
+from workbench.server.panels import Drawn, hints
+from workbench.server.panels.fields import TypedField
 from workbench.server.panels.plots import PLOT_LEGEND, PLOT_PADDING
 from workbench.session import COVARIANCES, E_STEPS, FUSIONS, MAX_COMPONENTS
+from workbench.session.limits import input_limits
 
 
 def bic_range_note(ks: list[int], best_k: int) -> str:
@@ -45,7 +48,7 @@ def fit_info(session: Any) -> str:
         model, bic = session.model, session.bic
         n_demos = session.demoset.n_demos
     return (
-        f"K = {model.n_components}, {model.n_iter_} EM iterations "
+        f"Fitted: K = {model.n_components}, {model.n_iter_} EM iterations "
         f"({'converged' if model.converged_ else 'not converged'}), "
         f"log-likelihood {model.log_likelihood_:.3f} per point, "
         f"BIC {bic:,.0f} (lower is better), {n_demos} demonstrations"
@@ -60,30 +63,49 @@ class ModelPanel:
         self.view = view
         self._drawn = Drawn()
         settings = s.settings
+        limits = input_limits(s)
+        self.best_k: int | None = None
         with gui.add_folder("Model", expand_by_default=False):
-            self.k_field = gui.add_number(
-                "K", settings["n_components"], min=1, max=MAX_COMPONENTS, step=1
+            self.k_field = TypedField(
+                gui, "K", settings["n_components"], limits["n_components"],
+                lambda _v: self.refit(), view.refuse, hint=hints.K, on_edit=self._mark_stale,
             )
-            self.reg_field = gui.add_number("reg", settings["reg"], min=1e-8, max=1.0, step=1e-5)
+            self.reg_field = TypedField(
+                gui, "reg", settings["reg"], limits["reg"], lambda _v: self.refit(), view.refuse,
+                hint=hints.REG, on_edit=self._mark_stale,
+            )
             self.e_step_field = gui.add_dropdown(
-                "E-step", E_STEPS, initial_value=settings["e_step"]
+                "E-step", E_STEPS, initial_value=settings["e_step"], hint=hints.E_STEP
             )
+            self.e_step_field.on_update(view.guarded(lambda _e: self._mark_stale()))
             self.fusion_field = gui.add_dropdown(
-                "fusion", FUSIONS, initial_value=settings["fusion"]
+                "fusion", FUSIONS, initial_value=settings["fusion"], hint=hints.FUSION
             )
             self.fusion_field.on_update(view.guarded(self._on_reproduce_setting))
             self.covariance_field = gui.add_dropdown(
-                "covariance", COVARIANCES, initial_value=settings["covariance"]
+                "covariance", COVARIANCES, initial_value=settings["covariance"],
+                hint=hints.COVARIANCE,
             )
             self.covariance_field.on_update(view.guarded(self._on_reproduce_setting))
-            self.refit_button = gui.add_button("Refit", icon=viser.Icon.REPEAT)
-            self.refit_button.on_click(view.guarded(self._on_refit))
+            self.refit_button = gui.add_button("Refit", icon=viser.Icon.REPEAT, hint=hints.REFIT)
+            self.refit_button.on_click(view.guarded(lambda _e: self.refit()))
+            self.stale_info = gui.add_markdown("", visible=False)
             self.fit_info = gui.add_markdown(fit_info(s))
             self.k_range = gui.add_multi_slider(
                 "BIC K range", min=1, max=MAX_COMPONENTS, step=1, initial_value=(2, 10),
-                min_range=1,
+                min_range=1, hint=hints.BIC,
             )
-            self.bic_button = gui.add_button("Compute BIC", icon=viser.Icon.CHART_LINE)
+            self.k_range.on_update(view.guarded(lambda _e: self._show_k_range()))
+            self.k_from = TypedField(
+                gui, "BIC from K", 2, limits["bic_k"], lambda v: self._set_k_range(k0=v),
+                view.refuse, hint="First K of the BIC scan.",
+            )
+            self.k_to = TypedField(
+                gui, "BIC to K", 10, limits["bic_k"], lambda v: self._set_k_range(k1=v),
+                view.refuse, hint="Last K of the BIC scan.",
+            )
+            self.bic_button = gui.add_button("Compute BIC", icon=viser.Icon.CHART_LINE,
+                                             hint=hints.BIC)
             self.bic_button.on_click(view.guarded(self._on_bic))
             k = settings["n_components"]
             data, series, scales = plots.bic_plot([k - 0.5, k + 0.5], [0.0, 0.0], k)
@@ -93,40 +115,61 @@ class ModelPanel:
                 legend=PLOT_LEGEND, visible=False,
             )
             self.bic_info = gui.add_markdown("", visible=False)
-        view.busy_buttons.extend([self.refit_button, self.bic_button])
+            self.use_k_button = gui.add_button("Use K", icon=viser.Icon.CHECK, visible=False)
+            self.use_k_button.on_click(view.guarded(self._on_use_k))
+        view.busy_buttons.extend([self.refit_button, self.bic_button, self.use_k_button])
 
     def draw(self, view: Any, force: bool) -> None:
         s = view.session
         v = s.versions
         if self._drawn.changed("model", (v.dataset, v.model), force):
             settings = s.settings
-            view.sync(self.k_field, settings["n_components"])
-            view.sync(self.reg_field, settings["reg"])
+            self.k_field.show(settings["n_components"])
+            self.reg_field.show(settings["reg"])
             view.sync(self.e_step_field, settings["e_step"])
             view.sync(self.fusion_field, settings["fusion"])
             view.sync(self.covariance_field, settings["covariance"])
             self.fit_info.content = fit_info(s)
+            self._mark_stale()
         selection = s.model_selection
         if self._drawn.changed("selection", id(selection)):
             self._draw_bic(selection)
 
-    def _draw_bic(self, selection: Any) -> None:
-        if selection is None:
-            self.bic_plot.visible = False
-            self.bic_info.visible = False
+    # -- refit --------------------------------------------------------------------------------
+    def typed_settings(self) -> dict[str, Any] | None:
+        """K, reg and E-step as typed (None, with the field marked, if one is invalid)."""
+        k, reg = self.k_field.check(), self.reg_field.check()
+        if k is None or reg is None:
+            return None
+        return dict(n_components=int(k), reg=float(reg), e_step=self.e_step_field.value)
+
+    def refit(self) -> None:
+        """Refit with the typed K, reg and the E-step (Refit, or Enter in K or reg)."""
+        # Only the fit settings: fusion and covariance apply as soon as their dropdowns change
+        # (also while this fit runs), and this refit must not undo such a change when it lands.
+        settings = self.typed_settings()
+        if settings is None:
             return
-        data, series, scales = plots.bic_plot(selection.k, selection.bic, selection.best_k)
-        self.bic_plot.series = series
-        self.bic_plot.scales = scales
-        self.bic_plot.data = data
-        self.bic_plot.title = f"BIC, best K = {selection.best_k}"
-        self.bic_plot.visible = True
-        note = bic_range_note(selection.k, selection.best_k)
-        self.bic_info.content = f"**{note}**" if note else (
-            f"The BIC is lowest at K = {selection.best_k}, inside the range "
-            f"{selection.k[0]}..{selection.k[-1]}."
+        self.view.run_background(
+            f"Fitting K={settings['n_components']}...", lambda: self.view.session.refit(**settings)
         )
-        self.bic_info.visible = True
+
+    def _mark_stale(self) -> None:
+        """Say so when the fields differ from the fitted model's settings (Refit needed)."""
+        current = self.view.session.settings
+        typed = {
+            "K": (self.k_field.value, current["n_components"]),
+            "reg": (self.reg_field.value, current["reg"]),
+            "E-step": (self.e_step_field.value, current["e_step"]),
+        }
+        changed = [f"{name} {new}" for name, (new, old) in typed.items() if new is not None
+                   and new != old]
+        self.stale_info.visible = bool(changed)
+        self.stale_info.content = (
+            f"**Needs Refit:** {', '.join(changed)} typed; the model shown has K = "
+            f"{current['n_components']}, reg = {current['reg']:g}, E-step {current['e_step']}."
+            if changed else ""
+        )
 
     def _on_reproduce_setting(self, _event: Any) -> None:
         self.view.session.refit(
@@ -134,17 +177,18 @@ class ModelPanel:
         )
         self.view.request_render()
 
-    def _on_refit(self, _event: Any) -> None:
-        # Only the fit settings: fusion and covariance apply as soon as their dropdowns change
-        # (also while this fit runs), and this refit must not undo such a change when it lands.
-        settings = dict(
-            n_components=int(round(float(self.k_field.value))),
-            reg=float(self.reg_field.value),
-            e_step=self.e_step_field.value,
-        )
-        self.view.run_background(
-            f"Fitting K={settings['n_components']}...", lambda: self.view.session.refit(**settings)
-        )
+    # -- BIC ----------------------------------------------------------------------------------
+    def _show_k_range(self) -> None:
+        k0, k1 = (int(v) for v in self.k_range.value)
+        self.k_from.show(k0)
+        self.k_to.show(k1)
+
+    def _set_k_range(self, k0: int | None = None, k1: int | None = None) -> None:
+        old0, old1 = (int(v) for v in self.k_range.value)
+        k0, k1 = old0 if k0 is None else int(k0), old1 if k1 is None else int(k1)
+        if k0 > k1:
+            raise ValueError(f"the BIC range needs from K <= to K, got {k0} > {k1}")
+        self.view.sync(self.k_range, (k0, k1))
 
     def _on_bic(self, _event: Any) -> None:
         k0, k1 = (int(v) for v in self.k_range.value)
@@ -153,9 +197,34 @@ class ModelPanel:
             selection = self.view.session.select_model_size(range(k0, k1 + 1))
             best = selection.best_k
             note = bic_range_note(selection.k, best)
-            return (
-                f"BIC computed: best K = {best} (set K = {best} and press Refit to use it)."
-                + (f" {note}" if note else "")
-            )
+            return f"BIC computed: best K = {best}." + (f" {note}" if note else "")
 
         self.view.run_background(f"Computing BIC for K = {k0}..{k1}...", job)
+
+    def _on_use_k(self, _event: Any) -> None:
+        if self.best_k is None:
+            return
+        self.k_field.show(self.best_k)
+        self.refit()
+
+    def _draw_bic(self, selection: Any) -> None:
+        if selection is None:
+            self.best_k = None
+            for handle in (self.bic_plot, self.bic_info, self.use_k_button):
+                handle.visible = False
+            return
+        best = self.best_k = int(selection.best_k)
+        data, series, scales = plots.bic_plot(selection.k, selection.bic, best)
+        self.bic_plot.series = series
+        self.bic_plot.scales = scales
+        self.bic_plot.data = data
+        self.bic_plot.title = f"BIC, best K = {best}"
+        self.bic_plot.visible = True
+        note = bic_range_note(selection.k, best)
+        self.bic_info.content = f"**{note}**" if note else (
+            f"The BIC is lowest at K = {best}, inside the range "
+            f"{selection.k[0]}..{selection.k[-1]}."
+        )
+        self.bic_info.visible = True
+        self.use_k_button.label = f"Use K = {best}"
+        self.use_k_button.visible = True

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from workbench.server.panels import hints
+
 GAUSSIANS_HINT = (
     "The 1-sigma ellipse (xy block of the covariance) of each of the K Gaussians of each frame, "
     "placed by the frame's current pose (paper Fig. 3). A wide ellipse is the truth, not a "
@@ -18,6 +20,9 @@ class OverlaysPanel:
     def __init__(self, view: Any) -> None:
         gui, task = view.client.gui, view.session.task
         with gui.add_folder("Overlays", expand_by_default=False):
+            self.show_reference = gui.add_checkbox(
+                "every-frame-seen path", initial_value=True, hint=hints.REFERENCE
+            )
             self.show_tube = gui.add_checkbox("flow tube", initial_value=True)
             label = "broom orientation" if task.tool == "broom" else "heading"
             self.show_segments = gui.add_checkbox(
@@ -28,7 +33,8 @@ class OverlaysPanel:
                 "frame Gaussians (Fig. 3)", initial_value=False, hint=GAUSSIANS_HINT
             )
             self.gaussians_info = gui.add_markdown("", visible=False)
-            for box in (self.show_tube, self.show_segments, self.show_demos, self.show_gaussians):
+            for box in (self.show_reference, self.show_tube, self.show_segments, self.show_demos,
+                        self.show_gaussians):
                 box.on_update(view.guarded(lambda _e: view.request_render()))
 
     @property

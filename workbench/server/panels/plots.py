@@ -1,5 +1,8 @@
-"""Plots panel: frame importance and log10 precision over the reproduction, the current time
-marked (data built by :mod:`workbench.server.plots`)."""
+"""Plots panel: frame importance and log10 precision over the reproduction, with axis labels,
+the current time marked, the gated steps and the steps where each frame is not seen shaded
+(data built by :mod:`workbench.server.plots`). Hovering a plot shows the values at the cursor in
+its legend. viser 1.1.1 sends no click on a plot to the server, so the time is set with the
+slider or the time field of the Playback panel, not by clicking a plot."""
 
 from __future__ import annotations
 
@@ -9,7 +12,14 @@ from workbench.server import plots
 from workbench.server.panels import Drawn
 
 PLOT_PADDING = (12, 24, 0, 0)  # top, right, bottom, left (px): room for the top tick label
-PLOT_LEGEND = {"live": False}  # a plain legend (no "--" values under the cursor)
+PLOT_LEGEND = {"live": True}  # the legend shows the values under the cursor (hover)
+
+
+def unseen_steps(session: Any) -> dict:
+    """``{name: (T,) bool}`` for each movable frame: the steps where it is not observed."""
+    available = session.availability()
+    names = session.frame_names
+    return {n: ~available[:, names.index(n)] for n in session.movable_frames}
 
 
 class PlotsPanel:
@@ -19,20 +29,24 @@ class PlotsPanel:
         gui, s = view.client.gui, view.session
         self._drawn = Drawn()
         rep = s.reproduction
+        unseen = unseen_steps(s)
         with gui.add_folder("Plots"):
             data, series, scales = plots.importance_plot(
-                rep.t, rep.importance, s.frame_names, s.task.colors, s.time
+                rep.t, rep.importance, s.frame_names, s.task.colors, s.time, unseen
             )
             self.importance_plot = gui.add_uplot(
-                data, series, scales=scales, title="Frame importance", aspect=1.6,
+                data, series, scales=scales, axes=plots.IMPORTANCE_AXES,
+                title="Frame importance (shaded: frame not seen)", aspect=1.4,
                 padding=PLOT_PADDING, legend=PLOT_LEGEND,
             )
             data, series, scales = plots.precision_plot(
-                rep.t, s.log10_precision, s.confidence_gate, s.confidence_threshold, s.time
+                rep.t, s.log10_precision, s.confidence_gate, s.confidence_threshold, s.time,
+                unseen, s.task.colors,
             )
             self.precision_plot = gui.add_uplot(
-                data, series, scales=scales, title="log10 precision (gated steps shaded)",
-                aspect=1.6, padding=PLOT_PADDING, legend=PLOT_LEGEND,
+                data, series, scales=scales, axes=plots.PRECISION_AXES,
+                title="log10 precision (red: gated steps)", aspect=1.4, padding=PLOT_PADDING,
+                legend=PLOT_LEGEND,
             )
 
     def draw(self, view: Any, force: bool) -> None:
@@ -41,9 +55,11 @@ class PlotsPanel:
         if not self._drawn.changed("time", (v.dataset, v.model, v.frames, v.time, v.threshold), force):
             return
         rep = s.reproduction
+        unseen = unseen_steps(s)
         self.importance_plot.data = plots.importance_plot(
-            rep.t, rep.importance, s.frame_names, s.task.colors, s.time
+            rep.t, rep.importance, s.frame_names, s.task.colors, s.time, unseen
         )[0]
         self.precision_plot.data = plots.precision_plot(
-            rep.t, s.log10_precision, s.confidence_gate, s.confidence_threshold, s.time
+            rep.t, s.log10_precision, s.confidence_gate, s.confidence_threshold, s.time,
+            unseen, s.task.colors,
         )[0]
