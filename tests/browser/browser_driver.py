@@ -337,15 +337,22 @@ class WorkbenchPage:
     def status(self) -> str:
         return self.status_line.inner_text().strip()
 
+    def field(self, folder: str, label: str) -> Any:
+        """The input of the field labelled ``label`` (a number or a typed text field, whose label
+        may carry an invalid mark) in GUI folder ``folder``."""
+        return self.folder(folder).locator(
+            f"xpath=.//label[starts-with(normalize-space(.), '{label}')]/../../..//input"
+        ).first
+
     def set_number(self, folder: str, label: str, value: float | str) -> None:
         """Type ``value`` into the number field ``label`` of GUI folder ``folder`` and press Enter."""
-        field = self.folder(folder).get_by_label(label, exact=True)
+        field = self.field(folder, label)
         field.fill(str(value))
         field.press("Enter")
 
     def number(self, folder: str, label: str) -> str:
         """What the number field ``label`` of ``folder`` shows."""
-        return self.folder(folder).get_by_label(label, exact=True).input_value()
+        return self.field(folder, label).input_value()
 
     def checkbox(self, folder: str, label: str) -> Any:
         return self.folder(folder).get_by_label(label, exact=True)

@@ -82,7 +82,7 @@ def importance_plot(
 
 IMPORTANCE_AXES = ({"label": "time [s]"}, {"label": "importance F (eq. 8)"})
 """Axis labels of the importance plot."""
-PRECISION_AXES = ({"label": "time [s]"}, {"label": "log10 |inverse covariance| (eq. 7)"})
+PRECISION_AXES = ({"label": "time [s]"}, {"label": "log10 precision (eq. 7)"})
 """Axis labels of the precision plot."""
 
 
@@ -114,7 +114,7 @@ def precision_plot(
          "points": {"show": False}},
         {"label": "gated", "stroke": css(GATE_COLOR, 0.0), "fill": css(GATE_COLOR, 0.18),
          "scale": "marker", "points": {"show": False}},
-        *(_unseen_series(name, (colors or {}).get(name, (120, 120, 120)), "marker")
+        *(_unseen_series(name, (colors or {}).get(name, (120, 120, 120)), "marker", 0.07)
           for name in unseen),
         _marker_series("now", "marker"),
     )
@@ -155,9 +155,9 @@ def bic_plot(
     return data, series, scales
 
 
-def _unseen_series(name: str, color: tuple[int, int, int], scale: str) -> dict:
+def _unseen_series(name: str, color: tuple[int, int, int], scale: str, alpha: float = 0.14) -> dict:
     """A band where frame ``name`` is not observed (1 there, 0 elsewhere), in its colour."""
-    return {"label": f"{name} not seen", "stroke": css(color, 0.0), "fill": css(color, 0.14),
+    return {"label": f"{name} not seen", "stroke": css(color, 0.0), "fill": css(color, alpha),
             "scale": scale, "points": {"show": False}}
 
 

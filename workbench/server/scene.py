@@ -23,8 +23,8 @@ TRAJECTORY_COLOR = (30, 30, 30)
 SEGMENT_COLOR = (90, 90, 90)
 DEMO_COLOR = (170, 170, 170)
 TAKE_COLOR = (230, 60, 160)  # a take being recorded or previewed
-REFERENCE_COLOR = (90, 140, 230)  # the faint "every frame seen" path
-REFERENCE_OPACITY_THICKNESS = 0.0025
+REFERENCE_COLOR = (70, 130, 240)  # the faint "every frame seen" path
+REFERENCE_THICKNESS = 0.004
 GATED_COLOR = (220, 0, 0)  # gated steps on the trajectory
 GIZMO_SCALE = 0.22  # of the scene scale: a ring large enough to grab
 GIZMO_LINE_WIDTH = 3.0
@@ -107,7 +107,7 @@ class Scene:
         )
         self.reference = scene.add_line_segments(
             "/reproduction/reference", np.zeros((T - 1, 2, 3)), colors=REFERENCE_COLOR,
-            thickness=REFERENCE_OPACITY_THICKNESS, visible=False,
+            thickness=REFERENCE_THICKNESS, visible=False,
         )
         self.gated = scene.add_line_segments(
             "/reproduction/gated", np.zeros((1, 2, 3)), colors=GATED_COLOR, thickness=0.008,

@@ -27,6 +27,8 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
+import numpy as np
+
 from workbench.server import geometry
 from workbench.server.coalesce import CoalescingWorker
 from workbench.server.panels.confidence import ConfidencePanel
@@ -43,6 +45,8 @@ __all__ = ["FADED_OPACITY", "PLAY_PERIOD", "REFUSED", "ClientView", "bic_range_n
 log = logging.getLogger(__name__)
 
 REFUSED = "refused: "  # status line prefix of a refused action
+STATUS_WIDTH = 340  # px of the floating status panel
+REFERENCE_ASPECT = 1.1  # canvas width / height the initial camera frames the workspace for
 
 
 class ClientView:
@@ -90,16 +94,18 @@ class ClientView:
             for name, gizmo in self.scene.gizmos.items():
                 gizmo.on_update(self._gizmo_callback(name))
             self.status = self._add_status_bar(client.gui)
+            # The Frames controls sit above the plots they change, the gate right below them.
             self.playback = PlaybackPanel(self)
-            self.plots = PlotsPanel(self)
             self.frames = FramesPanel(self)
-            self.model = ModelPanel(self)
+            self.plots = PlotsPanel(self)
             self.confidence = ConfidencePanel(self)
+            self.model = ModelPanel(self)
             self.overlays = OverlaysPanel(self)
         self.panels = [
-            self.playback, self.plots, self.frames, self.model, self.confidence, self.overlays,
+            self.playback, self.frames, self.plots, self.confidence, self.model, self.overlays,
         ]
         self._unsubscribe = session.subscribe(self._on_session_event)
+        self._frame_camera_once()
         self.render()
 
     # ------------------------------------------------------------------------------------------
@@ -257,10 +263,37 @@ class ClientView:
         camera = getattr(self.client, "camera", None)
         if camera is None:  # e.g. a ViserServer standing in for a client in scripts
             return
-        look_at, position = camera_for(self.session.task)
-        camera.up_direction = (0.0, 0.0, 1.0)
-        camera.look_at = look_at
-        camera.position = position
+        look_at, position = np.array(camera_for(self.session.task), dtype=float)
+        aspect = float(getattr(camera, "aspect", REFERENCE_ASPECT) or REFERENCE_ASPECT)
+        # A narrower canvas sees less across: step back until the workspace fits its width.
+        position = look_at + (position - look_at) * max(1.0, REFERENCE_ASPECT / aspect)
+        camera.position = tuple(position)
+        camera.look_at = tuple(look_at)
+
+    def _frame_camera_once(self) -> None:
+        """Frame the workspace for this client's canvas once its size is known (the first
+        camera report), so a small window starts with the whole table in view."""
+        camera = getattr(self.client, "camera", None)
+        if camera is None or not hasattr(camera, "on_update"):
+            return
+        framed = threading.Event()
+
+        def on_camera(_camera: Any) -> None:
+            if framed.is_set() or self._closed.is_set():
+                return
+            framed.set()
+            self._fit_layout(camera)
+
+        try:
+            camera.aspect  # noqa: B018 -- raises until the client reported its canvas
+        except AssertionError:
+            camera.on_update(on_camera)
+        else:
+            on_camera(camera)
+
+    def _fit_layout(self, _camera: Any) -> None:
+        """Frame the camera on the workspace for this client's canvas."""
+        self.reset_camera()
 
     # ------------------------------------------------------------------------------------------
     # status
@@ -273,7 +306,8 @@ class ClientView:
         self.status_panel = add_panel()
         with self.status_panel.add_tab("Status"):
             status = gui.add_markdown(f"**Status:** {self.status_message}")
-        self.status_panel.float(x=12, y=-12, width=420)
+        self.status_panel.float(x=12, y=-12, width=STATUS_WIDTH)
+        self.status_panel.expand()  # the mobile bottom sheet starts panels collapsed
         return status
 
     def set_status(self, message: str) -> None:

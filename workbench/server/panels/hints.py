@@ -3,11 +3,11 @@
 
 K = (
     "K: how many Gaussian components model the movement (each covers one phase). More fits the "
-    "demonstrations closer but needs more data; Compute BIC suggests a K. Press Enter or Refit."
+    "demonstrations closer but needs more data; Compute BIC suggests a K. Refit applies it."
 )
 REG = (
     "reg: a small value added to every covariance (reg times the identity, squared output units) "
-    "so that none collapses onto a few points. Larger: smoother, less precise. Enter or Refit."
+    "so that none collapses onto a few points. Larger: smoother, less precise. Refit applies it."
 )
 E_STEP = (
     "E-step: how EM weighs each point for each component. 'paper': from the product of the "

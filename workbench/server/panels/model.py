@@ -1,5 +1,6 @@
-"""Model panel: K, reg (typed fields), E-step, fusion, covariance, Refit, the fit readout with a
-"needs Refit" mark, and the BIC scan with its K range fields and a "Use K = N" button."""
+"""Model panel: K, reg (typed fields: Enter checks them, Refit applies them), E-step, fusion,
+covariance, Refit, the fit readout with a "needs Refit" mark, and the BIC scan with its K range
+fields and a "Use K = N" button."""
 
 from __future__ import annotations
 
@@ -68,10 +69,10 @@ class ModelPanel:
         with gui.add_folder("Model", expand_by_default=False):
             self.k_field = TypedField(
                 gui, "K", settings["n_components"], limits["n_components"],
-                lambda _v: self.refit(), view.refuse, hint=hints.K, on_edit=self._mark_stale,
+                lambda _v: self._mark_stale(), view.refuse, hint=hints.K, on_edit=self._mark_stale,
             )
             self.reg_field = TypedField(
-                gui, "reg", settings["reg"], limits["reg"], lambda _v: self.refit(), view.refuse,
+                gui, "reg", settings["reg"], limits["reg"], lambda _v: self._mark_stale(), view.refuse,
                 hint=hints.REG, on_edit=self._mark_stale,
             )
             self.e_step_field = gui.add_dropdown(

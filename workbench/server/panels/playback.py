@@ -1,4 +1,4 @@
-"""Playback panel: the time slider and its typed field, Play/Pause (recorded as the Session's
+"""Playback panel: the time slider (with its number box), Play/Pause (recorded as the Session's
 ``play`` and ``pause`` events, not one event per tick), Reset frames, Reset all and Reset view."""
 
 from __future__ import annotations
@@ -10,8 +10,6 @@ from typing import Any
 import viser
 
 from workbench.server.panels import Drawn
-from workbench.server.panels.fields import TypedField
-from workbench.session.limits import input_limits
 
 PLAY_PERIOD = 0.05  # seconds between playback steps
 PLAY_SECONDS = 10.0  # wall seconds to play the whole time range (the dust task plays in real time)
@@ -24,7 +22,7 @@ RESET_VIEW_HINT = "Put the camera back where it started (the whole workspace in 
 
 
 class PlaybackPanel:
-    """Time slider and field over the task's time range, Play/Pause (a player thread moving the
+    """Time slider over the task's time range, Play/Pause (a player thread moving the
     Session's time with ``advance``), the resets."""
 
     def __init__(self, view: Any) -> None:
@@ -39,10 +37,6 @@ class PlaybackPanel:
                 "Time [s]", min=t0, max=t1, step=_step(t1 - t0), initial_value=s.time
             )
             self.time_slider.on_update(view.guarded(self._on_time))
-            self.time_field = TypedField(
-                gui, "time [s]", s.time, input_limits(s)["time"], self._set_time, view.refuse,
-                digits=2, hint="The time shown in the scene and marked on the plots.",
-            )
             self.play_button = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
             self.play_button.on_click(view.guarded(self._on_play))
             self.reset_button = gui.add_button("Reset frames", icon=viser.Icon.REFRESH,
@@ -69,7 +63,6 @@ class PlaybackPanel:
         s = view.session
         if self._drawn.changed("time", s.time, force):
             view.sync(self.time_slider, round(s.time, 4))
-            self.time_field.show(s.time)
         if self._drawn.changed("playing", s.playing, force):
             self._show_playing(s.playing)
 
