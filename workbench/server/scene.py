@@ -84,11 +84,9 @@ class Scene:
         self.glyphs: dict[str, glyphs.FrameGlyph] = {}
         for name in task.movable_frames:
             x, y, yaw = session.poses[name]
-            # No axis arrows: they lay on the frame's own axes (the red one on a red principal
-            # axis). The plane handle moves the frame on the table, the ring turns it.
             self.gizmos[name] = scene.add_transform_controls(
                 f"/frames/{name}", scale=GIZMO_SCALE * scale, line_width=GIZMO_LINE_WIDTH,
-                active_axes=(True, True, False), disable_axes=True, disable_sliders=False,
+                active_axes=(True, True, False), disable_sliders=False,
                 depth_test=False, position=(x, y, h + self.lift), wxyz=geometry.yaw_to_wxyz(yaw),
             )
             self.glyphs[name] = glyphs.add_frame_glyph(scene, f"/frames/{name}", task.frame(name), scale)
