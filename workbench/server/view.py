@@ -286,29 +286,29 @@ class ClientView:
         camera.look_at = tuple(look_at)
 
     def _frame_camera_once(self) -> None:
-        """Frame the workspace for this client's canvas once its size is known (the first
-        camera report), so a small window starts with the whole table in view."""
+        """Frame the workspace for this client's canvas when its size is first known and again
+        whenever it changes (a resized window, the control panel collapsed or expanded), so a
+        small window shows the whole table. Orbiting alone never re-frames."""
         camera = getattr(self.client, "camera", None)
         if camera is None or not hasattr(camera, "on_update"):
             return
-        framed = threading.Event()
+        framed_size: list[tuple[int, int]] = []
 
         def on_camera(_camera: Any) -> None:
-            if framed.is_set() or self._closed.is_set():
+            if self._closed.is_set():
                 return
-            framed.set()
-            self._fit_layout(camera)
+            size = (int(camera.image_width), int(camera.image_height))
+            if framed_size and framed_size[0] == size:
+                return
+            framed_size[:] = [size]
+            self.reset_camera()
 
+        camera.on_update(on_camera)
         try:
             camera.aspect  # noqa: B018 -- raises until the client reported its canvas
         except AssertionError:
-            camera.on_update(on_camera)
-        else:
-            on_camera(camera)
-
-    def _fit_layout(self, _camera: Any) -> None:
-        """Frame the camera on the workspace for this client's canvas."""
-        self.reset_camera()
+            return
+        on_camera(camera)
 
     # ------------------------------------------------------------------------------------------
     # status
