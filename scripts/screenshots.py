@@ -5,8 +5,9 @@ opens the page like a person would, and saves
 
 * ``docs/workbench.png``: the workbench as it opens (scene, frames and model panels), seen from
   the server's initial camera (``--zoom N`` scrolls the wheel N times over the table first);
-* ``docs/workbench-hidden-frame.png``: the same with dust 2 not observed (unticked), the broom
-  half-way, and the importance / precision plots in view.
+* ``docs/workbench-hidden-frame.png``: the same with dust 1 not observed (unticked), the gate
+  threshold at 12: the faint "every frame seen" path beside the reproduction, the gated steps in
+  red on it, the precision plot and the gate readout naming the interval in view.
 
 Usage::
 
@@ -83,16 +84,17 @@ def main(argv: list[str] | None = None) -> int:
             tab.page.screenshot(path=str(first))
             print(f"wrote {first}")
 
-            tab.checkbox("dust_2", "observed").uncheck()
-            tab.wait_plot(IMPORTANCE_TITLE, lambda p: p["data"][p["labels"].index("dust_2")].max()
-                          == 0.0, "dust_2's importance to drop to 0")
+            tab.checkbox("dust_1", "observed").uncheck()
+            tab.wait_plot(IMPORTANCE_TITLE, lambda p: p["data"][p["labels"].index("dust_1")].max()
+                          == 0.0, "dust_1's importance to drop to 0")
             time_field = tab.folder("Playback").locator("input[inputmode=decimal]").first
-            time_field.fill("4.5")
+            time_field.fill("3.0")
             time_field.press("Enter")
-            tab.wait_event("set_time", lambda a: a["t"] == 4.5)
+            tab.wait_event("set_time", lambda a: a["t"] == 3.0)
+            tab.set_number("Confidence", "gate below log10 precision", 12)
+            tab.wait_event("set_confidence_threshold", lambda a: a["log10_value"] == 12.0)
             tab.folder("dust_1", expand=False).locator("xpath=./div[1]").click()  # fold dust_1
-            tab.folder("dust_2")
-            tab.page.locator(".u-title", has_text=IMPORTANCE_TITLE).scroll_into_view_if_needed()
+            tab.page.locator(".u-title", has_text="log10 precision").scroll_into_view_if_needed()
             settle(tab)
             hidden = out / "workbench-hidden-frame.png"
             tab.page.screenshot(path=str(hidden))
