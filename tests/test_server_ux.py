@@ -1,0 +1,90 @@
+"""The usable-workbench parts of the viser view, in-process with a real websocket client: the
+resets and the user's threshold, Use K = N, the gate and novelty readouts, the comparison path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import viser
+from test_server import Connection
+
+from workbench.server import WorkbenchApp
+from workbench.session import Session
+
+
+@pytest.fixture(scope="module")
+def app():
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    application = WorkbenchApp(server)
+    yield application
+    application.close()
+    server.stop()
+
+
+@pytest.fixture
+def conn(app):
+    connection = Connection(app)
+    yield connection
+    connection.close()
+
+
+def test_reset_frames_keeps_the_typed_threshold_and_reset_all_restores_it(conn) -> None:
+    view, s = conn.view, conn.session
+    default = Session().confidence_threshold
+    assert view.confidence.threshold_field.enter("13")
+    view.frames.observed_boxes["dust_2"].value = False
+    view.playback.reset_button.value = True  # click "Reset frames"
+    conn.settle(lambda: s.observed["dust_2"])
+    assert s.confidence_threshold == 13.0 and view.confidence.threshold_field.text.value == "13"
+    assert "Reset keeps it" in view.confidence.threshold_note.content
+    assert "threshold is kept" in view.status.content
+    view.playback.reset_all_button.value = True
+    conn.settle(lambda: s.confidence_threshold == default)
+    conn.settle(lambda: view.confidence.threshold_field.text.value == f"{default:g}")
+    assert [e.args for e in s.events if e.name == "reset"] == [{"all": False}, {"all": True}]
+
+
+def test_hidden_frame_draws_the_reference_path_and_the_gated_steps(conn) -> None:
+    view, s = conn.view, conn.session
+    assert not view.scene.reference.visible and not view.scene.gated.visible
+    view.frames.observed_boxes["dust_1"].value = False
+    conn.settle(lambda: view.scene.reference.visible)
+    fresh = Session()  # every frame seen at the default poses
+    np.testing.assert_allclose(view.scene.reference.points[:, 0, :2], fresh.reproduction.mean[:-1, :2],
+                               atol=1e-5)
+    view.confidence.threshold_field.enter("12")
+    conn.settle(lambda: view.scene.gated.visible)
+    gate = s.confidence_gate
+    assert len(view.scene.gated.points) == int((gate[:-1] | gate[1:]).sum())
+    assert "s, dust_1 not seen" in view.confidence.gate_info.content
+    view.overlays.show_reference.value = False
+    conn.settle(lambda: not view.scene.reference.visible)
+
+
+def test_novel_placement_is_named_and_may_close_the_gate(conn) -> None:
+    view, s = conn.view, conn.session
+    assert not view.confidence.novelty_info.visible
+    assert view.frames.pose_fields["dust_2"][0].enter("0.98")
+    assert view.frames.pose_fields["dust_2"][1].enter("-0.55")
+    conn.settle(lambda: view.confidence.novelty_info.visible)
+    assert "dust_2 is farther from robot than in any demonstration" in view.confidence.novelty_info.content
+    assert not s.confidence_gate.any()
+    view.confidence.novelty_gate_box.value = True
+    conn.settle(lambda: s.confidence_gate.all())
+    assert s.events[-1].name == "set_novelty_gate"
+
+
+def test_use_k_refits_with_the_best_k_of_the_bic_scan(conn) -> None:
+    view, s = conn.view, conn.session
+    assert not view.model.use_k_button.visible
+    assert view.model.k_from.enter("2") and view.model.k_to.enter("4")
+    assert view.model.k_range.value == (2, 4)
+    view.model.bic_button.value = True
+    conn.settle(lambda: view.model.use_k_button.visible, timeout=60)
+    best = s.model_selection.best_k
+    assert view.model.use_k_button.label == f"Use K = {best}"
+    view.model.use_k_button.value = True
+    conn.settle(lambda: s.model.n_components == best, timeout=60)
+    assert not view.model.stale_info.visible
+    assert view.model.k_to.enter("1") is False  # from K = 2 > to K = 1: refused at the field
+    assert view.model.k_to.error and "from K <= to K" in view.model.k_to.error
