@@ -105,7 +105,7 @@ def run_scenario(
                 if view.session.settings["reg"] == regs[i % 2]:
                     refits[0] += 1
                     i += 1
-                view.model.reg_field.value = regs[i % 2]
+                view.model.reg_field.text.value = f"{regs[i % 2]:g}"  # typed; Refit applies it
                 view.model.refit_button.value = True  # press Refit (runs in the background)
             time.sleep(0.01)
 

@@ -123,7 +123,8 @@ def test_data02_shows_its_two_frames_and_a_planar_trajectory(
     context.set_default_timeout(ACTION_TIMEOUT * 1000)
     try:
         tab = WorkbenchPage(context.new_page(), data02_server).open()
-        assert set(tab.importance()) == {"t", "frame_1", "frame_2", "now"}
+        series = {n for n in tab.importance() if not n.endswith(" not seen")}  # shading bands
+        assert series == {"t", "frame_1", "frame_2", "now"}
         for name in ("frame_1", "frame_2"):
             tab.frame_pose(name)  # each frame has its transform control
             assert tab.scene_label(f"/frames/{name}/label") == name

@@ -44,7 +44,8 @@ def test_page_loads_connects_renders_and_shows_panels(tab: WorkbenchPage) -> Non
     # The model panel with its settings, Refit and the fit readout.
     model = tab.folder("Model")
     assert tab.number("Model", "K") == "6"
-    for label in ("reg", "E-step", "fusion", "covariance"):
+    assert tab.field("Model", "reg").is_visible()  # a typed field (its label is not a <label for>)
+    for label in ("E-step", "fusion", "covariance"):
         assert model.get_by_label(label, exact=True).is_visible(), label
     assert model.get_by_role("button", name="Refit").is_enabled()
     assert model.get_by_text("K = 6,").is_visible()
@@ -78,12 +79,11 @@ def test_refused_input_shows_why_and_the_page_keeps_working(tab: WorkbenchPage) 
     tab.set_number("dust_1", "x [m]", 5)  # off the table
     wait_until(lambda: "refused" in tab.status(), "the refusal in the status line")
     status = tab.status()
-    assert "off the table" in status and "x must be in" in status, status
+    assert "dust_1 x must be 0.15 to 1 m; 5 is out of range" in status, status
     notes = wait_until(lambda: [n for n in tab.notifications() if "Refused" in n], "a notification")
-    assert "off the table" in notes[0]
-    # Nothing changed: the field shows the frame's pose again, the gizmo and trajectory stayed.
-    wait_until(lambda: float(tab.number("dust_1", "x [m]")) == pytest.approx(before[0]),
-               "the x field to go back to the frame's pose")
+    assert "out of range" in notes[0]
+    # Nothing changed: the field keeps what was typed (to fix it), the gizmo and trajectory stayed.
+    assert tab.number("dust_1", "x [m]") == "5"
     assert tab.frame_pose("dust_1") == pytest.approx(before)
     np.testing.assert_array_equal(tab.trajectory(), trajectory)
     assert not [e for e in tab.events() if e["name"] == "move_frame"]

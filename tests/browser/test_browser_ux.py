@@ -17,6 +17,7 @@ from browser_driver import (
     FIT_TIMEOUT,
     IMPORTANCE_TITLE,
     PRECISION_TITLE,
+    THROTTLE_MS,
     WorkbenchPage,
     project,
     wait_until,
@@ -56,6 +57,7 @@ def type_into(tab: WorkbenchPage, folder: str, label: str, text: str) -> Any:
     field.click()
     field.press("Control+A")
     field.press_sequentially(text, delay=40)
+    tab.page.wait_for_timeout(THROTTLE_MS)  # see THROTTLE_MS: the last keystroke reaches the server
     field.press("Enter")
     return field
 
