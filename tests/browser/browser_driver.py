@@ -44,9 +44,10 @@ STEP_TIMEOUT = 30.0  # seconds for one action to show on the page
 FIT_TIMEOUT = 90.0  # seconds for a refit / BIC (the server fits in a worker process it may spawn)
 ACTION_TIMEOUT = 60.0  # seconds Playwright may wait for an element to be ready (click, fill)
 THROTTLE_MS = 120
-"""Wait between typing and Enter: the viser client sends at most one GUI message per 50 ms and
-keeps only the latest, so an Enter (a form submit) within 50 ms of the last keystroke replaces that
-keystroke's update and the server never sees it (a human's keys are further apart)."""
+"""Wait before typing and before Enter: the viser client sends at most one GUI message per 50 ms
+and keeps only the latest pending one, so a field's update sent within 50 ms of another message
+(the previous Enter, the form's "edited" mark, a later Enter) can be replaced and never reach the
+server. A person's actions are further apart; a script's are not."""
 IMPORTANCE_TITLE = "Frame importance"
 PRECISION_TITLE = "log10 precision"
 BIC_TITLE = "BIC"
@@ -391,6 +392,7 @@ class WorkbenchPage:
     def set_number(self, folder: str, label: str, value: float | str) -> None:
         """Type ``value`` into the number field ``label`` of GUI folder ``folder`` and press Enter."""
         field = self.field(folder, label)
+        self.page.wait_for_timeout(THROTTLE_MS)  # the previous message has gone out
         field.fill(str(value))
         self.page.wait_for_timeout(THROTTLE_MS)
         field.press("Enter")

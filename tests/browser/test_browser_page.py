@@ -54,7 +54,10 @@ def test_page_loads_connects_renders_and_shows_panels(tab: WorkbenchPage) -> Non
     tab.folder("Plots")
     importance = tab.plot(IMPORTANCE_TITLE)
     precision = tab.plot(PRECISION_TITLE)
-    assert importance["labels"] == ["t [s]", "robot", "dust_pan", "dust_1", "dust_2", "now"]
+    assert importance["labels"] == [
+        "t [s]", "robot", "dust_pan", "dust_1", "dust_2",
+        "dust_pan not seen", "dust_1 not seen", "dust_2 not seen", "now",  # shading, the time
+    ]
     assert precision["labels"][:3] == ["t [s]", "log10 precision", "threshold"]
     for plot in (importance, precision):
         assert plot["width"] > 200 and plot["height"] > 100
@@ -66,7 +69,7 @@ def test_page_loads_connects_renders_and_shows_panels(tab: WorkbenchPage) -> Non
     legend.scroll_into_view_if_needed()
     for name in ("robot", *FRAMES):
         assert legend.get_by_text(name, exact=True).is_visible()
-    assert "--" not in legend.inner_text()  # names only, no empty live values
+    # A live legend: the values under the cursor when hovering ("--" until then).
     assert page.locator(".u-title", has_text=PRECISION_TITLE).is_visible()
     assert not tab.console_errors, tab.console_errors
     assert not tab.page_errors, tab.page_errors

@@ -54,6 +54,7 @@ def sized_tab(request: Any, browser: Any, workbench_server: Any) -> Iterator[Wor
 def type_into(tab: WorkbenchPage, folder: str, label: str, text: str) -> Any:
     """Click the field, select what it holds, type ``text`` key by key and press Enter."""
     field = tab.field(folder, label)
+    tab.page.wait_for_timeout(THROTTLE_MS)  # the previous message has gone out
     field.click()
     field.press("Control+A")
     field.press_sequentially(text, delay=40)
