@@ -181,7 +181,7 @@ def test_the_workspace_is_in_view_reset_view_restores_it_and_hover_shows_values(
         panel = tab.folder("Playback").bounding_box()
         assert framed[:, 0].max() < panel["x"]
     # Orbit the camera with the mouse on an empty part of the canvas, then Reset view.
-    tab.mouse_drag((x + 0.6 * width, y + 0.08 * height), (x + 0.9 * width, y + 0.2 * height))
+    tab.mouse_drag((x + 0.85 * width, y + 0.05 * height), (x + 0.6 * width, y + 0.25 * height))
     wait_until(lambda: np.abs(_table_corners(tab) - framed).max() > 20, "the camera to move")
     tab.click("Playback", "Reset view")
     wait_until(lambda: np.abs(_table_corners(tab) - framed).max() < 2, "the camera to come back")
