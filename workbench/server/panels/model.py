@@ -63,6 +63,7 @@ class ModelPanel:
         gui, s = view.client.gui, view.session
         self.view = view
         self._drawn = Drawn()
+        self._selection = None  # the model selection drawn (the BIC plot starts hidden)
         settings = s.settings
         limits = input_limits(s)
         self.best_k: int | None = None
@@ -133,7 +134,8 @@ class ModelPanel:
             self.fit_info.content = fit_info(s)
             self._mark_stale()
         selection = s.model_selection
-        if self._drawn.changed("selection", id(selection)):
+        if selection is not self._selection:
+            self._selection = selection
             self._draw_bic(selection)
 
     # -- refit --------------------------------------------------------------------------------
