@@ -43,6 +43,11 @@ GUI_TIMEOUT = 60.0  # seconds from goto to the workbench's panels (~5 s here, sl
 STEP_TIMEOUT = 30.0  # seconds for one action to show on the page
 FIT_TIMEOUT = 90.0  # seconds for a refit / BIC (the server fits in a worker process it may spawn)
 ACTION_TIMEOUT = 60.0  # seconds Playwright may wait for an element to be ready (click, fill)
+THROTTLE_MS = 120
+"""Wait before typing and before Enter: the viser client sends at most one GUI message per 50 ms
+and keeps only the latest pending one, so a field's update sent within 50 ms of another message
+(the previous Enter, the form's "edited" mark, a later Enter) can be replaced and never reach the
+server. A person's actions are further apart; a script's are not."""
 IMPORTANCE_TITLE = "Frame importance"
 PRECISION_TITLE = "log10 precision"
 BIC_TITLE = "BIC"
@@ -377,15 +382,24 @@ class WorkbenchPage:
     def status(self) -> str:
         return self.status_line.inner_text().strip()
 
+    def field(self, folder: str, label: str) -> Any:
+        """The input of the field labelled ``label`` (a number or a typed text field, whose label
+        may carry an invalid mark) in GUI folder ``folder``."""
+        return self.folder(folder).locator(
+            f"xpath=.//label[starts-with(normalize-space(.), '{label}')]/../../..//input"
+        ).first
+
     def set_number(self, folder: str, label: str, value: float | str) -> None:
         """Type ``value`` into the number field ``label`` of GUI folder ``folder`` and press Enter."""
-        field = self.folder(folder).get_by_label(label, exact=True)
+        field = self.field(folder, label)
+        self.page.wait_for_timeout(THROTTLE_MS)  # the previous message has gone out
         field.fill(str(value))
+        self.page.wait_for_timeout(THROTTLE_MS)
         field.press("Enter")
 
     def number(self, folder: str, label: str) -> str:
         """What the number field ``label`` of ``folder`` shows."""
-        return self.folder(folder).get_by_label(label, exact=True).input_value()
+        return self.field(folder, label).input_value()
 
     def checkbox(self, folder: str, label: str) -> Any:
         return self.folder(folder).get_by_label(label, exact=True)

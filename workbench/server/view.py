@@ -29,6 +29,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from workbench.server import geometry
 from workbench.server.coalesce import CoalescingWorker
 from workbench.server.panels.confidence import ConfidencePanel
@@ -39,7 +41,7 @@ from workbench.server.panels.playback import PLAY_PERIOD, PlaybackPanel
 from workbench.server.panels.plots import PlotsPanel
 from workbench.server.panels.robot import RobotPanel
 from workbench.server.panels.teach import TeachPanel, default_save_path
-from workbench.server.scene import FADED_OPACITY, Scene
+from workbench.server.scene import FADED_OPACITY, Scene, camera_for
 from workbench.session import Session
 
 __all__ = ["FADED_OPACITY", "PLAY_PERIOD", "REFUSED", "ClientView", "bic_range_note"]
@@ -47,6 +49,8 @@ __all__ = ["FADED_OPACITY", "PLAY_PERIOD", "REFUSED", "ClientView", "bic_range_n
 log = logging.getLogger(__name__)
 
 REFUSED = "refused: "  # status line prefix of a refused action
+STATUS_WIDTH = 340  # px of the floating status panel
+REFERENCE_ASPECT = 1.1  # canvas width / height the initial camera frames the workspace for
 
 
 class ClientView:
@@ -98,20 +102,22 @@ class ClientView:
             self.scene = Scene(client.scene, session)
             for name, gizmo in self.scene.gizmos.items():
                 gizmo.on_update(self._gizmo_callback(name))
-            self.status = client.gui.add_markdown(f"**Status:** {self.status_message}")
+            self.status = self._add_status_bar(client.gui)
+            # The Frames controls sit above the plots they change, the gate right below them.
             self.playback = PlaybackPanel(self)
-            self.plots = PlotsPanel(self)
             self.frames = FramesPanel(self)
-            self.model = ModelPanel(self)
+            self.plots = PlotsPanel(self)
             self.confidence = ConfidencePanel(self)
+            self.model = ModelPanel(self)
             self.overlays = OverlaysPanel(self)
             self.teach = TeachPanel(self)
             self.robot = RobotPanel(self)
         self.panels = [
-            self.playback, self.plots, self.frames, self.model, self.confidence, self.overlays,
+            self.playback, self.frames, self.plots, self.confidence, self.model, self.overlays,
             self.teach, self.robot,
         ]
         self._unsubscribe = session.subscribe(self._on_session_event)
+        self._frame_camera_once()
         self.render()
 
     # ------------------------------------------------------------------------------------------
@@ -270,8 +276,58 @@ class ClientView:
         except ValueError as error:
             self.refuse(str(error))
 
+    def reset_camera(self) -> None:
+        """Put this client's camera back on the workspace (the "Reset view" button)."""
+        camera = getattr(self.client, "camera", None)
+        if camera is None:  # e.g. a ViserServer standing in for a client in scripts
+            return
+        look_at, position = np.array(camera_for(self.session.task), dtype=float)
+        aspect = float(getattr(camera, "aspect", REFERENCE_ASPECT) or REFERENCE_ASPECT)
+        # A narrower canvas sees less across: step back until the workspace fits its width.
+        position = look_at + (position - look_at) * max(1.0, REFERENCE_ASPECT / aspect)
+        camera.position = tuple(position)
+        camera.look_at = tuple(look_at)
+
+    def _frame_camera_once(self) -> None:
+        """Frame the workspace for this client's canvas when its size is first known and again
+        whenever it changes (a resized window, the control panel collapsed or expanded), so a
+        small window shows the whole table. Orbiting alone never re-frames."""
+        camera = getattr(self.client, "camera", None)
+        if camera is None or not hasattr(camera, "on_update"):
+            return
+        framed_size: list[tuple[int, int]] = []
+
+        def on_camera(_camera: Any) -> None:
+            if self._closed.is_set():
+                return
+            size = (int(camera.image_width), int(camera.image_height))
+            if framed_size and framed_size[0] == size:
+                return
+            framed_size[:] = [size]
+            self.reset_camera()
+
+        camera.on_update(on_camera)
+        try:
+            camera.aspect  # noqa: B018 -- raises until the client reported its canvas
+        except AssertionError:
+            return
+        on_camera(camera)
+
     # ------------------------------------------------------------------------------------------
     # status
+    def _add_status_bar(self, gui: Any) -> Any:
+        """The status line in its own small panel floating at the bottom left of the scene, so
+        it stays visible however far the control panel scrolls."""
+        add_panel = getattr(gui, "add_panel", None)
+        if add_panel is None:
+            return gui.add_markdown(f"**Status:** {self.status_message}")
+        self.status_panel = add_panel()
+        with self.status_panel.add_tab("Status"):
+            status = gui.add_markdown(f"**Status:** {self.status_message}")
+        self.status_panel.float(x=12, y=-12, width=STATUS_WIDTH)
+        self.status_panel.expand()  # the mobile bottom sheet starts panels collapsed
+        return status
+
     def set_status(self, message: str) -> None:
         self.status_message = message
         if not self._closed.is_set():
@@ -330,6 +386,10 @@ class ClientView:
                         self.scene.draw_tool(s.output_at())
                     self._draw_fading(force)
                     drawn["time"] = time_key
+                comparison_key = (output_key, v.threshold, self.overlays.show_reference.value)
+                if force or drawn.get("comparison") != comparison_key:
+                    self.scene.draw_comparison(s, bool(self.overlays.show_reference.value))
+                    drawn["comparison"] = comparison_key
                 for panel in self.panels:
                     panel.draw(self, force)
                 self.render_count += 1
