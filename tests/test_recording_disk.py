@@ -137,3 +137,21 @@ def test_the_workbench_tells_the_user_and_keeps_serving(small_disk):
     assert out["pose"] == pytest.approx([0.60, 0.29])
     assert out["notified"] and "recording stopped: disk full" in out["status"]
     assert not _problems(out["records"])
+
+
+@pytest.mark.parametrize(
+    "error, message",
+    [
+        (OSError(28, "No space left on device"), "recording stopped: disk full"),
+        (OSError(30, "Read-only file system"), "recording stopped: the sessions folder is not writable"),
+        (PermissionError(13, "Permission denied"),
+         "recording stopped: the sessions folder is not writable"),
+        (OSError(27, "File too large"), "recording stopped: file size limit reached"),
+    ],
+)
+def test_what_the_user_is_told_for_each_kind_of_disk_trouble(error, message, tmp_path):
+    """(A read-only folder cannot be made here: root ignores permissions and a tmpfs with open
+    files cannot be remounted read-only; the message for it is checked from its errno.)"""
+    from workbench.recording.recorder import failure_message
+
+    assert failure_message(error, tmp_path) == message

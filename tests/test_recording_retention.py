@@ -44,7 +44,7 @@ def sessions(tmp_path, session) -> tuple[Path, list[Path]]:
         recording.stop_recording(folder)
         folders.append(folder)
         time.sleep(0.01)  # distinct start times
-    return root, sorted(folders)
+    return root, folders  # oldest first (names within one second are not in time order)
 
 
 def test_older_than_removes_exactly_the_sessions_started_before(sessions):
@@ -55,7 +55,7 @@ def test_older_than_removes_exactly_the_sessions_started_before(sessions):
     result = recording.prune(root, older_than=age, now=now)
     assert [e.info.path for e in result.removed] == [folders[0]]
     assert [e.info.path for e in result.kept] == folders[1:]
-    assert sorted(p for p in root.iterdir()) == folders[1:]
+    assert sorted(root.iterdir()) == sorted(folders[1:])
 
 
 def test_keep_size_removes_the_oldest_until_the_rest_fits(sessions):
@@ -64,7 +64,7 @@ def test_keep_size_removes_the_oldest_until_the_rest_fits(sessions):
     result = recording.prune(root, keep_size=keep)
     assert [e.info.path for e in result.removed] == [folders[0]]
     assert result.removed[0].size == _size(folders[0]) or not folders[0].exists()
-    assert sorted(root.iterdir()) == folders[1:]
+    assert sorted(root.iterdir()) == sorted(folders[1:])
     result = recording.prune(root, keep_size=keep - 1)  # one byte less: the older one goes too
     assert [e.info.path for e in result.removed] == [folders[1]]
     assert sorted(root.iterdir()) == folders[2:]
@@ -74,7 +74,7 @@ def test_dry_run_removes_nothing(sessions):
     root, folders = sessions
     result = recording.prune(root, keep_size=0, dry_run=True)
     assert [e.info.path for e in result.removed] == folders
-    assert sorted(root.iterdir()) == folders
+    assert sorted(root.iterdir()) == sorted(folders)
 
 
 def test_the_session_being_recorded_is_never_removed(sessions, session):

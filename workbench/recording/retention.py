@@ -108,7 +108,7 @@ def prune(
     now = _time.time() if now is None else now
     result = PruneResult()
     candidates: list[Entry] = []
-    for info in list_sessions(sessions_dir):
+    for info in sorted(list_sessions(sessions_dir), key=_age_order):
         size = folder_size(info.path)
         if info.error is not None:
             result.left_alone.append(Entry(info, size, f"unreadable, left alone: {info.error}"))
@@ -132,8 +132,13 @@ def prune(
         total -= entry.size
         result.removed.append(Entry(entry.info, entry.size, reason))
     result.kept.extend(Entry(e.info, e.size, "kept") for e in survivors)
-    result.kept.sort(key=lambda e: e.info.path.name)
+    result.kept.sort(key=lambda e: _age_order(e.info))
     return result
+
+
+def _age_order(info: SessionInfo) -> tuple:
+    """Oldest first by the recorded start time (folder names share a second), then by name."""
+    return (info.start is None, info.start.timestamp() if info.start else 0.0, info.path.name)
 
 
 def _size_text(n: int) -> str:
