@@ -30,6 +30,8 @@ MAX_BACKLOG = 256
 SETTLE_DELAY = 0.3
 """Seconds without a new event after which the logger writes the full outputs it skipped during a
 drag (see :mod:`workbench.recording.rerun_log`)."""
+STUCK_AFTER = 15.0
+"""Seconds an event waits for a full queue before the rerun side counts as stuck (and stops)."""
 _SETTLE = object()
 """Queue marker: log the skipped full outputs now (:meth:`Recorder.wait`)."""
 
@@ -209,17 +211,21 @@ class Recorder:
             except Exception as error:  # keep recording events; report at close
                 self._rrd_failed(error)
         elif not self._put(snap):
-            self._rrd_failed(RuntimeError("the rerun logger thread stopped; session.rrd ends here"))
+            self._rrd_failed(RuntimeError("the rerun logger stopped or is stuck; session.rrd ends "
+                                          "here"))
 
     def _put(self, item: Snapshot | object | None) -> bool:
-        """Queue ``item`` for the worker; False (not queued) if the worker thread is gone."""
+        """Queue ``item`` for the worker; False (not queued) if the worker thread is gone or has
+        not taken anything for :data:`STUCK_AFTER` seconds (a rerun writer hung on a broken
+        disk must not freeze the session)."""
         assert self._queue is not None and self._worker is not None
+        deadline = _time.monotonic() + STUCK_AFTER
         while True:
             try:
                 self._queue.put(item, timeout=0.5)
                 return True
             except queue.Full:
-                if not self._worker.is_alive():
+                if not self._worker.is_alive() or _time.monotonic() > deadline:
                     return False
 
     def _work(self) -> None:
@@ -268,8 +274,10 @@ class Recorder:
         if self._error is None and not self._put(_SETTLE):
             return
         done = self._queue.all_tasks_done
+        deadline = _time.monotonic() + 4 * STUCK_AFTER  # a stuck writer must not hang the caller
         with done:
-            while self._queue.unfinished_tasks and self._worker.is_alive():
+            while (self._queue.unfinished_tasks and self._worker.is_alive()
+                   and _time.monotonic() < deadline):
                 done.wait(timeout=0.5)
 
     @property
@@ -283,10 +291,14 @@ class Recorder:
                 return
             self._closed = True
         self._unsubscribe()
+        stuck = False
         if self._worker is not None:
             if self._put(None):
-                self._worker.join()
-        if self.logger is not None:
+                self._worker.join(timeout=STUCK_AFTER)
+            stuck = self._worker.is_alive()
+            if stuck:
+                self._rrd_failed(RuntimeError("the rerun logger is stuck; session.rrd ends here"))
+        if self.logger is not None and not stuck:
             try:
                 if self._error is None:
                     self.logger.close()
