@@ -44,7 +44,7 @@ def sessions(tmp_path, session) -> tuple[Path, list[Path]]:
         recording.stop_recording(folder)
         folders.append(folder)
         time.sleep(0.01)  # distinct start times
-    return root, sorted(folders, key=_started)  # oldest first (names resolve to the second)
+    return root, folders  # oldest first (names within one second are not in time order)
 
 
 def test_older_than_removes_exactly_the_sessions_started_before(sessions):
@@ -67,7 +67,7 @@ def test_keep_size_removes_the_oldest_until_the_rest_fits(sessions):
     assert sorted(root.iterdir()) == sorted(folders[1:])
     result = recording.prune(root, keep_size=keep - 1)  # one byte less: the older one goes too
     assert [e.info.path for e in result.removed] == [folders[1]]
-    assert sorted(root.iterdir()) == sorted(folders[2:])
+    assert sorted(root.iterdir()) == folders[2:]
 
 
 def test_dry_run_removes_nothing(sessions):
