@@ -115,7 +115,8 @@ def em_iteration_seconds(model: TPGMM, demos: list[Demonstration], repeat: int) 
     model._check_params()
     training = TrainingSet.from_demos(demos)
     marginal = frame_marginals(training, model.reg)
-    params = model._initialise(training, marginal)
+    priors, means, covs, _ = model._initialise(training, marginal)
+    params = priors, means, covs
     return best_of(lambda: model._m_step(training, model._e_step(training, *params)[0], marginal), repeat)
 
 
