@@ -15,6 +15,15 @@ def points_per_chunk(n_components: int, n_frames: int, dim: int) -> int:
     return max(MIN_POINTS, CHUNK_BYTES // per_point)
 
 
+# Bytes of the M-step's per-chunk temporaries (two (K, n, d) arrays), small enough for the cache.
+STATISTICS_CHUNK_BYTES = 2**20
+
+
+def statistics_points_per_chunk(n_components: int, dim: int) -> int:
+    """Points per chunk of the M-step's weighted statistics (``evidence.weighted_frame_statistics``)."""
+    return max(MIN_POINTS, STATISTICS_CHUNK_BYTES // (2 * 8 * n_components * dim))
+
+
 def chunk_slices(n_points: int, size: int) -> Iterator[slice]:
     """Consecutive slices of at most ``size`` points covering ``0..n_points - 1``."""
     for start in range(0, n_points, size):

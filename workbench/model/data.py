@@ -91,13 +91,18 @@ def constant_runs(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _check_invertible(A: np.ndarray, available: np.ndarray, what: str) -> None:
-    """Raise if an observed frame's ``A`` is singular; checks the first step of each run of equal
-    frames only, for speed."""
+    """Raise if an observed frame's ``A`` has a condition number (``np.linalg.cond``) above
+    ``_MAX_CONDITION``; checks the first step of each run of equal frames only, for speed."""
     T, P, d, _ = A.shape
     # frames are piecewise constant in time: check the first step of each run of equal frames
     keys = np.where(available[..., None, None], A, np.eye(d)).reshape(T, -1)
     steps, _ = constant_runs(keys)
-    cond = np.linalg.cond(np.where(available[steps, :, None, None], A[steps], np.eye(d)))
+    frames = keys[steps].reshape(-1, P, d, d)
+    candidate = _condition_bound(frames) > _MAX_CONDITION
+    if not candidate.any():
+        return
+    cond = np.full(candidate.shape, 1.0)
+    cond[candidate] = np.linalg.cond(frames[candidate])
     bad = ~np.isfinite(cond) | (cond > _MAX_CONDITION)
     if bad.any():
         run, j = np.argwhere(bad)[0]
@@ -106,6 +111,24 @@ def _check_invertible(A: np.ndarray, available: np.ndarray, what: str) -> None:
             f"{what}: A is singular (condition number {cond[run, j]:.3g}) at step {n}, frame {j}; "
             "a frame's A must be invertible (e.g. a rotation or a scaled reflection)"
         )
+
+
+def _condition_bound(A: np.ndarray) -> np.ndarray:
+    """An upper bound of ``np.linalg.cond(A)`` of frames ``(..., d, d)`` from ``det`` and the
+    Frobenius norm alone (inf where singular): ``sigma_max <= |A|_F`` and
+    ``sigma_min >= |det A| ((d - 1) / |A|_F^2)^((d - 1) / 2)`` (Guggenheimer, Edelman and Johnson,
+    1995). One batched LU instead of an SVD per frame; only frames above the threshold get an SVD.
+    """
+    d = A.shape[-1]
+    sign, logabsdet = np.linalg.slogdet(A)
+    squared_norm = np.einsum("...ij,...ij->...", A, A)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_bound = (
+            0.5 * np.log(squared_norm)
+            + 0.5 * (d - 1) * np.log(squared_norm / max(d - 1, 1))
+            - logabsdet
+        )
+        return np.where(sign != 0, np.exp(np.minimum(log_bound, 700.0)), np.inf)
 
 
 @dataclass(frozen=True, init=False)

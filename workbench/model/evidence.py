@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from workbench.model.chunks import chunk_slices, statistics_points_per_chunk
+
 if TYPE_CHECKING:
     from workbench.model.tpgmm import TrainingSet
 
@@ -72,6 +74,7 @@ def weighted_frame_statistics(
     reg: np.ndarray | float,
     min_evidence: float,
     ddof: float = 0.0,
+    mask: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per frame and component weighted mean and covariance of the local points (eq 4), widened
     where the evidence is low ("no evidence, no say").
@@ -83,30 +86,50 @@ def weighted_frame_statistics(
     that a component saw at no or few points has (almost) no say in the products, the importance
     and the reproduction. The scatter is summed around each component's own mean (no cancellation).
 
+    Two passes over chunks of points (``workbench.model.chunks``), per frame: the weighted sums
+    (one GEMM per chunk), then the scatter around the means (one stacked matmul over the
+    components per chunk). Cost is linear in N and the temporaries do not grow with it.
+
     Parameters
     ----------
-    weights : (N, P, K) array, ``gamma_{n,i}`` for ``n in W_j``, else 0
+    weights : (N, P, K) array, ``gamma_{n,i}`` for ``n in W_j``, else 0; or, with ``mask``, the
+        ``(N, K)`` responsibilities ``gamma_{n,i}`` shared by every frame
     training : TrainingSet (its centred local points)
     scale : (P, d, d) array, ``Psi_j`` (``FramePrior.scale``)
     reg : float or (P, d) array, added to the diagonal of every covariance
     min_evidence : float >= d + 1, the evidence from which eq 4 is used unchanged
     ddof : 0 for the M-step, 1 for the initialisation (sample covariance, as pbdlib)
+    mask : (N, P) bool array, optional, ``n in W_j``: frame ``j``'s weights are
+        ``weights * mask[:, j]`` (no ``(N, P, K)`` array is formed)
 
     Returns
     -------
     means : (P, K, d) array;  covariances : (P, K, d, d) array;  evidence : (P, K) array, ``n_ij``
     """
     centred = training.centred  # (P, N, d)
-    n_frames, _, d = centred.shape
-    by_frame = np.ascontiguousarray(weights.transpose(1, 2, 0))  # (P, K, N)
-    total = by_frame.sum(-1)
+    n_frames, n_points, d = centred.shape
+    k = weights.shape[-1]
+    if mask is None:
+        def frame_weights(j: int, part: slice) -> np.ndarray:
+            return weights[part, j]
+    else:
+        def frame_weights(j: int, part: slice) -> np.ndarray:
+            return weights[part] * mask[part, j, None]
+    parts = list(chunk_slices(n_points, statistics_points_per_chunk(k, d)))
     tiny = np.finfo(float).tiny
-    centred_mean = (by_frame @ centred) / np.maximum(total, tiny)[..., None]  # (P, K, d)
-    scatter = np.empty((*total.shape, d, d))
-    by_coordinate = training.centred_by_coordinate  # (P, d, N): the matmuls below run on rows
-    for i in range(total.shape[1]):  # a weighted matmul per component: memory stays (P, d, N)
-        diff = by_coordinate - centred_mean[:, i, :, None]
-        scatter[:, i] = (diff * by_frame[:, i, None, :]) @ np.swapaxes(diff, 1, 2)
+    total = np.zeros((n_frames, k))
+    centred_mean = np.zeros((n_frames, k, d))
+    scatter = np.zeros((n_frames, k, d, d))
+    for j in range(n_frames):
+        for part in parts:
+            w = frame_weights(j, part)  # (n, K)
+            total[j] += w.sum(0)
+            centred_mean[j] += w.T @ centred[j, part]
+        centred_mean[j] /= np.maximum(total[j], tiny)[:, None]
+        for part in parts:
+            diff = centred[j, part] - centred_mean[j, :, None, :]  # (K, n, d)
+            weighted = diff * frame_weights(j, part).T[:, :, None]
+            scatter[j] += np.swapaxes(weighted, 1, 2) @ diff
     cov = scatter / np.maximum(total - ddof, tiny)[..., None, None]
     widen = np.maximum(min_evidence / np.maximum(total, min_evidence * EVIDENCE_FLOOR) - 1.0, 0.0)
     reg_diag = np.broadcast_to(np.asarray(reg, dtype=float), (n_frames, d))

@@ -304,10 +304,9 @@ class TPGMM(Regression):
         counts = member.sum(0).astype(float)
         if counts.sum() == 0:
             raise ValueError("all time stamps are equal; the time-based initialisation needs a time range")
-        weights = member[:, None, :] * training.available[:, :, None]
         means, covs, evidence = weighted_frame_statistics(
-            weights.astype(float), training, prior.scale, self._reg_diagonal(prior),
-            self._min_evidence(training.data.shape[1]), ddof=1.0,
+            member.astype(float), training, prior.scale, self._reg_diagonal(prior),
+            self._min_evidence(training.data.shape[1]), ddof=1.0, mask=training.available,
         )
         return counts / counts.sum(), means, covs, evidence
 
@@ -355,10 +354,9 @@ class TPGMM(Regression):
     def _m_step(self, training: TrainingSet, gamma: np.ndarray, prior: FramePrior) -> tuple[np.ndarray, ...]:
         """Eq 4: priors over all points, frame statistics over ``W_j`` only (widened where the
         evidence is low). Returns priors, means, covariances and the evidence ``(P, K)``."""
-        weights = gamma[:, None, :] * training.available[:, :, None]
         means, covs, evidence = weighted_frame_statistics(
-            weights, training, prior.scale, self._reg_diagonal(prior),
-            self._min_evidence(training.data.shape[1]),
+            gamma, training, prior.scale, self._reg_diagonal(prior),
+            self._min_evidence(training.data.shape[1]), mask=training.available,
         )
         return gamma.sum(0) / training.n_points, means, covs, evidence
 
