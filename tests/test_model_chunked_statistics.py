@@ -17,6 +17,7 @@ from workbench.model import TPGMM, Demonstration, reference
 from workbench.model import chunks as chunks_module
 from workbench.model.data import _MAX_CONDITION
 from workbench.model.evidence import frame_marginals, weighted_frame_statistics
+from workbench.model.products import FrameGroups
 from workbench.model.tpgmm import TrainingSet
 
 
@@ -111,3 +112,29 @@ def test_a_well_conditioned_frame_of_any_scale_is_accepted(scale):
         assert np.linalg.cond(frame) <= _MAX_CONDITION
         data, A, b = _frames_with(frame)
         Demonstration(data, A, b)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_training_groups_hold_the_inverses_of_the_masked_frames(seed, monkeypatch):
+    """``inverses_of_frames`` (chunks of 7 steps) against ``from_frames``, and the centred local
+    points of the observed steps against ``solve(A, xi - b)`` minus their mean."""
+    monkeypatch.setattr(chunks_module, "CHUNK_BYTES", 1)
+    monkeypatch.setattr(chunks_module, "MIN_POINTS", 7)
+    demos = tracked_demos(seed)
+    data, A, b, available = stacked(demos)
+    hidden = ~available
+    A[hidden] = 1e3 * np.random.default_rng(seed).normal(size=(hidden.sum(), *A.shape[2:]))
+    b[hidden] = 7.0  # what an unobserved frame holds must not matter
+    full = FrameGroups.from_frames(A, b, available)
+    light = FrameGroups.inverses_of_frames(A, b, available)
+    assert light.A is None and light.n_groups == full.n_groups < len(data)
+    np.testing.assert_array_equal(light.index, full.index)
+    np.testing.assert_array_equal(light.available, full.available)
+    np.testing.assert_allclose(light.extended_inverse, full.extended_inverse, rtol=0, atol=1e-12)
+    training = TrainingSet.from_demos(demos)
+    local = np.concatenate([demo.local() for demo in demos])  # (N, P, d)
+    for j in range(N_FRAMES):
+        centre = local[available[:, j], j].mean(0)
+        np.testing.assert_allclose(training.centre[j], centre, rtol=0, atol=1e-12)
+        seen = available[:, j]  # unobserved steps read the identity frame; EM never uses them
+        np.testing.assert_allclose(training.centred[j, seen], local[seen, j] - centre, rtol=0, atol=1e-12)

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from workbench.model.chunks import chunk_slices, statistics_points_per_chunk
+from workbench.model.chunks import chunk_slices, points_per_chunk, statistics_points_per_chunk
 
 if TYPE_CHECKING:
     from workbench.model.tpgmm import TrainingSet
@@ -42,16 +42,20 @@ def frame_marginals(training: TrainingSet, reg: float) -> FramePrior:
     counts = np.maximum(weights.sum(1), 1.0)
     d = training.data.shape[1]
     centred = training.centred
-    marginal = (centred * weights[..., None]).transpose(0, 2, 1) @ centred / counts[:, None, None]
+    marginal = np.stack(
+        [(centred[j] * weights[j, :, None]).T @ centred[j] for j in range(len(weights))]
+    ) / counts[:, None, None]
 
     data_centred = training.data - training.data.mean(0)
     data_cov = data_centred.T @ data_centred / training.n_points  # (d, d), global coordinates
     groups = training.groups
-    steps = np.bincount(groups.index, minlength=groups.A.shape[0]).astype(float)
+    steps = np.bincount(groups.index, minlength=groups.n_groups).astype(float)
     per_group = steps[:, None] * groups.available  # (U, P): observed steps of each group
     inverse = groups.inverse_A()
-    mapped = inverse @ data_cov @ np.swapaxes(inverse, -1, -2)  # (U, P, d, d)
-    seen = np.einsum("up,upde->pde", per_group, mapped)
+    seen = np.zeros((len(weights), d, d))
+    for part in chunk_slices(groups.n_groups, points_per_chunk(1, len(weights), d)):
+        mapped = inverse[part] @ data_cov @ np.swapaxes(inverse[part], -1, -2)  # (U_c, P, d, d)
+        seen += np.einsum("up,upde->pde", per_group[part], mapped)
     scale = marginal + seen / counts[:, None, None]
     return FramePrior(training.centre, marginal + reg * np.eye(d), scale)
 

@@ -42,14 +42,15 @@ class FrameGroups:
 
     Attributes
     ----------
-    A : (U, P, d, d) array; unobserved frames are replaced by the identity
-    b : (U, P, d) array; unobserved frames are replaced by 0
+    A : (U, P, d, d) array; unobserved frames are replaced by the identity (None in groups made by
+        ``inverses_of_frames``, which keep only ``extended_inverse``)
+    b : (U, P, d) array; unobserved frames are replaced by 0 (None likewise)
     available : (U, P) bool array
     index : (N,) int array, the group of each step (non-decreasing, runs are consecutive)
     """
 
-    A: np.ndarray
-    b: np.ndarray
+    A: np.ndarray | None
+    b: np.ndarray | None
     available: np.ndarray
     index: np.ndarray
 
@@ -64,14 +65,31 @@ class FrameGroups:
             return cls(A, b, np.ascontiguousarray(available), index)
         return cls(A[first], b[first], available[first], index)
 
+    @classmethod
+    def inverses_of_frames(cls, A: np.ndarray, b: np.ndarray, available: np.ndarray) -> FrameGroups:
+        """The groups of ``from_frames`` holding only ``extended_inverse`` (what EM reads), built
+        in chunks of steps: no masked copy of ``A (N, P, d, d)`` is formed or kept."""
+        n, p, d, _ = A.shape
+        first, index = _masked_runs(A, b, available)
+        extended = np.empty((p, first.size, d + 1, d))
+        for part in chunk_slices(first.size, points_per_chunk(1, p, d)):
+            steps = first[part]
+            seen = available[steps]
+            masked_A = np.where(seen[..., None, None], A[steps], np.eye(d))
+            masked_b = np.where(seen[..., None], b[steps], 0.0)
+            extended[:, part] = _extended_inverse(masked_A, masked_b)
+        groups = cls(None, None, np.ascontiguousarray(available[first]), index)
+        groups.__dict__["extended_inverse"] = extended  # the cached_property's value
+        return groups
+
     @property
     def n_groups(self) -> int:
-        return self.A.shape[0]
+        return self.available.shape[0]
 
     def local(self, data: np.ndarray) -> np.ndarray:
         """``A^-1 (xi - b)`` for each step and frame: ``data (N, d)`` -> ``(N, P, d)``."""
         n_steps = len(self.index)
-        n_frames, dim = self.A.shape[1], data.shape[1]
+        n_frames, dim = self.available.shape[1], data.shape[1]
         out = np.empty((n_steps, n_frames, dim))
         for part in chunk_slices(n_steps, points_per_chunk(1, n_frames, dim)):
             group = self.index[part]
@@ -95,15 +113,22 @@ class FrameGroups:
         n_groups, n_frames, d, _ = self.A.shape
         extended = np.empty((n_frames, n_groups, d + 1, d))
         for part in chunk_slices(n_groups, points_per_chunk(1, n_frames, d)):
-            inverse = _inverse_frames(self.A[part])
-            offset = (inverse @ self.b[part][..., None])[..., 0]
-            extended[:, part, :d] = np.swapaxes(inverse, -1, -2).transpose(1, 0, 2, 3)
-            extended[:, part, d] = offset.transpose(1, 0, 2)
+            extended[:, part] = _extended_inverse(self.A[part], self.b[part])
         return extended
 
     def group_span(self, start: int, stop: int) -> tuple[int, int]:
         """The groups ``[first, last)`` of the steps ``start..stop - 1``."""
         return int(self.index[start]), int(self.index[stop - 1]) + 1
+
+
+def _extended_inverse(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``[A^-T; (A^-1 b)^T]`` of masked frames ``A (U, P, d, d)``, ``b (U, P, d)``: ``(P, U, d + 1, d)``."""
+    d = A.shape[-1]
+    inverse = _inverse_frames(A)
+    extended = np.empty((A.shape[1], A.shape[0], d + 1, d))
+    extended[:, :, :d] = np.swapaxes(inverse, -1, -2).transpose(1, 0, 2, 3)
+    extended[:, :, d] = (inverse @ b[..., None])[..., 0].transpose(1, 0, 2)
+    return extended
 
 
 def _inverse_frames(A: np.ndarray) -> np.ndarray:
@@ -114,6 +139,22 @@ def _inverse_frames(A: np.ndarray) -> np.ndarray:
     inverse = np.broadcast_to(eye, A.shape).copy()
     inverse[moving] = np.linalg.inv(A[moving])
     return inverse
+
+
+def _masked_runs(
+    A: np.ndarray, b: np.ndarray, available: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``_runs`` of the masked frames (unobserved ones read as the identity and 0), computed from
+    the unmasked ``A``, ``b`` in chunks of steps: two steps are equal when they see the same
+    frames and those frames are equal."""
+    n, p, d, _ = A.shape
+    change = np.ones(n, dtype=bool)
+    for part in chunk_slices(n - 1, points_per_chunk(1, p, d)):
+        now, before = slice(part.start + 1, part.stop + 1), part
+        differs = (A[now] != A[before]).any(axis=(2, 3)) | (b[now] != b[before]).any(axis=2)
+        seen = available[now]
+        change[now] = (seen != available[before]).any(axis=1) | (differs & seen).any(axis=1)
+    return np.flatnonzero(change), np.cumsum(change) - 1
 
 
 def _runs(A: np.ndarray, b: np.ndarray, available: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

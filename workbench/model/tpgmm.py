@@ -5,7 +5,6 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
@@ -33,45 +32,37 @@ _LOG_TINY = float(np.log(np.finfo(float).tiny))
 class TrainingSet:
     """Stacked demonstrations and what EM needs of them, computed once per fit.
 
+    Only what the E- and M-steps read is kept: the per-step inverses of the frames (in
+    ``groups``, whose ``A`` and ``b`` are not kept) and the centred local points.
+
     Attributes
     ----------
     data : (N, d) array
     available : (N, P) bool array, the paper's ``V_n`` (and, by columns, ``W_j``)
-    groups : FrameGroups of the N steps
-    local : (N, P, d) array, ``A_{n,j}^-1 (xi_n - b_{n,j})``
+    groups : FrameGroups of the N steps (``FrameGroups.inverses_of_frames``)
     centre : (P, d) array, mean of the observed local points of each frame
-    centred : (P, N, d) array, ``local - centre`` (centring keeps the second moments free of
-        cancellation far from the origin)
+    centred : (P, N, d) array, ``A_{n,j}^-1 (xi_n - b_{n,j}) - centre_j`` (centring keeps the
+        second moments free of cancellation far from the origin)
     """
 
     data: np.ndarray
     available: np.ndarray
     groups: FrameGroups
-    local: np.ndarray
     centre: np.ndarray
     centred: np.ndarray
 
     @classmethod
     def from_demos(cls, demos: Sequence[Demonstration] | Demonstration) -> TrainingSet:
         data, A, b, available = stack(demos)
-        groups = FrameGroups.from_frames(A, b, available)
-        local = groups.local(data)
-        weights = available.astype(float)
-        counts = np.maximum(weights.sum(0), 1.0)
-        centre = np.einsum("np,npd->pd", weights, local) / counts[:, None]
-        centred = np.ascontiguousarray((local - centre).transpose(1, 0, 2))
-        return cls(data, available, groups, local, centre, centred)
-
-    @cached_property
-    def centred_outer(self) -> np.ndarray:
-        """``(P, N, d * d)`` outer products of ``centred`` (for the expanded quadratic forms)."""
-        c = self.centred
-        return (c[..., :, None] * c[..., None, :]).reshape(*c.shape[:2], -1)
-
-    @cached_property
-    def centred_by_coordinate(self) -> np.ndarray:
-        """``(P, d, N)`` contiguous transpose of ``centred`` (for the M-step's weighted matmuls)."""
-        return np.ascontiguousarray(self.centred.transpose(0, 2, 1))
+        groups = FrameGroups.inverses_of_frames(A, b, available)
+        del A, b  # the stacked frames are not needed past their inverses
+        centred = np.ascontiguousarray(groups.local(data).transpose(1, 0, 2))  # (P, N, d)
+        counts = np.maximum(available.sum(0), 1).astype(float)
+        centre = np.stack(
+            [available[:, j].astype(float) @ centred[j] for j in range(centred.shape[0])]
+        ) / counts[:, None]
+        centred -= centre[:, None, :]
+        return cls(data, available, groups, centre, centred)
 
     @property
     def n_points(self) -> int:
@@ -334,9 +325,10 @@ class TPGMM(Regression):
         constant = (centred_means * weighted_means).sum(-1)[:, None, :] + logdet[:, None, :] + d * LOG_2PI
         seen = training.available.astype(float)
         for part in chunks:
+            centred = training.centred[:, part]  # (P, n, d)
+            outer = (centred[..., :, None] * centred[..., None, :]).reshape(*centred.shape[:2], -1)
             quad = (
-                training.centred_outer[:, part] @ flat_precision
-                - 2.0 * training.centred[:, part] @ np.swapaxes(weighted_means, 1, 2)
+                outer @ flat_precision - 2.0 * centred @ np.swapaxes(weighted_means, 1, 2)
             )  # (P, n, K)
             per_frame = -0.5 * (quad + constant)
             out[part] = (seen[part].T[:, :, None] * per_frame).sum(0)
