@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from workbench.model.chunks import chunk_slices, points_per_chunk, statistics_points_per_chunk
+
 if TYPE_CHECKING:
     from workbench.model.tpgmm import TrainingSet
 
@@ -40,16 +42,20 @@ def frame_marginals(training: TrainingSet, reg: float) -> FramePrior:
     counts = np.maximum(weights.sum(1), 1.0)
     d = training.data.shape[1]
     centred = training.centred
-    marginal = (centred * weights[..., None]).transpose(0, 2, 1) @ centred / counts[:, None, None]
+    marginal = np.stack(
+        [(centred[j] * weights[j, :, None]).T @ centred[j] for j in range(len(weights))]
+    ) / counts[:, None, None]
 
     data_centred = training.data - training.data.mean(0)
     data_cov = data_centred.T @ data_centred / training.n_points  # (d, d), global coordinates
     groups = training.groups
-    steps = np.bincount(groups.index, minlength=groups.A.shape[0]).astype(float)
+    steps = np.bincount(groups.index, minlength=groups.n_groups).astype(float)
     per_group = steps[:, None] * groups.available  # (U, P): observed steps of each group
     inverse = groups.inverse_A()
-    mapped = inverse @ data_cov @ np.swapaxes(inverse, -1, -2)  # (U, P, d, d)
-    seen = np.einsum("up,upde->pde", per_group, mapped)
+    seen = np.zeros((len(weights), d, d))
+    for part in chunk_slices(groups.n_groups, points_per_chunk(1, len(weights), d)):
+        mapped = inverse[part] @ data_cov @ np.swapaxes(inverse[part], -1, -2)  # (U_c, P, d, d)
+        seen += np.einsum("up,upde->pde", per_group[part], mapped)
     scale = marginal + seen / counts[:, None, None]
     return FramePrior(training.centre, marginal + reg * np.eye(d), scale)
 
@@ -72,6 +78,7 @@ def weighted_frame_statistics(
     reg: np.ndarray | float,
     min_evidence: float,
     ddof: float = 0.0,
+    mask: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per frame and component weighted mean and covariance of the local points (eq 4), widened
     where the evidence is low ("no evidence, no say").
@@ -83,30 +90,50 @@ def weighted_frame_statistics(
     that a component saw at no or few points has (almost) no say in the products, the importance
     and the reproduction. The scatter is summed around each component's own mean (no cancellation).
 
+    Two passes over chunks of points (``workbench.model.chunks``), per frame: the weighted sums
+    (one GEMM per chunk), then the scatter around the means (one stacked matmul over the
+    components per chunk). Cost is linear in N and the temporaries do not grow with it.
+
     Parameters
     ----------
-    weights : (N, P, K) array, ``gamma_{n,i}`` for ``n in W_j``, else 0
+    weights : (N, P, K) array, ``gamma_{n,i}`` for ``n in W_j``, else 0; or, with ``mask``, the
+        ``(N, K)`` responsibilities ``gamma_{n,i}`` shared by every frame
     training : TrainingSet (its centred local points)
     scale : (P, d, d) array, ``Psi_j`` (``FramePrior.scale``)
     reg : float or (P, d) array, added to the diagonal of every covariance
     min_evidence : float >= d + 1, the evidence from which eq 4 is used unchanged
     ddof : 0 for the M-step, 1 for the initialisation (sample covariance, as pbdlib)
+    mask : (N, P) bool array, optional, ``n in W_j``: frame ``j``'s weights are
+        ``weights * mask[:, j]`` (no ``(N, P, K)`` array is formed)
 
     Returns
     -------
     means : (P, K, d) array;  covariances : (P, K, d, d) array;  evidence : (P, K) array, ``n_ij``
     """
     centred = training.centred  # (P, N, d)
-    n_frames, _, d = centred.shape
-    by_frame = np.ascontiguousarray(weights.transpose(1, 2, 0))  # (P, K, N)
-    total = by_frame.sum(-1)
+    n_frames, n_points, d = centred.shape
+    k = weights.shape[-1]
+    if mask is None:
+        def frame_weights(j: int, part: slice) -> np.ndarray:
+            return weights[part, j]
+    else:
+        def frame_weights(j: int, part: slice) -> np.ndarray:
+            return weights[part] * mask[part, j, None]
+    parts = list(chunk_slices(n_points, statistics_points_per_chunk(k, d)))
     tiny = np.finfo(float).tiny
-    centred_mean = (by_frame @ centred) / np.maximum(total, tiny)[..., None]  # (P, K, d)
-    scatter = np.empty((*total.shape, d, d))
-    by_coordinate = training.centred_by_coordinate  # (P, d, N): the matmuls below run on rows
-    for i in range(total.shape[1]):  # a weighted matmul per component: memory stays (P, d, N)
-        diff = by_coordinate - centred_mean[:, i, :, None]
-        scatter[:, i] = (diff * by_frame[:, i, None, :]) @ np.swapaxes(diff, 1, 2)
+    total = np.zeros((n_frames, k))
+    centred_mean = np.zeros((n_frames, k, d))
+    scatter = np.zeros((n_frames, k, d, d))
+    for j in range(n_frames):
+        for part in parts:
+            w = frame_weights(j, part)  # (n, K)
+            total[j] += w.sum(0)
+            centred_mean[j] += w.T @ centred[j, part]
+        centred_mean[j] /= np.maximum(total[j], tiny)[:, None]
+        for part in parts:
+            diff = centred[j, part] - centred_mean[j, :, None, :]  # (K, n, d)
+            weighted = diff * frame_weights(j, part).T[:, :, None]
+            scatter[j] += np.swapaxes(weighted, 1, 2) @ diff
     cov = scatter / np.maximum(total - ddof, tiny)[..., None, None]
     widen = np.maximum(min_evidence / np.maximum(total, min_evidence * EVIDENCE_FLOOR) - 1.0, 0.0)
     reg_diag = np.broadcast_to(np.asarray(reg, dtype=float), (n_frames, d))
