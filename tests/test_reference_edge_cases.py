@@ -323,10 +323,6 @@ def test_a_model_with_a_broken_covariance_names_it():
         model.reproduce(demo.data[:, 0], demo.task)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: TPGMM._prepare reports the reshaped (19, 1) instead of the (19,) the user passed",
-)
 def test_a_time_grid_of_the_wrong_length_is_named_with_the_users_shape():
     (demo,) = random_demos(0, n_demos=1, n_steps=20)
     model = TPGMM(2).fit([demo])

@@ -43,6 +43,9 @@ class Expected:
     dataset: str | None = None
     default_state: bool = False  # reset: everything back to the defaults of a fresh session
     same_path: bool = True  # False: the fresh session reads the expected training set from a file
+    keep_threshold: bool = False  # reset: the defaults but the threshold the user set
+    novelty_gate: bool = False
+    playing: bool = False
 
 
 @dataclass
@@ -79,7 +82,11 @@ def cases(subset_path: str, taught_path: str = "", removed_path: str = "") -> li
         Case("refit", {"e_step": "frames"}, Expected(settings={"e_step": "frames"})),
         Case("refit", {"fusion": "frames"}, Expected(settings={"fusion": "frames"})),
         Case("refit", {"covariance": "moment"}, Expected(settings={"covariance": "moment"})),
-        Case("reset", {}, Expected(default_state=True)),
+        Case("reset", {}, Expected(default_state=True, keep_threshold=True)),
+        Case("reset", {"all": True}, Expected(default_state=True)),
+        Case("play", {"t": 3.0}, Expected(time=3.0, playing=True)),
+        Case("pause", {"t": 4.0}, Expected(time=4.0)),  # after a play (see the test)
+        Case("set_novelty_gate", {"flag": True}, Expected(novelty_gate=True)),
         Case("set_confidence_threshold", {"log10_value": 9.5}, Expected(threshold=9.5)),
         Case("select_model_size", {"k_range": [5, 6]}, Expected()),
         Case("load_demonstrations", {"path": subset_path}, Expected(dataset=subset_path)),
@@ -127,6 +134,8 @@ def state(s: Session) -> dict[str, Any]:
         "threshold": s.confidence_threshold,
         "settings": s.settings,
         "dataset": s.dataset_path,
+        "playing": s.playing,
+        "novelty_gate": s.novelty_gate,
     }
 
 
@@ -144,7 +153,11 @@ def busy(s: Session, threshold: float) -> None:
 def fresh_in(expected: Expected, threshold: float) -> Session:
     """A new Session given only the expected net state, in another order than ``busy`` uses."""
     s = Session(dataset=expected.dataset, **expected.settings)
+    if expected.novelty_gate:
+        s.set_novelty_gate(True)
     if expected.default_state:
+        if expected.keep_threshold:
+            s.set_confidence_threshold(threshold)
         return s
     s.set_time(BUSY_TIME if expected.time is None else expected.time)
     s.set_confidence_threshold(threshold if expected.threshold is None else expected.threshold)
@@ -223,12 +236,15 @@ def test_operation_after_reading_outputs_equals_a_fresh_session_in_that_state(
     before = outputs(s)  # warm every cache
     assert before["gate"].any(), "the busy state should gate some steps"
     args = robot_record(s, case.args["steps"]) if case.name == "stop_robot" else case.args
+    if case.name == "pause":
+        s.play()
     s.apply(case.name, args)
     got_state, got = state(s), outputs(s)
     fresh = fresh_in(case.expected, threshold)
     want_state, want = state(fresh), outputs(fresh)
 
-    for key in ("observed", "windows", "settings", "dataset"):
+    assert got_state["playing"] == case.expected.playing
+    for key in ("observed", "windows", "settings", "dataset", "novelty_gate"):
         if key != "dataset" or case.expected.same_path:
             assert got_state[key] == want_state[key], key
     for name in want_state["poses"]:

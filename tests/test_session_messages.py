@@ -112,7 +112,7 @@ def test_apply_messages(session):
 def test_apply_without_arguments_and_its_return_value():
     s = Session()
     s.move_frame("dust_1", x=0.7)
-    assert s.apply("reset") is None and s.events[-1].name == "reset" and s.events[-1].args == {}
+    assert s.apply("reset") is None and s.events[-1].name == "reset" and s.events[-1].args == {"all": False}
     selection = s.apply("select_model_size", {"k_range": [6]})
     assert selection is s.model_selection and selection.k == [6]
 

@@ -47,13 +47,14 @@ class Regression:
         self._check_compatible(task.n_frames, task.dim, "the task")
         split = Split.of(input_dims, self.n_features_)
         inputs = np.asarray(inputs, dtype=float)
+        given_shape = inputs.shape
         n_in = len(split.inputs)
         name = "t" if split.inputs == (0,) else "inputs"
         if inputs.ndim == 1 and n_in == 1:
             inputs = inputs[:, None]
         if inputs.ndim != 2 or inputs.shape != (task.n_steps, n_in):
             want = f"({task.n_steps},)" if n_in == 1 else f"({task.n_steps}, {n_in})"
-            raise ValueError(f"{name} must have shape {want} to match the task, got {np.shape(inputs)}")
+            raise ValueError(f"{name} must have shape {want} to match the task, got {given_shape}")
         if not np.all(np.isfinite(inputs)):
             raise ValueError(f"{name} has a non-finite value")
         return inputs, task, split

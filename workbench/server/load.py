@@ -74,6 +74,7 @@ class DraggingTab:
         self._x_uuid: str | None = None
         self._gizmo: tuple[str, str] | None = None  # (name, owner)
         self._folder_uuid: str | None = None
+        self._parent: dict[str, str | None] = {}  # container uuid -> its container
         self.client = ViserWebsocketClient(port, host, decode=False, on_frame=self._on_frame)
         if not self.client.wait_for(lambda: self._x_uuid is not None and self._gizmo is not None,
                                     timeout):
@@ -98,13 +99,33 @@ class DraggingTab:
             elif kind == "GuiFolderMessage":
                 if message.get("props", {}).get("label") == self.frame:
                     self._folder_uuid = message["uuid"]
-            elif kind == "GuiNumberMessage" and self._x_uuid is None:
-                # The first number in the frame's folder is its x field.
-                folder = message.get("container_uuid")
-                if folder is not None and folder == self._folder_uuid:
+                self._parent[message["uuid"]] = message.get("container_uuid")
+            elif kind == "GuiFormMessage":
+                self._parent[message["uuid"]] = message.get("container_uuid")
+            elif kind in ("GuiNumberMessage", "GuiTextMessage") and self._x_uuid is None:
+                # The frame's x field: inside its folder (typed fields are text inputs, each in
+                # its own form), labelled "x ..." (the time-window fields come first)
+                label = str(message.get("props", {}).get("label", ""))
+                if label.split(" ")[0] in ("x", "x1") and self._inside_frame_folder(
+                    message.get("container_uuid")
+                ):
                     self._x_uuid = message["uuid"]
 
+    def _inside_frame_folder(self, container: str | None) -> bool:
+        seen = set()
+        while container is not None and container not in seen:
+            if container == self._folder_uuid:
+                return True
+            seen.add(container)
+            container = self._parent.get(container)
+        return False
+
     def _on_x(self, now: float, value: object) -> None:
+        if isinstance(value, str):  # a typed field shows its value as text
+            try:
+                value = float(value)
+            except ValueError:
+                return
         if not isinstance(value, (int, float)):
             return
         with self._cond:
