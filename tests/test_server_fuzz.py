@@ -273,12 +273,11 @@ def test_fuzzed_client_input_is_ignored_quietly(tmp_path: Path) -> None:
         assert log[-1]["kind"] == "footer"
     fuzzed = max(folders, key=lambda f: len(read_lines(f)))
     log = read_lines(fuzzed)
-    moves = {}
-    for line in log:
-        if line.get("name") == "move_frame":
-            args = line["args"]
-            moves[args["name"]] = (args["x"], args["y"], args["yaw"])
-    assert len(moves) >= 2  # the valid values in the fuzz did move frames
-    replayed = recording.replay(fuzzed)
-    for name, recorded_pose in moves.items():
-        assert replayed.poses[name] == pytest.approx(recorded_pose)
+    moves = [line for line in log if line.get("name") == "move_frame"]
+    assert len({line["args"]["name"] for line in moves}) >= 2  # valid fuzz values moved frames
+    recording.replay(fuzzed)  # the whole session replays
+    # replayed up to the last move (a later fuzzed Reset may have moved the frames back since)
+    last = moves[-1]
+    replayed = recording.replay(fuzzed, until=last["seq"])
+    args = last["args"]
+    assert replayed.poses[args["name"]] == pytest.approx((args["x"], args["y"], args["yaw"]))
