@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -22,13 +19,7 @@ def file_sha256(path: str | os.PathLike) -> str:
 
 def demoset_sha256(demoset: Any) -> str:
     """sha256 of a demonstration set's content (frame names, each demo's data, A, b, available)."""
-    digest = hashlib.sha256(json.dumps(list(demoset.frame_names)).encode())
-    for demo in demoset.demos:
-        for array in (demo.data, demo.A, demo.b, demo.available):
-            array = np.ascontiguousarray(array)
-            digest.update(f"{array.dtype.str}{array.shape}".encode())
-            digest.update(array.tobytes())
-    return digest.hexdigest()
+    return demoset.content_sha256()
 
 
 def dataset_path(session: Any) -> Path | None:

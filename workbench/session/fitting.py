@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 import threading
 from collections import OrderedDict
 from collections.abc import Mapping
 from typing import Any, NamedTuple
-
-import numpy as np
 
 from workbench.model import TPGMM
 from workbench.session.checks import FIT_SETTINGS
@@ -62,13 +58,7 @@ MODEL_CACHE = ModelCache()
 def demoset_key(demoset: DemoSet) -> str:
     """A digest of what a fit depends on: frame names and every demonstration's arrays. Keyed on
     content (not on a file), so a set with a taught demonstration has its own cache entries."""
-    digest = hashlib.sha1(json.dumps(list(demoset.frame_names)).encode())
-    for demo in demoset.demos:
-        for array in (demo.data, demo.A, demo.b, demo.available):
-            array = np.ascontiguousarray(array)
-            digest.update(f"{array.dtype.str}{array.shape}".encode())
-            digest.update(array.tobytes())
-    return digest.hexdigest()
+    return demoset.content_sha256()
 
 
 def fit_key(settings: Mapping[str, Any]) -> tuple:

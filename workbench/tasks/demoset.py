@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -128,6 +130,17 @@ class DemoSet:
                 s, c = float(np.sin(phase[0])), float(np.cos(phase[0]))
             result[name] = float(np.arctan2(s, c) * period / (2 * np.pi))
         return result
+
+    def content_sha256(self) -> str:
+        """sha256 of the content: frame names and each demonstration's data, A, b, available (what
+        a fit depends on; the recorder uses it to check a replay's dataset)."""
+        digest = hashlib.sha256(json.dumps(list(self.frame_names)).encode())
+        for demo in self.demos:
+            for array in (demo.data, demo.A, demo.b, demo.available):
+                array = np.ascontiguousarray(array)
+                digest.update(f"{array.dtype.str}{array.shape}".encode())
+                digest.update(array.tobytes())
+        return digest.hexdigest()
 
     def unobserved_windows(self) -> list[dict[str, list[tuple[float, float]]]]:
         """Per demonstration, the time windows ``(t_first, t_last)`` in which each frame is not observed."""
