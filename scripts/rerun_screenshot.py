@@ -22,6 +22,7 @@ import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "browser"))
@@ -85,23 +86,38 @@ def web_viewer(rrd: Path) -> Iterator[str]:
             proc.wait()
 
 
-def screenshot(rrd: Path, out: Path, settle: float = 20.0) -> Path:
-    """Open ``rrd`` in the web viewer, let it load and render for ``settle`` s, save ``out``."""
-    sync_playwright = require_playwright()
+def screenshot(rrd: Path, out: Path, settle: float = 20.0, browser: Any = None) -> Path:
+    """Open ``rrd`` in the web viewer, let it load and render for ``settle`` s, save ``out``.
+
+    ``browser``: a running Playwright Chromium to use (a test's); None starts one (Playwright's
+    sync API allows one running instance per thread).
+    """
     out.parent.mkdir(parents=True, exist_ok=True)
-    with web_viewer(rrd) as url, sync_playwright() as playwright:
-        browser = launch_chromium(playwright)
-        try:
-            page = browser.new_page(viewport=VIEWPORT)
-            page.goto(url, wait_until="load", timeout=120_000)
-            page.wait_for_selector("canvas", timeout=120_000)
-            # The viewer is one canvas drawn by wasm: nothing on the page says "loaded", so give
-            # it time to stream the recording and draw it (software WebGL is slow).
-            page.wait_for_timeout(settle * 1000)
-            page.screenshot(path=str(out))
-        finally:
-            browser.close()
+    with web_viewer(rrd) as url:
+        if browser is not None:
+            _shoot(browser, url, out, settle)
+            return out
+        sync_playwright = require_playwright()
+        with sync_playwright() as playwright:
+            own = launch_chromium(playwright)
+            try:
+                _shoot(own, url, out, settle)
+            finally:
+                own.close()
     return out
+
+
+def _shoot(browser: Any, url: str, out: Path, settle: float) -> None:
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        page.goto(url, wait_until="load", timeout=120_000)
+        page.wait_for_selector("canvas", timeout=120_000)
+        # The viewer is one canvas drawn by wasm: nothing on the page says "loaded", so give it
+        # time to stream the recording and draw it (software WebGL is slow).
+        page.wait_for_timeout(settle * 1000)
+        page.screenshot(path=str(out))
+    finally:
+        page.close()
 
 
 def main(argv: list[str] | None = None) -> int:

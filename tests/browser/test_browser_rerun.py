@@ -29,14 +29,14 @@ def _share(pixels: np.ndarray, color: tuple[int, int, int], tolerance: int = 12)
     return float(close.mean())
 
 
-def test_the_web_viewer_draws_the_table_the_frames_and_the_curves(chromium_executable, tmp_path):
+def test_the_web_viewer_draws_the_table_the_frames_and_the_curves(browser, tmp_path):
     from PIL import Image
 
     from workbench.recording.rerun_scene import TABLE_COLOR
 
     script = _script()
     rrd = script.record_demo_session(tmp_path / "sessions")
-    out = script.screenshot(rrd, tmp_path / "rerun.png", settle=15.0)
+    out = script.screenshot(rrd, tmp_path / "rerun.png", settle=15.0, browser=browser)
     pixels = np.asarray(Image.open(out).convert("RGB"))
     height, width, _ = pixels.shape
     scene = pixels[: int(0.75 * height), : int(0.55 * width)]

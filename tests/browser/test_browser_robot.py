@@ -29,8 +29,15 @@ def test_the_robot_waits_for_an_unticked_frame_and_finishes_once_it_is_seen(tab:
     status = wait_until(lambda: WAITING.search(tab.status()), "the waiting status", RUN_TIMEOUT)
     confidence, threshold = (float(v) for v in status.groups())
     assert confidence < threshold
-    # while it waits the broom holds still and the phase stays put
-    tool = np.array(tab.page.evaluate(_POSITION_JS, "/broom"))
+    # while it waits the phase stays put and the broom comes to rest on the held reference (the
+    # critically damped spring settles within a few 1/omega = 33 ms), then holds still
+    def settled():
+        before = np.array(tab.page.evaluate(_POSITION_JS, "/broom"))
+        tab.page.wait_for_timeout(300)
+        after = np.array(tab.page.evaluate(_POSITION_JS, "/broom"))
+        return after.tolist() if np.abs(after - before).max() < 1e-5 else None
+
+    tool = np.array(wait_until(settled, "the broom to come to rest while waiting", RUN_TIMEOUT))
     tab.page.wait_for_timeout(1000)
     assert WAITING.search(tab.status()), "the robot stopped waiting with dust_2 still unticked"
     np.testing.assert_allclose(tab.page.evaluate(_POSITION_JS, "/broom"), tool, atol=1e-4)

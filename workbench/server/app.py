@@ -233,9 +233,21 @@ class WorkbenchApp:
             view.close()
         self.guard.close()
         if self.fit_executor is not None:
-            self.fit_executor.shutdown(wait=False, cancel_futures=True)
+            _stop_fit_executor(self.fit_executor)
         for hook in hooks:
             _close_hook(hook)
+
+
+def _stop_fit_executor(executor: Executor) -> None:
+    """Stop the fit worker now (a running fit is abandoned) and join the executor's threads.
+
+    ``shutdown(wait=False)`` alone leaves the executor's wake-up pipe to the interpreter's exit,
+    which may find it closed ("Exception ignored ... Bad file descriptor" on stderr).
+    """
+    executor.shutdown(wait=False, cancel_futures=True)
+    for process in list((getattr(executor, "_processes", None) or {}).values()):
+        process.terminate()
+    executor.shutdown(wait=True)
 
 
 def _show_hook_failures(hook: object, view: ClientView) -> None:
