@@ -106,7 +106,9 @@ def test_a_failing_rrd_keeps_events_jsonl_going_and_close_returns(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     lines = proc.stdout.splitlines()
     folder, result = Path(lines[0]), json.loads(lines[-1])
-    assert "File-writer" in result["error"] or "rerun" in result["error"], result
+    # rerun reports the dead writer as its own error or as a flush that timed out (which comes
+    # first depends on its threads); either way the rrd stopped and was reported
+    assert any(text in result["error"] for text in ("File-writer", "rerun", "Flush timed out")), result
     assert result["events"] > result["failed_at"] + 2 * recording.MAX_BACKLOG
     log = recording.read_events(folder)
     assert log.complete and log.torn_line is None

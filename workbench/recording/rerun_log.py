@@ -12,7 +12,9 @@ full detail.
 
 from __future__ import annotations
 
+import logging
 import math
+import threading
 import time as _time
 from pathlib import Path
 from typing import Any
@@ -26,6 +28,8 @@ from workbench.recording.robot_log import log_execution
 from workbench.recording.scene_spec import SceneSpec
 from workbench.recording.snapshot import Snapshot
 
+log = logging.getLogger(__name__)
+
 RRD_FILE = "session.rrd"
 RRD_FLUSH_INTERVAL = 1.0
 """Seconds between blocking flushes of the rerun stream; in between, rerun's batcher writes the
@@ -36,6 +40,8 @@ with its own Arrow schema (about 1 KiB), so a drag's rows are merged into one ch
 FLUSH_TIMEOUT = 10.0
 """Seconds a blocking flush may take before the file counts as broken (a writer that died on a
 full disk must not hold the recorder, and so the session, up for ever)."""
+ABANDON_TIMEOUT = 5.0
+"""Seconds a broken recording may take to disconnect before it is left behind."""
 TUBE_ELLIPSOIDS = 50
 """Ellipsoids (1 sigma of the position covariance) logged along the flow tube per reproduction."""
 TICK_STEPS = 8
@@ -349,12 +355,24 @@ class RerunLogger:
 
 
     def abandon(self) -> None:
-        """Stop after an error of the file (a full disk): disconnect without waiting on it."""
+        """Stop after an error of the file (a full disk), without waiting on it for long.
+
+        rerun-sdk 0.41's ``disconnect`` can block for ever once its file writer has died (seen
+        with a write past the file-size limit), so it runs on a daemon thread that is given
+        :data:`ABANDON_TIMEOUT` seconds. If it does not return, rerun's exit handler, which would
+        block the same way, is unregistered: the file is already broken, and every other
+        recording of this process is flushed and closed by its own recorder.
+        """
         try:
             self.rec.flush(timeout_sec=1.0)
         except Exception:  # noqa: S110 - the error that broke the file was reported already
             pass
-        self.rec.disconnect()
+        closer = threading.Thread(target=self.rec.disconnect, name="rerun-abandon", daemon=True)
+        closer.start()
+        closer.join(ABANDON_TIMEOUT)
+        if closer.is_alive():
+            log.warning("the broken rerun recording did not close; leaving it (its events are safe)")
+            self._rr.unregister_shutdown()
 
 
 def _ellipsoids(cov: np.ndarray, dims: tuple[int, ...] = (0, 1, 2),
