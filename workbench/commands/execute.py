@@ -95,8 +95,9 @@ def _poses(args: argparse.Namespace, task) -> dict[str, tuple[float, float, floa
 def _default_threshold(gmr, task, available: np.ndarray) -> float:
     """The workbench's default: one decade below the least precise step of the default
     reproduction (every frame seen), rounded down to a tenth."""
-    log10 = [gmr.evaluate(t, available)[1] for t in task.times()]
-    return math.floor((min(log10) - 1.0) * 10.0) / 10.0
+    from workbench.session.outputs import threshold_below
+
+    return threshold_below(np.array([gmr.evaluate(t, available)[1] for t in task.times()]))
 
 
 def run_execute(args: argparse.Namespace) -> int:

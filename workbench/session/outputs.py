@@ -14,7 +14,7 @@ from workbench.model import Reproduction
 from workbench.session.checks import number
 from workbench.tube import flow_tube
 
-__all__ = ["FrameGaussians", "OutputsMixin", "Versions"]
+__all__ = ["FrameGaussians", "OutputsMixin", "Versions", "threshold_below"]
 
 
 class Versions(NamedTuple):
@@ -165,4 +165,10 @@ class OutputsMixin:
                 self._t, task, fusion=self._settings["fusion"], covariance=self._settings["covariance"]
             )
             log10 = rep.log_precision / math.log(10.0)
-        return math.floor((float(np.min(log10)) - 1.0) * 10.0) / 10.0
+        return threshold_below(log10)
+
+
+def threshold_below(log10_precision: np.ndarray) -> float:
+    """The default confidence threshold of a reproduction whose ``log10 |Sigma_hat^-1|`` is
+    ``log10_precision (T,)``: one decade below its least precise step, rounded down to a tenth."""
+    return math.floor((float(np.min(log10_precision)) - 1.0) * 10.0) / 10.0
