@@ -40,11 +40,11 @@ from workbench.session.checks import (
     MAX_COMPONENTS,
     REPRODUCE_SETTINGS,
     check_settings,
-    flag,
     integer,
     number,
     wrap_angle,
 )
+from workbench.session.checks import flag as check_flag
 from workbench.session.comparison import ComparisonMixin
 from workbench.session.fitting import MODEL_CACHE, FittedModel, _fit_model, demoset_key, fit_key, load_demoset
 from workbench.session.novelty import NoveltyMixin
@@ -352,7 +352,7 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
         """Show (True) or hide (False) a frame from the model (the paper's missing frame)."""
         with self._lock:
             self._check_frame(name)
-            value = _flag(flag, "flag")
+            value = check_flag(flag, "flag")
             self._check_some_frame_observed({**self._observed, name: value}, self._windows, name)
             self._observed[name] = value
             self._bump(frames=True)
@@ -659,5 +659,3 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
             f"events={len(self._events)})"
         )
 
-
-_flag = flag

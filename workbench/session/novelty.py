@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.session.checks import flag
+from workbench.session.checks import flag as check_flag
 
 __all__ = ["NOVELTY_MARGIN", "Novelty", "PairRange", "NoveltyMixin", "pair_ranges"]
 
@@ -135,7 +135,7 @@ class NoveltyMixin:
     def set_novelty_gate(self, flag: bool) -> None:  # noqa: FBT001 -- the event's args
         """Let a novel frame placement close the confidence gate (True) or only report it."""
         with self._lock:
-            value = _flag(flag, "flag")
+            value = check_flag(flag, "flag")
             self._novelty_gate = value
             self._bump(threshold=True)  # the gate's cache key
             self._emit("set_novelty_gate", {"flag": value})
@@ -174,5 +174,3 @@ class NoveltyMixin:
         unit = task.output_units[task.position_dims[0]]
         return Novelty(pair_ranges(demo_positions, self._poses, pairs), unit)
 
-
-_flag = flag
