@@ -448,7 +448,7 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
         :attr:`default_confidence_threshold` of the current model. The event's args say which:
         ``{"all": all}``.
         """
-        every = flag(all, "all")
+        every = check_flag(all, "all")
         with self._lock:
             self._set_interactive_defaults()
             # Bump before reading the default threshold: it reuses the cached reproduction when
