@@ -569,13 +569,19 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
                 f"move or hide one of {list(self.movable_frames)}"
             )
 
-    def _availability_of(self, observed: Mapping[str, bool], windows: Mapping) -> np.ndarray:
-        t = self._t[:, None]
+    def _availability_of(
+        self, observed: Mapping[str, Any], windows: Mapping, t: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``(T, P)`` availability at times ``t`` (default: the reproduction grid): each frame's
+        flag (a bool, or one per time) within its window; fixed frames always observed."""
+        t = self._t if t is None else t
         names = self.frame_names
         t0 = np.array([windows[n][0] for n in names])
         t1 = np.array([windows[n][1] for n in names])
-        flags = np.array([observed[n] for n in names])
-        available = flags & (t >= t0) & (t <= t1)
+        flags = np.stack(
+            [np.broadcast_to(np.asarray(observed[n], dtype=bool), t.shape) for n in names], axis=1
+        )
+        available = flags & (t[:, None] >= t0) & (t[:, None] <= t1)
         for name in self.task.fixed_frames:
             available[:, names.index(name)] = True
         return available

@@ -309,12 +309,7 @@ class TeachingMixin:
     ) -> np.ndarray:
         """``(T_m, P)`` availability at times ``t`` (fixed frames always observed); a frame of
         ``per_sample`` takes its flags per sample instead of its ``observed`` flag."""
-        available = np.empty((len(t), len(self.frame_names)), dtype=bool)
-        per_sample = per_sample or {}
-        for j, spec in enumerate(self.task.frames):
-            t0, t1 = windows[spec.name]
-            flag = per_sample.get(spec.name, observed[spec.name])
-            available[:, j] = (not spec.movable) or (flag & (t >= t0) & (t <= t1))
+        available = self._availability_of({**observed, **(per_sample or {})}, windows, t)
         if not available.any(axis=1).all():
             row = int(np.argmin(available.any(axis=1)))
             raise ValueError(
