@@ -1,71 +1,147 @@
-"""A worker thread that runs the newest job per key: drag events never queue up a backlog."""
+"""Coalesced jobs: drag events never queue up a backlog, and many tabs take turns.
+
+Each browser tab (view) submits its jobs (a drag, a redraw) to its own :class:`Lane`. A job
+submitted under a key that is still pending in the lane replaces the pending one (the newest pose
+wins). The lanes of a process share one :class:`CoalescingScheduler`, whose thread runs the lanes
+in turn, each lane's whole batch at a time.
+
+Why one shared thread instead of one per tab: the drawing is Python under one interpreter lock, so
+eight threads that each redraw their own tab do not run in parallel; they hand the lock to one
+another every switch interval and each redraw takes eight times as long, while the event loop
+that receives the drags (and sends the redraws) waits its turn behind all of them. One thread
+that serves the tabs in turn gives the event loop the lock between jobs and answers the tabs
+round-robin, so under load every tab is answered within one round of the others' batches.
+"""
 
 from __future__ import annotations
 
 import logging
 import threading
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Callable, Hashable
 
 log = logging.getLogger(__name__)
 
+__all__ = ["CoalescingScheduler", "Lane", "shared_scheduler"]
 
-class CoalescingWorker:
-    """Runs submitted jobs on one thread; a job submitted under a key that is still pending
-    replaces the pending one (the newest pose wins) and moves to the end of the queue.
 
-    Jobs run in submission order of their latest submission. Exceptions are logged, never
-    raised into the worker loop.
+class Lane:
+    """One view's queue of coalesced jobs on a :class:`CoalescingScheduler`.
+
+    Jobs of one lane run one at a time, in submission order of their latest submission; a lane
+    never runs on two threads at once. Exceptions are logged, never raised into the scheduler.
     """
 
-    def __init__(self, name: str = "coalescing-worker") -> None:
+    def __init__(self, scheduler: CoalescingScheduler, name: str) -> None:
+        self.name = name
+        self._scheduler = scheduler
         self._pending: OrderedDict[Hashable, Callable[[], object]] = OrderedDict()
-        self._cond = threading.Condition()
         self._busy = False
+        self._queued = False  # waiting in the scheduler's ready queue
         self._closed = False
+        self._runner: threading.Thread | None = None
         self.replaced = 0
         """How many pending jobs were dropped because a newer one came under the same key."""
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
-        self._thread.start()
 
     def submit(self, key: Hashable, job: Callable[[], object]) -> None:
-        with self._cond:
+        with self._scheduler.condition:
             if self._closed:
                 return
             if self._pending.pop(key, None) is not None:
                 self.replaced += 1
             self._pending[key] = job
-            self._cond.notify_all()
+            self._scheduler.ready(self)
 
     def wait_idle(self, timeout: float = 10.0) -> bool:
-        """Block until nothing is pending or running; False on timeout."""
-        with self._cond:
-            return self._cond.wait_for(lambda: not self._pending and not self._busy, timeout)
+        """Block until nothing of this lane is pending or running; False on timeout."""
+        if threading.current_thread() is self._runner:
+            raise RuntimeError(f"{self.name}: wait_idle from one of its own jobs would never return")
+        with self._scheduler.condition:
+            return self._scheduler.condition.wait_for(
+                lambda: not self._pending and not self._busy, timeout
+            )
 
     def close(self, timeout: float = 5.0) -> None:
-        with self._cond:
+        """Drop the pending jobs and refuse new ones; wait (up to ``timeout``) for a running one."""
+        with self._scheduler.condition:
             self._closed = True
             self._pending.clear()
-            self._cond.notify_all()
-        if threading.current_thread() is not self._thread:
-            self._thread.join(timeout)
+            if threading.current_thread() is not self._runner:
+                self._scheduler.condition.wait_for(lambda: not self._busy, timeout)
+
+
+class CoalescingScheduler:
+    """Threads that run the ready lanes in turn (see the module docstring).
+
+    Parameters
+    ----------
+    threads : how many lanes may run at once (jobs are Python under one interpreter lock, so
+        more threads do not add speed; a second one only keeps the others going while a job
+        waits, e.g. on a Session lock)
+    name : the threads' name prefix
+    """
+
+    def __init__(self, threads: int = 1, name: str = "workbench-draw") -> None:
+        if threads < 1:
+            raise ValueError(f"a scheduler needs at least one thread, got {threads}")
+        self.condition = threading.Condition()
+        self._ready: deque[Lane] = deque()
+        self._threads = [
+            threading.Thread(target=self._run, name=f"{name}-{i}", daemon=True)
+            for i in range(threads)
+        ]
+        for thread in self._threads:
+            thread.start()
+
+    def lane(self, name: str = "lane") -> Lane:
+        """A new lane (one per view)."""
+        return Lane(self, name)
+
+    def ready(self, lane: Lane) -> None:
+        """Queue ``lane`` for a turn unless it is queued or running; hold :attr:`condition`."""
+        if not lane._queued and not lane._busy:
+            lane._queued = True
+            self._ready.append(lane)
+            self.condition.notify()
+
+    def _next(self) -> tuple[Lane, list[Callable[[], object]]]:
+        with self.condition:
+            while True:
+                self.condition.wait_for(lambda: self._ready)
+                lane = self._ready.popleft()
+                lane._queued = False
+                if lane._pending:
+                    jobs = list(lane._pending.values())
+                    lane._pending.clear()
+                    lane._busy = True
+                    lane._runner = threading.current_thread()
+                    return lane, jobs
 
     def _run(self) -> None:
         while True:
-            with self._cond:
-                self._cond.wait_for(lambda: self._pending or self._closed)
-                if self._closed:
-                    self._busy = False
-                    self._cond.notify_all()
-                    return
-                jobs = list(self._pending.values())
-                self._pending.clear()
-                self._busy = True
+            lane, jobs = self._next()
             for job in jobs:
                 try:
                     job()
                 except Exception:
-                    log.exception("workbench job failed")
-            with self._cond:
-                self._busy = False
-                self._cond.notify_all()
+                    log.exception("%s: workbench job failed", lane.name)
+            with self.condition:
+                lane._busy = False
+                lane._runner = None
+                if lane._pending and not lane._closed:
+                    self.ready(lane)  # to the back of the queue: the other tabs go first
+                self.condition.notify_all()
+
+
+_shared: CoalescingScheduler | None = None
+_shared_lock = threading.Lock()
+
+
+def shared_scheduler() -> CoalescingScheduler:
+    """The process's scheduler for the views' jobs (started on first use)."""
+    global _shared
+    with _shared_lock:
+        if _shared is None:
+            _shared = CoalescingScheduler()
+        return _shared
+

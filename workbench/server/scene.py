@@ -148,6 +148,7 @@ class Scene:
             "/teach/take", np.zeros((1, 2, 3)), colors=TAKE_COLOR, thickness=0.006, visible=False
         )
         self.take_gizmo: viser.TransformControlsHandle | None = None
+        self._path: tuple[Any, np.ndarray] | None = None
         """The tool's gizmo while teaching (:meth:`add_take_gizmo`, created on the first take)."""
 
     def add_take_gizmo(self) -> viser.TransformControlsHandle:
@@ -221,7 +222,7 @@ class Scene:
     def draw_outputs(self, session: Any, show_tube: bool, show_segments: bool) -> None:
         """Trajectory, orientation ticks and flow tube of the current reproduction."""
         rep = session.reproduction
-        self.trajectory.points = geometry.polyline_segments(self.positions(rep.mean))
+        self.trajectory.points = self.path_segments(rep)
         show_segments = show_segments and self.task.heading_dim is not None
         self.segments.visible = show_segments
         if show_segments:
@@ -232,6 +233,14 @@ class Scene:
             if self.tube.faces.shape != tube.faces.shape:
                 self.tube.faces = tube.faces
             self.tube.vertices = tube.vertices
+
+    def path_segments(self, rep: Any) -> np.ndarray:
+        """Segments ``(T - 1, 2, 3)`` of reproduction ``rep``'s path (float32, as viser sends
+        them), computed once per reproduction: the trajectory and its gated steps share them."""
+        if self._path is None or self._path[0] is not rep:
+            segments = geometry.polyline_segments(self.positions(rep.mean)).astype(np.float32)
+            self._path = (rep, segments)
+        return self._path[1]
 
     def draw_comparison(self, session: Any, show_reference: bool) -> None:
         """The faint "every frame seen" path (when a frame is hidden or windowed and
@@ -245,7 +254,7 @@ class Scene:
         steps = np.flatnonzero(gate[:-1] | gate[1:])  # a segment touching a gated step
         self.gated.visible = len(steps) > 0
         if len(steps):
-            segments = geometry.polyline_segments(self.positions(session.reproduction.mean))
+            segments = self.path_segments(session.reproduction)
             lifted = segments[steps] + np.array([0.0, 0.0, self.lift])  # above the black line
             self.gated.points = lifted
 

@@ -4,8 +4,8 @@ Session calls. No model logic lives here.
 Responsiveness
 --------------
 * Transform-control drags are coalesced: each update replaces the pending one of the same frame
-  (:class:`~workbench.server.coalesce.CoalescingWorker`), so the newest pose wins and a slow
-  update never builds a backlog.
+  (a :class:`~workbench.server.coalesce.Lane` of the process's shared scheduler), so the newest
+  pose wins and a slow update never builds a backlog; the tabs' lanes take turns.
 * GUI inputs call the Session at once (cheap state changes) and request a render; render
   requests are coalesced too.
 * A render compares the Session's version counters with what was drawn and updates only the
@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from workbench.server import geometry
-from workbench.server.coalesce import CoalescingWorker
+from workbench.server.coalesce import shared_scheduler
 from workbench.server.panels.confidence import ConfidencePanel
 from workbench.server.panels.frames import FramesPanel
 from workbench.server.panels.model import ModelPanel, bic_range_note
@@ -90,7 +90,7 @@ class ClientView:
         """Buttons disabled while a background job runs (panels add theirs)."""
         self._local = threading.local()
         self._render_lock = threading.RLock()
-        self._worker = CoalescingWorker(name=f"workbench-view-{getattr(client, 'client_id', 0)}")
+        self._worker = shared_scheduler().lane(f"workbench-view-{getattr(client, 'client_id', 0)}")
         self._background = ThreadPoolExecutor(max_workers=1, thread_name_prefix="workbench-fit")
         self._busy_jobs = 0
         self._busy_lock = threading.Lock()

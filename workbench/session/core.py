@@ -274,7 +274,7 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
     def availability(self) -> np.ndarray:
         """``(T, P)`` bool: where each frame is observed (flag and window)."""
         with self._lock:
-            return self._availability()
+            return self._availability().copy()
 
     def is_observed_at(self, name: str, t: float | None = None) -> bool:
         """Whether frame ``name`` is observed at time ``t`` (default: the playback time)."""
@@ -587,7 +587,16 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
         return available
 
     def _availability(self) -> np.ndarray:
-        return self._availability_of(self._observed, self._windows)
+        """The current ``(T, P)`` availability, read-only, computed once per frames version (a
+        drag reads it for the reproduction, the novelty, the comparison and the plots)."""
+        v = self._versions
+
+        def compute() -> np.ndarray:
+            available = self._availability_of(self._observed, self._windows)
+            available.setflags(write=False)
+            return available
+
+        return self._cached("availability", (v.dataset, v.frames), compute)
 
     def _check_some_frame_observed(self, observed: Mapping, windows: Mapping, name: str) -> None:
         """Refuse a change that would leave a step with no observed frame."""
