@@ -63,11 +63,15 @@ for s in status.values():
 survivors = [n for n, s in status.items() if s in ("survived", "no tests", "suspicious", "not checked")]
 used = set()
 real = []
+from concurrent.futures import ThreadPoolExecutor  # one `mutmut show` process per survivor
+with ThreadPoolExecutor(max_workers=4) as pool:
+    checked = [n for n in survivors if status[n] != "not checked"]
+    keys = dict(zip(checked, pool.map(key, checked)))
 for name in survivors:
     if status[name] == "not checked":
         real.append((name, status[name], ""))
         continue
-    function, line, diff = key(name)
+    function, line, diff = keys[name]
     match = next((i for i, (f, l, _) in enumerate(listed) if f == function and l == line), None)
     if match is None:
         real.append((name, status[name], diff))
@@ -111,16 +115,15 @@ fi
 
 # the tests of each target: the fast ones that exercise it (browser and slow tests excluded)
 tests_for() {
-    case $1 in
-    model) echo tests/test_model_equations.py tests/test_model_errors.py tests/test_reference_frames.py \
-        tests/test_reference_checks.py tests/test_reference_edge_cases.py tests/test_conformance_pbdlib.py \
+    (cd "$repo" && case $1 in  # the globs name the repository's test files
+    model) echo tests/test_model_*.py tests/test_reference_*.py tests/test_conformance_pbdlib.py \
         tests/test_paper_dust.py ;;
-    session) echo tests/test_session.py tests/test_session_equivalence.py tests/test_session_messages.py \
+    session) echo tests/test_session*.py tests/test_execution*.py tests/test_replay_agreement.py \
         tests/test_reference_checks.py ;;
     events) echo tests/test_recording.py tests/test_recording_errors.py tests/test_recording_roundtrip.py \
-        tests/test_recording_events.py ;;
-    *) return 1 ;;
-    esac
+        tests/test_recording_events.py tests/test_recording_retention.py ;;
+    *) exit 1 ;;
+    esac)
 }
 
 only_for() {

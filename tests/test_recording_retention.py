@@ -91,6 +91,12 @@ def test_the_session_being_recorded_is_never_removed(sessions, session):
     assert [e.info.path for e in recording.prune(root, keep_size=0).removed] == [live]
 
 
+def test_a_folder_without_an_event_log_is_not_being_recorded(tmp_path):
+    (tmp_path / "empty").mkdir()
+    assert not recording.is_recording(tmp_path / "empty")
+    assert not recording.is_recording(tmp_path / "no-such-folder")
+
+
 def test_an_unreadable_folder_is_listed_and_left_alone(sessions, capsys):
     root, folders = sessions
     broken = root / "20000101T000000Z-deadbeef"

@@ -223,7 +223,15 @@ def test_the_cases_cover_every_operation(subset_path):
 
 
 def _case_ids() -> list[str]:
-    return [f"{c.name}-{'-'.join(map(str, c.args.values())) or 'noargs'}" for c in cases("subset")]
+    """Short ids that pytest can select by name (an array argument reads as its shape: its repr
+    spans lines, and a test id with a newline cannot be passed back to pytest, e.g. by mutmut)."""
+
+    def short(value) -> str:
+        if isinstance(value, np.ndarray):
+            return "x".join(map(str, value.shape))
+        return str(value)
+
+    return [f"{c.name}-{'-'.join(map(short, c.args.values())) or 'noargs'}" for c in cases("subset")]
 
 
 @pytest.mark.parametrize("index", range(len(cases(""))), ids=_case_ids())
