@@ -332,6 +332,22 @@ def test_list_sessions_reports_a_clean_session(live, dataset):
     assert info.start.tzinfo is not None
 
 
+def test_list_sessions_orders_by_recorded_start_not_by_folder_name(tmp_path):
+    first = recording.record(Session(), tmp_path, rrd=False)
+    time.sleep(0.01)  # distinct start times (the header keeps sub-second ones)
+    second = recording.record(Session(), tmp_path, rrd=False)
+    for session_folder in (first, second):
+        recording.stop_recording(session_folder)
+    early, late = tmp_path / "b-early", tmp_path / "a-late"  # names sort the other way round
+    first.rename(early)
+    second.rename(late)
+    (tmp_path / "z-broken").mkdir()
+    (tmp_path / "z-broken" / "events.jsonl").write_text("not json\n")
+    infos = recording.list_sessions(tmp_path)
+    assert [i.path.name for i in infos] == ["b-early", "a-late", "z-broken"]
+    assert infos[-1].error is not None
+
+
 def test_cli_sessions_and_replay(live, tmp_path, capsys):
     session, folder, _ = live
     assert cli.main(["sessions", "--sessions-dir", str(folder.parent)]) == 0
@@ -399,7 +415,7 @@ def test_concurrent_sessions_write_separate_folders(dataset, tmp_path):
         assert {e["args"]["name"] for _, e in log.events} == {frame}
         seq, _, _ = rows(folder / "session.rrd", "/events", "TextLog:text")
         assert list(seq) == list(range(-1, 15))
-    assert [i.path for i in recording.list_sessions(tmp_path)] == sorted(folders)
+    assert sorted(i.path for i in recording.list_sessions(tmp_path)) == sorted(folders)
 
 
 def test_loaded_demonstrations_are_hashed_and_checked_on_replay(dataset, tmp_path):

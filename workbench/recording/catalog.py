@@ -84,6 +84,9 @@ def list_sessions(sessions_dir: str | os.PathLike = "sessions") -> list[SessionI
             if str(folder / EVENTS_FILE) not in reason:
                 reason = f"{folder / EVENTS_FILE}: {type(error).__name__}: {reason}"
             infos.append(SessionInfo(folder, folder.name, None, 0.0, 0, None, False, error=reason))
+    # By recorded start time (folder names only break ties: two sessions started in the same
+    # second have names in no particular order); unreadable ones last.
+    infos.sort(key=lambda i: (i.start is None, i.start.timestamp() if i.start else 0.0, i.path.name))
     return infos
 
 
