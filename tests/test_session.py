@@ -516,7 +516,7 @@ def test_fits_run_on_the_fit_executor() -> None:
     s = Session(use_cache=False, fit_executor=executor)
     s.refit(n_components=3)
     s.select_model_size([2])
-    assert executor.submitted == ["_fit_model", "_fit_model", "select_n_components"]
+    assert executor.submitted == ["_fit_model", "_fit_model", "_select_models"]
     assert s.model.n_components == 3
     executor.shutdown()
     s.refit(n_components=4)  # a shut-down executor: the session fits in the calling thread

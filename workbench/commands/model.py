@@ -170,15 +170,17 @@ PROGRESS_AFTER = 1.0
 
 def _iteration_printer(start: float):
     """A ``TPGMM.fit`` progress callback that prints iteration and log-likelihood to stderr once
-    the fit has run for ``PROGRESS_AFTER`` seconds, then at most once a second."""
+    the fit has run for ``PROGRESS_AFTER`` seconds, then at most once a second; a BIC scan also
+    passes the ``k`` of the fit."""
     next_print = [start + PROGRESS_AFTER]
 
-    def show(iteration: int, log_likelihood: float) -> None:
+    def show(iteration: int, log_likelihood: float, k: int | None = None) -> None:
         now = time.perf_counter()
         if now >= next_print[0]:
             next_print[0] = now + 1.0
+            fit = "" if k is None else f"K = {k}, "
             _progress(
-                f"  iteration {iteration}: log-likelihood {log_likelihood:.4f} per point "
+                f"  {fit}iteration {iteration}: log-likelihood {log_likelihood:.4f} per point "
                 f"({now - start:.1f} s)"
             )
 
@@ -309,7 +311,11 @@ def run_fit(args: argparse.Namespace) -> int:
                     f"  [{len(done)}/{len(ks)}] K = {k}: BIC {bic:.1f} ({time.perf_counter() - start:.2f} s)"
                 )
 
-            selection = select_n_components(demos, ks, progress=progress, **settings)
+            iterations = _iteration_printer(start)
+            selection = select_n_components(
+                demos, ks, progress=progress,
+                fit_progress=lambda k, iteration, ll: iterations(iteration, ll, k), **settings,
+            )
             model = selection.best_model
             print("   K          BIC")
             for k, bic in zip(selection.k, selection.bic, strict=True):

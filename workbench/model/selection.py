@@ -35,11 +35,14 @@ def select_n_components(
     demos: Sequence[Demonstration],
     k_range: Iterable[int],
     progress: Callable[[int, float], None] | None = None,
+    fit_progress: Callable[[int, int, float], None] | None = None,
     **tpgmm_kwargs,
 ) -> ModelSelection:
     """Fit a TPGMM for each ``K`` in ``k_range`` and report its BIC on the training data.
 
-    ``progress(k, bic)`` is called after each fit (for a progress display).
+    ``progress(k, bic)`` is called after each fit and ``fit_progress(k, iteration,
+    log_likelihood)`` after each EM iteration of each fit (see ``TPGMM.fit``), for a progress
+    display.
     """
     from workbench.model.tpgmm import TPGMM
 
@@ -50,7 +53,13 @@ def select_n_components(
         raise ValueError(f"numbers of components must be >= 1, got {ks[0]}")
     models, bics = [], []
     for k in ks:
-        model = TPGMM(n_components=k, **tpgmm_kwargs).fit(demos)
+        report = None
+        if fit_progress is not None:
+
+            def report(iteration: int, log_likelihood: float, k: int = k) -> None:
+                fit_progress(k, iteration, log_likelihood)
+
+        model = TPGMM(n_components=k, **tpgmm_kwargs).fit(demos, progress=report)
         models.append(model)
         bics.append(model.bic(demos))
         if progress is not None:

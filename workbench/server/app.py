@@ -11,7 +11,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from typing import Any
 
 import viser
@@ -20,6 +20,7 @@ from workbench.server.guard import ClientInputGuard
 from workbench.server.scene import CAMERA_FOV, camera_for
 from workbench.server.view import ClientView
 from workbench.session import Session
+from workbench.session.progress import ProgressProcessPool
 from workbench.tasks.task import Task
 
 log = logging.getLogger(__name__)
@@ -142,7 +143,8 @@ class WorkbenchApp:
         self.fit_executor: Executor | None = None
         if fit_in_subprocess:
             with _sigint_ignored():  # the worker starts ignoring SIGINT (no startup window)
-                self.fit_executor = ProcessPoolExecutor(
+                # Its workers report each EM iteration back (the Model panel shows it).
+                self.fit_executor = ProgressProcessPool(
                     max_workers=1, mp_context=multiprocessing.get_context("spawn"),
                     initializer=_ignore_sigint,
                 )

@@ -12,7 +12,8 @@ Responsiveness
   affected scene nodes and plots, in place (no node is recreated), inside ``client.atomic()``,
   then flushes: one batch per update.
 * Refits and BIC model selection run on a background thread; the Session fits outside its lock,
-  so dragging keeps working (with the previous model) until the new model is swapped in.
+  so dragging keeps working (with the previous model) until the new model is swapped in. The
+  Model panel and the status line show the running fit's iteration and log-likelihood.
 * A refused action (``ValueError`` from the Session) shows its message in the status line and as
   a notification, and the GUI is re-synchronised to the (unchanged) Session state.
 """
@@ -332,6 +333,12 @@ class ClientView:
         self.status_message = message
         if not self._closed.is_set():
             self.status.content = f"**Status:** {message}"
+
+    def show_progress(self, message: str) -> None:
+        """Show a running background job's progress in the status line, unless it shows a
+        refusal (that stays readable until the job ends)."""
+        if not self.status_message.startswith(REFUSED):
+            self.set_status(message)
 
     def _on_session_event(self, _event: Any, _session: Session) -> None:
         """The Session accepted an operation: a refusal shown before is no longer current."""

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.model import TPGMM, select_n_components
+from workbench.model import TPGMM
 from workbench.session.checks import (
     FIT_SETTINGS,
     MAX_COMPONENTS,
@@ -46,10 +46,19 @@ from workbench.session.checks import (
 )
 from workbench.session.checks import flag as check_flag
 from workbench.session.comparison import ComparisonMixin
-from workbench.session.fitting import MODEL_CACHE, FittedModel, _fit_model, demoset_key, fit_key, load_demoset
+from workbench.session.fitting import (
+    MODEL_CACHE,
+    FittedModel,
+    _fit_model,
+    _select_models,
+    demoset_key,
+    fit_key,
+    load_demoset,
+)
 from workbench.session.novelty import NoveltyMixin
 from workbench.session.outputs import OutputsMixin, Versions
 from workbench.session.playing import PlaybackMixin
+from workbench.session.progress import ProgressCallback, guarded, submit_fit
 from workbench.session.robot import ExecutionMixin
 from workbench.session.teaching import TeachingMixin
 from workbench.tasks.demoset import DemoSet
@@ -392,7 +401,7 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
             self._bump(threshold=True)
             self._emit("set_confidence_threshold", {"log10_value": value})
 
-    def refit(self, **settings: Any) -> None:
+    def refit(self, progress: ProgressCallback | None = None, **settings: Any) -> None:
         """Change model settings (any of :data:`SETTINGS`) and refit if a fit setting changed.
 
         ``n_components``, ``reg``, ``e_step``, ``random_state`` refit (the EM runs outside the
@@ -401,6 +410,11 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
         with the reproduction settings changed meanwhile). Fitting is deterministic, so settings
         equal to the current ones reuse the current model. The event's args are the full
         settings afterwards.
+
+        ``progress``, if given, is called with a :class:`~workbench.session.progress.FitProgress`
+        (``K``, iteration, log-likelihood) after every EM iteration of the fit, also when it runs
+        on the fit executor's worker process; every call is made before ``refit`` returns. A
+        model from the cache (or no fit at all) reports nothing. Progress is not an event.
         """
         changes = check_settings(settings)
         with self._lock:
@@ -413,7 +427,7 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
                 dataset_version = self._versions.dataset
                 demoset, key = self._demoset, self._dataset_key
                 needs_fit = fit_key(new) != fit_key(self._settings)
-            fitted = self._fit(demoset, key, new) if needs_fit else None
+            fitted = self._fit(demoset, key, new, progress) if needs_fit else None
             with self._lock:
                 if self._versions.dataset != dataset_version:
                     raise ValueError(
@@ -487,10 +501,13 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
                 args = {"path": path} if time_scale == 1.0 else {"path": path, "time_scale": time_scale}
                 self._emit("load_demonstrations", args)
 
-    def select_model_size(self, k_range: Iterable[int]):
+    def select_model_size(self, k_range: Iterable[int], progress: ProgressCallback | None = None):
         """BIC of a TP-GMM for each ``K`` in ``k_range`` (current reg, e_step); returns the
         ``ModelSelection`` (``.k``, ``.bic``, ``.best_k``). Does not change the current model;
-        the fitted models are cached, so a following ``refit(n_components=best_k)`` is instant."""
+        the fitted models are cached, so a following ``refit(n_components=best_k)`` is instant.
+
+        ``progress`` is called as in :meth:`refit`, with the scan's ``k_range`` in every
+        message, and once more with the ``bic`` of each ``K`` when it is fitted."""
         if isinstance(k_range, str | bytes) or not isinstance(k_range, Iterable):
             raise ValueError(f"k_range must be a sequence of integers, got {k_range!r}")
         ks = sorted({integer(k, "each K of k_range") for k in k_range})
@@ -502,7 +519,7 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
             settings = dict(self._settings)
             demoset, key, dataset_version = self._demoset, self._dataset_key, self._versions.dataset
         kwargs = {k: settings[k] for k in ("reg", "e_step", "random_state")}
-        selection = self._run(select_n_components, demoset.demos, ks, **kwargs)
+        selection = self._run(_select_models, demoset.demos, ks, progress=progress, **kwargs)
         if self._use_cache:
             for k, model, bic in zip(selection.k, selection.models, selection.bic, strict=True):
                 MODEL_CACHE.put(
@@ -622,32 +639,40 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
             v.threshold + threshold,
         )
 
-    def _fit(self, demoset: DemoSet, dataset_key: str, settings: Mapping[str, Any]) -> FittedModel:
+    def _fit(
+        self, demoset: DemoSet, dataset_key: str, settings: Mapping[str, Any],
+        progress: ProgressCallback | None = None,
+    ) -> FittedModel:
         """The fitted model of ``settings`` and its BIC (from the cache when it has them)."""
         key = (dataset_key, *fit_key(settings))
         fitted = MODEL_CACHE.get(key) if self._use_cache else None
         if fitted is None:
-            fitted = self._run(_fit_model, demoset.demos, {k: settings[k] for k in FIT_SETTINGS})
+            fitted = self._run(
+                _fit_model, demoset.demos, {k: settings[k] for k in FIT_SETTINGS}, progress=progress
+            )
             self.stats["fits"] += 1  # only fits that really ran (not cache hits)
             if self._use_cache:
                 MODEL_CACHE.put(key, fitted)
         return fitted
 
-    def _run(self, function: Callable, *args: Any, **kwargs: Any) -> Any:
+    def _run(
+        self, function: Callable, *args: Any, progress: ProgressCallback | None = None, **kwargs: Any
+    ) -> Any:
         """Run a fit on the fit executor if there is one (falling back to this thread if the
-        executor is gone), else here."""
+        executor is gone), else here; ``function`` takes the (guarded) ``progress`` callback."""
+        progress = guarded(progress)
         executor = self.fit_executor
         if executor is not None:
             try:
-                future = executor.submit(function, *args, **kwargs)
+                job = submit_fit(executor, function, args, kwargs, progress)
             except RuntimeError:  # shut down or broken: fit here instead
                 log.warning("fit executor unavailable; fitting in the calling thread")
             else:
                 try:
-                    return future.result()
+                    return job.result()
                 except BrokenExecutor:
                     log.warning("fit executor broke; fitting in the calling thread")
-        return function(*args, **kwargs)
+        return function(*args, progress=progress, **kwargs)
 
     def _emit(self, name: str, args: dict) -> None:
         """Record an accepted operation and notify the subscribers (state already changed)."""

@@ -5,11 +5,12 @@ from __future__ import annotations
 import os
 import threading
 from collections import OrderedDict
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
-from workbench.model import TPGMM
+from workbench.model import TPGMM, ModelSelection, select_n_components
 from workbench.session.checks import FIT_SETTINGS
+from workbench.session.progress import FitProgress, ProgressCallback
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.planar import with_task
 
@@ -92,8 +93,39 @@ def load_demoset(path: str | os.PathLike | None, time_scale: float = 1.0) -> tup
         raise ValueError(f"{path or 'the bundled dataset'}: not a planar task: {error}") from None
 
 
-def _fit_model(demos: list, settings: Mapping[str, Any]) -> FittedModel:
+def _fit_model(
+    demos: list, settings: Mapping[str, Any], progress: ProgressCallback | None = None
+) -> FittedModel:
     """Fit a TPGMM and compute its BIC on ``demos`` (module level so that a process pool can
-    run it)."""
-    model = TPGMM(**settings).fit(demos)
+    run it); ``progress`` gets a :class:`FitProgress` after every EM iteration."""
+    k = int(settings["n_components"])
+    report = None
+    if progress is not None:
+
+        def report(iteration: int, log_likelihood: float) -> None:
+            progress(FitProgress(k, iteration, float(log_likelihood)))
+
+    model = TPGMM(**settings).fit(demos, progress=report)
     return FittedModel(model, float(model.bic(demos)))
+
+
+def _select_models(
+    demos: list, ks: Sequence[int], progress: ProgressCallback | None = None, **settings: Any
+) -> ModelSelection:
+    """:func:`~workbench.model.select_n_components` over ``ks`` (increasing); ``progress`` gets a
+    :class:`FitProgress` after every EM iteration of every ``K`` and, with its BIC, after each
+    ``K`` (module level so that a process pool can run it)."""
+    k_range = tuple(int(k) for k in ks)
+    if progress is None:
+        return select_n_components(demos, k_range, **settings)
+    last: dict[int, FitProgress] = {}
+
+    def iteration(k: int, number: int, log_likelihood: float) -> None:
+        last[k] = FitProgress(k, number, float(log_likelihood), k_range)
+        progress(last[k])
+
+    def fitted(k: int, bic: float) -> None:
+        step = last[k]
+        progress(FitProgress(k, step.iteration, step.log_likelihood, k_range, float(bic)))
+
+    return select_n_components(demos, k_range, progress=fitted, fit_progress=iteration, **settings)

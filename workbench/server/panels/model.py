@@ -1,9 +1,12 @@
 """Model panel: K, reg (typed fields: Enter checks them, Refit applies them), E-step, fusion,
-covariance, Refit, the fit readout with a "needs Refit" mark, and the BIC scan with its K range
-fields and a "Use K = N" button."""
+covariance, Refit, the fit readout with a "needs Refit" mark, the progress of a running fit, and
+the BIC scan with its K range fields and a "Use K = N" button."""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import viser
@@ -14,6 +17,10 @@ from workbench.server.panels.fields import TypedField
 from workbench.server.panels.plots import PLOT_LEGEND, PLOT_PADDING
 from workbench.session import COVARIANCES, E_STEPS, FUSIONS, MAX_COMPONENTS
 from workbench.session.limits import input_limits
+from workbench.session.progress import FitProgress
+
+PROGRESS_PERIOD = 0.2
+"""Seconds between two progress lines of a running fit (at most 5 updates a second)."""
 
 
 def bic_range_note(ks: list[int], best_k: int) -> str:
@@ -93,6 +100,7 @@ class ModelPanel:
             self.refit_button.on_click(view.guarded(lambda _e: self.refit()))
             self.stale_info = gui.add_markdown("", visible=False)
             self.fit_info = gui.add_markdown(fit_info(s))
+            self.progress_info = gui.add_markdown("", visible=False)
             self.k_range = gui.add_multi_slider(
                 "BIC K range", min=1, max=MAX_COMPONENTS, step=1, initial_value=(2, 10),
                 min_range=1, hint=hints.BIC,
@@ -153,9 +161,38 @@ class ModelPanel:
         settings = self.typed_settings()
         if settings is None:
             return
-        self.view.run_background(
-            f"Fitting K={settings['n_components']}...", lambda: self.view.session.refit(**settings)
-        )
+
+        def job() -> None:
+            with self.showing_progress() as progress:
+                self.view.session.refit(progress=progress, **settings)
+
+        self.view.run_background(f"Fitting K={settings['n_components']}...", job)
+
+    @contextmanager
+    def showing_progress(self) -> Iterator[Callable[[FitProgress], None]]:
+        """A Session ``progress`` callback that shows the running fit in the panel and the status
+        line (the first iteration at once, then at most every :data:`PROGRESS_PERIOD` s); the
+        progress line is hidden again when the block ends (the fit readout then tells)."""
+        last_shown: list[float] = []
+
+        def show(message: FitProgress) -> None:
+            now = time.monotonic()
+            if self.view.closed:
+                return
+            # Throttle the iterations; a scan's BIC of each K (at most 20) always shows.
+            if message.bic is None and last_shown and now - last_shown[0] < PROGRESS_PERIOD:
+                return
+            last_shown[:] = [now]
+            text = message.describe()
+            self.progress_info.content = text
+            self.progress_info.visible = True
+            self.view.show_progress(f"{text}...")
+
+        try:
+            yield show
+        finally:
+            if not self.view.closed:
+                self.progress_info.visible = False
 
     def _mark_stale(self) -> None:
         """Say so when the fields differ from the fitted model's settings (Refit needed)."""
@@ -197,7 +234,8 @@ class ModelPanel:
         k0, k1 = (int(v) for v in self.k_range.value)
 
         def job() -> str:
-            selection = self.view.session.select_model_size(range(k0, k1 + 1))
+            with self.showing_progress() as progress:
+                selection = self.view.session.select_model_size(range(k0, k1 + 1), progress)
             best = selection.best_k
             note = bic_range_note(selection.k, best)
             return f"BIC computed: best K = {best}." + (f" {note}" if note else "")

@@ -1,0 +1,148 @@
+"""Progress of Session fits: every EM iteration reaches the caller's callback, in the calling
+thread, on a thread pool and from a real worker process (``ProgressProcessPool``)."""
+
+from __future__ import annotations
+
+import multiprocessing
+import threading
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+from workbench.model import TPGMM
+from workbench.session import Session
+from workbench.session.progress import FitProgress, ProgressProcessPool
+
+
+def direct_fit(session: Session, k: int) -> TPGMM:
+    """The same fit as the session's, made here with the model alone (an independent path)."""
+    settings = session.settings
+    return TPGMM(
+        n_components=k, reg=settings["reg"], e_step=settings["e_step"],
+        random_state=settings["random_state"],
+    ).fit(session.demoset.demos)
+
+
+def check_fit_messages(messages: list[FitProgress], model: TPGMM) -> None:
+    """One message per EM iteration of ``model``'s fit, in order, with its log-likelihoods."""
+    assert [m.iteration for m in messages] == list(range(1, model.n_iter_ + 1))
+    assert {m.n_components for m in messages} == {model.n_components}
+    lls = np.array([m.log_likelihood for m in messages])
+    np.testing.assert_allclose(lls, model.log_likelihood_history_, rtol=0, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def progress_pool():
+    pool = ProgressProcessPool(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    yield pool
+    pool.shutdown()
+
+
+def test_refit_reports_every_iteration_in_the_calling_thread() -> None:
+    s = Session(use_cache=False)
+    seen: list[FitProgress] = []
+    threads: set[int] = set()
+
+    def progress(message: FitProgress) -> None:
+        seen.append(message)
+        threads.add(threading.get_ident())
+
+    s.refit(n_components=4, progress=progress)
+    check_fit_messages(seen, direct_fit(s, 4))
+    assert threads == {threading.get_ident()}
+    # EM climbs (the M-step's regulariser and the unseen frames of the paper E-step may cost a
+    # little at the end, where the fit stops).
+    lls = np.array([m.log_likelihood for m in seen])
+    assert lls[-1] > lls[0] + 0.5 and np.diff(lls).min() > -1e-3
+    assert s.model.converged_ and lls[-1] == pytest.approx(s.model.log_likelihood_, abs=1e-3)
+    assert seen[0].describe().startswith("Fitting K = 4: iteration 1, log-likelihood ")
+    assert seen[-1].describe().endswith(" per point") and seen[-1].k_range == ()
+    # Progress is not an event: the event is the one a refit without a callback records.
+    assert s.events[-1].name == "refit" and s.events[-1].args == s.settings
+
+
+def test_a_cached_model_and_an_unchanged_setting_report_nothing() -> None:
+    s = Session()
+    s.refit(n_components=5)
+    seen: list[FitProgress] = []
+    s.refit(n_components=6, progress=seen.append)  # the model of construction, from the cache
+    s.refit(n_components=6, fusion="frames", progress=seen.append)  # nothing to fit
+    assert seen == [] and s.model.n_components == 6
+
+
+def test_a_failing_progress_display_does_not_stop_the_fit(caplog) -> None:
+    s = Session(use_cache=False)
+
+    def broken(_message: FitProgress) -> None:
+        raise RuntimeError("display gone")
+
+    with caplog.at_level("ERROR", logger="workbench.session"):
+        s.refit(n_components=3, progress=broken)
+    assert s.model.n_components == 3
+    assert s.model.n_iter_ == direct_fit(s, 3).n_iter_
+    assert len([r for r in caplog.records if "fit progress callback" in r.getMessage()]) == s.model.n_iter_
+
+
+def test_model_selection_reports_each_k_and_its_bic() -> None:
+    s = Session(use_cache=False)
+    seen: list[FitProgress] = []
+    selection = s.select_model_size([3, 2], progress=seen.append)
+    assert {m.k_range for m in seen} == {(2, 3)}
+    done = [m for m in seen if m.bic is not None]
+    assert [(m.n_components, m.bic) for m in done] == list(zip([2, 3], selection.bic, strict=True))
+    for k in (2, 3):
+        check_fit_messages([m for m in seen if m.n_components == k and m.bic is None], direct_fit(s, k))
+    assert seen[0].describe().startswith("Computing BIC: K = 2 of 2..3, iteration 1, log-likelihood")
+    assert done[0].describe() == f"Computing BIC: K = 2 of 2..3 done (BIC {selection.bic[0]:,.0f})"
+
+
+def test_a_thread_pool_fit_reports_to_the_callback() -> None:
+    with ThreadPoolExecutor(max_workers=1) as executor:
+        s = Session(use_cache=False, fit_executor=executor)
+        seen: list[FitProgress] = []
+        s.refit(n_components=4, progress=seen.append)
+    check_fit_messages(seen, direct_fit(s, 4))
+
+
+def test_a_worker_process_fit_reports_back_before_the_refit_returns(progress_pool) -> None:
+    s = Session(use_cache=False, fit_executor=progress_pool)
+    seen: list[FitProgress] = []
+    threads: set[str] = set()
+
+    def progress(message: FitProgress) -> None:
+        seen.append(message)
+        threads.add(threading.current_thread().name)
+
+    s.refit(n_components=4, progress=progress)
+    # Every message arrived before refit returned (none is left in flight), on the relay thread.
+    check_fit_messages(seen, direct_fit(s, 4))
+    assert threads == {"workbench-fit-progress"}
+    seen.clear()
+    selection = s.select_model_size([2, 3], progress=progress)
+    assert [(m.n_components, m.bic) for m in seen if m.bic is not None] == [
+        (2, selection.bic[0]), (3, selection.bic[1])
+    ]
+    check_fit_messages([m for m in seen if m.n_components == 3 and m.bic is None], direct_fit(s, 3))
+
+
+def test_two_sessions_on_one_worker_get_their_own_progress(progress_pool) -> None:
+    a = Session(use_cache=False, fit_executor=progress_pool)
+    b = Session(use_cache=False, fit_executor=progress_pool)
+    seen_a: list[FitProgress] = []
+    seen_b: list[FitProgress] = []
+    other = threading.Thread(target=lambda: b.refit(n_components=5, progress=seen_b.append))
+    other.start()
+    a.refit(n_components=3, progress=seen_a.append)
+    other.join(120)
+    check_fit_messages(seen_a, direct_fit(a, 3))
+    check_fit_messages(seen_b, direct_fit(b, 5))
+
+
+def test_a_plain_process_pool_fits_without_progress() -> None:
+    # A closure cannot cross to another process: the fit runs there and reports nothing.
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        s = Session(use_cache=False, fit_executor=pool)
+        seen: list[FitProgress] = []
+        s.refit(n_components=3, progress=seen.append)
+    assert seen == [] and s.model.n_components == 3
