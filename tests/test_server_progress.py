@@ -1,0 +1,84 @@
+"""A running fit shows its progress: a real viser server whose fits run in a worker process (as
+under ``workbench serve``), a real websocket client recording what the browser would receive."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import viser
+from test_server import Connection
+
+from workbench.server import WorkbenchApp
+
+
+@pytest.fixture(scope="module")
+def app():
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    application = WorkbenchApp(server, fit_in_subprocess=True)
+    yield application
+    application.close()
+    server.stop()
+
+
+@pytest.fixture
+def conn(app):
+    connection = Connection(app)
+    yield connection
+    connection.close()
+
+
+def texts_sent(conn: Connection, handle) -> list[str]:
+    """Every value the client received for ``handle`` (a GUI element), in order."""
+    uuid = handle._impl.uuid
+    return [
+        str(value)
+        for message in conn.client.messages("GuiUpdateMessage") if message["uuid"] == uuid
+        for value in message["updates"].values()
+    ]
+
+
+def wait_until(predicate, timeout: float = 60.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return bool(predicate())
+
+
+def test_refit_shows_its_iterations_then_the_readout(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    assert not view.model.progress_info.visible
+    view.model.k_field.text.value = "9"
+    view.model.refit_button.value = True  # click
+    conn.settle(lambda: s.model.n_components == 9, timeout=60)
+    assert conn.client.wait_for(
+        lambda: any("Fitting K = 9: iteration " in t for t in texts_sent(conn, view.model.progress_info))
+    ), "the Model panel never showed an iteration of the fit"
+    shown = [t for t in texts_sent(conn, view.model.progress_info) if "iteration" in t]
+    assert all("log-likelihood " in t and " per point" in t for t in shown)
+    assert any("Fitting K = 9: iteration " in t for t in texts_sent(conn, view.status))
+    # Done: the progress line is gone, the readout tells the new fit, the status line is free.
+    assert not view.model.progress_info.visible
+    assert f"K = 9, {s.model.n_iter_} EM iterations" in view.model.fit_info.content
+    assert view.status.content.endswith("Ready.")
+    assert [e.name for e in s.events] == ["refit"]  # progress is not an event
+
+
+def test_a_bic_scan_shows_each_k_while_frames_stay_draggable(conn: Connection) -> None:
+    view, s = conn.view, conn.session
+    assert view.model.k_from.enter("2") and view.model.k_to.enter("12")
+    view.model.bic_button.value = True
+    assert conn.client.wait_for(
+        lambda: any("Computing BIC: K = " in t for t in texts_sent(conn, view.model.progress_info)),
+        timeout=60,
+    ), "the BIC scan never showed its progress"
+    # A drag while the scan runs is answered at once (the fits run in the worker process).
+    conn.drag("dust_1", (0.55, 0.2, 0.0), 0.4)
+    assert wait_until(lambda: s.poses["dust_1"][0] == pytest.approx(0.55))
+    conn.settle(lambda: s.model_selection is not None, timeout=120)
+    shown = [t for t in texts_sent(conn, view.model.progress_info) if "Computing BIC" in t]
+    assert all(" of 2..12" in t for t in shown)
+    assert not view.model.progress_info.visible and view.model.use_k_button.visible
+    assert s.model.n_components == 6  # a scan does not change the model
