@@ -259,3 +259,16 @@ def test_python_dash_m_workbench(tmp_path):
     assert (tmp_path / "r.npz").exists() and (tmp_path / "r.json").exists()
     done = run("reproduce", "m.npz", "--hide", "robot", "--out", "r.npz")
     assert done.returncode == 2 and "error:" in done.stderr and "Traceback" not in done.stderr
+
+
+@pytest.mark.filterwarnings("ignore::workbench.model.ConvergenceWarning")  # --max-iter 6 on purpose
+def test_fit_bic_prints_the_iterations_of_a_long_fit(monkeypatch, capsys):
+    from workbench.commands import model as model_command
+    from workbench.model import TPGMM
+
+    monkeypatch.setattr(model_command, "PROGRESS_AFTER", 0.0)  # every fit counts as long
+    assert main(["fit", "--bic", "2:3", "--max-iter", "6"]) == 0
+    err = capsys.readouterr().err
+    first = TPGMM(n_components=2, max_iter=6, random_state=0).fit(io.load_dataset().demos)
+    assert f"  K = 2, iteration 1: log-likelihood {first.log_likelihood_history_[0]:.4f} per point" in err
+    assert "[1/2] K = 2: BIC" in err and "[2/2] K = 3: BIC" in err
