@@ -146,3 +146,35 @@ def test_a_plain_process_pool_fits_without_progress() -> None:
         seen: list[FitProgress] = []
         s.refit(n_components=3, progress=seen.append)
     assert seen == [] and s.model.n_components == 3
+
+
+def test_a_worker_killed_mid_fit_leaves_the_fit_to_the_calling_thread(caplog) -> None:
+    pool = ProgressProcessPool(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        s = Session(use_cache=False, fit_executor=pool)
+        relay = pool.progress_relay
+        seen: list[tuple[str, FitProgress]] = []
+
+        def progress(message: FitProgress) -> None:
+            if not seen:  # the worker is fitting: stop it before its next message, then kill it
+                relay.write_lock.acquire()
+                try:
+                    for process in list(pool._processes.values()):
+                        process.terminate()
+                        process.join(30)
+                finally:
+                    relay.write_lock.release()
+            seen.append((threading.current_thread().name, message))
+
+        with caplog.at_level("WARNING", logger="workbench.session"):
+            s.refit(n_components=4, progress=progress)
+    finally:
+        pool.shutdown()
+    # The worker's messages up to its death (those written before the kill got through), then
+    # the whole fit again in the calling thread.
+    relayed = [m for name, m in seen if name == "workbench-fit-progress"]
+    here = [m for name, m in seen if name == threading.current_thread().name]
+    assert len(relayed) + len(here) == len(seen)
+    assert [m.iteration for m in relayed] == list(range(1, len(relayed) + 1))
+    check_fit_messages(here, direct_fit(s, 4))
+    assert "fit executor broke; fitting in the calling thread" in caplog.text

@@ -19,8 +19,9 @@ from __future__ import annotations
 import itertools
 import logging
 import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
+from concurrent.futures import BrokenExecutor, CancelledError, Executor, Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing.context import BaseContext
 from typing import Any
@@ -118,8 +119,13 @@ class ProgressRelay:
         messages delivered)."""
         with self._lock:
             entry = self._routes.get(route)
-        if entry is not None and wait and not entry[1].wait(DONE_WAIT):
-            log.warning("fit progress: route %d never finished; its last messages are dropped", route)
+        if entry is not None and wait:
+            deadline = time.monotonic() + DONE_WAIT
+            while not entry[1].wait(POLL_PERIOD) and not self._stop.is_set():
+                if time.monotonic() > deadline:
+                    log.warning("fit progress: route %d never finished; its last messages are "
+                                "dropped", route)
+                    break
         with self._lock:
             self._routes.pop(route, None)
 
@@ -202,8 +208,8 @@ class FitJob:
             return self.future.result()
         try:
             result = self.future.result()
-        except BrokenExecutor:
-            self._relay.finish(self._route, wait=False)  # its done mark died with the worker
+        except (BrokenExecutor, CancelledError):
+            self._relay.finish(self._route, wait=False)  # no done mark: the job never ended
             raise
         except BaseException:
             self._relay.finish(self._route)
