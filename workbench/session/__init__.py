@@ -4,6 +4,7 @@
 - :mod:`~workbench.session.outputs`: reproduction, flow tube, confidence gate, frame Gaussians
 - :mod:`~workbench.session.teaching`: taught demonstrations, removing them, saving the set
 - :mod:`~workbench.session.fitting`: loading datasets with their task, the fitted-model cache
+- :mod:`~workbench.session.progress`: progress of running fits, also from a worker process
 - :mod:`~workbench.session.checks`: argument validation and the accepted model settings
 - :mod:`~workbench.session.limits`: the allowed range of every typed input (for GUI fields)
 - :mod:`~workbench.session.playing`: playback recorded as ``play`` and ``pause`` events
@@ -24,6 +25,7 @@ from workbench.session.checks import (
 from workbench.session.core import OPERATIONS, Event, Session
 from workbench.session.fitting import MODEL_CACHE, FittedModel
 from workbench.session.outputs import FrameGaussians, Versions
+from workbench.session.progress import FitProgress
 from workbench.session.teaching import DemonstrationInfo
 from workbench.tube import flow_tube
 
@@ -40,6 +42,7 @@ __all__ = [
     "SETTINGS",
     "DemonstrationInfo",
     "Event",
+    "FitProgress",
     "FittedModel",
     "FrameGaussians",
     "Session",

@@ -123,6 +123,8 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
     fit_executor : optional ``concurrent.futures.Executor`` that runs the EM fits (e.g. a
         one-process ``ProcessPoolExecutor``, so a refit does not compete with the GUI for the
         GIL); None fits in the calling thread. Also settable later as ``session.fit_executor``.
+        The progress of a fit (``refit(progress=...)``) comes back from a process pool only if
+        it is a :class:`~workbench.session.progress.ProgressProcessPool`.
 
     The model is fitted on construction. All public methods are thread-safe; a refit runs its EM
     outside the session lock, so other operations keep working (with the previous model) while
