@@ -178,3 +178,16 @@ def test_a_worker_killed_mid_fit_leaves_the_fit_to_the_calling_thread(caplog) ->
     assert [m.iteration for m in relayed] == list(range(1, len(relayed) + 1))
     check_fit_messages(here, direct_fit(s, 4))
     assert "fit executor broke; fitting in the calling thread" in caplog.text
+
+
+def test_teaching_and_removing_a_demonstration_report_their_refits() -> None:
+    s = Session(use_cache=False)
+    take = s.reproduction.mean[::4]  # the model's own path at the default frames, as a take
+    samples = np.column_stack([s.t[::4], take])
+    seen: list[FitProgress] = []
+    s.add_demonstration(samples, progress=seen.append)
+    check_fit_messages(seen, direct_fit(s, 6))
+    seen.clear()
+    s.remove_demonstration(0, progress=seen.append)
+    check_fit_messages(seen, direct_fit(s, 6))
+    assert [e.name for e in s.events] == ["add_demonstration", "remove_demonstration"]

@@ -546,12 +546,15 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
         self._model, self._bic = fitted
         self._training = [{"dataset": m} for m in range(demoset.n_demos)]
 
-    def _swap_demoset(self, demoset: DemoSet, event: str, args: dict, training: list[dict]) -> None:
+    def _swap_demoset(
+        self, demoset: DemoSet, event: str, args: dict, training: list[dict],
+        progress: ProgressCallback | None = None,
+    ) -> None:
         """Fit ``demoset`` (outside the session lock; hold ``_fit_lock``), install it with its
         ``training`` record and emit."""
         with self._lock:
             settings = dict(self._settings)
-        fitted = self._fit(demoset, demoset_key(demoset), settings)
+        fitted = self._fit(demoset, demoset_key(demoset), settings, progress)
         with self._lock:
             self._set_demoset(demoset, fitted)
             self._training = training

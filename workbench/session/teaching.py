@@ -18,6 +18,7 @@ import numpy as np
 
 from workbench.model import Demonstration
 from workbench.session.checks import integer, number
+from workbench.session.progress import ProgressCallback
 from workbench.tasks.demoset import DemoSet
 
 __all__ = ["DemonstrationInfo", "TeachingMixin", "WORKSPACE_SLACK"]
@@ -131,6 +132,7 @@ class TeachingMixin:
         observed: Mapping[str, bool] | None = None,
         windows: Mapping[str, Sequence[float]] | None = None,
         available: Mapping[str, Sequence[bool]] | None = None,
+        progress: ProgressCallback | None = None,
     ) -> None:
         """Teach a demonstration and refit the model with the current settings.
 
@@ -145,6 +147,9 @@ class TeachingMixin:
             Where each named frame was observed at each sample, e.g. a frame unticked for part of a
             take recorded in the browser. It replaces that frame's ``observed`` flag (the window
             still applies); frames not named use their flag.
+        progress : callable, optional
+            Gets the refit's :class:`~workbench.session.progress.FitProgress` after every EM
+            iteration (as ``Session.refit``'s); not recorded.
 
         Refused (``ValueError``, nothing changes, no event): fewer than two samples, non-finite
         values, time not strictly increasing, the wrong number of columns, positions far outside
@@ -189,10 +194,13 @@ class TeachingMixin:
                 }
                 if per_sample:
                     args["available"] = {n: a.tolist() for n, a in per_sample.items()}
-            self._swap_demoset(new, "add_demonstration", args, [*self._training, {"taught": args}])
+            self._swap_demoset(
+                new, "add_demonstration", args, [*self._training, {"taught": args}], progress
+            )
 
-    def remove_demonstration(self, index: int) -> None:
-        """Remove demonstration ``index`` of the training list and refit.
+    def remove_demonstration(self, index: int, progress: ProgressCallback | None = None) -> None:
+        """Remove demonstration ``index`` of the training list and refit (``progress`` as in
+        :meth:`add_demonstration`).
 
         Refused when it would leave no demonstration, or a frame never observed in the whole
         training set (the model needs each frame seen at least once).
@@ -225,7 +233,7 @@ class TeachingMixin:
                     meta={**demoset.meta, ORIGINS_KEY: [origins[m] for m in keep]},
                 )
             training = [entry for m, entry in enumerate(self._training) if m != index]
-            self._swap_demoset(new, "remove_demonstration", {"index": index}, training)
+            self._swap_demoset(new, "remove_demonstration", {"index": index}, training, progress)
 
     def save_dataset(self, path: str | os.PathLike) -> str:
         """Write the training set (with its task) to ``path`` (``.npz`` + ``.json``), readable by

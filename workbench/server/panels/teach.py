@@ -224,9 +224,11 @@ class TeachPanel:
         self.discard_button.disabled = True
 
         def job() -> str:
-            s.add_demonstration(
-                samples, poses=frames["poses"], windows=frames["windows"], available=flags
-            )
+            with view.model.showing_progress() as progress:
+                s.add_demonstration(
+                    samples, poses=frames["poses"], windows=frames["windows"], available=flags,
+                    progress=progress,
+                )
             with self._lock:
                 if self._preview is preview:
                     self._preview = None
@@ -265,11 +267,13 @@ class TeachPanel:
         n = self.view.session.demoset.n_demos
         if not 0 <= index < n:
             raise ValueError(f"no demonstration {index + 1}; the list has 1..{n}")
-        self.view.run_background(
-            f"Removing demonstration {index + 1} and refitting...",
-            lambda: self.view.session.remove_demonstration(index)
-            or f"Removed demonstration {index + 1} and refitted.",
-        )
+
+        def job() -> str:
+            with self.view.model.showing_progress() as progress:
+                self.view.session.remove_demonstration(index, progress)
+            return f"Removed demonstration {index + 1} and refitted."
+
+        self.view.run_background(f"Removing demonstration {index + 1} and refitting...", job)
 
     def _on_save(self, _event: Any) -> None:
         path = self.view.save_path()
