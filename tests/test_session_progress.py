@@ -191,3 +191,14 @@ def test_teaching_and_removing_a_demonstration_report_their_refits() -> None:
     s.remove_demonstration(0, progress=seen.append)
     check_fit_messages(seen, direct_fit(s, 6))
     assert [e.name for e in s.events] == ["add_demonstration", "remove_demonstration"]
+
+
+def test_loading_demonstrations_reports_the_refit(tmp_path) -> None:
+    from workbench import io
+    from workbench.tasks import dust
+
+    path = io.save_dataset(tmp_path / "four.npz", dust.generate_dataset(n=4, seed=3))
+    s = Session(use_cache=False)
+    seen: list[FitProgress] = []
+    s.load_demonstrations(path, progress=seen.append)
+    check_fit_messages(seen, direct_fit(s, 6))

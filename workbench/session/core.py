@@ -475,10 +475,13 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
                 self._threshold_set_by_user = False
             self._emit("reset", {"all": every})
 
-    def load_demonstrations(self, path: str | os.PathLike, time_scale: float = 1.0) -> None:
+    def load_demonstrations(
+        self, path: str | os.PathLike, time_scale: float = 1.0,
+        progress: ProgressCallback | None = None,
+    ) -> None:
         """Replace the demonstrations by the dataset at ``path`` and refit with the current
-        settings. A dataset of another task (other frames) restores that task's default frames,
-        time and threshold."""
+        settings (``progress`` as in :meth:`refit`). A dataset of another task (other frames)
+        restores that task's default frames, time and threshold."""
         if path is None:
             raise ValueError("load_demonstrations needs a path to a dataset .npz or a pbdlib .mat")
         time_scale = number(time_scale, "time_scale")
@@ -487,7 +490,7 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
             key = demoset_key(demoset)
             with self._lock:
                 settings = dict(self._settings)
-            fitted = self._fit(demoset, key, settings)
+            fitted = self._fit(demoset, key, settings, progress)
             with self._lock:
                 same_task = demoset.task == self.task
                 self._dataset_path, self._time_scale = path, time_scale
