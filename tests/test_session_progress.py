@@ -63,7 +63,7 @@ def test_refit_reports_every_iteration_in_the_calling_thread() -> None:
 
 
 def test_a_cached_model_and_an_unchanged_setting_report_nothing() -> None:
-    s = Session()
+    s = Session(reg=2.5e-4)  # a reg of its own: the models it caches serve no other test
     s.refit(n_components=5)
     seen: list[FitProgress] = []
     s.refit(n_components=6, progress=seen.append)  # the model of construction, from the cache
