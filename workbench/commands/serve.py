@@ -106,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     import viser
 
     from workbench.server import WorkbenchApp, is_loopback
+    from workbench.server.app import quiet_closed_connection_warnings
     from workbench.session import Session
 
     # Fit once before serving: validates the arguments and warms the shared model cache, so
@@ -129,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
             "other machines, without authentication; use --host 127.0.0.1 to keep it local",
             file=sys.stderr,
         )
+    quiet_closed_connection_warnings()
     server = viser.ViserServer(host=args.host, port=args.port, label="TP-GMM workbench",
                                verbose=False)
     app = WorkbenchApp(

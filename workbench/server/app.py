@@ -10,12 +10,14 @@ import os
 import signal
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
 from typing import Any
 
 import viser
 
+from workbench.model.exceptions import ConvergenceWarning
 from workbench.server.guard import ClientInputGuard
 from workbench.server.scene import CAMERA_FOV, camera_for
 from workbench.server.view import ClientView
@@ -42,8 +44,23 @@ def is_loopback(host: str) -> bool:
 def _ignore_sigint() -> None:
     """Fit-worker initializer: ignore SIGINT. Ctrl-C in a terminal signals the whole process
     group; the server shuts the worker down itself, so the worker must not die on its own
-    (printing a ``KeyboardInterrupt`` traceback)."""
+    (printing a ``KeyboardInterrupt`` traceback).
+
+    A fit that stops at ``max_iter`` is not told on the server's stderr either: the Model panel's
+    readout of that fit says "not converged" to the user who asked for it.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    warnings.simplefilter("ignore", ConvergenceWarning)
+
+
+def quiet_closed_connection_warnings() -> None:
+    """Do not print viser's warning about an update queued for a client that has just gone.
+
+    A tab may close while its view is being built or redrawn (a reload, a closed window); the
+    view stops when viser reports the disconnect, and whatever it queued meanwhile is dropped.
+    That is expected in a server and says nothing to its operator.
+    """
+    warnings.filterwarnings("ignore", message=r"Queued a .* on a closed connection", category=UserWarning)
 
 
 @contextlib.contextmanager

@@ -215,6 +215,9 @@ class ClientView:
             except ValueError as error:
                 self.refuse(str(error))
             except Exception as error:  # keep serving whatever happens
+                if self._closed.is_set():  # e.g. the fit worker stopped with the server: expected
+                    log.debug("background job of a closed view ended: %r", error)
+                    return
                 log.exception("background job failed")
                 self.refuse(f"internal error: {error}")
             else:

@@ -260,11 +260,17 @@ def _start_worker(writer: Any, lock: Any, initializer: Callable[..., Any] | None
 
 
 def _send(route: int, message: FitProgress | None) -> None:
+    """Send one message to the server's relay; once the relay is gone (the server is shutting
+    down and closed its end) nobody is left to show progress to, so the fit goes on silently."""
+    global _channel
     if _channel is None:
         return
     writer, lock = _channel
     with lock:
-        writer.send((route, message))
+        try:
+            writer.send((route, message))
+        except OSError:  # BrokenPipeError and the like: the reading end was closed
+            _channel = None
 
 
 class _RouteReporter:
