@@ -72,6 +72,13 @@ def test_novel_placement_is_named_and_may_close_the_gate(conn) -> None:
     view.confidence.novelty_gate_box.value = True
     conn.settle(lambda: s.confidence_gate.all())
     assert s.events[-1].name == "set_novelty_gate"
+    dust_2_x, dust_2_y, _ = view.frames.pose_fields["dust_2"]
+    assert dust_2_x.enter("0.78") and dust_2_y.enter("-0.05")  # back home
+    conn.settle(lambda: not view.confidence.novelty_info.visible)
+    assert view.frames.pose_fields["dust_pan"][2].enter("90")  # the pan turned round (default -90 deg)
+    conn.settle(lambda: view.confidence.novelty_info.visible)
+    assert "dust_pan is turned" in view.confidence.novelty_info.content
+    assert "The gate is closed where these frames are seen." in view.confidence.novelty_info.content
 
 
 def test_use_k_refits_with_the_best_k_of_the_bic_scan(conn) -> None:

@@ -11,7 +11,8 @@ import pytest
 from workbench.session import Session
 from workbench.session.comparison import gated_intervals
 from workbench.session.limits import input_limits, parse_input
-from workbench.session.novelty import pair_ranges
+from workbench.session.novelty import angle_ranges, heading_arc, pair_ranges
+from workbench.tasks.task import wrap_angle
 
 
 @pytest.fixture(scope="module")
@@ -161,3 +162,74 @@ def test_reference_reproduction_is_every_frame_seen() -> None:
     intervals = s.gated_intervals()
     assert intervals and all(i.unseen == ("dust_1",) for i in intervals)
     assert sum(i.steps for i in intervals) == int(s.confidence_gate.sum())
+
+
+def test_heading_arcs_by_hand() -> None:
+    deg = math.radians
+    low, width = heading_arc([deg(170), deg(-170)], 2 * math.pi)  # across the +-180 seam
+    assert (low, width) == (pytest.approx(deg(170)), pytest.approx(deg(20)))
+    low, width = heading_arc([deg(80), deg(-80)], math.pi)  # an ellipse: -80 is 100 modulo 180
+    assert (low, width) == (pytest.approx(deg(80)), pytest.approx(deg(20)))
+    assert heading_arc([1.0], 2 * math.pi) == (pytest.approx(1.0), 0.0)
+
+
+def test_angle_ranges_by_hand() -> None:
+    # b's heading against the line from a: 0 (b east of a, yaw 0), 0.5, and 0.2 (b north of a,
+    # yaw pi/2 + 0.2); the fourth demonstration has no b. Arc [0, 0.5], margin 0.05.
+    demos = [
+        {"a": (0.0, 0.0, 0.0), "b": (1.0, 0.0, 0.0)},
+        {"a": (0.0, 0.0, 0.0), "b": (1.0, 0.0, 0.5)},
+        {"a": (0.0, 0.0, 1.0), "b": (0.0, 1.0, math.pi / 2 + 0.2)},
+        {"a": (3.0, 3.0, 0.0)},
+    ]
+    periods = {"b": 2 * math.pi}
+
+    def b_heading(a: tuple, b: tuple, periods: dict = periods):
+        (result,) = angle_ranges(demos, {"a": a, "b": b}, [("b", "a")], periods)
+        return result
+
+    # b south of a and turned to face away from a's line: heading pi/2 - (-pi/2) = pi
+    turned = b_heading((0.0, 0.0, 0.0), (0.0, -1.0, math.pi / 2))
+    assert (turned.low, turned.width, turned.margin) == (0.0, 0.5, pytest.approx(0.05))
+    assert turned.angle == pytest.approx(math.pi) and turned.excess == pytest.approx(math.pi - 0.5)
+    assert turned.outside
+    assert turned.message() == (
+        "b is turned 151° from any demonstration (heading against the line from a: now -180°, "
+        "demonstrations 0° to 29°)"
+    )
+    # the whole pair moved and turned together (a rigid motion) keeps b's heading: 0.3
+    moved = b_heading((2.0, 2.0, 0.0), (2.0, 3.0, math.pi / 2 + 0.3))
+    assert moved.angle == pytest.approx(0.3) and not moved.outside and moved.message() == ""
+    # 0.54 is within the margin; 0.56 is not
+    edge = b_heading((0.0, 0.0, 0.0), (1.0, 0.0, 0.54))
+    assert not edge.outside
+    past = b_heading((0.0, 0.0, 0.0), (1.0, 0.0, 0.56))
+    assert past.outside and past.excess == pytest.approx(0.06)
+    # an ellipse (period pi) turned half a turn is the same ellipse
+    half = b_heading((0.0, 0.0, 0.0), (1.0, 0.0, 0.25 + math.pi), {"b": math.pi})
+    assert half.angle == pytest.approx(0.25) and not half.outside
+
+
+def test_session_flags_a_turned_frame_and_its_gate_closes() -> None:
+    s = Session()
+    x, y, yaw = s.poses["dust_pan"]
+    s.move_frame("dust_pan", yaw=yaw + math.pi)  # same place, so no distance is novel
+    assert not any(p.outside for p in s.novelty.pairs)
+    # independent path: the pan's heading against the line from the robot in each demonstration
+    # from its b column (x, y at 1, 2; yaw at 4), the excess as the distance to the nearest one
+    pan = 1
+    seen = [d.b[0, pan, 4] - math.atan2(d.b[0, pan, 2], d.b[0, pan, 1]) for d in s.demoset.demos]
+    now = yaw + math.pi - math.atan2(y, x)
+    nearest = min(abs(wrap_angle(now - v)) for v in seen)
+    pan_robot = next(a for a in s.novelty.angles if (a.frame, a.other) == ("dust_pan", "robot"))
+    assert pan_robot.outside and pan_robot.excess == pytest.approx(nearest)
+    largest = max(a.excess for a in s.novelty.angles if a.frame == "dust_pan")
+    assert f"dust_pan is turned {math.degrees(largest):.0f}° from any demonstration" in s.novelty.message
+    assert s.novelty.message.count("dust_pan is turned") == 1  # one sentence per turned frame
+    assert not s.confidence_gate.any()
+    s.set_novelty_gate(True)
+    s.set_observation_window("dust_pan", 2.0, 6.0)  # the gate closes where the pan is seen
+    confident = s.log10_precision >= s.confidence_threshold
+    np.testing.assert_array_equal(s.confidence_gate[confident], ((s.t >= 2.0) & (s.t <= 6.0))[confident])
+    s.move_frame("dust_pan", yaw=yaw)
+    assert not s.novelty.novel and not s.confidence_gate[confident].any()

@@ -8,9 +8,18 @@ range ``[low, high]`` widened on each side by :data:`NOVELTY_MARGIN` times its w
 do not depend on where the whole configuration sits, so moving every frame together is not
 novel; a frame dragged away from the others is.
 
+Orientations are checked the same way: the **heading of a movable frame against the direction
+from another frame to it** (``yaw_j - atan2(y_j - y_i, x_j - x_i)``, modulo the frame's symmetry
+period) is compared with the demonstrated headings. Angles live on a circle, so their range is the
+shortest arc holding every demonstrated value, widened on each side by :data:`NOVELTY_MARGIN` times
+its width (at least :data:`MIN_ANGLE_MARGIN`). This relative heading, unlike the heading of one
+frame against another's, does not flag the bundled default placement: with a few demonstrations
+whose frames were turned independently, two frames' relative yaw is rarely covered.
+
 Only pairs that matter are checked: both frames observed at some step of the reproduction, and
-at least one of them movable. With the novelty gate on (:meth:`NoveltyMixin.set_novelty_gate`)
-the confidence gate also closes at the steps where both frames of an outside pair are observed.
+at least one of them movable (for headings: the turned one). With the novelty gate on
+(:meth:`NoveltyMixin.set_novelty_gate`) the confidence gate also closes at the steps where both
+frames of an outside pair are observed.
 """
 
 from __future__ import annotations
@@ -22,11 +31,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.session.checks import flag as check_flag
+from workbench.tasks.task import nearest_angle_branch, wrap_angle
 
-__all__ = ["NOVELTY_MARGIN", "Novelty", "PairRange", "NoveltyMixin", "pair_ranges"]
+__all__ = [
+    "MIN_ANGLE_MARGIN", "NOVELTY_MARGIN", "AngleRange", "Novelty", "NoveltyMixin", "PairRange",
+    "angle_ranges", "pair_ranges",
+]
 
 NOVELTY_MARGIN = 0.1
-"""Tolerance on each side of a demonstrated distance range, as a fraction of its width."""
+"""Tolerance on each side of a demonstrated range, as a fraction of its width."""
+
+MIN_ANGLE_MARGIN = math.radians(2.0)
+"""Smallest tolerance on each side of a demonstrated heading arc (rad): demonstrated headings
+are read back from the frames' rotations, so a pose copied from a demonstration may differ from
+it by rounding, and one demonstration alone gives an arc of width zero."""
 
 
 @dataclass(frozen=True)
@@ -66,15 +84,69 @@ class PairRange:
 
 
 @dataclass(frozen=True)
+class AngleRange:
+    """The heading of ``frame`` against the direction from ``other`` to it, now and in the
+    demonstrations.
+
+    Attributes
+    ----------
+    frame, other : the turned frame and the frame the direction is taken from
+    angle : float, the heading now (rad), on the branch nearest the arc's middle
+    low : float, where the shortest arc holding every demonstrated heading starts (rad, in
+        ``[-period / 2, period / 2)``); it ends at ``low + width``
+    width : float, the arc's width (rad, ``0 <= width < period``)
+    period : float, the turned frame's symmetry period (rad)
+    margin : float, the tolerance on each side (rad)
+    """
+
+    frame: str
+    other: str
+    angle: float
+    low: float
+    width: float
+    period: float
+    margin: float
+
+    @property
+    def high(self) -> float:
+        return self.low + self.width
+
+    @property
+    def excess(self) -> float:
+        """How far (rad) the heading is turned beyond the nearest demonstrated one; 0 inside
+        the arc."""
+        return max(0.0, abs(self.angle - (self.low + self.width / 2)) - self.width / 2)
+
+    @property
+    def outside(self) -> bool:
+        return self.excess > self.margin
+
+    def message(self, unit: str = "") -> str:  # noqa: ARG002 -- same call as PairRange's
+        """Plain words, e.g. ``"dust_pan is turned 129° from any demonstration (heading against
+        the line from robot: now 130°, demonstrations -101° to -34°)"``; empty when inside.
+        The heading now is shown in ``[-180°, 180°)``."""
+        if not self.outside:
+            return ""
+        deg = math.degrees
+        return (
+            f"{self.frame} is turned {deg(self.excess):.0f}° from any demonstration (heading "
+            f"against the line from {self.other}: now {deg(wrap_angle(self.angle)):.0f}°, "
+            f"demonstrations {deg(self.low):.0f}° to {deg(self.high):.0f}°)"
+        )
+
+
+@dataclass(frozen=True)
 class Novelty:
     """Every checked pair of frames and the ones outside the demonstrated range."""
 
     pairs: tuple[PairRange, ...]
     unit: str = ""
+    angles: tuple[AngleRange, ...] = ()
 
     @property
-    def outside(self) -> tuple[PairRange, ...]:
-        return tuple(p for p in self.pairs if p.outside)
+    def outside(self) -> tuple[PairRange | AngleRange, ...]:
+        """Every outside distance and heading (both name ``frame`` and ``other``)."""
+        return tuple(p for p in (*self.pairs, *self.angles) if p.outside)
 
     @property
     def novel(self) -> bool:
@@ -82,8 +154,14 @@ class Novelty:
 
     @property
     def message(self) -> str:
-        """One sentence per outside pair, or an empty string when the placement is familiar."""
-        return "; ".join(p.message(self.unit) for p in self.outside)
+        """One sentence per outside distance and per turned frame (its largest excess), or an
+        empty string when the placement is familiar."""
+        turned: dict[str, AngleRange] = {}
+        for a in self.angles:
+            if a.outside and (a.frame not in turned or a.excess > turned[a.frame].excess):
+                turned[a.frame] = a
+        parts = [p.message(self.unit) for p in self.pairs if p.outside]
+        return "; ".join(parts + [a.message() for a in turned.values()])
 
 
 def pair_ranges(
@@ -114,6 +192,59 @@ def pair_ranges(
         low, high = min(seen), max(seen)
         distance = math.dist(positions[frame][:2], positions[other][:2])
         out.append(PairRange(frame, other, distance, low, high, margin * (high - low)))
+    return tuple(out)
+
+
+def heading_arc(angles: Sequence[float], period: float) -> tuple[float, float]:
+    """The shortest arc holding every angle: ``(low, width)``, ``low`` in ``[-period/2, period/2)``.
+
+    The arc is the circle minus its largest gap between two neighbouring angles (modulo
+    ``period``); one angle gives width 0.
+    """
+    values = np.sort(np.mod(np.asarray(angles, dtype=float), period))
+    gaps = np.diff(np.append(values, values[0] + period))
+    largest = int(np.argmax(gaps))
+    low = float(values[(largest + 1) % len(values)])
+    low = float(nearest_angle_branch(low, 0.0, period))
+    return (-period / 2 if low >= period / 2 else low), float(period - gaps[largest])
+
+
+def facing(pose: Sequence[float], seen_from: Sequence[float]) -> float:
+    """Heading (rad, unwrapped) of the frame at ``pose = (x, y, yaw)`` against the direction
+    from ``seen_from`` to it."""
+    return float(pose[2]) - math.atan2(pose[1] - seen_from[1], pose[0] - seen_from[0])
+
+
+def angle_ranges(
+    demo_poses: Sequence[Mapping[str, Sequence[float]]],
+    poses: Mapping[str, Sequence[float]],
+    pairs: Sequence[tuple[str, str]],
+    periods: Mapping[str, float],
+    margin: float = NOVELTY_MARGIN,
+) -> tuple[AngleRange, ...]:
+    """Heading of each turned frame against the direction from the other, now against the arc
+    of its demonstrated values.
+
+    Parameters
+    ----------
+    demo_poses : one ``{name: (x, y, yaw)}`` per demonstration; a frame missing from one leaves
+        that demonstration out for its pairs
+    poses : ``{name: (x, y, yaw)}`` now
+    pairs : ``(frame, other)``: the turned frame and the one the direction is taken from; a pair
+        no demonstration holds is skipped
+    periods : ``{name: symmetry period (rad)}`` of every turned frame
+    margin : tolerance as a fraction of each arc's width (at least :data:`MIN_ANGLE_MARGIN`)
+    """
+    out = []
+    for frame, other in pairs:
+        seen = [facing(d[frame], d[other]) for d in demo_poses if frame in d and other in d]
+        if not seen:
+            continue
+        period = float(periods[frame])
+        low, width = heading_arc(seen, period)
+        angle = nearest_angle_branch(facing(poses[frame], poses[other]), low + width / 2, period)
+        tolerance = max(margin * width, MIN_ANGLE_MARGIN)
+        out.append(AngleRange(frame, other, float(angle), low, width, period, tolerance))
     return tuple(out)
 
 
@@ -162,6 +293,12 @@ class NoveltyMixin:
             if seen_now[i] and seen_now[j]
             and (names[i] in task.movable_frames or names[j] in task.movable_frames)
         ]
+        turned = [
+            (names[j], names[i])
+            for j in range(len(names))
+            for i in range(len(names))
+            if i != j and seen_now[i] and seen_now[j] and names[j] in task.movable_frames
+        ]
         demo_positions = []
         for demo in self._demoset.demos:
             poses = {}
@@ -172,5 +309,9 @@ class NoveltyMixin:
                     poses[name] = task.poses_of(demo.A[steps[0]], demo.b[steps[0]])[name]
             demo_positions.append(poses)
         unit = task.output_units[task.position_dims[0]]
-        return Novelty(pair_ranges(demo_positions, self._poses, pairs), unit)
+        periods = {f.name: f.symmetry_period for f in task.frames}
+        return Novelty(
+            pair_ranges(demo_positions, self._poses, pairs), unit,
+            angle_ranges(demo_positions, self._poses, turned, periods),
+        )
 
