@@ -21,8 +21,11 @@ from browser_driver import (
     VIEWPORT,
     WorkbenchPage,
     WorkbenchServer,
+    project,
     wait_until,
 )
+
+from workbench.tasks.dust import TABLE_X, TABLE_Y
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _pbdlib import pbdlib_file  # noqa: E402
@@ -57,6 +60,59 @@ def test_dragging_a_frame_gizmo_moves_the_frame_its_fields_and_the_trajectory(
     assert float(tab.number("dust_1", "y [m]")) == pytest.approx(last["args"]["y"], abs=1e-3)
     wait_until(lambda: np.abs(tab.trajectory() - trajectory).max() > 0.02,
                "the trajectory to follow the dragged frame")
+
+
+def _edge_along(x: float, y: float, dx: float, dy: float) -> float:
+    """Offset along ``(dx, dy)`` from ``(x, y)`` to the table edge, by a slow march in 0.1 mm
+    steps (an independent path from the server's line-rectangle intersection)."""
+    (x0, x1), (y0, y1) = TABLE_X, TABLE_Y
+    s = 0.0
+    while x0 <= x + (s + 1e-4) * dx <= x1 and y0 <= y + (s + 1e-4) * dy <= y1:
+        s += 1e-4
+    return s
+
+
+def _press_and_hold(tab: WorkbenchPage, start: np.ndarray, end: np.ndarray, steps: int = 12) -> None:
+    mouse = tab.page.mouse
+    mouse.move(float(start[0]), float(start[1]))
+    mouse.down()
+    for k in range(1, steps + 1):
+        mouse.move(*(float(v) for v in start + k / steps * (end - start)))
+
+
+def test_a_gizmo_dragged_past_the_table_edge_stops_there_while_dragging_and_after(
+    tab: WorkbenchPage,
+) -> None:
+    tab.dismiss_notifications()
+    x, y, yaw = tab.drawn_pose("/frames/dust_1")
+    heading = np.array([np.cos(yaw), np.sin(yaw)])
+    for leg, past in enumerate((0.25, -0.2, 0.25)):  # out past the edge, back inside, out again
+        x, y, _ = tab.drawn_pose("/frames/dust_1")
+        edge = _edge_along(x, y, *heading)
+        offset = edge + past if past > 0 else past  # where the mouse goes, along the x arrow
+        grip = tab.gizmo_arrow("/frames/dust_1", 0)  # pressed at 0.9 of the arrow ...
+        scale = tab.page.evaluate(
+            "() => window.__viserSceneTree.getState()['/frames/dust_1'].message.props.scale")
+        pressed = tab.drawn_matrix("/frames/dust_1")[:3, 3] + 0.9 * scale * np.r_[heading, 0.0]
+        # ... and moved to where that point of the arrow would be, offset along the x axis
+        target = project(tab.camera(), pressed + offset * np.r_[heading, 0.0])[0]
+        _press_and_hold(tab, grip, target)
+        expected = (x + min(offset, edge) * heading[0], y + min(offset, edge) * heading[1])
+
+        def at_expected(expected: tuple[float, float] = expected) -> tuple | None:
+            p = tab.drawn_pose("/frames/dust_1")
+            return p if np.hypot(p[0] - expected[0], p[1] - expected[1]) < 0.01 else None
+
+        held = wait_until(at_expected, f"leg {leg}: the gizmo to sit at {expected} while held")
+        if past > 0:  # at the edge, not under the mouse 0.25 m further out
+            assert held[0] == pytest.approx(TABLE_X[1], abs=2e-3)
+        tab.page.mouse.up()
+        event = tab.wait_event("move_frame", lambda a, e=expected: abs(a["x"] - e[0]) < 0.01)
+        assert event["args"]["y"] == pytest.approx(expected[1], abs=0.01)
+        tab.page.wait_for_timeout(500)  # a snap back after the release would show by now
+        released = tab.drawn_pose("/frames/dust_1")
+        assert np.hypot(released[0] - held[0], released[1] - held[1]) < 1e-3
+        assert released[2] == pytest.approx(yaw, abs=1e-6)
 
 
 def test_a_take_dragged_with_the_tool_is_kept_listed_refitted_and_recorded(

@@ -13,6 +13,7 @@ import numpy as np
 import viser
 
 from workbench.server import geometry, glyphs
+from workbench.server.gizmo_limits import GizmoTravel
 from workbench.tasks.task import Task
 
 __all__ = ["FADED_OPACITY", "Scene", "camera_for"]
@@ -95,12 +96,16 @@ class Scene:
         }
         self.robot = self.fixed.get("robot")
         self.gizmos: dict[str, viser.TransformControlsHandle] = {}
+        self.travel: dict[str, GizmoTravel] = {}
+        """Each gizmo's travel as the page keeps it: its limits stop it at the workspace edge."""
         self.glyphs: dict[str, glyphs.FrameGlyph] = {}
         for name in task.movable_frames:
             x, y, yaw = session.poses[name]
+            self.travel[name] = GizmoTravel()
             self.gizmos[name] = scene.add_transform_controls(
                 f"/frames/{name}", scale=GIZMO_SCALE * scale, line_width=GIZMO_LINE_WIDTH,
                 active_axes=(True, True, False), disable_sliders=False,
+                translation_limits=self.travel[name].limits((x, y, yaw), task.workspace),
                 depth_test=False, position=(x, y, h + self.lift), wxyz=geometry.yaw_to_wxyz(yaw),
             )
             _skip_self_sync(scene, self.gizmos[name])
@@ -201,6 +206,7 @@ class Scene:
         gizmo = self.gizmos[name]
         gizmo.position = (x, y, self.height + self.lift)
         gizmo.wxyz = geometry.yaw_to_wxyz(yaw)
+        gizmo.translation_limits = self.travel[name].limits(pose, self.task.workspace)
 
     def draw_fading(self, name: str, seen: bool) -> None:
         """Fade frame ``name`` while it is not observed: see-through, outlined, labelled so."""

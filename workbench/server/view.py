@@ -243,11 +243,14 @@ class ClientView:
             if self._closed.is_set():
                 return
             phase = getattr(event, "phase", "update")
-            if phase == "start":
-                self._dragging.add(name)
-                return
             position = tuple(float(v) for v in event.target.position)
             wxyz = tuple(float(v) for v in event.target.wxyz)
+            if phase == "start":
+                self._dragging.add(name)
+                self.scene.travel[name].start(position, geometry.wxyz_to_yaw(wxyz))
+                return
+            if phase == "end":  # before the end's redraw sends the next drag's limits
+                self.scene.travel[name].end(position)
             self._worker.submit(("drag", name), lambda: self._apply_drag(name, position, wxyz))
             if phase == "end":
                 self._worker.submit(("drag-end", name), lambda: self._end_drag(name))
