@@ -95,3 +95,20 @@ def test_use_k_refits_with_the_best_k_of_the_bic_scan(conn) -> None:
     assert not view.model.stale_info.visible
     assert view.model.k_to.enter("1") is False  # from K = 2 > to K = 1: refused at the field
     assert view.model.k_to.error and "from K <= to K" in view.model.k_to.error
+
+
+def test_gizmo_handles_are_not_drawn_on_the_frames_own_axes(conn) -> None:
+    """The gizmo's arrows run from the frame's origin along its +x and +y; the frame's own axis
+    line is drawn only behind the origin, so no arrow lies on it. The arrows stop at the edge."""
+    view, s = conn.view, conn.session
+    for name in s.movable_frames:
+        points = np.asarray(view.scene.axes[name].points)
+        assert points.shape == (1, 2, 3)
+        assert (points[..., 0] <= 0).all() and (points[..., 1] == 0).all()
+        assert points[..., 0].min() < 0  # still shows the principal axis
+    # dust_1 at (0.55, 0.25) turned 0.4 rad: along +x the table's x = 1 edge comes first
+    (x_low, x_high), (y_low, y_high), _ = view.scene.gizmos["dust_1"].translation_limits
+    x, y, yaw = s.poses["dust_1"]
+    assert x_high == pytest.approx((1.0 - x) / np.cos(yaw))
+    assert x_low == pytest.approx(-(x - 0.15) / np.cos(yaw))
+    assert y_high == pytest.approx((0.6 - y) / np.cos(yaw))  # the y axis (-sin, cos) leaves at y = 0.6

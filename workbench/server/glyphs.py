@@ -47,7 +47,8 @@ class FrameGlyph:
     axis : the principal axis (dust) or the x and y axes (plain frames)
     label : the frame's 3D label
     color : (3,) the frame's colour
-    n_axis_segments : segments of ``axis`` (1 for the dust shapes, 2 for plain axes)
+    n_axis_segments : segments of ``axis`` (1 for the dust shapes and under a gizmo, 2 for plain
+        axes)
     """
 
     shape: Any
@@ -65,8 +66,15 @@ class FrameGlyph:
         return np.broadcast_to(np.array(color, np.uint8), (self.n_axis_segments, 2, 3)).copy()
 
 
-def add_frame_glyph(scene: Any, path: str, spec: FrameSpec, scale: float) -> FrameGlyph:
-    """Draw frame ``spec`` under the scene node ``path`` (its gizmo), in its own coordinates."""
+def add_frame_glyph(
+    scene: Any, path: str, spec: FrameSpec, scale: float, under_gizmo: bool = False
+) -> FrameGlyph:
+    """Draw frame ``spec`` under the scene node ``path`` (its gizmo), in its own coordinates.
+
+    With ``under_gizmo`` the frame's own axis is drawn only behind its origin (``-x``): the
+    gizmo's arrows already show the frame's +x and +y, and an axis drawn under them hides which
+    is the handle (a red arrow on dust_1's red axis).
+    """
     color = tuple(int(c) for c in spec.color)
     lift = LIFT * scale
     if spec.glyph == "dust_pan":
@@ -93,6 +101,8 @@ def add_frame_glyph(scene: Any, path: str, spec: FrameSpec, scale: float) -> Fra
         axis_points = np.array(
             [[[0.0, 0.0, 2 * lift], [lx, 0.0, 2 * lift]], [[0.0, 0.0, 2 * lift], [0.0, ly, 2 * lift]]]
         )
+    if under_gizmo:  # one segment: from the axis's far end behind the origin to the origin
+        axis_points = np.array([[axis_points[0, 1] * [-1.0, 1.0, 1.0], [0.0, 0.0, 2 * lift]]])
     glyph = FrameGlyph(
         shape=shape,
         outline=scene.add_line_segments(

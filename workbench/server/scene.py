@@ -109,7 +109,9 @@ class Scene:
                 depth_test=False, position=(x, y, h + self.lift), wxyz=geometry.yaw_to_wxyz(yaw),
             )
             _skip_self_sync(scene, self.gizmos[name])
-            self.glyphs[name] = glyphs.add_frame_glyph(scene, f"/frames/{name}", task.frame(name), scale)
+            self.glyphs[name] = glyphs.add_frame_glyph(
+                scene, f"/frames/{name}", task.frame(name), scale, under_gizmo=True
+            )
         self.shapes = {n: g.shape for n, g in self.glyphs.items()}
         self.outlines = {n: g.outline for n, g in self.glyphs.items()}
         self.axes = {n: g.axis for n, g in self.glyphs.items()}
