@@ -1,12 +1,15 @@
-"""Gizmo translation limits that stop a dragged frame at the workspace edge, by hand."""
+"""Gizmo translation limits that stop a dragged frame at the workspace edge, and the step a click
+on the path points at, by hand."""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from workbench.server.gizmo_limits import FREE, GizmoTravel, line_span
+from workbench.server.path_click import nearest_step
 
 BOX = ((0.0, 1.0), (-1.0, 1.0))
 
@@ -35,3 +38,16 @@ def test_travel_follows_the_drags_along_the_start_axes() -> None:
     travel.end((0.5, 0.3, 0.02))  # a rotation drag: no travel
     travel.end((0.9, 0.3, 0.02))  # an end without its start changes nothing
     assert travel.travel == [pytest.approx(0.3), pytest.approx(0.0)]
+
+
+def test_nearest_step_to_a_click_ray_by_hand() -> None:
+    points = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0.0, 1.0]])
+    assert nearest_step(points, (1.2, 5.0, 0.0), (0.0, -3.0, 0.0)) == 1  # straight down past x = 1.2
+    # a slanted ray from (2.9, -2, 2) along (0, 1, -1): it passes point 2 at (2.9, 0, 0), 0.9
+    # away, and point 3 at (2.9, 0.5, 0.5), sqrt(0.01 + 0.25 + 0.25) = 0.71 away
+    assert nearest_step(points, (2.9, -2.0, 2.0), (0.0, 1.0, -1.0)) == 3
+    assert nearest_step(points, (1.2, 5.0, 0.0), (0.0, 1.0, 0.0)) == 1  # pointing away: the origin counts
+    with pytest.raises(ValueError, match="non-zero"):
+        nearest_step(points, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match=r"\(T, 3\)"):
+        nearest_step(np.zeros((0, 3)), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))

@@ -208,3 +208,25 @@ def test_bic_range_typed_and_use_k_applies_the_advice(tab: WorkbenchPage) -> Non
     best = int(plot["title"].rsplit("=", 1)[1])
     tab.click("Model", f"Use K = {best}")
     tab.wait_event("refit", lambda a: a["n_components"] == best)
+
+
+def test_clicking_the_path_sets_the_time_to_the_nearest_step(tab: WorkbenchPage) -> None:
+    path = tab.trajectory()  # (T, 3): one point per step over 0-10 s
+    times = np.linspace(0.0, 10.0, len(path))
+    pixels = project(tab.camera(), path)
+    frames = project(tab.camera(), np.array(
+        [tab.drawn_matrix(f"/frames/{n}")[:3, 3] for n in ("dust_pan", "dust_1", "dust_2")]))
+    steps = np.arange(len(path))
+
+    def isolation(k: int) -> float:  # pixels to the path's other parts and to any frame's gizmo
+        others = pixels[np.abs(steps - k) > 10]
+        return min(np.linalg.norm(others - pixels[k], axis=1).min(),
+                   np.linalg.norm(frames - pixels[k], axis=1).min() / 3)
+
+    k = max(range(20, len(path) - 20), key=isolation)
+    assert isolation(k) > 15, "no part of the path stands alone on the screen"
+    tab.page.mouse.click(*(float(v) for v in pixels[k]))
+    t = tab.wait_event("set_time", lambda a: a["t"] > 0)["args"]["t"]
+    assert abs(t - times[k]) <= 3 * (times[1] - times[0])  # within three steps
+    wait_until(lambda: abs(float(tab.number("Playback", "Time [s]")) - t) < 0.03,
+               "the time slider to show the clicked time")

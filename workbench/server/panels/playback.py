@@ -1,5 +1,6 @@
 """Playback panel: the time slider (with its number box), Play/Pause (recorded as the Session's
-``play`` and ``pause`` events, not one event per tick), Reset frames, Reset all and Reset view."""
+``play`` and ``pause`` events, not one event per tick), Reset frames, Reset all and Reset view;
+a click on the path (its flow tube) in the 3D scene sets the time to the nearest step."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from typing import Any
 import viser
 
 from workbench.server.panels import Drawn
+from workbench.server.path_click import nearest_step
 
 PLAY_PERIOD = 0.05  # seconds between playback steps
 PLAY_SECONDS = 10.0  # wall seconds to play the whole time range (the dust task plays in real time)
@@ -48,6 +50,7 @@ class PlaybackPanel:
             self.reset_view_button = gui.add_button("Reset view", icon=viser.Icon.CAMERA,
                                                     hint=RESET_VIEW_HINT)
             self.reset_view_button.on_click(view.guarded(lambda _e: view.reset_camera()))
+        view.scene.tube.on_click(view.guarded(self._on_path_click))  # a click on the path
 
     @property
     def playing(self) -> bool:
@@ -68,6 +71,13 @@ class PlaybackPanel:
 
     def _on_time(self, _event: Any) -> None:
         self._set_time(float(self.time_slider.value))
+
+    def _on_path_click(self, event: Any) -> None:
+        """Set the time to the step of the trajectory nearest the clicked ray."""
+        view = self.view
+        points = view.scene.positions(view.session.reproduction.mean)
+        step = nearest_step(points, event.ray_origin, event.ray_direction)
+        self._set_time(float(view.session.t[step]))
 
     def _set_time(self, t: float) -> None:
         self.view.session.set_time(t)
