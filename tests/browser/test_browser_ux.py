@@ -230,3 +230,44 @@ def test_clicking_the_path_sets_the_time_to_the_nearest_step(tab: WorkbenchPage)
     assert abs(t - times[k]) <= 3 * (times[1] - times[0])  # within three steps
     wait_until(lambda: abs(float(tab.number("Playback", "Time [s]")) - t) < 0.03,
                "the time slider to show the clicked time")
+
+
+_FIXED_ANCESTOR_JS = """(el) => {
+  for (let e = el; e; e = e.parentElement) {
+    if (getComputedStyle(e).position === 'fixed') {
+      const r = e.getBoundingClientRect();
+      return {x: r.x, y: r.y, width: r.width, height: r.height};
+    }
+  }
+  return null;
+}"""
+
+
+def test_a_phone_sized_window_shows_the_pan_and_the_broom_clear_of_the_controls(
+    browser: Any, workbench_server: Any,
+) -> None:
+    """At 420x850 viser shows the controls as a bottom sheet over the canvas; the camera frames
+    the table above it, so the pan, the broom and every table corner are outside the sheet."""
+    context = browser.new_context(viewport={"width": 420, "height": 850})
+    context.set_default_timeout(ACTION_TIMEOUT * 1000)
+    try:
+        tab = WorkbenchPage(context.new_page(), workbench_server).open()
+        tab.dismiss_notifications()
+        sheet = tab.folder("Playback").evaluate(_FIXED_ANCESTOR_JS)
+        assert sheet is not None and sheet["height"] > 300, "the controls are not a bottom sheet"
+
+        def clear_of_the_sheet() -> list | None:
+            points = np.vstack([
+                project(tab.camera(), [tab.drawn_matrix(node)[:3, 3] for node in
+                                       ("/frames/dust_pan", "/broom/head")]),
+                _table_corners(tab),
+            ])
+            under = ((points[:, 0] >= sheet["x"]) & (points[:, 1] >= sheet["y"])).any()
+            on_canvas = ((points >= 0) & (points <= (420, 850))).all()
+            return [points] if on_canvas and not under else None
+
+        wait_until(clear_of_the_sheet, "the pan, the broom and the table above the bottom sheet")
+        tab.click("Playback", "Reset view")  # Reset view keeps them clear
+        wait_until(clear_of_the_sheet, "the same framing after Reset view")
+    finally:
+        context.close()

@@ -33,6 +33,7 @@ import numpy as np
 
 from workbench.server import geometry
 from workbench.server.coalesce import CoalescingWorker
+from workbench.server.framing import REFERENCE_ASPECT, framed_camera
 from workbench.server.panels.confidence import ConfidencePanel
 from workbench.server.panels.frames import FramesPanel
 from workbench.server.panels.model import ModelPanel, bic_range_note
@@ -50,7 +51,7 @@ log = logging.getLogger(__name__)
 
 REFUSED = "refused: "  # status line prefix of a refused action
 STATUS_WIDTH = 340  # px of the floating status panel
-REFERENCE_ASPECT = 1.1  # canvas width / height the initial camera frames the workspace for
+DEFAULT_FOV = math.radians(75.0)  # viser's camera, before the client reports its own
 
 
 class ClientView:
@@ -286,8 +287,9 @@ class ClientView:
             return
         look_at, position = np.array(camera_for(self.session.task), dtype=float)
         aspect = float(getattr(camera, "aspect", REFERENCE_ASPECT) or REFERENCE_ASPECT)
-        # A narrower canvas sees less across: step back until the workspace fits its width.
-        position = look_at + (position - look_at) * max(1.0, REFERENCE_ASPECT / aspect)
+        fov = float(getattr(camera, "fov", 0.0) or DEFAULT_FOV)
+        # a narrower canvas steps back; a portrait one keeps the workspace above the controls
+        look_at, position = framed_camera(look_at, position, aspect, fov)
         camera.position = tuple(position)
         camera.look_at = tuple(look_at)
 
