@@ -129,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
             tab.wait_event("set_confidence_threshold", lambda a: a["log10_value"] == 12.0)
             tab.folder("dust_1", expand=False).locator("xpath=./div[1]").click()  # fold dust_1
             tab.page.locator(".u-title", has_text="log10 precision").scroll_into_view_if_needed()
+            # then just far enough for the gate readout below the plot ("Gated 1.6-4.2 s, ...")
+            tab.folder("Confidence").get_by_text("Gated", exact=False).first.scroll_into_view_if_needed()
             tab.dismiss_notifications()  # software WebGL's notice may come late
             settle(tab)
             hidden = out / "workbench-hidden-frame.png"
