@@ -35,7 +35,7 @@ GATE = (
     "threshold the robot should wait (e.g. for a hidden frame to come back). Press Enter."
 )
 NOVELTY_GATE = (
-    "Precision cannot see a frame placed where no demonstration put one: the model then "
+    "Precision cannot see a frame placed or turned as in no demonstration: the model then "
     "extrapolates confidently. Tick to also close the gate wherever such a frame is observed."
 )
 REFERENCE = (
