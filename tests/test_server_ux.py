@@ -112,3 +112,31 @@ def test_gizmo_handles_are_not_drawn_on_the_frames_own_axes(conn) -> None:
     assert x_high == pytest.approx((1.0 - x) / np.cos(yaw))
     assert x_low == pytest.approx(-(x - 0.15) / np.cos(yaw))
     assert y_high == pytest.approx((0.6 - y) / np.cos(yaw))  # the y axis (-sin, cos) leaves at y = 0.6
+
+
+def _march(x: float, y: float, dx: float, dy: float, step: float) -> float:
+    """Offset along (dx, dy) (step's sign) to the dust table's edge, by a slow march."""
+    s = 0.0
+    while 0.15 <= x + (s + step) * dx <= 1.0 and -0.6 <= y + (s + step) * dy <= 0.6:
+        s += step
+    return s
+
+
+def test_a_drag_adds_to_the_gizmo_travel_and_the_next_limits_end_at_the_edge(conn) -> None:
+    view, s = conn.view, conn.session
+    x, y, yaw = s.poses["dust_2"]
+    c, si = np.cos(yaw), np.sin(yaw)
+    moved = (x + 0.1 * c, y + 0.1 * si, 0.002)  # 0.1 m along its own x axis
+    conn.drag("dust_2", (x, y, 0.002), yaw, phase="start")
+    conn.drag("dust_2", moved, yaw, phase="end")
+    nx, ny = moved[:2]
+    expected = (
+        (0.1 + _march(nx, ny, c, si, -1e-4), 0.1 + _march(nx, ny, c, si, 1e-4)),  # travel 0.1
+        (_march(nx, ny, -si, c, -1e-4), _march(nx, ny, -si, c, 1e-4)),
+    )
+
+    def limits_sent() -> bool:
+        limits = view.scene.gizmos["dust_2"].translation_limits
+        return np.allclose(limits[:2], expected, atol=2e-4)
+
+    conn.settle(lambda: s.poses["dust_2"][0] == pytest.approx(moved[0]) and limits_sent())
