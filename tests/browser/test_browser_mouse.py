@@ -80,39 +80,52 @@ def _press_and_hold(tab: WorkbenchPage, start: np.ndarray, end: np.ndarray, step
         mouse.move(*(float(v) for v in start + k / steps * (end - start)))
 
 
+def _drag_arrow_past_the_edge(tab: WorkbenchPage, axis: int, past: float, leg: str) -> None:
+    """Drag dust_1's ``axis`` arrow (0 x, 1 y) with the mouse ``past`` metres beyond the table
+    edge (a negative ``past``: that far back, inside); check where the gizmo sits while the button
+    is held and after the release."""
+    x, y, yaw = tab.drawn_pose("/frames/dust_1")
+    c, s = np.cos(yaw), np.sin(yaw)
+    direction = np.array([c, s] if axis == 0 else [-s, c])
+    edge = _edge_along(x, y, *direction)
+    offset = edge + past if past > 0 else past  # where the mouse goes, along the arrow
+    grip = tab.gizmo_arrow("/frames/dust_1", axis)  # pressed at 0.9 of the arrow ...
+    scale = tab.page.evaluate(
+        "() => window.__viserSceneTree.getState()['/frames/dust_1'].message.props.scale")
+    pressed = tab.drawn_matrix("/frames/dust_1")[:3, 3] + 0.9 * scale * np.r_[direction, 0.0]
+    # ... and moved to where that point of the arrow would be, offset along the arrow
+    _press_and_hold(tab, grip, project(tab.camera(), pressed + offset * np.r_[direction, 0.0])[0])
+    expected = (x + min(offset, edge) * direction[0], y + min(offset, edge) * direction[1])
+
+    def at_expected() -> tuple | None:
+        p = tab.drawn_pose("/frames/dust_1")
+        return p if np.hypot(p[0] - expected[0], p[1] - expected[1]) < 0.01 else None
+
+    held = wait_until(at_expected, f"{leg}: the gizmo to sit at {expected} while held")
+    tab.page.mouse.up()
+    event = tab.wait_event("move_frame", lambda a: abs(a["x"] - expected[0]) < 0.01
+                           and abs(a["y"] - expected[1]) < 0.01)
+    assert event["args"]["name"] == "dust_1"
+    tab.page.wait_for_timeout(500)  # a snap back after the release would show by now
+    released = tab.drawn_pose("/frames/dust_1")
+    assert np.hypot(released[0] - held[0], released[1] - held[1]) < 1e-3
+    assert released[2] == pytest.approx(yaw, abs=1e-6)
+
+
 def test_a_gizmo_dragged_past_the_table_edge_stops_there_while_dragging_and_after(
     tab: WorkbenchPage,
 ) -> None:
     tab.dismiss_notifications()
-    x, y, yaw = tab.drawn_pose("/frames/dust_1")
-    heading = np.array([np.cos(yaw), np.sin(yaw)])
-    for leg, past in enumerate((0.25, -0.2, 0.25)):  # out past the edge, back inside, out again
-        x, y, _ = tab.drawn_pose("/frames/dust_1")
-        edge = _edge_along(x, y, *heading)
-        offset = edge + past if past > 0 else past  # where the mouse goes, along the x arrow
-        grip = tab.gizmo_arrow("/frames/dust_1", 0)  # pressed at 0.9 of the arrow ...
-        scale = tab.page.evaluate(
-            "() => window.__viserSceneTree.getState()['/frames/dust_1'].message.props.scale")
-        pressed = tab.drawn_matrix("/frames/dust_1")[:3, 3] + 0.9 * scale * np.r_[heading, 0.0]
-        # ... and moved to where that point of the arrow would be, offset along the x axis
-        target = project(tab.camera(), pressed + offset * np.r_[heading, 0.0])[0]
-        _press_and_hold(tab, grip, target)
-        expected = (x + min(offset, edge) * heading[0], y + min(offset, edge) * heading[1])
-
-        def at_expected(expected: tuple[float, float] = expected) -> tuple | None:
-            p = tab.drawn_pose("/frames/dust_1")
-            return p if np.hypot(p[0] - expected[0], p[1] - expected[1]) < 0.01 else None
-
-        held = wait_until(at_expected, f"leg {leg}: the gizmo to sit at {expected} while held")
-        if past > 0:  # at the edge, not under the mouse 0.25 m further out
-            assert held[0] == pytest.approx(TABLE_X[1], abs=2e-3)
-        tab.page.mouse.up()
-        event = tab.wait_event("move_frame", lambda a, e=expected: abs(a["x"] - e[0]) < 0.01)
-        assert event["args"]["y"] == pytest.approx(expected[1], abs=0.01)
-        tab.page.wait_for_timeout(500)  # a snap back after the release would show by now
-        released = tab.drawn_pose("/frames/dust_1")
-        assert np.hypot(released[0] - held[0], released[1] - held[1]) < 1e-3
-        assert released[2] == pytest.approx(yaw, abs=1e-6)
+    _drag_arrow_past_the_edge(tab, 0, 0.25, "out along x")
+    assert tab.drawn_pose("/frames/dust_1")[0] == pytest.approx(TABLE_X[1], abs=2e-3)
+    _drag_arrow_past_the_edge(tab, 0, -0.2, "back inside")
+    _drag_arrow_past_the_edge(tab, 0, 0.25, "out along x again")
+    # Turned and moved by typing (the page's drag travel does not change), then out along y.
+    tab.set_number("dust_1", "yaw [deg]", 60)
+    tab.set_number("dust_1", "x [m]", 0.6)
+    wait_until(lambda: (p := tab.drawn_pose("/frames/dust_1")) and abs(p[0] - 0.6) < 1e-3
+               and abs(p[2] - np.radians(60)) < 1e-3, "the typed pose on the gizmo")
+    _drag_arrow_past_the_edge(tab, 1, 0.2, "out along y after a turn")
 
 
 def test_a_take_dragged_with_the_tool_is_kept_listed_refitted_and_recorded(
