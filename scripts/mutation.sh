@@ -4,6 +4,7 @@
 #
 #   scripts/mutation.sh [model] [session] [events]      (default: all three)
 #   scripts/mutation.sh --rescore SCRATCH_REPO TARGET     (score a kept copy again)
+#   scripts/mutation.sh --recheck SCRATCH_REPO TARGET     (its survivors against today's tests)
 #
 # Each target runs in its own scratch copy of the working tree (uncommitted changes included; the
 # repository itself is never touched), with ../shared linked beside it so the pbdlib conformance
@@ -134,6 +135,16 @@ only_for() {
     events) echo '"workbench/recording/events.py"' ;;
     esac
 }
+
+# `--recheck DIR TARGET`: check the survivors of a kept scratch copy again against the
+# repository's tests of TARGET as they are now (after adding tests), then score it
+if [ "${1:-}" = --recheck ]; then
+    tests=$(tests_for "$3") || { echo "mutation.sh: unknown target '$3'" >&2; exit 2; }
+    # shellcheck disable=SC2086
+    "$python" "$repo/scripts/mutation_recheck.py" "$2" "$repo" $tests
+    score "$2" "$3"
+    exit
+fi
 
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=(model session events)
