@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections import OrderedDict, deque
 from collections.abc import Callable, Hashable
 
@@ -131,6 +132,7 @@ class CoalescingScheduler:
                 if lane._pending and not lane._closed:
                     self.ready(lane)  # to the back of the queue: the other tabs go first
                 self.condition.notify_all()
+            time.sleep(0)  # hand the interpreter lock to the event loop: it sends this batch now
 
 
 _shared: CoalescingScheduler | None = None
