@@ -58,16 +58,6 @@ def spd_solve_identity(matrix: np.ndarray, what: str = "precision") -> np.ndarra
     return np.swapaxes(inv_chol, -1, -2) @ inv_chol
 
 
-def log_gauss_precision(
-    x: np.ndarray, mean: np.ndarray, precision: np.ndarray, logdet_precision: np.ndarray
-) -> np.ndarray:
-    """``log N(x | mean, precision^-1)`` with a known ``log |precision|``; shapes as ``log_gauss``."""
-    diff = x - mean
-    d = x.shape[-1]
-    quad = (np.einsum("...de,...e->...d", precision, diff) * diff).sum(-1)
-    return -0.5 * (quad - logdet_precision + d * LOG_2PI)
-
-
 def logsumexp(log_values: np.ndarray, axis: int = -1, keepdims: bool = False) -> np.ndarray:
     """``log sum exp`` along ``axis``, shifted by the maximum; an all ``-inf`` slice gives ``-inf``."""
     peak = np.max(log_values, axis=axis, keepdims=True)
