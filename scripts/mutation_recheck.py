@@ -6,9 +6,10 @@ Only the target's test files that are new or changed since the run are copied fr
 repository into the copy's ``mutants/tests`` and run (every survivor passed the others already);
 for each survivor (survived, no tests, suspicious or not checked), a child forked from this warm
 process (pytest, numpy and the package already imported) switches the mutant on and runs them
-until the first failure. A failure kills the mutant, and its exit code is written into the
-copy's mutmut results, so that ``mutation.sh --rescore`` (run right after) counts it. A child that
-runs longer than ``--timeout`` seconds counts as a timeout (killed), as in mutmut.
+until the first failure (once they are seen to pass with no mutant). A failure kills the
+mutant, and its exit code is written into the copy's mutmut results, so that ``mutation.sh
+--rescore`` (run right after) counts it. A child that runs longer than ``--timeout`` seconds
+counts as a timeout (killed), as in mutmut.
 
 Usage: ``python scripts/mutation_recheck.py SCRATCH_REPO REPO TEST_FILE... [--timeout 120]``
 """
@@ -83,6 +84,11 @@ def main(argv: list[str] | None = None) -> int:
 
     import workbench  # noqa: F401
 
+    clean = run_one("", args.tests, args.timeout)
+    if clean != 0:  # a failure without any mutant would count every survivor as killed
+        print(f"the tests {' '.join(args.tests)} fail (exit {clean}) on the copy's unmutated code "
+              "(do they need code newer than the copy?); nothing was changed", file=sys.stderr)
+        return 1
     killed: dict[Path, dict[str, int]] = {}
     for number, (meta, name) in enumerate(todo, 1):
         code = run_one(name, args.tests, args.timeout)
