@@ -114,29 +114,51 @@ def fit(data, A, b, available, n_comp, reg=1e-4, kind="paper", max_iter=100, min
     return priors, means, covs, iteration, history
 
 
-def _condition(mu, sigma, t):
-    """``N(mu, sigma)`` conditioned on coordinate 0 = t: conditional mean and covariance."""
-    gain = sigma[1:, :1] @ np.linalg.inv(sigma[:1, :1])
-    return mu[1:] + gain @ (np.atleast_1d(t) - mu[:1]), sigma[1:, 1:] - gain @ sigma[:1, 1:]
+def _condition(mu, sigma, t, inputs=(0,)):
+    """``N(mu, sigma)`` conditioned on the coordinates ``inputs`` = ``t``: conditional mean and
+    covariance of the other coordinates, in order."""
+    i = list(inputs)
+    o = [k for k in range(len(mu)) if k not in inputs]
+    gain = sigma[np.ix_(o, i)] @ np.linalg.inv(sigma[np.ix_(i, i)])
+    mean = mu[o] + gain @ (np.atleast_1d(t) - mu[i])
+    return mean, sigma[np.ix_(o, o)] - gain @ sigma[np.ix_(i, o)]
 
 
-def reproduce(t, A, b, available, priors, means, covs, covariance="paper"):
-    """Eqs 5-10 with ``fusion="components"``: mean, covariance, phi, importance, log precision."""
+def _evidence_weighted(weights, share, j):
+    """A frame's own mixture weights ``w_i share_ij / sum_l w_l share_lj`` (``share`` (P, K) or None)."""
+    if share is None:
+        return weights
+    weighted = np.array([weights[i] * share[j, i] for i in range(len(weights))])
+    return weighted / weighted.sum()
+
+
+def reproduce(t, A, b, available, priors, means, covs, covariance="paper", input_dims=(0,), share=None):
+    """Eqs 5-10 with ``fusion="components"``: mean, covariance, phi, importance, log precision.
+
+    ``t`` is ``(T,)`` times or ``(T, I)`` values of the coordinates ``input_dims``; ``share``
+    ``(P, K)`` (or None, plenty) weights each component's frame covariance in eq 9 by its evidence.
+    """
     n_steps, n_frames = available.shape
     n_comp = priors.shape[0]
-    D = means.shape[-1] - 1
+    inputs = list(input_dims)
+    D = means.shape[-1] - len(inputs)
+    x_all = np.asarray(t, dtype=float).reshape(n_steps, -1)
     out_mean = np.zeros((n_steps, D))
     out_cov = np.zeros((n_steps, D, D))
     phis = np.zeros((n_steps, n_comp))
     importance = np.zeros((n_steps, n_frames))
     for n in range(n_steps):
+        x = x_all[n]
         products = [step_product(A, b, available, means, covs, n, i) for i in range(n_comp)]
         act = np.array(
-            [priors[i] * norm(mu[0], np.sqrt(s[0, 0])).pdf(t[n]) for i, (mu, s) in enumerate(products)]
+            [
+                priors[i] * multivariate_normal(mu[inputs], s[np.ix_(inputs, inputs)]).pdf(x)
+                for i, (mu, s) in enumerate(products)
+            ]
         )
         phi = act / act.sum()
         phis[n] = phi
-        conds = [_condition(mu, sigma, t[n]) for mu, sigma in products]
+        conds = [_condition(mu, sigma, x, inputs) for mu, sigma in products]
         mean = sum(phi[i] * conds[i][0] for i in range(n_comp))
         if covariance == "paper":
             cov = sum(phi[i] ** 2 * conds[i][1] for i in range(n_comp))
@@ -147,8 +169,10 @@ def reproduce(t, A, b, available, priors, means, covs, covariance="paper"):
         dets = np.zeros(n_frames)
         for j in range(n_frames):
             if available[n, j]:
+                w = _evidence_weighted(phi, share, j)
+                zero = np.zeros(means.shape[-1])
                 sigma_j = sum(
-                    phi[i] * _condition(np.zeros(D + 1), A[n, j] @ covs[j, i] @ A[n, j].T, 0.0)[1]
+                    w[i] * _condition(zero, A[n, j] @ covs[j, i] @ A[n, j].T, x * 0.0, inputs)[1]
                     for i in range(n_comp)
                 )
                 dets[j] = np.linalg.det(np.linalg.inv(sigma_j))  # eq 8 numerator
@@ -166,8 +190,12 @@ def reproduce_frames(t, A, b, available, priors, means, covs, reg, covariance="m
     return mean, cov
 
 
-def reproduce_frames_detailed(t, A, b, available, priors, means, covs, reg, covariance="moment"):
+def reproduce_frames_detailed(t, A, b, available, priors, means, covs, reg, covariance="moment", share=None):
     """``fusion="frames"`` with every output: mean, covariance, weights, importance, log precision.
+
+    ``reg`` is a float or ``(P, d)`` array (its output part is added to each frame's GMR
+    covariance); ``share`` ``(P, K)`` (or None, plenty) weights each component's mean and
+    covariance in a frame by its evidence there (``weights`` stays the plain ``h``).
 
     ``weights[n]`` is the average over the observed frames of each frame's GMR weights ``h_{i,j}``;
     ``importance[n, j]`` is eq 8 applied to the mapped per-frame covariances that are fused,
@@ -193,14 +221,15 @@ def reproduce_frames_detailed(t, A, b, available, priors, means, covs, reg, cova
             )
             h = act / act.sum()
             weights[n] += h
+            w = _evidence_weighted(h, share, j)
             conds = [_condition(means[j, i], covs[j, i], t[n]) for i in range(n_comp)]
-            m = sum(h[i] * conds[i][0] for i in range(n_comp))
+            m = sum(w[i] * conds[i][0] for i in range(n_comp))
             if covariance == "moment":
-                s = sum(h[i] * (conds[i][1] + np.outer(conds[i][0], conds[i][0])) for i in range(n_comp))
+                s = sum(w[i] * (conds[i][1] + np.outer(conds[i][0], conds[i][0])) for i in range(n_comp))
                 s = s - np.outer(m, m)
             else:
-                s = sum(h[i] ** 2 * conds[i][1] for i in range(n_comp))
-            s = s + reg * np.eye(len(m))
+                s = sum(w[i] ** 2 * conds[i][1] for i in range(n_comp))
+            s = s + np.diag(np.broadcast_to(reg, (n_frames, means.shape[-1]))[j][1:])
             a_out = A[n, j][1:, 1:]
             mus.append(a_out @ m + b[n, j][1:])
             sigmas.append(a_out @ s @ a_out.T)
