@@ -71,7 +71,6 @@ class GMRProblem:
         output part to each frame's GMR covariance, as pbdlib)
     share : (P, K) array or None, each component's evidence in each frame relative to
         ``min_evidence`` (clipped to ``[1e-10, 1]``); None counts as 1 (plenty)
-    input_range : (2, I) array or None, min and max of the training inputs
     """
 
     priors: np.ndarray
@@ -79,7 +78,6 @@ class GMRProblem:
     covariances: np.ndarray
     reg: np.ndarray
     share: np.ndarray | None = None
-    input_range: np.ndarray | None = None
 
 
 def _importance(logdet_cov: np.ndarray, available: np.ndarray) -> np.ndarray:
@@ -246,7 +244,7 @@ def reproduce(
     split = Split.of(input_dims, d)
     inputs = np.asarray(t, dtype=float).reshape(len(t), -1)
     reg = np.broadcast_to(np.asarray(reg, dtype=float), (means.shape[0], d))
-    model = GMRProblem(priors, means, covariances, reg, share, input_range)
+    model = GMRProblem(priors, means, covariances, reg, share)
     if fusion not in FUSIONS:
         raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
     if covariance not in COVARIANCES:
