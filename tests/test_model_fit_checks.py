@@ -8,6 +8,7 @@ hand from the listed edges.
 from __future__ import annotations
 
 import re
+import warnings
 
 import numpy as np
 import pytest
@@ -127,3 +128,14 @@ def test_a_step_where_only_one_of_a_b_and_availability_changes_starts_a_new_run(
     mean, cov, *_ = reference.reproduce(t, A, b, available, priors, means, covs)
     np.testing.assert_allclose(rep.mean, mean, atol=1e-9)
     np.testing.assert_allclose(rep.covariance, cov, atol=1e-9)
+
+
+@pytest.mark.parametrize("far", [1e200, 1e300])
+def test_frames_absurdly_far_away_are_one_value_error_and_no_numpy_warning(model, far):
+    b = np.zeros((4, 2, 3))
+    b[:, 1, 1:] = far
+    task = TaskParameters(np.broadcast_to(np.eye(3), (4, 2, 3, 3)), b)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match="^the reproduction is not finite: the task's frames"):
+            model.reproduce(np.linspace(0.0, 1.0, 4), task)
