@@ -139,3 +139,15 @@ def test_frames_absurdly_far_away_are_one_value_error_and_no_numpy_warning(model
         warnings.simplefilter("error")
         with pytest.raises(ValueError, match="^the reproduction is not finite: the task's frames"):
             model.reproduce(np.linspace(0.0, 1.0, 4), task)
+
+
+@pytest.mark.parametrize("e_step", ["paper", "frames"])
+def test_scoring_with_a_local_covariance_that_is_not_positive_definite_names_it(model, e_step):
+    broken = TPGMM(n_components=3, e_step=e_step)
+    broken.priors_, broken.means_ = model.priors_, model.means_
+    broken.covariances_ = model.covariances_.copy()
+    broken.covariances_[1, 2] = np.diag([1.0, -1.0, 1.0])
+    broken.n_frames_, broken.n_features_ = 2, 3
+    demo = random_demos(5, n_demos=1, n_steps=30, n_frames=2, d=3)[0]
+    with pytest.raises(ValueError, match=r"^a local covariance Z\^Sigma is not positive definite"):
+        broken.score_samples(demo)
