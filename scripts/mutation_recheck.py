@@ -38,8 +38,9 @@ def survivors(mutants: Path) -> list[tuple[Path, str]]:
     return found
 
 
-def run_one(name: str, tests: list[str], timeout: int) -> int:
-    """Exit code of the tests with mutant ``name`` switched on, in a forked child."""
+def run_one(name: str, tests: list[str], timeout: int, failed_ids: Path | None = None) -> int:
+    """Exit code of the tests with mutant ``name`` switched on, in a forked child; with
+    ``failed_ids``, the node ids of the failing tests are written there (one per line)."""
     pid = os.fork()
     if pid == 0:  # the child: never returns
         signal.alarm(timeout)
@@ -51,8 +52,19 @@ def run_one(name: str, tests: list[str], timeout: int) -> int:
         os.dup2(devnull, 2)
         import pytest
 
-        code = pytest.main(["-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly",
-                            "-m", "not browser and not slow", *tests])
+        class FailedIds:
+            ids: list[str] = []
+
+            def pytest_runtest_logreport(self, report) -> None:
+                if report.failed:
+                    self.ids.append(report.nodeid)
+
+        collector = FailedIds()
+        stop = [] if failed_ids is not None else ["-x"]
+        code = pytest.main([*stop, "-q", "-p", "no:cacheprovider", "-p", "no:randomly",
+                            "-m", "not browser and not slow", *tests], plugins=[collector])
+        if failed_ids is not None:
+            failed_ids.write_text("".join(f"{i}\n" for i in collector.ids))
         os._exit(int(code))
     _, status = os.waitpid(pid, 0)
     if os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGALRM:
@@ -84,11 +96,17 @@ def main(argv: list[str] | None = None) -> int:
 
     import workbench  # noqa: F401
 
-    clean = run_one("", args.tests, args.timeout)
-    if clean != 0:  # a failure without any mutant would count every survivor as killed
-        print(f"the tests {' '.join(args.tests)} fail (exit {clean}) on the copy's unmutated code "
-              "(do they need code newer than the copy?); nothing was changed", file=sys.stderr)
+    # A test that fails without any mutant (it needs code newer than the copy) would count every
+    # survivor as killed: it is left out, and said so.
+    failed = args.scratch / "recheck-clean-failures.txt"
+    clean = run_one("", args.tests, 10 * args.timeout, failed_ids=failed)
+    left_out = failed.read_text().split() if failed.is_file() else []
+    if clean not in (0, 1) or (clean == 1 and not left_out):
+        print(f"the tests fail to run on the copy's unmutated code (exit {clean})", file=sys.stderr)
         return 1
+    for node in left_out:
+        print(f"left out (fails on the copy's unmutated code): {node}", file=sys.stderr)
+    args.tests = [*args.tests, *(f"--deselect={node}" for node in left_out)]
     killed: dict[Path, dict[str, int]] = {}
     for number, (meta, name) in enumerate(todo, 1):
         code = run_one(name, args.tests, args.timeout)
