@@ -153,7 +153,6 @@ class ReferenceField:
         if hasattr(model, "data_min_"):
             self._range = (float(model.data_min_[0]), float(model.data_max_[0]))
         self._patterns: dict[bytes, Conditioner] = {}
-        self.n_frames = self._A.shape[0]
         self.n_outputs = self._A.shape[-1] - 1
 
     def evaluate(self, t: float, available: np.ndarray) -> tuple[np.ndarray, float]:
