@@ -286,8 +286,10 @@ class RobotStepper:
         phase = self.phase
         next_phase = min(phase + self.dt, t_end)
         available = np.asarray(available_at(next_phase), dtype=bool)
-        key = (id(self.gmr), next_phase, available.tobytes())
-        if key != self._last_key:  # while waiting, every step asks the same question
+        # while waiting, every step asks the same question (unless the frames, the availability
+        # or the threshold changed: a threshold lowered during a wait must release the robot)
+        key = (id(self.gmr), next_phase, available.tobytes(), self.threshold)
+        if key != self._last_key:
             reference, confidence = self.gmr.evaluate(next_phase, available)
             waiting = not confidence >= self.threshold
             awaited = self._awaited(next_phase, available) if waiting else ()
