@@ -247,3 +247,31 @@ def test_execute_takes_a_positive_tolerance_per_output(session: Session, toleran
 def test_execute_refuses_a_tolerance_that_is_not_positive_and_finite(session: Session, tolerance) -> None:
     with pytest.raises(ValueError, match="tolerance must be 4 positive numbers"):
         session.execute(dt=DT, tolerance=tolerance)
+
+
+def test_a_frame_turned_past_its_branch_edge_keeps_the_reproductions_heading(session: Session) -> None:
+    """dust_1 at 1.8 rad lies on the other branch (modulo pi) of its training yaws than of its
+    default yaw: the reference follows the Session's own reproduction, which reads the yaw
+    around the training yaws."""
+    session.move_frame("dust_1", yaw=1.8)
+    gmr, rep, mask = session.reference_field(), session.reproduction, hidden_mask(session)
+    for k in (0, 50, 100):
+        np.testing.assert_allclose(gmr.evaluate(session.t[k], mask)[0], rep.mean[k], atol=1e-9)
+
+
+def test_a_run_rebuilds_with_the_poses_of_each_step_not_the_last_ones(session: Session) -> None:
+    session.start_robot()
+    assert session.events[-1].args == {"dt": 0.05, "omega": 30.0}  # the defaults
+    run = LiveRun(session)
+    assert run.stepper.dt == 0.05
+    x, _, _ = session.poses["dust_2"]
+    for k in range(120):
+        if k == 40:
+            session.move_frame("dust_2", x=x - 0.05)
+        if k == 80:
+            session.move_frame("dust_2", x=x)  # back: the last poses are the first ones
+        run.step(end=k == 119)
+    session.stop_robot(**run.record())
+    for name, value in run.result().arrays().items():
+        np.testing.assert_array_equal(getattr(session.last_execution, name), value, err_msg=name)
+    assert np.abs(run.result().reference[40:80] - run.result().reference[0:1]).max() > 1e-3
