@@ -12,7 +12,8 @@ Responsiveness
   affected scene nodes and plots, in place (no node is recreated), inside ``client.atomic()``,
   then flushes: one batch per update.
 * Refits and BIC model selection run on a background thread; the Session fits outside its lock,
-  so dragging keeps working (with the previous model) until the new model is swapped in.
+  so dragging keeps working (with the previous model) until the new model is swapped in. The
+  Model panel and the status line show the running fit's iteration and log-likelihood.
 * A refused action (``ValueError`` from the Session) shows its message in the status line and as
   a notification, and the GUI is re-synchronised to the (unchanged) Session state.
 """
@@ -33,6 +34,7 @@ import numpy as np
 
 from workbench.server import geometry
 from workbench.server.coalesce import shared_scheduler
+from workbench.server.framing import REFERENCE_ASPECT, framed_camera
 from workbench.server.panels.confidence import ConfidencePanel
 from workbench.server.panels.frames import FramesPanel
 from workbench.server.panels.model import ModelPanel, bic_range_note
@@ -50,7 +52,7 @@ log = logging.getLogger(__name__)
 
 REFUSED = "refused: "  # status line prefix of a refused action
 STATUS_WIDTH = 340  # px of the floating status panel
-REFERENCE_ASPECT = 1.1  # canvas width / height the initial camera frames the workspace for
+DEFAULT_FOV = math.radians(75.0)  # viser's camera, before the client reports its own
 
 
 class ClientView:
@@ -214,6 +216,9 @@ class ClientView:
             except ValueError as error:
                 self.refuse(str(error))
             except Exception as error:  # keep serving whatever happens
+                if self._closed.is_set():  # e.g. the fit worker stopped with the server: expected
+                    log.debug("background job of a closed view ended: %r", error)
+                    return
                 log.exception("background job failed")
                 self.refuse(f"internal error: {error}")
             else:
@@ -243,11 +248,14 @@ class ClientView:
             if self._closed.is_set():
                 return
             phase = getattr(event, "phase", "update")
-            if phase == "start":
-                self._dragging.add(name)
-                return
             position = tuple(float(v) for v in event.target.position)
             wxyz = tuple(float(v) for v in event.target.wxyz)
+            if phase == "start":
+                self._dragging.add(name)
+                self.scene.travel[name].start(position, geometry.wxyz_to_yaw(wxyz))
+                return
+            if phase == "end":  # before the end's redraw sends the next drag's limits
+                self.scene.travel[name].end(position)
             self._worker.submit(("drag", name), lambda: self._apply_drag(name, position, wxyz))
             if phase == "end":
                 self._worker.submit(("drag-end", name), lambda: self._end_drag(name))
@@ -283,8 +291,9 @@ class ClientView:
             return
         look_at, position = np.array(camera_for(self.session.task), dtype=float)
         aspect = float(getattr(camera, "aspect", REFERENCE_ASPECT) or REFERENCE_ASPECT)
-        # A narrower canvas sees less across: step back until the workspace fits its width.
-        position = look_at + (position - look_at) * max(1.0, REFERENCE_ASPECT / aspect)
+        fov = float(getattr(camera, "fov", 0.0) or DEFAULT_FOV)
+        # a narrower canvas steps back; a portrait one keeps the workspace above the controls
+        look_at, position = framed_camera(look_at, position, aspect, fov)
         camera.position = tuple(position)
         camera.look_at = tuple(look_at)
 
@@ -332,6 +341,12 @@ class ClientView:
         self.status_message = message
         if not self._closed.is_set():
             self.status.content = f"**Status:** {message}"
+
+    def show_progress(self, message: str) -> None:
+        """Show a running background job's progress in the status line, unless it shows a
+        refusal (that stays readable until the job ends)."""
+        if not self.status_message.startswith(REFUSED):
+            self.set_status(message)
 
     def _on_session_event(self, _event: Any, _session: Session) -> None:
         """The Session accepted an operation: a refusal shown before is no longer current."""
