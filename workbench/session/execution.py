@@ -153,7 +153,6 @@ class ReferenceField:
         if hasattr(model, "data_min_"):
             self._range = (float(model.data_min_[0]), float(model.data_max_[0]))
         self._patterns: dict[bytes, Conditioner] = {}
-        self.n_frames = self._A.shape[0]
         self.n_outputs = self._A.shape[-1] - 1
 
     def evaluate(self, t: float, available: np.ndarray) -> tuple[np.ndarray, float]:
@@ -287,8 +286,10 @@ class RobotStepper:
         phase = self.phase
         next_phase = min(phase + self.dt, t_end)
         available = np.asarray(available_at(next_phase), dtype=bool)
-        key = (id(self.gmr), next_phase, available.tobytes())
-        if key != self._last_key:  # while waiting, every step asks the same question
+        # while waiting, every step asks the same question (unless the frames, the availability
+        # or the threshold changed: a threshold lowered during a wait must release the robot)
+        key = (id(self.gmr), next_phase, available.tobytes(), self.threshold)
+        if key != self._last_key:
             reference, confidence = self.gmr.evaluate(next_phase, available)
             waiting = not confidence >= self.threshold
             awaited = self._awaited(next_phase, available) if waiting else ()
