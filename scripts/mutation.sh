@@ -16,7 +16,8 @@
 #
 # Environment: PYTHON (default .venv/bin/python, which needs the `mutation` extra), MUTATION_SHARED
 # (the folder holding data/pbdlib, default ../shared),
-# MUTATION_JOBS (parallel mutants, default: number of CPUs), MUTATION_KEEP=1 keeps the scratch
+# MUTATION_JOBS (parallel mutants, default: number of CPUs), MUTATION_CHECKED_ONLY=1 (--recheck
+# leaves the mutants an interrupted run never checked alone), MUTATION_KEEP=1 keeps the scratch
 # copies (their path is printed; `cd` there and run `python -m mutmut show NAME` or `browse`).
 set -euo pipefail
 
@@ -141,7 +142,7 @@ only_for() {
 if [ "${1:-}" = --recheck ]; then
     tests=$(tests_for "$3") || { echo "mutation.sh: unknown target '$3'" >&2; exit 2; }
     # shellcheck disable=SC2086
-    "$python" "$repo/scripts/mutation_recheck.py" "$2" "$repo" $tests
+    "$python" "$repo/scripts/mutation_recheck.py" ${MUTATION_CHECKED_ONLY:+--checked-only} "$2" "$repo" $tests
     score "$2" "$3"
     exit
 fi

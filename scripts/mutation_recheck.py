@@ -29,12 +29,14 @@ RECHECKED = {0: "survived", 5: "no tests", 33: "no tests", 35: "suspicious", Non
 KILLED, TIMEOUT = 1, 36
 
 
-def survivors(mutants: Path) -> list[tuple[Path, str]]:
-    """``(meta file, mutant name)`` of every mutant whose last result is one of :data:`RECHECKED`."""
+def survivors(mutants: Path, unchecked: bool = True) -> list[tuple[Path, str]]:
+    """``(meta file, mutant name)`` of every mutant whose last result is one of :data:`RECHECKED`
+    (without ``unchecked``: not the mutants an interrupted run never checked)."""
     found = []
     for meta in sorted(mutants.rglob("*.py.meta")):
         codes = json.loads(meta.read_text())["exit_code_by_key"]
-        found += [(meta, name) for name, code in codes.items() if code in RECHECKED]
+        found += [(meta, name) for name, code in codes.items()
+                  if code in RECHECKED and (unchecked or code is not None)]
     return found
 
 
@@ -78,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("repo", type=Path, help="the repository whose tests are used")
     parser.add_argument("tests", nargs="+", help="test files, relative to the repository")
     parser.add_argument("--timeout", type=int, default=120, help="seconds per mutant")
+    parser.add_argument("--checked-only", action="store_true",
+                        help="leave the mutants an interrupted run never checked as they are")
     args = parser.parse_args(argv)
     mutants = args.scratch / "mutants"
     changed = [test for test in args.tests if not (mutants / test).is_file()
@@ -89,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     for test in changed:
         shutil.copy2(args.repo / test, mutants / test)
     args.tests = changed
-    todo = survivors(mutants)
+    todo = survivors(mutants, unchecked=not args.checked_only)
     os.chdir(mutants)
     sys.path.insert(0, str(mutants))
     import pytest  # noqa: F401 -- warm: every child inherits the imports
