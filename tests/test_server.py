@@ -4,6 +4,7 @@ the client's ``TransformControlsUpdateMessage`` or through the plain drag handle
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -20,13 +21,22 @@ from workbench.session import MAX_COMPONENTS, Session
 from workbench.tasks import dust
 
 
+@contextlib.contextmanager
+def running_app(**options):
+    """A :class:`WorkbenchApp` on a real viser server on a free loopback port, closed after."""
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    application = WorkbenchApp(server, **options)
+    try:
+        yield application
+    finally:
+        application.close()
+        server.stop()
+
+
 @pytest.fixture(scope="module")
 def app():
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    application = WorkbenchApp(server, fit_in_subprocess=True)
-    yield application
-    application.close()
-    server.stop()
+    with running_app(fit_in_subprocess=True) as application:
+        yield application
 
 
 class Connection:

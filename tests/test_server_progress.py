@@ -6,23 +6,16 @@ from __future__ import annotations
 import time
 
 import pytest
-import viser
-from test_server import Connection
+from test_server import Connection, running_app
 
-from workbench.server import WorkbenchApp
 from workbench.session import Session
 
 
 @pytest.fixture(scope="module")
 def app():
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     # No shared model cache: every refit here really fits, and leaves no model for other tests.
-    application = WorkbenchApp(
-        server, make_session=lambda: Session(use_cache=False), fit_in_subprocess=True
-    )
-    yield application
-    application.close()
-    server.stop()
+    with running_app(make_session=lambda: Session(use_cache=False), fit_in_subprocess=True) as application:
+        yield application
 
 
 @pytest.fixture

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 import viser
-from test_server import Connection
+from test_server import Connection, running_app
 
 from workbench.server import WorkbenchApp, geometry
 from workbench.session import Session
@@ -16,13 +16,8 @@ from workbench.session import Session
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    application = WorkbenchApp(
-        server, fit_in_subprocess=True, save_dir=tmp_path_factory.mktemp("saved")
-    )
-    yield application
-    application.close()
-    server.stop()
+    with running_app(fit_in_subprocess=True, save_dir=tmp_path_factory.mktemp("saved")) as application:
+        yield application
 
 
 @pytest.fixture

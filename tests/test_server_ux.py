@@ -5,20 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import viser
-from test_server import Connection
+from test_server import Connection, running_app
 
-from workbench.server import WorkbenchApp
 from workbench.session import Session
 
 
 @pytest.fixture(scope="module")
 def app():
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    application = WorkbenchApp(server)
-    yield application
-    application.close()
-    server.stop()
+    with running_app() as application:
+        yield application
 
 
 @pytest.fixture
