@@ -103,7 +103,9 @@ class CoalescingScheduler:
         if not lane._queued and not lane._busy:
             lane._queued = True
             self._ready.append(lane)
-            self.condition.notify()
+            # all: ``wait_idle`` callers share the condition, and one of them must not take
+            # the wake-up meant for an idle worker thread
+            self.condition.notify_all()
 
     def _next(self) -> tuple[Lane, list[Callable[[], object]]]:
         with self.condition:
