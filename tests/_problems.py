@@ -78,3 +78,14 @@ def random_model(seed: int, n_frames: int = 3, n_comp: int = 3, d: int = 3):
     root = rng.normal(size=(n_frames, n_comp, d, d)) * 0.4
     covs = root @ np.swapaxes(root, -1, -2) + 0.05 * np.eye(d)
     return priors, means, covs
+
+
+def check_against_reference(rep, ref) -> None:
+    """A :class:`Reproduction` against the loop reference's ``(mean, covariance, weights,
+    importance, log_precision)``, at the tolerances every reference test uses."""
+    mean, cov, weights, importance, log_precision = ref
+    np.testing.assert_allclose(rep.mean, mean, atol=1e-9)
+    np.testing.assert_allclose(rep.covariance, cov, atol=1e-9)
+    np.testing.assert_allclose(rep.weights, weights, atol=1e-10)
+    np.testing.assert_allclose(rep.importance, importance, atol=1e-9)
+    np.testing.assert_allclose(rep.log_precision, log_precision, rtol=1e-8, atol=1e-8)

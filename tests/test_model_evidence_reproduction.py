@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _problems import random_demos, random_model, stacked
+from _problems import check_against_reference, random_demos, random_model, stacked
 
 from workbench.model import TPGMM, TaskParameters, reference
 
@@ -71,17 +71,13 @@ def test_frames_fusion_weights_each_frame_mixture_by_evidence(all_low, covarianc
     share = _shares(3, 3, 3, all_low)
     model = _fitted(priors, means, covs, share)
     rep = model.reproduce(data[:, 0], TaskParameters(A, b, available), fusion="frames", covariance=covariance)
-    mean, cov, weights, importance, log_precision = reference.reproduce_frames_detailed(
+    expected = reference.reproduce_frames_detailed(
         data[:, 0], A, b, available, priors, means, covs, 1e-3, covariance, share=share.T
     )
     t = data[:, 0]
     plain_mean = reference.reproduce_frames(t, A, b, available, priors, means, covs, 1e-3, covariance)[0]
-    assert np.abs(mean - plain_mean).max() > 1e-2  # the shares matter here
-    np.testing.assert_allclose(rep.mean, mean, atol=1e-9)
-    np.testing.assert_allclose(rep.covariance, cov, atol=1e-9)
-    np.testing.assert_allclose(rep.weights, weights, atol=1e-10)
-    np.testing.assert_allclose(rep.importance, importance, atol=1e-9)
-    np.testing.assert_allclose(rep.log_precision, log_precision, rtol=1e-8, atol=1e-8)
+    assert np.abs(expected[0] - plain_mean).max() > 1e-2  # the shares matter here
+    check_against_reference(rep, expected)
 
 
 def test_frames_fusion_with_two_equal_components_by_hand():

@@ -10,7 +10,7 @@ import re
 
 import numpy as np
 import pytest
-from _problems import random_demos, random_model, stacked
+from _problems import check_against_reference, random_demos, random_model, stacked
 
 from workbench.model import TPGMM, TaskParameters, reference
 from workbench.model.batched import cholesky_entries, logdet_entries, quadratic_lower
@@ -40,15 +40,9 @@ def test_components_fusion_on_any_inputs_matches_the_reference(input_dims, n_com
     rep = _fitted(priors, means, covs).reproduce(
         inputs, TaskParameters(A, b, available), input_dims=input_dims
     )
-    mean, cov, phi, importance, log_precision = reference.reproduce(
-        inputs, A, b, available, priors, means, covs, input_dims=input_dims
-    )
+    expected = reference.reproduce(inputs, A, b, available, priors, means, covs, input_dims=input_dims)
     assert rep.output_dims == tuple(k for k in range(3) if k not in input_dims)
-    np.testing.assert_allclose(rep.mean, mean, atol=1e-9)
-    np.testing.assert_allclose(rep.covariance, cov, atol=1e-9)
-    np.testing.assert_allclose(rep.weights, phi, atol=1e-10)
-    np.testing.assert_allclose(rep.importance, importance, atol=1e-9)
-    np.testing.assert_allclose(rep.log_precision, log_precision, rtol=1e-8, atol=1e-8)
+    check_against_reference(rep, expected)
 
 
 def test_one_component_one_frame_is_the_conditional_gaussian_by_hand():

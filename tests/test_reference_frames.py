@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _problems import random_demos, random_model, stacked
+from _problems import check_against_reference, random_demos, random_model, stacked
 
 from workbench.io import load_dataset
 from workbench.model import TPGMM, TaskParameters, reference
@@ -19,15 +19,6 @@ def _fitted(priors, means, covs, reg) -> TPGMM:
     return model
 
 
-def _check_against_reference(rep, ref) -> None:
-    mean, cov, weights, importance, log_precision = ref
-    np.testing.assert_allclose(rep.mean, mean, atol=1e-9)
-    np.testing.assert_allclose(rep.covariance, cov, atol=1e-9)
-    np.testing.assert_allclose(rep.weights, weights, atol=1e-10)
-    np.testing.assert_allclose(rep.importance, importance, atol=1e-9)
-    np.testing.assert_allclose(rep.log_precision, log_precision, rtol=1e-8, atol=1e-8)
-
-
 @pytest.mark.parametrize("covariance", ["paper", "moment"])
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_frames_fusion_importance_and_weights_match_the_reference(seed, covariance):
@@ -38,7 +29,7 @@ def test_frames_fusion_importance_and_weights_match_the_reference(seed, covarian
     model = _fitted(priors, means, covs, reg=1e-3)
     rep = model.reproduce(t, TaskParameters(A, b, available), fusion="frames", covariance=covariance)
     ref = reference.reproduce_frames_detailed(t, A, b, available, priors, means, covs, 1e-3, covariance)
-    _check_against_reference(rep, ref)
+    check_against_reference(rep, ref)
 
 
 def test_frames_fusion_importance_by_hand_two_frames_one_component():
@@ -74,4 +65,4 @@ def test_frames_fusion_on_the_dust_task_matches_the_reference(dust, demo_index):
     ref = reference.reproduce_frames_detailed(
         t, A, b, available, model.priors_, model.means_, model.covariances_, model.reg, "moment"
     )
-    _check_against_reference(rep, ref)
+    check_against_reference(rep, ref)
