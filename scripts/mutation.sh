@@ -183,6 +183,10 @@ text += (
     'also_copy = ["static/"]\n'
     'pytest_add_cli_args = ["-p", "no:cacheprovider", "-m", "not browser and not slow"]\n'
     f"pytest_add_cli_args_test_selection = [{tests}]\n"
+    # the limit is CPU seconds, so a loaded machine does not trip it: 8x the mutant's tests'
+    # own time (+ 8 s) is plenty, where mutmut's default 30x (+ 30 s) spent hours on mutants
+    # that loop forever (the robot's and the playback's stepping)
+    "timeout_multiplier = 4.0\n"
 )
 open(path, "w").write(text)
 EOF
