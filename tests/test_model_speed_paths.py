@@ -13,7 +13,7 @@ from _problems import random_frames, random_model, stacked
 
 from workbench.cli import main
 from workbench.commands import model as model_command
-from workbench.model import TPGMM, Demonstration, TaskParameters, reference
+from workbench.model import TPGMM, Demonstration, TaskParameters, products, reference
 from workbench.model import chunks as chunks_module
 from workbench.model.batched import (
     cholesky_entries,
@@ -26,6 +26,7 @@ from workbench.model.gaussian import CovarianceError
 from workbench.model.products import (
     FrameGroups,
     LocalPrecisions,
+    component_moments,
     component_products,
     log_product_densities,
 )
@@ -88,6 +89,26 @@ def test_products_of_tracked_frames_match_the_reference_at_every_step(seed):
             np.testing.assert_allclose(mean[u, i], mu, rtol=0, atol=1e-10)
             np.testing.assert_allclose(precision[u, i], np.linalg.inv(sigma), rtol=1e-10, atol=1e-10)
             np.testing.assert_allclose(logdet[u, i], -np.linalg.slogdet(sigma)[1], rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("few_products", [0, 10_000], ids=["entry-major", "stacked"])
+def test_component_moments_of_either_path_match_the_reference(few_products, monkeypatch):
+    """eq 2's mean and covariance per group, through the entry-major Cholesky (long stacks) or
+    numpy's batched one (few products: a reproduction with constant frames), against the loop
+    reference at every step; the tracked frames flicker, so some groups leave frames out."""
+    monkeypatch.setattr(products, "FEW_PRODUCTS", few_products)
+    demos = tracked_demos(2)
+    data, A, b, available = stacked(demos)
+    assert not available.all()
+    _, means, covs = random_model(31, N_FRAMES, 4, DIM)
+    groups = FrameGroups.from_frames(A, b, available)
+    mean, covariance = component_moments(groups, means, covs)
+    for n in range(len(data)):
+        for i in range(4):
+            mu, sigma = reference.step_product(A, b, available, means, covs, n, i)
+            u = groups.index[n]
+            np.testing.assert_allclose(mean[u, i], mu, rtol=0, atol=1e-10)
+            np.testing.assert_allclose(covariance[u, i], sigma, rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("kind", ["paper", "frames"])

@@ -93,3 +93,34 @@ def test_non_finite_or_non_positive_definite_covariance_is_a_value_error(broken,
         flow_tube(mean, cov)
     with pytest.raises(ValueError, match="step 2 is not finite"):
         flow_tube(np.where(np.arange(20)[:, None] == 2, np.inf, mean), np.tile(1e-4 * np.eye(3), (20, 1, 1)))
+
+
+def test_smallest_eigenvalue_bound_is_a_lower_bound_and_refuses_indefinite_matrices():
+    """The cheap SPD check against numpy's eigenvalues: never above the smallest eigenvalue,
+    -inf exactly where a matrix is not positive definite."""
+    from workbench.tube import _smallest_eigenvalue_bound
+
+    rng = np.random.default_rng(3)
+    factors = rng.normal(size=(500, 3, 3))
+    spd = factors @ np.swapaxes(factors, 1, 2) + 1e-6 * np.eye(3)
+    shifted = spd - rng.uniform(0, 3, size=(500, 1, 1)) * np.eye(3)  # some indefinite
+    matrices = np.concatenate([spd, shifted])
+    exact = np.linalg.eigvalsh(matrices)[:, 0]
+    bound = _smallest_eigenvalue_bound(matrices)
+    definite = exact > 0
+    assert definite.sum() > 500 and (~definite).sum() > 100
+    assert np.all(bound[definite] <= exact[definite] * (1 + 1e-9))
+    assert np.all(bound[definite] > 0) and np.all(bound[~definite] == -np.inf)
+
+
+def test_a_nearly_flat_covariance_that_the_bound_cannot_decide_is_checked_exactly():
+    """One eigenvalue 1e-13 of the largest: below the tube's 1e-12 limit, though the leading
+    minors are positive; and 2e-12, above it, where the cheap bound (det / trace^2 = 5e-13 of
+    the largest) is too loose to pass and the exact eigenvalue decides."""
+    mean = _quarter_circle(20)
+    cov = np.tile(1e-4 * np.eye(3), (20, 1, 1))
+    cov[4] = np.diag([1e-4, 1e-4, 1e-17])
+    with pytest.raises(ValueError, match="step 4 is not symmetric positive definite"):
+        flow_tube(mean, cov)
+    cov[4] = np.diag([1e-4, 1e-4, 2e-16])  # 2e-12 of the largest: a (very thin) tube
+    assert np.isfinite(flow_tube(mean, cov).vertices).all()

@@ -47,11 +47,11 @@ def flow_tube(
     u1 = _transported_normals(tangent)
     u2 = np.cross(tangent, u1)
     basis = np.stack([u1, u2], axis=2)  # (T, 3, 2)
-    plane = np.einsum("tai,tab,tbj->tij", basis, covariance, basis)
+    plane = np.swapaxes(basis, 1, 2) @ covariance @ basis  # (T, 2, 2), batched GEMMs
     factor = np.linalg.cholesky(0.5 * (plane + np.swapaxes(plane, 1, 2)))
     theta = np.linspace(0.0, 2.0 * np.pi, ring, endpoint=False)
-    circle = np.stack([np.cos(theta), np.sin(theta)])  # (2, R)
-    offsets = np.einsum("tai,tij,jr->tra", basis, factor, circle) * n_sigma
+    circle = np.stack([np.cos(theta), np.sin(theta)]) * n_sigma  # (2, R)
+    offsets = np.swapaxes((basis @ factor) @ circle, 1, 2)  # (T, R, 3)
     vertices = (mean[:, None, :] + offsets).reshape(T * ring, 3)
     return trimesh.Trimesh(vertices=vertices, faces=_tube_faces(T, ring), process=False)
 
@@ -63,9 +63,12 @@ def _check_inputs(mean: np.ndarray, covariance: np.ndarray) -> None:
         n = int(np.argmin(finite))
         raise ValueError(f"flow_tube: the mean or covariance at step {n} is not finite")
     symmetric = 0.5 * (covariance + np.swapaxes(covariance, 1, 2))
-    smallest = np.linalg.eigvalsh(symmetric)[:, 0]
     scale = np.abs(symmetric).max((1, 2))
     asymmetric = np.abs(covariance - symmetric).max((1, 2)) > 1e-8 * scale
+    smallest = _smallest_eigenvalue_bound(symmetric)
+    unsure = ~(smallest > 1e-12 * scale)
+    if unsure.any():  # the bound is loose: the exact smallest eigenvalue where it does not pass
+        smallest[unsure] = np.linalg.eigvalsh(symmetric[unsure])[:, 0]
     bad = ~(smallest > 1e-12 * scale) | asymmetric
     if bad.any():
         n = int(np.argmax(bad))
@@ -73,6 +76,24 @@ def _check_inputs(mean: np.ndarray, covariance: np.ndarray) -> None:
             f"flow_tube: the covariance at step {n} is not symmetric positive definite "
             f"(smallest eigenvalue {smallest[n]:.3g}); a tube needs a positive spread in every direction"
         )
+
+
+def _smallest_eigenvalue_bound(symmetric: np.ndarray) -> np.ndarray:
+    """A lower bound ``(T,)`` of the smallest eigenvalue of symmetric 3 x 3 matrices, or a
+    non-positive value where they are not positive definite (``-inf``).
+
+    Positive definite exactly when the leading minors are positive (Sylvester); then
+    ``lambda_min = det / (lambda_mid lambda_max) >= det / trace^2``. Elementwise, far cheaper
+    than a batched ``eigvalsh`` for the many steps where the bound already decides.
+    """
+    a, b, c = symmetric[:, 0, 0], symmetric[:, 1, 1], symmetric[:, 2, 2]
+    ab, ac, bc = symmetric[:, 0, 1], symmetric[:, 0, 2], symmetric[:, 1, 2]
+    minor = a * b - ab * ab
+    det = a * (b * c - bc * bc) - ab * (ab * c - bc * ac) + ac * (ab * bc - b * ac)
+    trace = a + b + c
+    definite = (a > 0) & (minor > 0) & (det > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(definite, det / (trace * trace), -np.inf)
 
 
 def _unit_tangents(mean: np.ndarray) -> np.ndarray:

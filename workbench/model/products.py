@@ -311,11 +311,19 @@ def component_products(
     return mean, precision, logdet
 
 
+# Up to this many products (groups x components), numpy's batched Cholesky on (U K, d, d)
+# stacks beats the entry-major routines, whose few dozen small array operations per chunk pay
+# off only on long stacks (a reproduction with constant frames has one group: K products).
+FEW_PRODUCTS = 256
+
+
 def component_moments(
     groups: FrameGroups, means: np.ndarray, covariances: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Mean ``(U, K, d)`` and covariance ``(U, K, d, d)`` of the product of each group (eq 2),
     the covariance from the Cholesky factor of the summed precision (no second factorisation)."""
+    if groups.n_groups * means.shape[1] <= FEW_PRODUCTS:
+        return _few_component_moments(groups, means, covariances)
     local = LocalPrecisions.from_model(means, covariances)
     p, k, d = local.precision_mean.shape
     n_groups = groups.n_groups
@@ -326,6 +334,30 @@ def component_moments(
         mean[part] = part_mean.transpose(1, 2, 0)
         covariance[part] = inverse_from_factor(factor).transpose(2, 3, 0, 1)
     return mean, covariance
+
+
+def _few_component_moments(
+    groups: FrameGroups, means: np.ndarray, covariances: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``component_moments`` for few products, with stacked matmuls over ``(U, P, K)``:
+
+    ``Lambda_{u,i} = sum_j s_uj A^-T Lambda_ij A^-1``, ``eta_{u,i} = sum_j s_uj A^-T Lambda_ij
+    (Z^mu_ij + A^-1 b)`` (``s_uj`` 1 where frame ``j`` is observed), then ``Sigma = Lambda^-1``
+    and ``mu = Sigma eta`` through one Cholesky factor of each ``Lambda``.
+    """
+    d = means.shape[-1]
+    inv_chol, _ = inverse_cholesky(covariances, "local covariance Z^Sigma")
+    local_precision = np.swapaxes(inv_chol, -1, -2) @ inv_chol  # (P, K, d, d)
+    extended = groups.extended_inverse  # (P, U, d + 1, d): [A^-T; (A^-1 b)^T]
+    inverse_T = extended[:, :, None, :d].transpose(1, 0, 2, 3, 4)  # (U, P, 1, d, d) A^-T
+    seen = groups.available[:, :, None, None, None].astype(float)
+    weighted = seen * (inverse_T @ local_precision)  # (U, P, K, d, d), A^-T Lambda_ij (0 unseen)
+    precision = (weighted @ np.swapaxes(inverse_T, -1, -2)).sum(1)  # (U, K, d, d)
+    shifted = means[None] + extended[:, :, None, d].transpose(1, 0, 2, 3)  # Z^mu + A^-1 b
+    information = (weighted @ shifted[..., None]).sum(1)  # (U, K, d, 1)
+    factor_inverse, _ = inverse_cholesky(precision, "summed precision")
+    covariance = np.swapaxes(factor_inverse, -1, -2) @ factor_inverse
+    return (covariance @ information)[..., 0], covariance
 
 
 def transformed_covariances(groups: FrameGroups, covariances: np.ndarray) -> np.ndarray:

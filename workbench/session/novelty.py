@@ -35,7 +35,7 @@ from workbench.tasks.task import nearest_angle_branch, wrap_angle
 
 __all__ = [
     "MIN_ANGLE_MARGIN", "NOVELTY_MARGIN", "AngleRange", "Novelty", "NoveltyMixin", "PairRange",
-    "angle_ranges", "pair_ranges",
+    "angle_ranges", "demonstrated_distances", "demonstrated_headings", "pair_ranges",
 ]
 
 NOVELTY_MARGIN = 0.1
@@ -164,6 +164,23 @@ class Novelty:
         return "; ".join(parts + [a.message() for a in turned.values()])
 
 
+def demonstrated_distances(
+    demo_positions: Sequence[Mapping[str, Sequence[float]]], pairs: Sequence[tuple[str, str]]
+) -> dict[tuple[str, str], tuple[float, float]]:
+    """The smallest and largest distance ``(low, high)`` of each pair over the demonstrations
+    (see :func:`pair_ranges`); a pair no demonstration holds is left out."""
+    out = {}
+    for frame, other in pairs:
+        seen = [
+            math.dist(demo[frame][:2], demo[other][:2])
+            for demo in demo_positions
+            if frame in demo and other in demo
+        ]
+        if seen:
+            out[(frame, other)] = (min(seen), max(seen))
+    return out
+
+
 def pair_ranges(
     demo_positions: Sequence[Mapping[str, Sequence[float]]],
     positions: Mapping[str, Sequence[float]],
@@ -180,16 +197,20 @@ def pair_ranges(
     pairs : ``(frame, other)`` names to check; a pair no demonstration holds is skipped
     margin : tolerance as a fraction of each range's width
     """
+    return _pair_ranges(demonstrated_distances(demo_positions, pairs), positions, pairs, margin)
+
+
+def _pair_ranges(
+    demonstrated: Mapping[tuple[str, str], tuple[float, float]],
+    positions: Mapping[str, Sequence[float]],
+    pairs: Sequence[tuple[str, str]],
+    margin: float,
+) -> tuple[PairRange, ...]:
     out = []
     for frame, other in pairs:
-        seen = [
-            math.dist(demo[frame][:2], demo[other][:2])
-            for demo in demo_positions
-            if frame in demo and other in demo
-        ]
-        if not seen:
+        if (frame, other) not in demonstrated:
             continue
-        low, high = min(seen), max(seen)
+        low, high = demonstrated[(frame, other)]
         distance = math.dist(positions[frame][:2], positions[other][:2])
         out.append(PairRange(frame, other, distance, low, high, margin * (high - low)))
     return tuple(out)
@@ -215,6 +236,21 @@ def facing(pose: Sequence[float], seen_from: Sequence[float]) -> float:
     return float(pose[2]) - math.atan2(pose[1] - seen_from[1], pose[0] - seen_from[0])
 
 
+def demonstrated_headings(
+    demo_poses: Sequence[Mapping[str, Sequence[float]]],
+    pairs: Sequence[tuple[str, str]],
+    periods: Mapping[str, float],
+) -> dict[tuple[str, str], tuple[float, float]]:
+    """The shortest arc ``(low, width)`` holding each pair's demonstrated headings (see
+    :func:`angle_ranges`); a pair no demonstration holds is left out."""
+    out = {}
+    for frame, other in pairs:
+        seen = [facing(d[frame], d[other]) for d in demo_poses if frame in d and other in d]
+        if seen:
+            out[(frame, other)] = heading_arc(seen, float(periods[frame]))
+    return out
+
+
 def angle_ranges(
     demo_poses: Sequence[Mapping[str, Sequence[float]]],
     poses: Mapping[str, Sequence[float]],
@@ -235,13 +271,22 @@ def angle_ranges(
     periods : ``{name: symmetry period (rad)}`` of every turned frame
     margin : tolerance as a fraction of each arc's width (at least :data:`MIN_ANGLE_MARGIN`)
     """
+    return _angle_ranges(demonstrated_headings(demo_poses, pairs, periods), poses, pairs, periods, margin)
+
+
+def _angle_ranges(
+    demonstrated: Mapping[tuple[str, str], tuple[float, float]],
+    poses: Mapping[str, Sequence[float]],
+    pairs: Sequence[tuple[str, str]],
+    periods: Mapping[str, float],
+    margin: float,
+) -> tuple[AngleRange, ...]:
     out = []
     for frame, other in pairs:
-        seen = [facing(d[frame], d[other]) for d in demo_poses if frame in d and other in d]
-        if not seen:
+        if (frame, other) not in demonstrated:
             continue
+        low, width = demonstrated[(frame, other)]
         period = float(periods[frame])
-        low, width = heading_arc(seen, period)
         angle = nearest_angle_branch(facing(poses[frame], poses[other]), low + width / 2, period)
         tolerance = max(margin * width, MIN_ANGLE_MARGIN)
         out.append(AngleRange(frame, other, float(angle), low, width, period, tolerance))
@@ -286,32 +331,49 @@ class NoveltyMixin:
         task = self.task
         names = task.frame_names
         seen_now = self._availability().any(axis=0)
+        movable = set(task.movable_frames)
         pairs = [
             (names[j], names[i])
             for j in range(len(names))
             for i in range(j)
-            if seen_now[i] and seen_now[j]
-            and (names[i] in task.movable_frames or names[j] in task.movable_frames)
+            if seen_now[i] and seen_now[j] and (names[i] in movable or names[j] in movable)
         ]
         turned = [
             (names[j], names[i])
             for j in range(len(names))
             for i in range(len(names))
-            if i != j and seen_now[i] and seen_now[j] and names[j] in task.movable_frames
+            if i != j and seen_now[i] and seen_now[j] and names[j] in movable
         ]
-        demo_positions = []
-        for demo in self._demoset.demos:
-            poses = {}
-            available = np.asarray(demo.available, dtype=bool)
-            for j, name in enumerate(names):
-                steps = np.flatnonzero(available[:, j])
-                if len(steps):  # the pose where the frame is first observed
-                    poses[name] = task.poses_of(demo.A[steps[0]], demo.b[steps[0]])[name]
-            demo_positions.append(poses)
+        distances, headings, periods = self._demonstrated_ranges()
         unit = task.output_units[task.position_dims[0]]
-        periods = {f.name: f.symmetry_period for f in task.frames}
         return Novelty(
-            pair_ranges(demo_positions, self._poses, pairs), unit,
-            angle_ranges(demo_positions, self._poses, turned, periods),
+            _pair_ranges(distances, self._poses, pairs, NOVELTY_MARGIN), unit,
+            _angle_ranges(headings, self._poses, turned, periods, NOVELTY_MARGIN),
         )
 
+    def _demonstrated_ranges(self) -> tuple[dict, dict, dict]:
+        """Every pair's demonstrated distance range and heading arc (each frame's pose where it is
+        first observed in each demonstration), and the frames' symmetry periods: they depend on
+        the dataset alone, so a drag only compares the current poses with them."""
+
+        def compute() -> tuple[dict, dict, dict]:
+            task = self.task
+            names = task.frame_names
+            demo_positions = []
+            for demo in self._demoset.demos:
+                poses = {}
+                available = np.asarray(demo.available, dtype=bool)
+                for j, name in enumerate(names):
+                    steps = np.flatnonzero(available[:, j])
+                    if len(steps):  # the pose where the frame is first observed
+                        poses[name] = task.poses_of(demo.A[steps[0]], demo.b[steps[0]])[name]
+                demo_positions.append(poses)
+            every = [(a, b) for a in names for b in names if a != b]
+            periods = {f.name: f.symmetry_period for f in task.frames}
+            return (
+                demonstrated_distances(demo_positions, every),
+                demonstrated_headings(demo_positions, every, periods),
+                periods,
+            )
+
+        return self._cached("demonstrated_ranges", (self._versions.dataset,), compute)
