@@ -18,6 +18,7 @@ from typing import Any
 import viser
 
 from workbench.model.exceptions import ConvergenceWarning
+from workbench.server import viser_speedups
 from workbench.server.guard import ClientInputGuard
 from workbench.server.scene import CAMERA_FOV, camera_for
 from workbench.server.view import ClientView
@@ -152,6 +153,7 @@ class WorkbenchApp:
         task: Task | None = None,
         save_dir: str | os.PathLike | None = None,
     ) -> None:
+        viser_speedups.install()
         self.server = server
         self.guard = ClientInputGuard(server)
         """Malformed client input is ignored with one warning line per kind, not a traceback."""

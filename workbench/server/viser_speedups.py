@@ -1,0 +1,71 @@
+"""A drop-in faster version of one viser 1.1.1 internal on the drag path.
+
+Every assignment to a handle's property (``handle.points = ...``, ``handle.visible = ...``) goes
+through ``AssignablePropsBase._cast_value_recursive``, which compares the property's type hint
+with ``npt.NDArray[np.float16]``, ``[np.float32]``, ``[np.float64]`` and ``[np.uint8]``, building
+each alias anew (a ``typing`` substitution, a few microseconds) at every call and for every item
+of a tuple. A drag sets about forty properties, so this was 7 % of a drag's redraw. The version
+here compares with the same aliases built once; everything else is viser's code unchanged.
+:func:`install` is called by the server; ``tests/test_viser_speedups.py`` checks that it casts
+exactly as viser's own on every kind of value, and that viser is still the version it was
+written against.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import viser
+from viser import _assignable_props_api as props_api
+
+colors_to_uint8 = props_api.colors_to_uint8
+
+VISER_VERSION = "1.1.1"
+"""The viser whose ``_cast_value_recursive`` this replaces (see the module docstring)."""
+
+_FLOAT16 = npt.NDArray[np.float16]
+_FLOAT32 = npt.NDArray[np.float32]
+_FLOAT64 = npt.NDArray[np.float64]
+_UINT8 = npt.NDArray[np.uint8]
+_ORIGINAL = props_api.AssignablePropsBase._cast_value_recursive
+
+
+def cast_value_recursive(self: Any, hint: Any, value: Any, prop_name: str) -> Any:
+    """viser's ``AssignablePropsBase._cast_value_recursive`` with its array aliases built once."""
+    if hint == _FLOAT16:
+        return np.asarray(value).astype(np.float16)
+    elif hint == _FLOAT32:
+        return np.asarray(value).astype(np.float32)
+    elif hint == _FLOAT64:
+        return np.asarray(value).astype(np.float64)
+    elif hint == _UINT8 and "color" in prop_name:
+        return colors_to_uint8(value)
+    if isinstance(value, np.ndarray):
+        return value
+    if (
+        isinstance(value, tuple)
+        and hasattr(hint, "__origin__")
+        and hint.__origin__ is tuple
+        and hasattr(hint, "__args__")
+        and len(hint.__args__) == 2
+        and hint.__args__[1] is ...
+    ):
+        element_type = hint.__args__[0]
+        return tuple(cast_value_recursive(self, element_type, item, prop_name) for item in value)
+    return value
+
+
+def install() -> bool:
+    """Use :func:`cast_value_recursive` in viser if viser is :data:`VISER_VERSION`; another
+    version keeps its own (returns False)."""
+    if viser.__version__ != VISER_VERSION:
+        return False
+    props_api.AssignablePropsBase._cast_value_recursive = cast_value_recursive
+    return True
+
+
+def original_cast_value_recursive(self: Any, hint: Any, value: Any, prop_name: str) -> Any:
+    """viser's own version (for the equivalence test)."""
+    return _ORIGINAL(self, hint, value, prop_name)
