@@ -198,3 +198,59 @@ def test_frame_gaussians_carry_the_evidence_of_each_component():
         j = s.frame_names.index(name)
         expected = np.minimum(1.0, s.model.frame_evidence_[:, j] / s.model.min_evidence_)
         assert evidence == pytest.approx(expected)
+
+
+def test_frame_gaussians_are_the_local_gaussians_moved_by_the_frame_pose_by_hand():
+    """Fig. 3 overlay of a moved, turned dust_1: ``A Z^mu + b`` and ``A Z^Sigma A^T`` output
+    blocks, with the dust task's frame written out by hand: A = blockdiag(1, R(yaw), 1, 1),
+    b = (0, x, y, table height, yaw) (x, y and the broom angle follow the frame)."""
+    from workbench.tasks.dust import TABLE_HEIGHT
+
+    s = Session(n_components=6)
+    x, y, yaw = 0.55, 0.25, 0.7
+    s.move_frame("dust_1", x=x, y=y, yaw=yaw)
+    c, si = np.cos(yaw), np.sin(yaw)
+    A = np.eye(5)
+    A[1:3, 1:3] = [[c, -si], [si, c]]
+    b = np.array([0.0, x, y, TABLE_HEIGHT, yaw])
+    j = s.frame_names.index("dust_1")
+    got = s.frame_gaussians["dust_1"]
+    for i in range(6):
+        mean = A @ s.model.means_[j, i] + b
+        cov = A @ s.model.covariances_[j, i] @ A.T
+        np.testing.assert_allclose(got.means[i], mean[1:], atol=1e-12)
+        np.testing.assert_allclose(got.covariances[i], cov[1:, 1:], atol=1e-12)
+    # the fixed robot frame at the origin: the model's own Gaussians, outputs only
+    robot = s.frame_gaussians["robot"]
+    k = s.frame_names.index("robot")
+    rx, ry, ryaw = s.task.default_poses["robot"]
+    assert (rx, ry, ryaw) == (0.0, 0.0, 0.0)
+    np.testing.assert_allclose(robot.means, s.model.means_[k][:, 1:] + [0, 0, TABLE_HEIGHT, 0], atol=1e-12)
+    np.testing.assert_allclose(robot.covariances, s.model.covariances_[k][:, 1:, 1:], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("samples", "message"),
+    [
+        ([[0.0, 0.5, 0.0, 0.1, 0.0], [1.0, 0.5, 0.0, 0.1, 0.0], [1.0, 0.5, 0.0, 0.1, 0.0],
+          [2.0, 0.5, 0.0, 0.1, 0.0]],
+         "sample times must be strictly increasing; row 2 has t = 1 after 1"),
+        ([[0.0, 0.5, 0.0, 0.1, 0.0], [2.0, 0.5, 0.0, 0.1, 0.0], [1.0, 0.5, 0.0, 0.1, 0.0]],
+         "sample times must be strictly increasing; row 2 has t = 1 after 2"),
+        ([[0.0, 0.5, 0.0, 0.1, 0.0], [1.0, 0.5, 0.0, 0.1, 0.0], [2.0, 0.5, np.inf, 0.1, 0.0]],
+         "samples must be finite; row 2 is [2.0, 0.5, inf, 0.1, 0.0]"),
+        (None, "samples must be a (T, 5) array of rows [t, x, y, z, angle]"),
+        (b"abc", "samples must be a (T, 5) array of rows [t, x, y, z, angle]"),
+        ([["a", "b", "c", "d", "e"]] * 2, "samples must be numbers in rows [t, x, y, z, angle], got list"),
+        (np.zeros((3, 4)), "samples must have shape (T, 5): rows [t, x, y, z, angle]; got shape (3, 4)"),
+        (np.zeros((1, 5)), "a demonstration needs at least two samples, got 1"),
+    ],
+    ids=["repeated time", "time going back", "inf", "None", "bytes", "text", "columns", "one row"],
+)
+def test_refused_samples_say_exactly_what_is_wrong(samples, message):
+    """The messages as a user reads them, written out by hand (rows counted from 0)."""
+    s = Session()
+    assert s.task.output_names == ("x", "y", "z", "angle")
+    with pytest.raises(ValueError) as error:
+        s.add_demonstration(samples)
+    assert str(error.value) == message
