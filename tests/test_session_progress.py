@@ -202,3 +202,15 @@ def test_loading_demonstrations_reports_the_refit(tmp_path) -> None:
     seen: list[FitProgress] = []
     s.load_demonstrations(path, progress=seen.append)
     check_fit_messages(seen, direct_fit(s, 6))
+
+
+def test_progress_lines_name_the_whole_scan_range():
+    """The status lines, by hand (a scan of K = 2..6, not just its first two values)."""
+    from workbench.session.progress import FitProgress
+
+    assert FitProgress(6, 12, -3.41249).describe() == (
+        "Fitting K = 6: iteration 12, log-likelihood -3.412 per point")
+    assert FitProgress(4, 3, 1.5, k_range=(2, 3, 4, 5, 6)).describe() == (
+        "Computing BIC: K = 4 of 2..6, iteration 3, log-likelihood 1.500 per point")
+    assert FitProgress(4, 9, 1.5, k_range=(2, 3, 4, 5, 6), bic=-12345.6).describe() == (
+        "Computing BIC: K = 4 of 2..6 done (BIC -12,346)")

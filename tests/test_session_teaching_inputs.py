@@ -91,6 +91,12 @@ def test_per_sample_availability_replaces_the_flag_and_the_window_still_applies(
     assert demo.available[:, j2].tolist() == [False, False, True, True, False, False]
     assert demo.available[:, j1].tolist() == flags[::-1]
     assert demo.available[:, s.frame_names.index("robot")].all()
+    # the event holds the flags (a replay rebuilds the same demonstration), the training set the
+    # poses it was taught with
+    event = s.events[-1]
+    assert event.name == "add_demonstration"
+    assert event.args["available"] == {"dust_2": flags, "dust_1": flags[::-1]}
+    assert s.demoset.poses[-1] == s.poses
 
 
 def test_a_sample_with_no_observed_frame_is_refused_at_its_time():
