@@ -75,13 +75,6 @@ class Connection:
         self.client.close()
 
 
-@pytest.fixture
-def conn(app):
-    connection = Connection(app)
-    yield connection
-    connection.close()
-
-
 def test_loopback_detection() -> None:
     assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
     assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.10")

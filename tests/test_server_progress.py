@@ -18,13 +18,6 @@ def app():
         yield application
 
 
-@pytest.fixture
-def conn(app):
-    connection = Connection(app)
-    yield connection
-    connection.close()
-
-
 def texts_sent(conn: Connection, handle) -> list[str]:
     """Every value the client received for ``handle`` (a GUI element), in order."""
     uuid = handle._impl.uuid

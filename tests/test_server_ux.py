@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_server import Connection, running_app
+from test_server import running_app
 
 from workbench.session import Session
 
@@ -14,13 +14,6 @@ from workbench.session import Session
 def app():
     with running_app() as application:
         yield application
-
-
-@pytest.fixture
-def conn(app):
-    connection = Connection(app)
-    yield connection
-    connection.close()
 
 
 def test_reset_frames_keeps_the_typed_threshold_and_reset_all_restores_it(conn) -> None:
