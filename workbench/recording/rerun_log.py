@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from workbench.recording.event_text import describe
+from workbench.recording.rerun_columns import StreamColumns
 from workbench.recording.rerun_plots import PlotBox, axes, spans, value_range
 from workbench.recording.rerun_scene import default_blueprint, log_glyph_style, log_static
 from workbench.recording.robot_log import log_execution
@@ -133,6 +134,10 @@ class RerunLogger:
         self._slider: float | None = None
         self._cursor_time = 0.0
         self._last_flush = -math.inf
+        self._columns = StreamColumns(rr, self.out)
+        """The per-event rows of a stream, sent as columns (:mod:`~workbench.recording.rerun_columns`)."""
+        self._event_time: tuple[int, float] = (-1, 0.0)
+        self._time_is_set = False
 
     @property
     def pending(self) -> bool:
@@ -147,28 +152,36 @@ class RerunLogger:
             log_static(rr, rec, snap.spec)
         spec = self._spec
         streamed = self.full_interval is not None and snap.name in STREAMED_EVENTS
+        if not streamed:
+            self._columns.send()  # a stream's rows before anything this event logs
         if self._pending is not None and not streamed:
             self.settle()  # the end of a stream, at its last event, before this event's changes
         if snap.demos is not None:
             strips = [spec.position(d) for d in snap.demos]
             rec.log("world/demos", rr.LineStrips3D(strips, colors=(120, 120, 120, 90),
                                                    radii=0.0015), static=True)
-        self._at(snap.seq, snap.time)
+        self._event_time, self._time_is_set = (snap.seq, snap.time), False
         gated = None  # seconds the robot waits, said in the log line when the gate changed
         rep = snap.reproduction if snap.reproduction is not None else self._rep
         if snap.gate is not None and rep is not None and len(rep.t) > 1:
             gated = float(np.sum(snap.gate) * (rep.t[-1] - rep.t[0]) / (len(rep.t) - 1))
         text = describe(snap.seq, snap.name, snap.args, gated)
-        rec.log("events", rr.TextLog(text, level="INFO"))
-        self._log_frames(snap)
+        if streamed:
+            self._columns.add_event(snap.seq, snap.time, text)
+        else:
+            self._now()
+            rec.log("events", rr.TextLog(text, level="INFO"))
+        self._log_frames(snap, streamed)
         if snap.model_text is not None:
+            self._now()
             rec.log("model", rr.TextDocument(snap.model_text, media_type="text/markdown"))
         if snap.reproduction is not None:
             self._rep = snap.reproduction
             if streamed:  # compact: the full trajectory follows with the full outputs
                 mean = np.asarray(self._rep.mean)
                 steps = np.unique(np.linspace(0, len(mean) - 1, STREAM_TRAJECTORY_STEPS).astype(int))
-                self._log_trajectory(mean[steps])
+                self._columns.add_trajectory(
+                    snap.seq, snap.time, spec.position(mean[steps]).astype(np.float32))
         if snap.gate is not None:
             self._gate = snap.gate
         changed = snap.reproduction is not None or snap.gate is not None or (
@@ -184,9 +197,19 @@ class RerunLogger:
                 self._log_full(snap.seq, snap.time, playback=not streamed)
         self._cursor_time = snap.cursor
         if not streamed or snap.cursor != self._slider or not self._pending:
+            self._now()
             self._log_cursor(snap.cursor)  # in a stream: when the slider moves, or in full
         if snap.execution is not None:
+            self._now()
             log_execution(rr, rec, snap.execution, snap.seq, snap.time, spec)
+        if self._columns.full:
+            self._columns.send()
+
+    def _now(self) -> None:
+        """Set the timelines to the event being logged, once per event (a streamed event that
+        only adds rows to the columns sets none)."""
+        if not self._time_is_set:
+            self._at(*self._event_time)
 
     def _gate_threshold(self) -> tuple:
         return (None if self._gate is None else self._gate.tobytes(), self._threshold)
@@ -200,6 +223,7 @@ class RerunLogger:
 
     def settle(self) -> None:
         """Log the full outputs skipped during a stream of events, at its last event."""
+        self._columns.send()
         if self._pending is None:
             return
         seq, time = self._pending
@@ -222,8 +246,9 @@ class RerunLogger:
         rec.set_time("event", sequence=seq)
         rec.set_time("wall_time", timestamp=time)
         rec.set_time("time", duration=0.0)
+        self._time_is_set = (seq, time) == self._event_time
 
-    def _log_frames(self, snap: Snapshot) -> None:
+    def _log_frames(self, snap: Snapshot, streamed: bool = False) -> None:
         rr, rec = self._rr, self.out
         h = self._spec.surface_height
         for name in snap.frame_names:
@@ -231,14 +256,21 @@ class RerunLogger:
             if pose is not None and pose != self._poses.get(name):
                 x, y = pose[0], pose[1]
                 yaw = pose[2] if len(pose) > 2 else 0.0
-                rec.log(f"world/frames/{name}", rr.Transform3D(
-                    translation=[x, y, h], quaternion=[0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
-                ))
+                translation = [x, y, h]
+                quaternion = [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
+                if streamed:
+                    self._columns.add_transform(snap.seq, snap.time, name, translation, quaternion)
+                else:
+                    self._now()
+                    rec.log(f"world/frames/{name}", rr.Transform3D(
+                        translation=translation, quaternion=quaternion))
             seen = bool(snap.observed.get(name, True))
             if self._observed.get(name) != seen:
+                self._now()
                 log_glyph_style(rr, rec, self._spec, name, seen)
         seen_all = [bool(snap.observed.get(n, True)) for n in snap.frame_names]
         if [self._observed.get(n) for n in snap.frame_names] != seen_all:
+            self._now()
             rec.log("state/observed", rr.Scalars(np.array(seen_all, dtype=float)))
         self._poses, self._observed = dict(snap.poses), dict(snap.observed)
 
@@ -246,6 +278,7 @@ class RerunLogger:
         """Trajectory, ticks, tube, importance and precision curves and the gate of the current
         reproduction, at event ``seq``; with ``playback``, the broom along it over ``time``."""
         rr, rec, spec, rep = self._rr, self.out, self._spec, self._rep
+        self._columns.send()  # the compact rows of this event first: the full ones win latest-at
         self._at(seq, time)
         self._last_full = time
         self._pending = None if playback else (seq, time)
@@ -341,6 +374,7 @@ class RerunLogger:
         if wait is None:
             wait = now - self._last_flush >= RRD_FLUSH_INTERVAL
         if wait:
+            self._columns.send()
             self._last_flush = now
             self.rec.flush(timeout_sec=FLUSH_TIMEOUT)
 
