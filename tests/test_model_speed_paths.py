@@ -195,3 +195,75 @@ def test_workbench_fit_prints_progress_of_a_long_fit(monkeypatch, capsys):
     assert main(["fit", "-k", "4", "--max-iter", "8"]) == 0
     err = capsys.readouterr().err
     assert "iteration 1: log-likelihood" in err and "per point" in err
+
+
+def _spd_stack(rng: np.random.Generator, n: int, d: int) -> np.ndarray:
+    x = rng.normal(size=(n, d, d + 2))
+    return x @ np.swapaxes(x, -1, -2) + 0.1 * np.eye(d)
+
+
+@pytest.mark.parametrize("n", [3, 200])
+def test_log_determinants_of_either_path_match_slogdet(n):
+    """``spd_logdet`` and ``gmr_logdet`` factorise a long stack entry-major, a short one with
+    ``np.linalg``; both give ``slogdet``'s value."""
+    from workbench.model.batched import spd_logdets
+    from workbench.model.conditioning import gmr_logdet
+    from workbench.model.gaussian import spd_logdet
+
+    stack = _spd_stack(np.random.default_rng(n), n, 4)
+    expected = np.linalg.slogdet(stack)[1]
+    assert (spd_logdets(stack) is None) == (n < 64)
+    np.testing.assert_allclose(spd_logdet(stack), expected, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(gmr_logdet(stack), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_a_long_stack_with_one_bad_matrix_keeps_the_error_that_names_it():
+    """The entry-major path gives up on a matrix it cannot factorise, so the messages are those
+    of the ``np.linalg`` path: which matrix, and what to do."""
+    from workbench.model.conditioning import gmr_logdet
+    from workbench.model.gaussian import spd_logdet
+
+    stack = _spd_stack(np.random.default_rng(0), 100, 4)
+    stack[37] = np.diag([1.0, 1.0, -1.0, 1.0])
+    with pytest.raises(CovarianceError, match="a frame covariance .eq 9. is not positive definite"):
+        spd_logdet(stack, "frame covariance (eq 9)")
+    with pytest.raises(CovarianceError, match="GMR covariance at step 37 is not positive definite"):
+        gmr_logdet(stack)
+    stack[37] = np.nan  # np.linalg's answer (a NaN there, which reproduce checks first) stays
+    logdet = gmr_logdet(stack)
+    assert np.isnan(logdet[37]) and np.isfinite(np.delete(logdet, 37)).all()
+
+
+def test_groups_of_frames_broadcast_over_the_steps_match_those_of_a_full_copy():
+    """One ``(P, d, d)`` set of frames at every step (the workbench's reproductions) is grouped
+    by its availability alone; the groups equal those of the same frames copied to every step."""
+    rng = np.random.default_rng(5)
+    T = 40
+    A, b = random_frames(rng, N_FRAMES, DIM)
+    available = rng.random((T, N_FRAMES)) < 0.6
+    available[:, 0] = True
+    available[10:20] = available[10]  # a run of equal availability
+    broadcast = FrameGroups.from_frames(
+        np.broadcast_to(A, (T, *A.shape)), np.broadcast_to(b, (T, *b.shape)), available
+    )
+    full = FrameGroups.from_frames(np.repeat(A[None], T, 0), np.repeat(b[None], T, 0), available)
+    assert broadcast.n_groups == full.n_groups < T
+    for name in ("A", "b", "available", "index"):
+        np.testing.assert_array_equal(getattr(broadcast, name), getattr(full, name))
+
+
+def test_a_singular_frame_of_constant_task_parameters_is_named_at_its_first_observed_step():
+    """Constant frames are checked once each: a singular one that is hidden throughout is
+    allowed, one observed from step 5 on is refused at step 5."""
+    A = np.stack([np.eye(3), np.diag([1.0, 1.0, 0.0]), np.eye(3)])
+    b = np.zeros((3, 3))
+    available = np.ones((8, 3), dtype=bool)
+    available[:, 1] = False
+    TaskParameters(A, b, available, n_steps=8)  # singular but never observed: fine
+    available[5:, 1] = True
+    with pytest.raises(ValueError, match=r"A is singular \(condition number inf\) at step 5, frame 1"):
+        TaskParameters(A, b, available, n_steps=8)
+    A_bad = A.copy()
+    A_bad[2, 0, 0] = np.inf
+    with pytest.raises(ValueError, match="A has a non-finite value at step 0, frame 2"):
+        TaskParameters(A_bad, b, n_steps=8)

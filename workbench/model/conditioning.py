@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.model.batched import spd_logdets
 from workbench.model.gaussian import LOG_2PI, CovarianceError, cholesky
 
 
@@ -113,6 +114,9 @@ def mix(weights: np.ndarray, means: np.ndarray, covs: np.ndarray, covariance: st
 
 def gmr_logdet(cov: np.ndarray) -> np.ndarray:
     """``log |cov|`` of the GMR covariances ``(T, D, D)``, with an error that says what is wrong."""
+    fast = spd_logdets(cov)
+    if fast is not None:
+        return fast
     try:
         chol = np.linalg.cholesky(cov)
     except np.linalg.LinAlgError:

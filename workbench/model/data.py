@@ -54,10 +54,10 @@ def _broadcast_frames(
             available = np.broadcast_to(available, (T, *available.shape))
         if available.shape != (T, P):
             raise ValueError(f"{what}: available must have shape {(T, P)} or {(P,)}, got {available.shape}")
-    if not np.all(np.isfinite(A)):
+    if not np.all(np.isfinite(_distinct_steps(A))):
         n, j = np.argwhere(~np.isfinite(A).all(axis=(2, 3)))[0]
         raise ValueError(f"{what}: A has a non-finite value at step {n}, frame {j}")
-    if not np.all(np.isfinite(b)):
+    if not np.all(np.isfinite(_distinct_steps(b))):
         n, j = np.argwhere(~np.isfinite(b).all(axis=2))[0]
         raise ValueError(f"{what}: b has a non-finite value at step {n}, frame {j}")
     empty = ~available.any(axis=1)
@@ -69,6 +69,12 @@ def _broadcast_frames(
         )
     _check_invertible(A, available, what)
     return _read_only(A), _read_only(b), _read_only(available)
+
+
+def _distinct_steps(array: np.ndarray) -> np.ndarray:
+    """``array (T, ...)`` itself, or its first step where it is one step broadcast over all of
+    them (stride 0): the checks then look at each value once, not ``T`` times."""
+    return array[:1] if array.shape[0] > 1 and array.strides[0] == 0 else array
 
 
 def _owned(array, dtype) -> np.ndarray:
@@ -94,10 +100,15 @@ def _check_invertible(A: np.ndarray, available: np.ndarray, what: str) -> None:
     """Raise if an observed frame's ``A`` has a condition number (``np.linalg.cond``) above
     ``_MAX_CONDITION``; checks the first step of each run of equal frames only, for speed."""
     T, P, d, _ = A.shape
-    # frames are piecewise constant in time: check the first step of each run of equal frames
-    keys = np.where(available[..., None, None], A, np.eye(d)).reshape(T, -1)
-    steps, _ = constant_runs(keys)
-    frames = keys[steps].reshape(-1, P, d, d)
+    if _distinct_steps(A) is not A:  # one set of frames at every step: each frame once
+        seen = available.any(axis=0)
+        frames = np.where(seen[:, None, None], A[0], np.eye(d))[None]
+        steps = np.argmax(available, axis=0)[None]  # (1, P): where each frame is first observed
+    else:  # frames are piecewise constant in time: the first step of each run of equal frames
+        keys = np.where(available[..., None, None], A, np.eye(d)).reshape(T, -1)
+        first, _ = constant_runs(keys)
+        frames = keys[first].reshape(-1, P, d, d)
+        steps = np.broadcast_to(first[:, None], (len(first), P))
     candidate = _condition_bound(frames) > _MAX_CONDITION
     if not candidate.any():
         return
@@ -106,7 +117,7 @@ def _check_invertible(A: np.ndarray, available: np.ndarray, what: str) -> None:
     bad = ~np.isfinite(cond) | (cond > _MAX_CONDITION)
     if bad.any():
         run, j = np.argwhere(bad)[0]
-        n = int(steps[run])
+        n = int(steps[run, j])
         raise ValueError(
             f"{what}: A is singular (condition number {cond[run, j]:.3g}) at step {n}, frame {j}; "
             "a frame's A must be invertible (e.g. a rotation or a scaled reflection)"

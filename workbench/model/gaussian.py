@@ -48,7 +48,10 @@ def inverse_cholesky(cov: np.ndarray, what: str = "covariance") -> tuple[np.ndar
 
 def spd_logdet(matrix: np.ndarray, what: str = "covariance") -> np.ndarray:
     """``log |matrix|`` of a stack of SPD matrices ``(..., d, d)`` -> ``(...)``."""
-    return cholesky_logdet(cholesky(matrix, what))
+    from workbench.model.batched import spd_logdets  # batched imports this module
+
+    fast = spd_logdets(matrix)
+    return fast if fast is not None else cholesky_logdet(cholesky(matrix, what))
 
 
 def spd_solve_identity(matrix: np.ndarray, what: str = "precision") -> np.ndarray:
