@@ -214,3 +214,50 @@ def test_progress_lines_name_the_whole_scan_range():
         "Computing BIC: K = 4 of 2..6, iteration 3, log-likelihood 1.500 per point")
     assert FitProgress(4, 9, 1.5, k_range=(2, 3, 4, 5, 6), bic=-12345.6).describe() == (
         "Computing BIC: K = 4 of 2..6 done (BIC -12,346)")
+
+
+@pytest.fixture
+def worker_channel():
+    """A worker's side of the progress pipe set up in this process (``_start_worker``), so that
+    what a worker process runs is exercised (and measured) here; restored afterwards."""
+    from workbench.session import progress
+
+    reader, writer = multiprocessing.Pipe(duplex=False)
+    started = []
+    progress._start_worker(writer, threading.Lock(), lambda *a: started.append(a), (1, "two"))
+    assert started == [(1, "two")]  # the pool's own initializer still runs
+    yield progress, reader
+    progress._channel = None
+    writer.close()
+
+
+def test_a_worker_sends_each_message_then_the_done_mark_on_its_route(worker_channel) -> None:
+    progress, reader = worker_channel
+    steps = [FitProgress(3, 1, -2.0), FitProgress(3, 2, -1.5)]
+
+    def fit(a, b, *, progress, c):
+        for step in steps:
+            progress(step)
+        return a + b + c
+
+    assert progress._run_routed(7, fit, (1, 2), {"c": 3}) == 6
+    assert [reader.recv() for _ in range(3)] == [(7, steps[0]), (7, steps[1]), (7, None)]
+
+    def broken(*, progress):
+        progress(steps[0])
+        raise RuntimeError("the fit failed")
+
+    with pytest.raises(RuntimeError, match="the fit failed"):
+        progress._run_routed(8, broken, (), {})
+    assert [reader.recv() for _ in range(2)] == [(8, steps[0]), (8, None)]  # done mark even so
+    assert not reader.poll(0.05)
+
+
+def test_a_worker_whose_relay_is_gone_fits_on_silently(worker_channel) -> None:
+    """The server closed its end (shutting down): the first failed send drops the channel, and
+    the fit's result still comes back."""
+    progress, reader = worker_channel
+    reader.close()
+    assert progress._run_routed(9, lambda *, progress: progress(FitProgress(2, 1, 0.0)) or 5, (), {}) == 5
+    assert progress._channel is None
+    progress._send(9, FitProgress(2, 2, 0.0))  # nothing to send to: no error
