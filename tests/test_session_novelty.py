@@ -68,3 +68,16 @@ def test_the_novelty_gate_flag_is_refused_by_name() -> None:
     with pytest.raises(ValueError) as error:
         Session().set_novelty_gate("yes")
     assert str(error.value) == "flag must be True or False, got 'yes'"
+
+
+def test_the_novelty_gate_is_the_union_over_every_outside_pair() -> None:
+    """Two dust areas almost on top of each other, near the pan: only pairs without the robot
+    are outside, and with the pan seen early and dust_2 late the gate holds both stretches."""
+    s = Session()
+    s.move_frame("dust_1", x=0.7, y=-0.1)
+    s.move_frame("dust_2", x=0.71, y=-0.1)
+    pairs = {frozenset((p.frame, p.other)) for p in s.novelty.outside}
+    assert pairs == {frozenset(("dust_1", "dust_pan")), frozenset(("dust_2", "dust_1"))}
+    s.set_observation_window("dust_pan", 0.0, 3.0)
+    s.set_observation_window("dust_2", 6.0, 10.0)
+    np.testing.assert_array_equal(s.novelty_gate_steps(), (s.t <= 3.0) | (s.t >= 6.0))
