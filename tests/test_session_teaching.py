@@ -48,10 +48,18 @@ def test_hiding_the_last_observed_frame_is_refused(data02):
     s = Session(dataset=data02, time_scale=0.1, n_components=3)
     s.set_observed("frame_1", False)
     n_events = len(s.events)
-    with pytest.raises(ValueError, match="no observed frame"):
+    rule = "the model needs at least one observed frame at every step (observe another frame first)"
+    with pytest.raises(ValueError) as error:
         s.set_observed("frame_2", False)
-    with pytest.raises(ValueError, match="no observed frame"):
+    assert str(error.value) == (
+        f"hiding 'frame_2' there would leave no observed frame at t = {s.t[0]:g}..{s.t[-1]:g}; {rule}"
+    )
+    with pytest.raises(ValueError) as error:
         s.set_observation_window("frame_2", 0.05, 0.2)
+    before = s.t[s.t < 0.05]  # the steps the window leaves out
+    assert str(error.value) == (
+        f"hiding 'frame_2' there would leave no observed frame at t = {before[0]:g}..{before[-1]:g}; {rule}"
+    )
     assert s.observed["frame_2"] and len(s.events) == n_events
 
 
@@ -198,6 +206,34 @@ def test_frame_gaussians_carry_the_evidence_of_each_component():
         j = s.frame_names.index(name)
         expected = np.minimum(1.0, s.model.frame_evidence_[:, j] / s.model.min_evidence_)
         assert evidence == pytest.approx(expected)
+
+
+@pytest.mark.filterwarnings("ignore::workbench.model.exceptions.ConvergenceWarning")
+def test_a_frame_seen_at_15_points_gives_its_gaussians_the_evidence_15_of_20(tmp_path):
+    """dust_2 observed only at the first 15 steps of the first demonstration: the component
+    that holds the start has 15 observed points of the 20 (``min_evidence``) that count as
+    plenty, 0.75; every other component saw none of dust_2, 0 (the overlay fades them)."""
+    import dataclasses
+
+    from workbench.model import Demonstration
+
+    bundled = io.load_dataset(io.bundled_dataset_path())
+    demos = []
+    for i, demo in enumerate(bundled.demos):
+        available = np.array(demo.available)
+        available[15 if i == 0 else 0 :, bundled.frame_names.index("dust_2")] = False
+        demos.append(Demonstration(demo.data, demo.A, demo.b, available))
+    path = io.save_dataset(tmp_path / "rare.npz", dataclasses.replace(bundled, demos=demos))
+    s = Session(dataset=path, n_components=6)
+    assert s.model.min_evidence_ == 20.0
+    before = s.stats["gaussians"]
+    evidence = np.sort(s.frame_gaussians["dust_2"].evidence)
+    assert evidence[-1] == pytest.approx(15 / 20, abs=0.01)
+    np.testing.assert_allclose(evidence[:-1], 0.0, atol=1e-3)
+    assert np.all(s.frame_gaussians["dust_1"].evidence == 1.0)  # seen everywhere: plenty
+    s.move_frame("dust_1", x=0.6, y=0.2)
+    s.frame_gaussians  # noqa: B018
+    assert s.stats["gaussians"] == before + 2  # once per frames version
 
 
 def test_frame_gaussians_are_the_local_gaussians_moved_by_the_frame_pose_by_hand():

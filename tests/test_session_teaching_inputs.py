@@ -50,10 +50,13 @@ def fitted() -> Session:
         ({"available": {"dust_1": [1, 1, 1, 1, 1, 1]}},
          "available['dust_1'] must be 6 booleans, one per sample, got [1, 1, 1, 1, 1, 1]"),
         ({"available": {"dust_1": True}}, "available['dust_1'] must be 6 booleans, one per sample, got True"),
+        ({"poses": {"dust_1": (0.5, "a", 0.0)}}, "pose of dust_1 must be a number, got 'a'"),
+        ({"windows": {"dust_2": (0.0, "b")}}, "window of dust_2 must be a number, got 'b'"),
     ],
     ids=["poses list", "observed str", "windows int", "unknown pose", "unknown observed",
          "unknown window", "short pose", "int flag", "window backwards", "available list",
-         "available fixed", "available short", "available ints", "available scalar"],
+         "available fixed", "available short", "available ints", "available scalar",
+         "pose not a number", "window not a number"],
 )
 def test_bad_teaching_frames_are_refused_with_what_is_wrong(fitted, kwargs, message):
     n_demos, n_events = fitted.demoset.n_demos, len(fitted.events)
@@ -126,6 +129,9 @@ def test_a_sample_with_no_observed_frame_is_refused_at_its_time():
         (1.0 + 0.425 - 1e-9, 0.0, True), (1.0 + 0.425 + 1e-3, 0.0, False),
         (0.5, -0.6 - 0.6 + 1e-9, True), (0.5, -0.6 - 0.6 - 1e-3, False),
         (0.5, 0.6 + 0.6 - 1e-9, True), (0.5, 0.6 + 0.6 + 1e-3, False),
+        # exactly half the size out is still allowed ("not more"), on every side
+        (0.15 - 0.5 * (1.0 - 0.15), 0.0, True), (1.0 + 0.5 * (1.0 - 0.15), 0.0, True),
+        (0.5, -0.6 - 0.5 * (0.6 + 0.6), True), (0.5, 0.6 + 0.5 * (0.6 + 0.6), True),
     ],
 )
 def test_a_take_may_leave_the_workspace_by_half_its_size(fitted, x, y, inside):
