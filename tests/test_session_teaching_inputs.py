@@ -52,11 +52,13 @@ def fitted() -> Session:
         ({"available": {"dust_1": True}}, "available['dust_1'] must be 6 booleans, one per sample, got True"),
         ({"poses": {"dust_1": (0.5, "a", 0.0)}}, "pose of dust_1 must be a number, got 'a'"),
         ({"windows": {"dust_2": (0.0, "b")}}, "window of dust_2 must be a number, got 'b'"),
+        ({"poses": {"robot": (0.1, 0.0, 0.0)}}, "cannot teach this demonstration: task parameters: "
+                                                 "the robot frame is fixed at (0.0, 0.0, 0.0), got (0.1, 0.0, 0.0)"),
     ],
     ids=["poses list", "observed str", "windows int", "unknown pose", "unknown observed",
          "unknown window", "short pose", "int flag", "window backwards", "available list",
          "available fixed", "available short", "available ints", "available scalar",
-         "pose not a number", "window not a number"],
+         "pose not a number", "window not a number", "fixed frame moved"],
 )
 def test_bad_teaching_frames_are_refused_with_what_is_wrong(fitted, kwargs, message):
     n_demos, n_events = fitted.demoset.n_demos, len(fitted.events)
@@ -145,3 +147,22 @@ def test_a_take_may_leave_the_workspace_by_half_its_size(fitted, x, y, inside):
     assert str(error.value) == (
         f"sample 3 at ({x:.3g}, {y:.3g}) is far outside the workspace x in [0.15, 1], y in [-0.6, 0.6]"
     )
+
+
+def test_a_taught_frames_yaw_takes_the_branch_nearest_the_training_data(fitted):
+    """A dust area is an ellipse (symmetric under a half turn). Taught at yaw 1.45, dust_2's
+    heading stays 1.45: within a quarter turn of its demonstrations' mean yaw (0.05), whereas
+    the branch nearest its default pose's yaw (-0.3) would be 1.45 - pi."""
+    s = Session()
+    s.add_demonstration(take(), poses={"dust_2": (0.78, -0.05, 1.45)})
+    j = s.frame_names.index("dust_2")
+    heading = s.demoset.demos[-1].b[:, j, 4]
+    np.testing.assert_allclose(heading, 1.45, atol=1e-12)
+
+
+def test_a_sample_that_is_not_finite_is_named_by_its_row(fitted):
+    samples = take()
+    samples[4, 2] = np.nan
+    with pytest.raises(ValueError) as error:
+        fitted.add_demonstration(samples)
+    assert str(error.value) == "samples must be finite; row 4 is [4.0, 0.5, nan, 0.1, 0.0]"
