@@ -52,8 +52,9 @@ def fitted() -> Session:
         ({"available": {"dust_1": True}}, "available['dust_1'] must be 6 booleans, one per sample, got True"),
         ({"poses": {"dust_1": (0.5, "a", 0.0)}}, "pose of dust_1 must be a number, got 'a'"),
         ({"windows": {"dust_2": (0.0, "b")}}, "window of dust_2 must be a number, got 'b'"),
-        ({"poses": {"robot": (0.1, 0.0, 0.0)}}, "cannot teach this demonstration: task parameters: "
-                                                 "the robot frame is fixed at (0.0, 0.0, 0.0), got (0.1, 0.0, 0.0)"),
+        ({"poses": {"robot": (0.1, 0.0, 0.0)}},
+         "cannot teach this demonstration: task parameters: the robot frame is fixed at (0.0, 0.0, 0.0), "
+         "got (0.1, 0.0, 0.0)"),
     ],
     ids=["poses list", "observed str", "windows int", "unknown pose", "unknown observed",
          "unknown window", "short pose", "int flag", "window backwards", "available list",
