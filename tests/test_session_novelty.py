@@ -81,3 +81,15 @@ def test_the_novelty_gate_is_the_union_over_every_outside_pair() -> None:
     s.set_observation_window("dust_pan", 0.0, 3.0)
     s.set_observation_window("dust_2", 6.0, 10.0)
     np.testing.assert_array_equal(s.novelty_gate_steps(), (s.t <= 3.0) | (s.t >= 6.0))
+
+
+def test_teaching_a_demonstration_at_the_new_placement_makes_it_familiar(far: Session) -> None:
+    """The demonstrated distances are those of every demonstration, a taught one included: once
+    dust_2 has been demonstrated 1.12 m from the robot, that distance is no longer novel (and a
+    model selection made before the new demonstration no longer applies to it)."""
+    assert ("dust_2", "robot") in {(p.frame, p.other) for p in far.novelty.outside}
+    far.select_model_size([5, 6])
+    samples = np.column_stack([np.arange(6.0), np.full(6, 0.5), np.zeros(6), np.full(6, 0.1), np.zeros(6)])
+    far.add_demonstration(samples)  # taught with the frames where they are now
+    assert ("dust_2", "robot") not in {(p.frame, p.other) for p in far.novelty.outside}
+    assert far.model_selection is None

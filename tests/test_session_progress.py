@@ -12,7 +12,7 @@ import pytest
 
 from workbench.model import TPGMM
 from workbench.session import Session
-from workbench.session.progress import FitProgress, ProgressProcessPool
+from workbench.session.progress import FitProgress, ProgressProcessPool, ProgressRelay
 
 
 def direct_fit(session: Session, k: int) -> TPGMM:
@@ -85,14 +85,19 @@ def test_a_failing_progress_display_does_not_stop_the_fit(caplog) -> None:
 
 
 def test_model_selection_reports_each_k_and_its_bic() -> None:
-    s = Session(use_cache=False)
+    """With the session's own settings (a reg that is not the model's default): the scan's
+    iterations are those of fits made here with those settings."""
+    s = Session(use_cache=False, reg=2e-3)
     seen: list[FitProgress] = []
     selection = s.select_model_size([3, 2], progress=seen.append)
     assert {m.k_range for m in seen} == {(2, 3)}
     done = [m for m in seen if m.bic is not None]
     assert [(m.n_components, m.bic) for m in done] == list(zip([2, 3], selection.bic, strict=True))
-    for k in (2, 3):
-        check_fit_messages([m for m in seen if m.n_components == k and m.bic is None], direct_fit(s, k))
+    for k, message in zip((2, 3), done, strict=True):
+        model = direct_fit(s, k)
+        check_fit_messages([m for m in seen if m.n_components == k and m.bic is None], model)
+        assert (message.iteration, message.log_likelihood) == (model.n_iter_, pytest.approx(
+            model.log_likelihood_history_[-1], abs=1e-12))  # the last iteration's, with the BIC
     assert seen[0].describe().startswith("Computing BIC: K = 2 of 2..3, iteration 1, log-likelihood")
     assert done[0].describe() == f"Computing BIC: K = 2 of 2..3 done (BIC {selection.bic[0]:,.0f})"
 
@@ -261,3 +266,27 @@ def test_a_worker_whose_relay_is_gone_fits_on_silently(worker_channel) -> None:
     assert progress._run_routed(9, lambda *, progress: progress(FitProgress(2, 1, 0.0)) or 5, (), {}) == 5
     assert progress._channel is None
     progress._send(9, FitProgress(2, 2, 0.0))  # nothing to send to: no error
+
+
+def test_closing_the_relay_stops_its_reader_and_closes_both_ends() -> None:
+    relay = ProgressRelay(multiprocessing.get_context("spawn"))
+    relay.close()
+    assert not relay._thread.is_alive()  # joined, not left polling
+    assert relay.reader.closed and relay.writer.closed
+
+
+def _sleep_then(value: float) -> float:
+    import time
+
+    time.sleep(value)
+    return value
+
+
+def test_shutting_the_pool_down_waits_for_its_jobs_or_cancels_the_queued_ones() -> None:
+    pool = ProgressProcessPool(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    running = pool.submit(_sleep_then, 0.5)
+    queued = [pool.submit(_sleep_then, 0.0) for _ in range(6)]
+    pool.shutdown(wait=True, cancel_futures=True)
+    assert running.done() and running.result() == 0.5  # waited for
+    assert any(f.cancelled() for f in queued)  # beyond the worker's call queue: cancelled
+    assert pool.progress_relay.reader.closed
