@@ -386,3 +386,18 @@ def test_the_angle_branch_follows_the_datasets_reference_yaws(tmp_path, how):
     np.testing.assert_allclose(s.reproduction.mean, expected.mean, atol=1e-12)
     nominal = s.model.reproduce(s.t, dust.task_parameters(s.poses, s.t))
     assert np.abs(nominal.mean - expected.mean).max() > 0.05  # the branch matters here
+
+
+def test_a_frame_moved_out_of_a_workspace_without_table_or_unit_is_refused_by_name() -> None:
+    """pbdlib's Data02 (a task inferred from data: no table, outputs without a unit)."""
+    from _pbdlib import pbdlib_file
+
+    s = Session(dataset=str(pbdlib_file("Data02.mat")), time_scale=0.1, n_components=3)
+    (x0, x1), (y0, y1) = s.task.workspace
+    with pytest.raises(ValueError) as error:
+        s.move_frame("frame_2", x=x1 + 1.0)
+    y = s.poses["frame_2"][1]
+    assert str(error.value) == (
+        f"pose ({x1 + 1.0:.3f}, {y:.3f}) of 'frame_2' is outside the workspace; "
+        f"x must be in [{x0:g}, {x1:g}] and y in [{y0:g}, {y1:g}]"
+    )

@@ -290,3 +290,14 @@ def test_shutting_the_pool_down_waits_for_its_jobs_or_cancels_the_queued_ones() 
     assert running.done() and running.result() == 0.5  # waited for
     assert any(f.cancelled() for f in queued)  # beyond the worker's call queue: cancelled
     assert pool.progress_relay.reader.closed
+
+
+def test_a_relay_left_open_does_not_keep_the_interpreter_from_exiting() -> None:
+    """Its reader is a daemon thread: a script that never shuts its pool down still ends."""
+    import subprocess
+    import sys
+
+    code = ("import multiprocessing; from workbench.session.progress import ProgressRelay; "
+            "relay = ProgressRelay(multiprocessing.get_context('spawn')); print('made')")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "made"
