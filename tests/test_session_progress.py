@@ -301,3 +301,136 @@ def test_a_relay_left_open_does_not_keep_the_interpreter_from_exiting() -> None:
             "relay = ProgressRelay(multiprocessing.get_context('spawn')); print('made')")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stdout.strip() == "made"
+
+
+def test_a_refit_that_changes_only_the_reproduction_fits_nothing() -> None:
+    s = Session(use_cache=False)
+    fits = s.stats["fits"]
+    s.refit(fusion="frames", covariance="moment")  # GMR settings: the model stays
+    assert s.stats["fits"] == fits and s.settings["fusion"] == "frames"
+
+
+class _InProcessPool(ThreadPoolExecutor):
+    """A thread pool whose jobs report like a ``ProgressProcessPool``'s workers: through the
+    relay's pipe, via the worker side (``_start_worker``) set up in this process."""
+
+    def __init__(self) -> None:
+        from workbench.session import progress
+
+        super().__init__(max_workers=1)
+        self.progress_relay = ProgressRelay(multiprocessing.get_context("spawn"))
+        progress._start_worker(self.progress_relay.writer, threading.Lock(), None, ())
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        from workbench.session import progress
+
+        super().shutdown(wait=wait, cancel_futures=cancel_futures)
+        progress._channel = None
+        self.progress_relay.close()
+
+
+def _three_steps(*, progress) -> str:
+    for i in range(1, 4):
+        progress(FitProgress(2, i, -float(i)))
+    return "fitted"
+
+
+def test_a_routed_job_returns_only_once_its_messages_are_delivered() -> None:
+    """The display is slow (its first call takes 0.3 s), so the done mark waits behind it: the
+    job's result comes after the last message, never before."""
+    import time
+
+    from workbench.session.progress import submit_fit
+
+    pool = _InProcessPool()
+    received = []
+
+    def slow_display(message: FitProgress) -> None:
+        if not received:
+            time.sleep(0.3)
+        received.append(message.iteration)
+
+    try:
+        job = submit_fit(pool, _three_steps, (), {}, slow_display)
+        assert job.result() == "fitted"
+        assert received == [1, 2, 3]
+        assert pool.progress_relay._routes == {}  # the route is closed
+    finally:
+        pool.shutdown()
+
+
+def test_the_relay_drops_an_unreadable_message_and_a_failing_display_and_goes_on(caplog) -> None:
+    relay = ProgressRelay(multiprocessing.get_context("spawn"))
+    received = []
+
+    def display(message: FitProgress) -> None:
+        if message.iteration == 1:
+            raise RuntimeError("display gone")
+        received.append(message.iteration)
+
+    route = relay.open(display)
+    try:
+        with caplog.at_level("ERROR", logger="workbench.session.progress"):
+            relay.writer.send_bytes(b"not a pickle")
+            for i in (1, 2):
+                relay.writer.send((route, FitProgress(2, i, 0.0)))
+            relay.writer.send((route, None))
+            relay.finish(route)
+        assert received == [2]
+        messages = [r.getMessage() for r in caplog.records]
+        assert "fit progress: unreadable message dropped" in messages
+        assert f"fit progress callback {display!r} failed" in messages
+    finally:
+        relay.close()
+
+
+def test_a_route_whose_done_mark_never_comes_is_dropped_with_a_warning(caplog, monkeypatch) -> None:
+    from workbench.session import progress
+
+    monkeypatch.setattr(progress, "DONE_WAIT", 0.3)
+    relay = ProgressRelay(multiprocessing.get_context("spawn"))
+    route = relay.open(lambda message: None)
+    try:
+        with caplog.at_level("WARNING", logger="workbench.session.progress"):
+            relay.finish(route)
+        assert [r.getMessage() for r in caplog.records] == [
+            f"fit progress: route {route} never finished; its last messages are dropped"
+        ]
+        assert relay._routes == {}
+        second = relay.open(lambda message: None)
+        relay.close()
+        relay.finish(second)  # a stopped relay waits for nobody
+        assert relay._routes == {}
+    finally:
+        relay.close()
+
+
+def test_a_job_refused_by_a_shut_pool_or_lost_with_its_worker_closes_its_route(caplog) -> None:
+    from concurrent.futures import BrokenExecutor, Future
+
+    from workbench.session.progress import FitJob, submit_fit
+
+    pool = _InProcessPool()
+    relay = pool.progress_relay
+    ThreadPoolExecutor.shutdown(pool)  # refuses new jobs; the relay still runs
+    with pytest.raises(RuntimeError):
+        submit_fit(pool, _three_steps, (), {}, lambda message: None)
+    assert relay._routes == {}
+    broken: Future = Future()
+    broken.set_exception(BrokenExecutor("the worker died"))
+    route = relay.open(lambda message: None)
+    with caplog.at_level("WARNING", logger="workbench.session.progress"):
+        with pytest.raises(BrokenExecutor):
+            FitJob(broken, relay, route).result()
+    assert relay._routes == {} and not caplog.records  # closed at once: no done mark to wait for
+    pool.shutdown()
+
+
+def test_the_pool_passes_its_size_and_start_method_on() -> None:
+    fork = multiprocessing.get_context("fork")
+    pool = ProgressProcessPool(max_workers=2, mp_context=fork)
+    assert pool._max_workers == 2 and pool._mp_context is fork
+    pool.shutdown()
+    default = ProgressProcessPool(max_workers=1)
+    assert default._mp_context.get_start_method() == "spawn"  # safe beside the server's threads
+    default.shutdown()
