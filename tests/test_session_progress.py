@@ -81,7 +81,8 @@ def test_a_failing_progress_display_does_not_stop_the_fit(caplog) -> None:
         s.refit(n_components=3, progress=broken)
     assert s.model.n_components == 3
     assert s.model.n_iter_ == direct_fit(s, 3).n_iter_
-    assert len([r for r in caplog.records if "fit progress callback" in r.getMessage()]) == s.model.n_iter_
+    failures = [r.getMessage() for r in caplog.records if "fit progress callback" in r.getMessage()]
+    assert failures == [f"fit progress callback {broken!r} failed"] * s.model.n_iter_
 
 
 def test_model_selection_reports_each_k_and_its_bic() -> None:
