@@ -71,10 +71,15 @@ def _broadcast_frames(
     return _read_only(A), _read_only(b), _read_only(available)
 
 
+def broadcast_over_steps(array: np.ndarray) -> bool:
+    """Whether ``array (T, ...)`` is one step broadcast over all ``T > 1`` of them (stride 0)."""
+    return array.shape[0] > 1 and array.strides[0] == 0
+
+
 def _distinct_steps(array: np.ndarray) -> np.ndarray:
     """``array (T, ...)`` itself, or its first step where it is one step broadcast over all of
-    them (stride 0): the checks then look at each value once, not ``T`` times."""
-    return array[:1] if array.shape[0] > 1 and array.strides[0] == 0 else array
+    them: the checks then look at each value once, not ``T`` times."""
+    return array[:1] if broadcast_over_steps(array) else array
 
 
 def _owned(array, dtype) -> np.ndarray:
@@ -100,7 +105,7 @@ def _check_invertible(A: np.ndarray, available: np.ndarray, what: str) -> None:
     """Raise if an observed frame's ``A`` has a condition number (``np.linalg.cond``) above
     ``_MAX_CONDITION``; checks the first step of each run of equal frames only, for speed."""
     T, P, d, _ = A.shape
-    if _distinct_steps(A) is not A:  # one set of frames at every step: each frame once
+    if broadcast_over_steps(A):  # one set of frames at every step: each frame once
         seen = available.any(axis=0)
         frames = np.where(seen[:, None, None], A[0], np.eye(d))[None]
         steps = np.argmax(available, axis=0)[None]  # (1, P): where each frame is first observed

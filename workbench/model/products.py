@@ -30,6 +30,7 @@ from workbench.model.batched import (
     solve_upper_transposed,
 )
 from workbench.model.chunks import chunk_slices, points_per_chunk
+from workbench.model.data import broadcast_over_steps, constant_runs
 from workbench.model.gaussian import LOG_2PI, inverse_cholesky
 
 # OpenBLAS multithreads a GEMM with m * n * k above about 4 * 65536.
@@ -58,8 +59,8 @@ class FrameGroups:
     def from_frames(cls, A: np.ndarray, b: np.ndarray, available: np.ndarray) -> FrameGroups:
         """Group steps ``A (N, P, d, d)``, ``b (N, P, d)``, ``available (N, P)`` by configuration."""
         n, p, d, _ = A.shape
-        if n > 1 and A.strides[0] == 0 and b.strides[0] == 0:  # one set of frames, broadcast
-            first, index = _availability_runs(available)
+        if broadcast_over_steps(A) and broadcast_over_steps(b):  # one set of frames: group by
+            first, index = constant_runs(available)  # availability alone
             seen = available[first]
             return cls(np.where(seen[..., None, None], A[0], np.eye(d)),
                        np.where(seen[..., None], b[0], 0.0), seen, index)
@@ -159,13 +160,6 @@ def _masked_runs(
         differs = (A[now] != A[before]).any(axis=(2, 3)) | (b[now] != b[before]).any(axis=2)
         seen = available[now]
         change[now] = (seen != available[before]).any(axis=1) | (differs & seen).any(axis=1)
-    return np.flatnonzero(change), np.cumsum(change) - 1
-
-
-def _availability_runs(available: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``_runs`` of frames that are the same at every step: runs of equal availability rows."""
-    change = np.ones(available.shape[0], dtype=bool)
-    change[1:] = (available[1:] != available[:-1]).any(axis=1)
     return np.flatnonzero(change), np.cumsum(change) - 1
 
 
