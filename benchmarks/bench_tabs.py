@@ -138,6 +138,13 @@ def cpu_by_thread(before: dict, after: dict) -> dict[str, float]:
     return spent
 
 
+def cpu_of_process(before: dict, after: dict, pid: int) -> float:
+    """CPU seconds that process ``pid`` itself (not its children) spent between two readings."""
+    prefix = f"{pid}/"
+    return sum(seconds - before.get(tid, (name, 0.0))[1]
+               for tid, (name, seconds) in after.items() if tid.startswith(prefix))
+
+
 def recorded_sessions(sessions: Path) -> int:
     """Sessions closed cleanly (a footer) that hold at least one drag."""
     count = 0
@@ -157,8 +164,12 @@ def run_scenario(n_tabs: int, seconds: float, extra: list[str], profile: Path | 
             time.sleep(1.0)  # let every tab's first render settle
             spy = None if profile is None else server.profile(profile, seconds)
             cpu_before = thread_cpu(server.process.pid)
+            clients_before = time.process_time()
             results = drag_together(tabs, seconds, seed=n_tabs)
-            cpu = cpu_by_thread(cpu_before, thread_cpu(server.process.pid))
+            clients_cpu = time.process_time() - clients_before
+            cpu_after = thread_cpu(server.process.pid)
+            cpu = cpu_by_thread(cpu_before, cpu_after)
+            front = cpu_of_process(cpu_before, cpu_after, server.process.pid)
             if spy is not None:
                 spy.wait(30)
             for tab in tabs:
@@ -168,6 +179,9 @@ def run_scenario(n_tabs: int, seconds: float, extra: list[str], profile: Path | 
             code, err = server.stop()
         row = summary(results)
         row["cpu"] = cpu
+        row["clients_cpu"] = clients_cpu
+        row["front_cpu"] = front
+        row["seconds"] = seconds
         row.update(
             tabs=n_tabs, sessions=recorded_sessions(sessions), code=code,
             tracebacks=err.count("Traceback"),
@@ -230,6 +244,11 @@ def print_row(row: dict) -> None:
     busiest = sorted(cpu.items(), key=lambda item: -item[1])[:4]
     print(f"     server CPU {sum(cpu.values()) / row['sent'] * 1e3:.1f} ms per drag; by thread: "
           + ", ".join(f"{name} {seconds:.2f} s" for name, seconds in busiest))
+    # the tabs run in this process, on the same cores: a busy machine, not only a busy server
+    with_workers = row["front_cpu"] < sum(cpu.values()) - 1e-9  # the front only forwards
+    front = f" (front {row['front_cpu'] / row['seconds']:.2f})" if with_workers else ""
+    print(f"     machine: server {sum(cpu.values()) / row['seconds']:.2f} CPUs{front}, the tabs (this "
+          f"process) {row['clients_cpu'] / row['seconds']:.2f} CPUs")
 
 
 if __name__ == "__main__":

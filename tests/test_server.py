@@ -149,6 +149,30 @@ def test_injected_drag_updates_session_scene_and_plots(conn: Connection) -> None
     assert s.events[-1].name == "move_frame"
 
 
+def test_while_a_frame_is_dragged_the_tube_is_coarse_and_full_again_at_the_end(conn: Connection) -> None:
+    """During a drag the scene shows a ring of DRAG_TUBE_RING vertices at every DRAG_TUBE_EVERY-th
+    step and the last, each centred on the reproduction's position there; the drag's end brings
+    back the session's full tube."""
+    from workbench.server.scene import DRAG_TUBE_EVERY, DRAG_TUBE_RING
+
+    view, s = conn.view, conn.session
+    conn.drag("dust_2", (0.55, -0.05, 0.0), 0.2, phase="start")
+    conn.drag("dust_2", (0.56, -0.05, 0.0), 0.2)
+    conn.settle(lambda: s.poses["dust_2"][:2] == (0.56, -0.05))
+    steps = list(range(0, len(s.t), DRAG_TUBE_EVERY))
+    if steps[-1] != len(s.t) - 1:
+        steps.append(len(s.t) - 1)
+    rings = view.scene.tube.vertices.reshape(-1, DRAG_TUBE_RING, 3)
+    assert len(rings) == len(steps) < len(s.t)
+    centres = s.task.position(s.reproduction.mean[steps])
+    np.testing.assert_allclose(rings.mean(axis=1), centres, atol=1e-5)  # a ring's vertices are symmetric
+    assert view.scene.tube.faces.max() == len(rings) * DRAG_TUBE_RING - 1
+    conn.drag("dust_2", (0.56, -0.05, 0.0), 0.2, phase="end")
+    conn.settle(lambda: len(view.scene.tube.vertices) == len(s.tube.vertices))
+    np.testing.assert_allclose(view.scene.tube.vertices, s.tube.vertices, atol=1e-6)
+    np.testing.assert_array_equal(view.scene.tube.faces, s.tube.faces)
+
+
 def test_plain_drag_handler_clamps_to_table(conn: Connection) -> None:
     view, s = conn.view, conn.session
     view.handle_drag("dust_2", (5.0, -5.0, 0.3), geometry.yaw_to_wxyz(-2.0))

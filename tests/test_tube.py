@@ -124,3 +124,37 @@ def test_a_nearly_flat_covariance_that_the_bound_cannot_decide_is_checked_exactl
         flow_tube(mean, cov)
     cov[4] = np.diag([1e-4, 1e-4, 2e-16])  # 2e-12 of the largest: a (very thin) tube
     assert np.isfinite(flow_tube(mean, cov).vertices).all()
+
+
+def _transport_step_by_step(tangent: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """Parallel transport one step at a time: turn the axis by the rotation about ``t_n x t_{n+1}``
+    through the angle between them (axis-angle matrix), re-orthogonalise, normalise."""
+    axes = [first]
+    for a, b in zip(tangent[:-1], tangent[1:], strict=True):
+        k = np.cross(a, b)
+        sin, cos = np.linalg.norm(k), float(a @ b)
+        u = axes[-1]
+        if sin > 1e-12:
+            k /= sin
+            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+            u = (np.eye(3) + sin * K + (1 - cos) * K @ K) @ u
+        u = u - (u @ b) * b
+        axes.append(u / np.linalg.norm(u))
+    return np.array(axes)
+
+
+@pytest.mark.parametrize("path", [_quarter_circle, _steepening_helix])
+def test_the_rings_first_axis_is_the_step_by_step_parallel_transport(path):
+    """The cumulative-angle transport equals the loop that turns the axis step by step, from +z
+    projected on the first ring's plane (the first ring of both paths is not vertical)."""
+    mean = path()
+    rings = flow_tube(mean, np.broadcast_to(RADIUS**2 * np.eye(3), (len(mean), 3, 3)), ring=RING)
+    axes = rings.vertices.reshape(len(mean), RING, 3)[:, 0] - mean
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    tangent = np.gradient(mean, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    up = np.array([0.0, 0.0, 1.0])
+    first = up - (up @ tangent[0]) * tangent[0]
+    expected = _transport_step_by_step(tangent, first / np.linalg.norm(first))
+    # the ring's vertex 0 is the Cholesky factor's first column: along the axis for a round tube
+    np.testing.assert_allclose(axes, expected, atol=1e-9)

@@ -45,7 +45,7 @@ def flow_tube(
     _check_inputs(mean, covariance)
     tangent = _unit_tangents(mean)
     u1 = _transported_normals(tangent)
-    u2 = np.cross(tangent, u1)
+    u2 = _cross(tangent, u1)
     basis = np.stack([u1, u2], axis=2)  # (T, 3, 2)
     plane = np.swapaxes(basis, 1, 2) @ covariance @ basis  # (T, 2, 2), batched GEMMs
     factor = np.linalg.cholesky(0.5 * (plane + np.swapaxes(plane, 1, 2)))
@@ -98,7 +98,9 @@ def _smallest_eigenvalue_bound(symmetric: np.ndarray) -> np.ndarray:
 
 def _unit_tangents(mean: np.ndarray) -> np.ndarray:
     """Unit directions of motion ``(T, 3)``; where the mean stands still, the nearest moving one."""
-    tangent = np.gradient(mean, axis=0)
+    tangent = np.empty_like(mean)  # np.gradient's differences, without its generic set-up
+    tangent[1:-1] = 0.5 * (mean[2:] - mean[:-2])
+    tangent[0], tangent[-1] = mean[1] - mean[0], mean[-1] - mean[-2]
     norm = np.linalg.norm(tangent, axis=1)
     moving = norm > 1e-6 * max(float(np.max(norm)), 1e-12)
     if not moving.any():
@@ -112,44 +114,67 @@ def _unit_tangents(mean: np.ndarray) -> np.ndarray:
     return tangent[nearest] / norm[nearest, None]
 
 
-def _minimal_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Smallest rotations ``(n, 3, 3)`` taking unit vectors ``a`` to ``b`` (``(n, 3)`` each); a
-    half turn about an axis normal to ``a`` where ``b = -a``."""
-    v = np.cross(a, b)
-    c = np.sum(a * b, axis=1)
-    skew = np.zeros((len(a), 3, 3))
-    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    skew = skew - np.swapaxes(skew, 1, 2)
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of ``(n, 3)`` arrays (``np.cross`` costs ten times more at n = 200)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot products ``(n,)`` of ``(n, 3)`` arrays."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+
+def _unit_perpendiculars(tangent: np.ndarray) -> np.ndarray:
+    """A unit vector ``(T, 3)`` normal to each unit tangent: +z projected on the normal plane, or
+    +x where the tangent is within 26 degrees of vertical."""
+    axis = np.where(np.abs(tangent[:, 2:]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    normal = axis - _dot(axis, tangent)[:, None] * tangent
+    return normal / np.linalg.norm(normal, axis=1, keepdims=True)
+
+
+def _rotate_minimally(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R v`` for the smallest rotations ``R`` taking unit vectors ``a`` to ``b`` (all
+    ``(n, 3)``): Rodrigues' ``c v + k x v + k (k . v) / (1 + c)``, ``k = a x b``, ``c = a . b``;
+    a half turn about an axis normal to ``a`` where ``b = -a``."""
+    k = _cross(a, b)
+    c = _dot(a, b)
     reverse = c < -1.0 + 1e-9
     safe = np.where(reverse, 1.0, 1.0 + c)
-    rotation = np.eye(3) + skew + skew @ skew / safe[:, None, None]
+    rotated = c[:, None] * v + _cross(k, v) + k * (_dot(k, v) / safe)[:, None]
     if reverse.any():
         helper = np.where(np.abs(a[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-        axis = np.cross(a, helper)
+        axis = _cross(a, helper)
         axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-        half_turn = 2.0 * axis[:, :, None] * axis[:, None, :] - np.eye(3)
-        rotation = np.where(reverse[:, None, None], half_turn, rotation)
-    return rotation
+        half_turn = 2.0 * _dot(axis, v)[:, None] * axis - v
+        rotated = np.where(reverse[:, None], half_turn, rotated)
+    return rotated
 
 
 def _transported_normals(tangent: np.ndarray) -> np.ndarray:
     """First in-plane axis of each ring ``(T, 3)``, parallel-transported from the first ring.
 
-    The cumulative products of the per-step minimal rotations are a prefix scan (``log2 T``
-    batched matrix products), so there is no loop over the steps.
+    Each ring's axis is written as an angle ``phi_n`` in the ring's own reference axes ``r_n``,
+    ``s_n = t_n x r_n`` (:func:`_unit_perpendiculars`): ``u_n = cos(phi_n) r_n + sin(phi_n) s_n``.
+    A minimal rotation maps ``r_n`` to ``cos(delta_n) r_{n+1} + sin(delta_n) s_{n+1}`` and
+    ``s_n`` to the same turned by a quarter, so transporting ``u_n`` adds ``delta_n`` to its
+    angle: ``phi`` is a cumulative sum, with no loop over the steps and no drift out of the plane.
     """
-    T = len(tangent)
     up = np.array([0.0, 0.0, 1.0]) if abs(tangent[0, 2]) < 0.95 else np.array([1.0, 0.0, 0.0])
     first = up - (up @ tangent[0]) * tangent[0]
     first /= np.linalg.norm(first)
-    cumulative = np.concatenate([np.eye(3)[None], _minimal_rotations(tangent[:-1], tangent[1:])])
-    shift = 1
-    while shift < T:  # Hillis-Steele scan: cumulative[n] = R_n @ ... @ R_1
-        cumulative[shift:] = cumulative[shift:] @ cumulative[:-shift]
-        shift *= 2
-    normal = cumulative @ first
-    normal -= np.sum(normal * tangent, axis=1, keepdims=True) * tangent  # remove round-off drift
-    return normal / np.linalg.norm(normal, axis=1, keepdims=True)
+    reference = _unit_perpendiculars(tangent)
+    side = _cross(tangent, reference)
+    moved = _rotate_minimally(tangent[:-1], tangent[1:], reference[:-1])
+    delta = np.arctan2(_dot(moved, side[1:]), _dot(moved, reference[1:]))
+    phi = np.empty(len(tangent))
+    phi[0] = np.arctan2(first @ side[0], first @ reference[0])
+    np.cumsum(delta, out=phi[1:])
+    phi[1:] += phi[0]
+    return np.cos(phi)[:, None] * reference + np.sin(phi)[:, None] * side
 
 
 _FACES_CACHE: dict[tuple[int, int], np.ndarray] = {}

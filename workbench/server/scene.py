@@ -14,6 +14,7 @@ import viser
 
 from workbench.server import geometry, glyphs
 from workbench.server.gizmo_limits import GizmoTravel
+from workbench.server.props import assign
 from workbench.tasks.task import Task
 
 __all__ = ["FADED_OPACITY", "Scene", "camera_for"]
@@ -35,6 +36,11 @@ WORKSPACE_EDGE = (140, 130, 110)
 LOW_EVIDENCE_COLOR = (235, 235, 235)  # a Gaussian fades towards this as its evidence falls
 HIDDEN_EVIDENCE = 0.05  # below this share of the points it needs, a Gaussian is not drawn
 ORIENTATION_EVERY = 5  # one orientation tick every this many steps
+DRAG_TUBE_EVERY = 2
+"""While a frame is dragged, the tube has a ring at every this many steps (and the last) ..."""
+DRAG_TUBE_RING = 8
+"""... of this many vertices: a quarter of the full tube's vertices to build and send at each
+redraw of a drag (about 40 KB less per redraw at T = 200); the full tube follows at the drag's end."""
 ROBOT_VIEW_OFFSET = (-0.85, 0.0, 1.65)
 """Camera offset from its target for a task with a table (m at the dust table's size): behind the
 fixed frames (the robot at the origin), high up."""
@@ -227,17 +233,20 @@ class Scene:
             xyz_heading, every=ORIENTATION_EVERY, half_length=0.03 * self.scale
         )
 
-    def draw_outputs(self, session: Any, show_tube: bool, show_segments: bool) -> None:
-        """Trajectory, orientation ticks and flow tube of the current reproduction."""
+    def draw_outputs(
+        self, session: Any, show_tube: bool, show_segments: bool, dragging: bool = False
+    ) -> None:
+        """Trajectory, orientation ticks and flow tube of the current reproduction; while
+        ``dragging``, the coarser tube (:data:`DRAG_TUBE_EVERY`, :data:`DRAG_TUBE_RING`)."""
         rep = session.reproduction
         self.trajectory.points = self.path_segments(rep)
         show_segments = show_segments and self.task.heading_dim is not None
-        self.segments.visible = show_segments
+        assign(self.segments, visible=show_segments)
         if show_segments:
             self.segments.points = self.orientation_segments(rep.mean)
-        self.tube.visible = show_tube
+        assign(self.tube, visible=show_tube)
         if show_tube:
-            tube = session.tube
+            tube = session.coarse_tube(DRAG_TUBE_EVERY, DRAG_TUBE_RING) if dragging else session.tube
             if self.tube.faces.shape != tube.faces.shape:
                 self.tube.faces = tube.faces
             self.tube.vertices = tube.vertices
@@ -254,13 +263,14 @@ class Scene:
         """The faint "every frame seen" path (when a frame is hidden or windowed and
         ``show_reference``) and the gated steps in red on the trajectory."""
         hidden = not session.availability().all()
-        self.reference.visible = show_reference and hidden
-        if self.reference.visible:
+        show_reference = show_reference and hidden
+        assign(self.reference, visible=show_reference)
+        if show_reference:
             mean = session.reference_reproduction.mean
             self.reference.points = geometry.polyline_segments(self.positions(mean))
         gate = session.confidence_gate
         steps = np.flatnonzero(gate[:-1] | gate[1:])  # a segment touching a gated step
-        self.gated.visible = len(steps) > 0
+        assign(self.gated, visible=len(steps) > 0)
         if len(steps):
             segments = self.path_segments(session.reproduction)
             lifted = segments[steps] + np.array([0.0, 0.0, self.lift])  # above the black line
@@ -269,7 +279,7 @@ class Scene:
     def draw_gaussians(self, session: Any, show: bool) -> dict[str, float]:
         """The frames' 1-sigma ellipses (xy); returns each frame's widest semi-axis."""
         for handle in self.gaussians.values():
-            handle.visible = show
+            assign(handle, visible=show)
         if not show:
             return {}
         ix, iy = self.task.position_dims[:2]

@@ -6,6 +6,8 @@ Responsiveness
 * Transform-control drags are coalesced: each update replaces the pending one of the same frame
   (a :class:`~workbench.server.coalesce.Lane` of the process's shared scheduler), so the newest
   pose wins and a slow update never builds a backlog; the tabs' lanes take turns.
+* While a frame is dragged, the flow tube is drawn coarser (``scene.DRAG_TUBE_*``: a quarter of
+  the vertices, the tube's share of a redraw's time and bytes), and in full when the drag ends.
 * GUI inputs call the Session at once (cheap state changes) and request a render; render
   requests are coalesced too.
 * A render compares the Session's version counters with what was drawn and updates only the
@@ -43,6 +45,7 @@ from workbench.server.panels.playback import PLAY_PERIOD, PlaybackPanel
 from workbench.server.panels.plots import PlotsPanel
 from workbench.server.panels.robot import RobotPanel
 from workbench.server.panels.teach import TeachPanel, default_save_path
+from workbench.server.props import assign, holds
 from workbench.server.scene import FADED_OPACITY, Scene, camera_for
 from workbench.session import Session
 
@@ -190,6 +193,8 @@ class ClientView:
 
     def sync(self, handle: Any, value: Any) -> None:
         """Set a GUI value without triggering our own callbacks."""
+        if holds(handle, "value", value):
+            return  # nothing to send (viser would find so too, at more cost)
         self._local.syncing = True
         try:
             handle.value = value
@@ -392,9 +397,10 @@ class ClientView:
                 if drawn.get("dataset") != v.dataset:
                     self.scene.demos.points = self.scene.demo_segments(s.demoset)
                     drawn["dataset"] = v.dataset
-                if drawn.get("output") != output_key or drawn.get("overlays") != overlays:
-                    self._draw_outputs(overlays)
-                    drawn["output"], drawn["overlays"] = output_key, overlays
+                dragging = bool(self._dragging)  # the coarse tube until the drag ends
+                if drawn.get("output") != (output_key, dragging) or drawn.get("overlays") != overlays:
+                    self._draw_outputs(overlays, dragging)
+                    drawn["output"], drawn["overlays"] = (output_key, dragging), overlays
                 time_key = (output_key, v.time, v.threshold)
                 if force or drawn.get("time") != time_key:
                     if not self.teach.recording:  # while teaching, the tool follows its gizmo
@@ -437,10 +443,10 @@ class ClientView:
             drawn[name] = seen
             self.scene.draw_fading(name, seen)
 
-    def _draw_outputs(self, overlays: tuple[bool, bool, bool, bool]) -> None:
+    def _draw_outputs(self, overlays: tuple[bool, bool, bool, bool], dragging: bool) -> None:
         show_tube, show_segments, show_demos, show_gaussians = overlays
-        self.scene.draw_outputs(self.session, show_tube, show_segments)
-        self.scene.demos.visible = show_demos
+        self.scene.draw_outputs(self.session, show_tube, show_segments, dragging)
+        assign(self.scene.demos, visible=show_demos)
         widest = self.scene.draw_gaussians(self.session, show_gaussians)
         task = self.session.task
         unit = task.output_units[task.position_dims[0]]

@@ -12,7 +12,7 @@ import trimesh
 
 from workbench.model import Reproduction
 from workbench.session.checks import number
-from workbench.tube import flow_tube
+from workbench.tube import TUBE_RING, flow_tube
 
 __all__ = ["FrameGaussians", "OutputsMixin", "Versions", "threshold_below"]
 
@@ -79,14 +79,27 @@ class OutputsMixin:
         with self._lock:
             return self._cached("tube", self._output_key(), self._compute_tube)
 
-    def _compute_tube(self) -> trimesh.Trimesh:
+    def coarse_tube(self, every: int, ring: int) -> trimesh.Trimesh:
+        """:attr:`tube` at a lower detail (cached): a ring of ``ring`` vertices at every
+        ``every``-th step and at the last one. A view shows it while a frame is being dragged,
+        where a redraw is due every 50 ms; the full tube follows when the drag ends."""
+        if every < 1 or ring < 3:
+            raise ValueError(f"coarse_tube needs every >= 1 and ring >= 3, got {every} and {ring}")
+        with self._lock:
+            return self._cached(
+                "coarse_tube", (*self._output_key(), every, ring),
+                lambda: self._compute_tube(every, ring),
+            )
+
+    def _compute_tube(self, every: int = 1, ring: int = TUBE_RING) -> trimesh.Trimesh:
         rep = self.reproduction
+        steps = np.unique(np.r_[np.arange(0, len(rep.t), every), len(rep.t) - 1])
         dims = list(self.task.position_dims)
-        covariance = np.zeros((len(rep.t), 3, 3))
-        covariance[:, : len(dims), : len(dims)] = rep.covariance[:, dims][:, :, dims]
+        covariance = np.zeros((len(steps), 3, 3))
+        covariance[:, : len(dims), : len(dims)] = rep.covariance[steps][:, dims][:, :, dims]
         if len(dims) == 2:  # a flat ribbon has no height: give it a hair of thickness to stay a tube
             covariance[:, 2, 2] = 1e-8
-        mesh = flow_tube(self.task.position(rep.mean), covariance)
+        mesh = flow_tube(self.task.position(rep.mean[steps]), covariance, ring=ring)
         self.stats["tubes"] += 1
         return mesh
 

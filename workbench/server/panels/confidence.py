@@ -7,6 +7,7 @@ from typing import Any
 
 from workbench.server.panels import Drawn, hints
 from workbench.server.panels.fields import TypedField
+from workbench.server.props import assign
 from workbench.session.limits import input_limits
 
 MAX_INTERVALS = 4  # the readout names at most this many gated intervals
@@ -67,16 +68,15 @@ class ConfidencePanel:
         if not self._drawn.changed("gate", (v.dataset, v.model, v.frames, v.threshold), force):
             return
         self.threshold_field.show(s.confidence_threshold)
-        self.threshold_note.content = (
+        assign(self.threshold_note, content=(
             "Your threshold: Reset keeps it, Reset all restores the default "
             f"({s.default_confidence_threshold:g})."
             if s.confidence_threshold != s.default_confidence_threshold
             else "Default threshold: one decade below the least precise step with every frame seen."
-        )
-        self.gate_info.content = gate_text(s)
+        ))
+        assign(self.gate_info, content=gate_text(s))
         novelty = novelty_text(s)
-        self.novelty_info.content = novelty
-        self.novelty_info.visible = bool(novelty)
+        assign(self.novelty_info, content=novelty, visible=bool(novelty))
         view.sync(self.novelty_gate_box, s.novelty_gate)
 
     def _set_threshold(self, value: float) -> None:

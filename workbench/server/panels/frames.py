@@ -8,6 +8,7 @@ from typing import Any
 
 from workbench.server.panels import Drawn
 from workbench.server.panels.fields import TypedField
+from workbench.server.props import assign
 from workbench.session.limits import input_limits
 
 OBSERVED_HINT = (
@@ -109,7 +110,7 @@ class FramesPanel:
             view.sync(self.window_sliders[name], tuple(windows[name]))
             for field, value in zip(self.window_fields[name], windows[name], strict=True):
                 field.show(value)
-            self.seen_labels[name].content = seen_text(observed[name], windows[name], s.time_range)
+            assign(self.seen_labels[name], content=seen_text(observed[name], windows[name], s.time_range))
 
     def _on_observed(self, name: str) -> None:
         self.view.session.set_observed(name, bool(self.observed_boxes[name].value))

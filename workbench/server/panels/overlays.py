@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 from workbench.server.panels import hints
+from workbench.server.props import assign
 
 GAUSSIANS_HINT = (
     "The 1-sigma ellipse (xy block of the covariance) of each of the K Gaussians of each frame, "
@@ -51,13 +52,13 @@ class OverlaysPanel:
     def show_widest(self, widest: dict[str, float] | None, unit: str = "m") -> None:
         """Show the widest semi-axis of each frame's Gaussians (None hides the readout), in cm
         when the position unit is metres."""
-        self.gaussians_info.visible = widest is not None
+        assign(self.gaussians_info, visible=widest is not None)
         if widest is not None:
             def size(r: float) -> str:
                 return f"{r * 100:.0f} cm" if unit == "m" else f"{r:.3g}" + (f" {unit}" if unit else "")
 
-            self.gaussians_info.content = (
+            assign(self.gaussians_info, content=(
                 "1-sigma ellipses (xy). Widest semi-axis: "
                 + ", ".join(f"{name} {size(r)}" for name, r in widest.items())
                 + ". A wide ellipse: that frame does not constrain that phase."
-            )
+            ))
