@@ -59,6 +59,20 @@ def test_nearest_angle_branch_across_plus_minus_pi():
     np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
 
 
+def test_nearest_angle_branch_of_single_numbers_is_that_of_arrays():
+    """A pose's yaw (two floats) takes a shortcut past numpy: same branch, exact halves included
+    (``k`` rounds half to even in both)."""
+    yaw = RNG.uniform(-20, 20, size=300)
+    reference = RNG.uniform(-20, 20, size=300)
+    for period in (2 * np.pi, np.pi):
+        arrays = dust.nearest_angle_branch(yaw, reference, period)
+        pairs = zip(yaw, reference, strict=True)
+        singles = [dust.nearest_angle_branch(float(y), float(r), period) for y, r in pairs]
+        np.testing.assert_array_equal(singles, arrays)
+    for k in (0.5, 1.5, 2.5, -0.5):  # (reference - yaw) / period exactly k
+        assert dust.nearest_angle_branch(0.0, k * 2.0, 2.0) == 2.0 * float(np.round(k))
+
+
 def test_nearest_angle_branch_with_half_turn_symmetry():
     assert dust.nearest_angle_branch(0.4 + np.pi, 0.4, period=np.pi) == pytest.approx(0.4)
     assert dust.nearest_angle_branch(2.0, 0.0, period=np.pi) == pytest.approx(2.0 - np.pi)

@@ -56,6 +56,8 @@ def nearest_angle_branch(
     -------
     float or array like ``yaw``, with ``|result - reference| <= period / 2``.
     """
+    if isinstance(yaw, float) and isinstance(reference, float):  # a pose: skip numpy's set-up
+        return yaw + period * round((reference - yaw) / period)  # half to even, as np.round
     yaw_a = np.asarray(yaw, dtype=float)
     k = np.round((np.asarray(reference, dtype=float) - yaw_a) / period)
     result = yaw_a + period * k
@@ -367,7 +369,9 @@ class Task:
             ) from None
         if not all(math.isfinite(v) for v in (x, y, yaw)):
             raise ValueError(f"pose of {spec.name!r} must be finite, got {(x, y, yaw)}")
-        if not spec.movable and not np.allclose((x, y, yaw), default, atol=1e-9):
+        if not spec.movable and not all(  # np.allclose's test, on three numbers
+            abs(v - v0) <= 1e-9 + 1e-5 * abs(v0) for v, v0 in zip((x, y, yaw), default, strict=True)
+        ):
             raise ValueError(f"task parameters: the {spec.name} frame is fixed at {default}, got {value}")
         return x, y, yaw
 
