@@ -35,16 +35,19 @@ def with_marker(x: np.ndarray, ys: Sequence[np.ndarray], marker: float) -> tuple
     x = np.asarray(x, dtype=float)
     m = float(np.clip(marker, x[0], x[-1]))
     i = int(np.searchsorted(x, m, side="right"))
-    new_x = np.concatenate([x[:i], [m, m, m], x[i:]])
-    out = [new_x]
-    for y in ys:
-        y = np.asarray(y, dtype=float)
-        v = float(np.interp(m, x, y))
-        out.append(np.concatenate([y[:i], [v, v, v], y[i:]]))
-    mark = np.full(len(new_x), -1.0)
-    mark[i + 1] = 2.0
-    out.append(mark)
-    return tuple(out)
+    series = np.empty((len(ys) + 2, len(x) + 3))  # x, the ys, the marker: one array, one pass
+    series[0] = np.concatenate([x[:i], [m, m, m], x[i:]])
+    if len(ys):
+        y = np.asarray(ys, dtype=float)  # (S, N)
+        lo, hi = max(i - 1, 0), min(i, len(x) - 1)  # the samples on either side of the marker
+        share = 0.0 if hi == lo else (m - x[lo]) / (x[hi] - x[lo])
+        at_marker = y[:, lo] + share * (y[:, hi] - y[:, lo])
+        body = series[1:-1]
+        body[:, :i], body[:, i + 3:] = y[:, :i], y[:, i:]
+        body[:, i:i + 3] = at_marker[:, None]
+    series[-1] = -1.0
+    series[-1, i + 1] = 2.0
+    return tuple(series)
 
 
 def importance_plot(
