@@ -50,14 +50,19 @@ def test_no_ring_to_ring_jump_where_the_tangent_crosses_tz_0_95_issue_0_041_vs_0
         )
 
 
-def test_rings_turn_with_the_path_but_never_about_it():
-    """Rotation-minimising: the in-plane axes change only as much as the tangent does."""
-    mean = _steepening_helix()
+def _first_axes_and_tangents(mean: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The unit direction of each ring's vertex 0 from its centre (a round tube of RADIUS), and the
+    path's unit tangents (central differences)."""
     rings = flow_tube(mean, np.broadcast_to(RADIUS**2 * np.eye(3), (len(mean), 3, 3)), ring=RING)
     axes = rings.vertices.reshape(len(mean), RING, 3)[:, 0] - mean
-    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     tangent = np.gradient(mean, axis=0)
-    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    return (axes / np.linalg.norm(axes, axis=1, keepdims=True),
+            tangent / np.linalg.norm(tangent, axis=1, keepdims=True))
+
+
+def test_rings_turn_with_the_path_but_never_about_it():
+    """Rotation-minimising: the in-plane axes change only as much as the tangent does."""
+    axes, tangent = _first_axes_and_tangents(_steepening_helix())
     turn = np.arccos(np.clip(np.sum(tangent[1:] * tangent[:-1], axis=1), -1, 1))
     axis_turn = np.arccos(np.clip(np.sum(axes[1:] * axes[:-1], axis=1), -1, 1))
     assert np.all(axis_turn <= turn + 1e-9)
@@ -147,12 +152,7 @@ def _transport_step_by_step(tangent: np.ndarray, first: np.ndarray) -> np.ndarra
 def test_the_rings_first_axis_is_the_step_by_step_parallel_transport(path):
     """The cumulative-angle transport equals the loop that turns the axis step by step, from +z
     projected on the first ring's plane (the first ring of both paths is not vertical)."""
-    mean = path()
-    rings = flow_tube(mean, np.broadcast_to(RADIUS**2 * np.eye(3), (len(mean), 3, 3)), ring=RING)
-    axes = rings.vertices.reshape(len(mean), RING, 3)[:, 0] - mean
-    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-    tangent = np.gradient(mean, axis=0)
-    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    axes, tangent = _first_axes_and_tangents(path())
     up = np.array([0.0, 0.0, 1.0])
     first = up - (up @ tangent[0]) * tangent[0]
     expected = _transport_step_by_step(tangent, first / np.linalg.norm(first))
