@@ -1,0 +1,34 @@
+"""Save and load demonstration sets and fitted models (``.npz`` + ``.json`` sidecar); pbdlib import.
+
+Every file is a pair: ``name.npz`` holds the arrays (written and read with ``allow_pickle=False``)
+and ``name.json`` beside it holds what a person or another tool wants to read: frame names, output
+names and units, frame poses, model parameters, the package version and the format version.
+Loading checks both and raises ``ValueError`` naming the file and what is wrong.
+
+Submodules: ``files`` the format constants, file paths and the low-level pair reading/writing
+and checks (``to_json``, ``write_sidecar``); ``datasets`` ``save_dataset``/``load_dataset``;
+``models`` ``save_model``/``load_model``; ``pbdlib`` the pbdlib-matlab ``.mat`` importers.
+"""
+
+from __future__ import annotations
+
+from workbench.io.datasets import load_dataset, save_dataset
+from workbench.io.files import FORMAT_VERSION, bundled_dataset_path, sidecar_path, to_json, write_sidecar
+from workbench.io.models import load_model, save_model
+from workbench.io.pbdlib import load_pbdlib_mat, load_pbdlib_task_params
+from workbench.tasks.demoset import DemoSet
+
+__all__ = [
+    "DemoSet",
+    "FORMAT_VERSION",
+    "bundled_dataset_path",
+    "load_dataset",
+    "load_model",
+    "load_pbdlib_mat",
+    "load_pbdlib_task_params",
+    "save_dataset",
+    "save_model",
+    "sidecar_path",
+    "to_json",
+    "write_sidecar",
+]
