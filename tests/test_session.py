@@ -210,6 +210,23 @@ def test_observation_window_is_closed_interval(session: Session) -> None:
     assert not s.availability()[:, j].any()
 
 
+def test_a_drag_keeps_the_availability_and_a_flag_window_or_reset_renews_it(session: Session) -> None:
+    """The availability depends on the observed flags and windows only: a drag (every 50 ms)
+    reuses it; each change of a flag or a window, and a reset back to the defaults, gives the
+    new one."""
+    s = session
+    j = s.frame_names.index("dust_1")
+    before = s._availability()  # the cached array (availability() hands out a copy)
+    s.move_frame("dust_1", x=0.6)
+    assert s._availability() is before
+    s.set_observation_window("dust_1", float(s.t[10]), float(s.t[20]))
+    np.testing.assert_array_equal(np.flatnonzero(s.availability()[:, j]), np.arange(10, 21))
+    s.set_observed("dust_1", False)
+    assert not s.availability()[:, j].any()
+    s.reset()
+    assert s.availability().all()
+
+
 def test_set_time_does_not_recompute(session: Session) -> None:
     s = session
     rep = s.reproduction

@@ -158,3 +158,26 @@ def test_the_rings_first_axis_is_the_step_by_step_parallel_transport(path):
     expected = _transport_step_by_step(tangent, first / np.linalg.norm(first))
     # the ring's vertex 0 is the Cholesky factor's first column: along the axis for a round tube
     np.testing.assert_allclose(axes, expected, atol=1e-9)
+
+
+def test_the_closed_form_2x2_cholesky_is_numpy_s():
+    from workbench.tube import _cholesky_2x2
+
+    rng = np.random.default_rng(5)
+    factors = rng.normal(size=(300, 2, 2))
+    spd = factors @ np.swapaxes(factors, 1, 2) + 1e-9 * np.eye(2)
+    spd[:5] = np.diag([1e-10, 3.0])  # far from round
+    np.testing.assert_allclose(_cholesky_2x2(spd), np.linalg.cholesky(spd), rtol=1e-10, atol=1e-14)
+
+
+def test_where_the_path_stands_still_the_rings_face_the_nearest_motion():
+    """The first and last steps stand still (a zero central difference): their rings take the
+    tangent of the nearest moving step (no NaN from a zero direction), so on this straight path
+    they repeat the rings beside them, and the tube stays closed."""
+    still, moving = np.zeros((5, 3)), np.cumsum(np.full((20, 3), 0.01), axis=0)
+    mean = np.r_[still, moving, np.repeat(moving[-1:], 5, axis=0)]
+    mesh = flow_tube(mean, np.broadcast_to(1e-4 * np.eye(3), (30, 3, 3)), ring=RING)
+    offsets = mesh.vertices.reshape(30, RING, 3) - mean[:, None, :]
+    assert mesh.is_watertight and np.isfinite(offsets).all()
+    np.testing.assert_allclose(offsets[:5], np.broadcast_to(offsets[5], (5, RING, 3)), atol=1e-12)
+    np.testing.assert_allclose(offsets[25:], np.broadcast_to(offsets[24], (5, RING, 3)), atol=1e-12)

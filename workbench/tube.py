@@ -48,7 +48,7 @@ def flow_tube(
     u2 = _cross(tangent, u1)
     basis = np.stack([u1, u2], axis=2)  # (T, 3, 2)
     plane = np.swapaxes(basis, 1, 2) @ covariance @ basis  # (T, 2, 2), batched GEMMs
-    factor = np.linalg.cholesky(0.5 * (plane + np.swapaxes(plane, 1, 2)))
+    factor = _cholesky_2x2(plane)
     theta = np.linspace(0.0, 2.0 * np.pi, ring, endpoint=False)
     circle = np.stack([np.cos(theta), np.sin(theta)]) * n_sigma  # (2, R)
     offsets = np.swapaxes((basis @ factor) @ circle, 1, 2)  # (T, R, 3)
@@ -103,6 +103,8 @@ def _unit_tangents(mean: np.ndarray) -> np.ndarray:
     tangent[0], tangent[-1] = mean[1] - mean[0], mean[-1] - mean[-2]
     norm = np.linalg.norm(tangent, axis=1)
     moving = norm > 1e-6 * max(float(np.max(norm)), 1e-12)
+    if moving.all():
+        return tangent / norm[:, None]
     if not moving.any():
         return np.tile([1.0, 0.0, 0.0], (len(mean), 1))
     index = np.flatnonzero(moving)
@@ -112,6 +114,20 @@ def _unit_tangents(mean: np.ndarray) -> np.ndarray:
     steps = np.arange(len(mean))
     nearest = np.where(np.abs(steps - before) < np.abs(after - steps), before, after)
     return tangent[nearest] / norm[nearest, None]
+
+
+def _cholesky_2x2(plane: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factors ``(T, 2, 2)`` of symmetric positive definite ``(T, 2, 2)`` matrices
+    (the average of ``plane`` and its transpose), in closed form: ``l00 = sqrt(p00)``,
+    ``l10 = p10 / l00``, ``l11 = sqrt(p11 - l10^2)``. The planes are projections of covariances
+    that :func:`_check_inputs` found positive definite, so the roots are of positive numbers."""
+    p00, p11 = plane[:, 0, 0], plane[:, 1, 1]
+    p10 = 0.5 * (plane[:, 1, 0] + plane[:, 0, 1])
+    factor = np.zeros_like(plane)
+    factor[:, 0, 0] = l00 = np.sqrt(p00)
+    factor[:, 1, 0] = l10 = p10 / l00
+    factor[:, 1, 1] = np.sqrt(np.maximum(p11 - l10 * l10, 0.0))
+    return factor
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,6 +1,8 @@
 """Headless Session: the state of one user of the workbench, every change as an event.
 
-- :mod:`~workbench.session.core`: :class:`Session` (state and operations) and :class:`Event`
+- :mod:`~workbench.session.core`: :class:`Session` (state, event log, dispatch) and :class:`Event`
+- :mod:`~workbench.session.frames`: frame poses, observed flags, observation windows, availability
+- :mod:`~workbench.session.modelling`: model settings and refits, loading datasets, model size by BIC
 - :mod:`~workbench.session.outputs`: reproduction, flow tube, confidence gate, frame Gaussians
 - :mod:`~workbench.session.teaching`: taught demonstrations, removing them, saving the set
 - :mod:`~workbench.session.fitting`: loading datasets with their task, the fitted-model cache

@@ -19,6 +19,14 @@ Everything task-specific (frame names, workspace, time axis, default poses) come
 :attr:`Session.task`, the dataset's task description; no task module is imported here. No viser
 and no rerun either: the server (``workbench.server``) draws a Session and the recorder
 (``workbench.recording``) logs its events.
+
+This module holds the state itself (:class:`Session`), the event log and its dispatch; the
+operations on it live in mixins: the frames (poses, observed flags, windows, availability) in
+:mod:`workbench.session.frames`, the model settings, fits and datasets in
+:mod:`workbench.session.modelling`, the outputs in :mod:`workbench.session.outputs`, teaching in
+:mod:`workbench.session.teaching`, robot runs in :mod:`workbench.session.robot`, playback in
+:mod:`workbench.session.playing`, the novelty in :mod:`workbench.session.novelty` and the
+comparison in :mod:`workbench.session.comparison`.
 """
 
 from __future__ import annotations
@@ -27,38 +35,23 @@ import logging
 import os
 import threading
 import time as _time
-from collections.abc import Callable, Iterable, Mapping
-from concurrent.futures import BrokenExecutor, Executor
+from collections.abc import Callable, Mapping
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from workbench.model import TPGMM
-from workbench.session.checks import (
-    FIT_SETTINGS,
-    MAX_COMPONENTS,
-    REPRODUCE_SETTINGS,
-    check_settings,
-    integer,
-    number,
-    wrap_angle,
-)
+from workbench.session.checks import check_settings, number
 from workbench.session.checks import flag as check_flag
 from workbench.session.comparison import ComparisonMixin
-from workbench.session.fitting import (
-    MODEL_CACHE,
-    FittedModel,
-    _fit_model,
-    _select_models,
-    demoset_key,
-    fit_key,
-    load_demoset,
-)
+from workbench.session.fitting import demoset_key, load_demoset
+from workbench.session.frames import FramesMixin
+from workbench.session.modelling import ModellingMixin
 from workbench.session.novelty import NoveltyMixin
 from workbench.session.outputs import OutputsMixin, Versions
 from workbench.session.playing import PlaybackMixin
-from workbench.session.progress import ProgressCallback, guarded, submit_fit
 from workbench.session.robot import ExecutionMixin
 from workbench.session.teaching import TeachingMixin
 from workbench.tasks.demoset import DemoSet
@@ -107,7 +100,10 @@ class Event:
     args: dict = field(default_factory=dict)
 
 
-class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, NoveltyMixin, ComparisonMixin):
+class Session(
+    FramesMixin, ModellingMixin, OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, NoveltyMixin,
+    ComparisonMixin,
+):
     """The state of one user: dataset and task, model, frames, time; outputs computed on demand.
 
     Parameters
@@ -191,23 +187,6 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
         return self.task.movable_frames
 
     @property
-    def poses(self) -> dict[str, tuple[float, float, float]]:
-        """``{name: (x, y, yaw)}`` in the task's units, yaw in ``[-pi, pi)``."""
-        with self._lock:
-            return dict(self._poses)
-
-    @property
-    def observed(self) -> dict[str, bool]:
-        with self._lock:
-            return dict(self._observed)
-
-    @property
-    def windows(self) -> dict[str, tuple[float, float]]:
-        """``{name: (t0, t1)}``: a frame is observed where ``t0 <= t <= t1`` (and its flag is set)."""
-        with self._lock:
-            return dict(self._windows)
-
-    @property
     def time(self) -> float:
         return self._time
 
@@ -282,21 +261,6 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
     def versions(self) -> Versions:
         return self._versions
 
-    def availability(self) -> np.ndarray:
-        """``(T, P)`` bool: where each frame is observed (flag and window)."""
-        with self._lock:
-            return self._availability().copy()
-
-    def is_observed_at(self, name: str, t: float | None = None) -> bool:
-        """Whether frame ``name`` is observed at time ``t`` (default: the playback time)."""
-        with self._lock:
-            self._check_frame(name, movable=False)
-            if name not in self.movable_frames:
-                return True
-            t = self._time if t is None else number(t, "t")
-            t0, t1 = self._windows[name]
-            return bool(self._observed[name] and t0 <= t <= t1)
-
     # -- subscription -------------------------------------------------------------------------
     def subscribe(self, callback: Callable[[Event, Session], Any]) -> Callable[[], None]:
         """Call ``callback(event, session)`` after each accepted operation; returns unsubscribe."""
@@ -330,61 +294,6 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
             raise ValueError(f"bad arguments for {name}: {args!r} ({error})") from error
 
     # -- operations -----------------------------------------------------------------------------
-    def move_frame(
-        self, name: str, x: float | None = None, y: float | None = None, yaw: float | None = None
-    ) -> None:
-        """Move a frame in the workspace; omitted coordinates keep their value.
-
-        ``x`` and ``y`` must lie within the task's workspace (the dust task's table); ``yaw``
-        (radians) is wrapped to ``[-pi, pi)``.
-        """
-        with self._lock:
-            self._check_frame(name)
-            if x is None and y is None and yaw is None:
-                raise ValueError(f"move_frame({name!r}) needs at least one of x, y, yaw")
-            old_x, old_y, old_yaw = self._poses[name]
-            new_x = old_x if x is None else number(x, "x")
-            new_y = old_y if y is None else number(y, "y")
-            new_yaw = old_yaw if yaw is None else wrap_angle(number(yaw, "yaw"))
-            if not self.task.in_workspace(new_x, new_y):
-                (x_min, x_max), (y_min, y_max) = self.task.workspace
-                where = "off the table" if self.task.has_table else "outside the workspace"
-                unit = self.task.output_units[self.task.position_dims[0]]
-                unit = f" {unit}" if unit else ""
-                raise ValueError(
-                    f"pose ({new_x:.3f}, {new_y:.3f}) of {name!r} is {where}; "
-                    f"x must be in [{x_min:g}, {x_max:g}]{unit} and y in [{y_min:g}, {y_max:g}]{unit}"
-                )
-            self._poses[name] = (new_x, new_y, new_yaw)
-            self._bump(frames=True)
-            self._emit("move_frame", {"name": name, "x": new_x, "y": new_y, "yaw": new_yaw})
-
-    def set_observed(self, name: str, flag: bool) -> None:
-        """Show (True) or hide (False) a frame from the model (the paper's missing frame)."""
-        with self._lock:
-            self._check_frame(name)
-            value = check_flag(flag, "flag")
-            self._check_some_frame_observed({**self._observed, name: value}, self._windows, name)
-            self._observed[name] = value
-            self._bump(frames=True)
-            self._emit("set_observed", {"name": name, "flag": value})
-
-    def set_observation_window(self, name: str, t0: float, t1: float) -> None:
-        """Observe frame ``name`` only for ``t0 <= t <= t1`` (``t_start <= t0 < t1 <= t_end``)."""
-        with self._lock:
-            self._check_frame(name)
-            t0, t1 = number(t0, "t0"), number(t1, "t1")
-            start, end = self.time_range
-            if not start <= t0 < t1 <= end:
-                raise ValueError(
-                    f"observation window ({t0}, {t1}) of {name!r} is invalid; "
-                    f"need {start:g} <= t0 < t1 <= {end:g} s"
-                )
-            self._check_some_frame_observed(self._observed, {**self._windows, name: (t0, t1)}, name)
-            self._windows[name] = (t0, t1)
-            self._bump(frames=True)
-            self._emit("set_observation_window", {"name": name, "t0": t0, "t1": t1})
-
     def set_time(self, t: float) -> None:
         """Set the playback time (``t_start <= t <= t_end`` of the task's time axis); while
         playing, playback goes on from there."""
@@ -402,58 +311,6 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
             self._threshold_set_by_user = True
             self._bump(threshold=True)
             self._emit("set_confidence_threshold", {"log10_value": value})
-
-    def refit(self, progress: ProgressCallback | None = None, **settings: Any) -> None:
-        """Change model settings (any of :data:`SETTINGS`) and refit if a fit setting changed.
-
-        ``n_components``, ``reg``, ``e_step``, ``random_state`` refit (the EM runs outside the
-        session lock, so other operations stay responsive); ``fusion`` and ``covariance`` only
-        recompute the reproduction, at once, even while another refit's EM runs (it then lands
-        with the reproduction settings changed meanwhile). Fitting is deterministic, so settings
-        equal to the current ones reuse the current model. The event's args are the full
-        settings afterwards.
-
-        ``progress``, if given, is called with a :class:`~workbench.session.progress.FitProgress`
-        (``K``, iteration, log-likelihood) after every EM iteration of the fit, also when it runs
-        on the fit executor's worker process; every call is made before ``refit`` returns. A
-        model from the cache (or no fit at all) reports nothing. Progress is not an event.
-        """
-        changes = check_settings(settings)
-        with self._lock:
-            if fit_key({**self._settings, **changes}) == fit_key(self._settings):
-                self._apply_settings(changes, None)  # nothing to fit: never wait for a fit
-                return
-        with self._fit_lock:
-            with self._lock:
-                new = {**self._settings, **changes}
-                dataset_version = self._versions.dataset
-                demoset, key = self._demoset, self._dataset_key
-                needs_fit = fit_key(new) != fit_key(self._settings)
-            fitted = self._fit(demoset, key, new, progress) if needs_fit else None
-            with self._lock:
-                if self._versions.dataset != dataset_version:
-                    raise ValueError(
-                        "the demonstrations changed while the model was being fitted; refit again"
-                    )
-                self._apply_settings(changes, fitted)
-
-    def _apply_settings(self, changes: Mapping[str, Any], fitted: FittedModel | None) -> None:
-        """Apply validated setting ``changes`` (and the model fitted for them) and emit the
-        event; hold ``self._lock``. The fit settings only change under ``_fit_lock``, so the
-        current settings merged with ``changes`` are the ones ``fitted`` was fitted for, and the
-        reproduction settings changed during the fit are kept unless ``changes`` names them."""
-        new = {**self._settings, **changes}
-        if fitted is not None:
-            self._model, self._bic = fitted
-        reproduce_changed = any(new[k] != self._settings[k] for k in REPRODUCE_SETTINGS)
-        self._settings = new
-        if fitted is not None or reproduce_changed:
-            self._bump(model=True)
-        self._emit("refit", dict(new))
-
-    def fit(self, **settings: Any) -> None:
-        """Alias of :meth:`refit`: change settings and refit if needed."""
-        self.refit(**settings)
 
     def reset(self, all: bool = False) -> None:  # noqa: A002 -- the event's own word
         """Restore the frames (default poses, all observed, full windows) and the time to the
@@ -475,168 +332,10 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
                 self._threshold_set_by_user = False
             self._emit("reset", {"all": every})
 
-    def load_demonstrations(
-        self, path: str | os.PathLike, time_scale: float = 1.0,
-        progress: ProgressCallback | None = None,
-    ) -> None:
-        """Replace the demonstrations by the dataset at ``path`` and refit with the current
-        settings (``progress`` as in :meth:`refit`). A dataset of another task (other frames)
-        restores that task's default frames, time and threshold."""
-        if path is None:
-            raise ValueError("load_demonstrations needs a path to a dataset .npz or a pbdlib .mat")
-        time_scale = number(time_scale, "time_scale")
-        with self._fit_lock:
-            path, demoset = load_demoset(path, time_scale)
-            key = demoset_key(demoset)
-            with self._lock:
-                settings = dict(self._settings)
-            fitted = self._fit(demoset, key, settings, progress)
-            with self._lock:
-                same_task = demoset.task == self.task
-                self._dataset_path, self._time_scale = path, time_scale
-                self._loaded_demoset = demoset
-                self._set_demoset(demoset, fitted)
-                self.model_selection = None
-                self._bump(dataset=True, model=True)
-                if not same_task:
-                    self._set_interactive_defaults()
-                    self._bump(frames=True, time=True, threshold=True)
-                    self._threshold = self.default_confidence_threshold
-                    self._threshold_set_by_user = False
-                args = {"path": path} if time_scale == 1.0 else {"path": path, "time_scale": time_scale}
-                self._emit("load_demonstrations", args)
-
-    def select_model_size(self, k_range: Iterable[int], progress: ProgressCallback | None = None):
-        """BIC of a TP-GMM for each ``K`` in ``k_range`` (current reg, e_step); returns the
-        ``ModelSelection`` (``.k``, ``.bic``, ``.best_k``). Does not change the current model;
-        the fitted models are cached, so a following ``refit(n_components=best_k)`` is instant.
-
-        ``progress`` is called as in :meth:`refit`, with the scan's ``k_range`` in every
-        message, and once more with the ``bic`` of each ``K`` when it is fitted."""
-        if isinstance(k_range, str | bytes) or not isinstance(k_range, Iterable):
-            raise ValueError(f"k_range must be a sequence of integers, got {k_range!r}")
-        ks = sorted({integer(k, "each K of k_range") for k in k_range})
-        if not ks:
-            raise ValueError("k_range is empty; give e.g. range(2, 11)")
-        if ks[0] < 1 or ks[-1] > MAX_COMPONENTS:
-            raise ValueError(f"every K of k_range must be between 1 and {MAX_COMPONENTS}, got {ks}")
-        with self._lock:
-            settings = dict(self._settings)
-            demoset, key, dataset_version = self._demoset, self._dataset_key, self._versions.dataset
-        kwargs = {k: settings[k] for k in ("reg", "e_step", "random_state")}
-        selection = self._run(_select_models, demoset.demos, ks, progress=progress, **kwargs)
-        if self._use_cache:
-            for k, model, bic in zip(selection.k, selection.models, selection.bic, strict=True):
-                MODEL_CACHE.put(
-                    (key, *fit_key({**settings, "n_components": k})), FittedModel(model, float(bic))
-                )
-        with self._lock:
-            if self._versions.dataset != dataset_version:
-                raise ValueError("the demonstrations changed during model selection; run it again")
-            self.model_selection = selection
-            self._emit("select_model_size", {"k_range": ks})
-        return selection
-
     # -- internals ------------------------------------------------------------------------------
-    def _set_demoset(self, demoset: DemoSet, fitted: FittedModel) -> None:
-        """Install a demonstration set (with its task) and the model fitted on it."""
-        self._demoset = demoset
-        self._dataset_key = demoset_key(demoset)
-        self._reference_yaws = dict(demoset.reference_yaws())
-        self._t = np.asarray(demoset.demos[0].data[:, 0], dtype=float)
-        if len(self._t) != demoset.task.n_steps or self._t[0] != demoset.task.time_range[0]:
-            self._t = demoset.task.times()
-        self._model, self._bic = fitted
-        self._training = [{"dataset": m} for m in range(demoset.n_demos)]
-
-    def _swap_demoset(
-        self, demoset: DemoSet, event: str, args: dict, training: list[dict],
-        progress: ProgressCallback | None = None,
-    ) -> None:
-        """Fit ``demoset`` (outside the session lock; hold ``_fit_lock``), install it with its
-        ``training`` record and emit."""
-        with self._lock:
-            settings = dict(self._settings)
-        fitted = self._fit(demoset, demoset_key(demoset), settings, progress)
-        with self._lock:
-            self._set_demoset(demoset, fitted)
-            self._training = training
-            self.model_selection = None
-            self._bump(dataset=True, model=True)
-            self._emit(event, args)
-
-    def _default_frames(self) -> tuple[dict, dict, dict]:
-        """Default ``(poses, observed, windows)`` of the frames."""
-        task = self.task
-        poses = task.default_poses
-        return (
-            {
-                n: (float(poses[n][0]), float(poses[n][1]), wrap_angle(float(poses[n][2])))
-                for n in task.frame_names
-            },
-            {n: True for n in task.frame_names},
-            {n: tuple(float(v) for v in task.time_range) for n in task.frame_names},
-        )
-
-    def _is_default_state(self) -> bool:
-        return (self._poses, self._observed, self._windows) == self._default_frames()
-
     def _set_interactive_defaults(self) -> None:
         self._poses, self._observed, self._windows = self._default_frames()
         self._time = float(self.time_range[0])
-
-    def _check_frame(self, name: Any, movable: bool = True) -> None:
-        if name not in self.frame_names:
-            raise ValueError(f"unknown frame {name!r}; the frames are {list(self.frame_names)}")
-        if movable and name not in self.movable_frames:
-            raise ValueError(
-                f"the {name} frame is fixed and always observed; "
-                f"move or hide one of {list(self.movable_frames)}"
-            )
-
-    def _availability_of(
-        self, observed: Mapping[str, Any], windows: Mapping, t: np.ndarray | None = None
-    ) -> np.ndarray:
-        """``(T, P)`` availability at times ``t`` (default: the reproduction grid): each frame's
-        flag (a bool, or one per time) within its window; fixed frames always observed."""
-        t = self._t if t is None else t
-        names = self.frame_names
-        t0 = np.array([windows[n][0] for n in names])
-        t1 = np.array([windows[n][1] for n in names])
-        flags = np.stack(
-            [np.broadcast_to(np.asarray(observed[n], dtype=bool), t.shape) for n in names], axis=1
-        )
-        available = flags & (t[:, None] >= t0) & (t[:, None] <= t1)
-        for name in self.task.fixed_frames:
-            available[:, names.index(name)] = True
-        return available
-
-    def _availability(self) -> np.ndarray:
-        """The current ``(T, P)`` availability, read-only, computed once per frames version (a
-        drag reads it for the reproduction, the novelty, the comparison and the plots)."""
-        v = self._versions
-
-        def compute() -> np.ndarray:
-            available = self._availability_of(self._observed, self._windows)
-            available.setflags(write=False)
-            return available
-
-        return self._cached("availability", (v.dataset, v.frames), compute)
-
-    def _check_some_frame_observed(self, observed: Mapping, windows: Mapping, name: str) -> None:
-        """Refuse a change that would leave a step with no observed frame."""
-        seen = self._availability_of(observed, windows).any(axis=1)
-        if not seen.all():
-            t = self._t[~seen]
-            raise ValueError(
-                f"hiding {name!r} there would leave no observed frame at t = {t[0]:g}..{t[-1]:g}; the "
-                "model needs at least one observed frame at every step (observe another frame first)"
-            )
-
-    def _task_parameters(self, t: np.ndarray, available: np.ndarray | None = None):
-        """Task parameters of the current poses (angle branch nearest the training data)."""
-        flags = None if available is None else dict(zip(self.frame_names, available.T, strict=True))
-        return self.task.task_parameters(self._poses, t, available=flags, reference_yaws=self._reference_yaws)
 
     def _output_key(self) -> tuple:
         v = self._versions
@@ -655,41 +354,6 @@ class Session(OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, Novelt
             v.dataset + dataset, v.model + model, v.frames + frames, v.time + time,
             v.threshold + threshold,
         )
-
-    def _fit(
-        self, demoset: DemoSet, dataset_key: str, settings: Mapping[str, Any],
-        progress: ProgressCallback | None = None,
-    ) -> FittedModel:
-        """The fitted model of ``settings`` and its BIC (from the cache when it has them)."""
-        key = (dataset_key, *fit_key(settings))
-        fitted = MODEL_CACHE.get(key) if self._use_cache else None
-        if fitted is None:
-            fitted = self._run(
-                _fit_model, demoset.demos, {k: settings[k] for k in FIT_SETTINGS}, progress=progress
-            )
-            self.stats["fits"] += 1  # only fits that really ran (not cache hits)
-            if self._use_cache:
-                MODEL_CACHE.put(key, fitted)
-        return fitted
-
-    def _run(
-        self, function: Callable, *args: Any, progress: ProgressCallback | None = None, **kwargs: Any
-    ) -> Any:
-        """Run a fit on the fit executor if there is one (falling back to this thread if the
-        executor is gone), else here; ``function`` takes the (guarded) ``progress`` callback."""
-        progress = guarded(progress)
-        executor = self.fit_executor
-        if executor is not None:
-            try:
-                job = submit_fit(executor, function, args, kwargs, progress)
-            except RuntimeError:  # shut down or broken: fit here instead
-                log.warning("fit executor unavailable; fitting in the calling thread")
-            else:
-                try:
-                    return job.result()
-                except BrokenExecutor:
-                    log.warning("fit executor broke; fitting in the calling thread")
-        return function(*args, progress=progress, **kwargs)
 
     def _emit(self, name: str, args: dict) -> None:
         """Record an accepted operation and notify the subscribers (state already changed)."""

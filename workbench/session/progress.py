@@ -1,9 +1,9 @@
 """Progress of running fits: what a fit reports, and how it travels back from a worker process.
 
-A Session fit (:meth:`Session.refit <workbench.session.core.Session.refit>`,
-:meth:`~workbench.session.core.Session.select_model_size`) calls its ``progress`` callback with a
-:class:`FitProgress` after every EM iteration (and, in a BIC scan, after each ``K``). Progress is
-for display only: it is not an event, never recorded and never replayed.
+A Session fit (:meth:`Session.refit <workbench.session.modelling.ModellingMixin.refit>`,
+:meth:`~workbench.session.modelling.ModellingMixin.select_model_size`) calls its ``progress``
+callback with a :class:`FitProgress` after every EM iteration (and, in a BIC scan, after each
+``K``). Progress is for display only: it is not an event, never recorded and never replayed.
 
 Fits in the calling thread or on a thread pool call the callback directly. A fit on a process
 pool cannot call a closure of this process, so :class:`ProgressProcessPool` gives each of its

@@ -1,0 +1,226 @@
+"""The model and its training set in a Session: settings, (re)fits, datasets, model size.
+
+* :meth:`ModellingMixin.refit` (alias :meth:`ModellingMixin.fit`) changes the model settings and
+  refits only when a fit setting changed; the EM runs outside the session lock, on the fit
+  executor when there is one, and fitted models are shared through ``MODEL_CACHE``.
+* :meth:`ModellingMixin.load_demonstrations` replaces the training set by a dataset (and its
+  task) and refits; :meth:`ModellingMixin.select_model_size` scans ``K`` by BIC without changing
+  the model.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import BrokenExecutor
+from typing import Any
+
+import numpy as np
+
+from workbench.session.checks import (
+    FIT_SETTINGS,
+    MAX_COMPONENTS,
+    REPRODUCE_SETTINGS,
+    check_settings,
+    integer,
+    number,
+)
+from workbench.session.fitting import (
+    MODEL_CACHE,
+    FittedModel,
+    _fit_model,
+    _select_models,
+    demoset_key,
+    fit_key,
+    load_demoset,
+)
+from workbench.session.progress import ProgressCallback, guarded, submit_fit
+from workbench.tasks.demoset import DemoSet
+
+__all__ = ["ModellingMixin"]
+
+log = logging.getLogger(__name__)
+
+
+class ModellingMixin:
+    """Settings, fits and datasets; the state (``_settings``, ``_model``, ``_bic``, ``_demoset``,
+    ``_fit_lock``, ``_lock``, ``fit_executor``) lives in :class:`workbench.session.core.Session`."""
+
+    # -- operations -----------------------------------------------------------------------------
+    def refit(self, progress: ProgressCallback | None = None, **settings: Any) -> None:
+        """Change model settings (any of :data:`SETTINGS`) and refit if a fit setting changed.
+
+        ``n_components``, ``reg``, ``e_step``, ``random_state`` refit (the EM runs outside the
+        session lock, so other operations stay responsive); ``fusion`` and ``covariance`` only
+        recompute the reproduction, at once, even while another refit's EM runs (it then lands
+        with the reproduction settings changed meanwhile). Fitting is deterministic, so settings
+        equal to the current ones reuse the current model. The event's args are the full
+        settings afterwards.
+
+        ``progress``, if given, is called with a :class:`~workbench.session.progress.FitProgress`
+        (``K``, iteration, log-likelihood) after every EM iteration of the fit, also when it runs
+        on the fit executor's worker process; every call is made before ``refit`` returns. A
+        model from the cache (or no fit at all) reports nothing. Progress is not an event.
+        """
+        changes = check_settings(settings)
+        with self._lock:
+            if fit_key({**self._settings, **changes}) == fit_key(self._settings):
+                self._apply_settings(changes, None)  # nothing to fit: never wait for a fit
+                return
+        with self._fit_lock:
+            with self._lock:
+                new = {**self._settings, **changes}
+                dataset_version = self._versions.dataset
+                demoset, key = self._demoset, self._dataset_key
+                needs_fit = fit_key(new) != fit_key(self._settings)
+            fitted = self._fit(demoset, key, new, progress) if needs_fit else None
+            with self._lock:
+                if self._versions.dataset != dataset_version:
+                    raise ValueError(
+                        "the demonstrations changed while the model was being fitted; refit again"
+                    )
+                self._apply_settings(changes, fitted)
+
+    def _apply_settings(self, changes: Mapping[str, Any], fitted: FittedModel | None) -> None:
+        """Apply validated setting ``changes`` (and the model fitted for them) and emit the
+        event; hold ``self._lock``. The fit settings only change under ``_fit_lock``, so the
+        current settings merged with ``changes`` are the ones ``fitted`` was fitted for, and the
+        reproduction settings changed during the fit are kept unless ``changes`` names them."""
+        new = {**self._settings, **changes}
+        if fitted is not None:
+            self._model, self._bic = fitted
+        reproduce_changed = any(new[k] != self._settings[k] for k in REPRODUCE_SETTINGS)
+        self._settings = new
+        if fitted is not None or reproduce_changed:
+            self._bump(model=True)
+        self._emit("refit", dict(new))
+
+    def fit(self, **settings: Any) -> None:
+        """Alias of :meth:`refit`: change settings and refit if needed."""
+        self.refit(**settings)
+
+    def load_demonstrations(
+        self, path: str | os.PathLike, time_scale: float = 1.0,
+        progress: ProgressCallback | None = None,
+    ) -> None:
+        """Replace the demonstrations by the dataset at ``path`` and refit with the current
+        settings (``progress`` as in :meth:`refit`). A dataset of another task (other frames)
+        restores that task's default frames, time and threshold."""
+        if path is None:
+            raise ValueError("load_demonstrations needs a path to a dataset .npz or a pbdlib .mat")
+        time_scale = number(time_scale, "time_scale")
+        with self._fit_lock:
+            path, demoset = load_demoset(path, time_scale)
+            key = demoset_key(demoset)
+            with self._lock:
+                settings = dict(self._settings)
+            fitted = self._fit(demoset, key, settings, progress)
+            with self._lock:
+                same_task = demoset.task == self.task
+                self._dataset_path, self._time_scale = path, time_scale
+                self._loaded_demoset = demoset
+                self._set_demoset(demoset, fitted)
+                self.model_selection = None
+                self._bump(dataset=True, model=True)
+                if not same_task:
+                    self._set_interactive_defaults()
+                    self._bump(frames=True, time=True, threshold=True)
+                    self._threshold = self.default_confidence_threshold
+                    self._threshold_set_by_user = False
+                args = {"path": path} if time_scale == 1.0 else {"path": path, "time_scale": time_scale}
+                self._emit("load_demonstrations", args)
+
+    def select_model_size(self, k_range: Iterable[int], progress: ProgressCallback | None = None):
+        """BIC of a TP-GMM for each ``K`` in ``k_range`` (current reg, e_step); returns the
+        ``ModelSelection`` (``.k``, ``.bic``, ``.best_k``). Does not change the current model;
+        the fitted models are cached, so a following ``refit(n_components=best_k)`` is instant.
+
+        ``progress`` is called as in :meth:`refit`, with the scan's ``k_range`` in every
+        message, and once more with the ``bic`` of each ``K`` when it is fitted."""
+        if isinstance(k_range, str | bytes) or not isinstance(k_range, Iterable):
+            raise ValueError(f"k_range must be a sequence of integers, got {k_range!r}")
+        ks = sorted({integer(k, "each K of k_range") for k in k_range})
+        if not ks:
+            raise ValueError("k_range is empty; give e.g. range(2, 11)")
+        if ks[0] < 1 or ks[-1] > MAX_COMPONENTS:
+            raise ValueError(f"every K of k_range must be between 1 and {MAX_COMPONENTS}, got {ks}")
+        with self._lock:
+            settings = dict(self._settings)
+            demoset, key, dataset_version = self._demoset, self._dataset_key, self._versions.dataset
+        kwargs = {k: settings[k] for k in ("reg", "e_step", "random_state")}
+        selection = self._run(_select_models, demoset.demos, ks, progress=progress, **kwargs)
+        if self._use_cache:
+            for k, model, bic in zip(selection.k, selection.models, selection.bic, strict=True):
+                MODEL_CACHE.put(
+                    (key, *fit_key({**settings, "n_components": k})), FittedModel(model, float(bic))
+                )
+        with self._lock:
+            if self._versions.dataset != dataset_version:
+                raise ValueError("the demonstrations changed during model selection; run it again")
+            self.model_selection = selection
+            self._emit("select_model_size", {"k_range": ks})
+        return selection
+
+    # -- internals ------------------------------------------------------------------------------
+    def _set_demoset(self, demoset: DemoSet, fitted: FittedModel) -> None:
+        """Install a demonstration set (with its task) and the model fitted on it."""
+        self._demoset = demoset
+        self._dataset_key = demoset_key(demoset)
+        self._reference_yaws = dict(demoset.reference_yaws())
+        self._t = np.asarray(demoset.demos[0].data[:, 0], dtype=float)
+        if len(self._t) != demoset.task.n_steps or self._t[0] != demoset.task.time_range[0]:
+            self._t = demoset.task.times()
+        self._model, self._bic = fitted
+        self._training = [{"dataset": m} for m in range(demoset.n_demos)]
+
+    def _swap_demoset(
+        self, demoset: DemoSet, event: str, args: dict, training: list[dict],
+        progress: ProgressCallback | None = None,
+    ) -> None:
+        """Fit ``demoset`` (outside the session lock; hold ``_fit_lock``), install it with its
+        ``training`` record and emit."""
+        with self._lock:
+            settings = dict(self._settings)
+        fitted = self._fit(demoset, demoset_key(demoset), settings, progress)
+        with self._lock:
+            self._set_demoset(demoset, fitted)
+            self._training = training
+            self.model_selection = None
+            self._bump(dataset=True, model=True)
+            self._emit(event, args)
+
+    def _fit(
+        self, demoset: DemoSet, dataset_key: str, settings: Mapping[str, Any],
+        progress: ProgressCallback | None = None,
+    ) -> FittedModel:
+        """The fitted model of ``settings`` and its BIC (from the cache when it has them)."""
+        key = (dataset_key, *fit_key(settings))
+        fitted = MODEL_CACHE.get(key) if self._use_cache else None
+        if fitted is None:
+            fitted = self._run(
+                _fit_model, demoset.demos, {k: settings[k] for k in FIT_SETTINGS}, progress=progress
+            )
+            self.stats["fits"] += 1  # only fits that really ran (not cache hits)
+            if self._use_cache:
+                MODEL_CACHE.put(key, fitted)
+        return fitted
+
+    def _run(
+        self, function: Callable, *args: Any, progress: ProgressCallback | None = None, **kwargs: Any
+    ) -> Any:
+        """Run a fit on the fit executor if there is one (falling back to this thread if the
+        executor is gone), else here; ``function`` takes the (guarded) ``progress`` callback."""
+        progress = guarded(progress)
+        executor = self.fit_executor
+        if executor is not None:
+            try:
+                job = submit_fit(executor, function, args, kwargs, progress)
+            except RuntimeError:  # shut down or broken: fit here instead
+                log.warning("fit executor unavailable; fitting in the calling thread")
+            else:
+                try:
+                    return job.result()
+                except BrokenExecutor:
+                    log.warning("fit executor broke; fitting in the calling thread")
+        return function(*args, progress=progress, **kwargs)
