@@ -504,6 +504,24 @@ def test_flow_tube_geometry() -> None:
         flow_tube(mean[:, :2], cov)
 
 
+def test_the_coarse_tube_has_rings_at_every_kth_step_and_the_last() -> None:
+    """``coarse_tube(3, 6)`` of T = 200 steps: rings at steps 0, 3, ..., 198 and 199 (68 of
+    them), 6 vertices each, centred on the reproduction there (the ring geometry itself is
+    flow_tube's, tested in test_tube.py); cached until the frames move."""
+    s = Session()
+    coarse = s.coarse_tube(3, 6)
+    steps = [*range(0, 200, 3), 199]
+    assert len(steps) == 68 and coarse.vertices.shape == (68 * 6, 3) and coarse.is_watertight
+    rings = coarse.vertices.reshape(68, 6, 3)
+    np.testing.assert_allclose(rings.mean(axis=1), s.reproduction.mean[steps, :3], atol=1e-9)
+    assert s.coarse_tube(3, 6) is coarse
+    s.move_frame("dust_1", x=s.poses["dust_1"][0] + 0.05)
+    assert s.coarse_tube(3, 6) is not coarse
+    for every, ring in ((0, 8), (2, 2)):
+        with pytest.raises(ValueError, match="coarse_tube needs every >= 1 and ring >= 3"):
+            s.coarse_tube(every, ring)
+
+
 def test_frame_gaussians_follow_the_frame(session: Session) -> None:
     s = session
     before = s.frame_gaussians["dust_1"].means.copy()
