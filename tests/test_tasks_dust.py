@@ -71,6 +71,8 @@ def test_nearest_angle_branch_of_single_numbers_is_that_of_arrays():
         np.testing.assert_array_equal(singles, arrays)
     for k in (0.5, 1.5, 2.5, -0.5):  # (reference - yaw) / period exactly k
         assert dust.nearest_angle_branch(0.0, k * 2.0, 2.0) == 2.0 * float(np.round(k))
+    assert np.isnan(dust.nearest_angle_branch(float("nan"), 0.0))  # passed on, as arrays do
+    assert dust.nearest_angle_branch(0.0, float("inf")) == float("inf")
 
 
 def test_nearest_angle_branch_with_half_turn_symmetry():

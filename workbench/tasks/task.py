@@ -57,7 +57,9 @@ def nearest_angle_branch(
     float or array like ``yaw``, with ``|result - reference| <= period / 2``.
     """
     if isinstance(yaw, float) and isinstance(reference, float):  # a pose: skip numpy's set-up
-        return yaw + period * round((reference - yaw) / period)  # half to even, as np.round
+        turns = (reference - yaw) / period
+        if math.isfinite(turns):  # (round() refuses NaN and inf; numpy's path passes them on)
+            return yaw + period * round(turns)  # half to even, as np.round
     yaw_a = np.asarray(yaw, dtype=float)
     k = np.round((np.asarray(reference, dtype=float) - yaw_a) / period)
     result = yaw_a + period * k
