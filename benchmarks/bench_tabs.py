@@ -130,19 +130,24 @@ def thread_cpu(pid: int) -> dict[str, tuple[str, float]]:
     return out
 
 
+def _spent(before: dict, after: dict):
+    """``(pid/tid, thread name, CPU seconds)`` of each thread between two :func:`thread_cpu`
+    readings (a thread started meanwhile counts from 0)."""
+    for tid, (name, seconds) in after.items():
+        yield tid, name, seconds - before.get(tid, (name, 0.0))[1]
+
+
 def cpu_by_thread(before: dict, after: dict) -> dict[str, float]:
     """CPU seconds spent between two :func:`thread_cpu` readings, summed per thread name."""
     spent: dict[str, float] = {}
-    for tid, (name, seconds) in after.items():
-        spent[name] = spent.get(name, 0.0) + seconds - before.get(tid, (name, 0.0))[1]
+    for _, name, seconds in _spent(before, after):
+        spent[name] = spent.get(name, 0.0) + seconds
     return spent
 
 
 def cpu_of_process(before: dict, after: dict, pid: int) -> float:
     """CPU seconds that process ``pid`` itself (not its children) spent between two readings."""
-    prefix = f"{pid}/"
-    return sum(seconds - before.get(tid, (name, 0.0))[1]
-               for tid, (name, seconds) in after.items() if tid.startswith(prefix))
+    return sum(seconds for tid, _, seconds in _spent(before, after) if tid.startswith(f"{pid}/"))
 
 
 def recorded_sessions(sessions: Path) -> int:
@@ -181,6 +186,7 @@ def run_scenario(n_tabs: int, seconds: float, extra: list[str], profile: Path | 
         row["cpu"] = cpu
         row["clients_cpu"] = clients_cpu
         row["front_cpu"] = front
+        row["workers"] = bool(extra)
         row["seconds"] = seconds
         row.update(
             tabs=n_tabs, sessions=recorded_sessions(sessions), code=code,
@@ -245,8 +251,8 @@ def print_row(row: dict) -> None:
     print(f"     server CPU {sum(cpu.values()) / row['sent'] * 1e3:.1f} ms per drag; by thread: "
           + ", ".join(f"{name} {seconds:.2f} s" for name, seconds in busiest))
     # the tabs run in this process, on the same cores: a busy machine, not only a busy server
-    with_workers = row["front_cpu"] < sum(cpu.values()) - 1e-9  # the front only forwards
-    front = f" (front {row['front_cpu'] / row['seconds']:.2f})" if with_workers else ""
+    # with --workers the front process only forwards bytes; without, it is the server
+    front = f" (front {row['front_cpu'] / row['seconds']:.2f})" if row["workers"] else ""
     print(f"     machine: server {sum(cpu.values()) / row['seconds']:.2f} CPUs{front}, the tabs (this "
           f"process) {row['clients_cpu'] / row['seconds']:.2f} CPUs")
 

@@ -96,7 +96,7 @@ class OutputsMixin:
         steps = np.unique(np.r_[np.arange(0, len(rep.t), every), len(rep.t) - 1])
         dims = list(self.task.position_dims)
         covariance = np.zeros((len(steps), 3, 3))
-        covariance[:, : len(dims), : len(dims)] = rep.covariance[steps][:, dims][:, :, dims]
+        covariance[:, : len(dims), : len(dims)] = rep.covariance[np.ix_(steps, dims, dims)]
         if len(dims) == 2:  # a flat ribbon has no height: give it a hair of thickness to stay a tube
             covariance[:, 2, 2] = 1e-8
         mesh = flow_tube(self.task.position(rep.mean[steps]), covariance, ring=ring)
