@@ -384,9 +384,38 @@ class RerunLogger:
 
         self.settle()
         self.rec.flush(timeout_sec=FLUSH_TIMEOUT)
-        bindings.finalize_deferred_sinks(recording=self.rec.to_native())
-        self.rec.disconnect()
 
+        def finish() -> None:
+            bindings.finalize_deferred_sinks(recording=self.rec.to_native())
+            self.rec.disconnect()
+
+        # A file writer that died on a full disk before Python saw an error blocks these for
+        # ever, as in :meth:`abandon`: the same bounded wait, and the close fails loudly.
+        if not self._within(finish, FLUSH_TIMEOUT):
+            raise RuntimeError(f"session.rrd did not close within {FLUSH_TIMEOUT:g} s (its file "
+                               "writer stopped, e.g. on a full disk); events.jsonl is complete")
+
+    def _within(self, job: Any, timeout: float) -> bool:
+        """Run ``job`` on a daemon thread for at most ``timeout`` s; re-raise its error. False if
+        it did not return: rerun's exit handler, which would block the same way, is then
+        unregistered (every other recording of this process is closed by its own recorder)."""
+        errors: list[BaseException] = []
+
+        def run() -> None:
+            try:
+                job()
+            except BaseException as error:  # handed to the caller's thread
+                errors.append(error)
+
+        closer = threading.Thread(target=run, name="rerun-close", daemon=True)
+        closer.start()
+        closer.join(timeout)
+        if closer.is_alive():
+            self._rr.unregister_shutdown()
+            return False
+        if errors:
+            raise errors[0]
+        return True
 
     def abandon(self) -> None:
         """Stop after an error of the file (a full disk), without waiting on it for long.
@@ -401,12 +430,12 @@ class RerunLogger:
             self.rec.flush(timeout_sec=1.0)
         except Exception:  # noqa: S110 - the error that broke the file was reported already
             pass
-        closer = threading.Thread(target=self.rec.disconnect, name="rerun-abandon", daemon=True)
-        closer.start()
-        closer.join(ABANDON_TIMEOUT)
-        if closer.is_alive():
+        try:
+            closed = self._within(self.rec.disconnect, ABANDON_TIMEOUT)
+        except Exception:  # noqa: S110 - as above: the file is already broken and reported
+            closed = True
+        if not closed:
             log.warning("the broken rerun recording did not close; leaving it (its events are safe)")
-            self._rr.unregister_shutdown()
 
 
 def _ellipsoids(cov: np.ndarray, dims: tuple[int, ...] = (0, 1, 2),
