@@ -267,3 +267,74 @@ def test_a_singular_frame_of_constant_task_parameters_is_named_at_its_first_obse
     A_bad[2, 0, 0] = np.inf
     with pytest.raises(ValueError, match="A has a non-finite value at step 0, frame 2"):
         TaskParameters(A_bad, b, n_steps=8)
+
+
+@pytest.mark.parametrize("bad", [-1.0, 0.0, np.inf, np.nan])
+def test_batched_cholesky_refuses_each_kind_of_bad_pivot_wherever_it_is(bad):
+    """The pivots are checked once, after the factorisation: a negative, zero, infinite or NaN
+    one in any matrix of a long batch (here the last pivot of matrix 40 of 80) is still refused,
+    and the batch without it factorises to numpy's factors."""
+    matrices = _spd_stack(np.random.default_rng(3), 80, 4)
+    np.testing.assert_allclose(
+        cholesky_entries(matrices.transpose(1, 2, 0)).transpose(2, 0, 1),
+        np.linalg.cholesky(matrices), atol=1e-12,
+    )
+    broken = matrices.copy()
+    broken[40, 3, :] = broken[40, :, 3] = 0.0
+    broken[40, 3, 3] = bad
+    with pytest.raises(CovarianceError, match="not positive definite"):
+        cholesky_entries(broken.transpose(1, 2, 0))
+
+
+def test_log_determinants_of_several_stacks_at_once_keep_each_stack_shape():
+    """``spd_logdets_of`` factorises all stacks together and hands back one array per stack, in
+    its own batch shape, equal to ``slogdet``; too few matrices or one bad matrix give None."""
+    from workbench.model.batched import spd_logdets_of
+
+    rng = np.random.default_rng(11)
+    per_frame = _spd_stack(rng, 60, 4).reshape(20, 3, 4, 4)
+    out = _spd_stack(rng, 20, 4)
+    frames_logdet, out_logdet = spd_logdets_of(per_frame, out)
+    assert frames_logdet.shape == (20, 3) and out_logdet.shape == (20,)
+    np.testing.assert_allclose(frames_logdet, np.linalg.slogdet(per_frame)[1], rtol=1e-12)
+    np.testing.assert_allclose(out_logdet, np.linalg.slogdet(out)[1], rtol=1e-12)
+    assert spd_logdets_of(per_frame[:10], out[:10]) is None  # 40 matrices: np.linalg's turn
+    out[7] = -out[7]
+    assert spd_logdets_of(per_frame, out) is None
+
+
+def test_a_reproduction_with_a_bad_gmr_covariance_still_names_it():
+    """The frame and GMR log-determinants share one factorisation; when it fails, each is taken
+    on its own, so the GMR covariance's own error (with its step) is what the caller sees."""
+    from workbench.model.reproduction import _logdets
+
+    rng = np.random.default_rng(2)
+    per_frame = _spd_stack(rng, 80, 4).reshape(20, 4, 4, 4)
+    out = _spd_stack(rng, 20, 4)
+    out[13] = np.diag([1.0, -1.0, 1.0, 1.0])
+    with pytest.raises(CovarianceError, match="GMR covariance at step 13 is not positive definite"):
+        _logdets(per_frame, "frame covariance (eq 9)", out)
+    out[13] = np.nan  # not finite: a NaN precision (reproduce refuses it with its own message)
+    frames, gmr = _logdets(per_frame, "frame covariance (eq 9)", out)
+    assert np.isnan(gmr).all() and np.isfinite(frames).all()
+
+
+def test_a_model_keeps_its_local_precisions_only_while_its_covariances_stay_the_same():
+    """The inverse local covariances are kept between reproductions; editing ``covariances_``
+    in place or assigning new ones gives the reproduction of a copy that never kept any."""
+    import copy
+
+    demos = tracked_demos(4, n_demos=3)
+    model = TPGMM(n_components=3).fit(demos)
+    task, t = demos[0].task, demos[0].data[:, 0]
+    first = model.reproduce(t, task)
+    np.testing.assert_array_equal(model.reproduce(t, task).covariance, first.covariance)
+    never_cached = copy.deepcopy(model)
+    never_cached.__dict__.pop("_local_precision_cache")
+    model.covariances_ *= 2.0  # in place: the kept precisions no longer match
+    never_cached.covariances_ = never_cached.covariances_ * 2.0
+    edited = model.reproduce(t, task)
+    np.testing.assert_array_equal(edited.covariance, never_cached.reproduce(t, task).covariance)
+    assert not np.allclose(edited.covariance, first.covariance)
+    model.covariances_ = model.covariances_ / 2.0  # reassigned: the first model again
+    np.testing.assert_allclose(model.reproduce(t, task).covariance, first.covariance, rtol=1e-12)

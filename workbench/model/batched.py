@@ -28,22 +28,27 @@ def cholesky_entries(matrix: np.ndarray, what: str = "summed precision") -> np.n
     """
     d = matrix.shape[0]
     factor = np.zeros(matrix.shape)
-    for j in range(d):
-        pivot = matrix[j, j].copy()
-        for k in range(j):
-            pivot -= factor[j, k] * factor[j, k]
-        if not np.all(pivot > 0.0) or not np.all(np.isfinite(pivot)):
-            raise CovarianceError(
-                f"a {what} is not positive definite; increase the regularisation `reg` "
-                "(e.g. to 1e-3) or check the data for repeated or degenerate points"
-            )
-        factor[j, j] = np.sqrt(pivot)
-        inverse_pivot = 1.0 / factor[j, j]
-        for i in range(j + 1, d):
-            row = matrix[i, j].copy()
+    # A matrix whose pivot is not positive gets a NaN (or 0, or inf) diagonal entry there; the
+    # pivots are checked once at the end (the other matrices' entries are not affected).
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        for j in range(d):
+            pivot = matrix[j, j].copy()
             for k in range(j):
-                row -= factor[i, k] * factor[j, k]
-            factor[i, j] = row * inverse_pivot
+                pivot -= factor[j, k] * factor[j, k]
+            diagonal = factor[j, j]
+            np.sqrt(pivot, out=diagonal)
+            inverse_pivot = 1.0 / diagonal
+            for i in range(j + 1, d):
+                row = matrix[i, j].copy()
+                for k in range(j):
+                    row -= factor[i, k] * factor[j, k]
+                np.multiply(row, inverse_pivot, out=factor[i, j])
+    diagonal = np.diagonal(factor, axis1=0, axis2=1)
+    if not np.all((diagonal > 0.0) & (diagonal < np.inf)):
+        raise CovarianceError(
+            f"a {what} is not positive definite; increase the regularisation `reg` "
+            "(e.g. to 1e-3) or check the data for repeated or degenerate points"
+        )
     return factor
 
 
@@ -58,16 +63,33 @@ def spd_logdets(matrix: np.ndarray) -> np.ndarray | None:
     factors, or None where that is not the fast way (few or large matrices) or cannot answer (a
     matrix that is not finite or not positive definite): the caller then takes its own path,
     with its own error message."""
-    d = matrix.shape[-1]
-    if matrix.ndim < 3 or d > ENTRY_MAJOR_DIM or matrix[..., 0, 0].size < ENTRY_MAJOR_BATCH:
+    if matrix.ndim < 3:
         return None
-    entries = np.moveaxis(matrix, (-2, -1), (0, 1))
+    logdets = spd_logdets_of(matrix)
+    return None if logdets is None else logdets[0]
+
+
+def spd_logdets_of(*stacks: np.ndarray) -> list[np.ndarray] | None:
+    """:func:`spd_logdets` of several stacks ``(..., d, d)`` of one ``d`` at once (one
+    factorisation of all their matrices: its cost is mostly per numpy operation, not per
+    matrix), or None if :func:`spd_logdets` would give None for all of them together."""
+    d = stacks[0].shape[-1]
+    flat = [np.reshape(stack, (-1, d, d)) for stack in stacks]
+    sizes = [len(matrices) for matrices in flat]
+    if d > ENTRY_MAJOR_DIM or sum(sizes) < ENTRY_MAJOR_BATCH:
+        return None
+    entries = np.empty((d, d, sum(sizes)))  # contiguous: each operation runs on one long vector
+    ends = np.cumsum(sizes)
+    for matrices, end, size in zip(flat, ends, sizes, strict=True):
+        entries[:, :, end - size : end] = matrices.transpose(1, 2, 0)
     if not np.all(np.isfinite(entries)):
         return None
     try:
-        return logdet_entries(cholesky_entries(entries))
+        logdets = logdet_entries(cholesky_entries(entries))
     except CovarianceError:
         return None
+    return [logdets[end - size : end].reshape(stack.shape[:-2])
+            for stack, end, size in zip(stacks, ends, sizes, strict=True)]
 
 
 def logdet_entries(factor: np.ndarray) -> np.ndarray:

@@ -69,13 +69,18 @@ class Conditioner:
     def of(cls, mean: np.ndarray, cov: np.ndarray, split: Split, what: str) -> Conditioner:
         order = split.order
         n_in = len(split.inputs)
-        chol = cholesky(cov[..., order, :][..., :, order], what)
+        if order == list(range(len(order))):  # inputs first already (e.g. time): no reordering
+            chol = cholesky(cov, what)
+            mean_in, mean_out = mean[..., :n_in], mean[..., n_in:]
+        else:
+            chol = cholesky(cov[..., order, :][..., :, order], what)
+            mean_in, mean_out = mean[..., list(split.inputs)], mean[..., list(split.outputs)]
         chol_in = chol[..., :n_in, :n_in]
         out = chol[..., n_in:, n_in:]
         logdet_in = 2.0 * np.log(np.diagonal(chol_in, axis1=-2, axis2=-1)).sum(-1)
         return cls(
-            mean[..., list(split.inputs)], mean[..., list(split.outputs)], chol_in,
-            chol[..., n_in:, :n_in], out @ np.swapaxes(out, -1, -2), logdet_in,
+            mean_in, mean_out, chol_in, chol[..., n_in:, :n_in], out @ np.swapaxes(out, -1, -2),
+            logdet_in,
         )
 
     def take(self, index: np.ndarray) -> Conditioner:
@@ -106,6 +111,9 @@ def mix(weights: np.ndarray, means: np.ndarray, covs: np.ndarray, covariance: st
     mixture mean (no ``E[m m^T] - m m^T`` cancellation far from the origin)."""
     mean = np.einsum("...k,...kd->...d", weights, means)
     if covariance == "paper":
+        if weights.ndim == 2 and covs.ndim == 4 and covs.shape[0] == 1:  # shared: one GEMM
+            k, dim = covs.shape[1], covs.shape[-1]
+            return mean, ((weights * weights) @ covs[0].reshape(k, dim * dim)).reshape(-1, dim, dim)
         return mean, np.einsum("...k,...kde->...de", weights**2, covs)
     deviation = means - mean[..., None, :]
     spread = np.einsum("...k,...kd,...ke->...de", weights, deviation, deviation)

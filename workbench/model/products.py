@@ -191,8 +191,7 @@ class LocalPrecisions:
     @classmethod
     def from_model(cls, means: np.ndarray, covariances: np.ndarray) -> LocalPrecisions:
         """From ``Z^mu (P, K, d)`` and ``Z^Sigma (P, K, d, d)`` (through their Cholesky factors)."""
-        inv_chol, _ = inverse_cholesky(covariances, "local covariance Z^Sigma")
-        precision = np.swapaxes(inv_chol, -1, -2) @ inv_chol
+        precision = local_precisions(covariances)
         p, k, d, _ = precision.shape
         stacked = np.ascontiguousarray(precision.transpose(0, 2, 1, 3)).reshape(p, d, k * d)
         return cls(stacked, (precision @ means[..., None])[..., 0])
@@ -323,13 +322,24 @@ def component_products(
 FEW_PRODUCTS = 256
 
 
+def local_precisions(covariances: np.ndarray) -> np.ndarray:
+    """``Lambda_ij = (Z^Sigma_ij)^-1`` of the components in each frame, ``(P, K, d, d)``, through
+    their Cholesky factors (a model's are the same for every reproduction: callers may keep them)."""
+    inv_chol, _ = inverse_cholesky(covariances, "local covariance Z^Sigma")
+    return np.swapaxes(inv_chol, -1, -2) @ inv_chol
+
+
 def component_moments(
-    groups: FrameGroups, means: np.ndarray, covariances: np.ndarray
+    groups: FrameGroups, means: np.ndarray, covariances: np.ndarray,
+    local_precision: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Mean ``(U, K, d)`` and covariance ``(U, K, d, d)`` of the product of each group (eq 2),
-    the covariance from the Cholesky factor of the summed precision (no second factorisation)."""
+    the covariance from the Cholesky factor of the summed precision (no second factorisation).
+    ``local_precision`` is ``local_precisions(covariances)`` if the caller has it."""
     if groups.n_groups * means.shape[1] <= FEW_PRODUCTS:
-        return _few_component_moments(groups, means, covariances)
+        if local_precision is None:
+            local_precision = local_precisions(covariances)
+        return _few_component_moments(groups, means, local_precision)
     local = LocalPrecisions.from_model(means, covariances)
     p, k, d = local.precision_mean.shape
     n_groups = groups.n_groups
@@ -343,7 +353,7 @@ def component_moments(
 
 
 def _few_component_moments(
-    groups: FrameGroups, means: np.ndarray, covariances: np.ndarray
+    groups: FrameGroups, means: np.ndarray, local_precision: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """``component_moments`` for few products, with stacked matmuls over ``(U, P, K)``:
 
@@ -352,8 +362,6 @@ def _few_component_moments(
     and ``mu = Sigma eta`` through one Cholesky factor of each ``Lambda``.
     """
     d = means.shape[-1]
-    inv_chol, _ = inverse_cholesky(covariances, "local covariance Z^Sigma")
-    local_precision = np.swapaxes(inv_chol, -1, -2) @ inv_chol  # (P, K, d, d)
     extended = groups.extended_inverse  # (P, U, d + 1, d): [A^-T; (A^-1 b)^T]
     inverse_T = extended[:, :, None, :d].transpose(1, 0, 2, 3, 4)  # (U, P, 1, d, d) A^-T
     seen = groups.available[:, :, None, None, None].astype(float)

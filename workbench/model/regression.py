@@ -11,6 +11,7 @@ from workbench.model.conditioning import Split
 from workbench.model.data import Demonstration, TaskParameters
 from workbench.model.evidence import EVIDENCE_FLOOR
 from workbench.model.exceptions import ExtrapolationWarning
+from workbench.model.products import local_precisions
 from workbench.model.reproduction import Reproduction, reproduce
 
 EXTRAPOLATION_MARGIN = 0.05
@@ -37,6 +38,21 @@ class Regression:
             "share": None if share is None else np.maximum(share.T, EVIDENCE_FLOOR),
             "input_range": input_range,
         }
+
+    def _local_precision(self) -> np.ndarray:
+        """``local_precisions(covariances_)``, kept between reproductions (a drag reproduces at
+        every step). The cache holds a copy of the covariances it was computed from and is used
+        only while ``covariances_`` still equals it, so a refit or an edited attribute is seen."""
+        covariances = self.covariances_
+        cached = self.__dict__.get("_local_precision_cache")
+        if cached is not None and cached[0].shape == covariances.shape and np.array_equal(
+            cached[0], covariances
+        ):
+            return cached[1]
+        precision = local_precisions(covariances)
+        precision.setflags(write=False)
+        self._local_precision_cache = (np.array(covariances, dtype=float), precision)
+        return precision
 
     def _prepare(self, inputs, task, input_dims) -> tuple[np.ndarray, TaskParameters, Split]:
         self._check_fitted()
@@ -87,7 +103,8 @@ class Regression:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             rep = reproduce(
                 self.priors_, self.means_, self.covariances_, inputs, task, fusion, covariance,
-                input_dims=split.inputs, margin=EXTRAPOLATION_MARGIN, **known,
+                input_dims=split.inputs, margin=EXTRAPOLATION_MARGIN,
+                local_precision=self._local_precision(), **known,
             )
         if rep.extrapolated.any():
             message = _extrapolation_message(rep, known["input_range"])

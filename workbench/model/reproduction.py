@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.model.batched import spd_logdets_of
 from workbench.model.conditioning import Conditioner, Split, gmr_logdet, mix
 from workbench.model.data import TaskParameters
 from workbench.model.gaussian import log_normalize, product_of_gaussians, spd_logdet, spd_solve_identity
@@ -71,6 +72,8 @@ class GMRProblem:
         output part to each frame's GMR covariance, as pbdlib)
     share : (P, K) array or None, each component's evidence in each frame relative to
         ``min_evidence`` (clipped to ``[1e-10, 1]``); None counts as 1 (plenty)
+    local_precision : (P, K, d, d) array or None, ``products.local_precisions(covariances)``
+        if the caller keeps it (a fitted model does: it is the same for every reproduction)
     """
 
     priors: np.ndarray
@@ -78,6 +81,7 @@ class GMRProblem:
     covariances: np.ndarray
     reg: np.ndarray
     share: np.ndarray | None = None
+    local_precision: np.ndarray | None = None
 
 
 def _importance(logdet_cov: np.ndarray, available: np.ndarray) -> np.ndarray:
@@ -128,8 +132,10 @@ def _components(model: GMRProblem, inputs, task, split, groups, covariance):
     importance from ``phi_i`` and each observed frame's ``A Z^Sigma A^T`` (eqs 8-10)."""
     g = groups.index
     log_prior = np.log(np.maximum(model.priors, np.finfo(float).tiny))
-    mean, cov = component_moments(groups, model.means, model.covariances)  # (U, K, d, d): eq 2
-    conditioner = Conditioner.of(mean, cov, split, "component covariance (eq 2)").take(g)
+    mean, cov = component_moments(groups, model.means, model.covariances, model.local_precision)  # eq 2
+    conditioner = Conditioner.of(mean, cov, split, "component covariance (eq 2)")
+    if groups.n_groups > 1:  # one group (constant frames) broadcasts over the steps as it is
+        conditioner = conditioner.take(g)
     x = inputs[:, None, :]
     phi, log_norm = log_normalize(log_prior + conditioner.log_marginal(x), axis=-1)
     out_mean, out_cov = mix(phi, conditioner.mean(x), conditioner.cond_cov, covariance)
@@ -143,12 +149,11 @@ def _components(model: GMRProblem, inputs, task, split, groups, covariance):
             np.zeros(frame_cov.shape[:-1]), frame_cov, split, "frame covariance (eq 10)"
         ).cond_cov
         per_frame = np.einsum("npk,npkde->npde", weights, frame_cond[g])
-    importance = _importance(spd_logdet(per_frame, "frame covariance (eq 9)"), task.available)
 
     def input_log_density(points: np.ndarray) -> np.ndarray:
         return log_normalize(log_prior + conditioner.log_marginal(points[:, None, :]), axis=-1)[1]
 
-    return out_mean, out_cov, phi, importance, log_norm, input_log_density
+    return out_mean, out_cov, phi, (per_frame, "frame covariance (eq 9)"), log_norm, input_log_density
 
 
 def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
@@ -171,7 +176,6 @@ def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
     precision_mean = np.einsum("npde,npe->npd", frame_precision, frame_mean)
     out_mean, precision, _ = product_of_gaussians(frame_precision, precision_mean, task.available)
     out_cov = spd_solve_identity(precision)
-    importance = _importance(spd_logdet(frame_cov), task.available)
     used = task.available.astype(float)
     weights = np.einsum("np,npk->nk", used, h) / used.sum(1, keepdims=True)
 
@@ -180,7 +184,20 @@ def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
         return (used * per_frame).sum(1) / used.sum(1)
 
     log_norm = input_log_density(inputs)
-    return out_mean, out_cov, weights, importance, log_norm, input_log_density
+    return out_mean, out_cov, weights, (frame_cov, "covariance"), log_norm, input_log_density
+
+
+def _logdets(frame_cov: np.ndarray, what: str, out_cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``log |Sigma_{n,j}|`` of the per-frame covariances ``(T, P, D, D)`` (eq 8) and
+    ``log |Sigma_hat_n|`` of the GMR covariances ``(T, D, D)`` (NaN where ``out_cov`` is not
+    finite), in one factorisation when both are fine; otherwise each on its own, for its own error."""
+    both = spd_logdets_of(frame_cov, out_cov)
+    if both is not None:
+        return both[0], both[1]
+    frames = spd_logdet(frame_cov, what)
+    if not np.all(np.isfinite(out_cov)):
+        return frames, np.full(len(out_cov), np.nan)
+    return frames, gmr_logdet(out_cov)
 
 
 def _outside_range(input_range, inputs, log_norm, input_log_density, margin: float):
@@ -213,6 +230,7 @@ def reproduce(
     share: np.ndarray | None = None,
     input_range: np.ndarray | None = None,
     margin: float = 0.05,
+    local_precision: np.ndarray | None = None,
 ) -> Reproduction:
     """GMR for a task, conditioned on ``t`` (times ``(T,)``, or ``(T, I)`` values of the
     coordinates ``input_dims``).
@@ -239,12 +257,14 @@ def reproduce(
     input_range : (2, I) array or None, min and max of the training inputs; beyond it
         ``log_precision`` falls, and beyond it by more than ``margin`` of it a step is
         ``extrapolated``
+    local_precision : (P, K, d, d) array or None, ``products.local_precisions(covariances)``,
+        computed here when not given
     """
     d = means.shape[-1]
     split = Split.of(input_dims, d)
     inputs = np.asarray(t, dtype=float).reshape(len(t), -1)
     reg = np.broadcast_to(np.asarray(reg, dtype=float), (means.shape[0], d))
-    model = GMRProblem(priors, means, covariances, reg, share)
+    model = GMRProblem(priors, means, covariances, reg, share, local_precision)
     if fusion not in FUSIONS:
         raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
     if covariance not in COVARIANCES:
@@ -253,10 +273,12 @@ def reproduce(
     if fusion == "frames":
         _check_untransformed_inputs(groups, split)
     run = _components if fusion == "components" else _frames
-    out_mean, out_cov, weights, importance, log_norm, input_log_density = run(
+    out_mean, out_cov, weights, (frame_cov, what), log_norm, input_log_density = run(
         model, inputs, task, split, groups, covariance
     )
-    log_precision = -gmr_logdet(out_cov) if np.all(np.isfinite(out_cov)) else np.full(len(inputs), np.nan)
+    logdet_frames, logdet_out = _logdets(frame_cov, what, out_cov)
+    importance = _importance(logdet_frames, task.available)
+    log_precision = -logdet_out
     drop, extrapolated = _outside_range(input_range, inputs, log_norm, input_log_density, margin)
     log_precision = log_precision + len(split.outputs) * drop
     finite = (np.all(np.isfinite(x)) for x in (out_mean, log_precision, importance))
