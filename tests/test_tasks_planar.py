@@ -59,6 +59,33 @@ def test_malformed_task_description_is_a_value_error():
         Task.from_json(bad)
 
 
+@pytest.mark.parametrize("shape", ["singular", "nan"])
+def test_a_frame_shape_that_is_not_invertible_is_refused_when_the_task_is_described(shape):
+    """A task's frames are a rotation times the frame's shape, so their condition number is the
+    shape's: checked once, when the task is made (a task file or an inferred task), not per drag."""
+    bad = dust.TASK.to_json()
+    d = dust.TASK.dim
+    matrix = np.eye(d)
+    matrix[2, 2] = 0.0 if shape == "singular" else np.nan
+    bad["frames"][1]["shape"] = matrix.tolist()
+    with pytest.raises(ValueError, match="shape of frame 'dust_pan' must be finite and invertible"):
+        Task.from_json(bad)
+
+
+def test_task_parameters_of_a_scaled_and_reflected_frame_pass_the_full_checks():
+    """What ``task_parameters`` builds without recomputing condition numbers is what the
+    checking constructor accepts, with the same arrays (Data02's frames are scaled and reflected)."""
+    from workbench.model import TaskParameters
+
+    task = infer_planar_task(_pbdlib_demoset())
+    poses = {name: (0.1 * j, -0.2, 2.5 * j) for j, name in enumerate(task.frame_names)}
+    made = task.task_parameters(poses, np.linspace(0.0, 1.0, 7))
+    checked = TaskParameters(made.A, made.b, made.available)
+    for name in ("A", "b", "available"):
+        np.testing.assert_array_equal(getattr(made, name), getattr(checked, name))
+    assert any(not np.allclose(np.abs(np.linalg.det(A)), 1.0) for A in made.A[0])  # scaled
+
+
 def _pbdlib_demoset() -> DemoSet:
     return io.load_dataset(pbdlib_file("Data02.mat"), time_scale=0.1)
 

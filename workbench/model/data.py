@@ -12,16 +12,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# A frame whose A has a condition number above this is treated as singular.
-_MAX_CONDITION = 1e12
+MAX_CONDITION = 1e12
+"""A frame whose ``A`` has a condition number above this is treated as singular."""
+_MAX_CONDITION = MAX_CONDITION
 
 
 def _broadcast_frames(
-    A: np.ndarray, b: np.ndarray, available: np.ndarray | None, n_steps: int | None, what: str
+    A: np.ndarray, b: np.ndarray, available: np.ndarray | None, n_steps: int | None, what: str,
+    invertible: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Validate and broadcast ``A``, ``b``, ``available`` to ``(T, P, d, d)``, ``(T, P, d)``, ``(T, P)``.
 
     The results are read-only copies: changing the caller's arrays later cannot bypass the checks.
+    ``invertible=True`` skips the condition numbers of ``A`` (the caller has bounded them).
     """
     A = _owned(A, float)
     b = _owned(b, float)
@@ -67,7 +70,8 @@ def _broadcast_frames(
             f"{what}: step {n} has no observed frame ({int(empty.sum())} such steps); "
             "at least one frame (e.g. the fixed robot frame) must be observed at every step"
         )
-    _check_invertible(A, available, what)
+    if not invertible:
+        _check_invertible(A, available, what)
     return _read_only(A), _read_only(b), _read_only(available)
 
 
@@ -168,6 +172,14 @@ class TaskParameters:
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "b", b)
         object.__setattr__(self, "available", available)
+
+    @classmethod
+    def _of_invertible_frames(
+        cls, A: np.ndarray, b: np.ndarray, available: np.ndarray, n_steps: int
+    ) -> TaskParameters:
+        """As the constructor, for frames ``A (P, d, d)`` whose condition numbers the caller has
+        bounded (a ``Task``'s: a rotation times a shape it checked once); every other check runs."""
+        return cls._validated(*_broadcast_frames(A, b, available, n_steps, "task parameters", True))
 
     @classmethod
     def _validated(cls, A: np.ndarray, b: np.ndarray, available: np.ndarray) -> TaskParameters:

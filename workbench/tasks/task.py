@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.model.data import TaskParameters
+from workbench.model.data import MAX_CONDITION, TaskParameters
 
 __all__ = ["GLYPHS", "TOOLS", "FrameSpec", "Task", "nearest_angle_branch", "wrap_angle"]
 
@@ -32,6 +32,12 @@ GLYPHS = ("robot_base", "dust_pan", "dust_area", "frame")
 TOOLS = ("broom", "marker")
 """How the tool (the reproduced output) is drawn."""
 TWO_PI = 2.0 * math.pi
+
+
+def _invertible(shape: np.ndarray) -> bool:
+    """Whether a frame shape ``(d, d)`` is finite with a condition number of at most
+    ``MAX_CONDITION`` (a rotation times it has the same condition number)."""
+    return bool(np.all(np.isfinite(shape)) and np.linalg.cond(shape) <= MAX_CONDITION)
 
 
 def wrap_angle(angle: float) -> float:
@@ -175,6 +181,11 @@ class Task:
         for spec in self.frames:
             if spec.shape is not None and np.shape(spec.shape) != (dim, dim):
                 raise ValueError(f"task: shape of frame {spec.name!r} must be ({dim}, {dim})")
+            if spec.shape is not None and not _invertible(np.asarray(spec.shape, dtype=float)):
+                raise ValueError(
+                    f"task: shape of frame {spec.name!r} must be finite and invertible (condition "
+                    f"number at most {MAX_CONDITION:.0e}), e.g. a scale or a reflection"
+                )
             if spec.offset is not None and np.shape(spec.offset) != (dim,):
                 raise ValueError(f"task: offset of frame {spec.name!r} must be ({dim},)")
         object.__setattr__(
@@ -328,7 +339,8 @@ class Task:
             pose = self._pose_of(spec, poses, avail[:, j])
             branch = nearest_angle_branch(pose[2], reference[spec.name], spec.symmetry_period)
             A[j], b[j] = self.frame_transform(spec.name, (pose[0], pose[1], branch))
-        return TaskParameters(A, b, avail, n_steps=n_steps)
+        # each A is a rotation times the frame's shape, whose condition number __post_init__ bounded
+        return TaskParameters._of_invertible_frames(A, b, avail, n_steps)
 
     def _availability(self, available: Mapping[str, bool | np.ndarray], n_steps: int) -> np.ndarray:
         avail = np.ones((n_steps, len(self.frames)), dtype=bool)
