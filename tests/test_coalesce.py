@@ -106,3 +106,27 @@ def test_wait_idle_from_a_job_of_the_same_lane_is_an_error_not_a_deadlock() -> N
 def test_a_scheduler_needs_a_thread() -> None:
     with pytest.raises(ValueError, match="at least one thread"):
         CoalescingScheduler(threads=0)
+
+
+def test_wait_quiet_waits_for_running_and_ready_lanes_and_no_longer() -> None:
+    """Quiet means no lane running and none waiting for its turn; a wait that cannot be quiet
+    (a job held on a gate) gives up after its timeout and says so."""
+    scheduler = CoalescingScheduler()
+    assert scheduler.wait_quiet(10.0)  # nothing submitted yet
+    gate, started = threading.Event(), threading.Event()
+    busy, waiting = scheduler.lane("busy"), scheduler.lane("waiting")
+    busy.submit("hold", lambda: (started.set(), gate.wait()))
+    assert started.wait(10.0)
+    waiting.submit("next", lambda: None)  # ready, behind the held job
+    assert scheduler.wait_quiet(0.05) is False
+    gate.set()
+    assert scheduler.wait_quiet(10.0)
+    assert busy.wait_idle() and waiting.wait_idle()
+
+
+def test_a_failing_job_still_leaves_the_scheduler_quiet(caplog) -> None:
+    scheduler = CoalescingScheduler()
+    lane = scheduler.lane("tab")
+    lane.submit("boom", lambda: 1 / 0)
+    assert lane.wait_idle()
+    assert scheduler.wait_quiet(10.0)

@@ -490,3 +490,36 @@ def test_a_task_without_a_table_draws_its_workspace_and_2d_outputs(tmp_path):
     expected = np.column_stack([mean[:, 0], mean[:, 1], np.full(len(mean), h)])
     np.testing.assert_allclose(gmr[0][0], expected, atol=1e-6)
     assert "/world/frames/end/axis" in entities and "/world/broom/head" in entities
+
+
+def test_the_rerun_logging_waits_its_turn_and_the_events_do_not(dataset, tmp_path):
+    """``wait_turn`` (the server's: until no view is redrawing) is called on the logging thread
+    before each batch; while it waits, events.jsonl is still written as the Session goes, and
+    session.rrd catches up with every event once it returns."""
+    session = Session(dataset=dataset)
+    gate, callers = threading.Event(), []
+
+    def wait_turn() -> None:
+        callers.append(threading.current_thread().name)
+        gate.wait(30.0)
+
+    folder = recording.record(session, tmp_path, wait_turn=wait_turn)
+    for k in range(5):
+        session.set_time(0.5 + 0.1 * k)
+    assert len(recording.read_events(folder).events) == 5  # written while the logger waits
+    gate.set()
+    recording.stop_recording(folder)
+    assert callers and all(name.startswith("rerun-") for name in callers)
+    seq, _, _ = rows(folder / "session.rrd", "/events", "TextLog:text")
+    assert list(seq) == [-1, *(e.seq for e in session.events)]
+
+
+def test_the_server_records_with_the_logging_waiting_for_the_redraws(dataset, tmp_path):
+    from workbench.commands import serve
+
+    hook = serve.recording_hook(str(tmp_path))
+    recorded = hook(Session(dataset=dataset))
+    try:
+        assert recording.recorder_for(recorded.folder)._wait_turn is serve._between_redraws
+    finally:
+        recorded.close()

@@ -61,6 +61,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+RECORDING_WAIT = 0.25
+"""Seconds a recording's rerun logging waits at most for the views to finish their redraws."""
+
+
+def _between_redraws() -> None:
+    """Let the rerun logging of a recording wait for a moment when no view is redrawing (see
+    ``CoalescingScheduler.wait_quiet``): drags are answered first, logging follows in the gaps."""
+    from workbench.server.coalesce import shared_scheduler
+
+    shared_scheduler().wait_quiet(RECORDING_WAIT)
+
+
 def recording_hook(sessions_dir: str, max_size: int | None = None) -> Callable[[Any], Any]:
     """``on_session`` hook that records each Session under ``sessions_dir``.
 
@@ -75,7 +87,9 @@ def recording_hook(sessions_dir: str, max_size: int | None = None) -> Callable[[
             self.session = session
             if max_size is not None:
                 recording.prune_on_start(sessions_dir, max_size)
-            self.folder = recording.record(session, sessions_dir=sessions_dir)
+            self.folder = recording.record(
+                session, sessions_dir=sessions_dir, wait_turn=_between_redraws
+            )
 
         def set_failure_callback(self, callback: Callable[[str], Any]) -> None:
             recorder = recording.recorder_for(self.folder)

@@ -14,6 +14,7 @@ import queue
 import shutil
 import threading
 import time as _time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -87,6 +88,10 @@ class Recorder:
     full_interval : float
         Seconds of event time between two full-detail logs during a drag (see
         :mod:`workbench.recording.rerun_log`); ``math.inf``: only at the end of each drag.
+    wait_turn : callable or None
+        Called by the logging thread (``threaded``) before each batch of snapshots it logs, e.g.
+        to wait (briefly: it must return within a fraction of a second) until the server has
+        no redraw to do; the batch then holds whatever came meanwhile.
 
     Notes
     -----
@@ -100,7 +105,8 @@ class Recorder:
     """
 
     def __init__(self, session: Any, folder: Path, *, rrd: bool = True, threaded: bool = True,
-                 full_interval: float = FULL_INTERVAL):
+                 full_interval: float = FULL_INTERVAL,
+                 wait_turn: Callable[[], object] | None = None):
         self.session = session
         self.folder = Path(folder)
         self.session_id = self.folder.name.rsplit("-", 1)[-1]
@@ -118,6 +124,7 @@ class Recorder:
         """Why recording (``events.jsonl``, or only ``session.rrd``) stopped, for the user."""
         self._reported: set[str] = set()
         self._on_failure: Any = None
+        self._wait_turn = wait_turn
         self.events = EventFile(self.folder / EVENTS_FILE)
         self.logger = (
             RerunLogger(self.folder / RRD_FILE, self.session_id, yield_gil=threaded,
@@ -240,6 +247,8 @@ class Recorder:
             except queue.Empty:
                 self._log_batch([_SETTLE])
                 continue
+            if self._wait_turn is not None and batch[0] is not None:
+                self._wait_turn()
             while True:  # drain what is waiting, then flush once per batch
                 try:
                     batch.append(self._queue.get_nowait())
@@ -330,6 +339,7 @@ _RECORDERS_LOCK = threading.Lock()
 def record(
     session: Any, sessions_dir: str | os.PathLike = "sessions", rrd: bool = True,
     *, threaded: bool = True, full_interval: float = FULL_INTERVAL,
+    wait_turn: Callable[[], object] | None = None,
 ) -> Path:
     """Record ``session`` from now on into a new folder under ``sessions_dir``.
 
@@ -343,7 +353,7 @@ def record(
         Also write ``session.rrd`` (rerun) as the session goes.
     threaded : bool
         Log to rerun off the calling thread (default).
-    full_interval : float
+    full_interval, wait_turn :
         See :class:`Recorder`.
 
     Returns
@@ -354,7 +364,7 @@ def record(
     """
     folder = new_folder(Path(sessions_dir))
     recorder = Recorder(session, folder, rrd=rrd, threaded=threaded,  # mkdir: fails if taken
-                        full_interval=full_interval)
+                        full_interval=full_interval, wait_turn=wait_turn)
     with _RECORDERS_LOCK:
         _RECORDERS[folder.resolve()] = recorder
     return folder

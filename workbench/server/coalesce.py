@@ -87,6 +87,7 @@ class CoalescingScheduler:
             raise ValueError(f"a scheduler needs at least one thread, got {threads}")
         self.condition = threading.Condition()
         self._ready: deque[Lane] = deque()
+        self._running = 0  # lanes whose jobs are running now
         self._threads = [
             threading.Thread(target=self._run, name=f"{name}-{i}", daemon=True)
             for i in range(threads)
@@ -107,6 +108,18 @@ class CoalescingScheduler:
             # the wake-up meant for an idle worker thread
             self.condition.notify_all()
 
+    def wait_quiet(self, timeout: float) -> bool:
+        """Block until no lane is ready or running (no view has anything to draw), at most
+        ``timeout`` seconds; True if it is quiet.
+
+        For background work that can wait a little, such as the rerun logging of a recording:
+        run between the redraws instead of taking the interpreter lock from them (a thread that
+        wants the lock gets it from a running one within the switch interval, 5 ms, so a
+        concurrent logger delays every redraw it overlaps).
+        """
+        with self.condition:
+            return self.condition.wait_for(lambda: not self._ready and not self._running, timeout)
+
     def _next(self) -> tuple[Lane, list[Callable[[], object]]]:
         with self.condition:
             while True:
@@ -118,6 +131,7 @@ class CoalescingScheduler:
                     lane._pending.clear()
                     lane._busy = True
                     lane._runner = threading.current_thread()
+                    self._running += 1
                     return lane, jobs
 
     def _run(self) -> None:
@@ -129,6 +143,7 @@ class CoalescingScheduler:
                 except Exception:
                     log.exception("%s: workbench job failed", lane.name)
             with self.condition:
+                self._running -= 1
                 lane._busy = False
                 lane._runner = None
                 if lane._pending and not lane._closed:
