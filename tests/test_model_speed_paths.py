@@ -338,3 +338,34 @@ def test_a_model_keeps_its_local_precisions_only_while_its_covariances_stay_the_
     assert not np.allclose(edited.covariance, first.covariance)
     model.covariances_ = model.covariances_ / 2.0  # reassigned: the first model again
     np.testing.assert_allclose(model.reproduce(t, task).covariance, first.covariance, rtol=1e-12)
+
+
+@pytest.mark.parametrize("frames", ["constant", "runs", "tracked"])
+@pytest.mark.parametrize("per_frame_weights", [False, True], ids=["shared", "per-frame"])
+def test_weighted_frame_covariances_match_eq_9_step_by_step(frames, per_frame_weights):
+    """Eq 9 for every step and frame, by its definition: ``sum_i w_i`` times the output block of
+    ``A Z^Sigma_ij A^T`` given the time coordinate, ``S_oo - S_o0 S_0o / S_00``. One group of
+    constant frames, long runs of equal frames (the grouped path) and per-step frames."""
+    rng = np.random.default_rng(21)
+    T, K = 60, 4
+    _, _, covs = random_model(5, N_FRAMES, K, DIM)
+    A0, b0 = random_frames(rng, N_FRAMES, DIM)
+    A, b = np.repeat(A0[None], T, 0), np.repeat(b0[None], T, 0)
+    available = np.ones((T, N_FRAMES), dtype=bool)
+    if frames == "runs":
+        available[20:40, 2] = False
+    if frames == "tracked":
+        A, b, available = tracked_frames(rng, T)
+    weights = rng.dirichlet(np.ones(K), size=(T, N_FRAMES) if per_frame_weights else T)
+    groups = FrameGroups.from_frames(A, b, available)
+    assert groups.n_groups == {"constant": 1, "runs": 3}.get(frames, groups.n_groups)
+    got = products.weighted_frame_covariances(groups, covs, weights)
+    masked = np.where(available[..., None, None], A, np.eye(DIM))
+    for n in range(T):
+        for j in range(N_FRAMES):
+            w = weights[n, j] if per_frame_weights else weights[n]
+            expected = np.zeros((DIM - 1, DIM - 1))
+            for i in range(K):
+                S = masked[n, j] @ covs[j, i] @ masked[n, j].T
+                expected += w[i] * (S[1:, 1:] - np.outer(S[1:, 0], S[0, 1:]) / S[0, 0])
+            np.testing.assert_allclose(got[n, j], expected, rtol=1e-10, atol=1e-12)

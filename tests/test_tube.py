@@ -181,3 +181,33 @@ def test_where_the_path_stands_still_the_rings_face_the_nearest_motion():
     assert mesh.is_watertight and np.isfinite(offsets).all()
     np.testing.assert_allclose(offsets[:5], np.broadcast_to(offsets[5], (5, RING, 3)), atol=1e-12)
     np.testing.assert_allclose(offsets[25:], np.broadcast_to(offsets[24], (5, RING, 3)), atol=1e-12)
+
+
+def test_a_tube_of_covariances_known_to_be_valid_skips_only_the_check():
+    """``validate=False`` (the Session's tube of a reproduction, whose covariances were
+    factorised) gives the same mesh; with the check on, a bad covariance is still refused."""
+    mean = _quarter_circle(30)
+    rng = np.random.default_rng(4)
+    root = 0.01 * rng.normal(size=(30, 3, 3))
+    cov = root @ np.swapaxes(root, 1, 2) + 1e-5 * np.eye(3)
+    checked, unchecked = flow_tube(mean, cov, ring=8), flow_tube(mean, cov, ring=8, validate=False)
+    np.testing.assert_array_equal(unchecked.vertices, checked.vertices)
+    np.testing.assert_array_equal(unchecked.faces, checked.faces)
+    cov[4] = -cov[4]
+    with pytest.raises(ValueError, match="step 4 is not symmetric positive definite"):
+        flow_tube(mean, cov, ring=8)
+
+
+def test_rings_of_any_size_are_evenly_spaced_ellipses():
+    """Ring vertices at angles ``2 pi k / ring`` around the centre: with an isotropic covariance
+    ``s^2 I`` every vertex is at distance ``n_sigma * s`` from its ring's centre, and the
+    cached circle of one ring size does not leak into another."""
+    mean = _quarter_circle(10)
+    cov = np.tile(4e-4 * np.eye(3), (10, 1, 1))  # s = 0.02
+    for ring in (5, 12, 5):
+        mesh = flow_tube(mean, cov, ring=ring, n_sigma=2.0)
+        offsets = mesh.vertices.reshape(10, ring, 3) - mean[:, None, :]
+        np.testing.assert_allclose(np.linalg.norm(offsets, axis=2), 0.04, rtol=1e-12)
+        first, second = offsets[:, 0], offsets[:, 1]
+        cosine = np.sum(first * second, 1) / (0.04 * 0.04)
+        np.testing.assert_allclose(cosine, np.cos(2 * np.pi / ring), rtol=1e-9)

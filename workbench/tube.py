@@ -10,7 +10,8 @@ TUBE_RING = 16
 
 
 def flow_tube(
-    mean: np.ndarray, covariance: np.ndarray, ring: int = TUBE_RING, n_sigma: float = 1.0
+    mean: np.ndarray, covariance: np.ndarray, ring: int = TUBE_RING, n_sigma: float = 1.0,
+    *, validate: bool = True,
 ) -> trimesh.Trimesh:
     """A closed tube along ``mean`` whose cross-sections are the ``n_sigma`` covariance ellipses.
 
@@ -29,6 +30,9 @@ def flow_tube(
     covariance : (T, 3, 3) array, position covariances (finite, symmetric positive definite)
     ring : int, vertices per cross-section (>= 3)
     n_sigma : float, ellipse scale in standard deviations
+    validate : bool, check that ``mean`` and ``covariance`` are finite and the covariances
+        symmetric positive definite (a ``ValueError`` naming the first bad step); False for
+        covariances known to be (e.g. a block of a reproduction's, which were factorised)
 
     Returns
     -------
@@ -42,15 +46,15 @@ def flow_tube(
             f"flow_tube needs mean (T, 3), covariance (T, 3, 3), T >= 2, ring >= 3; "
             f"got {mean.shape}, {covariance.shape}, ring={ring}"
         )
-    _check_inputs(mean, covariance)
+    if validate:
+        _check_inputs(mean, covariance)
     tangent = _unit_tangents(mean)
     u1 = _transported_normals(tangent)
     u2 = _cross(tangent, u1)
     basis = np.stack([u1, u2], axis=2)  # (T, 3, 2)
     plane = np.swapaxes(basis, 1, 2) @ covariance @ basis  # (T, 2, 2), batched GEMMs
     factor = _cholesky_2x2(plane)
-    theta = np.linspace(0.0, 2.0 * np.pi, ring, endpoint=False)
-    circle = np.stack([np.cos(theta), np.sin(theta)]) * n_sigma  # (2, R)
+    circle = _circle(ring) * n_sigma  # (2, R)
     offsets = np.swapaxes((basis @ factor) @ circle, 1, 2)  # (T, R, 3)
     vertices = (mean[:, None, :] + offsets).reshape(T * ring, 3)
     return trimesh.Trimesh(vertices=vertices, faces=_tube_faces(T, ring), process=False)
@@ -191,6 +195,19 @@ def _transported_normals(tangent: np.ndarray) -> np.ndarray:
     np.cumsum(delta, out=phi[1:])
     phi[1:] += phi[0]
     return np.cos(phi)[:, None] * reference + np.sin(phi)[:, None] * side
+
+
+_CIRCLES: dict[int, np.ndarray] = {}
+
+
+def _circle(ring: int) -> np.ndarray:
+    """``(cos, sin)`` of ``ring`` angles evenly around the unit circle, ``(2, ring)`` (cached)."""
+    circle = _CIRCLES.get(ring)
+    if circle is None:
+        theta = np.linspace(0.0, 2.0 * np.pi, ring, endpoint=False)
+        circle = _CIRCLES[ring] = np.stack([np.cos(theta), np.sin(theta)])
+        circle.setflags(write=False)
+    return circle
 
 
 _FACES_CACHE: dict[tuple[int, int], np.ndarray] = {}

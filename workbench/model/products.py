@@ -405,9 +405,17 @@ def _weighted_group_covariances(
         frame_cov[..., 1:, :1] @ frame_cov[..., :1, 1:] / frame_cov[..., :1, :1]
     )
     n_groups, p, k, out_dim, _ = conditional.shape
+    n_steps = len(groups.index)
+    if n_groups == 1:  # constant frames: one GEMM of the weights by the group's covariances
+        flat = conditional[0].reshape(p, k, out_dim * out_dim)
+        if weights.ndim == 2:
+            mixed = weights @ flat.transpose(1, 0, 2).reshape(k, p * out_dim * out_dim)
+        else:  # one mixture per frame: one GEMM per frame, (P, T, K) @ (P, K, D D)
+            mixed = np.swapaxes(np.swapaxes(weights, 0, 1) @ flat, 0, 1)
+        return mixed.reshape(n_steps, p, out_dim, out_dim)
     flat = conditional.reshape(n_groups, p, k, out_dim * out_dim)[groups.index]
     per_frame = weights[:, None, None, :] if weights.ndim == 2 else weights[:, :, None, :]
-    return (per_frame @ flat).reshape(len(groups.index), p, out_dim, out_dim)
+    return (per_frame @ flat).reshape(n_steps, p, out_dim, out_dim)
 
 
 def weighted_frame_covariances(

@@ -99,7 +99,9 @@ class OutputsMixin:
         covariance[:, : len(dims), : len(dims)] = rep.covariance[np.ix_(steps, dims, dims)]
         if len(dims) == 2:  # a flat ribbon has no height: give it a hair of thickness to stay a tube
             covariance[:, 2, 2] = 1e-8
-        mesh = flow_tube(self.task.position(rep.mean[steps]), covariance, ring=ring)
+        # the GMR covariances were factorised (reproduce refuses any that is not positive
+        # definite), so their position blocks are too: no second check per redraw
+        mesh = flow_tube(self.task.position(rep.mean[steps]), covariance, ring=ring, validate=False)
         self.stats["tubes"] += 1
         return mesh
 
