@@ -6,6 +6,7 @@ is asserted."""
 from __future__ import annotations
 
 import json
+import os
 import signal
 from collections import Counter
 from pathlib import Path
@@ -56,6 +57,8 @@ def test_workers_spread_the_tabs_over_processes_behind_one_port(tmp_path: Path) 
     try:
         tabs = [DraggingTab(served.port, frame) for frame in ("dust_1", "dust_2")]
         results = drag_together(tabs, seconds=1.5, rate=20.0, seed=2, settle=60.0)
+        cpus = {pid: thread_cpus(pid) for pid in children(served.process.pid, b"serve")}
+        fit_cpus = [thread_cpus(pid) for worker in cpus for pid in children(worker, b"spawn")]
     finally:
         for tab in tabs:
             tab.close()
@@ -75,6 +78,43 @@ def test_workers_spread_the_tabs_over_processes_behind_one_port(tmp_path: Path) 
         lines = [json.loads(line) for line in (folder / "events.jsonl").read_text().splitlines()]
         assert lines[-1]["kind"] == "footer"
         assert any(line.get("name") == "move_frame" for line in lines)
+    # With two CPUs or more, each worker's threads started by the server (viser's, the drawing
+    # thread, the recorders') run on a CPU of its own; its fit worker may use them all.
+    usable = sorted(os.sched_getaffinity(0))
+    assert len(cpus) == 2
+    if len(usable) >= 2:
+        own = []
+        for per_thread in cpus.values():  # most threads are pinned (not numpy's BLAS ones)
+            (cpu, count), = Counter(c for c in per_thread if len(c) == 1).most_common(1)
+            assert count > len(per_thread) // 2 and len(set(per_thread)) <= 2
+            own.append(min(cpu))
+        assert sorted(own) == usable[:2]
+        assert fit_cpus and all(frozenset(usable) in per_thread for per_thread in fit_cpus)
+
+
+def children(pid: int, marker: bytes) -> list[int]:
+    """The child processes of ``pid`` whose command line holds ``marker``."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            command = (stat.parent / "cmdline").read_bytes()
+        except (OSError, IndexError, ValueError):
+            continue
+        if parent == pid and marker in command:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def thread_cpus(pid: int) -> list[frozenset[int]]:
+    """The CPUs each thread of process ``pid`` may run on."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            out.append(frozenset(os.sched_getaffinity(int(task.name))))
+        except OSError:  # the thread ended meanwhile
+            continue
+    return out
 
 
 def test_serve_refuses_a_bad_worker_count(capsys) -> None:

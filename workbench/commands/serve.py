@@ -56,7 +56,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--workers", type=int, default=1, metavar="N",
         help="spread the tabs over N server processes behind the one port (default 1; use up to "
-        "the number of cores when many tabs are open at once)",
+        "the number of cores when many tabs are open at once; with at least N cores, each "
+        "worker runs on its own, as with --cpu)",
+    )
+    parser.add_argument(
+        "--cpu", type=int, default=None, metavar="K",
+        help="run this server on CPU K only (Linux; its fits may still use every CPU); what "
+        "--workers gives each worker",
     )
     parser.set_defaults(func=run)
 
@@ -114,8 +120,16 @@ def run(args: argparse.Namespace) -> int:
 
     if not 1 <= args.workers <= 64:
         raise ValueError(f"--workers must be between 1 and 64, got {args.workers}")
+    cpu = getattr(args, "cpu", None)
     if args.workers > 1:
+        if cpu is not None:
+            raise ValueError("--cpu is for one server process; --workers N puts each worker on "
+                             "its own CPU already (leave --cpu out)")
         return _run_workers(args)
+    if cpu is not None:
+        from workbench.server import affinity
+
+        affinity.pin(cpu)  # before any thread of the server starts: they all inherit it
 
     import viser
 

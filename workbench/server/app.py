@@ -18,7 +18,7 @@ from typing import Any
 import viser
 
 from workbench.model.exceptions import ConvergenceWarning
-from workbench.server import viser_speedups
+from workbench.server import affinity, viser_speedups
 from workbench.server.guard import ClientInputGuard
 from workbench.server.scene import CAMERA_FOV, camera_for
 from workbench.server.view import ClientView
@@ -42,16 +42,18 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def _ignore_sigint() -> None:
+def _ignore_sigint(cpus: frozenset[int] | None = None) -> None:
     """Fit-worker initializer: ignore SIGINT. Ctrl-C in a terminal signals the whole process
     group; the server shuts the worker down itself, so the worker must not die on its own
-    (printing a ``KeyboardInterrupt`` traceback).
+    (printing a ``KeyboardInterrupt`` traceback). ``cpus``: those of a server pinned to one CPU
+    before it was (:mod:`workbench.server.affinity`), so that a fit may use all of them.
 
     A fit that stops at ``max_iter`` is not told on the server's stderr either: the Model panel's
     readout of that fit says "not converged" to the user who asked for it.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     warnings.simplefilter("ignore", ConvergenceWarning)
+    affinity.restore(cpus)
 
 
 def quiet_closed_connection_warnings() -> None:
@@ -165,7 +167,7 @@ class WorkbenchApp:
                 # Its workers report each EM iteration back (the Model panel shows it).
                 self.fit_executor = ProgressProcessPool(
                     max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                    initializer=_ignore_sigint,
+                    initializer=_ignore_sigint, initargs=(affinity.unpinned(),),
                 )
                 # Start the worker (imports) before it is needed; submit spawns it right here.
                 self.fit_executor.submit(_warm_up)

@@ -7,7 +7,9 @@ new browser connection is read up to the end of its HTTP request head and handed
 to a worker -- a websocket (a tab's session) to the worker with the fewest open tabs, a plain
 HTTP request (the page's files, the same in every worker) to the next worker in turn. Bytes are
 then copied both ways until either side closes. Each worker records its own tabs into the same
-sessions folder (folder names are unique). Ctrl-C or SIGTERM stops the front and every worker;
+sessions folder (folder names are unique). With at least N usable CPUs, worker ``i`` runs on the
+``i``-th (``serve --cpu``, see :mod:`workbench.server.affinity`: a worker's redraws then start on
+warm caches). Ctrl-C or SIGTERM stops the front and every worker;
 the exit code is the first non-zero one of the workers, else 0.
 """
 
@@ -23,6 +25,8 @@ import sys
 import threading
 from collections.abc import Sequence
 from typing import IO
+
+from workbench.server.affinity import worker_cpus
 
 URL_LINE = re.compile(r"serving on http://127\.0\.0\.1:(\d+)")
 HEAD_LIMIT = 64 * 1024
@@ -149,8 +153,9 @@ def serve_workers(host: str, port: int, n_workers: int, serve_args: Sequence[str
     workers: list[Worker] = []
     codes: list[int] = []
     try:
-        for i in range(n_workers):
-            workers.append(Worker(i, serve_args))
+        for i, cpu in enumerate(worker_cpus(n_workers)):
+            pinned = [] if cpu is None else ["--cpu", str(cpu)]
+            workers.append(Worker(i, [*serve_args, *pinned]))
         asyncio.run(_serve(host, port, workers))
     finally:
         print("workbench: shutting down", flush=True)
