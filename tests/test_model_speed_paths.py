@@ -340,7 +340,7 @@ def test_a_model_keeps_its_local_precisions_only_while_its_covariances_stay_the_
     np.testing.assert_allclose(model.reproduce(t, task).covariance, first.covariance, rtol=1e-12)
 
 
-@pytest.mark.parametrize("frames", ["constant", "runs", "tracked"])
+@pytest.mark.parametrize("frames", ["constant", "runs", "tracked", "tracked, mixing time"])
 @pytest.mark.parametrize("per_frame_weights", [False, True], ids=["shared", "per-frame"])
 def test_weighted_frame_covariances_match_eq_9_step_by_step(frames, per_frame_weights):
     """Eq 9 for every step and frame, by its definition: ``sum_i w_i`` times the output block of
@@ -354,11 +354,14 @@ def test_weighted_frame_covariances_match_eq_9_step_by_step(frames, per_frame_we
     available = np.ones((T, N_FRAMES), dtype=bool)
     if frames == "runs":
         available[20:40, 2] = False
-    if frames == "tracked":
+    if frames.startswith("tracked"):
         A, b, available = tracked_frames(rng, T)
+    if frames == "tracked, mixing time":  # frames that also turn the time axis: the general path
+        A = A + 0.05 * rng.normal(size=A.shape)
     weights = rng.dirichlet(np.ones(K), size=(T, N_FRAMES) if per_frame_weights else T)
     groups = FrameGroups.from_frames(A, b, available)
     assert groups.n_groups == {"constant": 1, "runs": 3}.get(frames, groups.n_groups)
+    assert products._leaves_time_alone(groups.A) == (frames != "tracked, mixing time")
     got = products.weighted_frame_covariances(groups, covs, weights)
     masked = np.where(available[..., None, None], A, np.eye(DIM))
     for n in range(T):
@@ -369,3 +372,68 @@ def test_weighted_frame_covariances_match_eq_9_step_by_step(frames, per_frame_we
                 S = masked[n, j] @ covs[j, i] @ masked[n, j].T
                 expected += w[i] * (S[1:, 1:] - np.outer(S[1:, 0], S[0, 1:]) / S[0, 0])
             np.testing.assert_allclose(got[n, j], expected, rtol=1e-10, atol=1e-12)
+
+
+def _conditioner_fields(conditioner) -> list[np.ndarray]:
+    return [getattr(conditioner, name) for name in conditioner.__dataclass_fields__]
+
+
+def test_conditioning_a_long_stack_on_time_equals_the_factorised_way():
+    """A long stack conditioned on time takes the Schur complement the Cholesky factorisation
+    forms (no LAPACK call per matrix); every field equals the short stacks' factorised way."""
+    from workbench.model.conditioning import Conditioner, Split
+
+    rng = np.random.default_rng(8)
+    cov = _spd_stack(rng, 120, 5).reshape(20, 6, 5, 5)
+    mean = rng.normal(size=(20, 6, 5))
+    split = Split.of((0,), 5)
+    long = Conditioner.of(mean, cov, split, "component covariance (eq 2)")
+    pieces = [Conditioner.of(mean[u:u + 1, :3], cov[u:u + 1, :3], split, "x") for u in range(20)]
+    pieces += [Conditioner.of(mean[u:u + 1, 3:], cov[u:u + 1, 3:], split, "x") for u in range(20)]
+    for f, got in enumerate(_conditioner_fields(long)):
+        short = [_conditioner_fields(piece)[f] for piece in pieces]
+        expected = np.concatenate([np.concatenate([a, b], axis=1)
+                                   for a, b in zip(short[:20], short[20:], strict=True)])
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("broken", ["time variance", "output block"])
+def test_conditioning_a_long_stack_on_time_refuses_what_the_factorisation_refuses(broken):
+    from workbench.model.conditioning import Conditioner, Split
+
+    cov = _spd_stack(np.random.default_rng(9), 100, 5)
+    if broken == "time variance":
+        cov[17, 0, 0] = -1.0
+    elif broken == "output block":  # Sigma_00 > 0 but the complement of an output is not
+        cov[17] = np.diag([1.0, 1.0, -2.0, 1.0, 1.0])
+    with pytest.raises(CovarianceError, match="a component covariance .eq 2. is not positive definite"):
+        Conditioner.of(np.zeros((100, 5)), cov, Split.of((0,), 5), "component covariance (eq 2)")
+    with pytest.raises(CovarianceError, match="not positive definite"):  # the short way agrees
+        Conditioner.of(np.zeros((1, 5)), cov[17:18], Split.of((0,), 5), "x")
+
+
+def test_a_long_stack_with_a_nan_is_conditioned_as_lapack_does_it():
+    """A NaN is not a matter of regularisation: it goes through LAPACK's way (NaN fields, which
+    the reproduction then refuses as not finite), not as "not positive definite"."""
+    from workbench.model.conditioning import Conditioner, Split
+
+    cov = _spd_stack(np.random.default_rng(9), 100, 5)
+    cov[17, 2, 3] = cov[17, 3, 2] = np.nan
+    fields = _conditioner_fields(Conditioner.of(np.zeros((100, 5)), cov, Split.of((0,), 5), "x"))
+    assert np.isnan(fields[4][17]).any() and np.isfinite(np.delete(fields[4], 17, axis=0)).all()
+
+
+def test_rigid_frames_are_inverted_by_their_transpose_and_the_others_by_lapack():
+    """Rotations and reflections (a tracker's frames) are transposed, a scaled frame is
+    inverted, identity frames stay: each equals ``np.linalg.inv``."""
+    rng = np.random.default_rng(10)
+    q, _ = np.linalg.qr(rng.normal(size=(6, 4, 4)))
+    frames = np.broadcast_to(np.eye(5), (8, 5, 5)).copy()
+    frames[:6, 1:, 1:] = q  # rigid, time left alone
+    frames[3, 1:, 1:] *= np.array([1.0, -1.0, 1.0, 1.0])  # a reflection: rigid too
+    frames[6] = np.eye(5) + 0.2 * rng.normal(size=(5, 5))  # general
+    # frames[7] stays the identity
+    inverse = products._inverse_frames(frames[None])[0]
+    np.testing.assert_allclose(inverse, np.linalg.inv(frames), atol=1e-13)
+    np.testing.assert_array_equal(inverse[:6], np.swapaxes(frames[:6], -1, -2))
+    np.testing.assert_array_equal(inverse[7], np.eye(5))

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.model.batched import spd_logdets
+from workbench.model.batched import ENTRY_MAJOR_BATCH, cholesky_entries, spd_logdets
 from workbench.model.gaussian import LOG_2PI, CovarianceError, cholesky
 
 
@@ -69,6 +69,9 @@ class Conditioner:
     def of(cls, mean: np.ndarray, cov: np.ndarray, split: Split, what: str) -> Conditioner:
         order = split.order
         n_in = len(split.inputs)
+        long = cov.ndim > 2 and cov[..., 0, 0].size >= ENTRY_MAJOR_BATCH
+        if split.inputs == (0,) and long and np.all(np.isfinite(cov)):  # NaN: as LAPACK has it
+            return cls._on_time(mean, cov, what)
         if order == list(range(len(order))):  # inputs first already (e.g. time): no reordering
             chol = cholesky(cov, what)
             mean_in, mean_out = mean[..., :n_in], mean[..., n_in:]
@@ -82,6 +85,25 @@ class Conditioner:
             mean_in, mean_out, chol_in, chol[..., n_in:, :n_in], out @ np.swapaxes(out, -1, -2),
             logdet_in,
         )
+
+    @classmethod
+    def _on_time(cls, mean: np.ndarray, cov: np.ndarray, what: str) -> Conditioner:
+        """:meth:`of` for a long stack conditioned on coordinate 0 (time), without a LAPACK call
+        per matrix: the Cholesky factor's first column is ``Sigma_o0 / sqrt(Sigma_00)``, and
+        ``L_oo L_oo^T`` is the Schur complement ``Sigma_oo - L_o0 L_o0^T`` that the factorisation
+        forms (and checks positive definite) before factorising it. Here it is formed the same
+        way and checked by one entry-major factorisation of the whole stack (the same error)."""
+        variance = cov[..., 0, 0]
+        if not np.all(variance > 0.0):
+            raise CovarianceError(
+                f"a {what} is not positive definite; increase the regularisation `reg` "
+                "(e.g. to 1e-3) or check the data for repeated or degenerate points"
+            )
+        chol_in = np.sqrt(variance)[..., None, None]
+        gain = cov[..., 1:, :1] / chol_in
+        cond_cov = cov[..., 1:, 1:] - gain * np.swapaxes(gain, -1, -2)
+        cholesky_entries(np.ascontiguousarray(np.moveaxis(cond_cov, (-2, -1), (0, 1))), what)
+        return cls(mean[..., :1], mean[..., 1:], chol_in, gain, cond_cov, np.log(variance))
 
     def take(self, index: np.ndarray) -> Conditioner:
         """The Gaussians of ``index`` along the first axis (e.g. a group per time step)."""

@@ -137,13 +137,27 @@ def _extended_inverse(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return extended
 
 
+# A frame whose ``A^T A`` is the identity to this tolerance (entrywise) is inverted by its
+# transpose: ``A^-1 = (A^T A)^-1 A^T = A^T + O(tolerance)``.
+ORTHONORMAL_TOLERANCE = 1e-13
+
+
 def _inverse_frames(A: np.ndarray) -> np.ndarray:
     """``A^-1`` of frames ``(..., d, d)``; identity frames (a fixed base frame, and every hidden
-    frame, which is replaced by the identity) are not inverted."""
+    frame, which is replaced by the identity) are not inverted, rigid ones (rotations and
+    reflections: a tracker's poses) are transposed, the others inverted by LAPACK."""
     eye = np.eye(A.shape[-1])
     moving = ~(A == eye).all(axis=(-2, -1))
     inverse = np.broadcast_to(eye, A.shape).copy()
-    inverse[moving] = np.linalg.inv(A[moving])
+    frames = A[moving]
+    transposed = np.swapaxes(frames, -1, -2)
+    rigid = (np.abs(transposed @ frames - eye) <= ORTHONORMAL_TOLERANCE).all(axis=(-2, -1))
+    if rigid.all():
+        inverse[moving] = transposed
+    else:
+        inverse[moving] = np.where(rigid[:, None, None], transposed, 0.0)
+        general = np.flatnonzero(moving)[~rigid]
+        inverse.reshape(-1, *A.shape[-2:])[general] = np.linalg.inv(frames[~rigid])
     return inverse
 
 
@@ -442,6 +456,8 @@ def weighted_frame_covariances(
         return _weighted_group_covariances(groups, covariances, weights)
     steps = groups.A if n_groups == len(groups.index) else groups.A[groups.index]
     out = np.empty((len(steps), p, d - 1, d - 1))
+    if _leaves_time_alone(steps):
+        return _turned_conditionals(steps, covariances, weights, out)
     for j in range(p):
         w = weights if weights.ndim == 2 else np.ascontiguousarray(weights[:, j])
         A = steps[:, j]
@@ -453,4 +469,30 @@ def weighted_frame_covariances(
         time_variance = (spread * time_row[:, None, :]).sum(-1)  # (T, K), S_00
         cross = output_rows @ np.swapaxes(spread, 1, 2)  # (T, D, K), S_o0
         out[:, j] = linear - (cross * (w / time_variance)[:, None, :]) @ np.swapaxes(cross, 1, 2)
+    return out
+
+
+def _leaves_time_alone(A: np.ndarray) -> bool:
+    """Whether every frame ``A (..., d, d)`` maps time to itself (``A[0] = A[:, 0] = e_0``: the
+    frames of every task the workbench describes, unobserved ones being the identity)."""
+    e0 = np.eye(A.shape[-1])[0]
+    return bool(np.all(A[..., 0, :] == e0) and np.all(A[..., :, 0] == e0))
+
+
+def _turned_conditionals(
+    A: np.ndarray, covariances: np.ndarray, weights: np.ndarray, out: np.ndarray
+) -> np.ndarray:
+    """Eq 9 for frames ``A (T, P, d, d)`` that leave time alone, ``A = blockdiag(1, M)``: then
+    ``S_00 = Z_00``, ``S_o0 = M Z_o0`` and ``S_oo = M Z_oo M^T``, so the conditional is
+    ``M (Z_oo - Z_o0 Z_0o / Z_00) M^T``, the component's own conditional turned by ``M``, and the
+    weighted sum is ``M (sum_i w_i C_i) M^T``: one GEMM and two stacked ``D x D`` matmuls per frame."""
+    p, k, d, _ = covariances.shape
+    conditional = covariances[..., 1:, 1:] - (
+        covariances[..., 1:, :1] @ covariances[..., :1, 1:] / covariances[..., :1, :1]
+    )  # (P, K, D, D)
+    for j in range(p):
+        w = weights if weights.ndim == 2 else np.ascontiguousarray(weights[:, j])
+        mixed = (w @ conditional[j].reshape(k, (d - 1) ** 2)).reshape(-1, d - 1, d - 1)
+        turn = np.ascontiguousarray(A[:, j, 1:, 1:])
+        out[:, j] = turn @ mixed @ np.swapaxes(turn, -1, -2)
     return out

@@ -134,8 +134,8 @@ def _components(model: GMRProblem, inputs, task, split, groups, covariance):
     log_prior = np.log(np.maximum(model.priors, np.finfo(float).tiny))
     mean, cov = component_moments(groups, model.means, model.covariances, model.local_precision)  # eq 2
     conditioner = Conditioner.of(mean, cov, split, "component covariance (eq 2)")
-    if groups.n_groups > 1:  # one group (constant frames) broadcasts over the steps as it is
-        conditioner = conditioner.take(g)
+    if 1 < groups.n_groups < len(g):  # one group (constant frames) broadcasts over the steps
+        conditioner = conditioner.take(g)  # as it is, and one group per step is in step order
     x = inputs[:, None, :]
     phi, log_norm = log_normalize(log_prior + conditioner.log_marginal(x), axis=-1)
     out_mean, out_cov = mix(phi, conditioner.mean(x), conditioner.cond_cov, covariance)
