@@ -494,5 +494,8 @@ def _turned_conditionals(
         w = weights if weights.ndim == 2 else np.ascontiguousarray(weights[:, j])
         mixed = (w @ conditional[j].reshape(k, (d - 1) ** 2)).reshape(-1, d - 1, d - 1)
         turn = np.ascontiguousarray(A[:, j, 1:, 1:])
-        out[:, j] = turn @ mixed @ np.swapaxes(turn, -1, -2)
+        if np.all(turn == np.eye(d - 1)):  # a fixed base frame: nothing to turn
+            out[:, j] = mixed
+        else:
+            out[:, j] = turn @ mixed @ np.swapaxes(turn, -1, -2)
     return out
