@@ -2,8 +2,11 @@
 
 Conditioning goes through the Cholesky factor of the covariance with the input coordinates first:
 with ``L = chol(Sigma[in + out, in + out])`` the conditional covariance is ``L_oo L_oo^T``, positive
-definite by construction (no Schur complement ``Sigma_oo - Sigma_oi Sigma_ii^-1 Sigma_io`` that
-cancels when the output is almost a function of the input).
+definite by construction (no Schur complement ``Sigma_oo - Sigma_oi Sigma_ii^-1 Sigma_io`` used
+unchecked: it cancels when the output is almost a function of the input). A long stack conditioned
+on time alone forms that complement as the factorisation's first step does, ``Sigma_oo - L_o0
+L_o0^T``, and checks it positive definite in one entry-major factorisation of the whole stack
+(what LAPACK checks, without its per-matrix cost); the values agree to rounding.
 """
 
 from __future__ import annotations
