@@ -15,7 +15,7 @@ from test_model_speed_paths import N_FRAMES, tracked_demos
 
 from workbench.model import TPGMM, Demonstration, reference
 from workbench.model import chunks as chunks_module
-from workbench.model.data import _MAX_CONDITION
+from workbench.model.data import MAX_CONDITION
 from workbench.model.evidence import frame_marginals, weighted_frame_statistics
 from workbench.model.products import FrameGroups
 from workbench.model.tpgmm import TrainingSet
@@ -93,7 +93,7 @@ def _frames_with(bad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 )
 def test_an_ill_conditioned_frame_is_reported_at_its_step(bad):
     data, A, b = _frames_with(bad)
-    assert not np.linalg.cond(bad) <= _MAX_CONDITION  # the independent check
+    assert not np.linalg.cond(bad) <= MAX_CONDITION  # the independent check
     with pytest.raises(ValueError, match="singular .* at step 4, frame 1"):
         Demonstration(data, A, b)
     available = np.ones((6, 2), dtype=bool)
@@ -109,7 +109,7 @@ def test_a_well_conditioned_frame_of_any_scale_is_accepted(scale):
         q1, _ = np.linalg.qr(rng.normal(size=(3, 3)))
         q2, _ = np.linalg.qr(rng.normal(size=(3, 3)))
         frame = scale * q1 @ np.diag([1.0, condition**0.5, condition]) @ q2
-        assert np.linalg.cond(frame) <= _MAX_CONDITION
+        assert np.linalg.cond(frame) <= MAX_CONDITION
         data, A, b = _frames_with(frame)
         Demonstration(data, A, b)
 

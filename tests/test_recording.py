@@ -523,3 +523,21 @@ def test_the_server_records_with_the_logging_waiting_for_the_redraws(dataset, tm
         assert recording.recorder_for(recorded.folder)._wait_turn is serve._between_redraws
     finally:
         recorded.close()
+
+
+def test_a_wait_turn_that_fails_is_dropped_and_the_recording_goes_on(dataset, tmp_path, caplog):
+    session = Session(dataset=dataset)
+    calls = []
+
+    def broken() -> None:
+        calls.append(1)
+        raise RuntimeError("no scheduler")
+
+    folder = recording.record(session, tmp_path, wait_turn=broken)
+    for k in range(3):
+        session.set_time(0.5 + 0.1 * k)
+        recording.wait_recording(folder)
+    recording.stop_recording(folder)
+    assert calls == [1] and "wait_turn failed" in caplog.text
+    seq, _, _ = rows(folder / "session.rrd", "/events", "TextLog:text")
+    assert list(seq) == [-1, *(e.seq for e in session.events)]

@@ -14,7 +14,6 @@ import numpy as np
 
 MAX_CONDITION = 1e12
 """A frame whose ``A`` has a condition number above this is treated as singular."""
-_MAX_CONDITION = MAX_CONDITION
 
 
 def _broadcast_frames(
@@ -107,7 +106,7 @@ def constant_runs(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _check_invertible(A: np.ndarray, available: np.ndarray, what: str) -> None:
     """Raise if an observed frame's ``A`` has a condition number (``np.linalg.cond``) above
-    ``_MAX_CONDITION``; checks the first step of each run of equal frames only, for speed."""
+    ``MAX_CONDITION``; checks the first step of each run of equal frames only, for speed."""
     T, P, d, _ = A.shape
     if broadcast_over_steps(A):  # one set of frames at every step: each frame once
         seen = available.any(axis=0)
@@ -118,12 +117,12 @@ def _check_invertible(A: np.ndarray, available: np.ndarray, what: str) -> None:
         first, _ = constant_runs(keys)
         frames = keys[first].reshape(-1, P, d, d)
         steps = np.broadcast_to(first[:, None], (len(first), P))
-    candidate = _condition_bound(frames) > _MAX_CONDITION
+    candidate = _condition_bound(frames) > MAX_CONDITION
     if not candidate.any():
         return
     cond = np.full(candidate.shape, 1.0)
     cond[candidate] = np.linalg.cond(frames[candidate])
-    bad = ~np.isfinite(cond) | (cond > _MAX_CONDITION)
+    bad = ~np.isfinite(cond) | (cond > MAX_CONDITION)
     if bad.any():
         run, j = np.argwhere(bad)[0]
         n = int(steps[run, j])

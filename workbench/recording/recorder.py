@@ -248,7 +248,11 @@ class Recorder:
                 self._log_batch([_SETTLE])
                 continue
             if self._wait_turn is not None and batch[0] is not None:
-                self._wait_turn()
+                try:
+                    self._wait_turn()
+                except Exception:  # a broken wait must not stop the recording: log at once
+                    log.exception("recording: wait_turn failed; logging without waiting")
+                    self._wait_turn = None
             while True:  # drain what is waiting, then flush once per batch
                 try:
                     batch.append(self._queue.get_nowait())
