@@ -13,7 +13,7 @@ from _problems import random_frames, random_model, stacked
 
 from workbench.cli import main
 from workbench.commands import model as model_command
-from workbench.model import TPGMM, Demonstration, TaskParameters, products, reference
+from workbench.model import TPGMM, Demonstration, TaskParameters, frame_covariances, products, reference
 from workbench.model import chunks as chunks_module
 from workbench.model.batched import (
     cholesky_entries,
@@ -361,8 +361,8 @@ def test_weighted_frame_covariances_match_eq_9_step_by_step(frames, per_frame_we
     weights = rng.dirichlet(np.ones(K), size=(T, N_FRAMES) if per_frame_weights else T)
     groups = FrameGroups.from_frames(A, b, available)
     assert groups.n_groups == {"constant": 1, "runs": 3}.get(frames, groups.n_groups)
-    assert products._leaves_time_alone(groups.A) == (frames != "tracked, mixing time")
-    got = products.weighted_frame_covariances(groups, covs, weights)
+    assert frame_covariances._leaves_time_alone(groups.A) == (frames != "tracked, mixing time")
+    got = frame_covariances.weighted_frame_covariances(groups, covs, weights)
     masked = np.where(available[..., None, None], A, np.eye(DIM))
     for n in range(T):
         for j in range(N_FRAMES):

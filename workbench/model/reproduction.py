@@ -10,13 +10,9 @@ import numpy as np
 from workbench.model.batched import spd_logdets_of
 from workbench.model.conditioning import Conditioner, Split, gmr_logdet, mix
 from workbench.model.data import TaskParameters
+from workbench.model.frame_covariances import transformed_covariances, weighted_frame_covariances
 from workbench.model.gaussian import log_normalize, product_of_gaussians, spd_logdet, spd_solve_identity
-from workbench.model.products import (
-    FrameGroups,
-    component_moments,
-    transformed_covariances,
-    weighted_frame_covariances,
-)
+from workbench.model.products import FrameGroups, component_moments
 
 FUSIONS = ("components", "frames")
 COVARIANCES = ("paper", "moment")
