@@ -124,7 +124,8 @@ def _cholesky_2x2(plane: np.ndarray) -> np.ndarray:
     """Lower Cholesky factors ``(T, 2, 2)`` of symmetric positive definite ``(T, 2, 2)`` matrices
     (the average of ``plane`` and its transpose), in closed form: ``l00 = sqrt(p00)``,
     ``l10 = p10 / l00``, ``l11 = sqrt(p11 - l10^2)``. The planes are projections of covariances
-    that :func:`_check_inputs` found positive definite, so the roots are of positive numbers."""
+    that are positive definite (checked by :func:`_check_inputs`, or factorised by the caller with
+    ``validate=False``), so the roots are of positive numbers."""
     p00, p11 = plane[:, 0, 0], plane[:, 1, 1]
     p10 = 0.5 * (plane[:, 1, 0] + plane[:, 0, 1])
     factor = np.zeros_like(plane)

@@ -120,16 +120,15 @@ def run(args: argparse.Namespace) -> int:
 
     if not 1 <= args.workers <= 64:
         raise ValueError(f"--workers must be between 1 and 64, got {args.workers}")
-    cpu = getattr(args, "cpu", None)
     if args.workers > 1:
-        if cpu is not None:
+        if args.cpu is not None:
             raise ValueError("--cpu is for one server process; --workers N puts each worker on "
                              "its own CPU already (leave --cpu out)")
         return _run_workers(args)
-    if cpu is not None:
+    if args.cpu is not None:
         from workbench.server import affinity
 
-        affinity.pin(cpu)  # before any thread of the server starts: they all inherit it
+        affinity.pin(args.cpu)  # before any thread of the server starts: they all inherit it
 
     import viser
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.model.gaussian import CovarianceError
+from workbench.model.gaussian import CovarianceError, not_positive_definite
 
 
 def cholesky_entries(matrix: np.ndarray, what: str = "summed precision") -> np.ndarray:
@@ -45,10 +45,7 @@ def cholesky_entries(matrix: np.ndarray, what: str = "summed precision") -> np.n
                 np.multiply(row, inverse_pivot, out=factor[i, j])
     diagonal = np.diagonal(factor, axis1=0, axis2=1)
     if not np.all((diagonal > 0.0) & (diagonal < np.inf)):
-        raise CovarianceError(
-            f"a {what} is not positive definite; increase the regularisation `reg` "
-            "(e.g. to 1e-3) or check the data for repeated or degenerate points"
-        )
+        raise not_positive_definite(what)
     return factor
 
 

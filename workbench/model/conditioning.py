@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.model.batched import ENTRY_MAJOR_BATCH, cholesky_entries, spd_logdets
-from workbench.model.gaussian import LOG_2PI, CovarianceError, cholesky
+from workbench.model.gaussian import LOG_2PI, CovarianceError, cholesky, not_positive_definite
 
 
 @dataclass(frozen=True)
@@ -98,10 +98,7 @@ class Conditioner:
         way and checked by one entry-major factorisation of the whole stack (the same error)."""
         variance = cov[..., 0, 0]
         if not np.all(variance > 0.0):
-            raise CovarianceError(
-                f"a {what} is not positive definite; increase the regularisation `reg` "
-                "(e.g. to 1e-3) or check the data for repeated or degenerate points"
-            )
+            raise not_positive_definite(what)
         chol_in = np.sqrt(variance)[..., None, None]
         gain = cov[..., 1:, :1] / chol_in
         cond_cov = cov[..., 1:, 1:] - gain * np.swapaxes(gain, -1, -2)

@@ -42,9 +42,7 @@ def _weighted_group_covariances(
     """``weighted_frame_covariances`` for long runs of equal frames: the conditional covariances
     once per group, gathered to the steps and weighted."""
     frame_cov = transformed_covariances(groups, covariances)  # (U, P, K, d, d)
-    conditional = frame_cov[..., 1:, 1:] - (
-        frame_cov[..., 1:, :1] @ frame_cov[..., :1, 1:] / frame_cov[..., :1, :1]
-    )
+    conditional = _given_time(frame_cov)
     n_groups, p, k, out_dim, _ = conditional.shape
     n_steps = len(groups.index)
     if n_groups == 1:  # constant frames: one GEMM of the weights by the group's covariances
@@ -99,6 +97,12 @@ def weighted_frame_covariances(
     return out
 
 
+def _given_time(cov: np.ndarray) -> np.ndarray:
+    """The output block of covariances ``(..., d, d)`` given coordinate 0 (time):
+    ``S_oo - S_o0 S_0o / S_00``, ``(..., d - 1, d - 1)``."""
+    return cov[..., 1:, 1:] - cov[..., 1:, :1] @ cov[..., :1, 1:] / cov[..., :1, :1]
+
+
 def _leaves_time_alone(A: np.ndarray) -> bool:
     """Whether every frame ``A (..., d, d)`` maps time to itself (``A[0] = A[:, 0] = e_0``: the
     frames of every task the workbench describes, unobserved ones being the identity)."""
@@ -114,9 +118,7 @@ def _turned_conditionals(
     ``M (Z_oo - Z_o0 Z_0o / Z_00) M^T``, the component's own conditional turned by ``M``, and the
     weighted sum is ``M (sum_i w_i C_i) M^T``: one GEMM and two stacked ``D x D`` matmuls per frame."""
     p, k, d, _ = covariances.shape
-    conditional = covariances[..., 1:, 1:] - (
-        covariances[..., 1:, :1] @ covariances[..., :1, 1:] / covariances[..., :1, :1]
-    )  # (P, K, D, D)
+    conditional = _given_time(covariances)  # (P, K, D, D)
     for j in range(p):
         w = weights if weights.ndim == 2 else np.ascontiguousarray(weights[:, j])
         mixed = (w @ conditional[j].reshape(k, (d - 1) ** 2)).reshape(-1, d - 1, d - 1)

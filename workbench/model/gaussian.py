@@ -17,15 +17,20 @@ class CovarianceError(ValueError):
     """A covariance that should be positive definite is not (raise ``reg`` to fix it)."""
 
 
+def not_positive_definite(what: str) -> CovarianceError:
+    """The error for a ``what`` that is not positive definite, saying how to fix it."""
+    return CovarianceError(
+        f"a {what} is not positive definite; increase the regularisation `reg` "
+        "(e.g. to 1e-3) or check the data for repeated or degenerate points"
+    )
+
+
 def cholesky(cov: np.ndarray, what: str = "covariance") -> np.ndarray:
     """Lower Cholesky factors of a stack of SPD matrices ``(..., d, d)``, with a clear error."""
     try:
         return np.linalg.cholesky(cov)
     except np.linalg.LinAlgError as error:
-        raise CovarianceError(
-            f"a {what} is not positive definite; increase the regularisation `reg` "
-            "(e.g. to 1e-3) or check the data for repeated or degenerate points"
-        ) from error
+        raise not_positive_definite(what) from error
 
 
 def cholesky_logdet(chol: np.ndarray) -> np.ndarray:

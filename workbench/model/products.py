@@ -150,14 +150,11 @@ def _inverse_frames(A: np.ndarray) -> np.ndarray:
     moving = ~(A == eye).all(axis=(-2, -1))
     inverse = np.broadcast_to(eye, A.shape).copy()
     frames = A[moving]
-    transposed = np.swapaxes(frames, -1, -2)
-    rigid = (np.abs(transposed @ frames - eye) <= ORTHONORMAL_TOLERANCE).all(axis=(-2, -1))
-    if rigid.all():
-        inverse[moving] = transposed
-    else:
-        inverse[moving] = np.where(rigid[:, None, None], transposed, 0.0)
-        general = np.flatnonzero(moving)[~rigid]
-        inverse.reshape(-1, *A.shape[-2:])[general] = np.linalg.inv(frames[~rigid])
+    inverted = np.swapaxes(frames, -1, -2).copy()
+    rigid = (np.abs(inverted @ frames - eye) <= ORTHONORMAL_TOLERANCE).all(axis=(-2, -1))
+    if not rigid.all():
+        inverted[~rigid] = np.linalg.inv(frames[~rigid])
+    inverse[moving] = inverted
     return inverse
 
 
