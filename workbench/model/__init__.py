@@ -1,5 +1,6 @@
 """Numerical core: TP-GMM with partially observable frames, GMR, importance. numpy/scipy only."""
 
+from workbench.model.crossval import CrossValidation, cross_validate
 from workbench.model.data import Demonstration, TaskParameters
 from workbench.model.exceptions import ConvergenceWarning, DeadComponentWarning, ExtrapolationWarning
 from workbench.model.reproduction import Reproduction
@@ -9,11 +10,13 @@ from workbench.model.tpgmm import TPGMM
 __all__ = [
     "TPGMM",
     "ConvergenceWarning",
+    "CrossValidation",
     "DeadComponentWarning",
     "ExtrapolationWarning",
     "Demonstration",
     "ModelSelection",
     "Reproduction",
     "TaskParameters",
+    "cross_validate",
     "select_n_components",
 ]
