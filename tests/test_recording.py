@@ -445,13 +445,22 @@ def test_a_drag_logs_every_event_and_its_full_outputs_when_it_stops(dataset, tmp
     for i in range(30):
         session.move_frame("dust_1", x=0.45 + 0.005 * i, y=0.2)
     last = session.events[-1].seq
+    # No more events: the background logger settles the drag's full outputs on its own. The
+    # test notes when (reading session.rrd while it is written would race the writer), then
+    # reads the file only once the recording is closed.
+    logger, settled = recorder.logger, threading.Event()
+    settle = logger.settle
+
+    def settle_and_note() -> None:
+        settle()
+        if not logger.pending:
+            settled.set()
+
+    logger.settle = settle_and_note
+    assert settled.wait(60), "the drag's end never got its full outputs"
+    recording.stop_recording(folder)
+    assert recording.read_events(folder).footer["n_events"] == 30
     rrd = folder / "session.rrd"
-    # no more events: the background logger writes the drag's full outputs on its own
-    deadline = time.monotonic() + 60
-    while last not in set(rows(rrd, "/world/tube", "Ellipsoids3D:centers")[0]):
-        assert time.monotonic() < deadline, "the drag's end never got its full outputs"
-        time.sleep(0.2)
-    recorder.wait()
     seq, _, _ = rows(rrd, "/events", "TextLog:text")
     assert list(seq) == [-1] + list(range(30))
     tube_seqs = sorted(set(rows(rrd, "/world/tube", "Ellipsoids3D:centers")[0]))
@@ -460,8 +469,6 @@ def test_a_drag_logs_every_event_and_its_full_outputs_when_it_stops(dataset, tmp
     broom = rows(rrd, "/world/broom", "Transform3D:translation")
     np.testing.assert_allclose(np.array(broom[2])[broom[0] == last][:, 0], rep.mean[:, :3],
                                atol=1e-6)
-    recording.stop_recording(folder)
-    assert recording.read_events(folder).footer["n_events"] == 30
 
 
 def test_a_task_without_a_table_draws_its_workspace_and_2d_outputs(tmp_path):

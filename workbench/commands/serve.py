@@ -47,7 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--max-sessions-size", metavar="SIZE", default=None,
-        help="as each new session starts, remove the oldest sessions beyond SIZE in all (2GB)",
+        help="as each new session starts, remove the oldest sessions beyond SIZE in all (e.g. 2GB; "
+        f"default: none on 127.0.0.1, {PUBLIC_MAX_SESSIONS_SIZE} on any other --host, where any "
+        "client could otherwise fill the disk)",
     )
     parser.add_argument(
         "-k", "--n-components", type=int, default=None,
@@ -67,6 +69,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+PUBLIC_MAX_SESSIONS_SIZE = "2GB"
+"""The sessions' size limit on a non-loopback ``--host``, unless ``--max-sessions-size`` says."""
 RECORDING_WAIT = 0.25
 """Seconds a recording's rerun logging waits at most for the views to finish their redraws."""
 
@@ -120,6 +124,13 @@ def run(args: argparse.Namespace) -> int:
 
     if not 1 <= args.workers <= 64:
         raise ValueError(f"--workers must be between 1 and 64, got {args.workers}")
+    from workbench.server.binding import check_bindable
+
+    check_bindable(args.host, args.port)
+    if os.environ.get("WORKBENCH_EXIT_WITH_PARENT") == "1":  # a --workers child
+        from workbench.lifeline import exit_with_parent
+
+        exit_with_parent()
     if args.workers > 1:
         if args.cpu is not None:
             raise ValueError("--cpu is for one server process; --workers N puts each worker on "
@@ -145,11 +156,7 @@ def run(args: argparse.Namespace) -> int:
 
     task = make_session().task
 
-    max_size = None
-    if args.max_sessions_size is not None:
-        from workbench.recording.retention import parse_size
-
-        max_size = parse_size(args.max_sessions_size)
+    max_size = _max_sessions_size(args)
     hook = None if args.no_record else recording_hook(args.sessions_dir, max_size)
     if not is_loopback(args.host):
         print(
@@ -190,6 +197,26 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _max_sessions_size(args: argparse.Namespace) -> int | None:
+    """``--max-sessions-size`` in bytes; on a non-loopback host, where any client can open
+    sessions, :data:`PUBLIC_MAX_SESSIONS_SIZE` unless it was given."""
+    from workbench.recording.retention import parse_size
+
+    size = _max_sessions_text(args)
+    return None if size is None else parse_size(size)
+
+
+def _max_sessions_text(args: argparse.Namespace) -> str | None:
+    from workbench.server import is_loopback
+
+    size = args.max_sessions_size
+    if size is None and not args.no_record and not is_loopback(args.host):
+        size = PUBLIC_MAX_SESSIONS_SIZE
+        print(f"workbench serve: keeping at most {size} of sessions (any client can open one); "
+              "set --max-sessions-size to change it", file=sys.stderr)
+    return size
+
+
 def _run_workers(args: argparse.Namespace) -> int:
     """``--workers N``: N ordinary servers behind a forwarding front (workbench.server.workers)."""
     from workbench.server import is_loopback
@@ -202,6 +229,9 @@ def _run_workers(args: argparse.Namespace) -> int:
         serve_args.append("--no-record")
     if args.n_components is not None:
         serve_args += ["-k", str(args.n_components)]
+    max_size = _max_sessions_text(args)  # each worker prunes the one shared folder
+    if max_size is not None:
+        serve_args += ["--max-sessions-size", max_size]
     if not is_loopback(args.host):
         print(
             f"workbench serve: warning: binding {args.host!r} makes the workbench reachable from "

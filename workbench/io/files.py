@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from zlib import error as zlib_error
 
 import numpy as np
 
@@ -18,6 +21,11 @@ FORMAT_VERSION = 1
 DATASET_FORMAT = "workbench-dataset"
 MODEL_FORMAT = "workbench-model"
 BUNDLED_NAME = "dust_sweep.npz"
+MAX_ARRAY_BYTES = 2**30
+"""The most an ``.npz`` may hold uncompressed in all (1 GiB): a 100k-point tracked set with four
+3D frames is about 60 MB; anything far larger is refused before it is read."""
+MAX_SIDECAR_BYTES = 16 * 2**20
+"""The largest ``.json`` sidecar read (16 MiB; the project's own are a few kB)."""
 
 
 def bundled_dataset_path() -> Path:
@@ -100,30 +108,100 @@ def _write_pair(path: Path, arrays: Mapping[str, np.ndarray], sidecar: Mapping) 
     sidecar_path(path).write_text(text + "\n", encoding="utf-8")
 
 
+def require_regular_file(path: str | Path, label: str) -> Path:
+    """``path`` if it names a regular file (links followed), else a ValueError that starts with
+    ``label`` (e.g. ``"dataset d.npz"``) and says what it is.
+
+    A FIFO would block the reader for ever and a device such as ``/dev/zero`` never ends, so
+    neither is opened.
+    """
+    path = Path(path)
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise ValueError(f"{label}: file not found") from None
+    except OSError as error:
+        raise ValueError(f"{label}: cannot be read ({error.strerror})") from None
+    if not stat.S_ISREG(mode):
+        kind = "a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a device"
+        raise ValueError(f"{label}: is {kind}, not a regular file; give a file")
+    return path
+
+
+def _check_npz_members(path: Path, what: str) -> None:
+    """Read each ``.npy`` header of the archive and refuse, before any array is loaded, object
+    arrays, arrays whose header disagrees with their stored size (a truncated or forged file) and
+    archives larger than :data:`MAX_ARRAY_BYTES` uncompressed."""
+    total = 0
+    with zipfile.ZipFile(path) as archive:
+        for info in archive.infolist():
+            name = info.filename.removesuffix(".npy")
+            with archive.open(info) as member:
+                try:
+                    version = np.lib.format.read_magic(member)
+                    read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                                   else np.lib.format.read_array_header_2_0)
+                    shape, _, dtype = read_header(member)
+                except (ValueError, EOFError, OSError) as error:
+                    raise ValueError(f"{what} {path}: array {name!r} is not a .npy array ({error})") from None
+                header = member.tell()
+            if dtype.hasobject:
+                raise ValueError(
+                    f"{what} {path}: array {name!r} is one of the object arrays (Python objects), "
+                    "which are never loaded (allow_pickle=False); store numbers and strings only"
+                )
+            size = math.prod(shape) * dtype.itemsize
+            if size != info.file_size - header:
+                raise ValueError(
+                    f"{what} {path}: array {name!r} is truncated or corrupt (its header says "
+                    f"{shape} {dtype}, {size} bytes; the file holds {info.file_size - header})"
+                )
+            total += size
+            if total > MAX_ARRAY_BYTES:
+                raise ValueError(
+                    f"{what} {path}: holds more than {MAX_ARRAY_BYTES // 2**20} MiB of arrays; "
+                    "this is not a workbench file, or split the set"
+                )
+
+
+def _load_arrays(path: Path, what: str) -> dict[str, np.ndarray]:
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{what} {path}: not an .npz file (an .npz is a zip archive of .npy arrays)")
+    try:
+        _check_npz_members(path, what)
+        with np.load(path, allow_pickle=False) as npz:
+            return {key: npz[key] for key in npz.files}
+    except (OSError, EOFError, zipfile.BadZipFile, zlib_error) as error:
+        raise ValueError(f"{what} {path}: not a readable .npz file ({error})") from None
+
+
+def read_json_file(path: Path, label: str) -> object:
+    """The JSON value in ``path``: a regular file of at most :data:`MAX_SIDECAR_BYTES`, nested at
+    most as deep as Python's JSON reader allows; otherwise a ValueError that starts with
+    ``label`` (e.g. ``"dataset d.npz: sidecar d.json"``)."""
+    require_regular_file(path, label)
+    with open(path, "rb") as handle:
+        raw = handle.read(MAX_SIDECAR_BYTES + 1)
+    if len(raw) > MAX_SIDECAR_BYTES:
+        raise ValueError(f"{label} is larger than {MAX_SIDECAR_BYTES // 2**20} MiB: not a sidecar")
+    try:
+        return json.loads(raw.decode("utf-8"))
+    except RecursionError:
+        raise ValueError(f"{label} is nested too deeply to be a sidecar") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{label} is not valid JSON ({error})") from None
+
+
 def _read_pair(path: Path, what: str, expected_format: str) -> tuple[dict[str, np.ndarray], dict]:
-    if not path.exists():
-        raise ValueError(f"{what} {path}: file not found")
+    require_regular_file(path, f"{what} {path}")
     side = sidecar_path(path)
     if not side.exists():
         raise ValueError(
             f"{what} {path}: its JSON sidecar {side.name} is missing; "
             "workbench files are .npz + .json pairs written by workbench.io"
         )
-    if not zipfile.is_zipfile(path):
-        raise ValueError(f"{what} {path}: not an .npz file (an .npz is a zip archive of .npy arrays)")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {key: npz[key] for key in npz.files}
-    except ValueError as error:
-        raise ValueError(
-            f"{what} {path}: holds object arrays, which are never loaded (allow_pickle=False): {error}"
-        ) from None
-    except (OSError, EOFError) as error:
-        raise ValueError(f"{what} {path}: not a readable .npz file ({error})") from None
-    try:
-        sidecar = json.loads(side.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ValueError(f"{what} {path}: sidecar {side.name} is not valid JSON ({error})") from None
+    arrays = _load_arrays(path, what)
+    sidecar = read_json_file(side, f"{what} {path}: sidecar {side.name}")
     if not isinstance(sidecar, dict):
         raise ValueError(f"{what} {path}: sidecar {side.name} must hold a JSON object")
     found = sidecar.get("format")

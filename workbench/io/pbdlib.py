@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.io.files import require_regular_file
 from workbench.model import Demonstration, TaskParameters
 
 # -- pbdlib-matlab -------------------------------------------------------------------------------
@@ -16,14 +17,18 @@ from workbench.model import Demonstration, TaskParameters
 
 def _loadmat(path: str | Path, variable: str, what: str) -> np.ndarray:
     from scipy.io import loadmat
+    from scipy.io.matlab import MatReadError
 
-    path = Path(path)
-    if not path.exists():
-        raise ValueError(f"{what} {path}: file not found")
+    path = require_regular_file(path, f"{what} {Path(path)}")
     try:
         content = loadmat(path, squeeze_me=True, struct_as_record=False)
-    except (OSError, ValueError, TypeError, NotImplementedError) as error:
-        raise ValueError(f"{what} {path}: not a readable MATLAB file ({error})") from None
+    except NotImplementedError:  # scipy's word for MATLAB's HDF5-based v7.3 format
+        raise ValueError(
+            f"{what} {path}: a MATLAB v7.3 file, which scipy cannot read; re-save it in MATLAB "
+            "with save(..., '-v7')"
+        ) from None
+    except (OSError, ValueError, TypeError, MatReadError) as error:
+        raise ValueError(f"{what} {path}: not a readable MATLAB file ({error or 'empty file'})") from None
     if variable not in content:
         found = sorted(k for k in content if not k.startswith("__"))
         raise ValueError(f"{what} {path}: no variable {variable!r} (found {found})")

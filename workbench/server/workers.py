@@ -29,6 +29,8 @@ from typing import IO
 from workbench.server.affinity import worker_cpus
 
 URL_LINE = re.compile(r"serving on http://127\.0\.0\.1:(\d+)")
+EXIT_WITH_PARENT = "WORKBENCH_EXIT_WITH_PARENT"
+"""Set for each worker: it ends when the front dies, even by ``kill -9`` (workbench.lifeline)."""
 HEAD_LIMIT = 64 * 1024
 """The longest HTTP request head forwarded (bytes); longer requests are dropped."""
 CHUNK = 256 * 1024
@@ -49,7 +51,8 @@ class Worker:
         self.process = subprocess.Popen(
             [sys.executable, "-m", "workbench", "serve", *serve_args, "--host", "127.0.0.1",
              "--port", "0"],
-            stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            stdout=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1", EXIT_WITH_PARENT: "1"},
             # Its own process group: a terminal's Ctrl-C reaches only the front, which then
             # stops each worker exactly once (a second SIGINT could interrupt its shutdown).
             start_new_session=True,

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 from multiprocessing.context import BaseContext
 from typing import Any
 
+from workbench.lifeline import exit_with_parent
+
 __all__ = ["FitJob", "FitProgress", "ProgressCallback", "ProgressProcessPool", "ProgressRelay", "submit_fit"]
 
 log = logging.getLogger(__name__)
@@ -255,6 +257,7 @@ _channel: tuple[Any, Any] | None = None
 def _start_worker(writer: Any, lock: Any, initializer: Callable[..., Any] | None, initargs: tuple) -> None:
     global _channel
     _channel = (writer, lock)
+    exit_with_parent()  # a server killed with -9 leaves no fit worker behind
     if initializer is not None:
         initializer(*initargs)
 

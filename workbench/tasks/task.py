@@ -32,6 +32,10 @@ GLYPHS = ("robot_base", "dust_pan", "dust_area", "frame")
 TOOLS = ("broom", "marker")
 """How the tool (the reproduced output) is drawn."""
 TWO_PI = 2.0 * math.pi
+MAX_STEPS = 100_000
+"""The most reproduction steps a task may ask for (a 100 Hz recording of over 16 minutes)."""
+MAX_COORDINATE = 1e6
+"""The largest magnitude of a workspace bound, a time, a height or a default pose coordinate."""
 
 
 def _invertible(shape: np.ndarray) -> bool:
@@ -168,6 +172,7 @@ class Task:
             raise ValueError(f"task: heading_dim {self.heading_dim} is not an output index")
         if self.tool not in TOOLS:
             raise ValueError(f"task: tool must be one of {TOOLS}, got {self.tool!r}")
+        self._check_sizes()
         (x0, x1), (y0, y1) = self.workspace
         t0, t1 = self.time_range
         if not (x0 < x1 and y0 < y1 and t0 < t1 and self.n_steps >= 2):
@@ -192,6 +197,24 @@ class Task:
             self, "default_poses", {n: tuple(map(float, p)) for n, p in self.default_poses.items()}
         )
         self._index.update({name: j for j, name in enumerate(names)})
+
+    def _check_sizes(self) -> None:
+        """Refuse a description no view could draw: non-finite or huge numbers, too many steps
+        (a hostile sidecar must end in one line, not in an allocation of gigabytes)."""
+        if not isinstance(self.n_steps, int | np.integer) or not 2 <= self.n_steps <= MAX_STEPS:
+            raise ValueError(
+                f"task: n_steps must be a whole number from 2 to {MAX_STEPS}, got {self.n_steps!r}"
+            )
+        numbers = {
+            "workspace": np.asarray(self.workspace, dtype=float),
+            "time_range": np.asarray(self.time_range, dtype=float),
+            "surface_height": np.asarray(self.surface_height, dtype=float),
+            **{f"default pose of {n!r}": np.asarray(p, dtype=float) for n, p in self.default_poses.items()},
+        }
+        for name, values in numbers.items():
+            if not np.all(np.abs(values) <= MAX_COORDINATE):  # False for NaN too
+                raise ValueError(f"task: {name} must be finite numbers of magnitude at most "
+                                 f"{MAX_COORDINATE:.0e}, got {values.tolist()}")
 
     # -- names and axes ------------------------------------------------------------------------
     @property
