@@ -7,7 +7,10 @@ Loading checks both and raises ``ValueError`` naming the file and what is wrong.
 
 Submodules: ``files`` the format constants, file paths and the low-level pair reading/writing
 and checks (``to_json``, ``write_sidecar``); ``datasets`` ``save_dataset``/``load_dataset``;
-``models`` ``save_model``/``load_model``; ``pbdlib`` the pbdlib-matlab ``.mat`` importers.
+``models`` ``save_model``/``load_model``; ``pbdlib`` the pbdlib-matlab ``.mat`` importers;
+``bag_import`` ``import_bags`` (ROS 1 / ROS 2 bags, read by ``bags`` and resolved through the
+transform tree by ``tf_tree``; imported on first use, as ``rosbags`` takes a while to load);
+``bag_writing`` writes transform streams as bags.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from workbench.tasks.demoset import DemoSet
 
 __all__ = [
     "DemoSet",
+    "import_bags",
     "FORMAT_VERSION",
     "bundled_dataset_path",
     "load_dataset",
@@ -32,3 +36,11 @@ __all__ = [
     "to_json",
     "write_sidecar",
 ]
+
+
+def __getattr__(name: str):
+    if name == "import_bags":
+        from workbench.io.bag_import import import_bags
+
+        return import_bags
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -24,8 +24,9 @@ class DemoSet:
     frame_names : (P,) sequence of str
     output_names, output_units : (d - 1,) sequences of str
         Names and units of the outputs (the columns after time).
-    poses : list of dict name -> (x, y, yaw), one per demonstration
-        Planar frame poses where the task has them (the dust task); empty dicts otherwise.
+    poses : list of dict name -> pose, one per demonstration
+        Frame poses where the set has them: planar ``(x, y, yaw)`` (the dust task) or 3D
+        ``(x, y, z, qw, qx, qy, qz)`` (imported bags); empty dicts otherwise.
     meta : dict
         JSON-serialisable information (how the set was made).
     task : Task or None
@@ -37,7 +38,7 @@ class DemoSet:
     frame_names: tuple[str, ...]
     output_names: tuple[str, ...]
     output_units: tuple[str, ...]
-    poses: list[dict[str, tuple[float, float, float]]] = field(default_factory=list)
+    poses: list[dict[str, tuple[float, ...]]] = field(default_factory=list)
     meta: dict = field(default_factory=dict)
     task: Task | None = None
 
@@ -76,9 +77,10 @@ class DemoSet:
             clean = {}
             for name, value in pose.items():
                 value = tuple(float(v) for v in value)
-                if len(value) != 3 or not np.all(np.isfinite(value)):
+                if len(value) not in (3, 7) or not np.all(np.isfinite(value)):
                     raise ValueError(
-                        f"demo set: pose of {name!r} in demonstration {m} must be 3 finite numbers"
+                        f"demo set: pose of {name!r} in demonstration {m} must be 3 finite numbers "
+                        "(x, y, yaw) or 7 (x, y, z, qw, qx, qy, qz)"
                     )
                 clean[name] = value
             poses.append(clean)
@@ -105,7 +107,7 @@ class DemoSet:
         return self.demos[0].dim
 
     def reference_yaws(self) -> dict[str, float]:
-        """Circular mean training yaw of each frame that has a pose in every demonstration.
+        """Circular mean training yaw of each frame that has a planar pose in every demonstration.
 
         The mean is taken on the circle of each frame's symmetry period ``p`` (the task's
         ``FrameSpec.symmetry_period``: pi for the dust areas, 2 pi otherwise):
@@ -119,7 +121,9 @@ class DemoSet:
             Radians, in ``(-p/2, p/2]``.
         """
         periods = {} if self.task is None else {f.name: f.symmetry_period for f in self.task.frames}
-        names = [name for name in self.frame_names if all(name in pose for pose in self.poses)]
+        names = [
+            name for name in self.frame_names if all(len(pose.get(name, ())) == 3 for pose in self.poses)
+        ]
         result = {}
         for name in names:
             period = float(periods.get(name, 2 * np.pi))
