@@ -1,5 +1,6 @@
 """Numerical core: TP-GMM with partially observable frames, GMR, importance. numpy/scipy only."""
 
+from workbench.model.control import Tracking, lqr_tracking
 from workbench.model.crossval import CrossValidation, cross_validate
 from workbench.model.data import Demonstration, TaskParameters
 from workbench.model.exceptions import ConvergenceWarning, DeadComponentWarning, ExtrapolationWarning
@@ -17,6 +18,8 @@ __all__ = [
     "ModelSelection",
     "Reproduction",
     "TaskParameters",
+    "Tracking",
     "cross_validate",
+    "lqr_tracking",
     "select_n_components",
 ]
