@@ -1,4 +1,4 @@
-"""Command line: ``workbench serve | fit | reproduce | execute | replay | sessions | demos``.
+"""Command line: ``workbench serve | fit | reproduce | select | execute | replay | sessions | demos``.
 
 Each sub-command lives in ``workbench/commands/<group>.py`` with ``register(subparsers)``, which adds
 its parsers and sets ``func`` (called with the parsed ``argparse.Namespace``, returns an exit code).
@@ -15,6 +15,7 @@ from workbench import __version__
 
 def build_parser() -> argparse.ArgumentParser:
     from workbench.commands import execute, model, recording, serve
+    from workbench.commands import select as select_command
 
     parser = argparse.ArgumentParser(
         prog="workbench",
@@ -24,6 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     serve.register(subparsers)
     model.register(subparsers)
+    select_command.register(subparsers)
     execute.register(subparsers)
     recording.register(subparsers)
     return parser

@@ -1,0 +1,124 @@
+"""Executors for model-selection sweeps: ``local``, ``processes[:N]`` or ``dask://HOST:PORT``.
+
+Dask is optional (``pip install -e ".[cluster]"``) and imported only for a ``dask://`` address.
+The model layer (:func:`workbench.model.cross_validate`) takes the executor this module opens;
+how the demonstrations reach it once is in :mod:`workbench.model.channels`.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import Executor, ProcessPoolExecutor
+from typing import Any
+
+__all__ = ["BLAS_THREAD_VARIABLES", "SweepExecutor", "dask_address", "open_sweep_executor"]
+
+INSTALL = 'pip install -e ".[cluster]" (or pip install "distributed>=2024.1")'
+
+
+def _how_to_start(address: str) -> str:
+    host, _, port = address[len("tcp://"):].rpartition(":")
+    return (
+        f"start one with `dask scheduler --host {host} --port {port}` and its workers with "
+        f"`dask worker {address} --nworkers 2 --nthreads 1`"
+    )
+
+DEFAULT_TIMEOUT = 10.0
+"""Seconds to wait for a Dask scheduler to answer (and for its first worker)."""
+BLAS_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+"""Set to 1 for the worker processes of ``processes:N``, as dask's nanny does for its workers:
+N processes of one BLAS thread each share the cores instead of oversubscribing them."""
+
+
+class SweepExecutor:
+    """An executor opened from a spec, with its label; ``close()`` (or ``with``) releases it.
+
+    Attributes
+    ----------
+    executor : the ``concurrent.futures.Executor``, or None for ``local`` (in-process)
+    label : the spec as given, e.g. ``"processes:2"``, ``"dask://127.0.0.1:8786"``
+    """
+
+    def __init__(self, executor: Executor | None, label: str, closers: tuple = ()) -> None:
+        self.executor, self.label, self._closers = executor, label, closers
+
+    def close(self) -> None:
+        closers, self._closers = self._closers, ()
+        for close in closers:
+            close()
+
+    def __enter__(self) -> SweepExecutor:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def dask_address(spec: str) -> str:
+    """``"dask://HOST:PORT"`` as the scheduler address ``"tcp://HOST:PORT"``."""
+    rest = spec[len("dask://"):]
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"--executor {spec}: expected dask://HOST:PORT, e.g. dask://127.0.0.1:8786")
+    return f"tcp://{host}:{int(port)}"
+
+
+def open_sweep_executor(spec: str, timeout: float = DEFAULT_TIMEOUT) -> SweepExecutor:
+    """Open ``local``, ``processes`` / ``processes:N`` or ``dask://HOST:PORT``.
+
+    Raises ``ValueError`` saying what to do for a bad spec, a missing ``distributed``, an
+    unreachable scheduler or one without workers.
+    """
+    if spec == "local":
+        return SweepExecutor(None, spec)
+    if spec == "processes" or spec.startswith("processes:"):
+        return _process_pool(spec)
+    if spec.startswith("dask://"):
+        return _dask(spec, timeout)
+    raise ValueError(f"--executor {spec!r}: give local, processes[:N] or dask://HOST:PORT")
+
+
+def _process_pool(spec: str) -> SweepExecutor:
+    count = spec.partition(":")[2]
+    if count and not count.isdigit():
+        raise ValueError(f"--executor {spec}: N of processes:N must be a whole number, e.g. processes:2")
+    workers = int(count) if count else (os.cpu_count() or 1)
+    if not 1 <= workers <= 256:
+        raise ValueError(f"--executor {spec}: N must be between 1 and 256, got {workers}")
+    saved = {name: os.environ.get(name) for name in BLAS_THREAD_VARIABLES}
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")  # the workers (spawned later) inherit it; this process keeps its own
+
+    def restore() -> None:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    return SweepExecutor(pool, f"processes:{workers}", (pool.shutdown, restore))
+
+
+def _dask(spec: str, timeout: float) -> SweepExecutor:
+    address = dask_address(spec)
+    try:
+        import distributed
+    except ImportError:
+        raise ValueError(f"--executor {spec}: dask.distributed is not installed; {INSTALL}") from None
+    try:
+        client = distributed.Client(address, timeout=f"{float(timeout)}s")
+    except (OSError, TimeoutError) as error:
+        raise ValueError(
+            f"--executor {spec}: no Dask scheduler answers at {address} ({error}); {_how_to_start(address)}"
+        ) from None
+    try:
+        client.wait_for_workers(1, timeout=float(timeout))
+    except (OSError, TimeoutError):
+        client.close()
+        raise ValueError(
+            f"--executor {spec}: the scheduler at {address} has no workers; start them with "
+            f"`dask worker {address} --nworkers 2 --nthreads 1`"
+        ) from None
+    return SweepExecutor(client.get_executor(), spec, (client.close,))
