@@ -201,3 +201,19 @@ def test_demoset_poses_are_planar_or_3d():
         else:
             with pytest.raises(ValueError, match=r"must be 3 finite numbers \(x, y, yaw\) or 7"):
                 DemoSet([demo], ("f",), ("x", "y", "z"), ("m",) * 3, poses=[{"f": pose}])
+
+
+def test_a_world_frame_below_the_root_is_walked_backwards(bags, recordings):
+    """With the camera as the world, the tool goes camera -> world (inverted) -> base -> tool."""
+    ds = import_bags(bags["ros2-mcap"][:1], tool="tool", frames=("cup", "box"), world="camera")
+    rec, demo = recordings[0], ds.demos[0]
+    inverse = pp.CAMERA_ROTATION.inv()
+    expected = inverse.apply(rec.tool_positions - pp.CAMERA_POSITION)
+    np.testing.assert_allclose(demo.data[:, 1:], expected, atol=1e-9)
+    position, rotation = rec.scene.pose("cup")
+    seen = demo.available[:, 0]
+    n = int(seen.sum())
+    expected = np.broadcast_to(inverse.apply(position - pp.CAMERA_POSITION), (n, 3))
+    np.testing.assert_allclose(demo.b[seen, 0, 1:], expected, atol=1e-9)
+    expected = np.broadcast_to((inverse * rotation).as_matrix(), (n, 3, 3))
+    np.testing.assert_allclose(demo.A[seen, 0, 1:, 1:], expected, atol=1e-9)

@@ -119,7 +119,9 @@ def test_a_bag_without_transforms(tmp_path):
 
 
 def test_a_step_with_no_observed_frame_asks_for_a_fixed_frame(bag):
-    with pytest.raises(ValueError, match="has no observed frame .* add a frame that is always observed"):
+    message = r"pick_place_00: none of the frames cup is observed at \d+ steps "
+    message += r"\(the first at t = 1\.\d\d s\); add a frame that is always observed"
+    with pytest.raises(ValueError, match=message):
         import_bags([bag], tool="tool", frames=("cup",))
 
 

@@ -1,4 +1,5 @@
-"""Command line: ``workbench serve | fit | reproduce | select | execute | replay | sessions | demos``.
+"""Command line: ``workbench serve | fit | reproduce | select | execute | replay | sessions | demos``,
+``workbench import``.
 
 Each sub-command lives in ``workbench/commands/<group>.py`` with ``register(subparsers)``, which adds
 its parsers and sets ``func`` (called with the parsed ``argparse.Namespace``, returns an exit code).
@@ -14,7 +15,7 @@ from workbench import __version__
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from workbench.commands import execute, model, recording, serve
+    from workbench.commands import execute, importing, model, recording, serve
     from workbench.commands import select as select_command
 
     parser = argparse.ArgumentParser(
@@ -28,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     select_command.register(subparsers)
     execute.register(subparsers)
     recording.register(subparsers)
+    importing.register(subparsers)
     return parser
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench import __version__
+from workbench.commands import importing
 
 REPRODUCTION_FORMAT = "workbench-reproduction"
 MIN_STEPS = 2
@@ -22,11 +23,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``demos``, ``fit`` and ``reproduce``."""
     demos = subparsers.add_parser(
         "demos",
-        help="generate (or show) a dust-sweeping demonstration set",
-        description="Generate seeded dust-sweeping demonstrations, or summarise a saved set. "
+        help="generate (or show) a dust-sweeping demonstration set, or record the 3D example's bags",
+        description="Generate seeded dust-sweeping demonstrations, or summarise a saved set; "
+        "--task pick-place-3d records seeded 3D pick-and-place demonstrations as ROS bags. "
         "`workbench demos --out static/dust_sweep.npz --seed 0 --n 6` regenerates the bundled set.",
     )
-    demos.add_argument("--out", type=Path, help="write the set here (.npz, with a .json sidecar)")
+    demos.add_argument(
+        "-o", "--out", type=Path, help="write the set here (.npz + .json; pick-place-3d: a folder of bags)"
+    )
     demos.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     demos.add_argument("--n", type=int, default=6, help="number of demonstrations (default 6)")
     demos.add_argument(
@@ -41,6 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "replaces the default occlusions",
     )
     demos.add_argument("--show", type=Path, metavar="DATASET", help="summarise a saved set instead")
+    importing.add_demo_arguments(demos)
     demos.set_defaults(func=run_demos)
 
     fit = subparsers.add_parser(
@@ -223,15 +228,16 @@ def _print_demoset(demoset, source: str) -> None:
     n_occluded = 0
     for m, (pose, windows) in enumerate(zip(demoset.poses, hidden, strict=True)):
         poses = "  ".join(
-            f"{name} ({x:.3f}, {y:.3f}, {np.degrees(yaw):.0f} deg)"
-            for name, (x, y, yaw) in pose.items()
+            f"{name} ({p[0]:.3f}, {p[1]:.3f}, {np.degrees(p[2]):.0f} deg)" if len(p) == 3
+            else f"{name} ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f})"
+            for name, p in pose.items()
             if name != "robot"
         )
         occl = "; ".join(
             f"{name} hidden {a:.2f}-{b:.2f} s" for name, spans in windows.items() for a, b in spans
         )
         n_occluded += bool(windows)
-        print(f"  demo {m}: {poses or '(no planar poses)'}" + (f"  | {occl}" if occl else ""))
+        print(f"  demo {m}: {poses or '(no poses)'}" + (f"  | {occl}" if occl else ""))
     print(f"  {n_occluded} of {demoset.n_demos} demonstrations have an occluded frame")
 
 
@@ -239,6 +245,8 @@ def run_demos(args: argparse.Namespace) -> int:
     from workbench import io
     from workbench.tasks import dust
 
+    if args.task != "dust":
+        return importing.run_pick_place_demos(args)
     if args.show is not None:
         if args.out is not None:
             raise ValueError("--show summarises a saved set and --out writes a new one; give one")

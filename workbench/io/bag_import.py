@@ -173,11 +173,12 @@ def _demonstration(
         if available[:, j].any():
             first = int(np.argmax(available[:, j]))
             poses[frame] = _pose7(p[first], rotation[first])
-    A, b = unobserved_frames(A, b, available)
-    data = np.column_stack([t - t[0], position])
-    try:
-        return Demonstration(data, A, b, available, name=f"{tree.source}"), poses
-    except ValueError as error:
+    empty = ~available.any(axis=1)
+    if empty.any():
+        first = float(t[np.argmax(empty)] - t[0])
         raise ValueError(
-            f"{error}; add a frame that is always observed (a fixed one such as the robot base) to the frames"
-        ) from None
+            f"{tree.source}: none of the frames {', '.join(frames)} is observed at {int(empty.sum())} steps "
+            f"(the first at t = {first:.2f} s); add a frame that is always observed (a fixed robot base)"
+        )
+    A, b = unobserved_frames(A, b, available)
+    return Demonstration(np.column_stack([t - t[0], position]), A, b, available, name=tree.source), poses

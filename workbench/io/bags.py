@@ -18,6 +18,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from workbench.io.files import require_regular_file
+
 TF_TOPIC = "/tf"
 TF_STATIC_TOPIC = "/tf_static"
 TF_MSGTYPE = "tf2_msgs/msg/TFMessage"
@@ -85,6 +87,10 @@ def read_transforms(path: str | Path) -> list[LinkSamples]:
     path = Path(path)
     if not path.exists():
         raise ValueError(f"bag {path}: no such file or folder")
+    if is_ros1_bag(path):
+        require_regular_file(path, f"bag {path}")  # a FIFO or a device would never end
+    elif not path.is_dir():
+        raise ValueError(f"bag {path}: a ROS 1 bag is a .bag file and a ROS 2 bag a folder; this is neither")
     try:
         rows = _read_rows(path)
     except BagContentError:
