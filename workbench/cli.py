@@ -1,5 +1,5 @@
-"""Command line: ``workbench serve | fit | reproduce | select | execute | replay | sessions | demos``,
-``workbench import``.
+"""Command line: ``workbench serve | fit | reproduce | select | execute | replay | sessions | demos
+| import``.
 
 Each sub-command lives in ``workbench/commands/<group>.py`` with ``register(subparsers)``, which adds
 its parsers and sets ``func`` (called with the parsed ``argparse.Namespace``, returns an exit code).
