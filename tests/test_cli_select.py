@@ -142,3 +142,11 @@ def test_without_distributed_dask_says_what_to_install():
     assert result.returncode == 2
     assert "dask.distributed is not installed" in result.stderr and '".[cluster]"' in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_serve_refuses_a_bad_executor_in_one_line(capsys):
+    code = main(["serve", "--port", "0", "--no-record", "--executor", "dask://nohost"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.strip() == (
+        "workbench serve: error: --executor dask://nohost: expected dask://HOST:PORT, e.g. dask://127.0.0.1:8786"
+    )

@@ -89,6 +89,7 @@ def cases(subset_path: str, taught_path: str = "", removed_path: str = "") -> li
         Case("set_novelty_gate", {"flag": True}, Expected(novelty_gate=True)),
         Case("set_confidence_threshold", {"log10_value": 9.5}, Expected(threshold=9.5)),
         Case("select_model_size", {"k_range": [5, 6]}, Expected()),
+        Case("cross_validate_model_size", {"k_range": [2, 3], "folds": 2}, Expected()),
         Case("load_demonstrations", {"path": subset_path}, Expected(dataset=subset_path)),
         Case("add_demonstration", {"samples": take()}, Expected(dataset=taught_path, same_path=False)),
         Case("remove_demonstration", {"index": 0}, Expected(dataset=removed_path, same_path=False)),

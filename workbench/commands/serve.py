@@ -66,6 +66,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="run this server on CPU K only (Linux; its fits may still use every CPU); what "
         "--workers gives each worker",
     )
+    parser.add_argument(
+        "--executor", default="local", metavar="SPEC",
+        help="where the Model panel's cross-validation runs its fits: local (the fit worker, "
+        "default), processes[:N] or dask://HOST:PORT (a Dask scheduler; needs the [cluster] extra)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -156,6 +161,10 @@ def run(args: argparse.Namespace) -> int:
 
     task = make_session().task
 
+    from workbench.cluster import open_sweep_executor
+
+    sweep = open_sweep_executor(args.executor)  # a bad spec or no scheduler: one line, before serving
+
     max_size = _max_sessions_size(args)
     hook = None if args.no_record else recording_hook(args.sessions_dir, max_size)
     if not is_loopback(args.host):
@@ -169,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
                                verbose=False)
     app = WorkbenchApp(
         server, make_session, on_session=hook, fit_in_subprocess=True, task=task,
-        save_dir=args.sessions_dir,
+        save_dir=args.sessions_dir, sweep_executor=sweep.executor,
     )
     shown = "127.0.0.1" if args.host in ("0.0.0.0", "::", "") else args.host
     print(f"workbench: serving on http://{shown}:{server.get_port()} (Ctrl-C to stop)", flush=True)
@@ -192,6 +201,7 @@ def run(args: argparse.Namespace) -> int:
         print("workbench: shutting down", flush=True)
         app.close()
         server.stop()
+        sweep.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return 0
@@ -229,6 +239,8 @@ def _run_workers(args: argparse.Namespace) -> int:
         serve_args.append("--no-record")
     if args.n_components is not None:
         serve_args += ["-k", str(args.n_components)]
+    if args.executor != "local":
+        serve_args += ["--executor", args.executor]
     max_size = _max_sessions_text(args)  # each worker prunes the one shared folder
     if max_size is not None:
         serve_args += ["--max-sessions-size", max_size]

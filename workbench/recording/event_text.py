@@ -37,6 +37,14 @@ def _select(args: Mapping) -> str:
     return f"model size chosen by BIC among K = {span}"
 
 
+def _cross_validate(args: Mapping) -> str:
+    ks = list(args.get("k_range", ()))
+    span = f"{ks[0]}..{ks[-1]}" if ks else "?"
+    folds = args.get("folds", "loo")
+    how = "leaving one demonstration out" if folds == "loo" else f"over {folds} folds"
+    return f"model size cross-validated among K = {span}, {how}"
+
+
 _DESCRIBE: dict[str, Callable[[Mapping], str]] = {
     "move_frame": _move,
     "set_observed": _observed,
@@ -47,6 +55,7 @@ _DESCRIBE: dict[str, Callable[[Mapping], str]] = {
     "reset": lambda a: "reset: default poses, all frames observed, the model refitted",
     "load_demonstrations": lambda a: f"demonstrations loaded from {a.get('path')}",
     "select_model_size": _select,
+    "cross_validate_model_size": _cross_validate,
 }
 
 

@@ -142,6 +142,9 @@ class WorkbenchApp:
         does this); sessions that already have a ``fit_executor`` keep theirs. The worker is
         started with the "spawn" method, which re-imports the main module: only enable it from
         a program whose main module is import-safe (``if __name__ == "__main__":``).
+    sweep_executor : where each session's cross-validation sends its fits (e.g. a Dask client's
+        executor, ``workbench serve --executor dask://HOST:PORT``); None runs a sweep as one job
+        on the fit worker. Sessions that already have one keep theirs; the caller closes it.
     """
 
     def __init__(
@@ -154,8 +157,10 @@ class WorkbenchApp:
         fit_in_subprocess: bool = False,
         task: Task | None = None,
         save_dir: str | os.PathLike | None = None,
+        sweep_executor: Executor | None = None,
     ) -> None:
         viser_speedups.install()
+        self.sweep_executor = sweep_executor
         self.server = server
         self.guard = ClientInputGuard(server)
         """Malformed client input is ignored with one warning line per kind, not a traceback."""
@@ -193,6 +198,8 @@ class WorkbenchApp:
             session = self.make_session()
             if getattr(session, "fit_executor", None) is None:
                 session.fit_executor = self.fit_executor
+            if getattr(session, "sweep_executor", None) is None:
+                session.sweep_executor = self.sweep_executor
             hook = self.on_session(session) if self.on_session is not None else None
             with self._lock:
                 frame, self._camera_framed = not self._camera_framed, True

@@ -167,3 +167,63 @@ def _unseen_series(name: str, color: tuple[int, int, int], scale: str, alpha: fl
 def _marker_series(label: str, scale: str) -> dict:
     return {"label": label, "stroke": css(MARKER_COLOR), "width": 2, "scale": scale,
             "points": {"show": False}}
+
+
+LOGLIK_COLOR = (31, 119, 180)
+RMSE_COLOR = (214, 39, 40)
+CROSSVAL_AXES = (
+    {"incrs": (1, 2, 5, 10)},
+    {"scale": "loglik", "label": "held-out log-lik. / point", "stroke": css(LOGLIK_COLOR)},
+    {"scale": "rmse", "side": 1, "label": "RMSE", "stroke": css(RMSE_COLOR), "grid": {"show": False}},
+)
+"""Axes of the cross-validation plot: K; held-out log-likelihood on the left, RMSE on the right."""
+
+
+def crossval_plot(
+    k: Sequence[int], loglik: Sequence[float], loglik_sd: Sequence[float], rmse: Sequence[float],
+    rmse_sd: Sequence[float], chosen: int,
+) -> tuple[tuple[np.ndarray, ...], tuple[dict, ...], dict]:
+    """Data, series and scales of the cross-validation plot: held-out log-likelihood and RMSE
+    against K, each with error bars of one standard deviation over the folds, the chosen K marked.
+
+    Each K is three samples at the same x: the curves are flat over them, and the lower and upper
+    error series leave the curve at the middle one only (to ``mean - sd``, ``mean + sd``), so they
+    draw a vertical bar there and lie on the curve elsewhere. The marker is 2 at the middle sample
+    of the chosen K (-1 elsewhere, on a ``[0, 1]`` scale): a full-height line.
+
+    Parameters
+    ----------
+    k : (N,) increasing K values; loglik, loglik_sd, rmse, rmse_sd : (N,) their means and standard
+        deviations over the folds; chosen : the K to mark
+    """
+    k = np.asarray(k, dtype=float)
+    x = np.repeat(k, 3)
+    middle = np.zeros(x.size, dtype=bool)
+    middle[1::3] = True
+
+    def with_bars(mean: Sequence[float], sd: Sequence[float]) -> tuple[np.ndarray, ...]:
+        curve = np.repeat(np.asarray(mean, dtype=float), 3)
+        spread = np.where(middle, np.repeat(np.asarray(sd, dtype=float), 3), 0.0)
+        return curve, curve - spread, curve + spread
+
+    marker = np.where(middle & (x == float(chosen)), 2.0, -1.0)
+    data = (x, *with_bars(loglik, loglik_sd), *with_bars(rmse, rmse_sd), marker)
+    series = (
+        {"label": "K"},
+        *_with_bar_series("held-out log-lik.", "loglik", LOGLIK_COLOR),
+        *_with_bar_series("RMSE", "rmse", RMSE_COLOR),
+        _marker_series(f"best K = {chosen}", "marker"),
+    )
+    scales = {"x": {"time": False, "range": (float(k.min()) - 0.5, float(k.max()) + 0.5)},
+              "loglik": {"auto": True}, "rmse": {"auto": True}, "marker": {"range": (0.0, 1.0)}}
+    return data, series, scales
+
+
+def _with_bar_series(label: str, scale: str, color: tuple[int, int, int]) -> tuple[dict, ...]:
+    """A curve with points and its lower and upper error series (thin, same colour)."""
+    bar = {"stroke": css(color), "width": 1, "scale": scale, "points": {"show": False}}
+    return (
+        {"label": label, "stroke": css(color), "width": 2, "scale": scale, "points": {"show": True}},
+        {"label": f"{label} - sd", **bar},
+        {"label": f"{label} + sd", **bar},
+    )

@@ -70,6 +70,7 @@ OPERATIONS = (
     "reset",
     "load_demonstrations",
     "select_model_size",
+    "cross_validate_model_size",
     "set_confidence_threshold",
     "add_demonstration",
     "remove_demonstration",

@@ -8,9 +8,9 @@ from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
-from workbench.model import TPGMM, ModelSelection, select_n_components
+from workbench.model import TPGMM, CrossValidation, ModelSelection, cross_validate, select_n_components
 from workbench.session.checks import FIT_SETTINGS
-from workbench.session.progress import FitProgress, ProgressCallback
+from workbench.session.progress import FitProgress, ProgressCallback, SweepProgress
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.planar import with_task
 
@@ -129,3 +129,19 @@ def _select_models(
         progress(FitProgress(k, step.iteration, step.log_likelihood, k_range, float(bic)))
 
     return select_n_components(demos, k_range, progress=fitted, fit_progress=iteration, **settings)
+
+
+def _cross_validate_models(
+    demos: list, ks: Sequence[int], folds: str | int, progress: ProgressCallback | None = None,
+    executor: Any = None, **settings: Any,
+) -> CrossValidation:
+    """:func:`~workbench.model.cross_validate` over ``ks``; ``progress`` gets a
+    :class:`SweepProgress` after each fit (module level so that a process pool can run it)."""
+    k_range = tuple(int(k) for k in ks)
+    report = None
+    if progress is not None:
+
+        def report(done: int, total: int) -> None:
+            progress(SweepProgress(done, total, k_range))
+
+    return cross_validate(demos, k_range, folds=folds, executor=executor, progress=report, **settings)

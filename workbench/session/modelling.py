@@ -4,7 +4,8 @@
   refits only when a fit setting changed; the EM runs outside the session lock, on the fit
   executor when there is one, and fitted models are shared through ``MODEL_CACHE``.
 * :meth:`ModellingMixin.load_demonstrations` replaces the training set by a dataset (and its
-  task) and refits; :meth:`ModellingMixin.select_model_size` scans ``K`` by BIC without changing
+  task) and refits; :meth:`ModellingMixin.select_model_size` scans ``K`` by BIC and
+  :meth:`ModellingMixin.cross_validate_model_size` by held-out demonstrations, without changing
   the model.
 """
 
@@ -29,6 +30,7 @@ from workbench.session.checks import (
 from workbench.session.fitting import (
     MODEL_CACHE,
     FittedModel,
+    _cross_validate_models,
     _fit_model,
     _select_models,
     demoset_key,
@@ -46,6 +48,13 @@ log = logging.getLogger(__name__)
 class ModellingMixin:
     """Settings, fits and datasets; the state (``_settings``, ``_model``, ``_bic``, ``_demoset``,
     ``_fit_lock``, ``_lock``, ``fit_executor``) lives in :class:`workbench.session.core.Session`."""
+
+    cross_validation = None
+    """The last :meth:`cross_validate_model_size` table (``CrossValidation``) or None."""
+    sweep_executor = None
+    """Where :meth:`cross_validate_model_size` sends its fits: any ``concurrent.futures.Executor``
+    (e.g. a ``dask.distributed`` client's, ``serve --executor dask://HOST:PORT``), or None to run
+    the whole sweep as one job on the fit executor (or in the calling thread without one)."""
 
     # -- operations -----------------------------------------------------------------------------
     def refit(self, progress: ProgressCallback | None = None, **settings: Any) -> None:
@@ -121,7 +130,7 @@ class ModellingMixin:
                 self._dataset_path, self._time_scale = path, time_scale
                 self._loaded_demoset = demoset
                 self._set_demoset(demoset, fitted)
-                self.model_selection = None
+                self.model_selection = self.cross_validation = None
                 self._bump(dataset=True, model=True)
                 if not same_task:
                     self._set_interactive_defaults()
@@ -138,13 +147,7 @@ class ModellingMixin:
 
         ``progress`` is called as in :meth:`refit`, with the scan's ``k_range`` in every
         message, and once more with the ``bic`` of each ``K`` when it is fitted."""
-        if isinstance(k_range, str | bytes) or not isinstance(k_range, Iterable):
-            raise ValueError(f"k_range must be a sequence of integers, got {k_range!r}")
-        ks = sorted({integer(k, "each K of k_range") for k in k_range})
-        if not ks:
-            raise ValueError("k_range is empty; give e.g. range(2, 11)")
-        if ks[0] < 1 or ks[-1] > MAX_COMPONENTS:
-            raise ValueError(f"every K of k_range must be between 1 and {MAX_COMPONENTS}, got {ks}")
+        ks = _k_values(k_range)
         with self._lock:
             settings = dict(self._settings)
             demoset, key, dataset_version = self._demoset, self._dataset_key, self._versions.dataset
@@ -161,6 +164,37 @@ class ModellingMixin:
             self.model_selection = selection
             self._emit("select_model_size", {"k_range": ks})
         return selection
+
+    def cross_validate_model_size(
+        self, k_range: Iterable[int], folds: str | int = "loo", progress: ProgressCallback | None = None
+    ):
+        """Cross-validate a TP-GMM for each ``K`` in ``k_range`` over held-out demonstrations
+        (current reg, e_step; :func:`workbench.model.cross_validate`); returns the
+        ``CrossValidation`` table (``.rows``, ``.best_k``), also kept as ``cross_validation``.
+        Does not change the current model.
+
+        ``folds`` is ``"loo"`` or a number of folds. The fits run on :attr:`sweep_executor` when
+        it is set, else as one job on the fit executor (or here). ``progress`` is called with a
+        :class:`~workbench.session.progress.SweepProgress` after each fit."""
+        ks = _k_values(k_range)
+        if not (folds == "loo" or (isinstance(folds, int) and not isinstance(folds, bool))):
+            raise ValueError(f'folds must be "loo" or a number of folds, got {folds!r}')
+        with self._lock:
+            settings = dict(self._settings)
+            demoset, dataset_version = self._demoset, self._versions.dataset
+        kwargs = {k: settings[k] for k in ("reg", "e_step", "random_state")}
+        if self.sweep_executor is not None:
+            table = _cross_validate_models(
+                demoset.demos, ks, folds, progress=guarded(progress), executor=self.sweep_executor, **kwargs
+            )
+        else:
+            table = self._run(_cross_validate_models, demoset.demos, ks, folds, progress=progress, **kwargs)
+        with self._lock:
+            if self._versions.dataset != dataset_version:
+                raise ValueError("the demonstrations changed during cross-validation; run it again")
+            self.cross_validation = table
+            self._emit("cross_validate_model_size", {"k_range": ks, "folds": folds})
+        return table
 
     # -- internals ------------------------------------------------------------------------------
     def _set_demoset(self, demoset: DemoSet, fitted: FittedModel) -> None:
@@ -186,7 +220,7 @@ class ModellingMixin:
         with self._lock:
             self._set_demoset(demoset, fitted)
             self._training = training
-            self.model_selection = None
+            self.model_selection = self.cross_validation = None
             self._bump(dataset=True, model=True)
             self._emit(event, args)
 
@@ -224,3 +258,15 @@ class ModellingMixin:
                 except BrokenExecutor:
                     log.warning("fit executor broke; fitting in the calling thread")
         return function(*args, progress=progress, **kwargs)
+
+
+def _k_values(k_range: Iterable[int]) -> list[int]:
+    """The distinct K of ``k_range``, sorted, each between 1 and ``MAX_COMPONENTS``."""
+    if isinstance(k_range, str | bytes) or not isinstance(k_range, Iterable):
+        raise ValueError(f"k_range must be a sequence of integers, got {k_range!r}")
+    ks = sorted({integer(k, "each K of k_range") for k in k_range})
+    if not ks:
+        raise ValueError("k_range is empty; give e.g. range(2, 11)")
+    if ks[0] < 1 or ks[-1] > MAX_COMPONENTS:
+        raise ValueError(f"every K of k_range must be between 1 and {MAX_COMPONENTS}, got {ks}")
+    return ks

@@ -28,7 +28,10 @@ from typing import Any
 
 from workbench.lifeline import exit_with_parent
 
-__all__ = ["FitJob", "FitProgress", "ProgressCallback", "ProgressProcessPool", "ProgressRelay", "submit_fit"]
+__all__ = [
+    "FitJob", "FitProgress", "ProgressCallback", "ProgressProcessPool", "ProgressRelay", "SweepProgress",
+    "submit_fit",
+]
 
 log = logging.getLogger(__name__)
 
@@ -71,7 +74,29 @@ class FitProgress:
         return f"{scan} done (BIC {self.bic:,.0f})"
 
 
-ProgressCallback = Callable[[FitProgress], Any]
+@dataclass(frozen=True)
+class SweepProgress:
+    """Fits done in a cross-validation sweep (one message after each fit; see
+    :meth:`~workbench.session.modelling.ModellingMixin.cross_validate_model_size`).
+
+    Attributes
+    ----------
+    done, total : int, fits done and in all (every K times the folds plus one, on all data)
+    k_range : tuple of int, the ``K`` values compared
+    """
+
+    done: int
+    total: int
+    k_range: tuple[int, ...]
+    bic = None  # as FitProgress: a display throttles messages without a BIC
+
+    def describe(self) -> str:
+        """E.g. ``"Cross-validating K = 2..8: 12 of 49 fits done"``."""
+        return (f"Cross-validating K = {self.k_range[0]}..{self.k_range[-1]}: {self.done} of "
+                f"{self.total} fits done")
+
+
+ProgressCallback = Callable[[FitProgress | SweepProgress], Any]
 
 
 def guarded(callback: ProgressCallback | None) -> ProgressCallback | None:

@@ -1,6 +1,7 @@
 """Model panel: K, reg (typed fields: Enter checks them, Refit applies them), E-step, fusion,
 covariance, Refit, the fit readout with a "needs Refit" mark, the progress of a running fit, and
-the BIC scan with its K range fields and a "Use K = N" button."""
+the BIC scan with its K range fields and a "Use K = N" button, and beside it the cross-validation
+over held-out demonstrations (:mod:`workbench.server.panels.crossval`)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import viser
 
 from workbench.server import plots
 from workbench.server.panels import Drawn, hints
+from workbench.server.panels.crossval import CrossValidationSection
 from workbench.server.panels.fields import TypedField
 from workbench.server.panels.plots import PLOT_LEGEND, PLOT_PADDING
 from workbench.session import COVARIANCES, E_STEPS, FUSIONS, MAX_COMPONENTS
@@ -127,6 +129,7 @@ class ModelPanel:
             self.bic_info = gui.add_markdown("", visible=False)
             self.use_k_button = gui.add_button("Use K", icon=viser.Icon.CHECK, visible=False)
             self.use_k_button.on_click(view.guarded(self._on_use_k))
+            self.crossval = CrossValidationSection(view, self)
         view.busy_buttons.extend([self.refit_button, self.bic_button, self.use_k_button])
 
     def draw(self, view: Any, force: bool) -> None:
@@ -145,6 +148,7 @@ class ModelPanel:
         if selection is not self._selection:
             self._selection = selection
             self._draw_bic(selection)
+        self.crossval.draw(view, force)
 
     # -- refit --------------------------------------------------------------------------------
     def typed_settings(self) -> dict[str, Any] | None:
