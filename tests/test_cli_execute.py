@@ -53,14 +53,16 @@ def test_an_occlusion_that_never_ends(model_path: Path, tmp_path: Path, capsys) 
 
 def test_poses_and_hidden_frames_change_the_run(model_path: Path, tmp_path: Path, capsys) -> None:
     session = Session()
-    session.move_frame("dust_1", x=0.5, y=0.2, yaw=math.radians(20))
-    session.set_observed("dust_2", False)
+    # dust_1 is hidden: without it the converged default fit is below the threshold (without
+    # dust_2 it is not, since the fit no longer stops at iteration 37 on a drop)
+    session.move_frame("dust_2", x=0.75, y=-0.1, yaw=math.radians(20))
+    session.set_observed("dust_1", False)
     expected = session.execute(max_duration=12.0)
     out = tmp_path / "moved.npz"
-    argv = ["execute", str(model_path), "--pose", "dust_1=0.5,0.2,20deg", "--hide", "dust_2",
+    argv = ["execute", str(model_path), "--pose", "dust_2=0.75,-0.1,20deg", "--hide", "dust_1",
             "--max-duration", "12", "--out", str(out)]
     assert main(argv) == 0
-    assert "waited for dust_2" in capsys.readouterr().out
+    assert "waited for dust_1" in capsys.readouterr().out
     with np.load(out) as arrays:
         np.testing.assert_allclose(arrays["position"], expected.position, atol=1e-9)
         np.testing.assert_array_equal(arrays["waiting"], expected.waiting)

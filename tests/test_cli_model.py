@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -221,7 +222,13 @@ def test_pbdlib_fit_and_reproduce_with_task_params(tmp_path, capsys):
     model = tmp_path / "pbd.npz"
     argv = ["fit", str(data02), "-k", "3", "--e-step", "frames", "--time-scale", "0.1", "--out", str(model)]
     assert main(argv) == 0
-    assert "K = 3: 6 iterations, converged" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    iterations = int(re.search(r"K = 3: (\d+) iterations, converged", out).group(1))
+    assert iterations > 6  # pbdlib's rule stops at 6, before the log-likelihood settled
+    assert main([*argv, "--stopping", "pbdlib"]) == 0
+    captured = capsys.readouterr()
+    assert "K = 3: 6 iterations, NOT converged" in captured.out
+    assert "pbdlib's rule" in captured.err
     out = tmp_path / "rep.npz"
 
     def reproduce(*extra: str) -> int:

@@ -28,7 +28,7 @@ from _pbdlib_port import reproduce as pbdlib_reproduce
 
 from workbench.cli import main
 from workbench.io import load_pbdlib_mat, load_pbdlib_task_params
-from workbench.model import TPGMM, Demonstration, TaskParameters
+from workbench.model import TPGMM, ConvergenceWarning, Demonstration, TaskParameters
 
 PBDLIB_PRIORS = [0.395113, 0.260413, 0.344474]  # EM_tensorGMM.m, K=3, after 6 iterations
 
@@ -45,7 +45,10 @@ def port():
 
 @pytest.fixture(scope="module")
 def model(data02) -> TPGMM:
-    return TPGMM(n_components=3, reg=1e-4, e_step="frames").fit(data02)
+    """pbdlib's settings and its stopping rule (``stopping="pbdlib"``): its run, iteration for
+    iteration. It stops at iteration 6 on a drop of 7.6e-4, before the log-likelihood settled."""
+    with pytest.warns(ConvergenceWarning, match=r"pbdlib's rule .* at iteration 6 before"):
+        return TPGMM(n_components=3, reg=1e-4, e_step="frames", stopping="pbdlib").fit(data02)
 
 
 def test_the_port_reproduces_pbdlibs_own_run(port):
@@ -54,10 +57,42 @@ def test_the_port_reproduces_pbdlibs_own_run(port):
     np.testing.assert_allclose(port.model.Priors, PBDLIB_PRIORS, atol=1e-6)
 
 
-def test_em_tensor_gmm_converges_like_pbdlib(model):
+def test_em_tensor_gmm_stops_like_pbdlib(model):
+    """pbdlib calls iteration 6 converged; the log-likelihood still moves there (LL_6 - LL_5 =
+    -7.6e-4, 76 x tol), so ``converged_`` says it had not settled."""
     assert model.n_iter_ == 6
-    assert model.converged_
+    assert not model.converged_
     np.testing.assert_allclose(model.priors_, PBDLIB_PRIORS, atol=1e-5)
+    assert np.diff(model.log_likelihood_history_)[-1] == pytest.approx(-7.6e-4, abs=1e-5)
+
+
+def test_the_settled_fit_is_pbdlibs_em_run_to_its_fixed_point(data02):
+    """The default rule runs pbdlib's EM iteration further, to where it settles: the port, made
+    to run exactly as many iterations (its own loop, its own arithmetic), ends at the same
+    parameters; and those are the fixed point (300 iterations of the port move the priors by
+    less than 1e-6). pbdlib's 6-iteration priors are 3e-4 away from it (notes/MODEL.md)."""
+    settled = TPGMM(n_components=3, reg=1e-4, e_step="frames").fit(data02)
+    assert settled.converged_ and settled.n_iter_ > 6
+    samples = load_samples(pbdlib_file("Data02.mat"))
+
+    def port_run(n_iter: int) -> PbdlibModel:
+        # pbdlib's loop stops at nbMaxSteps - 1 when its LL rule never fires (maxDiffLL = -inf)
+        pbd = PbdlibModel(
+            3, 2, 3, params_nbMinSteps=1, params_nbMaxSteps=n_iter + 1, params_maxDiffLL=-np.inf
+        )
+        data = observations([dict(s, Data0=s["Data0"].copy()) for s in samples], pbd)
+        return em_tensor_gmm(data, init_tensor_gmm_time_based(data, pbd))
+
+    same = port_run(settled.n_iter_)
+    assert same.nbIter == settled.n_iter_
+    np.testing.assert_allclose(settled.log_likelihood_history_, same.LL, rtol=1e-10)
+    np.testing.assert_allclose(settled.priors_, same.Priors, rtol=1e-9)
+    np.testing.assert_allclose(settled.means_, same.Mu.transpose(1, 2, 0), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(settled.covariances_, same.Sigma.transpose(2, 3, 0, 1), rtol=1e-8, atol=1e-11)
+    fixed_point = port_run(300)
+    np.testing.assert_allclose(settled.priors_, fixed_point.Priors, atol=1e-6)
+    np.testing.assert_allclose(settled.means_, fixed_point.Mu.transpose(1, 2, 0), atol=1e-5)
+    assert np.abs(settled.priors_ - PBDLIB_PRIORS).max() > 1e-4  # pbdlib stopped short of it
 
 
 def test_data02_is_read_as_pbdlib_reads_it(data02):
@@ -124,7 +159,7 @@ def test_cli_fit_and_reproduce_with_task_params_gives_pbdlibs_values(tmp_path, c
     data02, task_params = pbdlib_file("Data02.mat"), pbdlib_file("taskParams.mat")
     model_path, out = tmp_path / "pbd.npz", tmp_path / "rep.npz"
     argv = ["fit", str(data02), "-k", "3", "--e-step", "frames", "--time-scale", "0.1",
-            "--out", str(model_path)]
+            "--stopping", "pbdlib", "--out", str(model_path)]
     assert main(argv) == 0
     argv = ["reproduce", str(model_path), "--task-params", str(task_params), "--situation", "2",
             "--fusion", "frames", "--covariance", "moment", "--out", str(out)]

@@ -106,7 +106,8 @@ def test_reproduce_validation():
 def test_degenerate_data_with_zero_reg_says_to_raise_reg():
     data = np.column_stack([np.linspace(0, 1, 20), np.zeros((20, 2))])  # outputs constant
     constant = Demonstration(data, np.eye(3)[None], np.zeros((1, 3)))
-    with pytest.raises(ValueError, match="increase the regularisation"):
+    no_reg = r"local coordinate \d has no regularisation \(reg = 0\); use a reg > 0"
+    with pytest.raises(ValueError, match=no_reg):
         TPGMM(n_components=2, reg=0.0).fit([constant])
     model = TPGMM(n_components=2, reg=1e-6).fit([constant])
     assert np.all(np.isfinite(model.reproduce(data[:, 0], constant.task).mean))

@@ -97,7 +97,9 @@ def test_frame_seen_at_one_step_of_one_demo_has_no_say_issue_importance_0_99_mov
     assert seen.importance[:, 2].max() < 0.01, f"importance {seen.importance[:, 2].max():.3f} (was 0.99)"
     moved = np.abs(seen.mean - unseen.mean).max()
     assert moved < 0.02, f"the frame moves the reproduction by {moved:.3f} (was 1.47)"
-    np.testing.assert_allclose(unseen.mean, two_frames.mean, atol=1e-4)  # training barely affected
+    # training barely affected (1e-4 held for fits stopped on a drop before they settled; the
+    # settled fits of seed 0 differ by 2.1e-4)
+    np.testing.assert_allclose(unseen.mean, two_frames.mean, atol=3e-4)
 
 
 # -- the widening against statistics computed by hand (issue 15, item 1) ---------------------------

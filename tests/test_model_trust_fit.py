@@ -48,7 +48,8 @@ def test_dead_components_warn_with_their_count_and_bic_counts_only_live_ones():
     n_points = 600
     live = int(np.sum(model.priors_ * n_points >= 1.0))
     dead = 70 - live
-    assert dead > 0 and f"{dead} of the 70" in str(record[0].message)
+    dead_warnings = [w for w in record if issubclass(w.category, DeadComponentWarning)]
+    assert dead > 0 and f"{dead} of the 70" in str(dead_warnings[0].message)
     assert model.n_live_components_ == live
     per_component = 1 + 2 * (3 + 6)  # a prior, and per frame a mean (3) and a covariance (6)
     log_lik = model.score_samples(demos).sum()
@@ -165,8 +166,10 @@ def test_relative_time_regularises_time_by_its_spread():
     demos = two_frame_demos(5)
     model = TPGMM(n_components=3, reg=1e-2, reg_mode="relative_time").fit(demos)
     outputs_only = TPGMM(n_components=3, reg=1e-2, reg_mode="relative").fit(demos)
-    assert np.all(model.reg_diagonal_[:, 0] > 0) and np.all(outputs_only.reg_diagonal_[:, 0] == 0)
     np.testing.assert_array_equal(model.reg_diagonal_[:, 1:], outputs_only.reg_diagonal_[:, 1:])
     t = np.concatenate([m.data[:, 0] for m in demos])
+    # "relative" keeps time to one sampling step, Delta^2 / 12, whatever reg (issue 24, item 4)
+    step = np.median(np.diff(np.unique(t)))
+    np.testing.assert_allclose(outputs_only.reg_diagonal_[:, 0], step**2 / 12, rtol=1e-12)
     spread = t.var()  # frames leave time alone: the data's time variance, seen twice (Psi)
     np.testing.assert_allclose(model.reg_diagonal_[:, 0], 1e-2 * 2 * spread, rtol=1e-10)

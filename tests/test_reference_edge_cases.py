@@ -97,16 +97,17 @@ def test_parameter_helpers():
     model = TPGMM(n_components=4, reg=1e-3)
     assert repr(model) == (
         "TPGMM(n_components=4, reg=0.001, e_step='paper', max_iter=100, min_iter=5, tol=1e-05, "
-        "random_state=None, min_evidence=None, reg_mode='absolute')"
+        "random_state=None, min_evidence=None, reg_mode='absolute', stopping='settled')"
     )
     assert model.get_params() == {
         "n_components": 4, "reg": 1e-3, "e_step": "paper", "max_iter": 100, "min_iter": 5,
         "tol": 1e-5, "random_state": None, "min_evidence": None, "reg_mode": "absolute",
+        "stopping": "settled",
     }
     with pytest.raises(
         ValueError,
         match=r"unknown parameter 'k'; valid: n_components, reg, e_step, max_iter, min_iter, tol, "
-        r"random_state, min_evidence, reg_mode$",
+        r"random_state, min_evidence, reg_mode, stopping$",
     ):
         model.set_params(k=3)
 
@@ -175,8 +176,12 @@ def _demo(**overrides) -> dict:
         ({"A": np.eye(3)}, "A must have shape (T, P, d, d) or (P, d, d), got (3, 3)"),
         ({"A": np.broadcast_to(np.eye(4), (2, 4, 4))}, "data has dimension 3 but A acts on 4"),
         ({"b": np.zeros((3, 3))}, "b must have shape (10, 2, 3) or (2, 3), got (10, 3, 3)"),
-        ({"b": np.array([[0, 0, 0], [0, np.inf, 0]])}, "b has a non-finite value at step 0, frame 1"),
-        ({"A": NAN_AT_STEP_4}, "A has a non-finite value at step 4, frame 0"),
+        ({"b": np.array([[0, 0, 0], [0, np.inf, 0]])},
+         "b has a non-finite value at step 0, frame 1, where the frame is observed; give its pose there, "
+         "or mark it unobserved (available[0, 1] = False)"),
+        ({"A": NAN_AT_STEP_4},
+         "A has a non-finite value at step 4, frame 0, where the frame is observed; give its pose there, "
+         "or mark it unobserved (available[4, 0] = False)"),
         ({"A": np.stack([np.eye(3), np.zeros((3, 3))])},
          "A is singular (condition number inf) at step 0, frame 1; a frame's A must be invertible "
          "(e.g. a rotation or a scaled reflection)"),
@@ -272,8 +277,10 @@ def test_fit_and_reproduce_messages():
 
 def test_em_stopping_rule_edges():
     (demo,) = random_demos(0, n_demos=1, n_steps=20)
-    # min_iter=0: the first possible stop is iteration 2 (it needs a previous log-likelihood)
-    assert TPGMM(2, min_iter=0, tol=1e9).fit([demo]).n_iter_ == 2
+    # min_iter=0: the first possible stop is iteration 6, the first with 5 changes to judge
+    # (pbdlib's rule needs one previous log-likelihood: iteration 2)
+    assert TPGMM(2, min_iter=0, tol=1e9).fit([demo]).n_iter_ == 6
+    assert TPGMM(2, min_iter=0, tol=1e9, stopping="pbdlib").fit([demo]).n_iter_ == 2
     # K = 1 converges exactly (LL_2 == LL_3): a change of exactly 0 is not "< tol = 0", so EM goes on
     with pytest.warns(UserWarning, match="EM did not converge in 10 iterations"):
         model = TPGMM(1, min_iter=2, max_iter=10, tol=0).fit([demo])

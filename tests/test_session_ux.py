@@ -22,7 +22,9 @@ def fresh_threshold() -> float:
 
 def test_reset_after_reading_a_hidden_frame_output_gives_the_fresh_threshold(fresh_threshold) -> None:
     s = Session()
-    s.set_observed("dust_2", False)
+    # dust_1: the converged default fit is confident enough without dust_2 (10.97 against the
+    # threshold 10.9; the fit that stopped at iteration 37 on a drop gated it), not without dust_1
+    s.set_observed("dust_1", False)
     assert s.confidence_gate.any()  # a view draws the hidden-frame outputs before Reset
     s.reset()
     assert s.confidence_threshold == fresh_threshold

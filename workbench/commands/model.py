@@ -60,6 +60,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("--e-step", choices=("paper", "frames"), default="paper", help="E-step variant")
     fit.add_argument("--max-iter", type=int, default=100, help="EM iterations at most (default 100)")
     fit.add_argument("--tol", type=float, default=1e-5, help="log-likelihood tolerance (default 1e-5)")
+    fit.add_argument(
+        "--stopping", choices=("settled", "pbdlib"), default="settled",
+        help="settled: stop when the log-likelihood stays within tol for 5 iterations (default); "
+        "pbdlib: EM_tensorGMM's rule LL_k - LL_(k-1) < tol, to reproduce pbdlib's runs",
+    )
     fit.add_argument("--time-scale", type=float, default=1.0, help="time factor for .mat input (pbdlib: 0.1)")
     fit.add_argument("--bic", metavar="A:B", help="fit K = A..B (inclusive) and report the BIC of each")
     fit.add_argument("--out", type=Path, help="save the (best) model here (.npz, with a .json sidecar)")
@@ -300,7 +305,10 @@ def run_fit(args: argparse.Namespace) -> int:
     label = str(args.dataset) if args.dataset is not None else f"bundled {io.bundled_dataset_path().name}"
     demos = demoset.demos
     n_points = sum(demo.n_steps for demo in demos)
-    settings = dict(reg=args.reg, e_step=args.e_step, max_iter=args.max_iter, tol=args.tol, random_state=0)
+    settings = dict(
+        reg=args.reg, e_step=args.e_step, max_iter=args.max_iter, tol=args.tol, stopping=args.stopping,
+        random_state=0,
+    )
     print(
         f"dataset: {label}: {len(demos)} demonstrations, N = {n_points} points, P = {demoset.n_frames}, "
         f"D = {demoset.dim - 1}"

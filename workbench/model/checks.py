@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.model.evidence import FramePrior
+from workbench.model.gaussian import CovarianceError
 
 
 def empty_time_bins(distinct_times: np.ndarray, n_components: int) -> int:
@@ -49,3 +50,42 @@ def check_spread(prior: FramePrior, reg_mode: str) -> None:
             f'reg_mode="{reg_mode}" scales reg by the data\'s spread, but the data does not vary along '
             f'local coordinate {k + first} of frame {j}; use reg_mode="absolute"'
         )
+
+
+# A local covariance whose smallest eigenvalue is below this fraction of its largest is degenerate.
+DEGENERATE = 1e-12
+
+
+def singular_fit_error(
+    covariances: np.ndarray, reg_diagonal: np.ndarray, reg_mode: str, n_components: int, iteration: int
+) -> CovarianceError:
+    """The error for a fit whose local covariances ``(P, K, d, d)`` became singular: which
+    component, frame and local coordinate collapsed, and what would help there.
+
+    A component that collapsed in time (all its weight on one time stamp) is helped by fewer
+    components or a regularised time; a coordinate left without regularisation by ``reg = 0`` by
+    a positive ``reg``; a degenerate spatial direction by a larger ``reg``.
+    """
+    cov = np.where(np.isfinite(covariances), covariances, 0.0)
+    values, vectors = np.linalg.eigh(cov)  # ascending
+    ratio = values[..., 0] / np.maximum(np.abs(values[..., -1]), np.finfo(float).tiny)
+    j, i = np.unravel_index(int(np.argmin(ratio)), ratio.shape)
+    k = int(np.argmax(np.abs(vectors[j, i, :, 0])))
+    where = f"at EM iteration {iteration} the local covariance of component {i} in frame {j} is singular"
+    if k == 0:
+        fewer = max(n_components // 2, 1)
+        help_ = (
+            f"it has no spread in time (its weight sits on a single time stamp); use fewer "
+            f"components (e.g. n_components={fewer}) or "
+            + ('a reg > 0' if reg_mode != "relative" else 'reg_mode="relative_time" with reg > 0')
+            + ', or reg_mode="relative", which keeps time to one sampling step'
+        )
+    elif reg_diagonal[j, k] <= 0.0:
+        help_ = f"local coordinate {k} has no regularisation (reg = 0); use a reg > 0 (e.g. 1e-4)"
+    else:
+        help_ = (
+            f"the data does not vary along local coordinate {k} there (repeated or collinear points); "
+            f"raise reg (now {reg_diagonal[j, k]:.3g} on that coordinate) towards the data's variance "
+            'along it, or use reg_mode="relative"'
+        )
+    return CovarianceError(f"{where}: {help_}")

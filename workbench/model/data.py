@@ -56,12 +56,8 @@ def _broadcast_frames(
             available = np.broadcast_to(available, (T, *available.shape))
         if available.shape != (T, P):
             raise ValueError(f"{what}: available must have shape {(T, P)} or {(P,)}, got {available.shape}")
-    if not np.all(np.isfinite(_distinct_steps(A))):
-        n, j = np.argwhere(~np.isfinite(A).all(axis=(2, 3)))[0]
-        raise ValueError(f"{what}: A has a non-finite value at step {n}, frame {j}")
-    if not np.all(np.isfinite(_distinct_steps(b))):
-        n, j = np.argwhere(~np.isfinite(b).all(axis=2))[0]
-        raise ValueError(f"{what}: b has a non-finite value at step {n}, frame {j}")
+    A = _finite_where_observed(A, available, np.eye(d), f"{what}: A")
+    b = _finite_where_observed(b, available, np.zeros(d), f"{what}: b")
     empty = ~available.any(axis=1)
     if empty.any():
         n = int(np.flatnonzero(empty)[0])
@@ -72,6 +68,33 @@ def _broadcast_frames(
     if not invertible:
         _check_invertible(A, available, what)
     return _read_only(A), _read_only(b), _read_only(available)
+
+
+def _finite_where_observed(
+    array: np.ndarray, available: np.ndarray, fill: np.ndarray, what: str
+) -> np.ndarray:
+    """``array (T, P, ...)`` (an ``A`` or ``b``) checked finite where ``available (T, P)``, with the
+    non-finite values of unobserved frames (NaN or inf: a tracker's "lost") replaced by ``fill``
+    (the identity or 0), so that nothing downstream ever meets them. Raises where observed."""
+    entry_axes = tuple(range(2, array.ndim))
+    if broadcast_over_steps(array):  # one set of frames for every step: check each frame once
+        finite = np.isfinite(array[0]).all(axis=tuple(a - 1 for a in entry_axes))  # (P,)
+        bad = available & ~finite[None]
+    else:
+        finite = np.isfinite(array).all(axis=entry_axes)  # (T, P)
+        bad = available & ~finite
+    if bad.any():
+        n, j = np.argwhere(bad)[0]
+        raise ValueError(
+            f"{what} has a non-finite value at step {n}, frame {j}, where the frame is observed; "
+            f"give its pose there, or mark it unobserved (available[{n}, {j}] = False)"
+        )
+    if np.all(finite):
+        return array
+    if broadcast_over_steps(array):
+        base = np.where(finite.reshape(-1, *([1] * len(entry_axes))), array[0], fill)
+        return np.broadcast_to(base, array.shape)
+    return np.where(finite.reshape(*finite.shape, *([1] * len(entry_axes))), array, fill)
 
 
 def broadcast_over_steps(array: np.ndarray) -> bool:

@@ -29,11 +29,15 @@ class FramePrior(NamedTuple):
         covariance of frame ``j``'s observed local points plus the covariance of all the data seen
         through frame ``j`` (``A_{n,j}^-1 C A_{n,j}^-T`` averaged over ``W_j``), so that it is broad
         even for a frame observed at a single step
+    time_resolution : float, ``Delta^2 / 12`` with ``Delta`` the median step between the distinct
+        time stamps: the variance of time known only to one sampling step (``reg_mode="relative"``
+        adds it to the time coordinate, so that no component is narrower in time than that)
     """
 
     centre: np.ndarray
     covariance: np.ndarray
     scale: np.ndarray
+    time_resolution: float = 0.0
 
 
 def frame_marginals(training: TrainingSet, reg: float) -> FramePrior:
@@ -57,7 +61,9 @@ def frame_marginals(training: TrainingSet, reg: float) -> FramePrior:
         mapped = inverse[part] @ data_cov @ np.swapaxes(inverse[part], -1, -2)  # (U_c, P, d, d)
         seen += np.einsum("up,upde->pde", per_group[part], mapped)
     scale = marginal + seen / counts[:, None, None]
-    return FramePrior(training.centre, marginal + reg * np.eye(d), scale)
+    stamps = np.unique(training.data[:, 0])
+    step = float(np.median(np.diff(stamps))) if stamps.size > 1 else 0.0
+    return FramePrior(training.centre, marginal + reg * np.eye(d), scale, step**2 / 12.0)
 
 
 def default_min_evidence(d: int) -> float:

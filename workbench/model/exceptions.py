@@ -5,7 +5,8 @@ from __future__ import annotations
 
 
 class ConvergenceWarning(UserWarning):
-    """EM stopped at ``max_iter`` without meeting its convergence rule."""
+    """EM stopped before its log-likelihood settled (``workbench.model.convergence``): at
+    ``max_iter``, or by pbdlib's rule on a change that was not yet small for long enough."""
 
 
 class ExtrapolationWarning(UserWarning):

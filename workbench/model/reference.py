@@ -101,16 +101,30 @@ def initialise(data, A, b, available, n_comp, reg):
     return priors / priors.sum(), means, covs
 
 
-def fit(data, A, b, available, n_comp, reg=1e-4, kind="paper", max_iter=100, min_iter=5, tol=1e-5):
-    """EM with pbdlib's stopping rule. Returns ``priors, means, covs, n_iter, history``."""
+def settled(history, tol, window=5):
+    """The log-likelihood stayed within ``tol`` of itself over its last ``window`` changes: every
+    pair of the last ``window + 1`` values differs by less than ``tol``."""
+    if len(history) < window + 1:
+        return False
+    last = history[len(history) - window - 1:]
+    return all(abs(x - y) < tol for x in last for y in last)
+
+
+def fit(data, A, b, available, n_comp, reg=1e-4, kind="paper", max_iter=100, min_iter=5, tol=1e-5,
+        stopping="settled"):
+    """EM stopped when the log-likelihood has settled (``stopping="settled"``) or by pbdlib's rule
+    ``LL_k - LL_{k-1} < tol`` (``"pbdlib"``). Returns ``priors, means, covs, n_iter, history``."""
     priors, means, covs = initialise(data, A, b, available, n_comp, reg)
     history = []
     for iteration in range(1, max_iter + 1):
         gamma, ll = e_step(data, A, b, available, priors, means, covs, kind)
         history.append(ll)
         priors, means, covs = m_step(data, A, b, available, gamma, reg)
-        if iteration > min_iter and history[-1] - history[-2] < tol:
-            break
+        if iteration > max(min_iter, 1):
+            if stopping == "pbdlib" and history[-1] - history[-2] < tol:
+                break
+            if stopping == "settled" and settled(history, tol):
+                break
     return priors, means, covs, iteration, history
 
 

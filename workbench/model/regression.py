@@ -120,10 +120,13 @@ class Regression:
     ) -> np.ndarray:
         """Trajectories drawn from the GMR distribution: ``(n_samples, T, D)``.
 
-        Each trajectory is ``mean_n + L_n z`` with ``L_n`` the Cholesky factor of the GMR
-        covariance at step ``n`` and one standard normal ``z`` per trajectory: at every step it is
-        distributed exactly as ``N(mean_n, Sigma_hat_n)``, and it is as smooth as the mean and the
-        covariance (a fresh ``z`` per step would give white noise around the mean).
+        Each trajectory is ``mean_n + S_n z`` with ``S_n = Sigma_hat_n^(1/2)`` the symmetric square
+        root of the GMR covariance at step ``n`` and one standard normal ``z`` per trajectory: at
+        every step it is distributed exactly as ``N(mean_n, Sigma_hat_n)``, it is as smooth as the
+        mean and the covariance (a fresh ``z`` per step would give white noise around the mean),
+        and the law of whole trajectories (cross-time covariances ``S_n S_m``) turns with the
+        world: rotating every frame by ``R`` gives ``R S_n S_m R^T``. A Cholesky factor would not
+        (``L_n L_m^T`` depends on the world axes).
 
         ``random_state`` : int, ``numpy.random.Generator`` or None (seeds the draws).
         """
@@ -132,8 +135,14 @@ class Regression:
         rep = self.reproduce(inputs, task, input_dims, **kwargs)
         rng = np.random.default_rng(random_state)
         z = rng.standard_normal((n_samples, rep.mean.shape[1]))
-        chol = np.linalg.cholesky(rep.covariance)
-        return rep.mean[None] + np.einsum("tde,se->std", chol, z)
+        return rep.mean[None] + np.einsum("tde,se->std", symmetric_sqrt(rep.covariance), z)
+
+
+def symmetric_sqrt(cov: np.ndarray) -> np.ndarray:
+    """``V diag(sqrt(lambda)) V^T`` of symmetric positive semi-definite ``cov (..., D, D)``: the
+    square root that turns with a rotation of the axes, ``(R C R^T)^(1/2) = R C^(1/2) R^T``."""
+    values, vectors = np.linalg.eigh(cov)
+    return (vectors * np.sqrt(np.maximum(values, 0.0))[..., None, :]) @ np.swapaxes(vectors, -1, -2)
 
 
 def _extrapolation_message(rep: Reproduction, input_range: np.ndarray) -> str:

@@ -8,8 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.model.checks import check_spread, check_time_bins
+from workbench.model.checks import check_spread, check_time_bins, singular_fit_error
 from workbench.model.chunks import chunk_slices, points_per_chunk
+from workbench.model.convergence import STOPPING_RULES, is_settled, should_stop, unsettled_message
 from workbench.model.data import Demonstration, stack
 from workbench.model.evidence import (
     FramePrior,
@@ -18,7 +19,7 @@ from workbench.model.evidence import (
     weighted_frame_statistics,
 )
 from workbench.model.exceptions import ConvergenceWarning, DeadComponentWarning
-from workbench.model.gaussian import LOG_2PI, inverse_cholesky, logsumexp
+from workbench.model.gaussian import LOG_2PI, CovarianceError, inverse_cholesky, logsumexp
 from workbench.model.products import FrameGroups, LocalPrecisions, log_product_densities
 from workbench.model.regression import Regression
 
@@ -96,9 +97,15 @@ class TPGMM(Regression):
         ``min_evidence`` in every frame (``reg`` and the low-evidence widening can lower it
         slightly: pbdlib's Data02 run with ``reg = 1e-4`` stops because ``LL_6 < LL_5``).
     max_iter, min_iter, tol
-        EM stops after iteration ``k`` when ``k > min_iter`` and ``LL_k - LL_{k-1} < tol``, or at
-        ``max_iter`` (pbdlib's rule; ``LL_k`` is computed in iteration ``k``'s E-step); stopping
-        at ``max_iter`` unconverged warns with a ``ConvergenceWarning``.
+        EM stops after iteration ``k > min_iter`` when the ``stopping`` rule holds, or at
+        ``max_iter``; ``LL_k`` is the mean log-likelihood per point of iteration ``k``'s E-step.
+    stopping : {"settled", "pbdlib"}
+        ``"settled"``: converged when the last ``SETTLE_WINDOW`` (5) changes of ``LL`` all lie in
+        one band of width ``tol`` (a drop is not convergence; ``workbench.model.convergence``).
+        ``"pbdlib"``: EM_tensorGMM's rule ``LL_k - LL_{k-1} < tol``, which also stops on a drop,
+        to reproduce pbdlib's runs. Either way ``converged_`` is True only when the log-likelihood
+        has settled, and a fit that has not warns with a ``ConvergenceWarning`` saying how far
+        from settled it was.
     random_state : int or None
         Accepted for scikit-learn compatibility; the equal-time-interval initialisation of the
         paper is deterministic, so no randomness is used (``sample`` takes its own seed).
@@ -109,8 +116,10 @@ class TPGMM(Regression):
     reg_mode : {"absolute", "relative", "relative_time"}
         ``"absolute"`` (pbdlib): ``reg`` on every local coordinate, time included. ``"relative"``:
         ``reg`` times the data's spread along each output coordinate of each frame (the diagonal
-        of ``FramePrior.scale``) and nothing on time, so results do not depend on units;
-        ``"relative_time"`` also regularises time, by its spread.
+        of ``FramePrior.scale``), and on time the variance of one sampling step ``Delta^2 / 12``
+        (``Delta`` the median step between time stamps), so that results do not depend on units
+        and a component on a single time stamp is not singular; ``"relative_time"`` regularises
+        time by ``reg`` times its spread instead.
 
     Attributes
     ----------
@@ -143,6 +152,7 @@ class TPGMM(Regression):
         random_state: int | None = None,
         min_evidence: float | None = None,
         reg_mode: str = "absolute",
+        stopping: str = "settled",
     ) -> None:
         self.n_components = n_components
         self.reg = reg
@@ -153,11 +163,12 @@ class TPGMM(Regression):
         self.random_state = random_state
         self.min_evidence = min_evidence
         self.reg_mode = reg_mode
+        self.stopping = stopping
 
     # -- scikit-learn style parameters -------------------------------------------------------
     _PARAM_NAMES = (
         "n_components", "reg", "e_step", "max_iter", "min_iter", "tol", "random_state",
-        "min_evidence", "reg_mode",
+        "min_evidence", "reg_mode", "stopping",
     )
 
     def get_params(self, deep: bool = True) -> dict:
@@ -188,6 +199,8 @@ class TPGMM(Regression):
         _check_number(self.tol, "tol", minimum=0.0)
         if self.reg_mode not in REG_MODES:
             raise ValueError(f"reg_mode must be one of {REG_MODES}, got {self.reg_mode!r}")
+        if self.stopping not in STOPPING_RULES:
+            raise ValueError(f"stopping must be one of {STOPPING_RULES}, got {self.stopping!r}")
 
     def _min_evidence(self, d: int) -> float:
         """The evidence from which eq 4 is used unchanged, validated against the dimension."""
@@ -201,10 +214,10 @@ class TPGMM(Regression):
         n_frames, d = prior.centre.shape
         if self.reg_mode == "absolute":
             return np.full((n_frames, d), float(self.reg))
-        spread = np.diagonal(prior.scale, axis1=-2, axis2=-1).copy()
-        if self.reg_mode == "relative":
-            spread[:, 0] = 0.0
-        return self.reg * spread
+        diagonal = self.reg * np.diagonal(prior.scale, axis1=-2, axis2=-1)
+        if self.reg_mode == "relative":  # time: known to one sampling step, whatever reg
+            diagonal[:, 0] = prior.time_resolution
+        return diagonal
 
     # -- EM ----------------------------------------------------------------------------------
     def fit(
@@ -235,18 +248,9 @@ class TPGMM(Regression):
             )
         prior = frame_marginals(training, self.reg)
         check_spread(prior, self.reg_mode)
-        priors, means, covs, evidence = self._initialise(training, prior)
-        history: list[float] = []
-        converged = False
-        for iteration in range(1, int(self.max_iter) + 1):
-            gamma, ll = self._e_step(training, priors, means, covs)
-            history.append(ll)
-            if progress is not None:
-                progress(iteration, ll)
-            priors, means, covs, evidence = self._m_step(training, gamma, prior)
-            if iteration > max(self.min_iter, 1) and history[-1] - history[-2] < self.tol:
-                converged = True
-                break
+        priors, means, covs, evidence, history = self._run_em(training, prior, progress)
+        iteration = len(history)
+        converged = is_settled(history, self.tol)
         self.priors_, self.means_, self.covariances_ = priors, means, covs
         self.frame_evidence_ = evidence.T.copy()
         self.min_evidence_ = min_evidence
@@ -263,16 +267,37 @@ class TPGMM(Regression):
         self._warn_fit_problems()
         return self
 
+    def _run_em(self, training: TrainingSet, prior: FramePrior, progress) -> tuple:
+        """EM from the initialisation until ``stopping`` holds or ``max_iter``: priors, means,
+        covariances, evidence and the log-likelihood history. A covariance that becomes singular
+        is a ``CovarianceError`` saying why and what would help (``checks.singular_fit_error``)."""
+        priors, means, covs, evidence = self._initialise(training, prior)
+        history: list[float] = []
+        for iteration in range(1, int(self.max_iter) + 1):
+            try:
+                gamma, ll = self._e_step(training, priors, means, covs)
+            except CovarianceError as error:
+                raise singular_fit_error(
+                    covs, self._reg_diagonal(prior), self.reg_mode, int(self.n_components), iteration
+                ) from error
+            history.append(ll)
+            if progress is not None:
+                progress(iteration, ll)
+            priors, means, covs, evidence = self._m_step(training, gamma, prior)
+            if should_stop(history, self.tol, int(self.min_iter), self.stopping):
+                break
+        return priors, means, covs, evidence, history
+
     def _warn_fit_problems(self) -> None:
-        """``ConvergenceWarning`` when EM stopped at ``max_iter`` unconverged (whatever
-        ``min_iter``), ``DeadComponentWarning`` with the count of dead components."""
+        """``ConvergenceWarning`` when EM stopped before the log-likelihood settled (at
+        ``max_iter``, or by pbdlib's rule), saying how far from settled it was;
+        ``DeadComponentWarning`` with the count of dead components."""
         if not self.converged_:
-            warnings.warn(
-                f"EM did not converge in {self.max_iter} iterations (tol={self.tol}, "
-                f"min_iter={self.min_iter}); raise max_iter above min_iter, or raise tol",
-                ConvergenceWarning,
-                stacklevel=3,
+            message = unsettled_message(
+                list(self.log_likelihood_history_), float(self.tol), int(self.max_iter),
+                int(self.min_iter), self.stopping,
             )
+            warnings.warn(message, ConvergenceWarning, stacklevel=3)
         dead = self.n_components - self.n_live_components_
         if dead:
             warnings.warn(
