@@ -217,3 +217,12 @@ def test_a_world_frame_below_the_root_is_walked_backwards(bags, recordings):
     np.testing.assert_allclose(demo.b[seen, 0, 1:], expected, atol=1e-9)
     expected = np.broadcast_to((inverse * rotation).as_matrix(), (n, 3, 3))
     np.testing.assert_allclose(demo.A[seen, 0, 1:, 1:], expected, atol=1e-9)
+
+
+def test_the_registered_ros1_tf_type_is_the_one_ros_publishes():
+    """ROS 1 noetic's type store lacks tf2_msgs; the registered definition must hash to the md5
+    that `rosbag info` shows for tf2_msgs/TFMessage in real ROS 1 recordings."""
+    from workbench.io.bags import tf_typestore
+
+    _, md5 = tf_typestore(ros1=True).generate_msgdef("tf2_msgs/msg/TFMessage")
+    assert md5 == "94810edda583a504dfda3829e70d7eec"

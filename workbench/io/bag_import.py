@@ -67,6 +67,19 @@ def _check_arguments(paths, tool, frames, world, rate, max_gap) -> tuple[list[Pa
     return paths, frames
 
 
+def _check_names(trees: Sequence[TransformTree], tool: str, frames: tuple[str, ...], world: str) -> None:
+    """The tool and the world must be in every tree, each frame in at least one."""
+    for tree in trees:
+        tree.require(tool, "tool")
+        tree.require(world, "world frame")
+    for name in frames:
+        if not any(name in tree.frames for tree in trees):
+            present = sorted({f for tree in trees for f in tree.frames})
+            raise ValueError(
+                f"import: frame {name!r} is never seen in any bag; frames present: {', '.join(present)}"
+            )
+
+
 def _grid(tree: TransformTree, tool: str, world: str, rate: float | None) -> np.ndarray:
     """Absolute times (tree seconds) of the steps: the tool's stamps, or ``rate`` Hz from its first."""
     stamps = tree.clock(tool, world).times
@@ -118,15 +131,7 @@ def import_bags(
     """
     paths, frames = _check_arguments(paths, tool, frames, world, rate, max_gap)
     trees = [TransformTree(read_transforms(path), f"bag {path}") for path in paths]
-    for tree in trees:
-        tree.require(tool, "tool")
-        tree.require(world, "world frame")
-    for name in frames:
-        if not any(name in tree.frames for tree in trees):
-            present = sorted({f for tree in trees for f in tree.frames})
-            raise ValueError(
-                f"import: frame {name!r} is never seen in any bag; frames present: {', '.join(present)}"
-            )
+    _check_names(trees, tool, frames, world)
     demos, poses = [], []
     for path, tree in zip(paths, trees, strict=True):
         demo, pose = _demonstration(tree, tool, frames, world, rate, max_gap, path.name)
