@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -51,6 +52,11 @@ def test_demos_records_bags_that_import_to_the_ground_truth(bag_dir, tmp_path, c
         for name in ("cup", "box"):  # the tracked poses carry the bundled 0.5 mm noise
             np.testing.assert_allclose(pose[name][:3], rec.scene.pose(name)[0], atol=3e-3)
         assert not demo.available[:, 1].all() and demo.available[:, [0, 2]].all()
+    assert main(["demos", "--show", str(out)]) == 0  # 3D poses are listed as positions
+    text = capsys.readouterr().out
+    assert "demo 0: base (0.000, 0.000, 0.050)" in text and "cup hidden" in text
+    shown = re.search(r"demo 0: .*cup \((-?[\d.]+), (-?[\d.]+), (-?[\d.]+)\)", text).groups()
+    np.testing.assert_allclose(np.array(shown, dtype=float), truth[0].scene.cup_position, atol=3e-3)
 
 
 def test_an_existing_output_needs_force(bag_dir, tmp_path, capsys):
