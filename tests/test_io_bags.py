@@ -80,15 +80,15 @@ def test_availability_follows_the_tracker_gaps(bags, recordings):
         assert start < windows[0][0] < start + 0.1 and stop - 0.1 < windows[0][1] < stop
 
 
-def test_unobserved_steps_hold_an_observed_frame(bags, recordings):
+def test_unobserved_steps_carry_no_pose(bags):
+    """The importer marks a lost frame NaN; the model stores the identity and 0 there (its
+    documented placeholder), so no held or interpolated pose of the cup is kept in its gap."""
     ds = import_bags(bags["ros2-mcap"], tool="tool", frames=pp.FRAMES)
-    for demo, rec in zip(ds.demos, recordings, strict=True):
+    for demo in ds.demos:
         hidden = ~demo.available[:, 1]
-        n = int(hidden.sum())
-        position, rotation = rec.scene.pose("cup")
-        np.testing.assert_allclose(demo.b[hidden, 1, 1:], np.broadcast_to(position, (n, 3)), atol=1e-9)
-        rotations = np.broadcast_to(rotation.as_matrix(), (n, 3, 3))
-        np.testing.assert_allclose(demo.A[hidden, 1, 1:, 1:], rotations, atol=1e-9)
+        assert hidden.any()
+        np.testing.assert_array_equal(demo.A[hidden, 1], np.broadcast_to(np.eye(4), (hidden.sum(), 4, 4)))
+        np.testing.assert_array_equal(demo.b[hidden, 1], 0.0)
 
 
 def test_max_gap_sets_how_far_a_sample_may_be(bags, recordings):
@@ -167,10 +167,11 @@ def test_a_model_trained_on_imported_bags_reproduces_held_out_scenes_as_well_as_
 
     recordings = pp.generate(11, seed=3, noise=pp.DEFAULT_NOISE)
     train, held = recordings[:8], recordings[8:]
-    imported = import_bags(pp.write_recordings(tmp_path, train, "ros2-mcap"), tool="tool", frames=pp.FRAMES)
-    truth = pp.ground_truth_demoset(train)
-    rmse_imported = _held_out_rmse(TPGMM(n_components=6).fit(imported.demos), held)
-    rmse_truth = _held_out_rmse(TPGMM(n_components=6).fit(truth.demos), held)
+    bags = pp.write_recordings(tmp_path, train, "ros2-mcap")
+    imported = import_bags(bags, tool="tool", frames=pp.FRAMES, rate=50.0)
+    truth = pp.ground_truth_demoset(train, rate=50.0)
+    rmse_imported = _held_out_rmse(TPGMM(n_components=6, tol=1e-4).fit(imported.demos), held)
+    rmse_truth = _held_out_rmse(TPGMM(n_components=6, tol=1e-4).fit(truth.demos), held)
     n = min(len(r.tool_times) for r in recordings)
     mean_path = np.mean([r.tool_positions[:n] for r in train], axis=0)
     rmse_mean_path = np.mean([np.sqrt(np.mean(np.sum((mean_path - r.tool_positions[:n]) ** 2, axis=1)))

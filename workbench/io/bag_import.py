@@ -25,23 +25,15 @@ OUTPUT_UNITS = ("m", "m", "m")
 
 
 def unobserved_frames(A: np.ndarray, b: np.ndarray, available: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The ``A (T, P, d, d)`` and ``b (T, P, d)`` stored where a frame is not observed.
+    """``A (T, P, d, d)`` and ``b (T, P, d)`` with NaN wherever ``available (T, P)`` is False.
 
-    The model ignores a frame at the steps where ``available (T, P)`` is False, so any invertible
-    value will do: each such step takes the frame of its nearest observed step (the identity
-    where the frame is never observed), so the stored set looks like the last sight of it.
+    NaN is the model's "not seen" (``workbench.model.Demonstration`` checks a frame only where it
+    is observed and stores the identity and 0 in its place), so no pose the tracker did not
+    report, interpolated or held across its gap, ends up in the set.
     """
-    steps = np.arange(available.shape[0])
+    hidden = ~available
     A, b = A.copy(), b.copy()
-    for j in range(available.shape[1]):
-        seen = np.flatnonzero(available[:, j])
-        if len(seen) == 0:
-            A[:, j], b[:, j] = np.eye(A.shape[-1]), 0.0
-            continue
-        k = np.searchsorted(seen, steps)
-        before, after = seen[np.maximum(k - 1, 0)], seen[np.minimum(k, len(seen) - 1)]
-        nearest = np.where(steps - before <= after - steps, before, after)
-        A[:, j], b[:, j] = A[nearest, j], b[nearest, j]
+    A[hidden], b[hidden] = np.nan, np.nan
     return A, b
 
 

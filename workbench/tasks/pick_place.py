@@ -262,18 +262,25 @@ def write_recordings(
     return [write_tf_bag(path, rec.streams, fmt) for path, rec in zip(paths, recordings, strict=True)]
 
 
-def ground_truth_demoset(recordings: Sequence[Recording], frames: Sequence[str] = FRAMES) -> DemoSet:
+def ground_truth_demoset(
+    recordings: Sequence[Recording], frames: Sequence[str] = FRAMES, rate: float | None = None
+) -> DemoSet:
     """The demonstrations built from the ground truth, not from the bags: the true tool path at
-    its stamps, the true frames, the cup unobserved inside the camera's dropout."""
+    its stamps (or every ``1 / rate`` s from the first), the true frames, the cup unobserved
+    inside the camera's dropout."""
     demos, poses = [], []
     for m, rec in enumerate(recordings):
         A, b = frame_matrices(rec.scene, frames)
+        if rate is None:
+            t, path = rec.tool_times, rec.tool_positions
+        else:
+            t = np.arange(int(np.floor(rec.tool_times[-1] * rate + 1e-9)) + 1) / rate
+            path = rec.scene.tool_position(t, rec.duration)
         start, stop = rec.dropout
-        hidden = (rec.tool_times >= start) & (rec.tool_times <= stop)
-        available = np.ones((len(rec.tool_times), len(frames)), dtype=bool)
+        available = np.ones((len(t), len(frames)), dtype=bool)
         if CUP in frames:
-            available[:, list(frames).index(CUP)] = ~hidden
-        data = np.column_stack([rec.tool_times, rec.tool_positions])
+            available[:, list(frames).index(CUP)] = (t < start) | (t > stop)
+        data = np.column_stack([t, path])
         demos.append(Demonstration(data, A, b, available, name=f"ground truth {m}"))
         poses.append({
             name: (*map(float, rec.scene.pose(name)[0]),
