@@ -39,6 +39,8 @@ CHROMIUM_ARGS = (
     "--disable-sync",
 )
 VIEWPORT = {"width": 1400, "height": 900}
+RESUME_GRACE = 10.0
+"""The browser tests' server keeps a dropped tab's session this long (``serve --resume-grace``)."""
 GUI_TIMEOUT = 60.0  # seconds from goto to the workbench's panels (~5 s here, slower when cold)
 STEP_TIMEOUT = 30.0  # seconds for one action to show on the page
 FIT_TIMEOUT = 90.0  # seconds for a refit / BIC (the server fits in a worker process it may spawn)

@@ -13,6 +13,7 @@ from typing import Any
 import pytest
 from browser_driver import (
     ACTION_TIMEOUT,
+    RESUME_GRACE,
     VIEWPORT,
     BrowserUnavailable,
     WorkbenchPage,
@@ -44,9 +45,11 @@ def chromium_executable() -> str:
 def workbench_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[WorkbenchServer]:
     """A real ``workbench serve --host 127.0.0.1 --port <free>`` recording into a temp folder.
 
-    Stopped with Ctrl-C (SIGINT) at the end; it must exit with code 0.
+    Stopped with Ctrl-C (SIGINT) at the end; it must exit with code 0. A closed tab's session
+    waits :data:`RESUME_GRACE` seconds for the tab to come back before it is closed.
     """
-    server = WorkbenchServer(tmp_path_factory.mktemp("browser") / "sessions").start()
+    server = WorkbenchServer(tmp_path_factory.mktemp("browser") / "sessions",
+                             ["--resume-grace", str(RESUME_GRACE)]).start()
     try:
         yield server
     finally:

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from browser_driver import WorkbenchPage, read_events, wait_until
+from browser_driver import RESUME_GRACE, WorkbenchPage, read_events, wait_until
 
 pytestmark = pytest.mark.browser
 
@@ -39,7 +39,8 @@ def test_two_browser_contexts_have_independent_recorded_sessions(open_tab) -> No
     assert "set_observed" in names_a and "move_frame" not in names_a, names_a
     assert "move_frame" in names_b and "set_observed" not in names_b, names_b
 
-    # Closing the tabs closes their sessions: each folder's log ends with its own events.
+    # Closing the tabs closes their sessions once they have waited for the tabs to come back
+    # (the server's resume grace): each folder's log ends with its own events.
     for tab in (a, b):
         tab.page.context.close()
     for tab, name in ((a, "set_observed"), (b, "move_frame")):
@@ -47,7 +48,7 @@ def test_two_browser_contexts_have_independent_recorded_sessions(open_tab) -> No
         last = wait_until(
             lambda p=path: (lines := p.read_text().splitlines()) and '"footer"' in lines[-1]
             and json.loads(lines[-1]),
-            f"the footer of {path}",
+            f"the footer of {path}", timeout=RESUME_GRACE + 30,
         )
         events = read_events(tab.session_folder)
         assert [e["seq"] for e in events] == list(range(len(events)))

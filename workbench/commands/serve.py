@@ -52,6 +52,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "client could otherwise fill the disk)",
     )
     parser.add_argument(
+        "--resume-grace", type=float, default=None, metavar="S",
+        help="seconds a tab's session waits for it after its connection dropped (a reconnect or "
+        "a reload within that time gets it back; default 300; 0 = never)",
+    )
+    parser.add_argument(
         "-k", "--n-components", type=int, default=None,
         help="number of Gaussians K (default: the task's, 6 for the dust task)",
     )
@@ -86,6 +91,12 @@ def _between_redraws() -> None:
     from workbench.server.coalesce import shared_scheduler
 
     shared_scheduler().wait_quiet(RECORDING_WAIT)
+
+
+def _continue_session(session: Any, folder: Any) -> int:
+    from workbench import recording
+
+    return recording.continue_session(session, folder)
 
 
 def recording_hook(sessions_dir: str, max_size: int | None = None) -> Callable[[Any], Any]:
@@ -129,6 +140,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not 1 <= args.workers <= 64:
         raise ValueError(f"--workers must be between 1 and 64, got {args.workers}")
+    if args.resume_grace is not None and not 0 <= args.resume_grace <= 86400:
+        raise ValueError(f"--resume-grace must be 0 to 86400 seconds, got {args.resume_grace}")
     from workbench.server.binding import check_bindable
 
     check_bindable(args.host, args.port)
@@ -176,9 +189,13 @@ def run(args: argparse.Namespace) -> int:
     quiet_closed_connection_warnings()
     server = viser.ViserServer(host=args.host, port=args.port, label="TP-GMM workbench",
                                verbose=False)
+    from workbench.server.resume import GRACE
+
     app = WorkbenchApp(
         server, make_session, on_session=hook, fit_in_subprocess=True, task=task,
         save_dir=args.sessions_dir, sweep_executor=sweep.executor,
+        resume_grace=GRACE if args.resume_grace is None else args.resume_grace,
+        continue_from=None if hook is None else _continue_session,
     )
     shown = "127.0.0.1" if args.host in ("0.0.0.0", "::", "") else args.host
     print(f"workbench: serving on http://{shown}:{server.get_port()} (Ctrl-C to stop)", flush=True)
@@ -241,6 +258,8 @@ def _run_workers(args: argparse.Namespace) -> int:
         serve_args += ["-k", str(args.n_components)]
     if args.executor != "local":
         serve_args += ["--executor", args.executor]
+    if args.resume_grace is not None:
+        serve_args += ["--resume-grace", str(args.resume_grace)]
     max_size = _max_sessions_text(args)  # each worker prunes the one shared folder
     if max_size is not None:
         serve_args += ["--max-sessions-size", max_size]

@@ -35,7 +35,8 @@ Modules (each imports only modules listed above it, never names from this ``__in
 - :mod:`~workbench.recording.rerun_scene`: the static scene and the default blueprint
 - :mod:`~workbench.recording.rerun_log`: ``session.rrd`` (entities, timelines; live vs full)
 - :mod:`~workbench.recording.recorder`: the live :class:`Recorder` and the open recorders
-- :mod:`~workbench.recording.playback`: :func:`replay`
+- :mod:`~workbench.recording.playback`: :func:`replay`, :func:`continue_session` (resume a session
+  into a fresh one)
 
 This package imports the Session; the Session never imports it.
 """
@@ -51,7 +52,7 @@ from workbench.recording.events import (
     is_recording,
     read_events,
 )
-from workbench.recording.playback import replay
+from workbench.recording.playback import continue_session, replay
 from workbench.recording.provenance import demoset_sha256, file_sha256
 from workbench.recording.recorder import (
     MAX_BACKLOG,
@@ -91,6 +92,7 @@ __all__ = [
     "SessionInfo",
     "Snapshot",
     "SnapshotTaker",
+    "continue_session",
     "default_blueprint",
     "demoset_sha256",
     "file_sha256",

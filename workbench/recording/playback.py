@@ -11,7 +11,7 @@ from typing import Any
 
 from workbench.io import to_json
 from workbench.recording.catalog import resolve_session
-from workbench.recording.events import read_events, session_state
+from workbench.recording.events import EventLog, read_events, session_state
 from workbench.recording.provenance import demoset_sha256, file_sha256
 from workbench.recording.rerun_log import RerunLogger
 from workbench.recording.scene_spec import scene_spec
@@ -97,6 +97,65 @@ def _restore_state(session: Any, state: Mapping) -> None:
         raise ValueError(f"could not restore the recorded initial state on replay ({differ} differ)")
 
 
+def apply_events(
+    session: Any, log: EventLog, *, until: int | None = None,
+    on_event: Callable[[int, dict], None] | None = None,
+) -> None:
+    """Apply the events of ``log`` to ``session`` in order (through ``Session.apply``), each
+    refusal a ValueError naming its line; ``on_event(line number, event)`` after each one."""
+    where = str(log.path)
+    for number, event in log.events:
+        args = event["args"]
+        if event["name"] == "reset" and "all" not in args:
+            args = {**args, "all": True}  # logs from before "Reset all": reset was always all
+        if event["name"] == "load_demonstrations" and event.get("dataset"):
+            path = _check_dataset(event["dataset"], f"{where} line {number}")
+            args = {**args, "path": str(path)}  # the recorded absolute path
+        try:
+            session.apply(event["name"], args)
+        except ValueError as error:
+            raise ValueError(
+                f"{where} line {number}: event #{event['seq']} {event['name']} was refused on "
+                f"replay: {error}"
+            ) from None
+        if event["name"] == "load_demonstrations":
+            _check_content(session, event.get("dataset") or {}, f"{where} line {number}")
+        if on_event is not None:
+            on_event(number, event)
+        if until is not None and event["seq"] == until:
+            break
+
+
+def continue_session(session: Any, folder: str | os.PathLike) -> int:
+    """Bring a fresh ``session`` to where the recorded session in ``folder`` ended, by applying
+    its events (they become this session's events, so its own recording holds them too).
+
+    Returns
+    -------
+    The number of events applied.
+
+    Raises
+    ------
+    ValueError
+        If ``session`` already has events of its own, the recorded session started from other
+        demonstrations or settings, or an event is refused.
+    """
+    if session.events:
+        raise ValueError("this session has changed since it started; the previous one can only "
+                         "be resumed into a fresh session (Reset all does not make it fresh)")
+    log = read_events(folder)
+    where = f"{log.path} line 1"
+    recorded, current = log.header.get("settings", {}), to_json(dict(session.settings))
+    if recorded != current:
+        raise ValueError(f"{where}: the previous session started with other settings "
+                         f"({recorded}, this one {current})")
+    _check_content(session, log.header.get("dataset") or {}, where)
+    if log.header.get("prior_events"):
+        _restore_state(session, log.header.get("initial_state", {}))
+    apply_events(session, log)
+    return len(log.events)
+
+
 def replay(
     folder: str | os.PathLike,
     rrd: str | os.PathLike | None = None,
@@ -160,31 +219,14 @@ def replay(
         rid = f"{log.header.get('session_id', folder.name)}-replay"
         logger = RerunLogger(out, rid, spec=scene_spec(session))  # every event at full detail
         logger.log(snapshots.take(-1, float(log.header.get("started", 0.0)), "record", {}, session))
+    def on_event(number: int, event: dict) -> None:
+        if logger is not None:
+            logger.log(snapshots.take(event["seq"], event["time"], event["name"], event["args"], session))
+        if progress is not None:
+            progress(number, event)
+
     try:
-        for number, event in log.events:
-            args = event["args"]
-            if event["name"] == "reset" and "all" not in args:
-                args = {**args, "all": True}  # logs from before "Reset all": reset was always all
-            if event["name"] == "load_demonstrations" and event.get("dataset"):
-                path = _check_dataset(event["dataset"], f"{where} line {number}")
-                args = {**args, "path": str(path)}  # the recorded absolute path
-            try:
-                session.apply(event["name"], args)
-            except ValueError as error:
-                raise ValueError(
-                    f"{where} line {number}: event #{event['seq']} {event['name']} was refused on "
-                    f"replay: {error}"
-                ) from None
-            if event["name"] == "load_demonstrations":
-                _check_content(session, event.get("dataset") or {}, f"{where} line {number}")
-            if logger is not None:
-                logger.log(
-                    snapshots.take(event["seq"], event["time"], event["name"], event["args"], session)
-                )
-            if progress is not None:
-                progress(number, event)
-            if until is not None and event["seq"] == until:
-                break
+        apply_events(session, log, until=until, on_event=on_event)
     finally:
         if logger is not None:
             logger.close()

@@ -13,12 +13,13 @@ import time
 import warnings
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
+from pathlib import Path
 from typing import Any
 
 import viser
 
 from workbench.model.exceptions import ConvergenceWarning
-from workbench.server import affinity, viser_speedups
+from workbench.server import affinity, resume, viser_speedups
 from workbench.server.guard import ClientInputGuard
 from workbench.server.scene import CAMERA_FOV, camera_for
 from workbench.server.view import ClientView
@@ -30,6 +31,7 @@ log = logging.getLogger(__name__)
 
 SessionFactory = Callable[[], Session]
 SessionHook = Callable[[Session], Any]
+Continuer = Callable[[Session, Path], int]
 
 
 def is_loopback(host: str) -> bool:
@@ -145,6 +147,12 @@ class WorkbenchApp:
     sweep_executor : where each session's cross-validation sends its fits (e.g. a Dask client's
         executor, ``workbench serve --executor dask://HOST:PORT``); None runs a sweep as one job
         on the fit worker. Sessions that already have one keep theirs; the caller closes it.
+    resume_grace : seconds a client's session waits for it after its connection dropped (a
+        reconnect or a reload within that time gets it back; :mod:`workbench.server.resume`);
+        0 closes a session as soon as its client leaves
+    continue_from : ``continue_from(session, folder)`` brings a fresh session to the end of the
+        recorded session in ``folder`` (``workbench.recording.continue_session``); given, a
+        client whose session waited past the grace period is offered to resume it that way
     """
 
     def __init__(
@@ -158,9 +166,14 @@ class WorkbenchApp:
         task: Task | None = None,
         save_dir: str | os.PathLike | None = None,
         sweep_executor: Executor | None = None,
+        resume_grace: float = resume.GRACE,
+        continue_from: Continuer | None = None,
     ) -> None:
         viser_speedups.install()
         self.sweep_executor = sweep_executor
+        self.shelf = resume.SessionShelf(resume_grace, on_expire=lambda parked: _close_hook(parked.hook))
+        """Sessions whose client dropped, waiting for it to come back."""
+        self.continue_from = continue_from
         self.server = server
         self.guard = ClientInputGuard(server)
         """Malformed client input is ignored with one warning line per kind, not a traceback."""
@@ -181,6 +194,7 @@ class WorkbenchApp:
         self.background = background
         self.views: dict[int, ClientView] = {}
         self._hooks: dict[int, Any] = {}
+        self._tokens: dict[int, str] = {}
         self._gone: set[int] = set()
         """Clients that disconnected before their view was stored (guarded by ``_lock``)."""
         self._lock = threading.Condition()
@@ -193,14 +207,15 @@ class WorkbenchApp:
         # session is being built gets its _disconnect *during* this call (it finds no view and
         # marks the id gone), so check for that before storing the view.
         client_id = client.client_id
+        tokens = resume.read_tokens(client)
+        parked = self.shelf.claim(tokens)
         hook = None
         try:
-            session = self.make_session()
-            if getattr(session, "fit_executor", None) is None:
-                session.fit_executor = self.fit_executor
-            if getattr(session, "sweep_executor", None) is None:
-                session.sweep_executor = self.sweep_executor
-            hook = self.on_session(session) if self.on_session is not None else None
+            if parked is not None:
+                session, hook, token = parked.session, parked.hook, parked.token
+            else:
+                session, hook, token = self._new_session()
+            resume.remember_token(client, tokens, token)
             with self._lock:
                 frame, self._camera_framed = not self._camera_framed, True
             if frame:
@@ -224,22 +239,45 @@ class WorkbenchApp:
             if not gone:
                 self.views[client_id] = view
                 self._hooks[client_id] = hook
+                self._tokens[client_id] = token
                 self._lock.notify_all()
         if gone:  # the client left while its session was being built
             view.close()
-            _close_hook(hook)
-        else:
-            _show_hook_failures(hook, view)
+            if parked is not None:  # a session with a past waits again for its tab
+                self.shelf.park(token, session, hook)
+            else:
+                _close_hook(hook)
+            return
+        _show_hook_failures(hook, view)
+        if parked is not None:
+            view.set_status("Reconnected: this tab's session goes on where it was.")
+        elif self.continue_from is not None:
+            ended = self.shelf.ended_folder(tokens)
+            if ended is not None:
+                _offer_resume(view, ended, self.shelf, self.continue_from)
+
+    def _new_session(self) -> tuple[Session, Any, str]:
+        session = self.make_session()
+        if getattr(session, "fit_executor", None) is None:
+            session.fit_executor = self.fit_executor
+        if getattr(session, "sweep_executor", None) is None:
+            session.sweep_executor = self.sweep_executor
+        hook = self.on_session(session) if self.on_session is not None else None
+        return session, hook, resume.new_token()
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             view = self.views.pop(client.client_id, None)
             hook = self._hooks.pop(client.client_id, None)
+            token = self._tokens.pop(client.client_id, None)
             if view is None:  # its _connect is still building (or failed): tell it
                 self._gone.add(client.client_id)
         if view is not None:
             view.close()
-        _close_hook(hook)
+            if token is None:
+                _close_hook(hook)
+            else:
+                self.shelf.park(token, view.session, hook)  # (closed at once with no grace)
 
     def wait_for_views(self, n: int, timeout: float = 30.0) -> list[ClientView]:
         """Block until ``n`` clients have their view; returns the views in connection order."""
@@ -258,9 +296,11 @@ class WorkbenchApp:
             hooks = list(self._hooks.values())
             self.views.clear()
             self._hooks.clear()
+            self._tokens.clear()
             self._gone.clear()
         for view in views:
             view.close()
+        self.shelf.close()
         self.guard.close()
         if self.fit_executor is not None:
             _stop_fit_executor(self.fit_executor)
@@ -278,6 +318,39 @@ def _stop_fit_executor(executor: Executor) -> None:
     for process in list((getattr(executor, "_processes", None) or {}).values()):
         process.terminate()
     executor.shutdown(wait=True)
+
+
+def _offer_resume(view: ClientView, folder: Path, shelf: resume.SessionShelf,
+                  continue_from: Continuer) -> None:
+    """Tell a client that its previous session ended while it was away, and offer to bring it
+    back by replaying its events into the new session."""
+    gui = view.client.gui
+    view.set_status("A new session started: the previous one waited for this tab and ended.")
+    with gui.add_modal("Your previous session ended") as modal:
+        gui.add_markdown(
+            f"This tab was away longer than {shelf.grace:.0f} s, so a new session started. "
+            f"Resume the previous one (`{folder.name}`)? Its events are replayed here."
+        )
+        again = gui.add_button("Resume the previous session")
+        fresh = gui.add_button("Start a new session")
+
+    @again.on_click
+    def _(_event: Any) -> None:
+        modal.close()
+        shelf.forget(folder)
+        try:
+            count = continue_from(view.session, folder)
+        except ValueError as error:
+            view.refuse(f"could not resume {folder.name}: {error}")
+            return
+        view.force_sync()
+        view.request_render()
+        view.set_status(f"Resumed the previous session: {count} events replayed.")
+
+    @fresh.on_click
+    def _(_event: Any) -> None:
+        modal.close()
+        shelf.forget(folder)
 
 
 def _show_hook_failures(hook: object, view: ClientView) -> None:

@@ -37,6 +37,9 @@ class ViserWebsocketClient:
     port : the viser server's port; host : its address
     decode : decode every received frame (``batches``); otherwise only count and time them
     on_frame : called with ``(receive_time, frame_bytes)`` for every frame (in the reader thread)
+    local_storage : the browser's localStorage as a dict (shared by the clients given the same
+        dict, as a browser's tabs share theirs); the client answers the server's reads and applies
+        its writes, as viser's browser client does (without ``decode``: until its first read).
     """
 
     def __init__(
@@ -46,6 +49,7 @@ class ViserWebsocketClient:
         *,
         decode: bool = True,
         on_frame: Callable[[float, bytes], None] | None = None,
+        local_storage: dict[str, str] | None = None,
     ) -> None:
         self._ws = websockets.sync.client.connect(
             f"ws://{host}:{port}",
@@ -55,6 +59,8 @@ class ViserWebsocketClient:
         )
         self.decode = decode
         self.on_frame = on_frame
+        self.local_storage = {} if local_storage is None else local_storage
+        self._storage_unread = True
         self.frames = 0
         self.batches: list[dict] = []
         self._cond = threading.Condition()
@@ -85,7 +91,13 @@ class ViserWebsocketClient:
                     continue
                 if self.on_frame is not None:
                     self.on_frame(now, frame)
-                batch = decode_batch(frame) if self.decode else None
+                # Without ``decode``, frames are still read until the server's localStorage
+                # read at connect (it waits for the answer) is answered.
+                batch = decode_batch(frame) if self.decode or self._storage_unread else None
+                if batch is not None:
+                    self._answer_storage(batch["messages"])
+                    if not self.decode:
+                        batch = None
                 with self._cond:
                     self.frames += 1
                     if batch is not None:
@@ -97,6 +109,21 @@ class ViserWebsocketClient:
             with self._cond:
                 self._closed = True
                 self._cond.notify_all()
+
+    def _answer_storage(self, messages: list[dict]) -> None:
+        for message in messages:
+            kind = message.get("type")
+            if kind == "LocalStorageSetItemMessage":
+                self.local_storage[message["key"]] = message["value"]
+            elif kind == "LocalStorageRemoveItemMessage":
+                self.local_storage.pop(message["key"], None)
+            elif kind == "LocalStorageClearMessage":
+                self.local_storage.clear()
+            elif kind == "LocalStorageGetItemRequestMessage":
+                self._storage_unread = False
+                self.send({"type": "LocalStorageGetItemResponseMessage", "error": None,
+                           "value": self.local_storage.get(message["key"]),
+                           "request_uuid": message["request_uuid"]})
 
     def messages(self, type_name: str | None = None) -> list[dict]:
         """All received messages so far, optionally only those of one type."""
