@@ -134,3 +134,43 @@ def test_a_public_host_bounds_the_sessions_folder_unless_told_otherwise(capsys):
     assert "keeping at most 2GB of sessions" in capsys.readouterr().err
     assert size("--host", "0.0.0.0", "--max-sessions-size", "5GB") == 5 * 10**9
     assert size("--host", "0.0.0.0", "--no-record") is None
+
+
+def test_a_sessions_folder_that_cannot_be_written_is_refused_at_start_up(tmp_path):
+    taken = tmp_path / "a-file"
+    taken.write_text("not a folder")
+    for sessions_dir in (taken, taken / "sessions"):
+        done = _serve_recorded("--sessions-dir", str(sessions_dir), "--port", "0")
+        assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+        (line,) = done.stderr.strip().splitlines()
+        assert f"cannot record sessions under {sessions_dir}" in line
+        assert "--sessions-dir DIR, or --no-record" in line
+
+
+def _serve_recorded(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "workbench", "serve", *args],
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_a_tab_whose_recording_cannot_start_works_unrecorded_and_says_so(tmp_path):
+    import viser
+
+    from workbench.commands.serve import recording_hook
+    from workbench.server import WorkbenchApp
+    from workbench.server.wsclient import ViserWebsocketClient
+    from workbench.session import Session
+
+    broken = tmp_path / "gone"
+    broken.write_text("the folder became a file after start-up")
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = WorkbenchApp(server, Session, on_session=recording_hook(str(broken)))
+    try:
+        client = ViserWebsocketClient(server.get_port())
+        (view,) = app.wait_for_views(1)
+        assert view.status_message.startswith(f"recording off: cannot write {broken}")
+        view.session.move_frame("dust_1", x=0.5, y=0.1, yaw=0.0)  # the session works on
+        assert view.wait_idle() and view.session.poses["dust_1"] == pytest.approx((0.5, 0.1, 0.0))
+        client.close()
+    finally:
+        app.close()
+        server.stop()

@@ -111,21 +111,47 @@ def recording_hook(sessions_dir: str, max_size: int | None = None) -> Callable[[
     class _Recording:
         def __init__(self, session: Any) -> None:
             self.session = session
+            self.failure: str | None = None
+            """Why this session is not recorded (the folder could not be written), else None."""
             if max_size is not None:
                 recording.prune_on_start(sessions_dir, max_size)
-            self.folder = recording.record(
-                session, sessions_dir=sessions_dir, wait_turn=_between_redraws
-            )
+            try:
+                self.folder = recording.record(
+                    session, sessions_dir=sessions_dir, wait_turn=_between_redraws
+                )
+            except OSError as error:  # the tab works on, unrecorded, and says so
+                self.folder = None
+                self.failure = (f"recording off: cannot write {sessions_dir} "
+                                f"({error.strerror or error})")
+                print(f"workbench: {self.failure}", file=sys.stderr, flush=True)
 
         def set_failure_callback(self, callback: Callable[[str], Any]) -> None:
-            recorder = recording.recorder_for(self.folder)
+            recorder = None if self.folder is None else recording.recorder_for(self.folder)
             if recorder is not None:
                 recorder.set_failure_callback(callback)
 
         def close(self) -> None:
-            recording.stop_recording(self.session)
+            if self.folder is not None:
+                recording.stop_recording(self.session)
 
     return _Recording
+
+
+def check_sessions_dir(sessions_dir: str) -> None:
+    """Refuse, in one line, a sessions folder that cannot be created or written (a read-only
+    place, or a file of that name), before any tab opens."""
+    import tempfile
+
+    path = os.path.abspath(sessions_dir)
+    try:
+        os.makedirs(path, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as error:
+        raise ValueError(
+            f"cannot record sessions under {path} ({error.strerror or error}); give a folder "
+            "you can write with --sessions-dir DIR, or --no-record"
+        ) from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -145,6 +171,8 @@ def run(args: argparse.Namespace) -> int:
     from workbench.server.binding import check_bindable
 
     check_bindable(args.host, args.port)
+    if not args.no_record:
+        check_sessions_dir(args.sessions_dir)
     if os.environ.get("WORKBENCH_EXIT_WITH_PARENT") == "1":  # a --workers child
         from workbench.lifeline import exit_with_parent
 

@@ -354,17 +354,19 @@ def _offer_resume(view: ClientView, folder: Path, shelf: resume.SessionShelf,
 
 
 def _show_hook_failures(hook: object, view: ClientView) -> None:
-    """If the session hook reports failures (a recorder: "recording stopped: disk full"), show
-    them in the view's status line and as a notification; the session goes on."""
-    set_callback = getattr(hook, "set_failure_callback", None)
-    if not callable(set_callback):
-        return
-
+    """If the session hook reports failures (a recorder: "recording stopped: disk full", or
+    ``hook.failure``, "recording off: ..." when it could not start), show them in the view's
+    status line and as a notification; the session goes on."""
     def show(message: str) -> None:
         view.set_status(message)
         view.client.add_notification("Recording", message, color="yellow")
 
-    set_callback(show)
+    failure = getattr(hook, "failure", None)  # the recording never started
+    if isinstance(failure, str):
+        show(failure)
+    set_callback = getattr(hook, "set_failure_callback", None)
+    if callable(set_callback):
+        set_callback(show)
 
 
 def _close_hook(hook: object) -> None:
