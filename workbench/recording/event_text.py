@@ -12,6 +12,12 @@ def _number(value: Any) -> str:
 
 
 def _move(args: Mapping) -> str:
+    if "z" in args:  # a 3D frame: position and quaternion
+        q = ", ".join(_number(v) for v in args.get("quaternion", ()))
+        return (
+            f"{args['name']} moved to ({_number(args['x'])}, {_number(args['y'])}, {_number(args['z'])}), "
+            f"rotation (qw, qx, qy, qz) ({q})"
+        )
     return (
         f"{args['name']} moved to ({_number(args['x'])}, {_number(args['y'])}), "
         f"yaw {math.degrees(float(args['yaw'])):.0f} deg"

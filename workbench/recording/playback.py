@@ -79,7 +79,7 @@ def _restore_state(session: Any, state: Mapping) -> None:
     _restore_training(session, state.get("demonstrations"))
     for name, pose in state.get("poses", {}).items():
         if list(session.poses[name]) != list(pose):
-            session.move_frame(name, *pose)
+            session.move_frame(name, **session.task.move_arguments(pose))
     for name, window in state.get("windows", {}).items():
         if list(session.windows.get(name, ())) != list(window):
             session.set_observation_window(name, *window)

@@ -12,13 +12,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from workbench.session.checks import flag as check_flag
-from workbench.session.checks import number, wrap_angle
+from workbench.session.checks import number
 
 __all__ = ["FramesMixin"]
 
@@ -29,8 +29,10 @@ class FramesMixin:
 
     # -- state (read-only views) ------------------------------------------------------------
     @property
-    def poses(self) -> dict[str, tuple[float, float, float]]:
-        """``{name: (x, y, yaw)}`` in the task's units, yaw in ``[-pi, pi)``."""
+    def poses(self) -> dict[str, tuple[float, ...]]:
+        """``{name: (x, y, yaw)}`` in the task's units, yaw in ``[-pi, pi)``; for a 3D task
+        (``task.kind == "spatial"``) ``{name: (x, y, z, qw, qx, qy, qz)}``, a unit quaternion
+        with ``qw >= 0`` (``task.rpy(pose)`` gives its roll, pitch, yaw)."""
         with self._lock:
             return dict(self._poses)
 
@@ -62,33 +64,39 @@ class FramesMixin:
 
     # -- operations -----------------------------------------------------------------------------
     def move_frame(
-        self, name: str, x: float | None = None, y: float | None = None, yaw: float | None = None
+        self,
+        name: str,
+        x: float | None = None,
+        y: float | None = None,
+        yaw: float | None = None,
+        *,
+        z: float | None = None,
+        roll: float | None = None,
+        pitch: float | None = None,
+        quaternion: Sequence[float] | None = None,
     ) -> None:
-        """Move a frame in the workspace; omitted coordinates keep their value.
+        """Move a frame; only the coordinates given change, the others keep their value.
 
-        ``x`` and ``y`` must lie within the task's workspace (the dust task's table); ``yaw``
-        (radians) is wrapped to ``[-pi, pi)``.
+        A planar task's frames move along ``x``, ``y`` (within the workspace, the dust task's
+        table) and ``yaw`` (radians, wrapped to ``[-pi, pi)``); ``z``, ``roll``, ``pitch`` or a
+        ``quaternion`` are refused there. A 3D task's frames (``task.kind == "spatial"``) move
+        along ``x``, ``y``, ``z`` (within the workspace and the height range) and ``roll``,
+        ``pitch``, ``yaw`` (radians, extrinsic x-y-z: ``R = R_z(yaw) R_y(pitch) R_x(roll)``; the
+        angles not given are kept), or to a whole ``quaternion = (qw, qx, qy, qz)``.
         """
+        given = {"x": x, "y": y, "z": z, "roll": roll, "pitch": pitch, "yaw": yaw}
+        changes: dict[str, Any] = {k: number(v, k) for k, v in given.items() if v is not None}
+        if quaternion is not None:
+            try:
+                changes["quaternion"] = [number(v, "quaternion") for v in quaternion]
+            except TypeError:
+                raise ValueError(f"quaternion must be 4 numbers (qw, qx, qy, qz): {quaternion!r}") from None
         with self._lock:
             self._check_frame(name)
-            if x is None and y is None and yaw is None:
-                raise ValueError(f"move_frame({name!r}) needs at least one of x, y, yaw")
-            old_x, old_y, old_yaw = self._poses[name]
-            new_x = old_x if x is None else number(x, "x")
-            new_y = old_y if y is None else number(y, "y")
-            new_yaw = old_yaw if yaw is None else wrap_angle(number(yaw, "yaw"))
-            if not self.task.in_workspace(new_x, new_y):
-                (x_min, x_max), (y_min, y_max) = self.task.workspace
-                where = "off the table" if self.task.has_table else "outside the workspace"
-                unit = self.task.output_units[self.task.position_dims[0]]
-                unit = f" {unit}" if unit else ""
-                raise ValueError(
-                    f"pose ({new_x:.3f}, {new_y:.3f}) of {name!r} is {where}; "
-                    f"x must be in [{x_min:g}, {x_max:g}]{unit} and y in [{y_min:g}, {y_max:g}]{unit}"
-                )
-            self._poses[name] = (new_x, new_y, new_yaw)
+            pose = self.task.moved_pose(name, self._poses[name], changes)
+            self._poses[name] = pose
             self._bump(frames=True)
-            self._emit("move_frame", {"name": name, "x": new_x, "y": new_y, "yaw": new_yaw})
+            self._emit("move_frame", {"name": name, **self.task.move_arguments(pose)})
 
     def set_observed(self, name: str, flag: bool) -> None:
         """Show (True) or hide (False) a frame from the model (the paper's missing frame)."""
@@ -122,10 +130,7 @@ class FramesMixin:
         task = self.task
         poses = task.default_poses
         return (
-            {
-                n: (float(poses[n][0]), float(poses[n][1]), wrap_angle(float(poses[n][2])))
-                for n in task.frame_names
-            },
+            {n: task.canonical_pose(poses[n]) for n in task.frame_names},
             {n: True for n in task.frame_names},
             {n: tuple(float(v) for v in task.time_range) for n in task.frame_names},
         )

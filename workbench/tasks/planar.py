@@ -24,7 +24,7 @@ import numpy as np
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.task import FrameSpec, Task
 
-__all__ = ["PALETTE", "infer_planar_task", "task_for", "with_task"]
+__all__ = ["PALETTE", "frame_arrays", "infer_planar_task", "task_for", "with_task"]
 
 PALETTE: tuple[tuple[int, int, int], ...] = (
     (31, 119, 180),
@@ -82,7 +82,7 @@ def _check_form(A: np.ndarray, b: np.ndarray, where: str) -> None:
         raise ValueError(f"{where} couples the (x, y) outputs with the others; a planar task cannot")
 
 
-def _frame_arrays(demoset: DemoSet, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def frame_arrays(demoset: DemoSet, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Observed ``A (n, d, d)``, ``b (n, d)`` of frame ``j`` over all demonstrations, and the
     demonstration index of each row."""
     As, bs, owners = [], [], []
@@ -142,7 +142,7 @@ def infer_planar_task(demoset: DemoSet) -> Task:
         )
     frames = []
     for j, name in enumerate(demoset.frame_names):
-        A, b, owners = _frame_arrays(demoset, j)
+        A, b, owners = frame_arrays(demoset, j)
         if len(A) == 0:
             raise ValueError(
                 f"frame {name!r} is never observed in any demonstration; a task needs each frame seen"
@@ -225,10 +225,26 @@ def _surface_height(frames, position_dims: tuple[int, ...]) -> float:
 
 
 def task_for(demoset: DemoSet) -> Task:
-    """The task of ``demoset``: the one it carries (``demoset.task``), else one inferred from it."""
+    """The task of ``demoset``: the one it carries (``demoset.task``), else one inferred from it.
+
+    A set whose poses are 3D (``(x, y, z, qw, qx, qy, qz)``, as the ROS bag importer gives) gets a
+    spatial task (:func:`workbench.tasks.spatial.infer_spatial_task`); any other set a planar task
+    when its frames are planar, else a spatial one when they are 3D rotations, else the
+    ``ValueError`` of both inferences.
+    """
+    from workbench.tasks.spatial import infer_spatial_task
+
     if demoset.task is not None:
         return demoset.task
-    return infer_planar_task(demoset)
+    if any(len(p) == 7 for pose in demoset.poses for p in pose.values()):
+        return infer_spatial_task(demoset)
+    try:
+        return infer_planar_task(demoset)
+    except ValueError as planar:
+        try:
+            return infer_spatial_task(demoset)
+        except ValueError as spatial:
+            raise ValueError(f"{planar}; nor is it a 3D task: {spatial}") from None
 
 
 def with_task(demoset: DemoSet) -> DemoSet:

@@ -269,6 +269,60 @@ class Task:
         (x0, x1), (y0, y1) = self.workspace
         return bool(x0 <= x <= x1 and y0 <= y <= y1)
 
+    # -- poses as the user moves them ------------------------------------------------------------
+    @property
+    def pose_coordinates(self) -> tuple[str, ...]:
+        """The coordinates a frame is moved along (``Session.move_frame``'s keywords)."""
+        return ("x", "y", "yaw")
+
+    def canonical_pose(self, pose: Sequence[float]) -> tuple[float, ...]:
+        """``pose`` as the Session keeps it: ``(x, y, yaw)`` with yaw in ``[-pi, pi)``."""
+        x, y, yaw = (float(v) for v in pose)
+        return (x, y, wrap_angle(yaw))
+
+    def moved_pose(self, name: str, pose: Sequence[float], changes: Mapping[str, float]) -> tuple[float, ...]:
+        """``pose`` of frame ``name`` with the coordinates in ``changes`` replaced (the others kept).
+
+        ``ValueError`` for a coordinate the task's frames do not have (a planar frame has no ``z``,
+        ``roll`` or ``pitch``) and for a position outside the workspace.
+        """
+        self._check_coordinates(name, changes)
+        x, y, yaw = pose
+        moved = (
+            float(changes.get("x", x)), float(changes.get("y", y)),
+            wrap_angle(float(changes["yaw"])) if "yaw" in changes else float(yaw),
+        )
+        self.check_reachable(name, moved[0], moved[1])
+        return moved
+
+    def move_arguments(self, pose: Sequence[float]) -> dict[str, float]:
+        """The ``move_frame`` keywords that put a frame at ``pose`` exactly (its event's args)."""
+        x, y, yaw = pose
+        return {"x": float(x), "y": float(y), "yaw": float(yaw)}
+
+    def _check_coordinates(self, name: str, changes: Mapping[str, float]) -> None:
+        if not changes:
+            raise ValueError(f"move_frame({name!r}) needs at least one of {', '.join(self.pose_coordinates)}")
+        unknown = [c for c in changes if c not in self.pose_coordinates]
+        if unknown:
+            raise ValueError(
+                f"frame {name!r} of this planar task moves along {', '.join(self.pose_coordinates)} only, "
+                f"not {', '.join(unknown)}; 3D moves need a task with 3D frames (a set whose frames "
+                "are 3D rotations, e.g. one imported from a ROS bag)"
+            )
+
+    def check_reachable(self, name: str, x: float, y: float) -> None:
+        """``ValueError`` unless ``(x, y)`` lies in the workspace, saying where it may be."""
+        if not self.in_workspace(x, y):
+            (x_min, x_max), (y_min, y_max) = self.workspace
+            where = "off the table" if self.has_table else "outside the workspace"
+            unit = self.output_units[self.position_dims[0]]
+            unit = f" {unit}" if unit else ""
+            raise ValueError(
+                f"pose ({x:.3f}, {y:.3f}) of {name!r} is {where}; "
+                f"x must be in [{x_min:g}, {x_max:g}]{unit} and y in [{y_min:g}, {y_max:g}]{unit}"
+            )
+
     # -- poses and frames ----------------------------------------------------------------------
     def frame_transform(self, name: str, pose: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         """``(A (d, d), b (d,))`` of frame ``name`` at ``pose = (x, y, yaw)``."""
@@ -351,6 +405,15 @@ class Task:
                     f"the frames are {list(self.frame_names)}"
                 )
         avail = self._availability(available, n_steps)
+        A, b = self._frames_at(poses, avail, reference_yaws)
+        # each A is a rotation times the frame's shape, whose condition number __post_init__ bounded
+        return TaskParameters._of_invertible_frames(A, b, avail, n_steps)
+
+    def _frames_at(
+        self, poses: Mapping, avail: np.ndarray, reference_yaws: Mapping[str, float] | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``A (P, d, d)``, ``b (P, d)`` of every frame at ``poses`` (checked; the default pose
+        of a frame left out), each yaw on its branch nearest the reference."""
         reference = {name: self.default_poses[name][2] for name in self.frame_names}
         for name, value in (reference_yaws or {}).items():
             if not math.isfinite(float(value)):
@@ -362,8 +425,7 @@ class Task:
             pose = self._pose_of(spec, poses, avail[:, j])
             branch = nearest_angle_branch(pose[2], reference[spec.name], spec.symmetry_period)
             A[j], b[j] = self.frame_transform(spec.name, (pose[0], pose[1], branch))
-        # each A is a rotation times the frame's shape, whose condition number __post_init__ bounded
-        return TaskParameters._of_invertible_frames(A, b, avail, n_steps)
+        return A, b
 
     def _availability(self, available: Mapping[str, bool | np.ndarray], n_steps: int) -> np.ndarray:
         avail = np.ones((n_steps, len(self.frames)), dtype=bool)
@@ -414,73 +476,16 @@ class Task:
 
     # -- files ---------------------------------------------------------------------------------
     def to_json(self) -> dict:
-        """A JSON-serialisable description (the dataset sidecar's ``"task"``)."""
-        return {
-            "kind": self.kind,
-            "name": self.name,
-            "frames": [
-                {
-                    "name": f.name,
-                    "color": list(f.color),
-                    "movable": f.movable,
-                    "glyph": f.glyph,
-                    "symmetry_period": f.symmetry_period,
-                    "shape": None if f.shape is None else [list(row) for row in f.shape],
-                    "offset": None if f.offset is None else list(f.offset),
-                }
-                for f in self.frames
-            ],
-            "output_names": list(self.output_names),
-            "output_units": list(self.output_units),
-            "position_dims": list(self.position_dims),
-            "heading_dim": self.heading_dim,
-            "workspace": [list(self.workspace[0]), list(self.workspace[1])],
-            "surface_height": self.surface_height,
-            "has_table": self.has_table,
-            "time_range": list(self.time_range),
-            "n_steps": self.n_steps,
-            "default_poses": {n: list(p) for n, p in self.default_poses.items()},
-            "tool": self.tool,
-            "default_n_components": self.default_n_components,
-        }
+        """A JSON-serialisable description (the dataset sidecar's ``"task"``), see
+        :func:`workbench.tasks.task_json.task_to_json`."""
+        from workbench.tasks.task_json import task_to_json
+
+        return task_to_json(self)
 
     @classmethod
     def from_json(cls, value: Mapping) -> Task:
-        """Inverse of :meth:`to_json`; ``ValueError`` saying which field is wrong."""
-        try:
-            frames = tuple(
-                FrameSpec(
-                    name=str(f["name"]),
-                    color=tuple(int(c) for c in f["color"]),
-                    movable=bool(f["movable"]),
-                    glyph=str(f["glyph"]),
-                    symmetry_period=float(f["symmetry_period"]),
-                    shape=None
-                    if f.get("shape") is None
-                    else tuple(tuple(float(v) for v in r) for r in f["shape"]),
-                    offset=None if f.get("offset") is None else tuple(float(v) for v in f["offset"]),
-                )
-                for f in value["frames"]
-            )
-            (x0, x1), (y0, y1) = value["workspace"]
-            t0, t1 = value["time_range"]
-            heading = value.get("heading_dim")
-            return cls(
-                kind=str(value["kind"]),
-                name=str(value.get("name", "")),
-                frames=frames,
-                output_names=tuple(str(n) for n in value["output_names"]),
-                output_units=tuple(str(u) for u in value["output_units"]),
-                position_dims=tuple(int(i) for i in value["position_dims"]),
-                heading_dim=None if heading is None else int(heading),
-                workspace=((float(x0), float(x1)), (float(y0), float(y1))),
-                surface_height=float(value["surface_height"]),
-                has_table=bool(value["has_table"]),
-                time_range=(float(t0), float(t1)),
-                n_steps=int(value["n_steps"]),
-                default_poses={str(n): tuple(float(v) for v in p) for n, p in value["default_poses"].items()},
-                tool=str(value.get("tool", "marker")),
-                default_n_components=int(value.get("default_n_components", 6)),
-            )
-        except (KeyError, TypeError, ValueError) as error:
-            raise ValueError(f"task description: missing or malformed field ({error!r})") from None
+        """Inverse of :meth:`to_json` (a planar or a spatial task, by its ``"kind"``); ``ValueError``
+        saying which field is wrong."""
+        from workbench.tasks.task_json import task_from_json
+
+        return task_from_json(value)
