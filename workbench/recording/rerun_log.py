@@ -254,10 +254,13 @@ class RerunLogger:
         for name in snap.frame_names:
             pose = snap.poses.get(name)
             if pose is not None and pose != self._poses.get(name):
-                x, y = pose[0], pose[1]
-                yaw = pose[2] if len(pose) > 2 else 0.0
-                translation = [x, y, h]
-                quaternion = [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
+                if len(pose) == 7:  # a 3D frame: (x, y, z, qw, qx, qy, qz); rerun's quaternion is xyzw
+                    translation = [float(v) for v in pose[:3]]
+                    quaternion = [float(v) for v in (*pose[4:7], pose[3])]
+                else:
+                    yaw = pose[2] if len(pose) > 2 else 0.0
+                    translation = [pose[0], pose[1], h]
+                    quaternion = [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
                 if streamed:
                     self._columns.add_transform(snap.seq, snap.time, name, translation, quaternion)
                 else:

@@ -16,6 +16,10 @@ its width (at least :data:`MIN_ANGLE_MARGIN`). This relative heading, unlike the
 frame against another's, does not flag the bundled default placement: with a few demonstrations
 whose frames were turned independently, two frames' relative yaw is rarely covered.
 
+For a 3D task (7-number poses ``(x, y, z, qw, qx, qy, qz)``) the distances are 3D; the heading
+check is planar-only (a yaw against a direction in the plane) and is skipped, which
+:attr:`Novelty.skipped` says.
+
 Only pairs that matter are checked: both frames observed at some step of the reproduction, and
 at least one of them movable (for headings: the turned one). With the novelty gate on
 (:meth:`NoveltyMixin.set_novelty_gate`) the confidence gate also closes at the steps where both
@@ -142,6 +146,8 @@ class Novelty:
     pairs: tuple[PairRange, ...]
     unit: str = ""
     angles: tuple[AngleRange, ...] = ()
+    skipped: str = ""
+    """Why a check was not made (empty when all were): the heading check on a 3D task."""
 
     @property
     def outside(self) -> tuple[PairRange | AngleRange, ...]:
@@ -164,6 +170,17 @@ class Novelty:
         return "; ".join(parts + [a.message() for a in turned.values()])
 
 
+SPATIAL_HEADINGS_SKIPPED = (
+    "the heading check is planar-only (a frame's yaw against the direction from another frame in the "
+    "plane) and is skipped for this task's 3D frames; only the distances between frames are checked"
+)
+
+
+def _position(pose: Sequence[float]) -> Sequence[float]:
+    """``(x, y)`` of a planar pose ``(x, y, yaw)``, ``(x, y, z)`` of a 3D pose (7 numbers)."""
+    return pose[:3] if len(pose) == 7 else pose[:2]
+
+
 def demonstrated_distances(
     demo_positions: Sequence[Mapping[str, Sequence[float]]], pairs: Sequence[tuple[str, str]]
 ) -> dict[tuple[str, str], tuple[float, float]]:
@@ -172,7 +189,7 @@ def demonstrated_distances(
     out = {}
     for frame, other in pairs:
         seen = [
-            math.dist(demo[frame][:2], demo[other][:2])
+            math.dist(_position(demo[frame]), _position(demo[other]))
             for demo in demo_positions
             if frame in demo and other in demo
         ]
@@ -211,7 +228,7 @@ def _pair_ranges(
         if (frame, other) not in demonstrated:
             continue
         low, high = demonstrated[(frame, other)]
-        distance = math.dist(positions[frame][:2], positions[other][:2])
+        distance = math.dist(_position(positions[frame]), _position(positions[other]))
         out.append(PairRange(frame, other, distance, low, high, margin * (high - low)))
     return tuple(out)
 
@@ -346,9 +363,11 @@ class NoveltyMixin:
         ]
         distances, headings, periods = self._demonstrated_ranges()
         unit = task.output_units[task.position_dims[0]]
+        spatial = any(len(pose) == 7 for pose in self._poses.values())
         return Novelty(
             _pair_ranges(distances, self._poses, pairs, NOVELTY_MARGIN), unit,
-            _angle_ranges(headings, self._poses, turned, periods, NOVELTY_MARGIN),
+            () if spatial else _angle_ranges(headings, self._poses, turned, periods, NOVELTY_MARGIN),
+            SPATIAL_HEADINGS_SKIPPED if spatial else "",
         )
 
     def _demonstrated_ranges(self) -> tuple[dict, dict, dict]:
@@ -370,9 +389,10 @@ class NoveltyMixin:
                 demo_positions.append(poses)
             every = [(a, b) for a in names for b in names if a != b]
             periods = {f.name: f.symmetry_period for f in task.frames}
+            spatial = any(len(pose) == 7 for poses in demo_positions for pose in poses.values())
             return (
                 demonstrated_distances(demo_positions, every),
-                demonstrated_headings(demo_positions, every, periods),
+                {} if spatial else demonstrated_headings(demo_positions, every, periods),
                 periods,
             )
 

@@ -275,8 +275,10 @@ class TeachingMixin:
                 )
         for name, pose in (poses or {}).items():
             values = [number(v, f"pose of {name}") for v in pose]
-            if len(values) != 3:
-                raise ValueError(f"pose of {name!r} must be (x, y, yaw), got {pose!r}")
+            size = len(self.task.default_poses[name])
+            if len(values) != size:
+                layout = "(x, y, yaw)" if size == 3 else "(x, y, z, qw, qx, qy, qz)"
+                raise ValueError(f"pose of {name!r} must be {layout}, got {pose!r}")
             full_poses[name] = tuple(values)
         for name, value in (observed or {}).items():
             if not isinstance(value, bool | np.bool_):
