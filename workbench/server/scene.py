@@ -46,6 +46,8 @@ ROBOT_VIEW_OFFSET = (-0.85, 0.0, 1.65)
 fixed frames (the robot at the origin), high up."""
 PLAN_VIEW_OFFSET = (0.0, -0.5, 1.9)
 """Camera offset for a task without a table: nearly from above, x to the right and y up."""
+SPATIAL_VIEW_OFFSET = (-0.75, -1.35, 1.05)
+"""Camera offset for a task with 3D frames: from the front left, above, so that heights show."""
 CAMERA_FOV = math.radians(40.0)
 
 
@@ -56,6 +58,13 @@ def camera_for(task: Task) -> tuple[tuple[float, float, float], tuple[float, flo
     ----------
     task : the task; its workspace, fixed frames' default poses and surface height are used
     """
+    if is_spatial(task):  # the box of the demonstrations and frames (workspace x height range)
+        (x0, x1), (y0, y1) = task.workspace
+        z0, z1 = task.height_range
+        scale = max(x1 - x0, y1 - y0, z1 - z0) / glyphs.REFERENCE_EXTENT
+        target = ((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2)
+        position = tuple(t + scale * o for t, o in zip(target, SPATIAL_VIEW_OFFSET, strict=True))
+        return target, position
     (x0, x1), (y0, y1) = task.workspace
     for name in task.fixed_frames:
         x, y, _ = task.default_poses[name]
@@ -65,6 +74,11 @@ def camera_for(task: Task) -> tuple[tuple[float, float, float], tuple[float, flo
     offset = ROBOT_VIEW_OFFSET if task.has_table else PLAN_VIEW_OFFSET
     position = tuple(t + scale * o for t, o in zip(target, offset, strict=True))
     return target, position
+
+
+def is_spatial(task: Task) -> bool:
+    """Whether the task's frames are 3D (poses ``(x, y, z, qw, qx, qy, qz)``, 6-DoF gizmos)."""
+    return "z" in task.pose_coordinates
 
 
 def _skip_self_sync(scene: Any, gizmo: viser.TransformControlsHandle) -> None:
@@ -105,15 +119,10 @@ class Scene:
         self.travel: dict[str, GizmoTravel] = {}
         """Each gizmo's travel as the page keeps it: its limits stop it at the workspace edge."""
         self.glyphs: dict[str, glyphs.FrameGlyph] = {}
+        self.spatial = is_spatial(task)
         for name in task.movable_frames:
-            x, y, yaw = session.poses[name]
             self.travel[name] = GizmoTravel()
-            self.gizmos[name] = scene.add_transform_controls(
-                f"/frames/{name}", scale=GIZMO_SCALE * scale, line_width=GIZMO_LINE_WIDTH,
-                active_axes=(True, True, False), disable_sliders=False,
-                translation_limits=self.travel[name].limits((x, y, yaw), task.workspace),
-                depth_test=False, position=(x, y, h + self.lift), wxyz=geometry.yaw_to_wxyz(yaw),
-            )
+            self.gizmos[name] = self._add_gizmo(name, session.poses[name])
             _skip_self_sync(scene, self.gizmos[name])
             self.glyphs[name] = glyphs.add_frame_glyph(
                 scene, f"/frames/{name}", task.frame(name), scale, under_gizmo=True
@@ -164,6 +173,24 @@ class Scene:
         self._path: tuple[Any, np.ndarray] | None = None
         """The tool's gizmo while teaching (:meth:`add_take_gizmo`, created on the first take)."""
 
+    def _add_gizmo(self, name: str, pose: tuple[float, ...]) -> viser.TransformControlsHandle:
+        """Frame ``name``'s transform control: in the plane with a ring about the vertical
+        (planar), or 6-DoF with rings about all three axes (3D frames; the Session bounds the
+        position, the page does not)."""
+        common = dict(scale=GIZMO_SCALE * self.scale, line_width=GIZMO_LINE_WIDTH, disable_sliders=False,
+                      depth_test=False)
+        if self.spatial:
+            return self.api.add_transform_controls(
+                f"/frames/{name}", active_axes=(True, True, True), disable_rotations=False,
+                position=tuple(pose[:3]), wxyz=tuple(pose[3:7]), **common,
+            )
+        x, y, yaw = pose
+        return self.api.add_transform_controls(
+            f"/frames/{name}", active_axes=(True, True, False),
+            translation_limits=self.travel[name].limits((x, y, yaw), self.task.workspace),
+            position=(x, y, self.height + self.lift), wxyz=geometry.yaw_to_wxyz(yaw), **common,
+        )
+
     def add_take_gizmo(self) -> viser.TransformControlsHandle:
         """The tool's gizmo for teaching: translation in the plane (and height for 3-D positions),
         rotation about the vertical where the task has a heading. Created once, then reused."""
@@ -210,9 +237,13 @@ class Scene:
             [geometry.polyline_segments(self.positions(d.data[:, 1:])) for d in demoset.demos]
         )
 
-    def draw_frame_pose(self, name: str, pose: tuple[float, float, float]) -> None:
-        x, y, yaw = pose
+    def draw_frame_pose(self, name: str, pose: tuple[float, ...]) -> None:
         gizmo = self.gizmos[name]
+        if self.spatial:  # (x, y, z, qw, qx, qy, qz): the gizmo's own pose
+            gizmo.position = tuple(float(v) for v in pose[:3])
+            gizmo.wxyz = tuple(float(v) for v in pose[3:7])
+            return
+        x, y, yaw = pose
         gizmo.position = (x, y, self.height + self.lift)
         gizmo.wxyz = geometry.yaw_to_wxyz(yaw)
         gizmo.translation_limits = self.travel[name].limits(pose, self.task.workspace)

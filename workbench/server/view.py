@@ -131,7 +131,8 @@ class ClientView:
         """Apply a transform-control pose of frame ``name`` and redraw (synchronously).
 
         ``position`` (3,) and ``wxyz`` (4,) are the gizmo's pose; x and y are clamped to the
-        workspace (the gizmo cannot leave it), z and the tilt are ignored (only the yaw is used).
+        workspace (the gizmo cannot leave it), z and the tilt are ignored (only the yaw is used);
+        for a task with 3D frames z is clamped to its height range and the whole rotation is used.
         """
         self._apply_drag(name, position, wxyz)
         self.render()
@@ -273,6 +274,9 @@ class ClientView:
         self._force_sync = True  # snap the gizmo to the (clamped) session pose
 
     def _apply_drag(self, name: str, position, wxyz) -> None:
+        if self.scene.spatial:
+            self._apply_spatial_drag(name, position, wxyz)
+            return
         (x0, x1), (y0, y1) = self.session.task.workspace
         x = min(max(float(position[0]), x0), x1)
         y = min(max(float(position[1]), y0), y1)
@@ -286,6 +290,24 @@ class ClientView:
             return  # e.g. the "end" of a drag repeats the last pose
         try:
             self.session.move_frame(name, x=x, y=y, yaw=yaw)
+        except ValueError as error:
+            self.refuse(str(error))
+
+    def _apply_spatial_drag(self, name: str, position, wxyz) -> None:
+        """A 6-DoF gizmo's pose: the position clamped to the workspace and the height range,
+        the rotation as it is."""
+        task = self.session.task
+        (x0, x1), (y0, y1) = task.workspace
+        z0, z1 = task.height_range
+        xyz = [min(max(float(v), lo), hi) for v, (lo, hi) in zip(position, ((x0, x1), (y0, y1), (z0, z1)),
+                                                                    strict=True)]
+        q = np.asarray(wxyz, dtype=float)
+        old = self.session.poses[name]
+        same_rotation = abs(abs(float(np.dot(q / np.linalg.norm(q), old[3:7]))) - 1.0) < 1e-12
+        if np.allclose(xyz, old[:3], rtol=0.0, atol=1e-9) and same_rotation:
+            return  # e.g. the "end" of a drag repeats the last pose
+        try:
+            self.session.move_frame(name, x=xyz[0], y=xyz[1], z=xyz[2], quaternion=tuple(q))
         except ValueError as error:
             self.refuse(str(error))
 

@@ -1,5 +1,6 @@
 """Frames panel: per movable frame, "observed", when it is seen (a readout, the window slider and
-its t0 / t1 fields) and its x, y, yaw fields (typed fields: applied on Enter)."""
+its t0 / t1 fields) and its pose fields: x, y, yaw, or x, y, z, roll, pitch, yaw for a task with 3D
+frames (typed fields: applied on Enter)."""
 
 from __future__ import annotations
 
@@ -44,11 +45,11 @@ class FramesPanel:
         self.seen_labels: dict[str, Any] = {}
         self.window_sliders: dict[str, Any] = {}
         self.window_fields: dict[str, tuple[TypedField, TypedField]] = {}
-        self.pose_fields: dict[str, tuple[TypedField, TypedField, TypedField]] = {}
+        self.pose_fields: dict[str, tuple[TypedField, ...]] = {}
+        """Per frame, a field per coordinate of ``task.pose_coordinates``: x, y, yaw (planar) or
+        x, y, z, roll, pitch, yaw (3D frames)."""
         limits = input_limits(s)
         t0, t1 = s.time_range
-        ix, iy = task.position_dims[:2]
-        x_label, y_label = (_label(task.output_names[i], task.output_units[i]) for i in (ix, iy))
         time_step = float(f"{(t1 - t0) / 200:.2g}")
         movable = s.movable_frames
         # Open the first target frame (a dust area), else the first movable frame.
@@ -80,20 +81,10 @@ class FramesPanel:
                         lambda v, n=name: self._set_window(n, t1=v), refuse, digits=2,
                         hint="End of the observation window.",
                     )
-                    x, y, yaw = s.poses[name]
-                    fx = TypedField(gui, x_label, x, limits[f"{name}.x"],
-                                    lambda v, n=name: self._move(n, x=v), refuse,
-                                    hint="Position of the frame.")
-                    fy = TypedField(gui, y_label, y, limits[f"{name}.y"],
-                                    lambda v, n=name: self._move(n, y=v), refuse,
-                                    hint="Position of the frame.")
-                    fyaw = TypedField(gui, "yaw [deg]", math.degrees(yaw), limits["yaw"],
-                                      lambda v, n=name: self._move(n, yaw=math.radians(v)), refuse,
-                                      digits=3, hint="Heading of the frame; wrapped to -180..180.")
+                    self.pose_fields[name] = self._pose_fields(gui, name, limits, refuse)
                 self.observed_boxes[name] = box
                 self.window_sliders[name] = window
                 self.window_fields[name] = (f0, f1)
-                self.pose_fields[name] = (fx, fy, fyaw)
 
     def draw(self, view: Any, force: bool) -> None:
         s = view.session
@@ -101,16 +92,36 @@ class FramesPanel:
         for name in s.movable_frames:
             if not self._drawn.changed(name, (poses[name], observed[name], windows[name]), force):
                 continue
-            x, y, yaw = poses[name]
-            fx, fy, fyaw = self.pose_fields[name]
-            fx.show(x)
-            fy.show(y)
-            fyaw.show(math.degrees(yaw))
+            for field, value in zip(self.pose_fields[name], pose_values(s.task, poses[name]), strict=True):
+                field.show(value)
             view.sync(self.observed_boxes[name], observed[name])
             view.sync(self.window_sliders[name], tuple(windows[name]))
             for field, value in zip(self.window_fields[name], windows[name], strict=True):
                 field.show(value)
             assign(self.seen_labels[name], content=seen_text(observed[name], windows[name], s.time_range))
+
+    def _pose_fields(self, gui: Any, name: str, limits: dict, refuse: Any) -> tuple[TypedField, ...]:
+        """The pose fields of frame ``name``, in the order of ``task.pose_coordinates``."""
+        task = self.view.session.task
+        values = pose_values(task, self.view.session.poses[name])
+        fields = []
+        for coordinate, value in zip(task.pose_coordinates, values, strict=True):
+            if coordinate in ANGLES:
+                hint = ANGLES["3d yaw" if coordinate == "yaw" and len(values) == 6 else coordinate]
+                fields.append(TypedField(
+                    gui, f"{coordinate} [deg]", value, limits[coordinate],
+                    lambda v, n=name, c=coordinate: self._move(n, **{c: math.radians(v)}), refuse,
+                    digits=3, hint=hint,
+                ))
+                continue
+            i = task.position_dims["xyz".index(coordinate)]
+            label = _label(task.output_names[i], task.output_units[i])
+            fields.append(TypedField(
+                gui, label, value, limits[f"{name}.{coordinate}"],
+                lambda v, n=name, c=coordinate: self._move(n, **{c: v}), refuse,
+                hint="Position of the frame.",
+            ))
+        return tuple(fields)
 
     def _on_observed(self, name: str) -> None:
         self.view.session.set_observed(name, bool(self.observed_boxes[name].value))
@@ -132,6 +143,24 @@ class FramesPanel:
         """Move along the edited coordinate only (the others keep their exact values)."""
         self.view.session.move_frame(name, **pose)
         self.view.request_render()
+
+
+ANGLES = {
+    "roll": "Turn about the world x axis (extrinsic x-y-z: roll, then pitch, then yaw).",
+    "pitch": "Turn about the world y axis (extrinsic x-y-z: roll, then pitch, then yaw).",
+    "yaw": "Heading of the frame; wrapped to -180..180.",
+    "3d yaw": "Turn about the world z axis (extrinsic x-y-z: roll, then pitch, then yaw).",
+}
+"""The angle fields and their hints."""
+
+
+def pose_values(task: Any, pose: tuple[float, ...]) -> tuple[float, ...]:
+    """The field values of ``pose`` in the order of ``task.pose_coordinates``, angles in degrees:
+    ``(x, y, yaw)`` or ``(x, y, z, roll, pitch, yaw)`` (``task.rpy`` of the quaternion)."""
+    if len(task.pose_coordinates) == 3:
+        x, y, yaw = pose
+        return (x, y, math.degrees(yaw))
+    return (*pose[:3], *(math.degrees(a) for a in task.rpy(pose)))
 
 
 def _label(name: str, unit: str) -> str:
