@@ -173,3 +173,31 @@ def test_a_recording_of_a_3d_session_replays(s, tmp_path):
     replayed = recording.replay(folder)
     assert replayed.poses == s.poses and replayed.windows == s.windows
     np.testing.assert_allclose(replayed.reproduction.mean, s.reproduction.mean, rtol=1e-10, atol=1e-12)
+
+
+def test_the_tube_rings_are_the_1_sigma_ellipses_of_the_3x3_position_covariance(s):
+    """Each ring lies across the path (normal to its direction) and is the 1-sigma ellipse of the
+    full 3x3 position covariance projected on that plane: ``o^T (P Sigma P)^+ o = 1`` for every
+    ring offset ``o``, ``P`` the projector on the plane."""
+    from workbench.tube import TUBE_RING
+
+    s.move_frame("cup", roll=0.4)  # a turned frame: a covariance with off-diagonal terms
+    rep, tube = s.reproduction, s.tube
+    rings = np.asarray(tube.vertices).reshape(len(rep.t), TUBE_RING, 3)
+    checked = 0
+    for n in range(1, len(rep.t) - 1, 7):
+        direction = rep.mean[n + 1] - rep.mean[n - 1]
+        if np.linalg.norm(direction) < 1e-3:
+            continue  # (nearly) at rest: the ring's plane is the previous one's
+        offsets = rings[n] - rep.mean[n]
+        normal = np.cross(offsets[0], offsets[TUBE_RING // 4])
+        normal /= np.linalg.norm(normal)  # the ring's own plane ...
+        assert abs(np.dot(normal, direction / np.linalg.norm(direction))) > 0.95  # ... across the path
+        np.testing.assert_allclose(offsets @ normal, 0.0, atol=1e-12)
+        P = np.eye(3) - np.outer(normal, normal)
+        form = np.einsum("ri,ij,rj->r", offsets, np.linalg.pinv(P @ rep.covariance[n] @ P), offsets)
+        np.testing.assert_allclose(form, 1.0, rtol=1e-8)
+        checked += 1
+    assert checked >= 4
+    off_diagonal = np.abs(rep.covariance[:, [0, 0, 1], [1, 2, 2]]).max()
+    assert off_diagonal > 1e-3 * np.abs(rep.covariance[:, :3, :3]).max()

@@ -46,7 +46,7 @@ ROBOT_VIEW_OFFSET = (-0.85, 0.0, 1.65)
 fixed frames (the robot at the origin), high up."""
 PLAN_VIEW_OFFSET = (0.0, -0.5, 1.9)
 """Camera offset for a task without a table: nearly from above, x to the right and y up."""
-SPATIAL_VIEW_OFFSET = (-0.75, -1.35, 1.05)
+SPATIAL_VIEW_OFFSET = (-1.0, -1.8, 1.4)
 """Camera offset for a task with 3D frames: from the front left, above, so that heights show."""
 CAMERA_FOV = math.radians(40.0)
 

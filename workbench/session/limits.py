@@ -102,16 +102,15 @@ def input_limits(session: Any) -> dict[str, Limit]:
         "threshold": Limit("the gate threshold (log10 precision)"),
         "time": Limit("time", start, end, unit="s"),
         "yaw": Limit("yaw", unit="deg"),
-        "roll": Limit("roll", unit="deg"),
-        "pitch": Limit("pitch", unit="deg"),
         "bic_k": Limit("K of the BIC range", 1, MAX_COMPONENTS, integer=True),
     }
     for name in task.movable_frames:
         limits[f"{name}.x"] = Limit(f"{name} x", x0, x1, unit=length)
         limits[f"{name}.y"] = Limit(f"{name} y", y0, y1, unit=length)
-        if "z" in task.pose_coordinates:  # a 3D task: its height range
+        if "z" in task.pose_coordinates:  # a 3D task: its height range, and roll and pitch
             z0, z1 = task.height_range
             limits[f"{name}.z"] = Limit(f"{name} z", z0, z1, unit=length)
+            limits.update(roll=Limit("roll", unit="deg"), pitch=Limit("pitch", unit="deg"))
         limits[f"{name}.t0"] = Limit(f"{name} observed from", start, end, unit="s")
         limits[f"{name}.t1"] = Limit(f"{name} observed until", start, end, unit="s")
     return limits
