@@ -201,3 +201,21 @@ def test_the_tube_rings_are_the_1_sigma_ellipses_of_the_3x3_position_covariance(
     assert checked >= 4
     off_diagonal = np.abs(rep.covariance[:, [0, 0, 1], [1, 2, 2]]).max()
     assert off_diagonal > 1e-3 * np.abs(rep.covariance[:, :3, :3]).max()
+
+
+def test_the_cli_runs_a_3d_model_with_a_3d_pose(path, tmp_path, capsys):
+    from workbench.cli import main
+
+    model = tmp_path / "model.npz"
+    assert main(["fit", str(path), "-k", "3", "--out", str(model)]) == 0
+    session = Session(dataset=path, n_components=3, use_cache=False)
+    x, y, z = session.poses["cup"][:3]
+    session.move_frame("cup", x=x, y=y, z=z + 0.02, roll=0.1, pitch=-0.2, yaw=0.3)
+    expected = session.execute()
+    out = tmp_path / "run.npz"
+    pose = f"cup={x!r},{y!r},{z + 0.02!r},0.1,-0.2,0.3"
+    assert main(["execute", str(model), "--pose", pose, "--out", str(out)]) == 0
+    with np.load(out) as arrays:
+        np.testing.assert_allclose(arrays["position"], expected.position, atol=1e-9)
+    assert main(["execute", str(model), "--pose", "cup=0,0,0", "--out", str(tmp_path / "bad.npz")]) == 2
+    assert "expected 6 comma-separated numbers" in capsys.readouterr().err

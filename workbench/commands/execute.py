@@ -31,6 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=[],
         metavar="FRAME=X,Y,YAW",
         help="frame pose in the task's units and radians (append 'deg' to YAW for degrees); "
+        "X,Y,Z,ROLL,PITCH,YAW (radians, extrinsic x-y-z) for a task with 3D frames; "
         "repeatable; others keep their default pose",
     )
     run.add_argument("--hide", action="append", default=[], metavar="FRAME", help="frame never seen")
@@ -78,13 +79,21 @@ def _occlusions(items: list[str], frame_names: tuple[str, ...]) -> dict[str, lis
     return occlusions
 
 
-def _poses(args: argparse.Namespace, task) -> dict[str, tuple[float, float, float]]:
+def _poses(args: argparse.Namespace, task) -> dict[str, tuple[float, ...]]:
     poses = dict(task.default_poses)
     for item in args.pose:
         name, value = _assignment(item, "--pose")
         task.frame(name)  # ValueError naming the frames if unknown
         if name not in task.movable_frames:
             raise ValueError(f"--pose: the {name} frame is fixed at {task.default_poses[name]}")
+        if len(task.pose_coordinates) != 3:  # 3D frames: x, y, z, roll, pitch, yaw (rad)
+            values = _numbers(value, len(task.pose_coordinates), f"--pose {item}")
+            changes = dict(zip(task.pose_coordinates, values, strict=True))
+            try:
+                poses[name] = task.moved_pose(name, poses[name], changes)
+            except ValueError as error:
+                raise ValueError(f"--pose {item}: {error}") from None
+            continue
         x, y, yaw = _numbers(value, 3, f"--pose {item}", allow_deg_last=True)
         if not task.in_workspace(x, y):
             raise ValueError(f"--pose {item}: ({x:g}, {y:g}) is outside the workspace {task.workspace}")
