@@ -1,5 +1,5 @@
-"""``workbench import``: ROS bags -> a demonstration set; and ``workbench demos --task pick-place-3d``,
-which records the bundled 3D example as bags."""
+"""``workbench import``: ROS bags or CSV files -> a demonstration set; and ``workbench demos --task
+pick-place-3d``, which records the bundled 3D example as bags."""
 
 from __future__ import annotations
 
@@ -16,14 +16,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``import``."""
     command = subparsers.add_parser(
         "import",
-        help="read ROS 1 / ROS 2 bags of tracked frames into a demonstration set",
+        help="read ROS 1 / ROS 2 bags of tracked frames, or CSV files, into a demonstration set",
         description="Read ROS 1 .bag files or ROS 2 bag folders (sqlite3 or mcap), one demonstration "
         "each: the tool's position in the world from /tf and /tf_static, and each task frame's pose, "
-        "observed where its tracker reported it. Writes OUT.npz with its .json sidecar.",
+        "observed where its tracker reported it. Or read CSV files, one demonstration each, with "
+        "columns t, the outputs, and <frame>_x, <frame>_y, <frame>_yaw (or <frame>_x/_y/_z/_qw/_qx/"
+        "_qy/_qz) per frame, empty where the frame is not seen. Writes OUT.npz with its .json sidecar.",
     )
-    command.add_argument("bags", nargs="+", type=Path, metavar="BAG", help="bags, one per demonstration")
-    command.add_argument("--tool", required=True, metavar="FRAME", help="the frame of the moving tool")
-    command.add_argument("--frames", required=True, nargs="+", metavar="FRAME", help="the task frames")
+    command.add_argument("bags", nargs="+", type=Path, metavar="BAG",
+                         help="bags (or .csv files), one per demonstration")
+    command.add_argument("--tool", metavar="FRAME", help="bags: the frame of the moving tool")
+    command.add_argument("--frames", nargs="+", metavar="FRAME", help="bags: the task frames")
     command.add_argument("--world", default="world", metavar="FRAME", help="the fixed frame (default world)")
     command.add_argument("--rate", type=float, metavar="HZ", help="resample at HZ (default: the tool stamps)")
     command.add_argument(
@@ -60,15 +63,24 @@ def run_import(args: argparse.Namespace) -> int:
     existing = [p for p in (out, io.sidecar_path(out)) if p.exists()]
     if existing and not args.force:
         raise ValueError(f"{existing[0]} exists; pass --force to overwrite it")
-    demoset = io.import_bags(
-        args.bags, tool=args.tool, frames=args.frames, world=args.world, rate=args.rate, max_gap=args.max_gap
-    )
+    csvs = [p.suffix.lower() == ".csv" for p in args.bags]
+    if any(csvs):
+        if not all(csvs) or args.tool or args.frames or args.rate or args.max_gap:
+            raise ValueError("CSV files are read as they are: give only .csv files, without --tool, "
+                             "--frames, --rate or --max-gap")
+        demoset = io.import_csv(args.bags)
+        source = f"outputs {', '.join(demoset.output_names)}"
+    else:
+        if not args.tool or not args.frames:
+            raise ValueError("bags need --tool FRAME and --frames F1 [F2 ...] (the tracked frames)")
+        demoset = io.import_bags(args.bags, tool=args.tool, frames=args.frames, world=args.world,
+                                 rate=args.rate, max_gap=args.max_gap)
+        source = f"tool {args.tool!r} in {args.world!r}"
     path = io.save_dataset(out, demoset)
     steps = [demo.n_steps for demo in demoset.demos]
     print(
         f"wrote {path} and {io.sidecar_path(path).name}: {demoset.n_demos} demonstrations "
-        f"({min(steps)}-{max(steps)} steps), tool {args.tool!r} in {args.world!r}, "
-        f"frames {', '.join(demoset.frame_names)}"
+        f"({min(steps)}-{max(steps)} steps), {source}, frames {', '.join(demoset.frame_names)}"
     )
     for name in demoset.frame_names:
         spans = [w[name] for w in demoset.unobserved_windows() if name in w]

@@ -10,11 +10,13 @@ and checks (``to_json``, ``write_sidecar``); ``datasets`` ``save_dataset``/``loa
 ``models`` ``save_model``/``load_model``; ``pbdlib`` the pbdlib-matlab ``.mat`` importers;
 ``bag_import`` ``import_bags`` (ROS 1 / ROS 2 bags, read by ``bags`` and resolved through the
 transform tree by ``tf_tree``; imported on first use, as ``rosbags`` takes a while to load);
-``bag_writing`` writes transform streams as bags.
+``bag_writing`` writes transform streams as bags; ``csv_import`` ``import_csv`` (one CSV file per
+demonstration).
 """
 
 from __future__ import annotations
 
+from workbench.io.csv_import import import_csv
 from workbench.io.datasets import load_dataset, save_dataset
 from workbench.io.files import FORMAT_VERSION, bundled_dataset_path, sidecar_path, to_json, write_sidecar
 from workbench.io.models import load_model, save_model
@@ -24,6 +26,7 @@ from workbench.tasks.demoset import DemoSet
 __all__ = [
     "DemoSet",
     "import_bags",
+    "import_csv",
     "FORMAT_VERSION",
     "bundled_dataset_path",
     "load_dataset",
