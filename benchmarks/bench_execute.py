@@ -1,7 +1,8 @@
 """Cost of a simulated robot run (``Session.execute``) per control step, on the bundled dust data.
 
 A control step evaluates the GMR at one phase under the current availability (the Gaussian
-products are cached per availability pattern) and integrates the spring-damper. For scale it also
+products are cached per availability pattern) and moves the robot: the LQR (planned once over the
+remaining movement, again when what is seen changes) or the spring-damper. For scale it also
 times what a naive step would cost: a full reproduction over the task's time grid. Not a test:
 run it by hand, ``python benchmarks/bench_execute.py [--repeat 10]``.
 """
@@ -41,13 +42,16 @@ def main() -> None:
     }
     print(f"dust task: K = {session.settings['n_components']}, P = {len(session.frame_names)}, "
           f"D = {len(session.task.output_names)}, dt = {args.dt} s")
-    for fusion in ("components", "frames"):
+    for fusion, controller in (("components", "lqr"), ("components", "spring_damper"), ("frames", "lqr")):
         session.refit(fusion=fusion)
         for label, occlusions in cases.items():
-            seconds, run = best_of(lambda o=occlusions: session.execute(o, dt=args.dt), args.repeat)
+            seconds, run = best_of(
+                lambda o=occlusions, c=controller: session.execute(o, dt=args.dt, controller=c), args.repeat
+            )
             steps = len(run.wall_time)
             print(
-                f"  fusion={fusion:10s} {label:28s}: {steps:4d} steps, {seconds * 1e3:7.1f} ms, "
+                f"  {controller:13s} fusion={fusion:10s} {label:28s}: {steps:4d} steps, "
+                f"{seconds * 1e3:7.1f} ms, "
                 f"{seconds / steps * 1e6:6.1f} us per control step "
                 f"({'completed' if run.completed else 'stopped'} at {run.duration:.2f} s)"
             )
@@ -60,14 +64,15 @@ def main() -> None:
     seen = np.ones(len(session.frame_names), dtype=bool)
     one, _ = best_of(lambda: [gmr.evaluate(2.5, seen) for _ in range(1000)], args.repeat)
     print(f"  one cached GMR evaluation at a single phase: {one * 1e3:.1f} us")
-    free = session.execute(dt=args.dt)
+    free = session.execute(dt=args.dt, controller="spring_damper")
     task = session._task_parameters(free.phase)
     reference = session.model.reproduce(free.phase, task).mean
     dims = list(session.task.position_dims)
     error = np.linalg.norm(free.position[:, dims] - reference[:, dims], axis=1)
     speed = np.linalg.norm(np.diff(reference[:, dims], axis=0), axis=1) / args.dt
     print(
-        f"free run vs the reproduction at the same phase: position error max {error.max() * 100:.1f} cm "
+        f"spring-damper free run vs the reproduction at the same phase: position error max "
+        f"{error.max() * 100:.1f} cm "
         f"(at phase {free.phase[np.argmax(error)]:.2f} s), median {np.median(error) * 100:.2f} cm, "
         f"at the end {error[-1] * 1000:.2f} mm; reference speed max {speed.max():.2f} m/s, "
         f"median {np.median(speed):.2f} m/s (lag 2 u / omega, omega = {free.omega:g} rad/s)"

@@ -11,8 +11,9 @@ import math
 import numpy as np
 import pytest
 
+from workbench.model.control import step_response
 from workbench.session import Session
-from workbench.session.execution import DEFAULT_OMEGA, RobotStepper, step_response
+from workbench.session.execution import DEFAULT_OMEGA, RobotStepper
 
 DT = 0.05
 
@@ -58,7 +59,7 @@ def demo_extent(session: Session) -> np.ndarray:
 
 def test_free_run_follows_the_reproduction_within_the_spring_damper_bound(session: Session) -> None:
     events, versions = len(session.events), session.versions
-    run = session.execute(dt=DT)
+    run = session.execute(dt=DT, controller="spring_damper")
     assert len(session.events) == events and session.versions == versions  # a pure computation
     assert run.completed and not run.waiting.any() and run.waits == []
     n = len(run.wall_time)
@@ -92,7 +93,7 @@ def test_an_occlusion_shortly_before_its_phase_makes_the_robot_wait_still(sessio
     frame = dust_area(session)
     gated = first_gated_phase(session, frame)
     w0, w1 = gated - 0.6, 6.0
-    run = session.execute({frame: [(w0, w1)]}, dt=DT)
+    run = session.execute({frame: [(w0, w1)]}, dt=DT, controller="spring_damper")
     assert run.completed
     # it moves as in a free run up to the last confident phase, then holds there ...
     start = round((gated - DT) / DT)  # the sample whose next phase is the gated one
@@ -110,7 +111,7 @@ def test_an_occlusion_shortly_before_its_phase_makes_the_robot_wait_still(sessio
     # ... and every waiting sample lies inside the occlusion
     assert np.all((run.wall_time[run.waiting] >= w0) & (run.wall_time[run.waiting] <= w1))
     # once seen again it finishes where a free run ends, later by the wait
-    free = session.execute(dt=DT)
+    free = session.execute(dt=DT, controller="spring_damper")
     np.testing.assert_allclose(run.position[-1], free.position[-1], atol=1e-3 * demo_extent(session).max())
     assert run.duration == pytest.approx(free.duration + (resume - start) * DT, abs=2 * DT)
 
@@ -245,7 +246,8 @@ def test_a_planar_task_inferred_from_pbdlib_data_runs_too() -> None:
 
     planar = Session(dataset=pbdlib_file("Data02.mat"), time_scale=0.1, n_components=3)
     dt = planar.task.duration / 100
-    free = planar.execute(dt=dt)
+    # a 0.2 s movement: the LQR (r = 1e-2) lags it and settles at its end in ~0.5 s more
+    free = planar.execute(dt=dt, max_duration=5 * planar.task.duration)
     assert free.completed and free.waits == []
     assert free.position.shape == (len(free.wall_time), len(planar.task.output_names))
     frame = planar.movable_frames[0]

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from workbench.model import TPGMM
+from workbench.model.field import ReferenceField
 from workbench.session import Session
-from workbench.session.execution import ReferenceField
 
 
 @pytest.fixture(scope="module")
@@ -155,3 +155,20 @@ def test_a_phase_so_far_out_that_the_precision_overflows_is_refused(session: Ses
     assert np.isfinite(mean).all() and log_precision == -math.inf  # the case this test is about
     with pytest.raises(ValueError, match="the reference is not finite"):
         gmr.evaluate(t, np.ones(4, dtype=bool))
+
+
+def test_the_fields_reproduction_over_phases_is_its_per_step_evaluation(session: Session) -> None:
+    """``ReferenceField.reproduce`` (what the LQR plans with: the model's full reproduction with an
+    availability per phase) against ``evaluate`` one phase at a time (the cached products)."""
+    gmr = session.reference_field()
+    phases = np.linspace(0.0, 10.0, 23)
+    available = np.ones((23, 4), dtype=bool)
+    available[5:12, 1] = False
+    available[9:20, 2] = False
+    rep = gmr.reproduce(phases, available)
+    for n, phase in enumerate(phases):
+        mean, log10 = gmr.evaluate(phase, available[n])
+        np.testing.assert_allclose(rep.mean[n], mean, atol=1e-10)
+        assert rep.log_precision[n] / math.log(10.0) == pytest.approx(log10, abs=1e-9)
+    with pytest.raises(ValueError, match="no frame is seen at some phase"):
+        gmr.reproduce(phases, np.zeros((23, 4), dtype=bool))

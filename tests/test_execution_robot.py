@@ -155,7 +155,9 @@ def test_a_one_step_run_is_a_valid_record(session: Session) -> None:
 
 def test_start_robot_records_its_arguments(session: Session) -> None:
     session.start_robot(dt=0.04, omega=20.0)
-    assert session.events[-1].name == "start_robot" and session.events[-1].args == {"dt": 0.04, "omega": 20.0}
+    assert session.events[-1].name == "start_robot" and session.events[-1].args == {
+        "dt": 0.04, "omega": 20.0, "controller": "lqr", "control_cost": 0.01
+    }
     with pytest.raises(ValueError, match=r"^omega must be a finite positive number, got 0\.0$"):
         session.start_robot(dt=DT, omega=0.0)
 
@@ -261,7 +263,9 @@ def test_a_frame_turned_past_its_branch_edge_keeps_the_reproductions_heading(ses
 
 def test_a_run_rebuilds_with_the_poses_of_each_step_not_the_last_ones(session: Session) -> None:
     session.start_robot()
-    assert session.events[-1].args == {"dt": 0.05, "omega": 30.0}  # the defaults
+    assert session.events[-1].args == {  # the defaults
+        "dt": 0.05, "omega": 30.0, "controller": "lqr", "control_cost": 0.01
+    }
     run = LiveRun(session)
     assert run.stepper.dt == 0.05
     x, _, _ = session.poses["dust_2"]

@@ -44,6 +44,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     run.add_argument("--dt", type=float, default=0.05, help="control step in seconds (default 0.05)")
     run.add_argument(
+        "--controller", choices=("lqr", "spring_damper"), default="lqr",
+        help="lqr (default): the finite-horizon LQR whose state cost is the GMR precision; "
+        "spring_damper: a critically damped spring-damper",
+    )
+    run.add_argument(
+        "--control-cost", type=float, default=1e-2, help="the LQR's control cost r (default 0.01)"
+    )
+    run.add_argument(
         "--max-duration", type=float, help="stop an unfinished run here (s; default 3x the movement)"
     )
     run.add_argument(
@@ -111,10 +119,11 @@ def _default_threshold(gmr, task, available: np.ndarray) -> float:
 
 def run_execute(args: argparse.Namespace) -> int:
     from workbench import io
+    from workbench.model.field import ReferenceField
     from workbench.session.execution import (
         DEFAULT_OMEGA,
         SETTLE_FRACTION,
-        ReferenceField,
+        Availability,
         check_occlusions,
         simulate,
     )
@@ -155,12 +164,15 @@ def run_execute(args: argparse.Namespace) -> int:
         raise ValueError(f"--threshold must be a finite number, got {threshold}")
     outputs = np.concatenate([demo.data[:, 1:] for demo in demoset.demos])
     extent = np.ptp(outputs, axis=0)
+    everywhere = np.tile([-math.inf, math.inf], (len(flags), 1))
+    seen = Availability(flags, np.array([not f.movable for f in task.frames]), everywhere)
     run = simulate(
-        gmr, lambda phase: flags.copy(), occlusions, frame_names=task.frame_names,
+        gmr, seen, occlusions, frame_names=task.frame_names,
         movable=np.array([f.movable for f in task.frames]), time_range=task.time_range, dt=args.dt,
         max_duration=3.0 * task.duration if args.max_duration is None else args.max_duration,
         threshold=threshold, omega=DEFAULT_OMEGA,
         tolerance=SETTLE_FRACTION * np.where(extent > 0, extent, 1.0),
+        controller=args.controller, control_cost=args.control_cost,
     )
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out, "wb") as handle:
@@ -181,6 +193,8 @@ def run_execute(args: argparse.Namespace) -> int:
         },
         "dt": run.dt,
         "omega": run.omega,
+        "controller": run.controller,
+        "control_cost": run.control_cost,
         "threshold": run.threshold,
         "completed": run.completed,
         "duration": run.duration,
@@ -193,6 +207,8 @@ def run_execute(args: argparse.Namespace) -> int:
             "reference": "(W, D) the command tracked from this sample on",
             "confidence": "(W,) log10 |Sigma_hat^-1| at the next phase (-inf: no frame seen)",
             "waiting": "(W,) bool, the robot holds from this sample on",
+            "stiffness": "(W, D, D) the gains Kp applied from this sample on",
+            "damping": "(W, D, D) the gains Kv applied from this sample on",
         },
     })
     _print_execution(run, task.time_range)

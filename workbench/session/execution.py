@@ -11,68 +11,64 @@ One control step (``dt`` of wall time) at wall time ``w_k``, phase ``s_k``:
    the occlusions active at ``w_k``;
 2. the GMR at the next phase ``s' = min(s_k + dt, t_end)`` under that availability gives the
    reference ``r`` and the confidence ``c``; if ``c`` is below the threshold the robot *waits*:
-   the phase stays and the commanded reference stays the last one, else ``s_{k+1} = s'`` and the
-   command becomes ``r``;
-3. the robot tracks the command with a critically damped spring-damper of natural frequency
-   ``omega`` (unit mass, ``x'' = omega^2 (r - x) - 2 omega x'``), integrated exactly over the step
-   (the command is held constant over it), so any ``dt`` is stable and nothing overshoots.
+   the phase stays, else ``s_{k+1} = s'``;
+3. the controller moves the robot over the step (:mod:`workbench.session.tracking`):
 
-The run ends when the phase is at the end, the gate there is open and the robot has settled
-(``completed``), or at ``max_duration``. Following a reference ``R`` the error at a sample is
-``x(w_n) - R(s_n) = -sum_k Delta_k g(w_n - w_k)`` with ``Delta_k`` the command's jumps and
-``g(tau) = (1 + omega tau) exp(-omega tau)`` the spring-damper's step response (positive,
-decreasing, integral ``2 / omega``): a reference moving at speed ``u`` is followed ``2 u / omega``
-behind.
+   - ``"lqr"`` (the default): the finite-horizon LQR whose state cost is the GMR precision
+     (:func:`workbench.model.lqr_tracking`), planned over the remaining phases under what is seen
+     now, from the actual state, on the discrete double integrator; stiff where the
+     demonstrations agree, compliant where they vary or a frame is missing. While it waits it
+     holds its position, and at the end the reproduction's end, with the current step's
+     stationary gains;
+   - ``"spring_damper"``: a critically damped spring-damper of natural frequency ``omega``
+     (unit mass, ``x'' = omega^2 (r - x) - 2 omega x'``) pulling to the command ``r`` (kept while
+     waiting), integrated exactly over the step, so any ``dt`` is stable and nothing overshoots.
+     Following a reference ``R`` the error at a sample is
+     ``x(w_n) - R(s_n) = -sum_k Delta_k g(w_n - w_k)`` with ``Delta_k`` the command's jumps and
+     ``g(tau) = (1 + omega tau) exp(-omega tau)`` its step response: a reference moving at speed
+     ``u`` is followed ``2 u / omega`` behind.
 
-:class:`ReferenceField` evaluates the GMR at single phases for fixed frame poses, caching what
-depends only on the availability pattern (the products of the frames' Gaussians); the per-step
-cost is a K-component conditioning and one ``D x D`` Cholesky. :class:`RobotStepper` advances one
-control step at a time with the current availability (the browser drives it live);
-:func:`simulate` loops it over wall-clock occlusion intervals (what :meth:`Session.execute` runs).
+A *push* adds a velocity kick at a control step (the LQR returns along the demonstrated
+variability, the spring-damper straight). The run ends when the phase is at the end, the gate
+there is open and the robot has settled (``completed``), or at ``max_duration``.
+
+:class:`RobotStepper` advances one control step at a time with the current availability (the
+browser drives it live); :func:`simulate` loops it over wall-clock occlusion intervals (what
+:meth:`Session.execute` runs). The reference itself is :class:`workbench.model.field.ReferenceField`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from workbench.model.conditioning import Conditioner, Split, gmr_logdet, mix
-from workbench.model.data import TaskParameters
-from workbench.model.gaussian import log_normalize, spd_solve_identity
-from workbench.model.products import FrameGroups, component_products
-from workbench.model.reproduction import COVARIANCES, FUSIONS
+from workbench.model.control import CONTROLLERS, DEFAULT_CONTROL_COST, DEFAULT_OMEGA
+from workbench.model.field import ReferenceField
+from workbench.session.robot_checks import check_kick, check_occlusions, check_push, positive
+from workbench.session.tracking import LQRTracker, SpringDamperTracker
 
 __all__ = [
+    "CONTROLLERS",
+    "DEFAULT_CONTROL_COST",
     "DEFAULT_OMEGA",
     "MAX_CONTROL_STEPS",
+    "Availability",
     "Execution",
-    "ReferenceField",
     "RobotStepper",
     "check_occlusions",
+    "check_push",
     "positive",
     "simulate",
-    "step_response",
 ]
 
-DEFAULT_OMEGA = 30.0
-"""Natural frequency of the tracking spring-damper (rad/s): settles in ~0.2 s, follows a
-reference moving at ``u`` about ``2 u / omega`` behind (1 cm at 0.15 m/s)."""
 MAX_CONTROL_STEPS = 1_000_000
 """Most control steps one execution may take (``max_duration / dt``)."""
 SETTLE_FRACTION = 1e-3
 """Default settling tolerance per output: this fraction of the demonstrations' extent."""
-LN10 = math.log(10.0)
-
-
-def step_response(tau: np.ndarray, omega: float) -> np.ndarray:
-    """``g(tau) = (1 + omega tau) exp(-omega tau)``: the tracking error left ``tau`` after a unit
-    jump of the command (critically damped, from rest), ``(...)`` like ``tau``."""
-    tau = np.asarray(tau, dtype=float)
-    return (1.0 + omega * tau) * np.exp(-omega * tau)
 
 
 @dataclass(frozen=True)
@@ -85,7 +81,8 @@ class Execution:
     phase : (W,) array, the model's time input at each sample
     position : (W, D) array, the robot's outputs (the task's units)
     velocity : (W, D) array
-    reference : (W, D) array, the command the robot tracks from this sample on
+    reference : (W, D) array, the point the robot tracks from this sample on (the reference at
+        the next phase; while waiting the spring-damper's last command, or the LQR's hold point)
     confidence : (W,) array, ``log10 |Sigma_hat^-1|`` at the next phase under the availability
         at this sample (``-inf`` when no frame is seen)
     waiting : (W,) bool array, the robot holds from this sample on (gate closed)
@@ -94,6 +91,10 @@ class Execution:
         whose return it waited for (one entry per frame when several were missing)
     threshold : float, the confidence threshold (log10)
     dt, omega : float, the control step (s) and the spring-damper's natural frequency (rad/s)
+    controller : ``"lqr"`` or ``"spring_damper"``;  control_cost : the LQR's ``r``
+    stiffness, damping : (W, D, D) arrays, the gains ``Kp``, ``Kv`` applied from this sample on
+        (the spring-damper's are ``omega^2 I`` and ``2 omega I``)
+    pushes : list of ``(wall_time, kick)``, the velocity kicks applied (at those samples)
     """
 
     wall_time: np.ndarray
@@ -108,100 +109,85 @@ class Execution:
     threshold: float
     dt: float
     omega: float
+    controller: str = "spring_damper"
+    control_cost: float = DEFAULT_CONTROL_COST
+    stiffness: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    damping: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    pushes: list[tuple[float, tuple[float, ...]]] = field(default_factory=list)
 
     @property
     def duration(self) -> float:
         """Wall-clock length of the run (s)."""
         return float(self.wall_time[-1])
 
+    @property
+    def log_det_stiffness(self) -> np.ndarray:
+        """``log10 |Kp|`` per sample ``(W,)`` (``-inf`` where ``Kp`` is singular)."""
+        sign, logdet = np.linalg.slogdet(self.stiffness)
+        return np.where(sign > 0, logdet / math.log(10.0), -np.inf)
+
     def arrays(self) -> dict[str, np.ndarray]:
         """The per-sample arrays by name (what an ``.npz`` holds)."""
-        names = ("wall_time", "phase", "position", "velocity", "reference", "confidence", "waiting")
+        names = (
+            "wall_time", "phase", "position", "velocity", "reference", "confidence", "waiting",
+            "stiffness", "damping",
+        )
         return {name: getattr(self, name) for name in names}
 
 
-class ReferenceField:
-    """The GMR of a fitted model for fixed frame poses, at single phases and any availability.
+@dataclass(frozen=True)
+class Availability:
+    """The frames seen now, at any phase: ``seen & (fixed | lo <= phase <= hi)``.
 
-    Parameters
+    Attributes
     ----------
-    model : a fitted :class:`~workbench.model.TPGMM`
-    A : (P, d, d);  b : (P, d)  the frames at their current poses
-    fusion, covariance : as :meth:`TPGMM.reproduce`
-
-    ``fusion="components"`` (the paper's): the products of the available frames' Gaussians
-    (eqs 1-2) depend only on the availability pattern, so they are computed once per pattern and
-    cached; a step is then the GMR of K components at one phase (eqs 5-7), with the building
-    blocks of :func:`workbench.model.reproduction.reproduce` and its fall of the precision beyond
-    the training range. ``fusion="frames"`` evaluates the model's own ``reproduce`` at the phase
-    (each frame's GMR depends on the phase: nothing is worth caching).
+    seen : (P,) bool, seen now (observed, not occluded; fixed frames always);  fixed : (P,) bool
+    windows : (P, 2) the phase window of each frame
     """
 
-    def __init__(
-        self, model: Any, A: np.ndarray, b: np.ndarray, fusion: str = "components", covariance: str = "paper"
-    ) -> None:
-        if fusion not in FUSIONS:
-            raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
-        if covariance not in COVARIANCES:
-            raise ValueError(f"covariance must be one of {COVARIANCES}, got {covariance!r}")
-        self._model = model
-        self._log_prior = np.log(np.maximum(np.asarray(model.priors_, dtype=float), np.finfo(float).tiny))
-        self._A, self._b = np.asarray(A, dtype=float), np.asarray(b, dtype=float)
-        self._fusion, self._covariance = fusion, covariance
-        self._split = Split.of((0,), self._A.shape[-1])
-        self._range = None
-        if hasattr(model, "data_min_"):
-            self._range = (float(model.data_min_[0]), float(model.data_max_[0]))
-        self._patterns: dict[bytes, Conditioner] = {}
-        self.n_outputs = self._A.shape[-1] - 1
+    seen: np.ndarray
+    fixed: np.ndarray
+    windows: np.ndarray
 
-    def evaluate(self, t: float, available: np.ndarray) -> tuple[np.ndarray, float]:
-        """The reference ``(D,)`` and ``log10 |Sigma_hat^-1|`` at phase ``t`` with the frames
-        ``available (P,)`` bool; ``(nan..., -inf)`` when no frame is available."""
-        available = np.asarray(available, dtype=bool)
-        if not available.any():
-            return np.full(self.n_outputs, np.nan), -math.inf
-        if self._fusion == "frames":
-            task = TaskParameters(self._A, self._b, available, n_steps=1)
-            rep = self._model.reproduce(
-                np.array([float(t)]), task, fusion="frames", covariance=self._covariance
-            )
-            return rep.mean[0], float(rep.log_precision[0]) / LN10
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            mean, log_precision = self._components_gmr(float(t), available)
-        if not (np.all(np.isfinite(mean)) and math.isfinite(log_precision)):
-            raise ValueError(
-                "the reference is not finite: the frames are too far outside the range of the "
-                "training data; move them closer to where they were demonstrated"
-            )
-        return mean, log_precision / LN10
+    def __call__(self, phase: float) -> np.ndarray:
+        """``(P,)`` bool at one phase."""
+        inside = (self.windows[:, 0] <= phase) & (phase <= self.windows[:, 1])
+        return self.seen & (self.fixed | inside)
 
-    def _products(self, available: np.ndarray) -> Conditioner:
-        """Per component, the product of the available frames' Gaussians (eqs 1-2), prepared for
-        conditioning on time (cached per availability pattern)."""
-        key = available.tobytes()
-        cached = self._patterns.get(key)
-        if cached is None:
-            groups = FrameGroups.from_frames(self._A[None], self._b[None], available[None])
-            mean, precision, _ = component_products(groups, self._model.means_, self._model.covariances_)
-            cov = spd_solve_identity(precision[0])
-            cached = Conditioner.of(mean[0], cov, self._split, "component covariance (eq 2)")
-            self._patterns[key] = cached
-        return cached
+    def over(self, phases: np.ndarray) -> np.ndarray:
+        """``(n, P)`` bool at each of ``phases (n,)``."""
+        p = np.asarray(phases, dtype=float)[:, None]
+        return self.seen & (self.fixed | ((self.windows[:, 0] <= p) & (p <= self.windows[:, 1])))
 
-    def _components_gmr(self, t: float, available: np.ndarray) -> tuple[np.ndarray, float]:
-        """Eqs 5-7 at one ``t``: the mean ``(D,)`` and ``log |Sigma_hat^-1|``."""
-        products = self._products(available)
-        x = np.array([t])
-        phi, log_norm = log_normalize(self._log_prior + products.log_marginal(x))
-        mean, cov = mix(phi, products.mean(x), products.cond_cov, self._covariance)
-        log_precision = -float(gmr_logdet(cov[None])[0])
-        if self._range is not None and not self._range[0] <= t <= self._range[1]:
-            # beyond the training inputs the precision falls with their density, as in reproduce
-            inside = np.array([min(max(t, self._range[0]), self._range[1])])
-            _, log_norm_inside = log_normalize(self._log_prior + products.log_marginal(inside))
-            log_precision += self.n_outputs * min(float(log_norm - log_norm_inside), 0.0)
-        return mean, log_precision
+    def without(self, hidden: np.ndarray) -> Availability:
+        """The same with the ``hidden (P,)`` movable frames not seen."""
+        hidden = np.asarray(hidden, dtype=bool) & ~self.fixed
+        return Availability(self.seen & ~hidden, self.fixed, self.windows)
+
+    @property
+    def key(self) -> bytes:
+        """Equal keys, equal availability at every phase."""
+        return self.seen.tobytes() + self.fixed.tobytes() + self.windows.tobytes()
+
+
+def phase_grid(time_range: tuple[float, float], dt: float) -> np.ndarray:
+    """``min(t_start + k dt, t_end)`` for ``k = 0 ..`` the first that reaches ``t_end``."""
+    t_start, t_end = time_range
+    n = max(int(math.ceil((t_end - t_start) / dt - 1e-9)), 0)
+    while t_start + n * dt < t_end:
+        n += 1
+    while n > 0 and t_start + (n - 1) * dt >= t_end:
+        n -= 1
+    return np.minimum(t_start + dt * np.arange(n + 1), t_end)
+
+
+def make_tracker(controller: str, omega: float, control_cost: float, dt: float, phases, n_outputs: int):
+    """The run's controller state (:mod:`workbench.session.tracking`), or ``ValueError``."""
+    if controller == "lqr":
+        return LQRTracker(positive(control_cost, "control_cost"), dt, phases)
+    if controller == "spring_damper":
+        return SpringDamperTracker(omega, n_outputs)
+    raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
 
 
 class RobotStepper:
@@ -215,11 +201,16 @@ class RobotStepper:
         reference of the first phase under them)
     time_range : (t_start, t_end) of the phase
     dt : control step (s);  threshold : confidence threshold (log10 precision)
-    omega : natural frequency (rad/s);  tolerance : (D,) settling tolerance per output
+    omega : the spring-damper's natural frequency (rad/s; also sets the settling velocity)
+    tolerance : (D,) settling tolerance per output (and ``omega`` times it for the velocity)
     frame_names : (P,) names;  movable : (P,) bool, the frames that can go missing
+    controller : ``"lqr"`` (default) or ``"spring_damper"``;  control_cost : the LQR's ``r``
     """
 
-    SAMPLES = ("wall_time", "phase", "position", "velocity", "reference", "confidence", "waiting")
+    SAMPLES = (
+        "wall_time", "phase", "position", "velocity", "reference", "confidence", "waiting",
+        "stiffness", "damping",
+    )
 
     def __init__(
         self,
@@ -232,6 +223,8 @@ class RobotStepper:
         tolerance: np.ndarray,
         frame_names: Sequence[str],
         movable: np.ndarray,
+        controller: str = "lqr",
+        control_cost: float = DEFAULT_CONTROL_COST,
     ) -> None:
         self.gmr = gmr
         self.time_range = (float(time_range[0]), float(time_range[1]))
@@ -239,14 +232,19 @@ class RobotStepper:
         self.threshold = float(threshold)
         self.tolerance = np.asarray(tolerance, dtype=float)
         self.frame_names, self.movable = tuple(frame_names), np.asarray(movable, dtype=bool)
+        self.phases = phase_grid(self.time_range, self.dt)
         start, _ = gmr.evaluate(self.time_range[0], np.asarray(start_available, dtype=bool))
         if not np.all(np.isfinite(start)):
             raise ValueError("no frame is seen at the start of the run; observe a frame first")
+        self.tracker = make_tracker(controller, self.omega, control_cost, self.dt, self.phases, len(start))
+        self.controller = self.tracker.name
+        self.control_cost = float(control_cost)
         self._advanced = 0  # phase steps taken: phase = t_start + advanced * dt (capped)
         self.position, self.velocity = start.copy(), np.zeros_like(start)
         self.command = start.copy()
         self.samples: dict[str, list] = {name: [] for name in self.SAMPLES}
         self.awaited: list[tuple[str, ...]] = []
+        self.pushes: list[tuple[int, np.ndarray]] = []
         self.finished = self.completed = False
         self._last_key: tuple | None = None
         self._last_answer: tuple = ()
@@ -261,9 +259,13 @@ class RobotStepper:
         return self.steps * self.dt
 
     @property
+    def phase_index(self) -> int:
+        """The index of the current phase in :attr:`phases`."""
+        return min(self._advanced, len(self.phases) - 1)
+
+    @property
     def phase(self) -> float:
-        t_start, t_end = self.time_range
-        return min(t_start + self._advanced * self.dt, t_end)
+        return float(self.phases[self.phase_index])
 
     @property
     def waiting(self) -> bool:
@@ -273,6 +275,14 @@ class RobotStepper:
     @property
     def last_confidence(self) -> float:
         return self.samples["confidence"][-1] if self.samples["confidence"] else math.nan
+
+    def push(self, kick: Sequence[float]) -> None:
+        """Add the velocity ``kick (D,)`` now (it shows in the next sample)."""
+        if self.finished:
+            raise ValueError("the run has finished; start a new one")
+        kick = check_kick(kick, len(self.velocity))
+        self.velocity = self.velocity + kick
+        self.pushes.append((self.steps, kick))
 
     def step(self, available_at: Callable[[float], np.ndarray], end: bool = False) -> bool:
         """Decide at the current sample with the frames seen now (``available_at(phase) -> (P,)``
@@ -284,7 +294,7 @@ class RobotStepper:
             raise ValueError("the run has finished; start a new one")
         t_end = self.time_range[1]
         phase = self.phase
-        next_phase = min(phase + self.dt, t_end)
+        next_phase = float(self.phases[min(self.phase_index + 1, len(self.phases) - 1)])
         available = np.asarray(available_at(next_phase), dtype=bool)
         # while waiting, every step asks the same question (unless the frames, the availability
         # or the threshold changed: a threshold lowered during a wait must release the robot)
@@ -295,14 +305,14 @@ class RobotStepper:
             awaited = self._awaited(next_phase, available) if waiting else ()
             self._last_key, self._last_answer = key, (reference, confidence, waiting, awaited)
         reference, confidence, waiting, awaited = self._last_answer
-        if not waiting:
-            self.command = reference
+        control = self.tracker.control(self, available_at, reference, waiting)
+        self.command = control.command
         at_end = phase >= t_end
         settled = bool(
             np.all(np.abs(self.position - self.command) <= self.tolerance)
             and np.all(np.abs(self.velocity) <= self.tolerance * self.omega)
         )
-        self._record(phase, confidence, waiting, awaited)
+        self._record(phase, confidence, waiting, awaited, control)
         if at_end and not waiting and settled:
             self.finished = self.completed = True
             return False
@@ -311,30 +321,24 @@ class RobotStepper:
             return False
         if not waiting:
             self._advanced += 1
-        self._track()
+        self.position, self.velocity = self.tracker.move(self.position, self.velocity, control, self.dt)
         return True
 
     def abort(self) -> None:
         """End the run here, without a further sample (e.g. the model it follows is gone)."""
         self.finished = True
 
-    def _record(self, phase: float, confidence: float, waiting: bool, awaited: tuple[str, ...]) -> None:
+    def _record(
+        self, phase: float, confidence: float, waiting: bool, awaited: tuple[str, ...], control: Any
+    ) -> None:
         values = dict(
             wall_time=self.wall_time, phase=phase, position=self.position.copy(),
             velocity=self.velocity.copy(), reference=self.command.copy(), confidence=confidence,
-            waiting=waiting,
+            waiting=waiting, stiffness=control.stiffness, damping=control.damping,
         )
         for name, value in values.items():
             self.samples[name].append(value)
         self.awaited.append(awaited)
-
-    def _track(self) -> None:
-        """Exact solution of the critically damped spring-damper over one step (command held)."""
-        error = self.position - self.command
-        decay = math.exp(-self.omega * self.dt)
-        rate = self.velocity + self.omega * error
-        self.position = self.command + (error + rate * self.dt) * decay
-        self.velocity = (self.velocity - self.omega * rate * self.dt) * decay
 
     def _awaited(self, phase: float, available: np.ndarray) -> tuple[str, ...]:
         """The missing frames whose return alone would open the gate (all missing ones if none
@@ -353,12 +357,13 @@ class RobotStepper:
         s = self.samples
         waiting = np.array(s["waiting"], dtype=bool)
         wall = np.array(s["wall_time"], dtype=float)
+        n, d = len(wall), len(self.position)
         return Execution(
             wall_time=wall,
             phase=np.array(s["phase"], dtype=float),
-            position=np.array(s["position"], dtype=float).reshape(len(wall), -1),
-            velocity=np.array(s["velocity"], dtype=float).reshape(len(wall), -1),
-            reference=np.array(s["reference"], dtype=float).reshape(len(wall), -1),
+            position=np.array(s["position"], dtype=float).reshape(n, d),
+            velocity=np.array(s["velocity"], dtype=float).reshape(n, d),
+            reference=np.array(s["reference"], dtype=float).reshape(n, d),
             confidence=np.array(s["confidence"], dtype=float),
             waiting=waiting,
             completed=self.completed,
@@ -366,6 +371,11 @@ class RobotStepper:
             threshold=float(self.threshold),
             dt=self.dt,
             omega=self.omega,
+            controller=self.controller,
+            control_cost=self.control_cost,
+            stiffness=np.array(s["stiffness"], dtype=float).reshape(n, d, d),
+            damping=np.array(s["damping"], dtype=float).reshape(n, d, d),
+            pushes=[(step * self.dt, tuple(float(x) for x in kick)) for step, kick in self.pushes],
         )
 
 
@@ -384,49 +394,6 @@ def wait_intervals(
     return sorted(intervals, key=lambda item: (item[1][0], item[0]))
 
 
-def check_occlusions(
-    occlusions: Mapping[str, Sequence[Sequence[float]]] | None,
-    frame_names: Sequence[str],
-    movable_frames: Sequence[str],
-) -> dict[str, np.ndarray]:
-    """Validated occlusions ``{frame: (n, 2) array of [w0, w1]}``; ``w1`` may be ``inf`` (an
-    occlusion that never ends). ``ValueError`` for an unknown or fixed frame or a bad interval."""
-    if occlusions is None:
-        return {}
-    if not isinstance(occlusions, Mapping):
-        raise ValueError(
-            f"occlusions must map frame names to lists of (w0, w1) wall-time intervals, e.g. "
-            f"{{'{movable_frames[0] if movable_frames else 'frame'}': [(1.0, 6.0)]}}; got {occlusions!r}"
-        )
-    out = {}
-    for name, intervals in occlusions.items():
-        if name not in frame_names:
-            raise ValueError(f"occlusions: unknown frame {name!r}; the frames are {list(frame_names)}")
-        if name not in movable_frames:
-            raise ValueError(f"occlusions: the {name} frame is fixed and always observed; occlude one of "
-                             f"{list(movable_frames)}")
-        try:
-            array = np.array(intervals, dtype=float).reshape(-1, 2) if len(intervals) else np.zeros((0, 2))
-            if array.size != 2 * len(intervals):
-                raise ValueError
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"occlusions of {name!r} must be a list of (w0, w1) pairs, e.g. [(1.0, 6.0)]; "
-                f"got {intervals!r}"
-            ) from None
-        for w0, w1 in array:
-            if not math.isfinite(w0) or math.isnan(w1) or w1 == -math.inf:
-                raise ValueError(
-                    f"occlusion ({w0}, {w1}) of {name!r}: w0 must be finite and w1 finite or inf"
-                )
-            if w1 < w0:
-                raise ValueError(
-                    f"occlusion ({w0:g}, {w1:g}) of {name!r} ends before it starts; need w0 <= w1"
-                )
-        out[name] = array
-    return out
-
-
 def simulate(
     gmr: ReferenceField,
     observed_at: Callable[[float], np.ndarray],
@@ -440,11 +407,16 @@ def simulate(
     threshold: float,
     omega: float,
     tolerance: np.ndarray,
+    controller: str = "lqr",
+    control_cost: float = DEFAULT_CONTROL_COST,
+    push: tuple[float, np.ndarray] | None = None,
 ) -> Execution:
     """Run a :class:`RobotStepper` until it completes or ``max_duration`` (s) of wall time.
 
-    ``observed_at(phase) -> (P,)`` bool is the session's availability (flags and windows);
-    ``occlusions`` (from :func:`check_occlusions`) removes frames in wall-time intervals.
+    ``observed_at(phase) -> (P,)`` bool is the session's availability (flags and windows; an
+    :class:`Availability` lets the LQR check its plan without evaluating every phase);
+    ``occlusions`` (from :func:`check_occlusions`) removes frames in wall-time intervals;
+    ``push`` (from :func:`check_push`) is a velocity kick at a wall time.
     """
     dt = positive(dt, "dt")
     max_duration = positive(max_duration, "max_duration")
@@ -455,30 +427,39 @@ def simulate(
             "steps; raise dt or lower max_duration"
         )
     columns = [(list(frame_names).index(name), spans) for name, spans in occlusions.items() if len(spans)]
-
-    def seen_at(wall: float) -> Callable[[float], np.ndarray]:
-        def available(phase: float) -> np.ndarray:
-            seen = np.array(observed_at(phase), dtype=bool)
-            for j, spans in columns:
-                if np.any((spans[:, 0] <= wall) & (wall <= spans[:, 1])):
-                    seen[j] = False
-            return seen
-
-        return available
-
+    seen_at = _occluded(observed_at, columns, len(frame_names))
     stepper = RobotStepper(
         gmr, seen_at(0.0)(time_range[0]), time_range, dt, threshold, omega, tolerance,
-        tuple(frame_names), np.asarray(movable, dtype=bool),
+        tuple(frame_names), np.asarray(movable, dtype=bool), controller=controller,
+        control_cost=control_cost,
     )
-    while stepper.step(seen_at(stepper.wall_time), end=stepper.steps >= last_step):
-        pass
+    push_step = None if push is None else round(push[0] / dt)
+    while True:
+        if stepper.steps == push_step:
+            stepper.push(push[1])
+        if not stepper.step(seen_at(stepper.wall_time), end=stepper.steps >= last_step):
+            break
     return stepper.result()
 
 
-def positive(value: Any, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"{what} must be a positive number of seconds, got {value!r}")
-    value = float(value)
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{what} must be a finite positive number, got {value!r}")
-    return value
+def _occluded(observed_at: Callable, columns: list, n_frames: int) -> Callable[[float], Callable]:
+    """``seen_at(wall) -> available(phase)``: ``observed_at`` minus the frames occluded at
+    ``wall`` (an :class:`Availability` stays one, the same object while nothing changes)."""
+    cache: dict[bytes, Any] = {}
+
+    def seen_at(wall: float) -> Callable[[float], np.ndarray]:
+        hidden = np.zeros(n_frames, dtype=bool)
+        for j, spans in columns:
+            hidden[j] = bool(np.any((spans[:, 0] <= wall) & (wall <= spans[:, 1])))
+        if isinstance(observed_at, Availability):
+            key = hidden.tobytes()
+            if key not in cache:
+                cache[key] = observed_at.without(hidden)
+            return cache[key]
+
+        def available(phase: float) -> np.ndarray:
+            return np.array(observed_at(phase), dtype=bool) & ~hidden
+
+        return available
+
+    return seen_at

@@ -17,16 +17,21 @@ from typing import Any
 
 import numpy as np
 
+from workbench.model.field import ReferenceField
 from workbench.session.execution import (
+    CONTROLLERS,
+    DEFAULT_CONTROL_COST,
     DEFAULT_OMEGA,
     SETTLE_FRACTION,
+    Availability,
     Execution,
-    ReferenceField,
     RobotStepper,
     check_occlusions,
+    check_push,
     positive,
     simulate,
 )
+from workbench.session.robot_checks import check_kick
 
 __all__ = ["STATE_KEYS", "ExecutionMixin", "LiveRun", "rebuild", "waiting_status"]
 
@@ -36,16 +41,12 @@ STATE_KEYS = ("poses", "observed", "windows", "threshold")
 
 def availability(
     frame_names: Sequence[str], fixed: Sequence[str], observed: Mapping[str, bool], windows: Mapping
-) -> Callable[[float], np.ndarray]:
+) -> Availability:
     """``available(phase) -> (P,)`` bool of observed flags and windows (fixed frames always)."""
     always = np.array([name in fixed for name in frame_names])
     flags = np.array([bool(observed[name]) for name in frame_names]) | always
-    spans = np.array([windows[name] for name in frame_names], dtype=float)
-
-    def available(phase: float) -> np.ndarray:
-        return flags & (always | ((spans[:, 0] <= phase) & (phase <= spans[:, 1])))
-
-    return available
+    spans = np.array([windows[name] for name in frame_names], dtype=float).reshape(len(frame_names), 2)
+    return Availability(flags, always, spans)
 
 
 def _changes(old: Mapping[str, Any] | None, new: Mapping[str, Any]) -> dict[str, Any]:
@@ -76,10 +77,12 @@ class LiveRun:
     session : the Session (its model, settings and task are used; its state is read per step)
     dt : control step (s);  omega : the spring-damper's natural frequency (rad/s)
     state : the Session's state at the start (default: read now); see :data:`STATE_KEYS`
+    controller : ``"lqr"`` or ``"spring_damper"``;  control_cost : the LQR's ``r``
     """
 
     def __init__(
-        self, session: Any, dt: float = 0.05, omega: float = DEFAULT_OMEGA, state: Mapping | None = None
+        self, session: Any, dt: float = 0.05, omega: float = DEFAULT_OMEGA, state: Mapping | None = None,
+        controller: str = "lqr", control_cost: float = DEFAULT_CONTROL_COST,
     ) -> None:
         self.session = session
         self.state = dict(session.robot_state() if state is None else state)
@@ -92,7 +95,8 @@ class LiveRun:
         self.stepper = RobotStepper(
             session.reference_field(self._poses), self._available(task.time_range[0]),
             task.time_range, dt, self.state["threshold"], omega, session.settle_tolerance(),
-            task.frame_names, np.array([f.movable for f in task.frames]),
+            task.frame_names, np.array([f.movable for f in task.frames]), controller=controller,
+            control_cost=control_cost,
         )
 
     @property
@@ -109,6 +113,13 @@ class LiveRun:
             self.state = state
             self.schedule.append([self.stepper.steps, changes])
         return self.stepper.step(self._available, end=end)
+
+    def push(self, kick: Sequence[float]) -> None:
+        """A velocity kick ``(D,)`` now, before the next step (a ``{"push": kick}`` entry of the
+        schedule)."""
+        kick = check_kick(kick, len(self.stepper.velocity))
+        self.stepper.push(kick)
+        self.schedule.append([self.stepper.steps, {"push": kick.tolist()}])
 
     def _apply(self, changes: Mapping[str, Any]) -> None:
         task = self.session.task
@@ -129,6 +140,8 @@ class LiveRun:
         return {
             "dt": self.stepper.dt,
             "omega": self.stepper.omega,
+            "controller": self.stepper.controller,
+            "control_cost": self.stepper.control_cost,
             "steps": self.stepper.steps,
             "completed": self.stepper.completed,
             "schedule": [[step, dict(changes)] for step, changes in self.schedule],
@@ -165,12 +178,22 @@ def rebuild(session: Any, state: Mapping, record: Mapping) -> Execution:
     """The :class:`Execution` of a recorded run: ``state`` is the Session's at the run's start,
     ``record`` the ``stop_robot`` event's arguments (:meth:`LiveRun.record`)."""
     schedule = record["schedule"]
-    run = LiveRun(session, record["dt"], record["omega"], state=_merged(None, schedule[0][1]))
-    changes_at = {int(step): changes for step, changes in schedule[1:]}
+    run = LiveRun(
+        session, record["dt"], record["omega"], state=_merged(None, schedule[0][1]),
+        controller=record.get("controller", "spring_damper"),
+        control_cost=record.get("control_cost", DEFAULT_CONTROL_COST),
+    )
+    pushes_at: dict[int, list] = {}
+    changes_at: dict[int, Mapping] = {}
+    for step, changes in schedule[1:]:
+        if "push" in changes:
+            pushes_at.setdefault(int(step), []).append(changes["push"])
+        else:
+            changes_at[int(step)] = changes
     for k in range(int(record["steps"])):
-        current = run.state
-        if k in changes_at:
-            current = _merged(run.state, changes_at[k])
+        for kick in pushes_at.get(k, ()):
+            run.push(kick)
+        current = _merged(run.state, changes_at[k]) if k in changes_at else run.state
         if not run.step(current, end=k == int(record["steps"]) - 1):
             break
     return run.result()
@@ -237,6 +260,9 @@ class ExecutionMixin:
         max_duration: float | None = None,
         omega: float = DEFAULT_OMEGA,
         tolerance: Sequence[float] | None = None,
+        controller: str = "lqr",
+        control_cost: float = DEFAULT_CONTROL_COST,
+        push: tuple[float, Sequence[float]] | None = None,
     ) -> Execution:
         """Simulate the robot executing the current reproduction, waiting where the model is
         not confident (see :mod:`workbench.session.execution`).
@@ -248,8 +274,14 @@ class ExecutionMixin:
             which the frame is not seen, on top of the session's observed flags and windows.
         dt : control step (s)
         max_duration : wall time at which an unfinished run stops (default 3x the task's duration)
-        omega : natural frequency of the tracking spring-damper (rad/s)
+        omega : natural frequency of the tracking spring-damper (rad/s); also the settling
+            velocity's scale (``omega * tolerance``)
         tolerance : (D,) settling tolerance per output (default :meth:`settle_tolerance`)
+        controller : ``"lqr"`` (the finite-horizon LQR whose state cost is the GMR precision,
+            :func:`workbench.model.lqr_tracking`) or ``"spring_damper"``
+        control_cost : the LQR's ``r`` (its cost ``r |u|^2`` per step)
+        push : ``(wall_time, velocity_kick (D,))``, a kick added to the robot's velocity at that
+            control step ("push the robot")
 
         Returns
         -------
@@ -260,6 +292,10 @@ class ExecutionMixin:
             max_duration, "max_duration"
         )
         checked = check_occlusions(occlusions, self.frame_names, self.movable_frames)
+        if controller not in CONTROLLERS:
+            raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+        control_cost = positive(control_cost, "control_cost")
+        kick = check_push(push, len(self.task.output_names))
         if tolerance is None:
             tol = self.settle_tolerance()
         else:
@@ -273,28 +309,43 @@ class ExecutionMixin:
             gmr, observed, checked, frame_names=self.frame_names,
             movable=np.array([n in self.movable_frames for n in self.frame_names]),
             time_range=self.task.time_range, dt=dt, max_duration=max_duration,
-            threshold=threshold, omega=omega, tolerance=tol,
+            threshold=threshold, omega=omega, tolerance=tol, controller=controller,
+            control_cost=control_cost, push=kick,
         )
 
-    def start_robot(self, dt: float = 0.05, omega: float = DEFAULT_OMEGA) -> None:
+    def start_robot(
+        self, dt: float = 0.05, omega: float = DEFAULT_OMEGA, controller: str = "lqr",
+        control_cost: float = DEFAULT_CONTROL_COST,
+    ) -> None:
         """Record the start of a live robot run (the state now is its start; no state changes)."""
         dt, omega = positive(dt, "dt"), positive(omega, "omega")
+        if controller not in CONTROLLERS:
+            raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+        control_cost = positive(control_cost, "control_cost")
         with self._lock:
             self._robot_start = self.robot_state()
-            self._emit("start_robot", {"dt": dt, "omega": omega})
+            self._emit(
+                "start_robot",
+                {"dt": dt, "omega": omega, "controller": controller, "control_cost": control_cost},
+            )
 
     def stop_robot(
-        self, dt: float, omega: float, steps: int, completed: bool, schedule: Sequence
+        self, dt: float, omega: float, steps: int, completed: bool, schedule: Sequence,
+        controller: str = "spring_damper", control_cost: float = DEFAULT_CONTROL_COST,
     ) -> None:
         """Record the end of the live run started by the last ``start_robot``: its control
-        ``steps``, whether it ``completed`` and the ``schedule`` of the state it read
-        (:meth:`workbench.session.live_run.LiveRun.record`). The run is rebuilt from them into
+        ``steps``, whether it ``completed``, the ``schedule`` of the state it read and of its
+        pushes, and its ``controller`` (a record without one, from before the LQR, is the
+        spring-damper's) (:meth:`LiveRun.record`). The run is rebuilt from them into
         :attr:`last_execution`; a record that does not rebuild is refused."""
         with self._lock:
             start = getattr(self, "_robot_start", None)
             if start is None:
                 raise ValueError("stop_robot without a start_robot: no robot run is going on")
             record = _check_record(dt, omega, steps, completed, schedule)
+            if controller not in CONTROLLERS:
+                raise ValueError(f"stop_robot: controller must be one of {CONTROLLERS}, got {controller!r}")
+            record.update(controller=controller, control_cost=positive(control_cost, "control_cost"))
             run = rebuild(self, start, record)
             if len(run.wall_time) != record["steps"] or run.completed != record["completed"]:
                 raise ValueError(
