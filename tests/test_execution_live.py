@@ -161,3 +161,40 @@ def test_stop_without_start_is_refused(session: Session) -> None:
         session.stop_robot(dt=DT, omega=30.0, steps=1, completed=False, schedule=[[0, {}]])
     with pytest.raises(ValueError, match="dt must be a finite positive number"):
         session.start_robot(dt=0.0)
+
+
+def entity_rows(path, entity: str, suffix: str) -> list:
+    """The values of the column ending in ``suffix`` of ``entity``'s non-static rows in an .rrd."""
+    reader = RrdReader(path)
+    values = []
+    for chunk in reader.stream(store=reader.recordings()[0]).to_chunks():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        column = next(n for n in batch.schema.names if n.endswith(suffix))
+        values.extend(batch.column(column).to_pylist())
+    return values
+
+
+def test_the_rrd_has_the_gains_the_controller_and_the_push_of_an_lqr_run(session: Session, tmp_path) -> None:
+    folder = record(session, sessions_dir=tmp_path, rrd=True, threaded=False)
+    session.start_robot(dt=DT, controller="lqr")
+    run = LiveRun(session, DT, controller="lqr")
+    for k in range(60):
+        if k == 20:
+            run.push([0.3, 0.0, 0.0, 0.0])
+        run.step(end=k == 59)
+    session.stop_robot(**run.record())
+    live = run.result()
+    stop_recording(folder)
+    rrd = folder / "session.rrd"
+    _, log_kp = scalar_rows(rrd, "/robot/log10_stiffness")
+    np.testing.assert_allclose(log_kp, np.linalg.slogdet(live.stiffness)[1] / np.log(10.0), rtol=1e-12)
+    stiffness = np.array(entity_rows(rrd, "/robot/gains", "stiffness"), dtype=float)
+    np.testing.assert_array_equal(stiffness.reshape(live.stiffness.shape), live.stiffness)
+    damping = np.array(entity_rows(rrd, "/robot/gains", "damping"), dtype=float)
+    np.testing.assert_array_equal(damping.reshape(live.damping.shape), live.damping)
+    (text,) = entity_rows(rrd, "/robot/controller", "TextLog:text")
+    assert text == ["controller lqr (control cost r = 0.01)"]
+    vectors = entity_rows(rrd, "/world/robot/push", "Arrows3D:vectors")
+    assert len(vectors) == 1 and np.linalg.norm(vectors[0]) > 0

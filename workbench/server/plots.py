@@ -125,6 +125,38 @@ def precision_plot(
     return data, series, scales
 
 
+STIFFNESS_AXES = ({"label": "time [s]"}, {"label": "log10 |Kp| (LQR stiffness)"})
+"""Axis labels of the stiffness plot."""
+
+
+def stiffness_plot(
+    t: np.ndarray, log10_stiffness: np.ndarray, time: float,
+    unseen: Mapping[str, np.ndarray] | None = None,
+    colors: Mapping[str, tuple[int, int, int]] | None = None,
+) -> tuple[tuple[np.ndarray, ...], tuple[dict, ...], dict]:
+    """Data, series and scales of the LQR's stiffness ``log10 |Kp_t|`` along the reproduction,
+    where each frame is not seen shaded in its colour, and the time.
+
+    Parameters
+    ----------
+    t, log10_stiffness : (N,) arrays;  time : float
+    unseen : optional ``{name: (N,) bool}`` as in :func:`importance_plot`; colors : their colours
+    """
+    unseen = unseen or {}
+    data = with_marker(
+        t, [log10_stiffness] + [np.asarray(v, dtype=float) for v in unseen.values()], time
+    )
+    series = (
+        {"label": "t [s]"},
+        {"label": "log10 |Kp|", "stroke": css((30, 110, 230)), "width": 2, "points": {"show": False}},
+        *(_unseen_series(name, (colors or {}).get(name, (120, 120, 120)), "marker", 0.07)
+          for name in unseen),
+        _marker_series("now", "marker"),
+    )
+    scales = {"x": {"time": False}, "marker": {"range": (0.0, 1.0)}}
+    return data, series, scales
+
+
 BIC_SCALE = 1000.0
 """The BIC plot shows ``BIC / BIC_SCALE`` (short tick labels that fit the narrow panel)."""
 BIC_AXES = ({"incrs": (1, 2, 5, 10)}, {})

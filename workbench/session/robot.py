@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.model.control import Tracking, lqr_tracking
 from workbench.model.field import ReferenceField
 from workbench.session.execution import (
     CONTROLLERS,
@@ -230,6 +231,14 @@ class ExecutionMixin:
         return ReferenceField(
             model, frames.A[0], frames.b[0], fusion=settings["fusion"], covariance=settings["covariance"]
         )
+
+    def lqr_plan(self, control_cost: float = DEFAULT_CONTROL_COST) -> Tracking:
+        """The LQR's tracking of the current reproduction (:func:`workbench.model.lqr_tracking`,
+        its time step as the control step): its stiffness along the movement is what the
+        robot's will be, softer where a frame is not seen."""
+        rep = self.reproduction
+        dt = float(rep.t[1] - rep.t[0]) if len(rep.t) > 1 else 1.0
+        return lqr_tracking(rep, dt=dt, control_cost=control_cost)
 
     def robot_state(self) -> dict[str, Any]:
         """What a robot run reads from the Session at every step: poses, observed flags,

@@ -1,4 +1,5 @@
-"""Plots panel: frame importance and log10 precision over the reproduction, with axis labels,
+"""Plots panel: frame importance, log10 precision and the LQR's stiffness ``log10 |Kp|`` over the
+reproduction (the robot softens where a frame is not seen), with axis labels,
 the current time marked, the gated steps and the steps where each frame is not seen shaded
 (data built by :mod:`workbench.server.plots`). Hovering a plot shows the values at the cursor in
 its legend. viser 1.1.1 sends no click on a plot to the server, so the time is set with the
@@ -7,6 +8,8 @@ slider or the time field of the Playback panel, not by clicking a plot."""
 from __future__ import annotations
 
 from typing import Any
+
+import numpy as np
 
 from workbench.server import plots
 from workbench.server.panels import Drawn
@@ -20,6 +23,16 @@ def unseen_steps(session: Any) -> dict:
     available = session.availability()
     names = session.frame_names
     return {n: ~available[:, names.index(n)] for n in session.movable_frames}
+
+
+def stiffness_along(session: Any, unseen: dict) -> tuple:
+    """``(t, log10 |Kp_t|, unseen)`` over the reproduction's steps but its last two (the LQR's
+    gains fall to zero at the horizon's end: ``K_{T-2} = 0``)."""
+    plan = session.lqr_plan()
+    n = max(len(plan.stiffness) - 1, 1)
+    log10_kp = np.linalg.slogdet(plan.stiffness[:n])[1] / np.log(10.0)
+    t = session.reproduction.t[:n]
+    return t, log10_kp, {name: flags[:n] for name, flags in unseen.items()}
 
 
 class PlotsPanel:
@@ -48,6 +61,13 @@ class PlotsPanel:
                 title="log10 precision (red: gated steps)", aspect=1.4, padding=PLOT_PADDING,
                 legend=PLOT_LEGEND,
             )
+            t, log10_kp, unseen_kp = stiffness_along(s, unseen)
+            data, series, scales = plots.stiffness_plot(t, log10_kp, s.time, unseen_kp, s.task.colors)
+            self.stiffness_plot = gui.add_uplot(
+                data, series, scales=scales, axes=plots.STIFFNESS_AXES,
+                title="Robot stiffness: log10 |Kp| of the LQR (shaded: frame not seen)", aspect=1.4,
+                padding=PLOT_PADDING, legend=PLOT_LEGEND,
+            )
 
     def draw(self, view: Any, force: bool) -> None:
         s = view.session
@@ -63,3 +83,5 @@ class PlotsPanel:
             rep.t, s.log10_precision, s.confidence_gate, s.confidence_threshold, s.time,
             unseen, s.task.colors,
         )[0]
+        t, log10_kp, unseen_kp = stiffness_along(s, unseen)
+        self.stiffness_plot.data = plots.stiffness_plot(t, log10_kp, s.time, unseen_kp, s.task.colors)[0]

@@ -1,12 +1,17 @@
-"""Robot panel: "Run robot" plays a simulated execution live, in wall-clock time.
+"""Robot panel: "Run robot" plays a simulated execution live, in wall-clock time, with the
+controller chosen (the LQR whose stiffness follows the GMR precision, or the spring-damper);
+"Push robot" kicks the robot during the run.
 
 The run (:class:`workbench.session.robot.LiveRun`) is stepped on a thread, one control step per
 ``dt`` of wall-clock time, reading the Session as it is at that moment: unticking a frame's
 "observed" occludes it from then on, ticking it again ends the occlusion, moving a frame changes
 the reference. The tool moves as the simulated robot, its executed path is drawn beside the
-reference, the status line says which frame it waits for and the confidence against the
-threshold, and two plots show the phase and the confidence over wall time with the waiting
-intervals shaded. The run is recorded as ``start_robot`` / ``stop_robot`` events.
+reference, coloured by the stiffness ``log10 |Kp|`` at each step (dark: stiff, light:
+compliant), with the previous run's path in grey beside it (push an LQR run, then a
+spring-damper run, and compare how each returns), the status line says which frame it waits for
+and the confidence against the threshold, and two plots show the phase and the confidence over
+wall time with the waiting intervals shaded. The run, its pushes included, is recorded as
+``start_robot`` / ``stop_robot`` events.
 """
 
 from __future__ import annotations
@@ -23,7 +28,13 @@ from workbench.server import geometry
 from workbench.server.geometry import css
 from workbench.server.panels import Drawn
 from workbench.server.plots import GATE_COLOR, MARKER_COLOR, with_marker
-from workbench.session.execution import DEFAULT_OMEGA, Execution
+from workbench.session.execution import (
+    CONTROLLERS,
+    DEFAULT_CONTROL_COST,
+    DEFAULT_OMEGA,
+    SETTLE_FRACTION,
+    Execution,
+)
 from workbench.session.robot import LiveRun
 
 log = logging.getLogger(__name__)
@@ -31,6 +42,11 @@ log = logging.getLogger(__name__)
 CONTROL_STEP = 0.05
 """Control step of a live run (s of wall time)."""
 PATH_COLOR = (30, 110, 230)
+COMPLIANT_COLOR = (190, 215, 250)
+"""The path's colour where the robot is least stiff in its run (``PATH_COLOR`` where most)."""
+PREVIOUS_COLOR = (150, 150, 150)
+PUSH_SPEED = 0.5
+"""A push's velocity kick, in the demonstrations' extent (of the position outputs) per second."""
 PHASE_TITLE = "Robot: phase over wall time (waiting shaded)"
 CONFIDENCE_TITLE = "Robot: log10 precision at the next step"
 PLOT_PADDING = (12, 24, 0, 0)
@@ -55,6 +71,9 @@ class RobotPanel:
             self.run_button.on_click(view.guarded(self._on_run))
             self.stop_button = gui.add_button("Stop robot", icon=viser.Icon.PLAYER_STOP, disabled=True)
             self.stop_button.on_click(view.guarded(lambda _e: self.stop()))
+            self.controller = gui.add_dropdown("Controller", CONTROLLERS, initial_value="lqr")
+            self.push_button = gui.add_button("Push robot", icon=viser.Icon.HAND_FINGER, disabled=True)
+            self.push_button.on_click(view.guarded(lambda _e: self.push()))
             self.info = gui.add_markdown(self.status_text)
             phase, confidence = run_plots(_placeholder(view.session), view.session.task.time_range)
             self.phase_plot = gui.add_uplot(
@@ -67,6 +86,10 @@ class RobotPanel:
             )
         self.path = view.scene.api.add_line_segments(
             "/robot/path", np.zeros((1, 2, 3)), colors=PATH_COLOR, thickness=0.006, visible=False
+        )
+        self.previous_path = view.scene.api.add_line_segments(
+            "/robot/previous_path", np.zeros((1, 2, 3)), colors=PREVIOUS_COLOR, thickness=0.004,
+            visible=False,
         )
 
     @property
@@ -86,12 +109,21 @@ class RobotPanel:
                 return
             s = self.view.session
             model_key = (s.versions.dataset, s.versions.model)
-            run = LiveRun(s, CONTROL_STEP, DEFAULT_OMEGA)  # a ValueError (refused) starts nothing
-            s.start_robot(dt=CONTROL_STEP, omega=DEFAULT_OMEGA)
+            controller = str(self.controller.value)
+            # a ValueError (refused) starts nothing
+            run = LiveRun(s, CONTROL_STEP, DEFAULT_OMEGA, controller=controller)
+            s.start_robot(
+                dt=CONTROL_STEP, omega=DEFAULT_OMEGA, controller=controller,
+                control_cost=DEFAULT_CONTROL_COST,
+            )
             with self._lock:
+                if self.path.visible:  # the last run's path stays, in grey, to compare with
+                    self.previous_path.points = self.path.points
+                    self.previous_path.visible = True
                 self.run = run
             self._stop.clear()
             self.run_button.disabled, self.stop_button.disabled = True, False
+            self.push_button.disabled = False
             self._thread = threading.Thread(
                 target=self._loop, args=(run, model_key), name="workbench-robot", daemon=True
             )
@@ -130,7 +162,22 @@ class RobotPanel:
         finally:
             if not view.closed:
                 self.run_button.disabled, self.stop_button.disabled = False, True
+                self.push_button.disabled = True
                 view.request_render()
+
+    def push(self, direction: np.ndarray | None = None) -> None:
+        """Kick the running robot: ``PUSH_SPEED`` times the demonstrations' extent per second,
+        across its motion in the first two position outputs (``direction (D,)`` instead if given)."""
+        s = self.view.session
+        with self._lock:
+            run = self.run
+            if run is None or run.finished:
+                return
+            velocity = run.stepper.velocity
+            if direction is None:
+                direction = push_direction(velocity, list(s.task.position_dims))
+            extent = float(np.mean(s.settle_tolerance()[list(s.task.position_dims)])) / SETTLE_FRACTION
+            run.push(PUSH_SPEED * extent * np.asarray(direction, dtype=float))
 
     def _set_status(self, run: LiveRun, reason: str | None) -> None:
         status = run.status()
@@ -156,7 +203,9 @@ class RobotPanel:
         self.info.content = self.status_text
         positions = view.scene.positions(result.position)
         if len(positions) >= 2:
-            self.path.points = geometry.polyline_segments(positions)
+            segments = geometry.polyline_segments(positions)
+            self.path.points = segments
+            self.path.colors = stiffness_colors(result.log_det_stiffness[:-1])
             self.path.visible = True
         phase, confidence = run_plots(result, view.session.task.time_range)
         self.phase_plot.data, self.confidence_plot.data = phase[0], confidence[0]
@@ -211,3 +260,32 @@ def _placeholder(session: Any) -> Execution:
         waiting=np.zeros(1, dtype=bool), completed=False, waits=[],
         threshold=session.confidence_threshold, dt=CONTROL_STEP, omega=DEFAULT_OMEGA,
     )
+
+
+def push_direction(velocity: np.ndarray, dims: list[int]) -> np.ndarray:
+    """A unit ``(D,)`` direction across the motion in the first two of ``dims`` (along the first
+    of them when the robot is at rest)."""
+    out = np.zeros(len(velocity))
+    planar = velocity[dims[:2]]
+    speed = float(np.linalg.norm(planar))
+    if len(dims) < 2 or speed < 1e-9:
+        out[dims[0]] = 1.0
+        return out
+    out[dims[0]], out[dims[1]] = -planar[1] / speed, planar[0] / speed
+    return out
+
+
+def stiffness_colors(log10_kp: np.ndarray) -> np.ndarray:
+    """``(N, 2, 3)`` uint8 colours of the path's segments: ``PATH_COLOR`` where the stiffness is
+    highest in the run, ``COMPLIANT_COLOR`` where lowest (one colour when it does not vary)."""
+    values = np.where(np.isfinite(log10_kp), log10_kp, np.nan)
+    if not np.isfinite(values).any():
+        values = np.zeros(len(log10_kp))
+    low, high = np.nanmin(values), np.nanmax(values)
+    if high - low < 1e-9:
+        share = np.zeros(len(values))
+    else:
+        share = (np.nan_to_num(values, nan=low) - low) / (high - low)
+    stiff, soft = np.array(PATH_COLOR, dtype=float), np.array(COMPLIANT_COLOR, dtype=float)
+    colors = (soft + share[:, None] * (stiff - soft)).round().astype(np.uint8)
+    return np.repeat(colors[:, None, :], 2, axis=1)
