@@ -41,6 +41,24 @@ def test_execute_writes_the_run_and_prints_its_waits(model_path: Path, tmp_path:
     assert sidecar["threshold"] == expected.threshold and sidecar["dt"] == 0.05
 
 
+def test_the_controller_is_chosen_and_written_with_the_run(model_path: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "spring.npz"
+    assert main(["execute", str(model_path), "--controller", "spring_damper", "--out", str(out)]) == 0
+    expected = Session().execute(controller="spring_damper")
+    with np.load(out) as arrays:
+        for name, value in expected.arrays().items():
+            np.testing.assert_allclose(arrays[name], value, atol=1e-9, err_msg=name)
+    sidecar = json.loads(out.with_suffix(".json").read_text())
+    assert sidecar["controller"] == "spring_damper" and sidecar["control_cost"] == 0.01
+    lqr = tmp_path / "lqr.npz"
+    assert main(["execute", str(model_path), "--control-cost", "1", "--out", str(lqr)]) == 0
+    sidecar = json.loads(lqr.with_suffix(".json").read_text())
+    assert sidecar["controller"] == "lqr" and sidecar["control_cost"] == 1.0
+    stiff = Session().execute(control_cost=1.0)
+    with np.load(lqr) as arrays:
+        np.testing.assert_allclose(arrays["position"], stiff.position, atol=1e-9)
+
+
 def test_an_occlusion_that_never_ends(model_path: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "forever.npz"
     argv = ["execute", str(model_path), "--occlude", "dust_1=1,inf", "--max-duration", "8", "--out", str(out)]
@@ -81,6 +99,7 @@ def test_poses_and_hidden_frames_change_the_run(model_path: Path, tmp_path: Path
         (["--pose", "dust_1=9,9,0"], "outside the workspace"),
         (["--pose", "robot=0,0,1"], "fixed"),
         (["--hide", "dust_7"], "unknown frame 'dust_7'"),
+        (["--control-cost", "0"], "control_cost must be a finite positive number"),
     ],
 )
 def test_bad_arguments_exit_2_with_the_reason(model_path: Path, tmp_path: Path, capsys, extra, message):
