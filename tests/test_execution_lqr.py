@@ -229,3 +229,29 @@ def test_bad_controller_arguments_are_value_errors(session: Session, kwargs: dic
     with pytest.raises(ValueError, match=message):
         session.execute(**kwargs)
     assert len(session.events) == events
+
+
+def test_a_plan_made_where_nothing_is_seen_at_the_current_phase_still_tracks() -> None:
+    """From step 25 on the frame is not seen at phase 0.5 (the robot's phase then) but is at
+    every other: the step still moves (the gate looks at the next phase) and the plan from there
+    costs ``x_k`` with any frame (it is given, its cost a constant)."""
+    field = StillField([1e-4, 1e-2])
+    stepper = RobotStepper(
+        field, np.ones(1, dtype=bool), (0.0, 2.0), 0.02, -10.0, 30.0, np.full(2, 1e-9), ("frame",),
+        np.zeros(1, dtype=bool),
+    )
+
+    def seen(step: int):
+        return lambda phase: np.array([not (step >= 25 and abs(phase - 0.5) < 1e-9)])
+
+    for k in range(40):
+        if k == 20:
+            stepper.push([0.2, 0.2])
+        stepper.step(seen(stepper.steps))
+    run = stepper.result()
+    assert run.phase[25] == pytest.approx(0.5) and not run.waiting.any()
+    assert stepper.tracker.plans == 2  # at the start, and at step 25 (the availability changed)
+    # the plan from step 25 is the optimal tracking from the state there
+    rest = lqr_tracking(field.reproduce(np.arange(25, 101), None), dt=0.02, control_cost=1e-2,
+                        start=run.position[25], velocity=run.velocity[25])
+    np.testing.assert_allclose(run.position[25:40], rest.path[:15], atol=1e-12)

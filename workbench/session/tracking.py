@@ -99,6 +99,7 @@ class LQRTracker:
         self._holds: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._holds_gmr: Any = None
         self._last_hold: tuple[np.ndarray, np.ndarray] | None = None
+        self._plan_covariance: tuple[int, np.ndarray] | None = None
         self.plans = 0  # how many times it planned (the tests read it)
 
     def control(self, run: Any, available_at: Callable, reference: np.ndarray, waiting: bool) -> Control:
@@ -134,13 +135,17 @@ class LQRTracker:
                 if np.array_equal(now, plan.available[k - plan.base:k - plan.base + len(now)]):
                     return plan
         available = availability_over(available_at, self.phases[k:])
-        seen = available.any(axis=1)
+        costed = available.copy()
+        if not costed[0].any():  # x_k is given: its cost is a constant, any frame will do
+            costed[0] = costed[1]
+        seen = costed.any(axis=1)
         end = len(seen) if seen.all() else int(np.argmin(seen))  # plan up to a phase with no frame
-        rep = run.gmr.reproduce(self.phases[k:k + end], available[:end])
+        rep = run.gmr.reproduce(self.phases[k:k + end], costed[:end])
         tracking = lqr_tracking(
             rep, dt=self.dt, control_cost=self.control_cost, start=run.position, velocity=run.velocity
         )
         self._plan = _Plan(run.gmr, key, k, available[:end], tracking, rep.covariance)
+        self._plan_covariance = (k, rep.covariance)
         self.plans += 1
         return self._plan
 
@@ -150,9 +155,12 @@ class LQRTracker:
         phase = self.phases[k]
         seen = np.asarray(available_at(float(phase)), dtype=bool)
         if not seen.any():
-            if self._last_hold is None:
+            if self._last_hold is not None:
+                return self._last_hold
+            if self._plan_covariance is None:
                 raise ValueError("no frame is seen where the robot holds; observe a frame first")
-            return self._last_hold
+            base, cov = self._plan_covariance  # the cost the last plan had here
+            return stationary_gains(cov[min(max(k - base, 0), len(cov) - 1)], self.dt, self.control_cost)
         if self._holds_gmr is not gmr:  # the frames moved: the costs are others
             self._holds, self._holds_gmr = {}, gmr
         key = (k, seen.tobytes())
