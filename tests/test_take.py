@@ -89,3 +89,43 @@ def test_take_records_samples_in_time_order() -> None:
     assert take.duration == pytest.approx(0.5) and len(take) == 2
     with pytest.raises(ValueError, match="finite"):
         take.add(2.0, (math.nan, 0.0, 0.0), 0.0, {"a": True, "b": True})
+
+
+def _still_and_moving() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples every 0.5 s: still for 2 s, moving 1 s, still for 3 s, moving 1 s, still 1.5 s."""
+    x = [0, 0, 0, 0, 0, 0.1, 0.2, 0.2, 0.2, 0.2, 0.2, 0.2, 0.2, 0.3, 0.4, 0.4, 0.4, 0.4]
+    times = 0.5 * np.arange(len(x))
+    positions = np.column_stack([x, np.zeros(len(x)), np.zeros(len(x))])
+    return times, positions, np.zeros(len(x))
+
+
+def test_a_take_drops_its_stillness_and_shortens_its_pauses() -> None:
+    from workbench.server.take import trim_take
+
+    times, positions, headings = _still_and_moving()
+    keep, new_times, trimmed = trim_take(times, positions, headings, max_pause=1.0)
+    # By hand: the movement starts at sample 4 (x leaves 0 after it) and ends at sample 14; the
+    # pause is samples 6..12 (six intervals, 3 s) and is shortened to 1 s, each interval to 1/6 s.
+    np.testing.assert_array_equal(keep, np.arange(4, 15))
+    pause = 1.0 / 6.0
+    expected = 2.0 + np.cumsum([0.0, 0.5, 0.5, *[pause] * 6, 0.5, 0.5])
+    np.testing.assert_allclose(new_times, expected, atol=1e-12)
+    assert (trimmed.lead, trimmed.tail, trimmed.pauses, trimmed.cut) == pytest.approx((2.0, 1.5, 1, 2.0))
+    assert trimmed.describe() == ("trimmed 2.0 s of stillness before and 1.5 s after; shortened 1 "
+                                  "pause by 2.0 s")
+    keep, new_times, trimmed = trim_take(times, positions, headings, max_pause=5.0)
+    np.testing.assert_allclose(np.diff(new_times), 0.5)  # a pause shorter than the limit stays
+    assert trimmed.pauses == 0
+
+
+def test_a_turn_on_the_spot_is_movement_and_a_take_that_never_moves_is_refused() -> None:
+    from workbench.server.take import trim_take
+
+    times = np.arange(5.0)
+    positions = np.zeros((5, 3))
+    keep, _, _ = trim_take(times, positions, np.array([0.0, 0.0, 0.5, 0.5, 0.5]))
+    np.testing.assert_array_equal(keep, [1, 2])
+    with pytest.raises(ValueError, match="the take never moved the tool"):
+        trim_take(times, positions, np.zeros(5))
+    with pytest.raises(ValueError, match="longest pause must be a positive"):
+        trim_take(times, positions, np.zeros(5), max_pause=0.0)

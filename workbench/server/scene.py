@@ -30,6 +30,7 @@ REFERENCE_THICKNESS = 0.004
 GATED_COLOR = (220, 0, 0)  # gated steps on the trajectory
 GIZMO_SCALE = 0.22  # of the scene scale: a ring large enough to grab
 GIZMO_LINE_WIDTH = 3.0
+TAKE_GIZMO_SCALE = 1.5 * GIZMO_SCALE  # the tool's gizmo while teaching: the one thing to grab
 TABLE_COLOR = (214, 190, 150)
 WORKSPACE_COLOR = (236, 232, 222)
 WORKSPACE_EDGE = (140, 130, 110)
@@ -170,6 +171,8 @@ class Scene:
             "/teach/take", np.zeros((1, 2, 3)), colors=TAKE_COLOR, thickness=0.006, visible=False
         )
         self.take_gizmo: viser.TransformControlsHandle | None = None
+        self._live_take: list[Any] = []
+        """The pieces of a take's path drawn while it is recorded (:meth:`append_take`)."""
         self._path: tuple[Any, np.ndarray] | None = None
         """The tool's gizmo while teaching (:meth:`add_take_gizmo`, created on the first take)."""
 
@@ -197,7 +200,7 @@ class Scene:
         if self.take_gizmo is None:
             task = self.task
             self.take_gizmo = self.api.add_transform_controls(
-                "/teach/tool", scale=0.12 * self.scale, line_width=3.0,
+                "/teach/tool", scale=TAKE_GIZMO_SCALE * self.scale, line_width=GIZMO_LINE_WIDTH + 1,
                 active_axes=(True, True, len(task.position_dims) == 3),
                 disable_rotations=task.heading_dim is None, depth_test=False, visible=False,
             )
@@ -337,6 +340,23 @@ class Scene:
         self.tool.position = tuple(float(v) for v in self.task.position(outputs))
         heading = self.task.heading(outputs)
         self.tool.wxyz = geometry.yaw_to_wxyz(0.0 if heading is None else float(heading))
+
+    def append_take(self, outputs: np.ndarray) -> None:
+        """Draw one more piece of the path of a take being recorded, ``(n, D)`` with ``n >= 2``
+        (its first point the last of the previous piece): each message carries only the new
+        piece, however long the take grows."""
+        if len(outputs) < 2:
+            return
+        self._live_take.append(self.api.add_line_segments(
+            f"/teach/live/{len(self._live_take)}", geometry.polyline_segments(self.positions(outputs)),
+            colors=TAKE_COLOR, thickness=0.006,
+        ))
+
+    def clear_live_take(self) -> None:
+        """Remove the pieces drawn by :meth:`append_take`."""
+        for piece in self._live_take:
+            piece.remove()
+        self._live_take.clear()
 
     def draw_take(self, outputs: np.ndarray | None) -> None:
         """Show the path of a take ``(N, D)`` (None hides it)."""

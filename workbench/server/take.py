@@ -20,10 +20,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SAMPLE_PERIOD", "Take", "TakeSample", "resample_take"]
+__all__ = ["MAX_PAUSE", "SAMPLE_PERIOD", "STILL_DISTANCE", "Take", "TakeSample", "Trimmed",
+           "resample_take", "trim_take"]
 
 SAMPLE_PERIOD = 0.025
 """Seconds between two samples of a take (40 Hz)."""
+STILL_DISTANCE = 1e-3
+"""Metres (and radians of heading) the tool must move between two samples to count as moving."""
+MAX_PAUSE = 1.0
+"""Default longest pause (s) a take keeps; longer stillness is shortened to it (Teach panel)."""
 
 
 @dataclass(frozen=True)
@@ -100,6 +105,75 @@ class Take:
             np.array([s.heading for s in samples], dtype=float),
             np.array([s.observed for s in samples], dtype=bool).reshape(-1, P),
         )
+
+
+@dataclass(frozen=True)
+class Trimmed:
+    """What :func:`trim_take` did: seconds of stillness dropped before the first movement and
+    after the last one, and the pauses shortened (their number and the seconds they lost)."""
+
+    lead: float
+    tail: float
+    pauses: int
+    cut: float
+
+    def describe(self) -> str:
+        """One line for the Teach panel ("" when nothing was trimmed)."""
+        parts = []
+        if self.lead > 0.05 or self.tail > 0.05:
+            parts.append(f"trimmed {self.lead:.1f} s of stillness before and {self.tail:.1f} s after")
+        if self.pauses:
+            parts.append(f"shortened {self.pauses} pause{'s' * (self.pauses > 1)} by {self.cut:.1f} s")
+        return "; ".join(parts)
+
+
+def trim_take(
+    times: np.ndarray, positions: np.ndarray, headings: np.ndarray, max_pause: float = MAX_PAUSE,
+    still: float = STILL_DISTANCE,
+) -> tuple[np.ndarray, np.ndarray, Trimmed]:
+    """The take the user meant: stillness before the first and after the last movement dropped,
+    every pause longer than ``max_pause`` shortened to it.
+
+    An interval between two samples is *still* when the tool moved less than ``still`` (metres,
+    and radians of heading). The sample where the movement starts and the one where it ends are
+    kept, so is every sample inside a pause (a frame unticked while the tool stood still stays
+    unticked for that part): a long pause is compressed in time, not cut out.
+
+    Parameters
+    ----------
+    times : (N,) increasing sample times (s); positions : (N, 3); headings : (N,)
+    max_pause : longest still stretch kept as it was (s), > 0
+    still : the movement threshold
+
+    Returns
+    -------
+    keep : (M,) int, indices of the samples kept, in order
+    new_times : (M,) their times, increasing, the first equal to ``times[keep[0]]``
+    trimmed : what was done
+    """
+    if not max_pause > 0:
+        raise ValueError(f"the longest pause must be a positive number of seconds, got {max_pause}")
+    times = np.asarray(times, dtype=float)
+    step = np.maximum(np.linalg.norm(np.diff(positions, axis=0), axis=1),
+                      np.abs(np.diff(np.unwrap(headings))))
+    moving = np.flatnonzero(step >= still)
+    if moving.size == 0:
+        raise ValueError("the take never moved the tool: press Record, drag the tool's gizmo, "
+                         "then press Stop")
+    first, last = int(moving[0]), int(moving[-1]) + 1  # the samples that start and end it
+    keep = np.arange(first, last + 1)
+    dt = np.diff(times[keep])
+    is_still = step[first:last] < still
+    pauses, cut = 0, 0.0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], is_still.astype(np.int8), [0]])))
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):  # runs of still intervals
+        length = dt[start:stop].sum()
+        if length > max_pause:
+            dt[start:stop] *= max_pause / length
+            pauses, cut = pauses + 1, cut + length - max_pause
+    new_times = times[first] + np.concatenate([[0.0], np.cumsum(dt)])
+    report = Trimmed(float(times[first] - times[0]), float(times[-1] - times[last]), pauses, float(cut))
+    return keep, new_times, report
 
 
 def resample_take(

@@ -100,6 +100,8 @@ class ClientView:
         self._busy_jobs = 0
         self._busy_lock = threading.Lock()
         self._dragging: set[str] = set()
+        self.frames_locked = False
+        """True during a take: the frames' gizmos are away and their drags ignored."""
         self._closed = threading.Event()
         self._drawn: dict[str, Any] = {}
         self._force_sync = True
@@ -251,7 +253,7 @@ class ClientView:
         # always the last one submitted (thread-pool callbacks may run out of order). It only
         # hands the pose to the worker, never blocks the loop.
         async def on_update(event: Any) -> None:
-            if self._closed.is_set():
+            if self._closed.is_set() or self.frames_locked:
                 return
             phase = getattr(event, "phase", "update")
             position = tuple(float(v) for v in event.target.position)

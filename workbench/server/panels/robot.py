@@ -104,6 +104,8 @@ class RobotPanel:
             thread.join(timeout=5.0)
 
     def _on_run(self, _event: Any) -> None:
+        if self.view.teach.recording:
+            raise ValueError("Run robot waits for the take: press Stop first")
         with self._starting:
             if self.running:
                 return

@@ -1,11 +1,14 @@
 """Teach panel: record a demonstration by dragging the tool, keep or discard it, list and remove
 the training set's demonstrations, save the set.
 
-Record starts a take: the tool becomes a gizmo (:meth:`Scene.add_take_gizmo`) and a sampler
-thread reads its pose every :data:`~workbench.server.take.SAMPLE_PERIOD` together with each
-frame's "observed" tick box. Stop resamples the take onto the task's time grid
-(:func:`~workbench.server.take.resample_take`) and previews it over the reproduction; Keep teaches
-it (``Session.add_demonstration`` in the background, as Refit); Discard drops it. A frame unticked
+Record starts a take: the tool becomes a gizmo (:meth:`Scene.add_take_gizmo`), the frames'
+gizmos are put away (a take moves the tool, never a frame), and from the tool's first drag a
+sampler thread reads its pose every :data:`~workbench.server.take.SAMPLE_PERIOD` together with
+each frame's "observed" tick box. Stop drops the stillness before and after the movement and
+shortens pauses longer than the panel's setting (:func:`~workbench.server.take.trim_take`), then
+resamples the take onto the task's time grid (:func:`~workbench.server.take.resample_take`) and
+previews it over the reproduction; Keep teaches it with the frames' poses as they were at Record
+(``Session.add_demonstration`` in the background, as Refit); Discard drops it. A frame unticked
 for part of a take is missing for that part of the demonstration only (see
 :mod:`workbench.server.take`).
 """
@@ -23,7 +26,7 @@ import viser
 
 from workbench.server import geometry
 from workbench.server.panels import Drawn
-from workbench.server.take import SAMPLE_PERIOD, Take, resample_take
+from workbench.server.take import MAX_PAUSE, SAMPLE_PERIOD, Take, resample_take, trim_take
 
 LIVE_REDRAW_EVERY = 4  # samples between two redraws of the take's path while recording
 
@@ -41,8 +44,14 @@ class TeachPanel:
         """The stopped take: samples (T, 1 + D), per-frame availability, the frames' state."""
         self._preview_version = 0  # counts changes of the preview, for the redraw
         self._tool_pose: tuple[tuple[float, float, float], float] | None = None
+        self._start_pose: tuple[tuple[float, float, float], float] = ((0.0, 0.0, 0.0), 0.0)
         self._start_heading = 0.0
         self._recording = threading.Event()
+        self._moved = threading.Event()
+        """Set at the tool's first drag in a take: sampling starts there."""
+        self._at_record: dict = {}
+        """The frames' poses and windows when Record was pressed (what Keep teaches with)."""
+        self._drawn_samples = 0  # samples of the recording take already drawn
         self._sampler: threading.Thread | None = None
         self.saved_path: str | None = None
         with gui.add_folder("Teach", expand_by_default=False):
@@ -54,6 +63,12 @@ class TeachPanel:
             self.keep_button.on_click(view.guarded(self._on_keep))
             self.discard_button = gui.add_button("Discard", icon=viser.Icon.TRASH, disabled=True)
             self.discard_button.on_click(view.guarded(self._on_discard))
+            self.max_pause = gui.add_number(
+                "longest pause [s]", MAX_PAUSE, min=0.1, max=600.0, step=0.1,
+                hint="At Stop, a take's stillness before and after the movement is dropped, and "
+                "each pause longer than this is shortened to it (the tick boxes changed during a "
+                "pause still apply to that part of the movement).",
+            )
             self.take_info = gui.add_markdown(
                 "Press Record, drag the tool's gizmo across the workspace, press Stop."
             )
@@ -86,16 +101,29 @@ class TeachPanel:
     def close(self) -> None:
         self._recording.clear()
 
+    def _lock_frames(self, locked: bool) -> None:
+        """Put the frames' gizmos away during a take (and back after): a drag meant for the
+        tool must not move a frame."""
+        self.view.frames_locked = locked
+        for gizmo in self.view.scene.gizmos.values():
+            gizmo.visible = not locked
+
     # -- drawing --------------------------------------------------------------------------------
     def draw(self, view: Any, force: bool) -> None:
         s = view.session
         if self.recording:
             take = self._take
-            if take is not None and len(take) >= 2:
+            if take is not None and len(take) >= self._drawn_samples + 2:
                 _, positions, _, _ = take.arrays()
-                view.scene.draw_take(self._outputs_of(positions))
+                start = max(self._drawn_samples - 1, 0)  # each piece begins where the last ended
+                view.scene.append_take(self._outputs_of(positions[start:]))
+                self._drawn_samples = len(positions)
+                moved = sorted(n for n, pose in s.poses.items() if pose != self._at_record["poses"][n])
+                warning = (f" {', '.join(moved)} moved during the take: Keep uses the poses at "
+                           "Record." if moved else "")
                 self.take_info.content = (
                     f"Recording: {take.duration:.1f} s, {len(take)} samples. Press Stop to end."
+                    + warning
                 )
         elif self._drawn.changed("preview", self._preview_version, force):
             preview = self.preview
@@ -129,14 +157,19 @@ class TeachPanel:
         gizmo.wxyz = geometry.yaw_to_wxyz(heading)
         gizmo.visible = True
         with self._lock:
-            self._tool_pose = (position, heading)
+            self._tool_pose = self._start_pose = (position, heading)
             self._start_heading = heading
             self._take = Take(s.movable_frames)
             self._preview = None
             self._preview_version += 1
+            self._at_record = {"poses": s.poses, "windows": s.windows}
+            self._drawn_samples = 0
+        self._moved.clear()
         self._recording.set()
+        self._lock_frames(True)
         self._set_buttons(recording=True, previewing=False)
-        self.take_info.content = "Recording: drag the tool's gizmo. Press Stop to end."
+        self.take_info.content = ("Recording: drag the tool's gizmo (sampling starts with the first "
+                                  "drag). Press Stop to end.")
         self._sampler = threading.Thread(target=self._sample_loop, name="workbench-take", daemon=True)
         self._sampler.start()
         view.request_render()
@@ -148,6 +181,7 @@ class TeachPanel:
         heading = geometry.wxyz_to_yaw(event.target.wxyz)
         with self._lock:
             self._tool_pose = (position, heading)
+        self._moved.set()
         tool = self.view.scene.tool
         tool.position = position
         tool.wxyz = geometry.yaw_to_wxyz(heading)
@@ -161,7 +195,15 @@ class TeachPanel:
                 take, pose = self._take, self._tool_pose
             if take is None or pose is None:
                 break
-            take.add(_time.monotonic(), pose[0], pose[1], s.observed)
+            if not self._moved.is_set():  # not yet dragged: nothing to sample
+                next_time = _time.monotonic() + SAMPLE_PERIOD
+                _time.sleep(SAMPLE_PERIOD)
+                continue
+            now = _time.monotonic()
+            if len(take) == 0:  # the movement starts where the tool stood at Record
+                start = self._start_pose
+                take.add(now - SAMPLE_PERIOD, start[0], start[1], s.observed)
+            take.add(now, pose[0], pose[1], s.observed)
             count += 1
             if count % LIVE_REDRAW_EVERY == 0:
                 view.request_render()
@@ -179,39 +221,55 @@ class TeachPanel:
             self._sampler.join(timeout=5.0)
         with self._lock:
             take, pose = self._take, self._tool_pose
+        self._lock_frames(False)
+        view.scene.clear_live_take()
         if take is None or pose is None:
             return
         take.add(_time.monotonic(), pose[0], pose[1], s.observed)  # the pose at Stop closes it
         if view.scene.take_gizmo is not None:
             view.scene.take_gizmo.visible = False
-        task = s.task
         try:
-            times, positions, headings, observed = take.arrays()
-            rep = s.reproduction
-            samples, available = resample_take(
-                times, positions, headings, observed, task.times(),
-                np.array([np.interp(task.times(), rep.t, rep.mean[:, i])
-                          for i in range(rep.mean.shape[1])]).T,
-                task.position_dims, task.heading_dim,
-                heading_reference=self._start_heading,
-            )
+            samples, available, trimmed = self._resampled(take)
         except ValueError:
             self._discard()
             raise
-        frames = {"poses": s.poses, "windows": s.windows}
+        frames = self._at_record
         flags = {n: available[:, j].tolist() for j, n in enumerate(take.frame_names)}
         with self._lock:
             self._preview = (samples, flags, frames)
             self._preview_version += 1
+        view.scene.draw_take(samples[:, 1:])  # the whole take, in place of the live pieces
         self._set_buttons(recording=False, previewing=True)
         missing = [n for n, f in flags.items() if not all(f)]
+        moved = sorted(n for n, p in s.poses.items() if p != frames["poses"][n])
+        notes = [trimmed.describe()] + [
+            f"{', '.join(moved)} moved during the take: Keep teaches it with the poses at Record"
+        ] * bool(moved)
         self.take_info.content = (
-            f"Take: {take.duration:.1f} s, {len(take)} samples "
-            f"({len(take) / max(take.duration, 1e-9):.0f} Hz), resampled to {len(samples)} steps"
+            f"Take: {take.duration:.1f} s, {len(take)} samples, resampled to {len(samples)} steps"
             + (f"; missing {', '.join(missing)} where unticked" if missing else "")
+            + "".join(f"; {note}" for note in notes if note)
             + ". Keep it or Discard it."
         )
         view.force_sync()  # the tool goes back to the reproduction
+
+    def _resampled(self, take: Take) -> tuple[np.ndarray, np.ndarray, Any]:
+        """The take trimmed (:func:`trim_take`) and resampled onto the task's time grid."""
+        s = self.view.session
+        task = s.task
+        times, positions, headings, observed = take.arrays()
+        if len(times) < 2:
+            raise ValueError("the take is too short: press Record, drag the tool for a moment, "
+                             "then press Stop")
+        keep, new_times, trimmed = trim_take(times, positions, headings, float(self.max_pause.value))
+        rep = s.reproduction
+        samples, available = resample_take(
+            new_times, positions[keep], headings[keep], observed[keep], task.times(),
+            np.array([np.interp(task.times(), rep.t, rep.mean[:, i])
+                      for i in range(rep.mean.shape[1])]).T,
+            task.position_dims, task.heading_dim, heading_reference=self._start_heading,
+        )
+        return samples, available, trimmed
 
     def _on_keep(self, _event: Any) -> None:
         view, s = self.view, self.view.session
@@ -250,6 +308,8 @@ class TeachPanel:
             self._preview = None
             self._preview_version += 1
             self._take = None
+        self._lock_frames(False)
+        self.view.scene.clear_live_take()
         self._set_buttons(recording=False, previewing=False)
         if self.view.scene.take_gizmo is not None:
             self.view.scene.take_gizmo.visible = False
@@ -257,12 +317,21 @@ class TeachPanel:
 
     def _set_buttons(self, *, recording: bool, previewing: bool) -> None:
         self.record_button.disabled = recording or previewing
+        self.remove_button.disabled = self.save_button.disabled = recording
+        robot = getattr(self.view, "robot", None)
+        if robot is not None:
+            robot.run_button.disabled = recording
         self.stop_button.disabled = not recording
         self.discard_button.disabled = not previewing
         self.keep_button.disabled = not previewing
 
     # -- the training list ----------------------------------------------------------------------
+    def _refuse_during_take(self, what: str) -> None:
+        if self.recording:
+            raise ValueError(f"{what} waits for the take: press Stop first")
+
     def _on_remove(self, _event: Any) -> None:
+        self._refuse_during_take("Remove")
         index = int(round(float(self.remove_index.value))) - 1
         n = self.view.session.demoset.n_demos
         if not 0 <= index < n:
@@ -276,6 +345,7 @@ class TeachPanel:
         self.view.run_background(f"Removing demonstration {index + 1} and refitting...", job)
 
     def _on_save(self, _event: Any) -> None:
+        self._refuse_during_take("Save dataset")
         path = self.view.save_path()
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
