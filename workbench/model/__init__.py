@@ -4,6 +4,7 @@ from workbench.model.control import Tracking, lqr_tracking
 from workbench.model.crossval import CrossValidation, cross_validate
 from workbench.model.data import Demonstration, TaskParameters
 from workbench.model.exceptions import ConvergenceWarning, DeadComponentWarning, ExtrapolationWarning
+from workbench.model.memory import fill_gaps
 from workbench.model.reproduction import Reproduction
 from workbench.model.selection import ModelSelection, select_n_components
 from workbench.model.tpgmm import TPGMM
@@ -20,6 +21,7 @@ __all__ = [
     "TaskParameters",
     "Tracking",
     "cross_validate",
+    "fill_gaps",
     "lqr_tracking",
     "select_n_components",
 ]

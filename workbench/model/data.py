@@ -173,14 +173,64 @@ def _condition_bound(A: np.ndarray) -> np.ndarray:
         return np.where(sign != 0, np.exp(np.minimum(log_bound, 700.0)), np.inf)
 
 
+def _pose_covariances(
+    pose_covariance, available: np.ndarray, dim: int, what: str
+) -> np.ndarray | None:
+    """Validate ``pose_covariance`` (``(T, P, d, d)``, ``(P, d, d)`` or ``(d, d)``) against
+    ``available (T, P)``: finite, symmetric and positive semi-definite where the frame is observed,
+    set to zero where it is not. None, or zero everywhere, is None (the paper's exactly known frames).
+    """
+    if pose_covariance is None:
+        return None
+    T, P = available.shape
+    cov = np.array(pose_covariance, dtype=float)
+    d = dim
+    if cov.ndim not in (2, 3, 4) or cov.shape[-2:] != (d, d) or cov.shape[:-2] not in ((T, P), (P,), ()):
+        raise ValueError(
+            f"{what}: pose_covariance must have shape (T, P, d, d) = {(T, P, d, d)}, (P, d, d) or (d, d), "
+            f"got {cov.shape}"
+        )
+    cov = np.array(np.broadcast_to(cov, (T, P, d, d)))
+    cov[~available] = 0.0
+    bad = ~np.isfinite(cov).all(axis=(-2, -1))
+    if bad.any():
+        n, j = np.argwhere(bad)[0]
+        raise ValueError(f"{what}: pose_covariance has a non-finite value at step {n}, frame {j}")
+    if np.any(cov[..., 0, :] != 0.0) or np.any(cov[..., :, 0] != 0.0):
+        raise ValueError(
+            f"{what}: pose_covariance must be 0 in its first row and column: time (coordinate 0) is "
+            "known exactly; give the covariance of the frame origin's position"
+        )
+    used = np.flatnonzero(np.any(cov.reshape(T * P, -1) != 0.0, axis=1))
+    if not len(used):
+        return None
+    matrices = cov.reshape(T * P, d, d)[used]
+    scale = np.abs(matrices).max(axis=(-2, -1))
+    asymmetric = np.abs(matrices - np.swapaxes(matrices, -1, -2)).max(axis=(-2, -1)) > 1e-9 * scale
+    negative = np.linalg.eigvalsh(matrices)[:, 0] < -1e-9 * scale
+    if (asymmetric | negative).any():
+        n, j = divmod(int(used[np.flatnonzero(asymmetric | negative)[0]]), P)
+        raise ValueError(
+            f"{what}: pose_covariance at step {n}, frame {j} is not a covariance (symmetric positive "
+            "semi-definite); give the covariance of the frame origin's position in global coordinates"
+        )
+    return _read_only(cov)
+
+
 @dataclass(frozen=True, init=False)
 class TaskParameters:
     """The frames of one reproduction: ``A (T, P, d, d)``, ``b (T, P, d)``, ``available (T, P)``,
-    read-only copies of the arrays given."""
+    read-only copies of the arrays given.
+
+    ``pose_covariance (T, P, d, d)`` or None: the covariance of each frame origin's position in
+    global coordinates where the pose is an estimate (``workbench.model.fill_gaps``), zero where it
+    is known; None (also for one given as zero everywhere) is the paper's exactly known frames.
+    """
 
     A: np.ndarray
     b: np.ndarray
     available: np.ndarray
+    pose_covariance: np.ndarray | None
 
     def __init__(
         self,
@@ -188,12 +238,16 @@ class TaskParameters:
         b: np.ndarray,
         available: np.ndarray | None = None,
         n_steps: int | None = None,
+        pose_covariance: np.ndarray | None = None,
     ) -> None:
-        """``A`` may be ``(P, d, d)`` and ``b`` ``(P, d)`` when ``n_steps`` is given."""
+        """``A`` may be ``(P, d, d)`` and ``b`` ``(P, d)`` when ``n_steps`` is given;
+        ``pose_covariance`` may be ``(T, P, d, d)``, ``(P, d, d)`` or ``(d, d)``."""
         A, b, available = _broadcast_frames(A, b, available, n_steps, "task parameters")
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "b", b)
         object.__setattr__(self, "available", available)
+        pose_covariance = _pose_covariances(pose_covariance, available, A.shape[-1], "task parameters")
+        object.__setattr__(self, "pose_covariance", pose_covariance)
 
     @classmethod
     def _of_invertible_frames(
@@ -204,12 +258,15 @@ class TaskParameters:
         return cls._validated(*_broadcast_frames(A, b, available, n_steps, "task parameters", True))
 
     @classmethod
-    def _validated(cls, A: np.ndarray, b: np.ndarray, available: np.ndarray) -> TaskParameters:
+    def _validated(
+        cls, A: np.ndarray, b: np.ndarray, available: np.ndarray, pose_covariance: np.ndarray | None = None
+    ) -> TaskParameters:
         """Task parameters from arrays that are already validated and read-only (no copy)."""
         task = object.__new__(cls)
         object.__setattr__(task, "A", A)
         object.__setattr__(task, "b", b)
         object.__setattr__(task, "available", available)
+        object.__setattr__(task, "pose_covariance", pose_covariance)
         return task
 
     @property
@@ -236,12 +293,14 @@ class Demonstration:
     A : (T, P, d, d) or (P, d, d) array
     b : (T, P, d) or (P, d) array
     available : (T, P) or (P,) bool array, default all True
+    pose_covariance : (T, P, d, d), (P, d, d) or (d, d) array, or None: as in ``TaskParameters``
     """
 
     data: np.ndarray
     A: np.ndarray
     b: np.ndarray
     available: np.ndarray
+    pose_covariance: np.ndarray | None
 
     def __init__(
         self,
@@ -250,6 +309,7 @@ class Demonstration:
         b: np.ndarray,
         available: np.ndarray | None = None,
         name: str = "demonstration",
+        pose_covariance: np.ndarray | None = None,
     ) -> None:
         data = _owned(data, float)
         if data.ndim != 2 or data.shape[1] < 2 or data.shape[0] < 1:
@@ -266,6 +326,20 @@ class Demonstration:
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "b", b)
         object.__setattr__(self, "available", available)
+        pose_covariance = _pose_covariances(pose_covariance, available, A.shape[-1], name)
+        object.__setattr__(self, "pose_covariance", pose_covariance)
+
+    @classmethod
+    def _validated(
+        cls, data: np.ndarray, A: np.ndarray, b: np.ndarray, available: np.ndarray,
+        pose_covariance: np.ndarray | None = None,
+    ) -> Demonstration:
+        """A demonstration from arrays that are already validated and read-only (no copy)."""
+        demo = object.__new__(cls)
+        for name, value in (("data", data), ("A", A), ("b", b), ("available", available)):
+            object.__setattr__(demo, name, value)
+        object.__setattr__(demo, "pose_covariance", pose_covariance)
+        return demo
 
     @property
     def n_steps(self) -> int:
@@ -282,7 +356,7 @@ class Demonstration:
     @property
     def task(self) -> TaskParameters:
         """The task parameters of this demonstration (for reproducing it)."""
-        return TaskParameters._validated(self.A, self.b, self.available)
+        return TaskParameters._validated(self.A, self.b, self.available, self.pose_covariance)
 
     def local(self) -> np.ndarray:
         """The data seen from each frame, ``solve(A, xi - b)``: shape ``(T, P, d)``."""
