@@ -16,6 +16,7 @@ from _pbdlib import pbdlib_file
 from workbench import io
 from workbench.cli import main
 from workbench.tasks import dust
+from workbench.tasks.planar import with_task
 
 
 @pytest.fixture(scope="module")
@@ -237,8 +238,15 @@ def test_pbdlib_fit_and_reproduce_with_task_params(tmp_path, capsys):
     assert reproduce("--task-params", str(task_params), "--situation", "2") == 0
     with np.load(out) as npz:
         assert npz["mean"].shape == (200, 2)
-    assert reproduce() == 2
-    assert "--task-params" in capsys.readouterr().err
+    # The model file carries the task inferred from Data02, so its frames' poses (by default the
+    # task's default poses) are enough, as in Python with that task.
+    assert reproduce() == 0
+    fitted, meta = io.load_model(model)
+    task = with_task(io.load_dataset(data02, time_scale=0.1)).task
+    t = np.linspace(*meta["time_range"], 200)
+    frames = task.task_parameters(task.default_poses, t, reference_yaws=meta["reference_yaws"])
+    with np.load(out) as npz:
+        np.testing.assert_allclose(npz["mean"], fitted.reproduce(t, frames).mean, atol=1e-12)
     assert reproduce("--task-params", str(task_params), "--situation", "4") == 2  # 4 situations: 0..3
 
 

@@ -25,7 +25,7 @@ def session() -> Session:
 
 def dust_area(session: Session) -> str:
     """The first dust area (its importance peaks early in the movement)."""
-    return next(f.name for f in session.task.frames if f.glyph == "dust_area")
+    return next(f.name for f in session.task.frames if f.glyph.name == "dust_area")
 
 
 def phase_grid(session: Session, n: int) -> np.ndarray:

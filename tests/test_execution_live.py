@@ -23,7 +23,7 @@ def session() -> Session:
 
 
 def dust_area(session: Session) -> str:
-    return next(f.name for f in session.task.frames if f.glyph == "dust_area")
+    return next(f.name for f in session.task.frames if f.glyph.name == "dust_area")
 
 
 def drive(

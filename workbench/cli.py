@@ -15,7 +15,7 @@ from workbench import __version__
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from workbench.commands import execute, importing, model, recording, serve
+    from workbench.commands import execute, importing, model, recording, reproduce, serve
     from workbench.commands import select as select_command
 
     parser = argparse.ArgumentParser(
@@ -26,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     serve.register(subparsers)
     model.register(subparsers)
+    reproduce.register(subparsers)
     select_command.register(subparsers)
     execute.register(subparsers)
     recording.register(subparsers)

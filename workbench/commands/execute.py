@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench import __version__
-from workbench.commands.model import _assignment, _numbers
+from workbench.commands.arguments import assignment, check_hidden, frame_poses, numbers
 
 EXECUTION_FORMAT = "workbench-execution"
 
@@ -63,7 +63,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument(
         "--dataset",
         type=Path,
-        help="the model's dataset, for its task (default: the one the model was fitted on)",
+        help="the model's dataset, for its task (default: the task the model file carries, or for "
+        "older files the dataset it was fitted on)",
     )
     run.add_argument("--out", type=Path, required=True, help="output .npz (with a .json sidecar)")
     run.set_defaults(func=run_execute)
@@ -72,41 +73,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _occlusions(items: list[str], frame_names: tuple[str, ...]) -> dict[str, list[tuple[float, float]]]:
     occlusions: dict[str, list[tuple[float, float]]] = {}
     for item in items:
-        name, value = _assignment(item, "--occlude")
+        name, value = assignment(item, "--occlude")
         if name not in frame_names:
             raise ValueError(f"--occlude: unknown frame {name!r}; frames are {list(frame_names)}")
         start, sep, end = value.rpartition(",")
         if sep and end.strip().lower() == "inf":
-            (w0,) = _numbers(start, 1, f"--occlude {item}")
+            (w0,) = numbers(start, 1, f"--occlude {item}")
             w1 = math.inf
         else:
-            w0, w1 = _numbers(value, 2, f"--occlude {item}")
+            w0, w1 = numbers(value, 2, f"--occlude {item}")
         if w1 < w0:
             raise ValueError(f"--occlude {item}: W0 must not be after W1")
         occlusions.setdefault(name, []).append((w0, w1))
     return occlusions
-
-
-def _poses(args: argparse.Namespace, task) -> dict[str, tuple[float, ...]]:
-    poses = dict(task.default_poses)
-    for item in args.pose:
-        name, value = _assignment(item, "--pose")
-        task.frame(name)  # ValueError naming the frames if unknown
-        if name not in task.movable_frames:
-            raise ValueError(f"--pose: the {name} frame is fixed at {task.default_poses[name]}")
-        if len(task.pose_coordinates) != 3:  # 3D frames: x, y, z, roll, pitch, yaw (rad)
-            values = _numbers(value, len(task.pose_coordinates), f"--pose {item}")
-            changes = dict(zip(task.pose_coordinates, values, strict=True))
-            try:
-                poses[name] = task.moved_pose(name, poses[name], changes)
-            except ValueError as error:
-                raise ValueError(f"--pose {item}: {error}") from None
-            continue
-        x, y, yaw = _numbers(value, 3, f"--pose {item}", allow_deg_last=True)
-        if not task.in_workspace(x, y):
-            raise ValueError(f"--pose {item}: ({x:g}, {y:g}) is outside the workspace {task.workspace}")
-        poses[name] = (x, y, yaw)
-    return poses
 
 
 def _default_threshold(gmr, task, available: np.ndarray) -> float:
@@ -117,8 +96,21 @@ def _default_threshold(gmr, task, available: np.ndarray) -> float:
     return threshold_below(np.array([gmr.evaluate(t, available)[1] for t in task.times()]))
 
 
+def _output_extent(model, meta: dict, dataset: Path | None) -> np.ndarray:
+    """The range ``(D,)`` of the training outputs (the settling tolerance's scale): the model's own
+    (``data_min_``, ``data_max_``), else (older files) its dataset's."""
+    if dataset is None and hasattr(model, "data_min_"):
+        return (model.data_max_ - model.data_min_)[1:]
+    from workbench.session.fitting import load_demoset
+
+    path = dataset if dataset is not None else meta.get("dataset_path")
+    _, demoset = load_demoset(path, float((meta.get("dataset_meta") or {}).get("time_scale", 1.0)))
+    return np.ptp(np.concatenate([demo.data[:, 1:] for demo in demoset.demos]), axis=0)
+
+
 def run_execute(args: argparse.Namespace) -> int:
     from workbench import io
+    from workbench.commands.reproduce import model_task
     from workbench.model.field import ReferenceField
     from workbench.session.execution import (
         DEFAULT_OMEGA,
@@ -127,26 +119,14 @@ def run_execute(args: argparse.Namespace) -> int:
         check_occlusions,
         simulate,
     )
-    from workbench.session.fitting import load_demoset
 
     out = Path(args.out)
     if out.suffix != ".npz":
         raise ValueError(f"--out {out}: the file name must end in .npz (a .json sidecar goes beside it)")
     model, meta = io.load_model(args.model)
-    dataset = args.dataset if args.dataset is not None else meta.get("dataset_path")
-    time_scale = float((meta.get("dataset_meta") or {}).get("time_scale", 1.0))
-    _, demoset = load_demoset(dataset, time_scale)
-    task = demoset.task
-    if list(task.frame_names) != list(meta["frame_names"]):
-        raise ValueError(
-            f"the dataset's frames {list(task.frame_names)} are not the model's {list(meta['frame_names'])}; "
-            "give the model's dataset with --dataset"
-        )
-    poses = _poses(args, task)
-    for name in args.hide:
-        task.frame(name)
-        if name not in task.movable_frames:
-            raise ValueError(f"--hide: the {name} frame is fixed and always observed")
+    task = model_task(meta, args.dataset)
+    poses = frame_poses(args.pose, task)
+    check_hidden(args.hide, task)
     occlusions = check_occlusions(
         _occlusions(args.occlude, task.frame_names), task.frame_names, task.movable_frames
     )
@@ -162,8 +142,7 @@ def run_execute(args: argparse.Namespace) -> int:
         threshold = _default_threshold(default_gmr, task, np.ones(len(flags), dtype=bool))
     elif not math.isfinite(threshold):
         raise ValueError(f"--threshold must be a finite number, got {threshold}")
-    outputs = np.concatenate([demo.data[:, 1:] for demo in demoset.demos])
-    extent = np.ptp(outputs, axis=0)
+    extent = _output_extent(model, meta, args.dataset)
     everywhere = np.tile([-math.inf, math.inf], (len(flags), 1))
     seen = Availability(flags, np.array([not f.movable for f in task.frames]), everywhere)
     run = simulate(

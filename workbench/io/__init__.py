@@ -19,7 +19,7 @@ from __future__ import annotations
 from workbench.io.csv_import import import_csv
 from workbench.io.datasets import load_dataset, save_dataset
 from workbench.io.files import FORMAT_VERSION, bundled_dataset_path, sidecar_path, to_json, write_sidecar
-from workbench.io.models import load_model, save_model
+from workbench.io.models import load_model, model_task, save_model
 from workbench.io.pbdlib import load_pbdlib_mat, load_pbdlib_task_params
 from workbench.tasks.demoset import DemoSet
 
@@ -31,6 +31,7 @@ __all__ = [
     "bundled_dataset_path",
     "load_dataset",
     "load_model",
+    "model_task",
     "load_pbdlib_mat",
     "load_pbdlib_task_params",
     "save_dataset",

@@ -25,8 +25,8 @@ from workbench.io.files import (
 )
 from workbench.io.pbdlib import load_pbdlib_mat
 from workbench.model import Demonstration
-from workbench.tasks import dust
 from workbench.tasks.demoset import DemoSet
+from workbench.tasks.registry import task_named
 from workbench.tasks.task import Task
 
 # -- datasets ------------------------------------------------------------------------------------
@@ -170,13 +170,12 @@ def load_dataset(path: str | Path | None = None, time_scale: float = 1.0) -> Dem
 
 
 def _stored_task(side: Mapping, path: Path, what: str) -> Task | None:
-    """The task a sidecar carries: its ``"task"`` description, the dust task for the project's
-    earlier dust files (``meta.task == "dust_sweep"``), else None (inferred from the frames)."""
+    """The task a sidecar carries: its ``"task"`` description, the task its ``meta.task`` names
+    (the project's earlier dust files say ``"dust_sweep"``), else None (inferred from the frames)."""
     if side.get("task") is not None:
         try:
             return Task.from_json(side["task"])
         except ValueError as error:
             raise ValueError(f"{what} {path}: {error}") from None
-    if (side.get("meta") or {}).get("task") == "dust_sweep":
-        return dust.TASK
-    return None
+    named = (side.get("meta") or {}).get("task")
+    return task_named(named) if isinstance(named, str) else None

@@ -24,6 +24,8 @@ from workbench.io.files import (
     _write_pair,
 )
 from workbench.model import TPGMM
+from workbench.tasks.registry import task_named
+from workbench.tasks.task import Task
 
 # -- models --------------------------------------------------------------------------------------
 
@@ -55,8 +57,10 @@ def save_model(path: str | Path, model: TPGMM, meta: Mapping | None = None) -> P
     model : fitted TPGMM
     meta : mapping, optional
         JSON-serialisable information stored in the sidecar and returned by ``load_model``; its
-        ``frame_names``, ``output_names`` and ``output_units`` (if given) describe the model, and
-        ``reference_yaws`` lets a reproduction choose angle branches near the training data.
+        ``frame_names``, ``output_names`` and ``output_units`` (if given) describe the model,
+        ``reference_yaws`` lets a reproduction choose angle branches near the training data, and
+        ``task`` (a task description, ``Task.to_json()``) lets the model be used without its
+        dataset (:func:`model_task`).
 
     Returns
     -------
@@ -177,6 +181,27 @@ def load_model(path: str | Path) -> tuple[TPGMM, dict]:
     meta.setdefault("output_names", side.get("output_names", [f"x{i + 1}" for i in range(d - 1)]))
     meta.setdefault("output_units", side.get("output_units", [""] * (d - 1)))
     return model, meta
+
+
+def model_task(meta: Mapping) -> Task | None:
+    """The task a model file carries: its ``meta["task"]`` (written by ``workbench fit``), else the
+    task its dataset's meta names (older files of the dust task say ``"dust_sweep"``), else None
+    (an older file of an inferred task: its dataset gives the task).
+
+    ``ValueError`` when the description is malformed or its frames are not the model's.
+    """
+    value = meta.get("task")
+    if isinstance(value, Mapping):
+        task = Task.from_json(value)
+    else:
+        named = (meta.get("dataset_meta") or {}).get("task")
+        task = task_named(named) if isinstance(named, str) else None
+    if task is not None and list(task.frame_names) != list(meta.get("frame_names", task.frame_names)):
+        raise ValueError(
+            f"the model's task has frames {list(task.frame_names)}, not the model's "
+            f"{list(meta['frame_names'])}"
+        )
+    return task
 
 
 def _restore_evidence(

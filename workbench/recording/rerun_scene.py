@@ -13,6 +13,7 @@ import numpy as np
 
 from workbench.recording.rerun_plots import PlotBox, axes
 from workbench.recording.scene_spec import SceneSpec
+from workbench.tasks.glyph import REFERENCE_EXTENT, glyph_mesh
 
 TABLE_COLOR = (214, 190, 150)
 HIDDEN_COLOR = (170, 170, 170)
@@ -20,12 +21,6 @@ TRAJECTORY_COLOR = (240, 140, 0)
 TICK_COLOR = (120, 70, 0)
 DEMO_COLOR = (120, 120, 120, 90)
 TUBE_COLOR = (240, 140, 0, 60)
-DUST_AXES = (0.07, 0.035)
-"""Semi-axes of a dust area (m), as the workbench draws it."""
-DUST_PAN_SIZE = (0.16, 0.20, 0.05)
-"""Length (x), width (y), wall height of the dust pan (m)."""
-ROBOT_BASE = (0.05, 0.03)
-"""Radius and height of the robot base puck (m)."""
 GLYPH_PARTS = ("shape", "outline", "axis", "label")
 
 
@@ -107,45 +102,25 @@ def log_static(rr: Any, rec: Any, spec: SceneSpec) -> None:
 
 
 def _log_glyph(rr: Any, rec: Any, spec: SceneSpec, name: str) -> None:
-    """A frame's shape in its own axes (static), drawn in its colour by :func:`log_glyph_style`."""
+    """A frame's glyph in its own axes (static), from its data (:class:`workbench.tasks.glyph.Glyph`):
+    the mesh of its parts, its outline, its axes and its label; coloured by :func:`log_glyph_style`."""
     base = f"world/frames/{name}"
-    scale = spec.size / 1.2
-    glyph = spec.glyphs.get(name, "frame")
+    scale = spec.size / REFERENCE_EXTENT
+    glyph = spec.glyphs[name]
     lift = 0.003 * scale
-    if glyph == "robot_base":
-        radius, height = ROBOT_BASE
-        rec.log(f"{base}/shape", rr.Cylinders3D(lengths=[height], radii=[radius],
-                                                 centers=[[0.0, 0.0, height / 2]],
-                                                 fill_mode="solid"), static=True)
-        half = 0.0
-    elif glyph == "dust_pan":
-        vertices, faces = _pan_mesh()
-        rec.log(f"{base}/shape", rr.Mesh3D(vertex_positions=vertices, triangle_indices=faces),
+    vertices, faces = glyph_mesh(glyph, scale)
+    rec.log(f"{base}/shape", rr.Mesh3D(vertex_positions=vertices, triangle_indices=faces), static=True)
+    if glyph.outline:
+        rim = np.array(glyph.outline + glyph.outline[:1]) * scale
+        rec.log(f"{base}/outline", rr.LineStrips3D([_at(rim, 2 * lift)], radii=0.002 * scale),
                 static=True)
-        length, width, _ = DUST_PAN_SIZE
-        outline = np.array([[0, -width / 2], [length, -width / 2], [length, width / 2],
-                            [0, width / 2], [0, -width / 2]], dtype=float)
-        rec.log(f"{base}/outline", rr.LineStrips3D([_at(outline, 2 * lift)], radii=0.002),
-                static=True)
-        half = 0.16
-    elif glyph == "dust_area":
-        a, b = DUST_AXES
-        theta = np.linspace(0.0, 2.0 * np.pi, 41)
-        rim = np.column_stack([a * np.cos(theta), b * np.sin(theta)])
-        disc = np.concatenate([[[0.0, 0.0]], rim[:-1]])
-        i = np.arange(40)
-        faces = np.column_stack([np.zeros(40, int), 1 + i, 1 + (i + 1) % 40])
-        rec.log(f"{base}/shape", rr.Mesh3D(vertex_positions=_at(disc, lift), triangle_indices=faces),
-                static=True)
-        rec.log(f"{base}/outline", rr.LineStrips3D([_at(rim, 2 * lift)], radii=0.002), static=True)
-        half = 1.6 * a
-    else:
-        half = 0.08 * scale
-    if half > 0:
+    if glyph.axes:
+        segments = np.array(glyph.axes) * scale  # (S, 2, 2)
         rec.log(f"{base}/axis",
-                rr.Arrows3D(origins=[[-half, 0.0, 2 * lift]], vectors=[[2 * half, 0.0, 0.0]],
+                rr.Arrows3D(origins=_at(segments[:, 0], 2 * lift),
+                            vectors=_at(segments[:, 1] - segments[:, 0], 0.0),
                             radii=0.002 * scale), static=True)
-    rec.log(f"{base}/label", rr.Points3D([[0.0, 0.0, 0.08 * scale]], radii=0.004 * scale),
+    rec.log(f"{base}/label", rr.Points3D([[0.0, 0.0, glyph.label_height * scale]], radii=0.004 * scale),
             static=True)
 
 
@@ -153,13 +128,11 @@ def log_glyph_style(rr: Any, rec: Any, spec: SceneSpec, name: str, seen: bool) -
     """A frame's colour and label: its own colour when observed, grey with "(hidden)" when not."""
     base = f"world/frames/{name}"
     color = spec.colors[name] if seen else HIDDEN_COLOR
-    glyph = spec.glyphs.get(name, "frame")
-    if glyph == "robot_base":
-        rec.log(f"{base}/shape", rr.Cylinders3D.from_fields(colors=[color]))
-    elif glyph in ("dust_pan", "dust_area"):
-        rec.log(f"{base}/shape", rr.Mesh3D.from_fields(albedo_factor=color))
+    glyph = spec.glyphs[name]
+    rec.log(f"{base}/shape", rr.Mesh3D.from_fields(albedo_factor=color))
+    if glyph.outline:
         rec.log(f"{base}/outline", rr.LineStrips3D.from_fields(colors=[color]))
-    if glyph != "robot_base":
+    if glyph.axes:
         rec.log(f"{base}/axis", rr.Arrows3D.from_fields(colors=[color]))
     label = name if seen else f"{name} (hidden)"
     rec.log(f"{base}/label", rr.Points3D.from_fields(colors=[color], labels=[label]))
@@ -169,29 +142,8 @@ def _at(xy: np.ndarray, z: float) -> np.ndarray:
     return np.column_stack([xy, np.full(len(xy), z)]).astype(np.float32)
 
 
-def _pan_mesh() -> tuple[np.ndarray, np.ndarray]:
-    """A dust pan in its own axes: a tray open towards -x, back wall at +x, two side walls."""
-    length, width, height = DUST_PAN_SIZE
-    wall = 0.006
-    boxes = [  # (centre, extents)
-        ((length / 2, 0.0, wall / 2), (length, width, wall)),
-        ((length, 0.0, height / 2), (wall, width, height)),
-        ((length / 2, -width / 2, height / 2), (length, wall, height)),
-        ((length / 2, width / 2, height / 2), (length, wall, height)),
-    ]
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * 0.5
-    # 12 triangles of a box over the 8 corners above (index = 4x + 2y + z of the 0/1 signs)
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    faces_one = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
-    vertices, faces = [], []
-    for i, (centre, extents) in enumerate(boxes):
-        vertices.append(np.asarray(centre) + corners * np.asarray(extents))
-        faces.append(faces_one + 8 * i)
-    return np.concatenate(vertices).astype(np.float32), np.concatenate(faces)
-
-
 def _log_tool(rr: Any, rec: Any, spec: SceneSpec) -> None:
-    scale = spec.size / 1.2
+    scale = spec.size / REFERENCE_EXTENT
     if spec.tool == "broom":
         rec.log("world/broom/head", rr.Boxes3D(half_sizes=[[0.0125, 0.06, 0.01]],
                                                colors=(150, 90, 40), fill_mode="solid"),

@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from workbench.tasks.glyph import Glyph
+
 
 @dataclass(frozen=True)
 class SceneSpec:
@@ -17,8 +19,8 @@ class SceneSpec:
 
     frame_names: tuple[str, ...]
     colors: dict[str, tuple[int, int, int]]
-    glyphs: dict[str, str]
-    """``"robot_base" | "dust_pan" | "dust_area" | "frame"`` per frame."""
+    glyphs: dict[str, Glyph]
+    """How each frame is drawn (:class:`workbench.tasks.glyph.Glyph`, the task's data)."""
     workspace: tuple[tuple[float, float], tuple[float, float]]
     """``((x0, x1), (y0, y1))`` of the table or the workspace rectangle."""
     surface_height: float
@@ -73,7 +75,7 @@ def _from_task(task: Any) -> SceneSpec:
     return SceneSpec(
         frame_names=tuple(f.name for f in frames),
         colors={f.name: tuple(int(c) for c in f.color) for f in frames},
-        glyphs={f.name: str(f.glyph) for f in frames},
+        glyphs={f.name: f.glyph for f in frames},
         workspace=tuple(tuple(float(v) for v in side) for side in task.workspace),
         surface_height=float(task.surface_height),
         has_table=bool(task.has_table),

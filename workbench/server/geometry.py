@@ -8,10 +8,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import trimesh
 
 WHITE = np.array([255.0, 255.0, 255.0])
-DUST_PAN_SIZE = (0.16, 0.20, 0.05, 0.006)  # length (x), width (y), wall height, wall thickness (m)
 
 
 def yaw_to_wxyz(yaw: float) -> tuple[float, float, float, float]:
@@ -116,12 +114,6 @@ def closed_outline_segments(points: np.ndarray, n_dashes: int | None = None) -> 
     return sample  # (n_dashes, 2, 3)
 
 
-def ellipse_points(a: float, b: float, n_points: int = 40, z: float = 0.0) -> np.ndarray:
-    """``n_points`` points ``(n, 3)`` on the ellipse with semi-axes ``a`` (along x) and ``b``."""
-    theta = np.linspace(0.0, 2.0 * np.pi, n_points, endpoint=False)
-    return np.stack([a * np.cos(theta), b * np.sin(theta), np.full(n_points, z)], axis=1)
-
-
 def rectangle_points(x0: float, x1: float, y0: float, y1: float, z: float = 0.0) -> np.ndarray:
     """The corners ``(4, 3)`` of an axis-aligned rectangle, counter-clockwise."""
     return np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], dtype=float)
@@ -133,45 +125,3 @@ def sigma_semi_axes(covariances: np.ndarray) -> np.ndarray:
     cov = np.asarray(covariances, dtype=float)
     cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
     return np.sqrt(np.clip(np.linalg.eigvalsh(cov), 0.0, None))
-
-
-def ellipse_disc(a: float, b: float, n_points: int = 40, z: float = 0.0):
-    """A flat elliptic disc with semi-axes ``a`` (along x) and ``b``: ``vertices (n+1, 3)``,
-    ``faces (n, 3)`` facing +z."""
-    rim = ellipse_points(a, b, n_points, z)
-    vertices = np.concatenate([[[0.0, 0.0, z]], rim])
-    i = np.arange(n_points)
-    faces = np.stack([np.zeros(n_points, int), 1 + i, 1 + (i + 1) % n_points], axis=1)
-    return vertices, faces
-
-
-def dust_pan_footprint(z: float = 0.0) -> np.ndarray:
-    """The corners ``(4, 3)`` of the dust pan's footprint on the table, in its own frame."""
-    length, width, _, _ = DUST_PAN_SIZE
-    return rectangle_points(0.0, length, -width / 2, width / 2, z)
-
-
-def dust_pan_mesh() -> trimesh.Trimesh:
-    """A dust pan in its own frame: a flat tray open towards -x (the broom comes from there),
-    with a back wall at +x and two side walls; the lip is at the origin."""
-    length, width, height, wall = DUST_PAN_SIZE
-    parts = [
-        trimesh.creation.box(
-            extents=(length, width, wall),
-            transform=trimesh.transformations.translation_matrix((length / 2, 0.0, wall / 2)),
-        ),
-        trimesh.creation.box(
-            extents=(wall, width, height),
-            transform=trimesh.transformations.translation_matrix((length, 0.0, height / 2)),
-        ),
-    ]
-    for side in (-1.0, 1.0):
-        parts.append(
-            trimesh.creation.box(
-                extents=(length, wall, height),
-                transform=trimesh.transformations.translation_matrix(
-                    (length / 2, side * width / 2, height / 2)
-                ),
-            )
-        )
-    return trimesh.util.concatenate(parts)

@@ -1,7 +1,7 @@
-"""How a task's frames and its tool are drawn: the dust task's shapes (robot base puck, dust pan,
-dust-area ellipse, broom) or, for any other task, plain frame axes and a marker with a heading
-tick. Sizes are the dust task's (metres) times :func:`scene_scale`, so a task whose workspace is
-ten times larger gets glyphs ten times larger.
+"""How a task's frames and its tool are drawn. A frame is drawn from the glyph its task gives
+(:class:`workbench.tasks.glyph.Glyph`: parts, outline, axes, label height), whatever the task;
+the tool is a broom or a marker with a heading tick. Sizes are the glyph's times
+:func:`scene_scale`, so a task whose workspace is ten times larger gets glyphs ten times larger.
 """
 
 from __future__ import annotations
@@ -13,16 +13,11 @@ from typing import Any
 import numpy as np
 
 from workbench.server import geometry
+from workbench.tasks.glyph import REFERENCE_EXTENT, Glyph, glyph_mesh
 from workbench.tasks.task import FrameSpec, Task
 
 __all__ = ["FrameGlyph", "add_fixed_frame", "add_frame_glyph", "add_tool", "scene_scale"]
 
-REFERENCE_EXTENT = 1.2
-"""The larger side of the dust table (m): the extent at which :func:`scene_scale` is 1."""
-DUST_AXES = (0.07, 0.035)  # semi-axes of a dust area (m), the long one is its principal axis
-ROBOT_BASE = (0.05, 0.03)  # radius, height (m) of the robot base puck
-FRAME_DOT = 0.025  # radius of a plain frame's disc (m, scaled)
-FRAME_AXES = (0.11, 0.06)  # lengths of a plain frame's x and y axes (m, scaled)
 MARKER_RADIUS = 0.018  # the marker tool's sphere (m, scaled)
 MARKER_TICK = 0.06  # length of the marker's heading tick (m, scaled)
 LIFT = 0.002  # drawn shapes sit this far above the surface (m, scaled)
@@ -31,7 +26,8 @@ LINE_THICKNESS = 0.004  # pixels-ish thickness of frame lines (viser line width 
 
 
 def scene_scale(task: Task) -> float:
-    """Size of glyphs relative to the dust task's: the workspace's larger side over 1.2 m."""
+    """Size of glyphs relative to their data's: the workspace's larger side over
+    :data:`~workbench.tasks.glyph.REFERENCE_EXTENT`."""
     (x0, x1), (y0, y1) = task.workspace
     return max(x1 - x0, y1 - y0) / REFERENCE_EXTENT
 
@@ -43,12 +39,11 @@ class FrameGlyph:
     Attributes
     ----------
     shape : the filled shape (faded while the frame is not observed)
-    outline : dashed outline, shown only while the frame is not observed
-    axis : the principal axis (dust) or the x and y axes (plain frames)
+    outline : dashed outline, shown only while the frame is not observed (None without one)
+    axis : the glyph's axis segments (None without any)
     label : the frame's 3D label
     color : (3,) the frame's colour
-    n_axis_segments : segments of ``axis`` (1 for the dust shapes and under a gizmo, 2 for plain
-        axes)
+    n_axis_segments : segments of ``axis`` (1 under a gizmo)
     """
 
     shape: Any
@@ -66,80 +61,69 @@ class FrameGlyph:
         return np.broadcast_to(np.array(color, np.uint8), (self.n_axis_segments, 2, 3)).copy()
 
 
+def _axis_points(glyph: Glyph, scale: float, z: float, under_gizmo: bool) -> np.ndarray:
+    """The glyph's axis segments ``(S, 2, 3)`` at height ``z``; under a gizmo, only the first
+    axis's part behind the origin (``-x``)."""
+    if not glyph.axes:
+        return np.zeros((0, 2, 3))
+    points = np.array([[[x * scale, y * scale, z] for x, y in seg] for seg in glyph.axes])
+    if under_gizmo:  # one segment: from the axis's far end behind the origin to the origin
+        far = max(abs(points[0, 0, 0]), abs(points[0, 1, 0]))
+        points = np.array([[[-far, 0.0, z], [0.0, 0.0, z]]])
+    return points
+
+
 def add_frame_glyph(
     scene: Any, path: str, spec: FrameSpec, scale: float, under_gizmo: bool = False
 ) -> FrameGlyph:
-    """Draw frame ``spec`` under the scene node ``path`` (its gizmo), in its own coordinates.
+    """Draw frame ``spec`` under the scene node ``path`` (its gizmo), in its own coordinates, from
+    its glyph's data (:class:`workbench.tasks.glyph.Glyph`): the mesh of its parts, the dashed
+    outline shown while it is not observed, its axes and its label.
 
     With ``under_gizmo`` the frame's own axis is drawn only behind its origin (``-x``): the
     gizmo's arrows already show the frame's +x and +y, and an axis drawn under them hides which
-    is the handle (a red arrow on dust_1's red axis).
+    is the handle (a red arrow on a red axis).
     """
+    glyph: Glyph = spec.glyph
     color = tuple(int(c) for c in spec.color)
     lift = LIFT * scale
-    if spec.glyph == "dust_pan":
-        pan = geometry.dust_pan_mesh()
-        shape = scene.add_mesh_simple(
-            f"{path}/shape", pan.vertices * scale, pan.faces, color=color, flat_shading=True
-        )
-        half = 0.16 * scale
-        outline = geometry.dust_pan_footprint(z=2 * lift / scale) * scale
-        axis_points = np.array([[[-half, 0.0, 2 * lift], [half, 0.0, 2 * lift]]])
-    elif spec.glyph == "dust_area":
-        a, b = (v * scale for v in DUST_AXES)
-        vertices, faces = geometry.ellipse_disc(a, b, z=lift)
-        shape = scene.add_mesh_simple(f"{path}/shape", vertices, faces, color=color, side="double")
-        half = a * 1.6
-        outline = geometry.ellipse_points(a, b, z=2 * lift)
-        axis_points = np.array([[[-half, 0.0, 2 * lift], [half, 0.0, 2 * lift]]])
-    else:  # a plain frame: a small disc with its x axis (long) and y axis (short)
-        r = FRAME_DOT * scale
-        vertices, faces = geometry.ellipse_disc(r, r, z=lift)
-        shape = scene.add_mesh_simple(f"{path}/shape", vertices, faces, color=color, side="double")
-        outline = geometry.ellipse_points(1.6 * r, 1.6 * r, z=2 * lift)
-        lx, ly = (v * scale for v in FRAME_AXES)
-        axis_points = np.array(
-            [[[0.0, 0.0, 2 * lift], [lx, 0.0, 2 * lift]], [[0.0, 0.0, 2 * lift], [0.0, ly, 2 * lift]]]
-        )
-    if under_gizmo:  # one segment: from the axis's far end behind the origin to the origin
-        axis_points = np.array([[axis_points[0, 1] * [-1.0, 1.0, 1.0], [0.0, 0.0, 2 * lift]]])
-    glyph = FrameGlyph(
-        shape=shape,
-        outline=scene.add_line_segments(
+    vertices, faces = glyph_mesh(glyph, scale)
+    shape = scene.add_mesh_simple(
+        f"{path}/shape", vertices, faces, color=color, flat_shading=True, side="double"
+    )
+    outline = None
+    if glyph.outline:
+        rim = np.array([[x * scale, y * scale, 2 * lift] for x, y in glyph.outline])
+        outline = scene.add_line_segments(
             f"{path}/not_observed_outline",
-            geometry.closed_outline_segments(outline, n_dashes=OUTLINE_DASHES),
+            geometry.closed_outline_segments(rim, n_dashes=OUTLINE_DASHES),
             colors=color, thickness=LINE_THICKNESS, visible=False,
-        ),
+        )
+    axis_points = _axis_points(glyph, scale, 2 * lift, under_gizmo)
+    result = FrameGlyph(
+        shape=shape,
+        outline=outline,
         axis=None,
-        label=scene.add_label(f"{path}/label", spec.name, position=(0.0, 0.0, 0.08 * scale)),
+        label=scene.add_label(f"{path}/label", spec.name, position=(0.0, 0.0, glyph.label_height * scale)),
         color=color,
-        n_axis_segments=len(axis_points),
+        n_axis_segments=max(len(axis_points), 1),
     )
-    glyph.axis = scene.add_line_segments(
-        f"{path}/principal_axis", axis_points, colors=glyph.axis_colors(True),
-        thickness=LINE_THICKNESS,
-    )
-    return glyph
+    if len(axis_points):
+        result.axis = scene.add_line_segments(
+            f"{path}/principal_axis", axis_points, colors=result.axis_colors(True),
+            thickness=LINE_THICKNESS,
+        )
+    return result
 
 
 def add_fixed_frame(scene: Any, spec: FrameSpec, pose: tuple[float, float, float],
                     height: float, scale: float) -> Any:
     """Draw a fixed frame (not movable, always observed) at ``pose``; returns its shape handle."""
     x, y, yaw = pose
-    color = tuple(int(c) for c in spec.color)
-    if spec.glyph == "robot_base":
-        radius, tall = (v * scale for v in ROBOT_BASE)
-        shape = scene.add_cylinder(
-            f"/{spec.name}", radius=radius, height=tall, color=color,
-            position=(x, y, height + tall / 2),  # viser's cylinder stands along z
-        )
-        scene.add_label(f"/{spec.name}/label", spec.name, position=(0.0, 0.0, tall / 2 + 0.04 * scale))
-        return shape
-    node = scene.add_frame(
+    scene.add_frame(
         f"/{spec.name}", show_axes=False, position=(x, y, height), wxyz=geometry.yaw_to_wxyz(yaw)
     )
-    add_frame_glyph(scene, f"/{spec.name}", spec, scale)
-    return node
+    return add_frame_glyph(scene, f"/{spec.name}", spec, scale).shape
 
 
 def add_tool(scene: Any, task: Task, scale: float) -> Any:

@@ -256,8 +256,10 @@ class Scene:
         glyph = self.glyphs[name]
         glyph.shape.color = glyph.color
         glyph.shape.opacity = None if seen else FADED_OPACITY
-        glyph.outline.visible = not seen
-        glyph.axis.colors = glyph.axis_colors(seen)
+        if glyph.outline is not None:
+            glyph.outline.visible = not seen
+        if glyph.axis is not None:
+            glyph.axis.colors = glyph.axis_colors(seen)
         glyph.label.text = name if seen else f"{name} (not observed)"
 
     def orientation_segments(self, mean: np.ndarray) -> np.ndarray:

@@ -111,6 +111,7 @@ TASK = Task(
     default_poses={name: tuple(float(v) for v in NOMINAL_POSES[name]) for name in FRAME_NAMES},
     tool="broom",
     default_n_components=6,
+    focus_frame="dust_1",
 )
 """The dust task's description: what the Session, the view and the recorder read."""
 

@@ -24,11 +24,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.model.data import MAX_CONDITION, TaskParameters
+from workbench.tasks.glyph import NAMED_GLYPHS, Glyph
 
-__all__ = ["GLYPHS", "TOOLS", "FrameSpec", "Task", "nearest_angle_branch", "wrap_angle"]
+__all__ = ["GLYPHS", "TOOLS", "FrameSpec", "Glyph", "Task", "nearest_angle_branch", "wrap_angle"]
 
-GLYPHS = ("robot_base", "dust_pan", "dust_area", "frame")
-"""How a frame is drawn: the dust task's three shapes, or plain axes with a heading tick."""
+GLYPHS = tuple(NAMED_GLYPHS)
+"""Names a frame's glyph may be given by (:data:`workbench.tasks.glyph.NAMED_GLYPHS`)."""
 TOOLS = ("broom", "marker")
 """How the tool (the reproduced output) is drawn."""
 TWO_PI = 2.0 * math.pi
@@ -86,7 +87,9 @@ class FrameSpec:
     color : (3,) tuple of int, 0-255 RGB
     movable : bool
         False for a fixed frame that is always observed (the dust task's robot base).
-    glyph : str, one of :data:`GLYPHS`
+    glyph : Glyph
+        How the frame is drawn (:class:`workbench.tasks.glyph.Glyph`); a name of :data:`GLYPHS`
+        is taken as that named glyph.
     symmetry_period : float
         The frame's rotational symmetry (rad): ``2 pi``, or ``pi`` for an ellipse.
     shape : (d, d) nested tuple or None
@@ -98,14 +101,20 @@ class FrameSpec:
     name: str
     color: tuple[int, int, int]
     movable: bool = True
-    glyph: str = "frame"
+    glyph: Glyph | str = "frame"
     symmetry_period: float = TWO_PI
     shape: tuple[tuple[float, ...], ...] | None = None
     offset: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        if self.glyph not in GLYPHS:
-            raise ValueError(f"frame {self.name!r}: glyph must be one of {GLYPHS}, got {self.glyph!r}")
+        if isinstance(self.glyph, str):
+            if self.glyph not in NAMED_GLYPHS:
+                raise ValueError(
+                    f"frame {self.name!r}: glyph must be a Glyph or one of {GLYPHS}, got {self.glyph!r}"
+                )
+            object.__setattr__(self, "glyph", NAMED_GLYPHS[self.glyph])
+        elif not isinstance(self.glyph, Glyph):
+            raise ValueError(f"frame {self.name!r}: glyph must be a Glyph, got {type(self.glyph).__name__}")
         if len(self.color) != 3 or not all(0 <= int(c) <= 255 for c in self.color):
             raise ValueError(f"frame {self.name!r}: color must be three integers 0-255, got {self.color}")
         if not (self.symmetry_period > 0 and math.isfinite(self.symmetry_period)):
@@ -140,6 +149,8 @@ class Task:
     default_n_components : int
     name : str
         A human-readable title.
+    focus_frame : str
+        The movable frame a view shows first (the Frames panel opens it); "" is the first.
     """
 
     kind: str
@@ -157,6 +168,7 @@ class Task:
     tool: str = "marker"
     default_n_components: int = 6
     name: str = ""
+    focus_frame: str = ""
     _index: dict[str, int] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -173,6 +185,8 @@ class Task:
         if self.tool not in TOOLS:
             raise ValueError(f"task: tool must be one of {TOOLS}, got {self.tool!r}")
         self._check_sizes()
+        if self.focus_frame and self.focus_frame not in [f.name for f in self.frames if f.movable]:
+            raise ValueError(f"task: focus_frame {self.focus_frame!r} is not one of the movable frames")
         (x0, x1), (y0, y1) = self.workspace
         t0, t1 = self.time_range
         if not (x0 < x1 and y0 < y1 and t0 < t1 and self.n_steps >= 2):

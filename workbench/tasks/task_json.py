@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from workbench.tasks.glyph import glyph_from_json, glyph_to_json
 from workbench.tasks.task import FrameSpec, Task
 
 __all__ = ["task_from_json", "task_to_json"]
@@ -25,7 +26,7 @@ def task_to_json(task: Task) -> dict:
                 "name": f.name,
                 "color": list(f.color),
                 "movable": f.movable,
-                "glyph": f.glyph,
+                "glyph": glyph_to_json(f.glyph),
                 "symmetry_period": f.symmetry_period,
                 "shape": None if f.shape is None else [list(row) for row in f.shape],
                 "offset": None if f.offset is None else list(f.offset),
@@ -44,6 +45,7 @@ def task_to_json(task: Task) -> dict:
         "default_poses": {n: list(p) for n, p in task.default_poses.items()},
         "tool": task.tool,
         "default_n_components": task.default_n_components,
+        "focus_frame": task.focus_frame,
     }
     height_range = getattr(task, "height_range", None)
     if height_range is not None:
@@ -56,7 +58,7 @@ def _frame(f: Mapping) -> FrameSpec:
         name=str(f["name"]),
         color=tuple(int(c) for c in f["color"]),
         movable=bool(f["movable"]),
-        glyph=str(f["glyph"]),
+        glyph=glyph_from_json(f["glyph"]),
         symmetry_period=float(f["symmetry_period"]),
         shape=None if f.get("shape") is None else tuple(tuple(float(v) for v in r) for r in f["shape"]),
         offset=None if f.get("offset") is None else tuple(float(v) for v in f["offset"]),
@@ -87,6 +89,7 @@ def task_from_json(value: Mapping) -> Task:
             default_poses={str(n): tuple(float(v) for v in p) for n, p in value["default_poses"].items()},
             tool=str(value.get("tool", "marker")),
             default_n_components=int(value.get("default_n_components", 6)),
+            focus_frame=str(value.get("focus_frame", "")),
         )
         if fields["kind"] == SPATIAL_KIND:
             z0, z1 = value["height_range"]

@@ -52,9 +52,7 @@ class FramesPanel:
         t0, t1 = s.time_range
         time_step = float(f"{(t1 - t0) / 200:.2g}")
         movable = s.movable_frames
-        # Open the first target frame (a dust area), else the first movable frame.
-        areas = [n for n in movable if task.frame(n).glyph == "dust_area"]
-        first_open = (areas or list(movable))[0]
+        first_open = task.focus_frame or movable[0]  # the frame the task shows first
         refuse = view.refuse
         with gui.add_folder("Frames"):
             for name in movable:
