@@ -59,6 +59,11 @@ def random_demos(
     return demos
 
 
+def demo_index(demos) -> np.ndarray:
+    """The demonstration of each stacked point, ``(N,)`` (the reference's ``widen_with``)."""
+    return np.repeat(np.arange(len(demos)), [m.n_steps for m in demos])
+
+
 def stacked(demos):
     """``data, A, b, available`` of the concatenated demos (for the reference code)."""
     return (

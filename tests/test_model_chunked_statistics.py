@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _problems import stacked
+from _problems import demo_index, stacked
 from test_model_speed_paths import N_FRAMES, tracked_demos
 
 from workbench.model import TPGMM, Demonstration, reference
@@ -35,10 +35,11 @@ def test_m_step_in_small_chunks_matches_the_reference(seed, small_statistics_chu
     gamma = np.random.default_rng(seed).dirichlet(np.ones(2), size=len(data))
     training = TrainingSet.from_demos(demos)
     model = TPGMM(n_components=2, reg=1e-3)
-    priors, means, covs, evidence = model._m_step(training, gamma, frame_marginals(training, 1e-3))
-    assert evidence.min() > model._min_evidence(data.shape[1])  # no widening in the reference
-    np.testing.assert_allclose(evidence, (gamma[:, None, :] * available[:, :, None]).sum(0), atol=1e-10)
-    want = reference.m_step(data, A, b, available, gamma, 1e-3)
+    priors, means, covs, stats = model._m_step(training, gamma, frame_marginals(training, 1e-3))
+    assert stats.evidence.min() > model._min_evidence(data.shape[1])  # no widening in points
+    np.testing.assert_allclose(stats.evidence, (gamma[:, None, :] * available[:, :, None]).sum(0), atol=1e-10)
+    widen_with = (demo_index(demos), model._min_evidence(data.shape[1]), 3.0)
+    want = reference.m_step(data, A, b, available, gamma, 1e-3, widen_with)
     for got, expected in zip((priors, means, covs), want, strict=True):
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-10)
 
@@ -48,9 +49,10 @@ def test_initialisation_in_small_chunks_matches_the_reference(small_statistics_c
     data, A, b, available = stacked(demos)
     training = TrainingSet.from_demos(demos)
     model = TPGMM(n_components=2, reg=1e-4)
-    *got, evidence = model._initialise(training, frame_marginals(training, 1e-4))
-    assert evidence.min() > model._min_evidence(data.shape[1])
-    want = reference.initialise(data, A, b, available, 2, 1e-4)
+    *got, stats = model._initialise(training, frame_marginals(training, 1e-4))
+    assert stats.evidence.min() > model._min_evidence(data.shape[1])
+    widen_with = (demo_index(demos), model._min_evidence(data.shape[1]), 3.0)
+    want = reference.initialise(data, A, b, available, 2, 1e-4, widen_with)
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(g, w, rtol=0, atol=1e-10)
 

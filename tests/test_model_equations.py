@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _problems import random_demos, random_model, stacked
+from _problems import demo_index, random_demos, random_model, stacked
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -97,9 +97,9 @@ def test_eq4_m_step_sums_over_w_j_only(seed):
     gamma = rng.dirichlet(np.ones(2), size=len(data))
     training = TrainingSet.from_demos(demos)
     model = TPGMM(n_components=2, reg=1e-3)
-    priors, means, covs, evidence = model._m_step(training, gamma, frame_marginals(training, 1e-3))
-    assert evidence.min() > model._min_evidence(3)  # the reference has no low-evidence widening
-    ref = reference.m_step(data, A, b, available, gamma, 1e-3)
+    priors, means, covs, stats = model._m_step(training, gamma, frame_marginals(training, 1e-3))
+    assert stats.evidence.min() > model._min_evidence(3)  # no widening in points
+    ref = reference.m_step(data, A, b, available, gamma, 1e-3, (demo_index(demos), 9.0, 3.0))
     for got, want in zip((priors, means, covs), ref, strict=True):
         np.testing.assert_allclose(got, want, atol=1e-10)
 
@@ -109,9 +109,9 @@ def test_time_based_initialisation_matches_reference():
     data, A, b, available = stacked(demos)
     training = TrainingSet.from_demos(demos)
     model = TPGMM(n_components=4, reg=1e-4)
-    *got, evidence = model._initialise(training, frame_marginals(training, 1e-4))
-    assert evidence.min() > model._min_evidence(3)
-    want = reference.initialise(data, A, b, available, 4, 1e-4)
+    *got, stats = model._initialise(training, frame_marginals(training, 1e-4))
+    assert stats.evidence.min() > model._min_evidence(3)
+    want = reference.initialise(data, A, b, available, 4, 1e-4, (demo_index(demos), 9.0, 3.0))
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(g, w, atol=1e-12)
 
@@ -132,7 +132,10 @@ def test_full_em_matches_reference(kind, missing):
     assert any(not m.available.all() for m in demos) == missing
     data, A, b, available = stacked(demos)
     model = TPGMM(n_components=3, reg=1e-3, e_step=kind, max_iter=15).fit(demos)
-    priors, means, covs, n_iter, history = reference.fit(data, A, b, available, 3, 1e-3, kind, 15)
+    widen_with = (demo_index(demos), 9.0, 3.0)
+    priors, means, covs, n_iter, history = reference.fit(
+        data, A, b, available, 3, 1e-3, kind, 15, widen_with=widen_with
+    )
     assert model.n_iter_ == n_iter
     np.testing.assert_allclose(model.log_likelihood_history_, history, rtol=1e-9)
     np.testing.assert_allclose(model.priors_, priors, atol=1e-8)
@@ -236,24 +239,30 @@ def test_all_frames_observed_paper_and_frames_share_the_m_step():
     marg = frame_marginals(training, 1e-4)
     a = TPGMM(3, e_step="paper")._m_step(training, gamma, marg)
     b = TPGMM(3, e_step="frames")._m_step(training, gamma, marg)
-    for x, y in zip(a, b, strict=True):
+    for x, y in zip(a[:3], b[:3], strict=True):
+        np.testing.assert_array_equal(x, y)
+    for x, y in zip(a[3], b[3], strict=True):
         np.testing.assert_array_equal(x, y)
 
 
 @pytest.mark.filterwarnings("ignore::workbench.model.ConvergenceWarning")  # max_iter == min_iter
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_em_log_likelihood_never_decreases_frames_e_step(seed):
-    """The "frames" E-step is the exact EM of eq 4's objective: monotone (reg kept negligible)."""
+    """The "frames" E-step is the exact EM of eq 4's objective: monotone (reg kept negligible, and
+    no widening for frames seen in fewer demonstrations: min_demonstrations=1)."""
     demos = random_demos(seed, n_demos=3, n_steps=40)
-    model = TPGMM(n_components=3, reg=1e-9, e_step="frames", max_iter=40, min_iter=40).fit(demos)
+    model = TPGMM(
+        n_components=3, reg=1e-9, e_step="frames", max_iter=40, min_iter=40, min_demonstrations=1
+    ).fit(demos)
     assert np.all(np.diff(model.log_likelihood_history_) >= -1e-7)
 
 
 def test_paper_e_step_log_likelihood_rises_overall():
     """The paper's E-step scores points under the product Gaussian, which eq 4 does not maximise
-    exactly, so it is not guaranteed monotone step by step; it must still improve on the init."""
+    exactly, so it is not guaranteed monotone step by step; it must still improve on the init
+    (without the widening of frames seen in fewer demonstrations, which changes the objective)."""
     demos = random_demos(4, n_demos=3, n_steps=40)
-    model = TPGMM(n_components=3, reg=1e-6, e_step="paper", max_iter=40).fit(demos)
+    model = TPGMM(n_components=3, reg=1e-6, e_step="paper", max_iter=40, min_demonstrations=1).fit(demos)
     history = model.log_likelihood_history_
     assert history[-1] > history[0]
     assert model.log_likelihood_ >= history[0]

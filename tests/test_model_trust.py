@@ -157,7 +157,7 @@ def test_widening_matches_hand_statistics_of_the_observed_local_points(evidence)
     gamma = raw * (evidence / observed_total if evidence else 0.0)
     gamma[~demo.available[:, 1]] = raw[~demo.available[:, 1]]
     weights = (gamma[:, None] * demo.available)[:, :, None]
-    means, covs, got_evidence = weighted_frame_statistics(weights, training, prior.scale, 1e-4, 9.0)
+    means, covs, got_evidence, _, _ = weighted_frame_statistics(weights, training, prior.scale, 1e-4, 9.0)
     mean, cov = _hand_statistics(demo, gamma, 1e-4, 9.0)
     assert got_evidence[1, 0] == pytest.approx(evidence, abs=1e-12)
     np.testing.assert_allclose(means[1, 0], mean, rtol=1e-10, atol=1e-12)
@@ -172,12 +172,12 @@ def test_precision_falls_to_zero_linearly_with_the_evidence():
     log_precision = []
     for n in (1e-3, 1e-2, 1e-1):
         weights = (shape * n / shape[:, 1].sum())[:, :, None]
-        _, covs, _ = weighted_frame_statistics(weights, training, prior.scale, 0.0, 9.0)
+        _, covs, _, _, _ = weighted_frame_statistics(weights, training, prior.scale, 0.0, 9.0)
         log_precision.append(-np.linalg.slogdet(covs[1, 0])[1])
     # each 10x more evidence, 10x more precision in each of the d = 3 coordinates
     np.testing.assert_allclose(np.diff(log_precision), 3 * np.log(10), rtol=1e-2)
     weights = np.zeros((40, 2, 1))
-    _, covs, _ = weighted_frame_statistics(weights, training, prior.scale, 0.0, 9.0)
+    _, covs, _, _, _ = weighted_frame_statistics(weights, training, prior.scale, 0.0, 9.0)
     np.testing.assert_allclose(covs[1, 0], (1 / EVIDENCE_FLOOR - 1) * prior.scale[1], rtol=1e-12)
 
 

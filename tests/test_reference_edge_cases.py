@@ -97,17 +97,18 @@ def test_parameter_helpers():
     model = TPGMM(n_components=4, reg=1e-3)
     assert repr(model) == (
         "TPGMM(n_components=4, reg=0.001, e_step='paper', max_iter=100, min_iter=5, tol=1e-05, "
-        "random_state=None, min_evidence=None, reg_mode='absolute', stopping='settled')"
+        "random_state=None, min_evidence=None, reg_mode='absolute', stopping='settled', "
+        "min_demonstrations=3.0)"
     )
     assert model.get_params() == {
         "n_components": 4, "reg": 1e-3, "e_step": "paper", "max_iter": 100, "min_iter": 5,
         "tol": 1e-5, "random_state": None, "min_evidence": None, "reg_mode": "absolute",
-        "stopping": "settled",
+        "stopping": "settled", "min_demonstrations": 3.0,
     }
     with pytest.raises(
         ValueError,
         match=r"unknown parameter 'k'; valid: n_components, reg, e_step, max_iter, min_iter, tol, "
-        r"random_state, min_evidence, reg_mode, stopping$",
+        r"random_state, min_evidence, reg_mode, stopping, min_demonstrations$",
     ):
         model.set_params(k=3)
 

@@ -212,7 +212,9 @@ def test_frame_gaussians_carry_the_evidence_of_each_component():
 def test_a_frame_seen_at_15_points_gives_its_gaussians_the_evidence_15_of_20(tmp_path):
     """dust_2 observed only at the first 15 steps of the first demonstration: the component
     that holds the start has 15 observed points of the 20 (``min_evidence``) that count as
-    plenty, 0.75; every other component saw none of dust_2, 0 (the overlay fades them)."""
+    plenty, 0.75 in points; but they all come from one demonstration, which says nothing of the
+    variation between demonstrations (issue 24, item 2), so its share is the floor 1e-10; every
+    other component saw none of dust_2 (the overlay fades them all)."""
     import dataclasses
 
     from workbench.model import Demonstration
@@ -227,9 +229,12 @@ def test_a_frame_seen_at_15_points_gives_its_gaussians_the_evidence_15_of_20(tmp
     s = Session(dataset=path, n_components=6)
     assert s.model.min_evidence_ == 20.0
     before = s.stats["gaussians"]
-    evidence = np.sort(s.frame_gaussians["dust_2"].evidence)
-    assert evidence[-1] == pytest.approx(15 / 20, abs=0.01)
-    np.testing.assert_allclose(evidence[:-1], 0.0, atol=1e-3)
+    j = bundled.frame_names.index("dust_2")
+    points = np.sort(s.model.frame_evidence_[:, j])
+    assert points[-1] / s.model.min_evidence_ == pytest.approx(15 / 20, abs=0.01)
+    np.testing.assert_allclose(points[:-1], 0.0, atol=0.02)
+    assert s.model.demo_evidence_[np.argmax(s.model.frame_evidence_[:, j]), j] == pytest.approx(1.0)
+    assert np.all(s.frame_gaussians["dust_2"].evidence <= 1e-10)
     assert np.all(s.frame_gaussians["dust_1"].evidence == 1.0)  # seen everywhere: plenty
     s.move_frame("dust_1", x=0.6, y=0.2)
     s.frame_gaussians  # noqa: B018

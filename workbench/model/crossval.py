@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import queue
+import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Sequence
@@ -113,13 +114,18 @@ def heldout_scores(model: TPGMM, held_out: Sequence[Demonstration]) -> tuple[flo
     return float(loglik), math.sqrt(squared / count)
 
 
+# warnings.catch_warnings swaps process-wide state: folds run on threads of one process would
+# record each other's warnings (a fold that does not converge would tell it in another's row).
+_RECORDING = threading.Lock()
+
+
 def run_task(data: TrainingData, task: FoldTask) -> FoldScore:
     """Fit ``task`` on the demonstrations it keeps and score it (a module-level function, so that
     worker processes can run it); warnings of the fit and the scoring are recorded, not shown."""
     start = time.perf_counter()
     held = set(task.held_out)
     train = [demo for m, demo in enumerate(data.demos) if m not in held]
-    with warnings.catch_warnings(record=True) as caught:
+    with _RECORDING, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         model = TPGMM(n_components=task.n_components, reg=task.reg, **task.fit_kwargs).fit(train)
         loglik = rmse = bic = None

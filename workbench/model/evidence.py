@@ -66,6 +66,65 @@ def frame_marginals(training: TrainingSet, reg: float) -> FramePrior:
     return FramePrior(training.centre, marginal + reg * np.eye(d), scale, step**2 / 12.0)
 
 
+MIN_DEMONSTRATIONS = 3.0
+"""Demonstrations (effective number) from which a frame's Gaussian of a component is trusted."""
+
+
+def effective_demonstrations(per_demo: np.ndarray) -> np.ndarray:
+    """Effective number of demonstrations behind weights split by demonstration, ``(M, ...)`` ->
+    ``(...)``: ``(sum_m c_m)^2 / sum_m c_m^2`` (Kish's effective sample size over demonstrations):
+    ``M`` when the ``M`` demonstrations contribute equally, 1 when one contributes everything,
+    0 without weight."""
+    total = per_demo.sum(0)
+    squares = (per_demo * per_demo).sum(0)
+    return np.where(squares > 0.0, total * total / np.where(squares > 0.0, squares, 1.0), 0.0)
+
+
+def demo_widening(per_demo_frame: np.ndarray, per_demo_all: np.ndarray, min_demos: float) -> np.ndarray:
+    """The widening factor ``1 / s_ij - 1`` of each frame's Gaussian of each component from its
+    demonstrations, with the share ``s_ij = min(1, (m_ij - 1) / (t_i - 1))``: ``m_ij`` the
+    effective demonstrations behind frame ``j``'s weight in component ``i``, ``t_i = min(min_demos,
+    m_i)`` with ``m_i`` those behind component ``i`` in any frame (``s_ij = 1`` where ``t_i <= 1``).
+
+    What a frame's covariance must hold to generalise is the variation *between* demonstrations,
+    and ``m`` demonstrations give ``m - 1`` degrees of freedom for it: a frame seen in a single
+    demonstration, however many points, knows nothing of it (share 0, floored at
+    ``EVIDENCE_FLOOR``: no say), one seen in ``m`` has ``(m - 1) / (t - 1)`` of the say. A frame
+    seen in as many demonstrations as the component is not widened (with every frame in every
+    demonstration nothing changes). The widening has the form of the point-based one.
+
+    Parameters
+    ----------
+    per_demo_frame : (M, P, K) array, weight of frame ``j``'s observed points of demonstration ``m``
+    per_demo_all : (M, K) array, weight of all points of demonstration ``m``
+    min_demos : float >= 1
+
+    Returns
+    -------
+    widen : (P, K) array >= 0;  demos : (P, K) array, ``m_ij``;  share : (P, K) array in
+    [EVIDENCE_FLOOR, 1], ``s_ij``
+    """
+    demos = effective_demonstrations(per_demo_frame)  # (P, K)
+    target = np.minimum(min_demos, effective_demonstrations(per_demo_all))[None]  # (1, K)
+    several = target > 1.0
+    ratio = (demos - 1.0) / np.where(several, target - 1.0, 1.0)
+    share = np.where(several, np.clip(ratio, EVIDENCE_FLOOR, 1.0), 1.0)
+    widen = np.where(share < 1.0, 1.0 / share - 1.0, 0.0)
+    return widen, demos, share
+
+
+class FrameStatistics(NamedTuple):
+    """``weighted_frame_statistics``: means ``(P, K, d)``, covariances ``(P, K, d, d)``, the point
+    evidence ``n_ij (P, K)``, the effective demonstrations ``m_ij (P, K)`` behind it and their
+    share ``s_ij (P, K)`` (``demo_widening``)."""
+
+    means: np.ndarray
+    covariances: np.ndarray
+    evidence: np.ndarray
+    demos: np.ndarray
+    demo_share: np.ndarray
+
+
 def default_min_evidence(d: int) -> float:
     """Free parameters of one ``d``-dimensional Gaussian, ``d + d (d + 1) / 2``: from this much
     weight of observed points a component's frame Gaussian is eq 4 unchanged."""
@@ -85,7 +144,8 @@ def weighted_frame_statistics(
     min_evidence: float,
     ddof: float = 0.0,
     mask: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    min_demos: float = MIN_DEMONSTRATIONS,
+) -> FrameStatistics:
     """Per frame and component weighted mean and covariance of the local points (eq 4), widened
     where the evidence is low ("no evidence, no say").
 
@@ -111,10 +171,12 @@ def weighted_frame_statistics(
     ddof : 0 for the M-step, 1 for the initialisation (sample covariance, as pbdlib)
     mask : (N, P) bool array, optional, ``n in W_j``: frame ``j``'s weights are
         ``weights * mask[:, j]`` (no ``(N, P, K)`` array is formed)
+    min_demos : float, the effective number of demonstrations from which a frame's Gaussian is
+        trusted (``demo_widening``; needs ``training.demo``, the demonstration of each point)
 
     Returns
     -------
-    means : (P, K, d) array;  covariances : (P, K, d, d) array;  evidence : (P, K) array, ``n_ij``
+    FrameStatistics (means, covariances, evidence ``n_ij``, demos ``m_ij``, demo_share)
     """
     centred = training.centred  # (P, N, d)
     n_frames, n_points, d = centred.shape
@@ -130,11 +192,18 @@ def weighted_frame_statistics(
     total = np.zeros((n_frames, k))
     centred_mean = np.zeros((n_frames, k, d))
     scatter = np.zeros((n_frames, k, d, d))
+    n_demos = int(training.demo.max()) + 1
+    per_demo = np.zeros((n_demos, n_frames, k))
+    per_demo_all = np.zeros((n_demos, k))
+    for part in parts:  # every step has an observed frame: the largest frame weight is gamma
+        w_all = weights[part] if mask is not None else weights[part].max(axis=1)
+        per_demo_all += _by_demo(training.demo[part], n_demos).T @ w_all
     for j in range(n_frames):
         for part in parts:
             w = frame_weights(j, part)  # (n, K)
             total[j] += w.sum(0)
             centred_mean[j] += w.T @ centred[j, part]
+            per_demo[:, j] += _by_demo(training.demo[part], n_demos).T @ w
         centred_mean[j] /= np.maximum(total[j], tiny)[:, None]
         for part in parts:
             diff = centred[j, part] - centred_mean[j, :, None, :]  # (K, n, d)
@@ -142,9 +211,18 @@ def weighted_frame_statistics(
             scatter[j] += np.swapaxes(weighted, 1, 2) @ diff
     cov = scatter / np.maximum(total - ddof, tiny)[..., None, None]
     widen = np.maximum(min_evidence / np.maximum(total, min_evidence * EVIDENCE_FLOOR) - 1.0, 0.0)
+    by_demos, demos, demo_share = demo_widening(per_demo, per_demo_all, min_demos)
+    widen = np.maximum(widen, by_demos)  # unchanged where every demonstration saw the frame
     reg_diag = np.broadcast_to(np.asarray(reg, dtype=float), (n_frames, d))
     cov = cov + widen[..., None, None] * scale[:, None] + _diagonal(reg_diag)[:, None]
-    return centred_mean + training.centre[:, None, :], cov, total
+    return FrameStatistics(centred_mean + training.centre[:, None, :], cov, total, demos, demo_share)
+
+
+def _by_demo(demo: np.ndarray, n_demos: int) -> np.ndarray:
+    """One-hot ``(n, M)`` of the demonstration of each point."""
+    out = np.zeros((len(demo), n_demos))
+    out[np.arange(len(demo)), demo] = 1.0
+    return out
 
 
 def _diagonal(values: np.ndarray) -> np.ndarray:

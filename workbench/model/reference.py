@@ -2,8 +2,8 @@
 
 Used by the tests (against the vectorised core) and by the benchmark (as the speed baseline).
 Written for reading, not speed: explicit inverses, ``scipy.stats`` densities, loops over time
-steps, components and frames. It does not implement the low-evidence fallback of the core, so
-compare on problems where every component sees each frame with at least ``d + 1`` points' weight.
+steps, components and frames. The low-evidence widening (in points and in demonstrations) is
+applied when ``widen_with = (demos, min_evidence, min_demos)`` is given (``widening``).
 """
 
 from __future__ import annotations
@@ -56,8 +56,72 @@ def e_step(data, A, b, available, priors, means, covs, kind="paper"):
     return gamma, float(np.mean(log_norm))
 
 
-def m_step(data, A, b, available, gamma, reg):
-    """Eq 4 with the sums over ``W_j`` only, plus ``reg * I``."""
+def frame_scale(data, A, b, available):
+    """``Psi_j``: the covariance (1/|W_j|) of frame ``j``'s observed local points plus the mean over
+    ``W_j`` of ``A^-1 C A^-T``, ``C`` the covariance (1/N) of all the data. ``(P, d, d)``."""
+    n_points, n_frames = available.shape
+    d = data.shape[1]
+    mean = sum(data[n] for n in range(n_points)) / n_points
+    C = sum(np.outer(data[n] - mean, data[n] - mean) for n in range(n_points)) / n_points
+    scale = np.zeros((n_frames, d, d))
+    for j in range(n_frames):
+        w = [n for n in range(n_points) if available[n, j]]
+        local = [np.linalg.inv(A[n, j]) @ (data[n] - b[n, j]) for n in w]
+        centre = sum(local) / len(w)
+        spread = sum(np.outer(x - centre, x - centre) for x in local) / len(w)
+        seen = sum(np.linalg.inv(A[n, j]) @ C @ np.linalg.inv(A[n, j]).T for n in w) / len(w)
+        scale[j] = spread + seen
+    return scale
+
+
+def widening(weights, available, demos, min_evidence, min_demos=3.0):
+    """The low-evidence widening factor of each frame's Gaussian of each component, ``(P, K)``:
+    the larger of the point one, ``min_evidence / n_ij - 1`` (``n_ij`` the weight of the observed
+    points, floored at ``1e-10 min_evidence``), and the demonstration one, ``1 / s - 1`` with
+    ``s = (m_ij - 1) / (t_i - 1)`` clipped to ``[1e-10, 1]`` (1 when ``t_i <= 1``), ``m`` the
+    effective number ``(sum_m c_m)^2 / sum_m c_m^2`` of the demonstrations' weights ``c_m`` and
+    ``t_i = min(min_demos, m_i)``, ``m_i`` over all the component's points. ``demos (N,)`` is the
+    demonstration of each point."""
+    n_points, n_frames = available.shape
+    n_comp = weights.shape[1]
+    labels = sorted(set(int(m) for m in demos))
+
+    def effective(c):
+        total, squares = sum(c), sum(x * x for x in c)
+        return total * total / squares if squares > 0 else 0.0
+
+    out = np.zeros((n_frames, n_comp))
+    for i in range(n_comp):
+        m_i = effective([sum(weights[n, i] for n in range(n_points) if demos[n] == m) for m in labels])
+        t_i = min(min_demos, m_i)
+        for j in range(n_frames):
+            n_ij = sum(weights[n, i] for n in range(n_points) if available[n, j])
+            by_points = max(min_evidence / max(n_ij, 1e-10 * min_evidence) - 1.0, 0.0)
+            c = [sum(weights[n, i] for n in range(n_points) if demos[n] == m and available[n, j])
+                 for m in labels]
+            share = 1.0 if t_i <= 1.0 else min(max((effective(c) - 1.0) / (t_i - 1.0), 1e-10), 1.0)
+            out[j, i] = max(by_points, 1.0 / share - 1.0)
+    return out
+
+
+def _widened(covs, weights, data, A, b, available, widen_with):
+    """``covs`` plus the widening times ``Psi_j`` when ``widen_with = (demos, min_evidence,
+    min_demos)`` is given (else unchanged)."""
+    if widen_with is None:
+        return covs
+    demos, min_evidence, min_demos = widen_with
+    factor = widening(weights, available, demos, min_evidence, min_demos)
+    scale = frame_scale(data, A, b, available)
+    out = covs.copy()
+    for j in range(covs.shape[0]):
+        for i in range(covs.shape[1]):
+            out[j, i] = covs[j, i] + factor[j, i] * scale[j]
+    return out
+
+
+def m_step(data, A, b, available, gamma, reg, widen_with=None):
+    """Eq 4 with the sums over ``W_j`` only, plus ``reg * I`` (and, with ``widen_with = (demos,
+    min_evidence, min_demos)``, the low-evidence widening of ``widening``)."""
     n_points, n_frames = available.shape
     n_comp = gamma.shape[1]
     d = data.shape[1]
@@ -77,11 +141,12 @@ def m_step(data, A, b, available, gamma, reg):
                 cov += gamma[n, i] * a_inv @ np.outer(diff, diff) @ a_inv.T
             means[j, i] = mean
             covs[j, i] = cov / total + reg * np.eye(d)
-    return priors, means, covs
+    return priors, means, _widened(covs, gamma, data, A, b, available, widen_with)
 
 
-def initialise(data, A, b, available, n_comp, reg):
-    """Equal time intervals, sample covariance (N - 1) of the observed local points per bin."""
+def initialise(data, A, b, available, n_comp, reg, widen_with=None):
+    """Equal time intervals, sample covariance (N - 1) of the observed local points per bin (and
+    the widening of ``widening`` with the bins' memberships as weights, given ``widen_with``)."""
     n_points, n_frames = available.shape
     d = data.shape[1]
     t = data[:, 0]
@@ -98,7 +163,10 @@ def initialise(data, A, b, available, n_comp, reg):
             )
             means[j, i] = local.mean(0)
             covs[j, i] = np.cov(local.T, ddof=1) + reg * np.eye(d)
-    return priors / priors.sum(), means, covs
+    member = np.array(
+        [[float(edges[i] <= t[n] < edges[i + 1]) for i in range(n_comp)] for n in range(n_points)]
+    )
+    return priors / priors.sum(), means, _widened(covs, member, data, A, b, available, widen_with)
 
 
 def settled(history, tol, window=5):
@@ -111,15 +179,15 @@ def settled(history, tol, window=5):
 
 
 def fit(data, A, b, available, n_comp, reg=1e-4, kind="paper", max_iter=100, min_iter=5, tol=1e-5,
-        stopping="settled"):
+        stopping="settled", widen_with=None):
     """EM stopped when the log-likelihood has settled (``stopping="settled"``) or by pbdlib's rule
     ``LL_k - LL_{k-1} < tol`` (``"pbdlib"``). Returns ``priors, means, covs, n_iter, history``."""
-    priors, means, covs = initialise(data, A, b, available, n_comp, reg)
+    priors, means, covs = initialise(data, A, b, available, n_comp, reg, widen_with)
     history = []
     for iteration in range(1, max_iter + 1):
         gamma, ll = e_step(data, A, b, available, priors, means, covs, kind)
         history.append(ll)
-        priors, means, covs = m_step(data, A, b, available, gamma, reg)
+        priors, means, covs = m_step(data, A, b, available, gamma, reg, widen_with)
         if iteration > max(min_iter, 1):
             if stopping == "pbdlib" and history[-1] - history[-2] < tol:
                 break

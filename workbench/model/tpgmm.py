@@ -13,6 +13,7 @@ from workbench.model.chunks import chunk_slices, points_per_chunk
 from workbench.model.convergence import STOPPING_RULES, is_settled, should_stop, unsettled_message
 from workbench.model.data import Demonstration, stack
 from workbench.model.evidence import (
+    MIN_DEMONSTRATIONS,
     FramePrior,
     default_min_evidence,
     frame_marginals,
@@ -44,6 +45,7 @@ class TrainingSet:
     centre : (P, d) array, mean of the observed local points of each frame
     centred : (P, N, d) array, ``A_{n,j}^-1 (xi_n - b_{n,j}) - centre_j`` (centring keeps the
         second moments free of cancellation far from the origin)
+    demo : (N,) int array, the demonstration of each point (for the evidence in demonstrations)
     """
 
     data: np.ndarray
@@ -51,6 +53,7 @@ class TrainingSet:
     groups: FrameGroups
     centre: np.ndarray
     centred: np.ndarray
+    demo: np.ndarray
 
     @classmethod
     def from_demos(cls, demos: Sequence[Demonstration] | Demonstration) -> TrainingSet:
@@ -63,7 +66,9 @@ class TrainingSet:
             [available[:, j].astype(float) @ centred[j] for j in range(centred.shape[0])]
         ) / counts[:, None]
         centred -= centre[:, None, :]
-        return cls(data, available, groups, centre, centred)
+        demos = [demos] if isinstance(demos, Demonstration) else list(demos)
+        demo = np.repeat(np.arange(len(demos)), [m.n_steps for m in demos])
+        return cls(data, available, groups, centre, centred, demo)
 
     @property
     def n_points(self) -> int:
@@ -153,6 +158,7 @@ class TPGMM(Regression):
         min_evidence: float | None = None,
         reg_mode: str = "absolute",
         stopping: str = "settled",
+        min_demonstrations: float = MIN_DEMONSTRATIONS,
     ) -> None:
         self.n_components = n_components
         self.reg = reg
@@ -164,11 +170,12 @@ class TPGMM(Regression):
         self.min_evidence = min_evidence
         self.reg_mode = reg_mode
         self.stopping = stopping
+        self.min_demonstrations = min_demonstrations
 
     # -- scikit-learn style parameters -------------------------------------------------------
     _PARAM_NAMES = (
         "n_components", "reg", "e_step", "max_iter", "min_iter", "tol", "random_state",
-        "min_evidence", "reg_mode", "stopping",
+        "min_evidence", "reg_mode", "stopping", "min_demonstrations",
     )
 
     def get_params(self, deep: bool = True) -> dict:
@@ -208,6 +215,10 @@ class TPGMM(Regression):
             return default_min_evidence(d)
         _check_number(self.min_evidence, "min_evidence", minimum=d + 1.0)
         return float(self.min_evidence)
+
+    def _min_demonstrations(self) -> float:
+        _check_number(self.min_demonstrations, "min_demonstrations", minimum=1.0)
+        return float(self.min_demonstrations)
 
     def _reg_diagonal(self, prior: FramePrior) -> np.ndarray:
         """Regularisation of each frame's local coordinates, ``(P, d)`` (see ``reg_mode``)."""
@@ -252,9 +263,12 @@ class TPGMM(Regression):
         iteration = len(history)
         converged = is_settled(history, self.tol)
         self.priors_, self.means_, self.covariances_ = priors, means, covs
-        self.frame_evidence_ = evidence.T.copy()
+        self.frame_evidence_ = evidence.evidence.T.copy()
         self.min_evidence_ = min_evidence
-        self.evidence_share_ = np.clip(self.frame_evidence_ / min_evidence, 0.0, 1.0)
+        self.demo_evidence_ = evidence.demos.T.copy()
+        self.evidence_share_ = np.minimum(
+            np.clip(self.frame_evidence_ / min_evidence, 0.0, 1.0), evidence.demo_share.T
+        )
         self.n_iter_ = iteration
         self.converged_ = converged
         self.log_likelihood_history_ = np.asarray(history)
@@ -320,11 +334,12 @@ class TPGMM(Regression):
         counts = member.sum(0).astype(float)
         if counts.sum() == 0:
             raise ValueError("all time stamps are equal; the time-based initialisation needs a time range")
-        means, covs, evidence = weighted_frame_statistics(
+        stats = weighted_frame_statistics(
             member.astype(float), training, prior.scale, self._reg_diagonal(prior),
             self._min_evidence(training.data.shape[1]), ddof=1.0, mask=training.available,
+            min_demos=self._min_demonstrations(),
         )
-        return counts / counts.sum(), means, covs, evidence
+        return counts / counts.sum(), stats.means, stats.covariances, stats
 
     def _log_components(self, training: TrainingSet, means, covs) -> np.ndarray:
         """``log N_{n,i}`` of the chosen E-step: ``(N, K)``, computed in chunks of points so that
@@ -371,11 +386,12 @@ class TPGMM(Regression):
     def _m_step(self, training: TrainingSet, gamma: np.ndarray, prior: FramePrior) -> tuple[np.ndarray, ...]:
         """Eq 4: priors over all points, frame statistics over ``W_j`` only (widened where the
         evidence is low). Returns priors, means, covariances and the evidence ``(P, K)``."""
-        means, covs, evidence = weighted_frame_statistics(
+        stats = weighted_frame_statistics(
             gamma, training, prior.scale, self._reg_diagonal(prior),
             self._min_evidence(training.data.shape[1]), mask=training.available,
+            min_demos=self._min_demonstrations(),
         )
-        return gamma.sum(0) / training.n_points, means, covs, evidence
+        return gamma.sum(0) / training.n_points, stats.means, stats.covariances, stats
 
     # -- evaluation --------------------------------------------------------------------------
     def _check_fitted(self) -> None:
