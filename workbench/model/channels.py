@@ -55,14 +55,17 @@ class TrainingData:
 
 
 def _compact(demo: Demonstration) -> tuple[np.ndarray, ...]:
-    """``data`` and ``A, b, available``, each of the three as its first step if broadcast."""
+    """``data`` and ``A, b, available``, each of the three as its first step if broadcast, and the
+    pose covariance (None without one)."""
     arrays = (demo.A, demo.b, demo.available)
     frames = (array[0] if broadcast_over_steps(array) else array for array in arrays)
-    return (demo.data, *frames)
+    return (demo.data, *frames, demo.pose_covariance)
 
 
 def _rebuild(items: tuple[tuple[np.ndarray, ...], ...]) -> TrainingData:
-    return TrainingData([Demonstration(data, A, b, available) for data, A, b, available in items])
+    return TrainingData([
+        Demonstration(data, A, b, available, pose_covariance=pose) for data, A, b, available, pose in items
+    ])
 
 
 def worker_name() -> str:

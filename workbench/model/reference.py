@@ -21,13 +21,20 @@ def product(mus: list[np.ndarray], sigmas: list[np.ndarray]) -> tuple[np.ndarray
     return mu, sigma
 
 
-def step_product(A, b, available, means, covs, n: int, i: int) -> tuple[np.ndarray, np.ndarray]:
-    """Eq 1 at step ``n`` for component ``i``: product over the available frames of step ``n``."""
+def _pose(pose_covariance, n: int, j: int, d: int) -> np.ndarray:
+    """The covariance of frame ``j``'s origin at step ``n`` (zero without a pose covariance)."""
+    return np.zeros((d, d)) if pose_covariance is None else np.asarray(pose_covariance)[n, j]
+
+
+def step_product(A, b, available, means, covs, n: int, i: int, pose_covariance=None):
+    """Eq 1 at step ``n`` for component ``i``: product over the available frames of step ``n``;
+    a frame whose origin is known to ``pose_covariance[n, j]`` adds it to ``A Sigma A^T``."""
     mus, sigmas = [], []
+    d = A.shape[-1]
     for j in range(A.shape[1]):
         if available[n, j]:
             mus.append(A[n, j] @ means[j, i] + b[n, j])
-            sigmas.append(A[n, j] @ covs[j, i] @ A[n, j].T)
+            sigmas.append(A[n, j] @ covs[j, i] @ A[n, j].T + _pose(pose_covariance, n, j, d))
     return product(mus, sigmas)
 
 
@@ -214,11 +221,13 @@ def _evidence_weighted(weights, share, j):
     return weighted / weighted.sum()
 
 
-def reproduce(t, A, b, available, priors, means, covs, covariance="paper", input_dims=(0,), share=None):
+def reproduce(t, A, b, available, priors, means, covs, covariance="paper", input_dims=(0,), share=None,
+              pose_covariance=None):
     """Eqs 5-10 with ``fusion="components"``: mean, covariance, phi, importance, log precision.
 
     ``t`` is ``(T,)`` times or ``(T, I)`` values of the coordinates ``input_dims``; ``share``
-    ``(P, K)`` (or None, plenty) weights each component's frame covariance in eq 9 by its evidence.
+    ``(P, K)`` (or None, plenty) weights each component's frame covariance in eq 9 by its evidence;
+    ``pose_covariance (T, P, d, d)`` (or None) is added to each frame's ``A Sigma A^T``.
     """
     n_steps, n_frames = available.shape
     n_comp = priors.shape[0]
@@ -231,7 +240,7 @@ def reproduce(t, A, b, available, priors, means, covs, covariance="paper", input
     importance = np.zeros((n_steps, n_frames))
     for n in range(n_steps):
         x = x_all[n]
-        products = [step_product(A, b, available, means, covs, n, i) for i in range(n_comp)]
+        products = [step_product(A, b, available, means, covs, n, i, pose_covariance) for i in range(n_comp)]
         act = np.array(
             [
                 priors[i] * multivariate_normal(mu[inputs], s[np.ix_(inputs, inputs)]).pdf(x)
@@ -253,8 +262,9 @@ def reproduce(t, A, b, available, priors, means, covs, covariance="paper", input
             if available[n, j]:
                 w = _evidence_weighted(phi, share, j)
                 zero = np.zeros(means.shape[-1])
+                pose = _pose(pose_covariance, n, j, len(zero))
                 sigma_j = sum(
-                    w[i] * _condition(zero, A[n, j] @ covs[j, i] @ A[n, j].T, x * 0.0, inputs)[1]
+                    w[i] * _condition(zero, A[n, j] @ covs[j, i] @ A[n, j].T + pose, x * 0.0, inputs)[1]
                     for i in range(n_comp)
                 )
                 dets[j] = np.linalg.det(np.linalg.inv(sigma_j))  # eq 8 numerator
@@ -272,7 +282,8 @@ def reproduce_frames(t, A, b, available, priors, means, covs, reg, covariance="m
     return mean, cov
 
 
-def reproduce_frames_detailed(t, A, b, available, priors, means, covs, reg, covariance="moment", share=None):
+def reproduce_frames_detailed(t, A, b, available, priors, means, covs, reg, covariance="moment", share=None,
+                              pose_covariance=None):
     """``fusion="frames"`` with every output: mean, covariance, weights, importance, log precision.
 
     ``reg`` is a float or ``(P, d)`` array (its output part is added to each frame's GMR
@@ -314,7 +325,7 @@ def reproduce_frames_detailed(t, A, b, available, priors, means, covs, reg, cova
             s = s + np.diag(np.broadcast_to(reg, (n_frames, means.shape[-1]))[j][1:])
             a_out = A[n, j][1:, 1:]
             mus.append(a_out @ m + b[n, j][1:])
-            sigmas.append(a_out @ s @ a_out.T)
+            sigmas.append(a_out @ s @ a_out.T + _pose(pose_covariance, n, j, means.shape[-1])[1:, 1:])
             observed.append(j)
         weights[n] /= len(observed)
         out_mean[n], out_cov[n] = product(mus, sigmas)

@@ -12,6 +12,11 @@ from workbench.model.conditioning import Conditioner, Split, gmr_logdet, mix
 from workbench.model.data import TaskParameters
 from workbench.model.frame_covariances import transformed_covariances, weighted_frame_covariances
 from workbench.model.gaussian import log_normalize, product_of_gaussians, spd_logdet, spd_solve_identity
+from workbench.model.pose_products import (
+    frame_covariances_with_pose,
+    output_pose_covariance,
+    pose_component_moments,
+)
 from workbench.model.products import FrameGroups, component_moments
 
 FUSIONS = ("components", "frames")
@@ -128,10 +133,16 @@ def _components(model: GMRProblem, inputs, task, split, groups, covariance):
     importance from ``phi_i`` and each observed frame's ``A Z^Sigma A^T`` (eqs 8-10)."""
     g = groups.index
     log_prior = np.log(np.maximum(model.priors, np.finfo(float).tiny))
-    mean, cov = component_moments(groups, model.means, model.covariances, model.local_precision)  # eq 2
+    pose = task.pose_covariance
+    if pose is None:  # the paper's frames, exactly known
+        mean, cov = component_moments(groups, model.means, model.covariances, model.local_precision)  # eq 2
+    else:  # uncertain origins: per step, A Z^Sigma A^T + C (pose_products)
+        mean, cov = pose_component_moments(
+            task.A, task.b, task.available, pose, model.means, model.covariances
+        )
     conditioner = Conditioner.of(mean, cov, split, "component covariance (eq 2)")
-    if 1 < groups.n_groups < len(g):  # one group (constant frames) broadcasts over the steps
-        conditioner = conditioner.take(g)  # as it is, and one group per step is in step order
+    if pose is None and 1 < groups.n_groups < len(g):  # one group (constant frames) broadcasts over
+        conditioner = conditioner.take(g)  # the steps as it is, and one group per step is in step order
     x = inputs[:, None, :]
     phi, log_norm = log_normalize(log_prior + conditioner.log_marginal(x), axis=-1)
     out_mean, out_cov = mix(phi, conditioner.mean(x), conditioner.cond_cov, covariance)
@@ -139,8 +150,13 @@ def _components(model: GMRProblem, inputs, task, split, groups, covariance):
     weights = _evidence_weights(phi, model.share)  # (T, P, K)
     if split.inputs == (0,):  # time: eq 9 by GEMMs from the linear part of the conditional
         per_frame = weighted_frame_covariances(groups, model.covariances, weights)
+        if pose is not None:  # C is zero on time: the conditional of S + C is that of S, plus C_oo
+            per_frame = per_frame + output_pose_covariance(pose, split.inputs, split.outputs)
     else:
-        frame_cov = transformed_covariances(groups, model.covariances)  # (U, P, K, d, d)
+        if pose is None:
+            frame_cov = transformed_covariances(groups, model.covariances)  # (U, P, K, d, d)
+        else:
+            frame_cov, g = frame_covariances_with_pose(groups, model.covariances, pose), np.arange(len(g))
         frame_cond = Conditioner.of(
             np.zeros(frame_cov.shape[:-1]), frame_cov, split, "frame covariance (eq 10)"
         ).cond_cov
@@ -168,6 +184,8 @@ def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
     A_out = groups.A[g][..., outputs, :][..., outputs]
     frame_mean = np.einsum("npde,npe->npd", A_out, local_mean) + groups.b[g][..., outputs]
     frame_cov = A_out @ local_cov @ np.swapaxes(A_out, -1, -2)
+    if task.pose_covariance is not None:  # an uncertain origin adds its output block
+        frame_cov = frame_cov + output_pose_covariance(task.pose_covariance, split.inputs, split.outputs)
     frame_precision = spd_solve_identity(frame_cov, "frame covariance")
     precision_mean = np.einsum("npde,npe->npd", frame_precision, frame_mean)
     out_mean, precision, _ = product_of_gaussians(frame_precision, precision_mean, task.available)

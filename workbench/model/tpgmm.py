@@ -21,6 +21,8 @@ from workbench.model.evidence import (
 )
 from workbench.model.exceptions import ConvergenceWarning, DeadComponentWarning
 from workbench.model.gaussian import LOG_2PI, CovarianceError, inverse_cholesky, logsumexp
+from workbench.model.pose_training import PosePoints, deconvolve
+from workbench.model.pose_training import log_components as pose_log_components
 from workbench.model.products import FrameGroups, LocalPrecisions, log_product_densities
 from workbench.model.regression import Regression
 
@@ -54,6 +56,7 @@ class TrainingSet:
     centre: np.ndarray
     centred: np.ndarray
     demo: np.ndarray
+    pose: PosePoints | None = None  # the points seen through a frame with an estimated pose
 
     @classmethod
     def from_demos(cls, demos: Sequence[Demonstration] | Demonstration) -> TrainingSet:
@@ -68,7 +71,7 @@ class TrainingSet:
         centred -= centre[:, None, :]
         demos = [demos] if isinstance(demos, Demonstration) else list(demos)
         demo = np.repeat(np.arange(len(demos)), [m.n_steps for m in demos])
-        return cls(data, available, groups, centre, centred, demo)
+        return cls(data, available, groups, centre, centred, demo, PosePoints.of(demos))
 
     @property
     def n_points(self) -> int:
@@ -297,7 +300,13 @@ class TPGMM(Regression):
             history.append(ll)
             if progress is not None:
                 progress(iteration, ll)
+            current = (means, covs)
             priors, means, covs, evidence = self._m_step(training, gamma, prior)
+            if training.pose is not None:  # estimated poses: the latent-pose M-step (pose_training)
+                means, covs = deconvolve(
+                    training.pose, training.centred, training.centre, gamma, current, (means, covs),
+                    training.available,
+                )
             if should_stop(history, self.tol, int(self.min_iter), self.stopping):
                 break
         return priors, means, covs, evidence, history
@@ -374,10 +383,20 @@ class TPGMM(Regression):
             out[part] = (seen[part].T[:, :, None] * per_frame).sum(0)
         return out
 
+    def _pose_log_components(self, training: TrainingSet, means, covs) -> np.ndarray:
+        """``_log_components``, with the points seen through an estimated pose given their
+        uncertainty (``Sigma + A^-1 C A^-T``, ``pose_training``); the same without any."""
+        out = self._log_components(training, means, covs)
+        if training.pose is not None:
+            out[training.pose.rows] = pose_log_components(
+                training.pose, training.data, means, covs, self.e_step
+            )
+        return out
+
     def _e_step(self, training: TrainingSet, priors, means, covs) -> tuple[np.ndarray, float]:
         """Responsibilities ``gamma (N, K)`` (eq 3) and the mean log-likelihood per point."""
         log_prior = np.log(np.maximum(priors, np.finfo(float).tiny))
-        joint = self._log_components(training, means, covs)
+        joint = self._pose_log_components(training, means, covs)
         joint += log_prior
         log_norm = logsumexp(joint, axis=1, keepdims=True)
         joint -= log_norm
@@ -411,7 +430,7 @@ class TPGMM(Regression):
         training = TrainingSet.from_demos(demos)
         self._check_compatible(training.available.shape[1], training.data.shape[1], "the data")
         log_prior = np.log(np.maximum(self.priors_, np.finfo(float).tiny))
-        joint = log_prior + self._log_components(training, self.means_, self.covariances_)
+        joint = log_prior + self._pose_log_components(training, self.means_, self.covariances_)
         return logsumexp(joint, axis=1)
 
     def score(self, demos: Sequence[Demonstration] | Demonstration) -> float:
