@@ -64,7 +64,7 @@ def test_a_free_lqr_run_is_the_optimal_tracking_and_ends_at_the_reproductions_en
 
 
 def test_an_lqr_run_waits_still_for_an_occluded_frame_and_resumes_from_its_state(session: Session) -> None:
-    frame = next(f.name for f in session.task.frames if f.glyph == "dust_area")
+    frame = next(f.name for f in session.task.frames if f.glyph.name == "dust_area")
     w0, w1 = 1.0, 6.0
     run = session.execute({frame: [(w0, w1)]}, dt=DT)
     assert run.completed and run.waits and run.waits[0][0] == frame
