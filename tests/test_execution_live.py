@@ -67,7 +67,8 @@ def test_the_status_says_which_frame_it_waits_for_and_the_confidence(session: Se
     run = drive(session, frame)
     result = run.result()
     k = int(np.flatnonzero(result.waiting)[0])
-    expected = f"waiting for {frame}: {result.confidence[k]:.1f} < {session.confidence_threshold:.1f}"
+    expected = (f"waiting for {frame}: log10 precision {result.confidence[k]:.1f} "
+                f"< gate {session.confidence_threshold:.1f}")
     assert run.statuses[k] == f"Robot: {expected}"
     assert run.statuses[-1] == f"Robot: completed in {result.duration:.2f} s."
     assert waiting_status(run.stepper) is None

@@ -56,7 +56,9 @@ def test_a_run_stopped_while_waiting_says_what_it_waited_for(session: Session) -
     result = run.result()
     assert result.waiting[-1] and result.phase[-1] == pytest.approx(1.6)
     shown = f"{result.confidence[-1]:.1f}"
-    assert run.status() == f"Robot: stopped at phase 1.60 s (waiting for dust_1: {shown} < 10.9)."
+    assert run.status() == (
+        f"Robot: stopped at phase 1.60 s (waiting for dust_1: log10 precision {shown} < gate 10.9)."
+    )
 
 
 def test_the_waiting_status_names_the_frames_of_the_last_sample(session: Session) -> None:
@@ -67,12 +69,13 @@ def test_the_waiting_status_names_the_frames_of_the_last_sample(session: Session
     stepper.threshold = 14.5  # above what any frame brings: every missing frame is awaited
     stepper.step(lambda phase: hidden_mask(session, "dust_pan", "dust_2"))
     c = stepper.last_confidence
-    assert waiting_status(stepper) == f"waiting for dust_pan and dust_2: {c:.1f} < 14.5"
+    assert waiting_status(stepper) == f"waiting for dust_pan and dust_2: log10 precision {c:.1f} < gate 14.5"
     stepper.step(lambda phase: hidden_mask(session))  # nothing missing, the gate still closed
-    assert waiting_status(stepper) == f"waiting for a frame: {stepper.last_confidence:.1f} < 14.5"
+    c = stepper.last_confidence
+    assert waiting_status(stepper) == f"waiting for a frame: log10 precision {c:.1f} < gate 14.5"
     stepper.step(lambda phase: np.zeros(4, dtype=bool))  # not even the robot's frame
     assert stepper.last_confidence == -math.inf
-    assert waiting_status(stepper) == "waiting for dust_pan and dust_1 and dust_2: no frame seen < 14.5"
+    assert waiting_status(stepper) == "waiting for dust_pan and dust_1 and dust_2: no frame seen (gate 14.5)"
 
 
 # -- the state a live run reads -----------------------------------------------------------------

@@ -1,12 +1,14 @@
 """Run robot in the browser: untick a dust area during the run, the robot waits for it, tick it
 again, the run finishes; the run is in events.jsonl.
 
-dust_2 is the frame unticked: the model needs it from ~5.3 s of phase on, which leaves the click
-seconds to arrive even on a slow machine."""
+dust_2 is the frame unticked: with the gate at log10 precision 11.2 (the fitted model's lowest
+precision is 11.9 with every frame seen, 10.97 without dust_2) the robot needs it from ~4.3 s of
+phase on, which leaves the click seconds to arrive even on a slow machine."""
 
 from __future__ import annotations
 
 import re
+import time
 
 import numpy as np
 import pytest
@@ -14,21 +16,26 @@ from browser_driver import WorkbenchPage, wait_until
 
 pytestmark = pytest.mark.browser
 
+GATE = 11.2
 RUN_TIMEOUT = 90.0  # the run takes ~15 s of wall clock plus the wait; generous on a busy machine
-WAITING = re.compile(r"Robot: waiting for dust_2: (\d+\.\d) < (\d+\.\d)")
+WAITING = re.compile(r"Robot: waiting for dust_2: log10 precision (\d+\.\d) < gate (\d+\.\d)")
 _POSITION_JS = "(name) => window.__viserMutable.nodeRefFromName[name].position.toArray()"
 
 
 def test_the_robot_waits_for_an_unticked_frame_and_finishes_once_it_is_seen(tab: WorkbenchPage) -> None:
+    tab.set_number("Confidence", "gate below log10 precision", GATE)
+    tab.wait_event("set_confidence_threshold", lambda a: a == {"log10_value": GATE})
     box = tab.checkbox("dust_2", "observed")
     tab.click("Robot", "Run robot")
     tab.wait_event("start_robot")
+    clicked = time.monotonic()
     box.uncheck()  # well before the phase where dust_2 matters
     tab.wait_event("set_observed", lambda a: a == {"name": "dust_2", "flag": False})
+    print(f"the click during the run reached the session after {time.monotonic() - clicked:.2f} s")
 
     status = wait_until(lambda: WAITING.search(tab.status()), "the waiting status", RUN_TIMEOUT)
     confidence, threshold = (float(v) for v in status.groups())
-    assert confidence < threshold
+    assert confidence <= threshold  # (both rounded to 0.1)
     # while it waits the phase stays put and the broom comes to rest on the held reference (the
     # critically damped spring settles within a few 1/omega = 33 ms), then holds still
     def settled():

@@ -37,7 +37,7 @@ STORAGE_KEY = "workbench-sessions"
 """The localStorage key of the browser's session tokens (a JSON list, newest last)."""
 KEPT_TOKENS = 8
 """How many tokens a browser keeps (its tabs, and the sessions they had before)."""
-READ_TIMEOUT = 3.0
+READ_TIMEOUT = 10.0
 """Seconds a connecting client is given to send its tokens; past that it gets a new session."""
 GRACE = 300.0
 """Default seconds a session waits for its tab to come back (``serve --resume-grace``)."""

@@ -166,13 +166,15 @@ class LiveRun:
 
 
 def waiting_status(stepper: RobotStepper) -> str | None:
-    """``"waiting for dust_1: 10.6 < 10.9"`` while the robot holds (None otherwise)."""
+    """``"waiting for dust_1: log10 precision 10.6 < gate 10.9"`` while the robot holds (None
+    otherwise): the precision of the next step (Fig. 8) is below the confidence gate."""
     if not stepper.waiting:
         return None
     frames = " and ".join(stepper.awaited[-1]) or "a frame"
     confidence = stepper.last_confidence
-    shown = "no frame seen" if not math.isfinite(confidence) else f"{confidence:.1f}"
-    return f"waiting for {frames}: {shown} < {stepper.threshold:.1f}"
+    if not math.isfinite(confidence):
+        return f"waiting for {frames}: no frame seen (gate {stepper.threshold:.1f})"
+    return f"waiting for {frames}: log10 precision {confidence:.1f} < gate {stepper.threshold:.1f}"
 
 
 def rebuild(session: Any, state: Mapping, record: Mapping) -> Execution:

@@ -41,6 +41,13 @@ log = logging.getLogger(__name__)
 
 CONTROL_STEP = 0.05
 """Control step of a live run (s of wall time)."""
+TOOL_PERIOD = 0.1
+"""Seconds between two sends of the running robot's pose (10 Hz: smooth to the eye, and half the
+redraws a browser without a GPU must make at the control rate)."""
+RUN_REDRAW_PERIOD = 0.25
+"""Seconds between two sends of a running run's path, plots and readout (the tool moves every
+step). Each send carries the whole path and plots: at every step, a software-rendered browser
+spent its time drawing them and the user's clicks waited behind (seconds, or for ever)."""
 PATH_COLOR = (30, 110, 230)
 COMPLIANT_COLOR = (190, 215, 250)
 """The path's colour where the robot is least stiff in its run (``PATH_COLOR`` where most)."""
@@ -65,6 +72,9 @@ class RobotPanel:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.run: LiveRun | None = None
+        self._sent_at = -float("inf")  # when the running run's path and plots were last sent
+        self._tool_at = -float("inf")  # when the running robot's pose was last sent
+        self._status_at = -float("inf")  # when the running robot's status was last shown
         self.status_text = "Robot: idle."
         with gui.add_folder("Robot"):
             self.run_button = gui.add_button("Run robot", icon=viser.Icon.PLAYER_PLAY)
@@ -185,9 +195,16 @@ class RobotPanel:
         status = run.status()
         if reason:
             status = f"{status} ({reason})"
-        if status != self.status_text:
-            self.status_text = status
-            self.view.set_status(status)
+        if status == self.status_text:
+            return
+        now = _time.monotonic()
+        # While running, the phase changes every step: say so at the redraw rate; anything else
+        # (waiting, done, a reason) at once.
+        if (status.startswith("Robot: running") and self.status_text.startswith("Robot: running")
+                and now - self._status_at < RUN_REDRAW_PERIOD):
+            return
+        self.status_text, self._status_at = status, now
+        self.view.set_status(status)
 
     def draw(self, view: Any, force: bool) -> None:
         with self._lock:
@@ -198,10 +215,16 @@ class RobotPanel:
             finished = run.finished
         if len(result.wall_time) == 0:
             return
-        if not finished or force:
+        now = _time.monotonic()
+        last = finished and self._drawn.changed("tool-at-end", id(run), False)
+        if force or last or (not finished and now - self._tool_at >= TOOL_PERIOD):
             view.scene.draw_tool(result.position[-1])
+            self._tool_at = now
+        if not (finished or force) and now - self._sent_at < RUN_REDRAW_PERIOD:
+            return
         if not self._drawn.changed("run", (id(run), len(result.wall_time), finished), force):
             return
+        self._sent_at = now
         self.info.content = self.status_text
         positions = view.scene.positions(result.position)
         if len(positions) >= 2:
