@@ -122,7 +122,8 @@ def test_past_the_grace_period_a_new_session_starts_and_the_old_one_can_be_resum
         view = app.views[new_id]
         assert view.session is not old and view.session.poses != old.poses
         assert "A new session started" in view.status_message
-        assert again.wait_for(lambda: again.messages("GuiModalMessage"))
+        assert again.wait_for(lambda: [m for m in again.messages("GuiButtonMessage")
+                                       if m["props"]["label"] == "Resume the previous session"])
         again.send({"type": "GuiUpdateMessage", "uuid": _button(again, "Resume the previous session"),
                     "updates": {"value": True}})
         _wait(lambda: view.status_message.startswith("Resumed"), "the resume")

@@ -233,6 +233,14 @@ class WorkbenchApp:
                 client.add_notification("Workbench error", f"could not open a session: {error}",
                                         color="red")
             return
+        # What the tab is told comes before the view is published (to wait_for_views, tests).
+        _show_hook_failures(hook, view)
+        if parked is not None:
+            view.set_status("Reconnected: this tab's session goes on where it was.")
+        elif self.continue_from is not None:
+            ended = self.shelf.ended_folder(tokens)
+            if ended is not None:
+                _offer_resume(view, ended, self.shelf, self.continue_from)
         with self._lock:
             gone = client_id in self._gone
             self._gone.discard(client_id)
@@ -247,14 +255,6 @@ class WorkbenchApp:
                 self.shelf.park(token, session, hook)
             else:
                 _close_hook(hook)
-            return
-        _show_hook_failures(hook, view)
-        if parked is not None:
-            view.set_status("Reconnected: this tab's session goes on where it was.")
-        elif self.continue_from is not None:
-            ended = self.shelf.ended_folder(tokens)
-            if ended is not None:
-                _offer_resume(view, ended, self.shelf, self.continue_from)
 
     def _new_session(self) -> tuple[Session, Any, str]:
         session = self.make_session()

@@ -129,7 +129,10 @@ class SessionShelf:
                 while len(self._parked) > self.limit:
                     evicted.append(self._parked.popitem(last=False)[1])
                 self._cond.notify_all()
-        for item in ([parked] if closed else evicted):
+            ended = [parked] if closed else evicted
+            for item in ended:
+                self._ended_now(item)
+        for item in ended:
             self._expire(item)
 
     def claim(self, tokens: Sequence[str]) -> Parked | None:
@@ -165,6 +168,8 @@ class SessionShelf:
             self._closed = True
             parked = list(self._parked.values())
             self._parked.clear()
+            for item in parked:
+                self._ended_now(item)
             self._cond.notify_all()
         for item in parked:
             self._expire(item)
@@ -179,6 +184,7 @@ class SessionShelf:
                 due = [p for p in self._parked.values() if now - p.since >= self.grace]
                 for item in due:
                     del self._parked[item.token]
+                    self._ended_now(item)
                 wait = min((p.since + self.grace - now for p in self._parked.values()), default=None)
                 if not due:
                     self._cond.wait(timeout=wait)
@@ -186,12 +192,16 @@ class SessionShelf:
                 self._expire(item)
 
     def _expire(self, parked: Parked) -> None:
+        """Close a session taken off the shelf (the caller has called :meth:`_ended_now`)."""
         try:
             self._on_expire(parked)
         except Exception:
             log.exception("closing a parked session failed")
+
+    def _ended_now(self, parked: Parked) -> None:
+        """Remember a recorded session as ended (``self._cond`` held): from the moment it leaves
+        the shelf, a returning tab is offered to resume it."""
         if parked.folder is not None:
-            with self._cond:
-                self._ended[parked.token] = parked.folder
-                while len(self._ended) > 64:
-                    self._ended.popitem(last=False)
+            self._ended[parked.token] = parked.folder
+            while len(self._ended) > 64:
+                self._ended.popitem(last=False)
