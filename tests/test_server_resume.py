@@ -77,6 +77,7 @@ def test_a_dropped_tab_gets_its_session_its_taught_demonstration_and_its_recordi
         again, new_id = connect(app, storage)
         view = app.views[new_id]
         assert view.session is session and app._hooks[new_id].folder == folder
+        assert f"Session `{folder.name}`, recorded in `{folder.resolve()}`" in view.session_info.content
         assert session.poses["dust_1"] == pytest.approx((0.5, 0.1, 0.2))
         assert len(session.demonstrations) == n_demos
         assert view.status_message.startswith("Reconnected")

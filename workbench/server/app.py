@@ -234,6 +234,7 @@ class WorkbenchApp:
                                         color="red")
             return
         # What the tab is told comes before the view is published (to wait_for_views, tests).
+        view.show_session(getattr(hook, "folder", None))
         _show_hook_failures(hook, view)
         if parked is not None:
             view.set_status("Reconnected: this tab's session goes on where it was.")

@@ -362,9 +362,19 @@ class ClientView:
         self.status_panel = add_panel()
         with self.status_panel.add_tab("Status"):
             status = gui.add_markdown(f"**Status:** {self.status_message}")
+        with self.status_panel.add_tab("Session"):
+            self.session_info = gui.add_markdown("This tab's session is not recorded.")
         self.status_panel.float(x=12, y=-12, width=STATUS_WIDTH)
         self.status_panel.expand()  # the mobile bottom sheet starts panels collapsed
         return status
+
+    def show_session(self, folder: Path | None) -> None:
+        """Say in the status panel's Session tab where this tab's session is recorded."""
+        info = getattr(self, "session_info", None)
+        if info is not None:
+            info.content = ("This tab's session is not recorded." if folder is None else
+                            f"Session `{Path(folder).name}`, recorded in `{Path(folder).resolve()}` "
+                            "(`workbench replay` rebuilds it).")
 
     def set_status(self, message: str) -> None:
         self.status_message = message

@@ -233,6 +233,12 @@ class Session(
         return self._threshold
 
     @property
+    def threshold_set_by_user(self) -> bool:
+        """Whether :attr:`confidence_threshold` is one the user set (Reset keeps it), not a
+        default (of this model or of the one before a refit)."""
+        return self._threshold_set_by_user
+
+    @property
     def dataset_path(self) -> str | None:
         return self._dataset_path
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,8 @@ class DemonstrationInfo:
     duration : float, last minus first time stamp
     frames_seen : tuple of str, frames observed at some step
     frames_missing : tuple of str, frames unobserved at some step (a frame hidden while teaching)
+    missing_windows : dict name -> list of ``(t_first, t_last)``, when each of
+        ``frames_missing`` was not seen (times of the demonstration's steps)
     """
 
     index: int
@@ -49,6 +51,7 @@ class DemonstrationInfo:
     duration: float
     frames_seen: tuple[str, ...]
     frames_missing: tuple[str, ...]
+    missing_windows: dict = field(default_factory=dict)
 
 
 def origins_of(demoset: DemoSet) -> list[str]:
@@ -99,6 +102,7 @@ class TeachingMixin:
             demoset = self._demoset
             names = self.frame_names
             infos = []
+            windows = demoset.unobserved_windows()
             for m, (demo, origin) in enumerate(zip(demoset.demos, origins_of(demoset), strict=True)):
                 seen = demo.available.any(axis=0)
                 missing = ~demo.available.all(axis=0)
@@ -111,6 +115,7 @@ class TeachingMixin:
                         float(t[-1] - t[0]),
                         tuple(n for n, s in zip(names, seen, strict=True) if s),
                         tuple(n for n, s in zip(names, missing, strict=True) if s),
+                        windows[m],
                     )
                 )
             return infos

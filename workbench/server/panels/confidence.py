@@ -13,6 +13,17 @@ from workbench.session.limits import input_limits
 MAX_INTERVALS = 4  # the readout names at most this many gated intervals
 
 
+def threshold_note(set_by_user: bool, threshold: float, default: float) -> str:
+    """Whose the gate threshold is: the user's (Reset keeps it), this model's default, or the
+    default of the model before a refit (a threshold nobody set is never called the user's)."""
+    if set_by_user:
+        return f"Your threshold: Reset keeps it, Reset all restores the default ({default:g})."
+    if threshold == default:
+        return "Default threshold: one decade below the least precise step with every frame seen."
+    return (f"Default threshold of the model before the refit; Reset sets this model's ({default:g}): "
+            "one decade below its least precise step with every frame seen.")
+
+
 def gate_text(session: Any) -> str:
     """Where the robot should wait, in words: ``"Gated 2.1-3.8 s, dust_1 not seen (34 of 200
     steps)."``, or that nothing is gated."""
@@ -68,11 +79,8 @@ class ConfidencePanel:
         if not self._drawn.changed("gate", (v.dataset, v.model, v.frames, v.threshold), force):
             return
         self.threshold_field.show(s.confidence_threshold)
-        assign(self.threshold_note, content=(
-            "Your threshold: Reset keeps it, Reset all restores the default "
-            f"({s.default_confidence_threshold:g})."
-            if s.confidence_threshold != s.default_confidence_threshold
-            else "Default threshold: one decade below the least precise step with every frame seen."
+        assign(self.threshold_note, content=threshold_note(
+            s.threshold_set_by_user, s.confidence_threshold, s.default_confidence_threshold
         ))
         assign(self.gate_info, content=gate_text(s))
         novelty = novelty_text(s)

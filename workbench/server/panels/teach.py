@@ -358,13 +358,21 @@ class TeachPanel:
 
 
 def demonstrations_markdown(infos: list[Any]) -> str:
-    """The training list as markdown: number, origin, frames seen and missing."""
+    """The training list as markdown: number, origin, the frames seen throughout, and when each
+    other frame was not seen ("missing dust_1 at 3.0-6.0 s")."""
     lines = [f"**{len(infos)} demonstrations**", ""]
     for info in infos:
-        missing = f"; missing {', '.join(info.frames_missing)}" if info.frames_missing else ""
+        throughout = [n for n in info.frames_seen if n not in info.frames_missing]
+        missing = "".join(
+            f"; missing {name} " + (
+                "throughout" if name not in info.frames_seen else
+                "at " + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in info.missing_windows.get(name, ()))
+            )
+            for name in info.frames_missing
+        )
         lines.append(
             f"- {info.index + 1}: {info.origin}, {info.duration:.3g} s, saw "
-            f"{', '.join(info.frames_seen)}{missing}"
+            f"{', '.join(throughout) or 'no frame throughout'}{missing}"
         )
     return "\n".join(lines)
 
