@@ -36,3 +36,18 @@ def test_a_run_sends_its_pose_path_and_plots_at_bounded_rates():
         # The final state is drawn: one segment per control step.
         assert robot.path.points.shape == (steps - 1, 2, 3)
         conn.close()
+
+
+def test_the_robot_plots_label_their_axes():
+    with running_app() as app:
+        conn = Connection(app)
+        titles = ("Robot: phase over wall time (waiting shaded)", "Robot: log10 precision at the next step")
+
+        def plots() -> dict:
+            return {m["props"]["title"]: m["props"] for m in conn.client.messages("GuiUplotMessage")}
+
+        assert conn.client.wait_for(lambda: set(titles) <= set(plots()))
+        for title in titles:
+            x_axis, y_axis = plots()[title]["axes"]
+            assert x_axis["label"] == "wall time [s]" and y_axis["label"]
+        conn.close()

@@ -58,6 +58,8 @@ PHASE_TITLE = "Robot: phase over wall time (waiting shaded)"
 CONFIDENCE_TITLE = "Robot: log10 precision at the next step"
 PLOT_PADDING = (12, 24, 0, 0)
 PLOT_LEGEND = {"live": False}
+PHASE_AXES = ({"label": "wall time [s]"}, {"label": "phase [s]"})
+CONFIDENCE_AXES = ({"label": "wall time [s]"}, {"label": "log10 precision (eq. 7)"})
 
 
 class RobotPanel:
@@ -87,11 +89,12 @@ class RobotPanel:
             self.info = gui.add_markdown(self.status_text)
             phase, confidence = run_plots(_placeholder(view.session), view.session.task.time_range)
             self.phase_plot = gui.add_uplot(
-                phase[0], phase[1], scales=phase[2], title=PHASE_TITLE, aspect=1.6,
+                phase[0], phase[1], scales=phase[2], axes=PHASE_AXES, title=PHASE_TITLE, aspect=1.6,
                 padding=PLOT_PADDING, legend=PLOT_LEGEND, visible=False,
             )
             self.confidence_plot = gui.add_uplot(
-                confidence[0], confidence[1], scales=confidence[2], title=CONFIDENCE_TITLE,
+                confidence[0], confidence[1], scales=confidence[2], axes=CONFIDENCE_AXES,
+                title=CONFIDENCE_TITLE,
                 aspect=1.6, padding=PLOT_PADDING, legend=PLOT_LEGEND, visible=False,
             )
         self.path = view.scene.api.add_line_segments(
