@@ -51,7 +51,34 @@ def _cross_validate(args: Mapping) -> str:
     return f"model size cross-validated among K = {span}, {how}"
 
 
+def _taught(args: Mapping) -> str:
+    samples = args.get("samples") or []
+    span = f", {_number(samples[-1][0])} s" if samples and samples[-1] else ""
+    hidden = sorted(n for n, flags in (args.get("available") or {}).items() if not all(flags))
+    missing = f", {', '.join(hidden)} missing for part of it" if hidden else ""
+    return f"a demonstration taught ({len(samples)} steps{span}{missing}); the model refitted"
+
+
+def _robot(args: Mapping) -> str:
+    controller = args.get("controller", "spring_damper")
+    return f"robot run started ({controller.replace('_', '-')})"
+
+
+def _robot_stop(args: Mapping) -> str:
+    done = "completed" if args.get("completed") else "stopped"
+    return f"robot run {done} after {args.get('steps', '?')} control steps"
+
+
 _DESCRIBE: dict[str, Callable[[Mapping], str]] = {
+    "add_demonstration": _taught,
+    "remove_demonstration": lambda a: f"demonstration {int(a['index']) + 1} removed; the model refitted",
+    "start_robot": _robot,
+    "stop_robot": _robot_stop,
+    "play": lambda a: "playback started",
+    "pause": lambda a: f"playback paused at {_number(a['t'])} s" if "t" in a else "playback paused",
+    "set_novelty_gate": lambda a: (
+        f"novel placement {'closes' if a.get('flag') else 'does not close'} the gate"
+    ),
     "move_frame": _move,
     "set_observed": _observed,
     "set_observation_window": _window,

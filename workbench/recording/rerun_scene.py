@@ -20,7 +20,7 @@ HIDDEN_COLOR = (170, 170, 170)
 TRAJECTORY_COLOR = (240, 140, 0)
 TICK_COLOR = (120, 70, 0)
 DEMO_COLOR = (120, 120, 120, 90)
-TUBE_COLOR = (240, 140, 0, 60)
+TUBE_COLOR = (120, 120, 140, 64)  # the workbench's grey flow tube (server/scene.py), see-through
 GLYPH_PARTS = ("shape", "outline", "axis", "label")
 
 
