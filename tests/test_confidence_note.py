@@ -35,3 +35,19 @@ def test_the_training_list_says_when_a_frame_was_missing():
             assert f"missing {name} at " + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in spans) in line
             assert name not in line.split("; missing")[0]  # not also listed as seen
     assert any(windows for windows in s.demoset.unobserved_windows())
+
+
+def test_not_seen_is_a_strip_and_gated_the_full_height_on_the_precision_plot():
+    import numpy as np
+
+    from workbench.server.plots import UNSEEN_STRIP, precision_plot
+
+    t = np.linspace(0.0, 1.0, 11)
+    hidden = t > 0.5
+    _, series, scales = precision_plot(t, np.full(11, 12.0), hidden, 11.0, 0.0,
+                                       unseen={"dust_1": hidden}, colors={"dust_1": (220, 40, 40)})
+    by_label = {s["label"]: s for s in series}
+    gated, strip = by_label["gated"], by_label["dust_1 not seen"]
+    assert scales[gated["scale"]]["range"] == (0.0, 1.0)  # a value of 1 fills the plot's height
+    low, high = scales[strip["scale"]]["range"]
+    assert (1.0 - low) / (high - low) == UNSEEN_STRIP <= 0.1  # a value of 1 fills the bottom 8 %

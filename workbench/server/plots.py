@@ -16,6 +16,8 @@ from workbench.server.geometry import css
 
 MARKER_COLOR = (255, 140, 0)
 GATE_COLOR = (220, 0, 0)
+UNSEEN_STRIP = 0.08
+"""Height of a frame's "not seen" strip on the precision plot, as a fraction of the plot."""
 
 
 def with_marker(x: np.ndarray, ys: Sequence[np.ndarray], marker: float) -> tuple[np.ndarray, ...]:
@@ -117,11 +119,14 @@ def precision_plot(
          "points": {"show": False}},
         {"label": "gated", "stroke": css(GATE_COLOR, 0.0), "fill": css(GATE_COLOR, 0.18),
          "scale": "marker", "points": {"show": False}},
-        *(_unseen_series(name, (colors or {}).get(name, (120, 120, 120)), "marker", 0.07)
+        # Where a frame is not seen: a strip along the bottom in its colour, so that it never
+        # looks like the full-height red of the gated steps (a red frame's band did).
+        *(_unseen_series(name, (colors or {}).get(name, (120, 120, 120)), "unseen", 0.45)
           for name in unseen),
         _marker_series("now", "marker"),
     )
-    scales = {"x": {"time": False}, "marker": {"range": (0.0, 1.0)}}
+    scales = {"x": {"time": False}, "marker": {"range": (0.0, 1.0)},
+              "unseen": {"range": (0.0, 1.0 / UNSEEN_STRIP)}}
     return data, series, scales
 
 
@@ -149,11 +154,14 @@ def stiffness_plot(
     series = (
         {"label": "t [s]"},
         {"label": "log10 |Kp|", "stroke": css((30, 110, 230)), "width": 2, "points": {"show": False}},
-        *(_unseen_series(name, (colors or {}).get(name, (120, 120, 120)), "marker", 0.07)
+        # Where a frame is not seen: a strip along the bottom in its colour, so that it never
+        # looks like the full-height red of the gated steps (a red frame's band did).
+        *(_unseen_series(name, (colors or {}).get(name, (120, 120, 120)), "unseen", 0.45)
           for name in unseen),
         _marker_series("now", "marker"),
     )
-    scales = {"x": {"time": False}, "marker": {"range": (0.0, 1.0)}}
+    scales = {"x": {"time": False}, "marker": {"range": (0.0, 1.0)},
+              "unseen": {"range": (0.0, 1.0 / UNSEEN_STRIP)}}
     return data, series, scales
 
 
