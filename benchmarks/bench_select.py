@@ -4,7 +4,7 @@ processes, and a Dask cluster of 2 worker processes (``dask scheduler`` + ``dask
 The set is ``bench_tracked.make_demos``: planar frames (``d = 5``) with tracker noise at every step
 (a new frame pose at every one of the N steps) and every non-robot frame unseen at a random 20% of
 the steps; default 10 demonstrations x 10,000 steps, P = 3. The sweep is ``cross_validate`` over
-K = 2..5 with 4 folds (4 x (4 + 1) = 20 fits), the paper E-step.
+K = 2..4 with 4 folds (3 x (4 + 1) = 15 fits), the paper E-step.
 
 BLAS threads: every process of the comparison runs numpy's BLAS with one thread (this script sets
 ``OMP_NUM_THREADS`` / ``OPENBLAS_NUM_THREADS`` / ``MKL_NUM_THREADS`` to 1 before numpy is imported;
@@ -12,11 +12,16 @@ its child processes, the pool's workers and the Dask processes, inherit it; Dask
 same for its workers anyway), so that N processes use N cores and the in-process run does not get
 a second core through BLAS alone. ``--blas-threads 0`` leaves the environment as it is.
 
+The Dask workers are started with glibc's trim and mmap thresholds set
+(``workbench.cluster.WORKER_MALLOC``: dask's nanny fixes the trim threshold at 64 KiB, which
+otherwise makes every large numpy temporary a fresh mmap); ``--only ...,dask-default-malloc``
+adds a run with dask's settings.
+
 Prints one line per executor: wall time, speed-up over in-process, whether the table is the same
 bit for bit as the in-process one, and the worker processes that ran the fits; and the load
 average around each run (the machine may be shared; a busy machine lowers the speed-up).
 
-Run: ``python benchmarks/bench_select.py [--demos 10] [--steps 10000] [--frames 3] [--k 2:5]
+Run: ``python benchmarks/bench_select.py [--demos 10] [--steps 10000] [--frames 3] [--k 2:4]
 [--cv 4] [--only local,processes,dask]``. Target (2-core machine): Dask with 2 workers >= 1.6x
 faster than in-process.
 """
@@ -42,6 +47,7 @@ from pathlib import Path  # noqa: E402
 
 from bench_tracked import make_demos  # noqa: E402
 
+from workbench.cluster import WORKER_MALLOC  # noqa: E402
 from workbench.model import cross_validate  # noqa: E402
 
 
@@ -53,10 +59,12 @@ def timed(demos, ks, folds, executor) -> tuple[object, float, tuple[float, float
     return table, time.perf_counter() - start, (load, os.getloadavg()[0])
 
 
-def dask_cluster(folder: Path, n_workers: int) -> tuple[list[subprocess.Popen], str]:
+def dask_cluster(folder: Path, n_workers: int, default_malloc: bool) -> tuple[list[subprocess.Popen], str]:
     """``dask scheduler`` and ``dask worker --nworkers N --nthreads 1`` on 127.0.0.1."""
     scheduler_file = folder / "scheduler.json"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    if not default_malloc:  # see workbench.cluster.WORKER_MALLOC
+        env.update(WORKER_MALLOC)
     scheduler = subprocess.Popen(
         [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
          "--no-dashboard", "--scheduler-file", str(scheduler_file)],
@@ -73,11 +81,11 @@ def dask_cluster(folder: Path, n_workers: int) -> tuple[list[subprocess.Popen], 
     return [worker, scheduler], str(scheduler_file)
 
 
-def run_dask(demos, ks, folds, n_workers: int):
+def run_dask(demos, ks, folds, n_workers: int, default_malloc: bool):
     import distributed
 
     with tempfile.TemporaryDirectory() as folder:
-        processes, scheduler_file = dask_cluster(Path(folder), n_workers)
+        processes, scheduler_file = dask_cluster(Path(folder), n_workers, default_malloc)
         try:
             with distributed.Client(scheduler_file=scheduler_file, timeout="60s") as client:
                 client.wait_for_workers(n_workers, timeout=120)
@@ -102,7 +110,7 @@ def main() -> None:
     parser.add_argument("--demos", type=int, default=10)
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--frames", type=int, default=3)
-    parser.add_argument("--k", default="2:5")
+    parser.add_argument("--k", default="2:4")
     parser.add_argument("--cv", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--only", default="local,processes,dask")
@@ -125,7 +133,10 @@ def main() -> None:
         with ProcessPoolExecutor(args.workers, mp_context=get_context("spawn")) as pool:
             report(f"processes:{args.workers}", *timed(demos, ks, args.cv, pool), reference)
     if "dask" in only:
-        report(f"dask ({args.workers} workers)", *run_dask(demos, ks, args.cv, args.workers), reference)
+        table = run_dask(demos, ks, args.cv, args.workers, False)
+        report(f"dask ({args.workers} workers)", *table, reference)
+    if "dask-default-malloc" in only:
+        report("dask, dask's malloc", *run_dask(demos, ks, args.cv, args.workers, True), reference)
     best = reference[0].best
     print(f"best K = {best.n_components} (held-out log-likelihood {best.heldout_loglik:.4f} per point)")
 

@@ -70,10 +70,13 @@ def test_a_dask_scheduler_gives_the_same_json_and_runs_the_fits_on_its_workers(t
         pids = {str(pid) for pid in client.run(os.getpid).values()}
         spec = "dask://" + cluster.scheduler_address.removeprefix("tcp://")
         argv = ["--k", "2:3", "--cv", "2", "--executor", spec, "--json", str(remote)]
-        code, text, _ = run_select(argv, capsys)
+        code, text, err = run_select(argv, capsys)
     assert code == 0
     a, b = json.loads(local.read_text()), json.loads(remote.read_text())
     assert a["results"] == b["results"] and b["executor"] == spec
+    # LocalCluster's workers have dask's malloc settings: the command says how to start faster ones
+    assert "workbench: note: the Dask workers run with glibc's malloc" in err
+    assert "MALLOC_TRIM_THRESHOLD_=134217728 MALLOC_MMAP_THRESHOLD_=33554432 dask worker" in err
     assert {w.rsplit(":", 1)[1] for w in b["workers"]} <= pids
 
 

@@ -146,6 +146,7 @@ def test_in_process_threads_and_processes_give_the_same_table_bit_for_bit(bundle
     with SizeRecordingPool(2) as pool:
         pooled = cross_validate(demos, [2, 3], folds="loo", executor=pool)
     assert here == threaded == pooled  # every float compared exactly
+    assert [s.warnings for s in pooled.scores] == [s.warnings for s in here.scores]
     assert pooled.executor == "processes:2" and here.executor == "in-process"
     assert os.getpid() not in {int(w.rsplit(":", 1)[1]) for w in pooled.workers}
     # each task carries a file reference, not the demonstrations
@@ -164,6 +165,7 @@ def test_a_dask_local_cluster_gives_the_same_table_on_its_workers(bundled):
         on_cluster = cross_validate(demos, [2, 3], folds=2, executor=client.get_executor())
         with_client = cross_validate(demos, [2, 3], folds=2, executor=client)
     assert here == on_cluster == with_client
+    assert [s.warnings for s in on_cluster.scores] == [s.warnings for s in here.scores]
     ran_on = {int(w.rsplit(":", 1)[1]) for w in on_cluster.workers}
     assert ran_on <= worker_pids and os.getpid() not in ran_on
     assert on_cluster.executor.startswith("dask tcp://127.0.0.1:")

@@ -9,10 +9,14 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Any
 
-__all__ = ["BLAS_THREAD_VARIABLES", "SweepExecutor", "dask_address", "open_sweep_executor"]
+__all__ = [
+    "BLAS_THREAD_VARIABLES", "WORKER_ENV", "WORKER_MALLOC", "SweepExecutor", "dask_address",
+    "open_sweep_executor",
+]
 
 INSTALL = 'pip install -e ".[cluster]" (or pip install "distributed>=2024.1")'
 
@@ -21,7 +25,7 @@ def _how_to_start(address: str) -> str:
     host, _, port = address[len("tcp://"):].rpartition(":")
     return (
         f"start one with `dask scheduler --host {host} --port {port}` and its workers with "
-        f"`dask worker {address} --nworkers 2 --nthreads 1`"
+        f"`{WORKER_ENV} dask worker {address} --nworkers 2 --nthreads 1`"
     )
 
 DEFAULT_TIMEOUT = 10.0
@@ -29,6 +33,15 @@ DEFAULT_TIMEOUT = 10.0
 BLAS_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 """Set to 1 for the worker processes of ``processes:N``, as dask's nanny does for its workers:
 N processes of one BLAS thread each share the cores instead of oversubscribing them."""
+WORKER_MALLOC = {"MALLOC_TRIM_THRESHOLD_": "134217728", "MALLOC_MMAP_THRESHOLD_": "33554432"}
+"""The glibc settings to start Dask workers with for this numpy work (128 MiB, 32 MiB). Dask's
+nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536`` (unless the environment sets it),
+which switches off glibc's adaptive mmap threshold: every numpy temporary above 128 KiB is then a
+fresh ``mmap`` whose pages fault in again, and the heap is trimmed after each large free. An EM
+fit at 100k points then takes ~2.5x the CPU with the mmap threshold unset, ~1.3x with it set;
+with both it runs as in an ordinary process."""
+WORKER_ENV = " ".join(f"{name}={value}" for name, value in WORKER_MALLOC.items())
+"""``WORKER_MALLOC`` as a shell prefix of ``dask worker``."""
 
 
 class SweepExecutor:
@@ -119,6 +132,23 @@ def _dask(spec: str, timeout: float) -> SweepExecutor:
         client.close()
         raise ValueError(
             f"--executor {spec}: the scheduler at {address} has no workers; start them with "
-            f"`dask worker {address} --nworkers 2 --nthreads 1`"
+            f"`{WORKER_ENV} dask worker {address} --nworkers 2 --nthreads 1`"
         ) from None
+    _check_worker_malloc(client)
     return SweepExecutor(client.get_executor(), spec, (client.close,))
+
+
+def _malloc_settings() -> dict[str, str | None]:
+    return {name: os.environ.get(name) for name in WORKER_MALLOC}
+
+
+def _check_worker_malloc(client: Any) -> None:
+    """Note (one line on stderr) when a worker runs with other glibc settings than
+    :data:`WORKER_MALLOC` (e.g. dask's defaults): the sweep then runs up to ~2.5x slower."""
+    if any(settings != WORKER_MALLOC for settings in client.run(_malloc_settings).values()):
+        print(
+            "workbench: note: the Dask workers run with glibc's malloc set as dask's nanny sets it, "
+            f"which makes numpy's large temporaries slow (up to ~2.5x); start them with `{WORKER_ENV} "
+            "dask worker ...`",
+            file=sys.stderr,
+        )

@@ -85,6 +85,11 @@ class Channel:
     def submit(self, function, task) -> Future:
         return self.executor.submit(function, self.data, task)
 
+    def parallelism(self) -> int | None:
+        """How many tasks the executor runs at once, if it says (None: unknown)."""
+        workers = getattr(self.executor, "_max_workers", None)
+        return workers if isinstance(workers, int) and workers > 0 else None
+
     def close(self) -> None:
         self.data = None
 
@@ -127,6 +132,11 @@ class ScatterChannel(Channel):
 
     def __init__(self, executor: Executor, client: Any, data: TrainingData) -> None:
         super().__init__(executor, client.scatter(data, broadcast=True, hash=False))
+        self.client = client
+
+    def parallelism(self) -> int | None:
+        threads = sum(self.client.nthreads().values())
+        return threads or None
 
     def submit(self, function, task) -> Future:
         # pure=False: every fit is its own task (dask would otherwise key it by its arguments)

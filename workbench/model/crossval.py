@@ -86,8 +86,11 @@ class FoldTask:
 @dataclass(frozen=True)
 class FoldScore:
     """What one fit gave. ``heldout_loglik`` and ``rmse`` are None for the fit on all data, whose
-    ``bic`` is set (None for the folds). ``worker`` (``"host:pid"``) and ``seconds`` say where and
-    how long it ran; they take no part in comparisons."""
+    ``bic`` is set (None for the folds). ``warnings`` are those of the fit and its scoring, as
+    ``"Category: message"``; ``worker`` (``"host:pid"``) and ``seconds`` say where and how long it
+    ran. These three take no part in comparisons (``warnings.catch_warnings`` is process-wide, so
+    on a thread pool a fit may record a neighbour's warning; processes and Dask keep them apart).
+    """
 
     n_components: int
     reg: float
@@ -98,7 +101,7 @@ class FoldScore:
     bic: float | None
     n_iter: int
     converged: bool
-    warnings: tuple[str, ...]
+    warnings: tuple[str, ...] = field(compare=False)
     worker: str = field(compare=False)
     seconds: float = field(compare=False)
 
@@ -367,19 +370,29 @@ def _cost(task: FoldTask, data: TrainingData) -> int:
 
 
 def _run_on(executor: Executor, data: TrainingData, tasks: list[FoldTask], progress) -> list:
-    """Send every task through one channel; gather the scores by task index."""
+    """Send every task through one channel, the costliest first, no more at once than the
+    executor runs (so each free worker takes the next: a dask scheduler would otherwise share out
+    tasks of unknown length up front); gather the scores by task index."""
     channel = open_channel(executor, data)
     done: queue.SimpleQueue[int] = queue.SimpleQueue()
     futures = {}
-    try:
-        for task in sorted(tasks, key=lambda t: (-_cost(t, data), t.index)):
+    waiting = iter(sorted(tasks, key=lambda t: (-_cost(t, data), t.index)))
+
+    def submit_next() -> None:
+        task = next(waiting, None)
+        if task is not None:
             future = channel.submit(run_task, task)
             future.add_done_callback(lambda _f, i=task.index: done.put(i))
             futures[task.index] = future
+
+    try:
+        for _ in range(min(channel.parallelism() or len(tasks), len(tasks))):
+            submit_next()
         scores: list[FoldScore | None] = [None] * len(tasks)
         for count in range(1, len(tasks) + 1):
             index = done.get()
             scores[index] = futures[index].result()  # a fit's error is raised here
+            submit_next()
             if progress is not None:
                 progress(count, len(tasks))
         return scores
