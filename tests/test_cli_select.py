@@ -65,7 +65,7 @@ def test_a_dask_scheduler_gives_the_same_json_and_runs_the_fits_on_its_workers(t
     local, remote = tmp_path / "local.json", tmp_path / "dask.json"
     assert run_select(["--k", "2:3", "--cv", "2", "--json", str(local)], capsys)[0] == 0
     with distributed.LocalCluster(
-        n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address=None
+        n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address="127.0.0.1:0"
     ) as cluster, distributed.Client(cluster) as client:
         pids = {str(pid) for pid in client.run(os.getpid).values()}
         spec = "dask://" + cluster.scheduler_address.removeprefix("tcp://")

@@ -159,7 +159,7 @@ def test_a_dask_local_cluster_gives_the_same_table_on_its_workers(bundled):
     demos = bundled[:4]
     here = cross_validate(demos, [2, 3], folds=2)
     with distributed.LocalCluster(
-        n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address=None
+        n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address="127.0.0.1:0"
     ) as cluster, distributed.Client(cluster) as client:
         worker_pids = set(client.run(os.getpid).values())
         on_cluster = cross_validate(demos, [2, 3], folds=2, executor=client.get_executor())

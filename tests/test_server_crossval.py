@@ -71,7 +71,7 @@ def test_a_refused_sweep_says_why(conn: Connection):
 def test_a_dask_cluster_runs_the_panels_sweep_on_its_workers():
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
-        n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address=None
+        n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address="127.0.0.1:0"
     ) as cluster, distributed.Client(cluster) as client:
         pids = set(client.run(os.getpid).values())
         with running_app(make_session=lambda: Session(use_cache=False),
