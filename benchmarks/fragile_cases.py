@@ -80,20 +80,28 @@ def _seen_at_one_step(demos):
 
 
 def time_weights() -> None:
-    """Case 3: a frame observed at one step of one demonstration, visible at reproduction."""
-    moved = {"components": 0.0, "frames": 0.0}
-    for seed in range(3):
-        model = _quiet_fit(n_components=5)(_seen_at_one_step(two_frame_demos(seed, n_frames=3)))
-        demo = two_frame_demos(seed + 100, n_demos=1, n_frames=3)[0]
-        t = demo.data[:, 0]
-        hidden = demo.available.copy()
-        hidden[:, 2] = False
-        for fusion in moved:
-            seen = model.reproduce(t, demo.task, fusion=fusion)
-            unseen = model.reproduce(t, TaskParameters(demo.A, demo.b, hidden), fusion=fusion)
-            moved[fusion] = max(moved[fusion], float(np.abs(seen.mean - unseen.mean).max()))
-    print(f"time weights: the one-step frame moves the reproduction by {moved['components']:.4f} "
-          f"(components) / {moved['frames']:.4f} (frames fusion) (< 0.05)")
+    """Case 3: a frame observed at one step of one demonstration, visible at reproduction; with
+    item 2's demonstration count (default) and without it (min_demonstrations=1), so that the
+    figure is the time weights' own."""
+    for params in ({}, {"min_demonstrations": 1}):
+        moved = {"components": 0.0, "frames": 0.0}
+        weights = 0.0
+        for seed in range(3):
+            model = _quiet_fit(n_components=5, **params)(_seen_at_one_step(two_frame_demos(seed, n_frames=3)))
+            demo = two_frame_demos(seed + 100, n_demos=1, n_frames=3)[0]
+            t = demo.data[:, 0]
+            hidden = demo.available.copy()
+            hidden[:, 2] = False
+            for fusion in moved:
+                seen = model.reproduce(t, demo.task, fusion=fusion)
+                unseen = model.reproduce(t, TaskParameters(demo.A, demo.b, hidden), fusion=fusion)
+                moved[fusion] = max(moved[fusion], float(np.abs(seen.mean - unseen.mean).max()))
+                if fusion == "frames":
+                    weights = max(weights, float(np.abs(seen.weights - unseen.weights).max()))
+        label = ", ".join(f"{k}={v}" for k, v in params.items()) or "default min_demonstrations"
+        print(f"time weights ({label}): the one-step frame moves the reproduction by "
+              f"{moved['components']:.4f} (components) / {moved['frames']:.4f} (frames fusion) (< 0.05), "
+              f"the frames fusion's time weights by {weights:.4f} (equal mean over 3 frames: ~0.33)")
 
 
 def relative_reg() -> None:

@@ -107,6 +107,7 @@ def test_log_precision_falls_with_the_input_density_on_both_sides(fitted, fusion
         *_, log_precision = reference.reproduce_frames_detailed(
             t, task.A, task.b, task.available, model.priors_, model.means_, model.covariances_,
             model.reg_diagonal_, "moment", share=np.maximum(model.evidence_share_.T, 1e-10),
+            time_trust=model.frame_evidence_.T * np.maximum(model.evidence_share_.T, 1e-10),
         )
     drop = [
         min(0.0, density(model, task, n, x) - density(model, task, n, np.clip(x, LOW, HIGH)))

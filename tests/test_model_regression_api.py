@@ -35,6 +35,7 @@ def _frames_reference(model: TPGMM, t, task, covariance):
     return reference.reproduce_frames_detailed(
         t, task.A, task.b, task.available, model.priors_, model.means_, model.covariances_,
         model.reg_diagonal_, covariance, share=_share(model),
+        time_trust=model.frame_evidence_.T * _share(model),
     )
 
 

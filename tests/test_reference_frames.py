@@ -62,7 +62,11 @@ def test_frames_fusion_on_the_dust_task_matches_the_reference(dust, demo_index):
     t, A, b, available = demo.data[every, 0], demo.A[every], demo.b[every], demo.available[every]
     assert not available.all()
     rep = model.reproduce(t, TaskParameters(A, b, available), fusion="frames", covariance="moment")
+    share = np.maximum(model.evidence_share_.T, 1e-10)
+    trust = model.frame_evidence_.T * share  # the evidence of each frame's time marginal
+    assert not np.all(trust == trust[:1])  # the occluded frame saw less: the time weights are pooled
     ref = reference.reproduce_frames_detailed(
-        t, A, b, available, model.priors_, model.means_, model.covariances_, model.reg, "moment"
+        t, A, b, available, model.priors_, model.means_, model.covariances_, model.reg, "moment",
+        share=share, time_trust=trust,
     )
     check_against_reference(rep, ref)

@@ -282,15 +282,34 @@ def reproduce_frames(t, A, b, available, priors, means, covs, reg, covariance="m
     return mean, cov
 
 
+def _own_time_weights(priors, means, covs, t):
+    """A frame's GMR weights at time ``t``: ``h_i = pi_i N(t | mu_i,t, sigma_i,tt) / sum`` (``(K,)``)."""
+    act = np.array([priors[i] * norm(means[i, 0], np.sqrt(covs[i, 0, 0])).pdf(t) for i in range(len(priors))])
+    return act / act.sum()
+
+
+def _pooled_time_weights(hs, trust, observed):
+    """The time weights of one step from each observed frame's ``h`` (a list of ``(K,)``), by the
+    evidence ``trust (P, K)``: ``c_i = sum_j tau_ij h_ij / sum_j tau_ij``, normalised over ``i``."""
+    n_comp = len(hs[0])
+    c = np.zeros(n_comp)
+    for i in range(n_comp):
+        total = sum(trust[j, i] for j in observed)
+        c[i] = sum(trust[j, i] * h[i] for j, h in zip(observed, hs, strict=True)) / total
+    return c / c.sum()
+
+
 def reproduce_frames_detailed(t, A, b, available, priors, means, covs, reg, covariance="moment", share=None,
-                              pose_covariance=None):
+                              pose_covariance=None, time_trust=None):
     """``fusion="frames"`` with every output: mean, covariance, weights, importance, log precision.
 
     ``reg`` is a float or ``(P, d)`` array (its output part is added to each frame's GMR
     covariance); ``share`` ``(P, K)`` (or None, plenty) weights each component's mean and
     covariance in a frame by its evidence there (``weights`` stays the plain ``h``).
 
-    ``weights[n]`` is the average over the observed frames of each frame's GMR weights ``h_{i,j}``;
+    ``weights[n]`` is the average over the observed frames of each frame's GMR weights ``h_{i,j}``,
+    or with ``time_trust (P, K)`` (unless equal in every frame) their average by that evidence,
+    renormalised, which every frame's GMR then uses in place of its own ``h``;
     ``importance[n, j]`` is eq 8 applied to the mapped per-frame covariances that are fused,
     ``|Sigma_j|^-1 / sum_l |Sigma_l|^-1`` over the observed frames (0 for a hidden one).
     """
@@ -301,18 +320,16 @@ def reproduce_frames_detailed(t, A, b, available, priors, means, covs, reg, cova
     out_cov = np.zeros((n_steps, D, D))
     weights = np.zeros((n_steps, n_comp))
     importance = np.zeros((n_steps, n_frames))
+    pooled = time_trust is not None and not all(
+        time_trust[j, i] == time_trust[0, i] for j in range(n_frames) for i in range(n_comp)
+    )
     for n in range(n_steps):
         mus, sigmas, observed = [], [], []
-        for j in range(n_frames):
-            if not available[n, j]:
-                continue
-            act = np.array(
-                [
-                    priors[i] * norm(means[j, i, 0], np.sqrt(covs[j, i, 0, 0])).pdf(t[n])
-                    for i in range(n_comp)
-                ]
-            )
-            h = act / act.sum()
+        own = {j: _own_time_weights(priors, means[j], covs[j], t[n]) for j in np.flatnonzero(available[n])}
+        if pooled:
+            common = _pooled_time_weights(list(own.values()), time_trust, list(own))
+        for j in own:
+            h = common if pooled else own[j]
             weights[n] += h
             w = _evidence_weighted(h, share, j)
             conds = [_condition(means[j, i], covs[j, i], t[n]) for i in range(n_comp)]

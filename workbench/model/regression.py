@@ -13,6 +13,7 @@ from workbench.model.evidence import EVIDENCE_FLOOR
 from workbench.model.exceptions import ExtrapolationWarning
 from workbench.model.products import local_precisions
 from workbench.model.reproduction import Reproduction, reproduce
+from workbench.model.time_weights import time_trust
 
 EXTRAPOLATION_MARGIN = 0.05
 """Inputs beyond the training range by more than this fraction of it warn (``ExtrapolationWarning``)."""
@@ -33,10 +34,13 @@ class Regression:
         if hasattr(self, "data_min_"):
             inputs = list(split.inputs)
             input_range = np.stack([self.data_min_[inputs], self.data_max_[inputs]])
+        share = None if share is None else np.maximum(share.T, EVIDENCE_FLOOR)
+        evidence = getattr(self, "frame_evidence_", None)
         return {
             "reg": float(self.reg) if reg is None else reg,
-            "share": None if share is None else np.maximum(share.T, EVIDENCE_FLOOR),
+            "share": share,
             "input_range": input_range,
+            "time_trust": time_trust(None if evidence is None else evidence.T, share),
         }
 
     def _local_precision(self) -> np.ndarray:

@@ -18,6 +18,7 @@ from workbench.model.pose_products import (
     pose_component_moments,
 )
 from workbench.model.products import FrameGroups, component_moments
+from workbench.model.time_weights import combined_time_weights
 
 FUSIONS = ("components", "frames")
 COVARIANCES = ("paper", "moment")
@@ -75,6 +76,8 @@ class GMRProblem:
         ``min_evidence`` (clipped to ``[1e-10, 1]``); None counts as 1 (plenty)
     local_precision : (P, K, d, d) array or None, ``products.local_precisions(covariances)``
         if the caller keeps it (a fitted model does: it is the same for every reproduction)
+    time_trust : (P, K) array or None, the evidence ``n_ij s_ij`` of each frame's time marginal
+        of each component (``time_weights``); None counts as equal in every frame
     """
 
     priors: np.ndarray
@@ -83,6 +86,7 @@ class GMRProblem:
     reg: np.ndarray
     share: np.ndarray | None = None
     local_precision: np.ndarray | None = None
+    time_trust: np.ndarray | None = None
 
 
 def _importance(logdet_cov: np.ndarray, available: np.ndarray) -> np.ndarray:
@@ -177,6 +181,10 @@ def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
     conditioner = Conditioner.of(model.means, model.covariances, split, "local covariance Z^Sigma")
     x = inputs[:, None, None, :]
     h, _ = log_normalize(log_prior + conditioner.log_marginal(x), axis=-1)  # (T, P, K)
+    used = task.available.astype(float)
+    weights, pooled = combined_time_weights(h, task.available, model.time_trust)
+    if pooled:  # one time marginal for every frame: time is not transformed (time_weights)
+        h = np.broadcast_to(weights[:, None, :], h.shape)
     local_mean, local_cov = mix(
         _evidence_weights(h, model.share), conditioner.mean(x), conditioner.cond_cov[None], covariance
     )
@@ -190,8 +198,6 @@ def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
     precision_mean = np.einsum("npde,npe->npd", frame_precision, frame_mean)
     out_mean, precision, _ = product_of_gaussians(frame_precision, precision_mean, task.available)
     out_cov = spd_solve_identity(precision)
-    used = task.available.astype(float)
-    weights = np.einsum("np,npk->nk", used, h) / used.sum(1, keepdims=True)
 
     def input_log_density(points: np.ndarray) -> np.ndarray:
         per_frame = log_normalize(log_prior + conditioner.log_marginal(points[:, None, None, :]), axis=-1)[1]
@@ -245,6 +251,7 @@ def reproduce(
     input_range: np.ndarray | None = None,
     margin: float = 0.05,
     local_precision: np.ndarray | None = None,
+    time_trust: np.ndarray | None = None,
 ) -> Reproduction:
     """GMR for a task, conditioned on ``t`` (times ``(T,)``, or ``(T, I)`` values of the
     coordinates ``input_dims``).
@@ -278,7 +285,7 @@ def reproduce(
     split = Split.of(input_dims, d)
     inputs = np.asarray(t, dtype=float).reshape(len(t), -1)
     reg = np.broadcast_to(np.asarray(reg, dtype=float), (means.shape[0], d))
-    model = GMRProblem(priors, means, covariances, reg, share, local_precision)
+    model = GMRProblem(priors, means, covariances, reg, share, local_precision, time_trust)
     if fusion not in FUSIONS:
         raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
     if covariance not in COVARIANCES:
