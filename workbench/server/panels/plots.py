@@ -7,9 +7,11 @@ slider or the time field of the Playback panel, not by clicking a plot."""
 
 from __future__ import annotations
 
+import time as _time
 from typing import Any
 
 import numpy as np
+import viser
 
 from workbench.server import plots
 from workbench.server.panels import Drawn
@@ -68,6 +70,23 @@ class PlotsPanel:
                 title="Robot stiffness: log10 |Kp| of the LQR (shaded: frame not seen)", aspect=1.4,
                 padding=PLOT_PADDING, legend=PLOT_LEGEND,
             )
+            self.download_button = gui.add_button(
+                "Download reproduction (CSV)", icon=viser.Icon.DOWNLOAD,
+                hint="The reproduction for the frames as they are now: per step t, the mean and "
+                "standard deviation of each output, log10 precision and each frame's importance.",
+            )
+            self.download_button.on_click(view.guarded(lambda _event: self.download(view)))
+
+    def download(self, view: Any) -> str:
+        """Send the current reproduction as CSV to the browser; returns the file name."""
+        from workbench.io.exports import reproduction_csv
+
+        s = view.session
+        name = f"reproduction-{_time.strftime('%Y%m%dT%H%M%SZ', _time.gmtime())}.csv"
+        text = reproduction_csv(s.reproduction, s.task.output_names, s.frame_names)
+        view.client.send_file_download(name, text.encode("utf-8"))
+        view.set_status(f"Sent {name} to the browser's downloads.")
+        return name
 
     def draw(self, view: Any, force: bool) -> None:
         s = view.session

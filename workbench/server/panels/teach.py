@@ -78,6 +78,12 @@ class TeachPanel:
             self.remove_button.on_click(view.guarded(self._on_remove))
             self.save_button = gui.add_button("Save dataset", icon=viser.Icon.DEVICE_FLOPPY)
             self.save_button.on_click(view.guarded(self._on_save))
+            self.download_button = gui.add_button(
+                "Download dataset", icon=viser.Icon.DOWNLOAD,
+                hint="The training set (with the taught demonstrations) as a .zip of its .npz and "
+                ".json, to this browser's downloads; workbench serve reads the pair unpacked.",
+            )
+            self.download_button.on_click(view.guarded(self._on_download))
             self.save_info = gui.add_markdown("")
         view.busy_buttons.append(self.remove_button)
 
@@ -344,6 +350,13 @@ class TeachPanel:
 
         self.view.run_background(f"Removing demonstration {index + 1} and refitting...", job)
 
+    def _on_download(self, _event: Any) -> None:
+        from workbench.io.exports import dataset_zip
+
+        name = _download_name("dataset", "zip")
+        self.view.client.send_file_download(name, dataset_zip(self.view.session.demoset, "dataset"))
+        self.view.set_status(f"Sent {name} to the browser's downloads.")
+
     def _on_save(self, _event: Any) -> None:
         self._refuse_during_take("Save dataset")
         path = self.view.save_path()
@@ -355,6 +368,10 @@ class TeachPanel:
         self.saved_path = saved
         self.save_info.content = f"Saved to `{saved}`"
         self.view.set_status(f"Saved the dataset to {saved}.")
+
+
+def _download_name(stem: str, extension: str) -> str:
+    return f"{stem}-{_time.strftime('%Y%m%dT%H%M%SZ', _time.gmtime())}.{extension}"
 
 
 def demonstrations_markdown(infos: list[Any]) -> str:
