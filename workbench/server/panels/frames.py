@@ -12,6 +12,10 @@ from workbench.server.panels.fields import TypedField
 from workbench.server.props import assign
 from workbench.session.limits import input_limits
 
+FIRST_USE_HINT = (
+    "*Drag a frame's gizmo in the scene to move it; untick **observed** to hide it (the paper's "
+    "missing frame) and watch the path, its tube and the plots change.*"
+)
 OBSERVED_HINT = (
     "Untick to hide the frame from the model (the paper's missing task parameter): its "
     "importance drops to 0 and the other frames take over."
@@ -55,6 +59,7 @@ class FramesPanel:
         first_open = task.focus_frame or movable[0]  # the frame the task shows first
         refuse = view.refuse
         with gui.add_folder("Frames"):
+            self.first_use = gui.add_markdown(FIRST_USE_HINT)
             for name in movable:
                 with gui.add_folder(name, expand_by_default=name == first_open):
                     box = gui.add_checkbox("observed", initial_value=s.observed[name],
