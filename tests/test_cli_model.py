@@ -68,7 +68,7 @@ def test_demos_options(tmp_path, capsys):
         (["demos", "--show", "a.npz", "--out", "b.npz"], "give one"),
         (["demos", "--show", "missing.npz"], "missing.npz: file not found"),
         (["fit", "missing.npz"], "missing.npz: file not found"),
-        (["fit", "-k", "0"], "n_components must be a positive integer"),
+        (["fit", "-k", "0"], "n_components (K) must be >= 1, whole number; 0 is out of range"),
         (["fit", "--bic", "5:2"], "1 <= A <= B"),
         (["fit", "--bic", "a:b"], "expected A:B"),
         (["fit", "--reg", "-1"], "reg must be"),

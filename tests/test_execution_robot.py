@@ -230,7 +230,7 @@ def test_a_stopped_run_cannot_be_stopped_again(session: Session) -> None:
 
 def test_the_settling_tolerance_is_a_thousandth_of_the_demonstrations_extent(session: Session) -> None:
     extent = []
-    for i in range(4):
+    for i in range(session.task.dim - 1):  # each output
         values = [row[1 + i] for demo in session.demoset.demos for row in demo.data]
         extent.append(max(values) - min(values))
     np.testing.assert_allclose(session.settle_tolerance(), 1e-3 * np.array(extent), rtol=1e-12)

@@ -116,7 +116,7 @@ def test_an_archive_larger_than_the_limit_is_refused_before_it_is_loaded(tmp_pat
 )
 def test_a_task_with_absurd_sizes_is_refused_in_one_line(tmp_path, saved, change, expected):
     arrays, sidecar = saved
-    sidecar = dict(sidecar, task=dict(sidecar["task"], **change))
+    sidecar = dict(sidecar, task=dict(dust.TASK.to_json(), **change))  # (a named task has no copy)
     text = json.dumps(sidecar).replace("Infinity", "1e400")  # the JSON a hostile writer sends
     path = _pair(tmp_path, arrays, text)
     _one_line_error(_cli("fit", str(path), "--out", str(tmp_path / "m.npz")), expected)

@@ -51,14 +51,14 @@ def test_task_parameters_need_steps_for_constant_frames():
 @pytest.mark.parametrize(
     ("params", "message"),
     [
-        ({"n_components": 0}, "positive integer"),
-        ({"n_components": 2.5}, "positive integer"),
+        ({"n_components": 0}, r"n_components \(K\) must be >= 1"),
+        ({"n_components": 2.5}, "must be a whole number"),
         ({"reg": -1.0}, "reg must be"),
         ({"reg": np.nan}, "reg must be"),
         ({"e_step": "magic"}, "e_step must be one of"),
         ({"max_iter": 0}, "max_iter"),
-        ({"max_iter": None}, "max_iter must be an integer"),
-        ({"min_iter": -1}, "min_iter must be an integer >= 0"),
+        ({"max_iter": None}, "max_iter must be a whole number"),
+        ({"min_iter": -1}, "min_iter must be >= 0"),
         ({"reg": "a"}, "reg must be a number"),
         ({"tol": None}, "tol must be a number"),
         ({"n_components": 1000}, "more than the .* data points"),

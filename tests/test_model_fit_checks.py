@@ -66,7 +66,7 @@ def test_one_component_can_be_the_only_usable_number():
 
 def test_min_evidence_below_d_plus_one_is_refused_and_d_plus_one_is_accepted():
     demos = random_demos(2, n_demos=2, n_steps=30, n_frames=2, d=3)
-    with pytest.raises(ValueError, match=r"^min_evidence must be a finite number >= 4\.0, got 3\.5$"):
+    with pytest.raises(ValueError, match=r"^min_evidence must be >= 4; 3\.5 is out of range$"):
         TPGMM(n_components=2, min_evidence=3.5).fit(demos)
     model = TPGMM(n_components=2, min_evidence=4.0).fit(demos)
     assert model.min_evidence_ == 4.0

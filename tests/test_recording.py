@@ -18,7 +18,7 @@ from workbench import cli, recording
 from workbench.io import save_dataset
 from workbench.session import MODEL_CACHE, Session
 from workbench.tasks.demoset import DemoSet
-from workbench.tasks.dust import generate_dataset
+from workbench.tasks.dust import TASK, generate_dataset
 from workbench.tasks.planar import with_task
 
 
@@ -132,7 +132,7 @@ def test_events_jsonl_holds_header_every_event_and_footer(live, dataset):
     assert header["kind"] == "header" and header["format_version"] == recording.FORMAT_VERSION
     assert header["dataset"]["path"] == str(dataset.resolve())
     assert header["dataset"]["sha256"] == recording.file_sha256(dataset)
-    assert header["settings"]["n_components"] == 6
+    assert header["settings"]["n_components"] == TASK.default_n_components
     assert header["initial_state"]["observed"] == {n: True for n in session.frame_names}
     assert footer["kind"] == "footer" and footer["n_events"] == len(session.events)
     assert [(e["seq"], e["time"], e["name"], e["args"]) for e in events] == [
@@ -318,7 +318,8 @@ def test_replay_until_stops_after_that_event(live):
     refit = next(e.seq for e in session.events if e.name == "refit")
     again = recording.replay(folder, until=refit - 1)
     assert len(again.events) == refit
-    assert again.settings == states[refit - 1]["settings"] and again.settings["n_components"] == 6
+    assert again.settings == states[refit - 1]["settings"]
+    assert again.settings["n_components"] == TASK.default_n_components
     assert again.poses == states[refit - 1]["poses"]
 
 

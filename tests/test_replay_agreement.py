@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from workbench import recording
+from workbench.model.settings import default
 from workbench.session import Session
+from workbench.tasks.dust import TASK
 
 
 def state(session: Session) -> dict:
@@ -29,7 +31,7 @@ def drive(session: Session) -> None:
     """The issue's scenario, then play/pause, a novel placement with its gate, and Reset all."""
     session.refit(n_components=20, reg=1.0)
     session.refit(n_components=20, reg=1e-8)
-    session.refit(n_components=6, reg=1e-4)
+    session.refit(n_components=TASK.default_n_components, reg=default("reg"))  # the defaults again
     for value in (19.0, -50.0, 13.0):
         session.set_confidence_threshold(value)
     session.set_observed("dust_2", False)
@@ -67,7 +69,7 @@ def test_replay_equals_live_after_every_event(recorded) -> None:
 
 def test_reset_keeps_the_users_threshold_and_reset_all_restores_a_fresh_sessions(recorded) -> None:
     states, _ = recorded
-    fresh = Session().confidence_threshold  # K = 6, reg = 1e-4: the settings after the refits
+    fresh = Session().confidence_threshold  # the default K and reg: the settings after the refits
     assert states[7]["threshold"] == 13.0  # "reset": the threshold the user set stays
     assert states[7]["observed"]["dust_2"] and states[7]["time"] == 0.0
     assert states[13]["threshold"] == fresh  # "reset all"

@@ -20,6 +20,9 @@ from workbench.server.wsclient import ViserWebsocketClient
 from workbench.session import MAX_COMPONENTS, Session
 from workbench.tasks import dust
 
+K = dust.TASK.default_n_components
+"""The bundled set's K (the task's default)."""
+
 
 @contextlib.contextmanager
 def running_app(**options):
@@ -269,7 +272,7 @@ def test_refused_action_shows_message_and_changes_nothing(conn: Connection) -> N
     model = s.model
     view.model.k_field.text.value = "0"
     view.model.refit_button.value = True
-    conn.settle(lambda: "K must be 1 to 20" in view.status.content)
+    conn.settle(lambda: "n_components (K) must be 1 to 20" in view.status.content)
     assert s.model is model and view.model.k_field.text.value == "0"
     assert not view.model.refit_button.disabled
     # The server keeps serving, and the next accepted action clears the stale refusal.
@@ -321,7 +324,7 @@ def test_background_refit_keeps_dragging_responsive(conn: Connection) -> None:
         for x in np.linspace(0.5, 0.6, 6):
             view.handle_drag("dust_1", (float(x), 0.2, 0.0), geometry.yaw_to_wxyz(0.4))
             assert s.poses["dust_1"][0] == pytest.approx(x)
-            assert s.model.n_components == 6  # the previous model serves until the new one lands
+            assert s.model.n_components == K  # the previous model serves until the new one lands
         assert view.busy and view.model.refit_button.disabled  # the fit is still held
         assert view.render_count >= renders + 6
         np.testing.assert_allclose(view.scene.tube.vertices, s.tube.vertices, atol=1e-6)
@@ -345,16 +348,16 @@ def test_reproduce_setting_applies_while_a_refit_runs(conn: Connection) -> None:
     executor.hold()
     tube = view.scene.tube.vertices.copy()
     try:
-        view.model.k_field.text.value = "7"
+        view.model.k_field.text.value = str(K + 1)
         view.model.refit_button.value = True
         assert executor.started.wait(60)
         view.model.fusion_field.value = "frames"
         assert _wait_until(lambda: s.settings["fusion"] == "frames"), "fusion waited for the fit"
         assert _wait_until(lambda: not np.allclose(view.scene.tube.vertices, tube))  # redrawn
-        assert view.busy and s.model.n_components == 6  # the fit is still held
+        assert view.busy and s.model.n_components == K  # the fit is still held
     finally:
         executor.release()
-    conn.settle(lambda: s.model.n_components == 7)
+    conn.settle(lambda: s.model.n_components == K + 1)
     executor.shutdown()
     assert s.settings["fusion"] == "frames" and view.model.fusion_field.value == "frames"
 
@@ -406,11 +409,11 @@ def test_overlays_and_reset(conn: Connection) -> None:
     conn.settle(lambda: view.scene.gaussians["dust_1"].visible)
     assert view.scene.demos.visible and not view.scene.tube.visible
     g = s.frame_gaussians["dust_1"]
-    np.testing.assert_allclose(view.scene.gaussians["dust_1"].points[:, 0].reshape(6, 32, 3)
+    np.testing.assert_allclose(view.scene.gaussians["dust_1"].points[:, 0].reshape(K, 32, 3)
                                .mean(axis=1)[:, :2], g.means[:, :2], atol=1e-3)
     # Each drawn ellipse is the 1-sigma contour of its component's xy covariance.
     for name, g in s.frame_gaussians.items():
-        rings = view.scene.gaussians[name].points[:, 0].reshape(6, 32, 3)[:, :, :2] - g.means[:, None, :2]
+        rings = view.scene.gaussians[name].points[:, 0].reshape(K, 32, 3)[:, :, :2] - g.means[:, None, :2]
         inverse = np.linalg.inv(g.covariances[:, :2, :2])
         np.testing.assert_allclose(np.einsum("kni,kij,knj->kn", rings, inverse, rings), 1.0,
                                    rtol=1e-5)
@@ -540,19 +543,22 @@ def test_low_evidence_gaussians_fade_and_the_empty_ones_are_not_drawn(conn: Conn
 
     view, s = conn.view, conn.session
     real = s.frame_gaussians
-    evidence = np.array([1.0, 0.5, 0.0, 1.0, 1.0, HIDDEN_EVIDENCE / 2])
+    last = K - 1
+    evidence = np.ones(K)
+    evidence[[1, 2, last]] = 0.5, 0.0, HIDDEN_EVIDENCE / 2
     huge = real["dust_1"].covariances.copy()
-    huge[[2, 5]] *= 1e10  # what a component that never saw the frame looks like
+    huge[[2, last]] *= 1e10  # what a component that never saw the frame looks like
     frames = dict(real, dust_1=FrameGaussians(real["dust_1"].means, huge, evidence))
     widest = view.scene.draw_gaussians(SimpleNamespace(frame_gaussians=frames), True)
     handle = view.scene.gaussians["dust_1"]
-    colours = np.asarray(handle.colors).reshape(6, 32, 2, 3)[:, 0, 0].astype(float)
+    colours = np.asarray(handle.colors).reshape(K, 32, 2, 3)[:, 0, 0].astype(float)
     colour, blank = np.array(s.task.colors["dust_1"], float), np.array(LOW_EVIDENCE_COLOR, float)
     np.testing.assert_allclose(colours[0], colour, atol=0.5)  # plenty of evidence: its colour
     np.testing.assert_allclose(colours[1], (colour + blank) / 2, atol=1.0)  # half: half faded
-    rings = np.asarray(handle.points).reshape(6, 32, 2, 3)
-    for k in (2, 5):  # no evidence: collapsed to its centre, not drawn 1e5 times too wide
+    rings = np.asarray(handle.points).reshape(K, 32, 2, 3)
+    for k in (2, last):  # no evidence: collapsed to its centre, not drawn 1e5 times too wide
         centre = np.broadcast_to(real["dust_1"].means[k, :2], (32, 2, 2))
         np.testing.assert_allclose(rings[k, :, :, :2], centre)
-    widths = np.sqrt(np.linalg.eigvalsh(real["dust_1"].covariances[[0, 1, 3, 4], :2, :2])[:, 1])
+    drawn = [k for k in range(K) if k not in (2, last)]
+    widths = np.sqrt(np.linalg.eigvalsh(real["dust_1"].covariances[drawn, :2, :2])[:, 1])
     assert widest["dust_1"] == pytest.approx(widths.max())

@@ -12,6 +12,7 @@ from test_server_progress import texts_sent
 
 from workbench.server import plots
 from workbench.session import Session
+from workbench.tasks import dust
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +35,7 @@ def test_cross_validate_plots_heldout_loglik_and_rmse_with_bars_then_uses_the_be
     click_cross_validate(conn, 2, 3)
     table = s.cross_validation
     assert [row.n_components for row in table.rows] == [2, 3] and len(table.folds) == 6  # loo
-    assert s.model.n_components == 6  # the model is not changed
+    assert s.model.n_components == dust.TASK.default_n_components  # the model is not changed
     # the progress came from the fit worker, fit by fit
     shown = [t for t in texts_sent(conn, view.model.progress_info) if "Cross-validating" in t]
     assert shown and all("Cross-validating K = 2..3: " in t and " of 14 fits done" in t for t in shown)

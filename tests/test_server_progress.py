@@ -9,6 +9,7 @@ import pytest
 from test_server import Connection, running_app
 
 from workbench.session import Session
+from workbench.tasks import dust
 
 
 @pytest.fixture(scope="module")
@@ -71,4 +72,4 @@ def test_a_bic_scan_shows_each_k_while_frames_stay_draggable(conn: Connection) -
     shown = [t for t in texts_sent(conn, view.model.progress_info) if "Computing BIC" in t]
     assert all(" of 2..12" in t for t in shown)
     assert not view.model.progress_info.visible and view.model.use_k_button.visible
-    assert s.model.n_components == 6  # a scan does not change the model
+    assert s.model.n_components == dust.TASK.default_n_components  # a scan does not change the model

@@ -13,8 +13,12 @@ import pytest
 from _executors import HeldExecutor
 
 from workbench import io
+from workbench.model.settings import default
 from workbench.session import MAX_COMPONENTS, Event, Session, flow_tube
 from workbench.tasks import dust
+
+K = dust.TASK.default_n_components
+"""The bundled set's K (the task's default)."""
 
 
 @pytest.fixture
@@ -47,15 +51,15 @@ def test_defaults(session: Session) -> None:
     assert all(s.observed.values())
     assert s.windows == {name: (0.0, dust.DURATION) for name in dust.FRAME_NAMES}
     assert s.time == 0.0
-    assert s.settings == {
-        "n_components": 6, "reg": 1e-4, "e_step": "paper", "fusion": "components",
-        "covariance": "paper", "random_state": 0,
+    assert s.settings == {  # the task's K, every other setting's spec default
+        "n_components": dust.TASK.default_n_components,
+        **{name: default(name) for name in ("reg", "e_step", "fusion", "covariance", "random_state")},
     }
     assert s.dataset_path is None and len(s.demoset.demos) == 6
     assert s.events == []
     rep = s.reproduction
     T = len(s.t)
-    assert rep.mean.shape == (T, 4) and rep.importance.shape == (T, 4)
+    assert rep.mean.shape == (T, s.task.dim - 1) and rep.importance.shape == (T, len(s.frame_names))
     assert np.all(np.isfinite(rep.mean)) and np.all(np.isfinite(rep.log_precision))
     # With every frame observed, the default threshold gates nothing.
     assert s.confidence_gate.shape == (T,) and not s.confidence_gate.any()
@@ -334,7 +338,7 @@ def test_select_model_size_uses_bic(session: Session) -> None:
     assert len(selection.bic) == 3 and np.all(np.isfinite(selection.bic))
     assert selection.bic[selection.k.index(selection.best_k)] == min(selection.bic)
     assert s.model_selection is selection
-    assert s.settings["n_components"] == 6  # the current model is unchanged
+    assert s.settings["n_components"] == K  # the current model is unchanged
     assert s.events[-1].name == "select_model_size" and s.events[-1].args == {"k_range": [2, 3, 4]}
     # The selection's models are cached: choosing one fits nothing.
     fits = s.stats["fits"]
@@ -394,24 +398,24 @@ def test_operations_work_while_a_refit_runs() -> None:
     executor = HeldExecutor()
     s = Session(use_cache=False, fit_executor=executor)
     executor.hold()
-    thread = threading.Thread(target=lambda: s.refit(n_components=9))
+    thread = threading.Thread(target=lambda: s.refit(n_components=K + 3))
     thread.start()
     try:
         assert executor.started.wait(60)  # the fit is in progress, and stays so until released
         for x in np.linspace(0.5, 0.6, 5):
             s.move_frame("dust_1", x=float(x))
-            assert s.reproduction.weights.shape[1] == 6  # the old model serves meanwhile
+            assert s.reproduction.weights.shape[1] == K  # the old model serves meanwhile
         s.set_observed("dust_2", False)
         s.set_time(2.0)
         assert s.confidence_gate.shape == (len(s.t),)
-        assert thread.is_alive() and s.model.n_components == 6
-        assert s.settings["n_components"] == 6
+        assert thread.is_alive() and s.model.n_components == K
+        assert s.settings["n_components"] == K
     finally:
         executor.release()
         thread.join()
     executor.shutdown()
-    assert s.model.n_components == 9 and s.settings["n_components"] == 9
-    assert s.reproduction.weights.shape[1] == 9
+    assert s.model.n_components == K + 3 and s.settings["n_components"] == K + 3
+    assert s.reproduction.weights.shape[1] == K + 3
     assert s.poses["dust_1"][0] == 0.6 and not s.observed["dust_2"] and s.time == 2.0
     assert [e.name for e in s.events] == ["move_frame"] * 5 + ["set_observed", "set_time", "refit"]
 
@@ -421,7 +425,7 @@ def test_reproduce_settings_apply_while_a_refit_runs() -> None:
     s = Session(use_cache=False, fit_executor=executor)
     before = s.reproduction.mean.copy()
     executor.hold()
-    fitting = threading.Thread(target=lambda: s.refit(n_components=4))
+    fitting = threading.Thread(target=lambda: s.refit(n_components=K - 2))
     fitting.start()
     try:
         assert executor.started.wait(60)
@@ -431,8 +435,8 @@ def test_reproduce_settings_apply_while_a_refit_runs() -> None:
         )
         changer.start()
         assert changed.wait(60), "refit(fusion=...) waited for the running fit"
-        assert fitting.is_alive() and s.model.n_components == 6  # the fit is still held
-        assert s.settings["fusion"] == "frames" and s.settings["n_components"] == 6
+        assert fitting.is_alive() and s.model.n_components == K  # the fit is still held
+        assert s.settings["fusion"] == "frames" and s.settings["n_components"] == K
         assert not np.allclose(s.reproduction.mean, before)
         assert s.stats["fits"] == 1
     finally:
@@ -440,9 +444,9 @@ def test_reproduce_settings_apply_while_a_refit_runs() -> None:
         fitting.join()
     executor.shutdown()
     # The fit landed keeping the fusion chosen meanwhile; the events replay to the same state.
-    assert s.model.n_components == 4 and s.settings["fusion"] == "frames"
+    assert s.model.n_components == K - 2 and s.settings["fusion"] == "frames"
     assert [(e.args["n_components"], e.args["fusion"]) for e in s.events] == [
-        (6, "frames"), (4, "frames"),
+        (K, "frames"), (K - 2, "frames"),
     ]
     copy = Session()
     for event in s.events:
@@ -527,7 +531,7 @@ def test_frame_gaussians_follow_the_frame(session: Session) -> None:
     before = s.frame_gaussians["dust_1"].means.copy()
     s.move_frame("dust_1", x=s.poses["dust_1"][0] + 0.1)
     after = s.frame_gaussians["dust_1"].means
-    assert after.shape == (6, 4)
+    assert after.shape == (K, s.task.dim - 1)
     np.testing.assert_allclose(after[:, 0] - before[:, 0], 0.1, atol=1e-12)
     np.testing.assert_allclose(after[:, 1:], before[:, 1:], atol=1e-12)
     robot = s.frame_gaussians["robot"]

@@ -37,7 +37,8 @@ def test_every_input_of_the_dust_task_has_a_limit(limits: dict[str, Limit]) -> N
 @pytest.mark.parametrize(
     ("key", "inside", "outside", "message"),
     [
-        ("n_components", ("1", "20"), "21", "K must be 1 to 20, whole number; 21 is out of range"),
+        ("n_components", ("1", "20"), "21",
+         "n_components (K) must be 1 to 20, whole number; 21 is out of range"),
         ("bic_k", ("1", "20"), "0", "K of the BIC range must be 1 to 20, whole number; 0 is out of range"),
         ("reg", ("1e-12", "1"), "1.5", "reg must be > 0 and <= 1; 1.5 is out of range"),
         ("time", ("0", "10"), "10.5", "time must be 0 to 10 s; 10.5 is out of range"),

@@ -14,12 +14,13 @@ from _executors import HeldExecutor
 
 from workbench import io
 from workbench.model import Demonstration
-from workbench.session import MAX_COMPONENTS, MODEL_CACHE, OPERATIONS, FittedModel, Session
+from workbench.session import MAX_COMPONENTS, MAX_REG, MODEL_CACHE, OPERATIONS, FittedModel, Session
 from workbench.session.fitting import ModelCache as _ModelCache
 from workbench.tasks import dust
 from workbench.tasks.demoset import DemoSet
 
 FRAMES = "['robot', 'dust_pan', 'dust_1', 'dust_2']"
+K_RANGE = f"1 to {MAX_COMPONENTS}, whole number"
 SETTINGS = "['n_components', 'reg', 'e_step', 'random_state', 'fusion', 'covariance']"
 
 MESSAGES = [
@@ -53,17 +54,17 @@ MESSAGES = [
     ("set_time", {"t": -0.1}, "time -0.1 s is outside the movement; need 0 <= t <= 10"),
     ("set_time", {"t": 10.1}, "time 10.1 s is outside the movement; need 0 <= t <= 10"),
     ("set_time", {"t": None}, "t must be a number, got None"),
-    ("refit", {"n_components": 0}, f"n_components (K) must be between 1 and {MAX_COMPONENTS}, got 0"),
-    ("refit", {"n_components": 21}, f"n_components (K) must be between 1 and {MAX_COMPONENTS}, got 21"),
-    ("refit", {"n_components": 2.5}, "n_components (K) must be an integer, got 2.5"),
-    ("refit", {"n_components": True}, "n_components (K) must be an integer, got True"),
-    ("refit", {"reg": 0.0}, "reg must be in (0, 1.0], got 0.0; e.g. 1e-4"),
-    ("refit", {"reg": 1.5}, "reg must be in (0, 1.0], got 1.5; e.g. 1e-4"),
-    ("refit", {"reg": float("nan")}, "reg must be a finite number, got nan"),
+    ("refit", {"n_components": 0}, f"n_components (K) must be {K_RANGE}; 0 is out of range"),
+    ("refit", {"n_components": 21}, f"n_components (K) must be {K_RANGE}; 21 is out of range"),
+    ("refit", {"n_components": 2.5}, f"n_components (K) must be a whole number ({K_RANGE}), got 2.5"),
+    ("refit", {"n_components": True}, f"n_components (K) must be a whole number ({K_RANGE}), got True"),
+    ("refit", {"reg": 0.0}, f"reg must be > 0 and <= {MAX_REG:g}; 0 is out of range"),
+    ("refit", {"reg": 1.5}, f"reg must be > 0 and <= {MAX_REG:g}; 1.5 is out of range"),
+    ("refit", {"reg": float("nan")}, f"reg must be a finite number (> 0 and <= {MAX_REG:g}), got nan"),
     ("refit", {"e_step": "magic"}, "e_step must be one of ('paper', 'frames'), got 'magic'"),
     ("refit", {"fusion": "sum"}, "fusion must be one of ('components', 'frames'), got 'sum'"),
     ("refit", {"covariance": "full"}, "covariance must be one of ('paper', 'moment'), got 'full'"),
-    ("refit", {"random_state": "x"}, "random_state must be an integer, got 'x'"),
+    ("refit", {"random_state": "x"}, "random_state must be a whole number (any whole number), got 'x'"),
     ("refit", {"colour": "red", "size": 1},
      f"unknown model setting(s) ['colour', 'size']; known settings are {SETTINGS}"),
     ("set_confidence_threshold", {"log10_value": float("nan")},
@@ -119,8 +120,9 @@ def test_apply_without_arguments_and_its_return_value():
 
 def test_integral_floats_are_accepted_as_integers():
     s = Session()
-    s.refit(n_components=6.0, random_state=0.0)  # same settings: nothing refits
-    assert s.settings["n_components"] == 6 and type(s.settings["n_components"]) is int
+    k = dust.TASK.default_n_components
+    s.refit(n_components=float(k), random_state=0.0)  # the same K: nothing refits
+    assert s.settings["n_components"] == k and type(s.settings["n_components"]) is int
     assert type(s.settings["random_state"]) is int
     s.refit(random_state=None)
     assert s.settings["random_state"] is None

@@ -64,11 +64,12 @@ def test_refit_reports_every_iteration_in_the_calling_thread() -> None:
 
 def test_a_cached_model_and_an_unchanged_setting_report_nothing() -> None:
     s = Session(reg=2.5e-4)  # a reg of its own: the models it caches serve no other test
-    s.refit(n_components=5)
+    k = s.settings["n_components"]  # the task's default
+    s.refit(n_components=k - 1)
     seen: list[FitProgress] = []
-    s.refit(n_components=6, progress=seen.append)  # the model of construction, from the cache
-    s.refit(n_components=6, fusion="frames", progress=seen.append)  # nothing to fit
-    assert seen == [] and s.model.n_components == 6
+    s.refit(n_components=k, progress=seen.append)  # the model of construction, from the cache
+    s.refit(n_components=k, fusion="frames", progress=seen.append)  # nothing to fit
+    assert seen == [] and s.model.n_components == k
 
 
 def test_a_failing_progress_display_does_not_stop_the_fit(caplog) -> None:
@@ -192,10 +193,10 @@ def test_teaching_and_removing_a_demonstration_report_their_refits() -> None:
     samples = np.column_stack([s.t[::4], take])
     seen: list[FitProgress] = []
     s.add_demonstration(samples, progress=seen.append)
-    check_fit_messages(seen, direct_fit(s, 6))
+    check_fit_messages(seen, direct_fit(s, s.settings["n_components"]))
     seen.clear()
     s.remove_demonstration(0, progress=seen.append)
-    check_fit_messages(seen, direct_fit(s, 6))
+    check_fit_messages(seen, direct_fit(s, s.settings["n_components"]))
     assert [e.name for e in s.events] == ["add_demonstration", "remove_demonstration"]
 
 

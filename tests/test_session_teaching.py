@@ -157,7 +157,9 @@ def test_save_dataset_reads_back_with_the_same_demonstrations(tmp_path):
     for a, b in zip(again.demoset.demos, s.demoset.demos, strict=True):
         assert np.array_equal(a.data, b.data) and np.array_equal(a.available, b.available)
     assert again.model.priors_ == pytest.approx(s.model.priors_, abs=1e-12)
-    assert json.loads((tmp_path / "taught.json").read_text())["task"]["kind"] == "dust"
+    side = json.loads((tmp_path / "taught.json").read_text())
+    assert side["meta"]["task"] == "dust_sweep" and "task" not in side  # named, not copied
+    assert again.task == s.task
 
 
 def test_teaching_replays_to_the_same_training_set_and_model(tmp_path):

@@ -121,10 +121,10 @@ def test_typed_inputs_are_refused_with_the_allowed_range_never_clamped() -> None
     assert parse_input(limits["yaw"], "1e9") == 1e9  # the field must not drop the "e"
     assert parse_input(limits["dust_1.x"], "0.45") == 0.45
     for key, text, reason in [
-        ("n_components", "-3", r"K must be 1 to 20, whole number; -3 is out of range"),
+        ("n_components", "-3", r"n_components \(K\) must be 1 to 20, whole number; -3 is out of range"),
         ("n_components", "0", "out of range"),
         ("n_components", "500", "out of range"),
-        ("n_components", "abc", r"K must be a number, got 'abc' \(1 to 20, whole number\)"),
+        ("n_components", "abc", r"n_components \(K\) must be a number, got 'abc' \(1 to 20, whole number\)"),
         ("n_components", "2.5", "whole number"),
         ("reg", "-1", r"reg must be > 0 and <= 1; -1 is out of range"),
         ("reg", "0", "out of range"),
@@ -135,7 +135,9 @@ def test_typed_inputs_are_refused_with_the_allowed_range_never_clamped() -> None
     ]:
         with pytest.raises(ValueError, match=reason):
             parse_input(limits[key], text)
-    with pytest.raises(ValueError, match="between 1 and 20"):  # the Session refuses them too
+    # The Session refuses them too, with the field's message (one validator, one message).
+    same = r"^n_components \(K\) must be 1 to 20, whole number; 500 is out of range$"
+    with pytest.raises(ValueError, match=same):
         Session().refit(n_components=500)
 
 

@@ -101,7 +101,7 @@ def test_typed_values_apply_on_enter_and_bad_ones_are_refused_at_the_field(
     # Model inputs: refused with the reason, never clamped or replaced.
     refits = len([e for e in tab.events() if e["name"] == "refit"])
     type_into(tab, "Model", "K", "500")
-    wait_until(lambda: "K must be 1 to 20, whole number; 500 is out of range"
+    wait_until(lambda: "n_components (K) must be 1 to 20, whole number; 500 is out of range"
                in tab.folder("Model").inner_text(), "K marked with its range")
     type_into(tab, "Model", "reg", "-1")
     wait_until(lambda: "reg must be > 0 and <= 1; -1 is out of range"

@@ -7,7 +7,14 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from workbench.model.settings import SETTINGS
 from workbench.tasks.task import Task
+
+
+def setting_help(name: str, default_text: str | None = None) -> str:
+    """A flag's help from the model setting's spec: its line of help and its default."""
+    spec = SETTINGS[name]
+    return f"{spec.help} ({default_text or f'default {spec.default}'})"
 
 
 def numbers(text: str, count: int, what: str, allow_deg_last: bool = False) -> list[float]:

@@ -13,6 +13,8 @@ import numpy as np
 
 from workbench.commands import importing
 from workbench.commands.arguments import assignment, numbers
+from workbench.commands.arguments import setting_help as _help
+from workbench.model.settings import SETTINGS, default
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,16 +53,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--bic A:B fits K = A..B and marks the lowest BIC.",
     )
     fit.add_argument("dataset", nargs="?", type=Path, help="dataset .npz or pbdlib .mat (default: bundled)")
-    fit.add_argument("-k", "--n-components", type=int, default=6, help="components K (default 6)")
-    fit.add_argument("--reg", type=float, default=1e-4, help="covariance regularisation (default 1e-4)")
-    fit.add_argument("--e-step", choices=("paper", "frames"), default="paper", help="E-step variant")
-    fit.add_argument("--max-iter", type=int, default=100, help="EM iterations at most (default 100)")
-    fit.add_argument("--tol", type=float, default=1e-5, help="log-likelihood tolerance (default 1e-5)")
-    fit.add_argument(
-        "--stopping", choices=("settled", "pbdlib"), default="settled",
-        help="settled: stop when the log-likelihood stays within tol for 5 iterations (default); "
-        "pbdlib: EM_tensorGMM's rule LL_k - LL_(k-1) < tol, to reproduce pbdlib's runs",
-    )
+    fit.add_argument("-k", "--n-components", type=int, help=_help("n_components", "default: the task's"))
+    fit.add_argument("--reg", type=float, default=default("reg"), help=_help("reg"))
+    fit.add_argument("--e-step", choices=SETTINGS["e_step"].choices, default=default("e_step"),
+                     help=_help("e_step"))
+    fit.add_argument("--max-iter", type=int, default=default("max_iter"), help=_help("max_iter"))
+    fit.add_argument("--tol", type=float, default=default("tol"), help=_help("tol"))
+    fit.add_argument("--stopping", choices=SETTINGS["stopping"].choices, default=default("stopping"),
+                     help=_help("stopping") + "; pbdlib reproduces pbdlib's runs")
     fit.add_argument("--time-scale", type=float, default=1.0, help="time factor for .mat input (pbdlib: 0.1)")
     fit.add_argument("--bic", metavar="A:B", help="fit K = A..B (inclusive) and report the BIC of each")
     fit.add_argument("--out", type=Path, help="save the (best) model here (.npz, with a .json sidecar)")
@@ -191,6 +191,16 @@ def run_demos(args: argparse.Namespace) -> int:
 # -- fit -----------------------------------------------------------------------------------------
 
 
+def _default_k(demoset) -> int:
+    """The task's default K (stored or inferred), else the spec's smallest."""
+    from workbench.tasks.planar import with_task
+
+    try:
+        return int(with_task(demoset).task.default_n_components)
+    except ValueError:
+        return int(SETTINGS["n_components"].bounds.low)
+
+
 def _task_description(demoset) -> dict | None:
     """The demonstrations' task as JSON (stored or inferred), saved with the model so that
     ``reproduce`` and ``execute`` need only the model file; None when no task can be inferred."""
@@ -218,19 +228,44 @@ def _fit_meta(demoset, dataset_label: str, dataset_path: Path | None) -> dict:
     }
 
 
+def _fit_bic(demos, ks: list[int], settings: dict, start: float):
+    """Fit K = ``ks`` (``--bic``), print the BIC of each and return the best model."""
+    from workbench.model import select_n_components
+
+    _progress(f"fitting K = {ks[0]}..{ks[-1]} ({len(ks)} models)")
+    done = []
+
+    def progress(k: int, bic: float) -> None:
+        done.append(k)
+        _progress(f"  [{len(done)}/{len(ks)}] K = {k}: BIC {bic:.1f} ({time.perf_counter() - start:.2f} s)")
+
+    iterations = _iteration_printer(start)
+    selection = select_n_components(
+        demos, ks, progress=progress,
+        fit_progress=lambda k, iteration, ll: iterations(iteration, ll, k), **settings,
+    )
+    print("   K          BIC")
+    for k, bic in zip(selection.k, selection.bic, strict=True):
+        mark = "  <- best" if k == selection.best_k else ""
+        print(f"  {k:2d} {bic:12.1f}{mark}")
+    return selection.best_model
+
+
 def run_fit(args: argparse.Namespace) -> int:
     from workbench import io
-    from workbench.model import TPGMM, select_n_components
+    from workbench.model import TPGMM
 
     if args.out is not None and Path(args.out).suffix != ".npz":
         raise ValueError(f"--out {args.out}: the file name must end in .npz (a .json sidecar goes beside it)")
     demoset = io.load_dataset(args.dataset, time_scale=args.time_scale)
+    if args.n_components is None and args.bic is None:
+        args.n_components = _default_k(demoset)
     label = str(args.dataset) if args.dataset is not None else f"bundled {io.bundled_dataset_path().name}"
     demos = demoset.demos
     n_points = sum(demo.n_steps for demo in demos)
     settings = dict(
         reg=args.reg, e_step=args.e_step, max_iter=args.max_iter, tol=args.tol, stopping=args.stopping,
-        random_state=0,
+        random_state=default("random_state"),
     )
     print(
         f"dataset: {label}: {len(demos)} demonstrations, N = {n_points} points, P = {demoset.n_frames}, "
@@ -240,26 +275,7 @@ def run_fit(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         if args.bic is not None:
-            ks = _k_range(args.bic)
-            _progress(f"fitting K = {ks[0]}..{ks[-1]} ({len(ks)} models)")
-            done = []
-
-            def progress(k: int, bic: float) -> None:
-                done.append(k)
-                _progress(
-                    f"  [{len(done)}/{len(ks)}] K = {k}: BIC {bic:.1f} ({time.perf_counter() - start:.2f} s)"
-                )
-
-            iterations = _iteration_printer(start)
-            selection = select_n_components(
-                demos, ks, progress=progress,
-                fit_progress=lambda k, iteration, ll: iterations(iteration, ll, k), **settings,
-            )
-            model = selection.best_model
-            print("   K          BIC")
-            for k, bic in zip(selection.k, selection.bic, strict=True):
-                mark = "  <- best" if k == selection.best_k else ""
-                print(f"  {k:2d} {bic:12.1f}{mark}")
+            model = _fit_bic(demos, _k_range(args.bic), settings, start)
         else:
             _progress(f"fitting K = {args.n_components} ...")
             model = TPGMM(n_components=args.n_components, **settings).fit(

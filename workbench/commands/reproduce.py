@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from workbench import __version__
-from workbench.commands.arguments import assignment, check_hidden, frame_poses, numbers
+from workbench.commands.arguments import assignment, check_hidden, frame_poses, numbers, setting_help
+from workbench.model.settings import SETTINGS
 
 REPRODUCTION_FORMAT = "workbench-reproduction"
 MIN_STEPS = 2
@@ -28,35 +29,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "t, mean, covariance, importance, precision, log_precision, available to an .npz.",
     )
     rep.add_argument("model", type=Path, help="model .npz written by `workbench fit --out`")
-    rep.add_argument(
-        "--pose",
-        action="append",
-        default=[],
-        metavar="FRAME=X,Y,YAW",
-        help="frame pose in the task's units and radians (append 'deg' to YAW for degrees); "
-        "X,Y,Z,ROLL,PITCH,YAW for a task with 3D frames; repeatable; "
-        "others keep their default pose",
-    )
-    rep.add_argument("--hide", action="append", default=[], metavar="FRAME", help="frame not observed")
-    rep.add_argument(
-        "--window",
-        action="append",
-        default=[],
-        metavar="FRAME=T0,T1",
-        help="frame observed only between T0 and T1 seconds; repeatable (windows add up)",
-    )
-    rep.add_argument(
-        "--fusion",
-        choices=("components", "frames"),
-        default="components",
-        help="product per component then GMR (paper, default) or GMR per frame then product (pbdlib)",
-    )
-    rep.add_argument(
-        "--covariance",
-        choices=("paper", "moment"),
-        default="paper",
-        help="eq 7's sum phi^2 [...] (default) or the law of total covariance",
-    )
+    _add_frame_arguments(rep)
+    for name in ("fusion", "covariance"):
+        spec = SETTINGS[name]
+        rep.add_argument(f"--{name}", choices=spec.choices, default=spec.default, help=setting_help(name))
     rep.add_argument(
         "--steps", type=int, help="time steps, 2..100000 (default 200, or the demonstration's)"
     )
@@ -80,6 +56,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     rep.add_argument("--situation", type=int, default=0, help="situation index in --task-params (from 0)")
     rep.add_argument("--out", type=Path, required=True, help="output .npz (with a .json sidecar)")
     rep.set_defaults(func=run_reproduce)
+
+
+def _add_frame_arguments(rep: argparse.ArgumentParser) -> None:
+    """``--pose``, ``--hide``, ``--window``: the frames of the reproduction."""
+    rep.add_argument(
+        "--pose",
+        action="append",
+        default=[],
+        metavar="FRAME=X,Y,YAW",
+        help="frame pose in the task's units and radians (append 'deg' to YAW for degrees); "
+        "X,Y,Z,ROLL,PITCH,YAW for a task with 3D frames; repeatable; "
+        "others keep their default pose",
+    )
+    rep.add_argument("--hide", action="append", default=[], metavar="FRAME", help="frame not observed")
+    rep.add_argument(
+        "--window",
+        action="append",
+        default=[],
+        metavar="FRAME=T0,T1",
+        help="frame observed only between T0 and T1 seconds; repeatable (windows add up)",
+    )
 
 
 def model_task(meta: dict, dataset: Path | None = None):

@@ -12,6 +12,9 @@ from typing import TextIO
 
 import numpy as np
 
+from workbench.commands.arguments import setting_help as _help
+from workbench.model.settings import SETTINGS, default
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``select``."""
@@ -26,7 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("dataset", nargs="?", type=Path,
                         help="dataset .npz or pbdlib .mat (default: bundled)")
     parser.add_argument("--k", default="2:10", metavar="A:B", help="K = A..B inclusive (default 2:10)")
-    parser.add_argument("--reg", metavar="R[,R...]", help="regularisation value(s) to compare (default 1e-4)")
+    parser.add_argument("--reg", metavar="R[,R...]",
+                        help=f"regularisation value(s) to compare (default {default('reg')})")
     parser.add_argument("--cv", default="loo", metavar="loo|N",
                         help="leave one demonstration out (default) or N folds (shuffled by --seed)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the N-fold split (default 0)")
@@ -37,9 +41,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--timeout", type=float, default=10.0,
                         help="seconds to wait for a Dask scheduler and its first worker (default 10)")
-    parser.add_argument("--e-step", choices=("paper", "frames"), default="paper", help="E-step variant")
-    parser.add_argument("--max-iter", type=int, default=100, help="EM iterations at most (default 100)")
-    parser.add_argument("--tol", type=float, default=1e-5, help="log-likelihood tolerance (default 1e-5)")
+    parser.add_argument("--e-step", choices=SETTINGS["e_step"].choices, default=default("e_step"),
+                        help=_help("e_step"))
+    parser.add_argument("--max-iter", type=int, default=default("max_iter"), help=_help("max_iter"))
+    parser.add_argument("--tol", type=float, default=default("tol"), help=_help("tol"))
     parser.add_argument("--time-scale", type=float, default=1.0,
                         help="time factor for .mat input (pbdlib: 0.1)")
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the table as JSON here")

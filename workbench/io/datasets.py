@@ -36,7 +36,9 @@ def save_dataset(path: str | Path, demoset: DemoSet) -> Path:
     """Write a demonstration set to ``path`` (``.npz``) and its sidecar (``.json``).
 
     Arrays: ``data (N, d)``, ``A (N, P, d, d)``, ``b (N, P, d)``, ``available (N, P)`` (the
-    demonstrations concatenated), ``lengths (M,)`` and ``frame_names (P,)``.
+    demonstrations concatenated), ``lengths (M,)`` and ``frame_names (P,)``. The sidecar carries
+    the set's task description, except for a named task (``meta.task``, e.g. ``"dust_sweep"``):
+    its description, default K included, lives in its module only, so no file overrides it.
 
     Returns
     -------
@@ -69,7 +71,10 @@ def save_dataset(path: str | Path, demoset: DemoSet) -> Path:
         "unobserved": demoset.unobserved_windows(),
         "meta": demoset.meta,
     }
-    if demoset.task is not None:
+    named = (demoset.meta or {}).get("task")
+    if isinstance(named, str) and demoset.task is not None and demoset.task == task_named(named):
+        pass  # a named task's description lives in its module (``meta.task`` names it), not in a copy
+    elif demoset.task is not None:
         sidecar["task"] = demoset.task.to_json()
     _write_pair(path, arrays, sidecar)
     return path

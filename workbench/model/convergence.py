@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-STOPPING_RULES = ("settled", "pbdlib")
+from workbench.model.settings import STOPPING_RULES  # noqa: F401 (re-exported)
 
 SETTLE_WINDOW = 5
 """Changes of the log-likelihood that must all lie in one band of width ``tol`` to call it settled."""

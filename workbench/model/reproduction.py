@@ -18,10 +18,8 @@ from workbench.model.pose_products import (
     pose_component_moments,
 )
 from workbench.model.products import FrameGroups, component_moments
+from workbench.model.settings import COVARIANCES, FUSIONS, SETTINGS  # noqa: F401 (re-exported)
 from workbench.model.time_weights import combined_time_weights
-
-FUSIONS = ("components", "frames")
-COVARIANCES = ("paper", "moment")
 
 
 @dataclass(frozen=True)
@@ -286,10 +284,8 @@ def reproduce(
     inputs = np.asarray(t, dtype=float).reshape(len(t), -1)
     reg = np.broadcast_to(np.asarray(reg, dtype=float), (means.shape[0], d))
     model = GMRProblem(priors, means, covariances, reg, share, local_precision, time_trust)
-    if fusion not in FUSIONS:
-        raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
-    if covariance not in COVARIANCES:
-        raise ValueError(f"covariance must be one of {COVARIANCES}, got {covariance!r}")
+    SETTINGS["fusion"].check(fusion)
+    SETTINGS["covariance"].check(covariance)
     groups = FrameGroups.from_frames(task.A, task.b, task.available)
     if fusion == "frames":
         _check_untransformed_inputs(groups, split)

@@ -10,10 +10,9 @@ import numpy as np
 
 from workbench.model.checks import check_spread, check_time_bins, singular_fit_error
 from workbench.model.chunks import chunk_slices, points_per_chunk
-from workbench.model.convergence import STOPPING_RULES, is_settled, should_stop, unsettled_message
+from workbench.model.convergence import is_settled, should_stop, unsettled_message
 from workbench.model.data import Demonstration, stack
 from workbench.model.evidence import (
-    MIN_DEMONSTRATIONS,
     FramePrior,
     default_min_evidence,
     frame_marginals,
@@ -25,9 +24,8 @@ from workbench.model.pose_training import PosePoints, deconvolve
 from workbench.model.pose_training import log_components as pose_log_components
 from workbench.model.products import FrameGroups, LocalPrecisions, log_product_densities
 from workbench.model.regression import Regression
+from workbench.model.settings import E_STEPS, REG_MODES, SETTINGS, Range, check_in_range, default  # noqa: F401
 
-E_STEPS = ("paper", "frames")
-REG_MODES = ("absolute", "relative", "relative_time")
 # Smallest log prior used in the E-step: a component whose prior underflows to 0 stays finite.
 _LOG_TINY = float(np.log(np.finfo(float).tiny))
 
@@ -80,10 +78,7 @@ class TrainingSet:
 
 def _check_number(value: object, name: str, minimum: float) -> None:
     """Raise ``ValueError`` unless ``value`` is a finite real number ``>= minimum``."""
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    if not (np.isfinite(value) and value >= minimum):
-        raise ValueError(f"{name} must be a finite number >= {minimum}, got {value!r}")
+    check_in_range(value, name, Range(minimum, None))
 
 
 class TPGMM(Regression):
@@ -151,17 +146,17 @@ class TPGMM(Regression):
 
     def __init__(
         self,
-        n_components: int = 6,
-        reg: float = 1e-4,
-        e_step: str = "paper",
-        max_iter: int = 100,
-        min_iter: int = 5,
-        tol: float = 1e-5,
-        random_state: int | None = None,
-        min_evidence: float | None = None,
-        reg_mode: str = "absolute",
-        stopping: str = "settled",
-        min_demonstrations: float = MIN_DEMONSTRATIONS,
+        n_components: int = 1,
+        reg: float = default("reg"),
+        e_step: str = default("e_step"),
+        max_iter: int = default("max_iter"),
+        min_iter: int = default("min_iter"),
+        tol: float = default("tol"),
+        random_state: int | None = default("random_state"),
+        min_evidence: float | None = default("min_evidence"),
+        reg_mode: str = default("reg_mode"),
+        stopping: str = default("stopping"),
+        min_demonstrations: float = default("min_demonstrations"),
     ) -> None:
         self.n_components = n_components
         self.reg = reg
@@ -196,21 +191,10 @@ class TPGMM(Regression):
         return f"TPGMM({args})"
 
     def _check_params(self) -> None:
-        k = self.n_components
-        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
-            raise ValueError(f"n_components must be a positive integer, got {k!r}")
-        _check_number(self.reg, "reg", minimum=0.0)
-        if self.e_step not in E_STEPS:
-            raise ValueError(f"e_step must be one of {E_STEPS}, got {self.e_step!r}")
-        for name, minimum in (("max_iter", 1), ("min_iter", 0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-                raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-        _check_number(self.tol, "tol", minimum=0.0)
-        if self.reg_mode not in REG_MODES:
-            raise ValueError(f"reg_mode must be one of {REG_MODES}, got {self.reg_mode!r}")
-        if self.stopping not in STOPPING_RULES:
-            raise ValueError(f"stopping must be one of {STOPPING_RULES}, got {self.stopping!r}")
+        """Each parameter through its spec (:mod:`workbench.model.settings`), one message each."""
+        for name in self._PARAM_NAMES:
+            if name != "min_evidence":  # its bound depends on the data's dimension
+                SETTINGS[name].check(getattr(self, name))
 
     def _min_evidence(self, d: int) -> float:
         """The evidence from which eq 4 is used unchanged, validated against the dimension."""

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from workbench.model.reproduction import COVARIANCES, FUSIONS
-from workbench.model.tpgmm import E_STEPS
+from workbench.model.settings import COVARIANCES, E_STEPS, FUSIONS, MAX_COMPONENTS, MAX_REG
+from workbench.model.settings import SETTINGS as SPECS
 from workbench.tasks.task import wrap_angle
 
 __all__ = [
@@ -28,16 +28,13 @@ __all__ = [
     "wrap_angle",
 ]
 
-MAX_COMPONENTS = 20
-"""Largest number of Gaussian components a Session accepts."""
-MAX_REG = 1.0
-"""Largest regularisation a Session accepts (``reg * I`` in squared output units)."""
-
-FIT_SETTINGS = ("n_components", "reg", "e_step", "random_state")
+SETTINGS = ("n_components", "reg", "e_step", "random_state", "fusion", "covariance")
+"""The model settings a Session takes; each is checked by its spec
+(:data:`workbench.model.settings.SETTINGS`, with the workbench's bounds)."""
+FIT_SETTINGS = tuple(name for name in SETTINGS if SPECS[name].fit)
 """Settings that change the fitted model (changing one refits)."""
-REPRODUCE_SETTINGS = ("fusion", "covariance")
+REPRODUCE_SETTINGS = tuple(name for name in SETTINGS if not SPECS[name].fit)
 """Settings that only change the reproduction (changing one never refits)."""
-SETTINGS = FIT_SETTINGS + REPRODUCE_SETTINGS
 
 
 def number(value: Any, what: str) -> float:
@@ -66,35 +63,10 @@ def integer(value: Any, what: str) -> int:
     return int(value)
 
 
-def _choice(value: Any, choices: tuple[str, ...], what: str) -> str:
-    if value not in choices:
-        raise ValueError(f"{what} must be one of {choices}, got {value!r}")
-    return str(value)
-
-
 def check_settings(settings: Mapping[str, Any]) -> dict:
-    """Validated copy of model ``settings`` (a full or partial dict of :data:`SETTINGS`)."""
+    """Validated copy of model ``settings`` (a full or partial dict of :data:`SETTINGS`), each
+    value checked by its spec with the workbench's bounds."""
     unknown = sorted(set(settings) - set(SETTINGS))
     if unknown:
         raise ValueError(f"unknown model setting(s) {unknown}; known settings are {list(SETTINGS)}")
-    out: dict[str, Any] = {}
-    for key, value in settings.items():
-        if key == "n_components":
-            k = integer(value, "n_components (K)")
-            if not 1 <= k <= MAX_COMPONENTS:
-                raise ValueError(f"n_components (K) must be between 1 and {MAX_COMPONENTS}, got {k}")
-            out[key] = k
-        elif key == "reg":
-            reg = number(value, "reg")
-            if not 0.0 < reg <= MAX_REG:
-                raise ValueError(f"reg must be in (0, {MAX_REG}], got {reg!r}; e.g. 1e-4")
-            out[key] = reg
-        elif key == "e_step":
-            out[key] = _choice(value, E_STEPS, "e_step")
-        elif key == "fusion":
-            out[key] = _choice(value, FUSIONS, "fusion")
-        elif key == "covariance":
-            out[key] = _choice(value, COVARIANCES, "covariance")
-        elif key == "random_state":
-            out[key] = None if value is None else integer(value, "random_state")
-    return out
+    return {key: SPECS[key].check(value, workbench=True) for key, value in settings.items()}

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from workbench.model import TPGMM
+from workbench.model.settings import default
 from workbench.session.checks import check_settings, number
 from workbench.session.checks import flag as check_flag
 from workbench.session.comparison import ComparisonMixin
@@ -111,8 +112,9 @@ class Session(
     ----------
     dataset : path of a dataset ``.npz`` (see ``workbench.io``) or a pbdlib-matlab ``.mat``, or
         None for the bundled dust data
-    n_components : K; None takes the task's default (6 for the dust task)
-    reg, e_step : model settings (changing one refits)
+    n_components : K; None takes the task's default (``task.default_n_components``)
+    reg, e_step : model settings (changing one refits); every default is the setting's spec
+        (:data:`workbench.model.settings.SETTINGS`)
     fusion, covariance : reproduction settings (changing one recomputes, never refits)
     random_state : passed to the model
     time_scale : multiplies the time of a ``.mat`` import (pbdlib's demo_TPGMR01 uses 0.1)
@@ -132,11 +134,11 @@ class Session(
         self,
         dataset: str | os.PathLike | None = None,
         n_components: int | None = None,
-        reg: float = 1e-4,
-        e_step: str = "paper",
-        fusion: str = "components",
-        covariance: str = "paper",
-        random_state: int | None = 0,
+        reg: float = default("reg"),
+        e_step: str = default("e_step"),
+        fusion: str = default("fusion"),
+        covariance: str = default("covariance"),
+        random_state: int | None = default("random_state"),
         time_scale: float = 1.0,
         *,
         use_cache: bool = True,

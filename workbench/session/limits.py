@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from workbench.session.checks import MAX_COMPONENTS, MAX_REG
+from workbench.model.settings import MAX_COMPONENTS, SETTINGS, Range, check_in_range
 
 __all__ = ["Limit", "input_limits", "parse_input", "parse_number"]
 
@@ -40,32 +40,22 @@ class Limit:
     @property
     def allowed(self) -> str:
         """The allowed range in words, e.g. ``"1 to 20, whole number"``, ``"> 0 and <= 1"``."""
-        unit = f" {self.unit}" if self.unit else ""
-        if self.low is None and self.high is None:
-            text = "any finite number"
-        elif self.low_open:
-            text = f"> {self.low:g} and <= {self.high:g}{unit}"
-        elif self.high is None:
-            text = f">= {self.low:g}{unit}"
-        elif self.low is None:
-            text = f"<= {self.high:g}{unit}"
-        else:
-            text = f"{self.low:g} to {self.high:g}{unit}"
-        return f"{text}, whole number" if self.integer else text
+        return self._range().allowed
+
+    def _range(self) -> Range:
+        return Range(self.low, self.high, self.integer, self.low_open, self.unit)
 
     def check(self, value: float) -> float | int:
-        """``value`` if allowed, else ``ValueError`` naming the allowed range."""
-        if not math.isfinite(value):
-            raise ValueError(f"{self.what} must be a finite number ({self.allowed}), got {value!r}")
-        if self.integer:
-            if not float(value).is_integer():
-                raise ValueError(f"{self.what} must be a whole number ({self.allowed}), got {value:g}")
-            value = int(value)
-        too_low = self.low is not None and (value <= self.low if self.low_open else value < self.low)
-        too_high = self.high is not None and value > self.high
-        if too_low or too_high:
-            raise ValueError(f"{self.what} must be {self.allowed}; {value:g} is out of range")
-        return value
+        """``value`` if allowed, else ``ValueError`` naming the allowed range (the model
+        settings' one validator, :func:`workbench.model.settings.check_in_range`)."""
+        return check_in_range(value, self.what, self._range())
+
+    @classmethod
+    def of_setting(cls, name: str) -> Limit:
+        """The limit of model setting ``name``: its spec's label and workbench bounds."""
+        spec = SETTINGS[name]
+        r = spec.range(workbench=True)
+        return cls(spec.label, r.low, r.high, r.integer, r.low_open, r.unit)
 
 
 def parse_number(text: Any, what: str) -> float:
@@ -97,8 +87,8 @@ def input_limits(session: Any) -> dict[str, Limit]:
     start, end = task.time_range
     length = task.output_units[task.position_dims[0]]
     limits = {
-        "n_components": Limit("K", 1, MAX_COMPONENTS, integer=True),
-        "reg": Limit("reg", 0.0, MAX_REG, low_open=True),
+        "n_components": Limit.of_setting("n_components"),
+        "reg": Limit.of_setting("reg"),
         "threshold": Limit("the gate threshold (log10 precision)"),
         "time": Limit("time", start, end, unit="s"),
         "yaw": Limit("yaw", unit="deg"),

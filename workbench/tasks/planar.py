@@ -22,7 +22,7 @@ from dataclasses import replace
 import numpy as np
 
 from workbench.tasks.demoset import DemoSet
-from workbench.tasks.task import FrameSpec, Task
+from workbench.tasks.task import DEFAULT_N_COMPONENTS, FrameSpec, Task
 
 __all__ = ["PALETTE", "frame_arrays", "infer_planar_task", "task_for", "with_task"]
 
@@ -39,7 +39,7 @@ PALETTE: tuple[tuple[int, int, int], ...] = (
 """Frame colours of inferred tasks, in frame order (repeated past eight frames)."""
 WORKSPACE_MARGIN = 0.15
 """Margin around the demonstrations and frames, as a fraction of their larger extent."""
-INFERRED_N_COMPONENTS = 3
+INFERRED_N_COMPONENTS = DEFAULT_N_COMPONENTS
 """Default K of an inferred task (pbdlib's demo_TPGMR01 uses 3 on its planar data)."""
 TOL = 1e-6
 
@@ -116,6 +116,46 @@ def _heading_dims(demoset: DemoSet, frames: list[tuple[np.ndarray, np.ndarray, n
     return found
 
 
+def _observed_frame(demoset: DemoSet, j: int, name: str):
+    """``(A, b, owners)`` of frame ``j`` where it is observed, each demonstration's checked planar."""
+    A, b, owners = frame_arrays(demoset, j)
+    if len(A) == 0:
+        raise ValueError(
+            f"frame {name!r} is never observed in any demonstration; a task needs each frame seen"
+        )
+    for m in np.unique(owners):
+        _check_form(A[owners == m], b[owners == m], f"frame {name!r} of demonstration {m}")
+    return A, b, owners
+
+
+def _frame_spec(name: str, j: int, arrays, heading: int | None, d: int):
+    """The FrameSpec of an observed frame (its fixed shape and offset, ``ValueError`` if they
+    change between demonstrations) and its first pose ``(x, y, yaw)``."""
+    A, b, owners = arrays
+    yaw = np.arctan2(A[:, 2, 1], A[:, 1, 1])
+    shapes = _rotation(-yaw, d) @ A
+    offsets = b.copy()
+    offsets[:, 1:3] = 0.0
+    if heading is not None:
+        offsets[:, 1 + heading] = np.angle(np.exp(1j * (b[:, 1 + heading] - yaw)))
+    bad = np.flatnonzero(
+        ~np.all(np.isclose(shapes, shapes[0], atol=1e-6).reshape(len(A), -1), axis=1)
+        | ~np.all(np.isclose(offsets, offsets[0], atol=1e-6), axis=1)
+    )
+    if len(bad):
+        raise ValueError(
+            f"frame {name!r} of demonstration {owners[bad[0]]} differs from demonstration "
+            f"{owners[0]} by more than a planar pose (its scale, reflection, height or heading "
+            "offset changes); a planar task keeps them fixed"
+        )
+    shape = (
+        None if np.allclose(shapes[0], np.eye(d), atol=1e-12) else tuple(map(tuple, shapes[0].tolist()))
+    )
+    offset = None if np.allclose(offsets[0], 0.0, atol=1e-12) else tuple(offsets[0].tolist())
+    spec = FrameSpec(name=name, color=PALETTE[j % len(PALETTE)], shape=shape, offset=offset)
+    return spec, (float(b[0, 1]), float(b[0, 2]), float(yaw[0]))
+
+
 def infer_planar_task(demoset: DemoSet) -> Task:
     """The planar task of a demonstration set whose frames rotate about the vertical and translate.
 
@@ -140,16 +180,7 @@ def infer_planar_task(demoset: DemoSet) -> Task:
         raise ValueError(
             f"a planar task needs 2 to 4 outputs (x, y and at most a height and a heading), the data has {D}"
         )
-    frames = []
-    for j, name in enumerate(demoset.frame_names):
-        A, b, owners = frame_arrays(demoset, j)
-        if len(A) == 0:
-            raise ValueError(
-                f"frame {name!r} is never observed in any demonstration; a task needs each frame seen"
-            )
-        for m in np.unique(owners):
-            _check_form(A[owners == m], b[owners == m], f"frame {name!r} of demonstration {m}")
-        frames.append((A, b, owners))
+    frames = [_observed_frame(demoset, j, name) for j, name in enumerate(demoset.frame_names)]
     headings = _heading_dims(demoset, frames)
     if len(headings) > 1:
         raise ValueError(f"outputs {[k - 1 for k in headings]} all behave as headings; a planar task has one")
@@ -161,29 +192,9 @@ def infer_planar_task(demoset: DemoSet) -> Task:
             "height (z) besides them"
         )
     specs, poses = [], {}
-    for j, (name, (A, b, owners)) in enumerate(zip(demoset.frame_names, frames, strict=True)):
-        yaw = np.arctan2(A[:, 2, 1], A[:, 1, 1])
-        shapes = _rotation(-yaw, d) @ A
-        offsets = b.copy()
-        offsets[:, 1:3] = 0.0
-        if heading is not None:
-            offsets[:, 1 + heading] = np.angle(np.exp(1j * (b[:, 1 + heading] - yaw)))
-        bad = np.flatnonzero(
-            ~np.all(np.isclose(shapes, shapes[0], atol=1e-6).reshape(len(A), -1), axis=1)
-            | ~np.all(np.isclose(offsets, offsets[0], atol=1e-6), axis=1)
-        )
-        if len(bad):
-            raise ValueError(
-                f"frame {name!r} of demonstration {owners[bad[0]]} differs from demonstration "
-                f"{owners[0]} by more than a planar pose (its scale, reflection, height or heading "
-                "offset changes); a planar task keeps them fixed"
-            )
-        shape = (
-            None if np.allclose(shapes[0], np.eye(d), atol=1e-12) else tuple(map(tuple, shapes[0].tolist()))
-        )
-        offset = None if np.allclose(offsets[0], 0.0, atol=1e-12) else tuple(offsets[0].tolist())
-        specs.append(FrameSpec(name=name, color=PALETTE[j % len(PALETTE)], shape=shape, offset=offset))
-        poses[name] = (float(b[0, 1]), float(b[0, 2]), float(yaw[0]))
+    for j, (name, arrays) in enumerate(zip(demoset.frame_names, frames, strict=True)):
+        spec, poses[name] = _frame_spec(name, j, arrays, heading, d)
+        specs.append(spec)
     position_dims = (0, 1) if not others else (0, 1, others[0])
     demo0 = demoset.demos[0]
     t = demo0.data[:, 0]

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.model.data import MAX_CONDITION, TaskParameters
+from workbench.tasks.angles import TWO_PI, nearest_angle_branch, wrap_angle
 from workbench.tasks.glyph import NAMED_GLYPHS, Glyph
 
 __all__ = ["GLYPHS", "TOOLS", "FrameSpec", "Glyph", "Task", "nearest_angle_branch", "wrap_angle"]
@@ -32,9 +33,10 @@ GLYPHS = tuple(NAMED_GLYPHS)
 """Names a frame's glyph may be given by (:data:`workbench.tasks.glyph.NAMED_GLYPHS`)."""
 TOOLS = ("broom", "marker")
 """How the tool (the reproduced output) is drawn."""
-TWO_PI = 2.0 * math.pi
 MAX_STEPS = 100_000
 """The most reproduction steps a task may ask for (a 100 Hz recording of over 16 minutes)."""
+DEFAULT_N_COMPONENTS = 3
+"""K of a task that gives none (pbdlib's demo_TPGMR01 uses 3); a task module sets its own."""
 MAX_COORDINATE = 1e6
 """The largest magnitude of a workspace bound, a time, a height or a default pose coordinate."""
 
@@ -43,38 +45,6 @@ def _invertible(shape: np.ndarray) -> bool:
     """Whether a frame shape ``(d, d)`` is finite with a condition number of at most
     ``MAX_CONDITION`` (a rotation times it has the same condition number)."""
     return bool(np.all(np.isfinite(shape)) and np.linalg.cond(shape) <= MAX_CONDITION)
-
-
-def wrap_angle(angle: float) -> float:
-    """``angle`` wrapped to ``[-pi, pi)`` (unchanged, bit for bit, when already inside)."""
-    if -math.pi <= angle < math.pi:
-        return float(angle)
-    return float((angle + math.pi) % TWO_PI - math.pi)
-
-
-def nearest_angle_branch(
-    yaw: float | np.ndarray, reference: float | np.ndarray, period: float = TWO_PI
-) -> float | np.ndarray:
-    """``yaw + period * k`` with the integer ``k`` that brings it closest to ``reference``.
-
-    Parameters
-    ----------
-    yaw, reference : float or arrays of the same shape (rad)
-    period : float
-        The frame's rotational symmetry: ``2 pi`` in general, ``pi`` for an ellipse.
-
-    Returns
-    -------
-    float or array like ``yaw``, with ``|result - reference| <= period / 2``.
-    """
-    if isinstance(yaw, float) and isinstance(reference, float):  # a pose: skip numpy's set-up
-        turns = (reference - yaw) / period
-        if math.isfinite(turns):  # (round() refuses NaN and inf; numpy's path passes them on)
-            return yaw + period * round(turns)  # half to even, as np.round
-    yaw_a = np.asarray(yaw, dtype=float)
-    k = np.round((np.asarray(reference, dtype=float) - yaw_a) / period)
-    result = yaw_a + period * k
-    return float(result) if result.ndim == 0 else result
 
 
 @dataclass(frozen=True)
@@ -166,7 +136,7 @@ class Task:
     n_steps: int
     default_poses: Mapping[str, tuple[float, float, float]]
     tool: str = "marker"
-    default_n_components: int = 6
+    default_n_components: int = DEFAULT_N_COMPONENTS
     name: str = ""
     focus_frame: str = ""
     _index: dict[str, int] = field(default_factory=dict, init=False, repr=False, compare=False)

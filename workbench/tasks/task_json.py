@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from workbench.tasks.glyph import glyph_from_json, glyph_to_json
-from workbench.tasks.task import FrameSpec, Task
+from workbench.tasks.task import DEFAULT_N_COMPONENTS, FrameSpec, Task
 
 __all__ = ["task_from_json", "task_to_json"]
 
@@ -88,7 +88,7 @@ def task_from_json(value: Mapping) -> Task:
             n_steps=int(value["n_steps"]),
             default_poses={str(n): tuple(float(v) for v in p) for n, p in value["default_poses"].items()},
             tool=str(value.get("tool", "marker")),
-            default_n_components=int(value.get("default_n_components", 6)),
+            default_n_components=int(value.get("default_n_components", DEFAULT_N_COMPONENTS)),
             focus_frame=str(value.get("focus_frame", "")),
         )
         if fields["kind"] == SPATIAL_KIND:

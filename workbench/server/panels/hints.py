@@ -1,13 +1,18 @@
 """Tooltips of the model settings and the gate, in plain words with the paper's equation numbers
-(Alizadeh, Calinon, Caldwell, ICRA 2014)."""
+(Alizadeh, Calinon, Caldwell, ICRA 2014). The first words and the allowed range of each model
+setting come from its spec (:mod:`workbench.model.settings`)."""
+
+from workbench.model.settings import SETTINGS
+from workbench.session.limits import Limit
 
 K = (
-    "K: how many Gaussian components model the movement (each covers one phase). More fits the "
-    "demonstrations closer but needs more data; Compute BIC suggests a K. Refit applies it."
+    f"K: the {SETTINGS['n_components'].help} ({Limit.of_setting('n_components').allowed}). More fits "
+    "the demonstrations closer but needs more data; Compute BIC suggests a K. Refit applies it."
 )
 REG = (
-    "reg: a small value added to every covariance (reg times the identity, squared output units) "
-    "so that none collapses onto a few points. Larger: smoother, less precise. Refit applies it."
+    f"reg: {SETTINGS['reg'].help} ({Limit.of_setting('reg').allowed}; reg times the identity, in "
+    "squared output units) so that none collapses onto a few points. Larger: smoother, less "
+    "precise. Refit applies it."
 )
 E_STEP = (
     "E-step: how EM weighs each point for each component. 'paper': from the product of the "
