@@ -137,11 +137,10 @@ class ClientInputGuard:
         self._notice_limit = OncePerWindow(notice_window)
         _install_decode_hook()
         _GUARDS.add(self)
-        websock = server._websock_server
-        websock.register_handler(Rejected, self._on_rejected)
-        loop = websock._background_event_loop
-        if loop is not None:
-            loop.set_exception_handler(self._on_loop_exception)
+        # Private viser hook (1): viser has no public API to handle a message type of one's own;
+        # upstream, a ``ViserServer.register_handler`` (or a decode hook, see (4)) would remove it.
+        server._websock_server.register_handler(Rejected, self._on_rejected)
+        server.get_event_loop().set_exception_handler(self._on_loop_exception)
         self._filter = _ConnectionFailures(self)
         logging.getLogger("websockets.server").addFilter(self._filter)
 
@@ -172,6 +171,8 @@ class ClientInputGuard:
             return None
         apis = [self.server.gui, *(c.gui for c in self.server.get_clients().values())]
         for api in apis:
+            # Private viser hook (2): the GUI input of a uuid and its state; upstream, a public
+            # ``GuiApi.get_handle(uuid)`` with the handle's value and props would remove it.
             handle = api._gui_input_handle_from_uuid.get(uuid)
             if handle is not None:
                 return handle._impl
@@ -189,6 +190,9 @@ class ClientInputGuard:
         if rejected.uuid is not None:
             state = self.gui_state(rejected.uuid)
             if state is not None and not state.removed:
+                # Private viser hook (3): resend the server's value to the client whose widget
+                # shows a rejected one (assigning an unchanged value sends nothing); upstream, a
+                # ``GuiInputHandle.resync()`` would remove it.
                 state.gui_api._websock_interface.queue_message(
                     viser_messages.GuiUpdateMessage(rejected.uuid, {"value": state.value})
                 )
@@ -234,7 +238,11 @@ _viser_decode = viser.infra.Message.deserialize.__func__
 
 
 def _install_decode_hook() -> None:
-    """Put :func:`_guarded_decode` in front of viser's decoder (once per process)."""
+    """Put :func:`_guarded_decode` in front of viser's decoder (once per process).
+
+    Private viser hook (4): ``viser._messages.Message.deserialize`` is replaced in memory;
+    upstream, a validation hook on incoming messages (or viser rejecting malformed ones itself)
+    would remove it."""
     current = viser_messages.Message.__dict__.get("deserialize")
     if getattr(current, "__func__", None) is not _guarded_decode:
         viser_messages.Message.deserialize = classmethod(_guarded_decode)

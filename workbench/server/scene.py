@@ -89,6 +89,10 @@ def _skip_self_sync(scene: Any, gizmo: viser.TransformControlsHandle) -> None:
     (two messages, each waking the event loop). A client-scoped gizmo has no other client, so
     the messages are only built, queued and filtered out again: per drag, on the event loop
     that every tab shares. Server-scoped gizmos (a view on ``ViserServer`` itself) keep it.
+
+    Private viser hooks (7, 8): the scene's ``_owner_id`` (empty for the server's scene) and the
+    handle's ``_impl_aux.sync_cb``; upstream, an option to not echo a client-scoped gizmo's
+    updates (or viser skipping the echo when a scope has one client) would remove them.
     """
     if getattr(scene, "_owner_id", "") != "":
         gizmo._impl_aux.sync_cb = None
@@ -132,6 +136,33 @@ class Scene:
         self.outlines = {n: g.outline for n, g in self.glyphs.items()}
         self.axes = {n: g.axis for n, g in self.glyphs.items()}
         self.labels = {n: g.label for n, g in self.glyphs.items()}
+        self._build_reproduction(session)
+        self.tool = glyphs.add_tool(scene, task, scale)
+        self.broom = self.tool
+        self.demos = scene.add_line_segments(
+            "/overlays/demonstrations", self.demo_segments(session.demoset), colors=DEMO_COLOR,
+            thickness=0.002, visible=False,
+        )
+        self.gaussians = {
+            name: scene.add_line_segments(
+                f"/overlays/gaussians/{name}", np.zeros((session.model.n_components * 32, 2, 3)),
+                colors=task.colors[name], thickness=0.002, visible=False,
+            )
+            for name in task.frame_names
+        }
+        self.take_line = scene.add_line_segments(
+            "/teach/take", np.zeros((1, 2, 3)), colors=TAKE_COLOR, thickness=0.006, visible=False
+        )
+        self.take_gizmo: viser.TransformControlsHandle | None = None
+        self._live_take: list[Any] = []
+        """The pieces of a take's path drawn while it is recorded (:meth:`append_take`)."""
+        self._path: tuple[Any, np.ndarray] | None = None
+        """The tool's gizmo while teaching (:meth:`add_take_gizmo`, created on the first take)."""
+
+    def _build_reproduction(self, session: Any) -> None:
+        """The reproduction's nodes: trajectory, orientation ticks, the faint "every frame seen"
+        path, the gated steps and the flow tube."""
+        scene, task = self.api, self.task
         T = task.n_steps if len(session.t) == 0 else len(session.t)
         self.trajectory = scene.add_line_segments(
             "/reproduction/trajectory", np.zeros((T - 1, 2, 3)), colors=TRAJECTORY_COLOR,
@@ -154,27 +185,6 @@ class Scene:
             "/reproduction/tube", tube.vertices, tube.faces, color=TUBE_COLOR, opacity=0.25,
             side="double", cast_shadow=False, receive_shadow=False,
         )
-        self.tool = glyphs.add_tool(scene, task, scale)
-        self.broom = self.tool
-        self.demos = scene.add_line_segments(
-            "/overlays/demonstrations", self.demo_segments(session.demoset), colors=DEMO_COLOR,
-            thickness=0.002, visible=False,
-        )
-        self.gaussians = {
-            name: scene.add_line_segments(
-                f"/overlays/gaussians/{name}", np.zeros((session.model.n_components * 32, 2, 3)),
-                colors=task.colors[name], thickness=0.002, visible=False,
-            )
-            for name in task.frame_names
-        }
-        self.take_line = scene.add_line_segments(
-            "/teach/take", np.zeros((1, 2, 3)), colors=TAKE_COLOR, thickness=0.006, visible=False
-        )
-        self.take_gizmo: viser.TransformControlsHandle | None = None
-        self._live_take: list[Any] = []
-        """The pieces of a take's path drawn while it is recorded (:meth:`append_take`)."""
-        self._path: tuple[Any, np.ndarray] | None = None
-        """The tool's gizmo while teaching (:meth:`add_take_gizmo`, created on the first take)."""
 
     def _add_gizmo(self, name: str, pose: tuple[float, ...]) -> viser.TransformControlsHandle:
         """Frame ``name``'s transform control: in the plane with a ring about the vertical

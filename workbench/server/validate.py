@@ -15,6 +15,9 @@ import types
 import typing
 from typing import Any
 
+# Private viser hooks (5, 6): the message class of a type name and its cached type hints, to check
+# a client message's shape before viser decodes it; upstream, a public message registry (e.g.
+# ``viser.messages.message_class(name)``) would remove them.
 import viser._messages as viser_messages
 from viser.infra._messages import get_type_hints_cached
 

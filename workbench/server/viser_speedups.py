@@ -9,6 +9,9 @@ here compares with the same aliases built once; everything else is viser's code 
 :func:`install` is called by the server; ``tests/test_viser_speedups.py`` checks that it casts
 exactly as viser's own on every kind of value, and that viser is still the version it was
 written against.
+
+Private viser hook (9): ``AssignablePropsBase._cast_value_recursive`` is replaced; upstream,
+building the ``npt.NDArray[...]`` aliases once at import in viser itself would remove it.
 """
 
 from __future__ import annotations
