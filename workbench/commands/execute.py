@@ -153,6 +153,16 @@ def run_execute(args: argparse.Namespace) -> int:
         tolerance=SETTLE_FRACTION * np.where(extent > 0, extent, 1.0),
         controller=args.controller, control_cost=args.control_cost,
     )
+    _write(out, run, args, task, poses, occlusions)
+    _print_execution(run, task.time_range)
+    print(f"wrote {out} and {io.sidecar_path(out).name}")
+    return 0
+
+
+def _write(out: Path, run, args: argparse.Namespace, task, poses: dict, occlusions: dict) -> None:
+    """The run's ``.npz`` and its sidecar."""
+    from workbench import io
+
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out, "wb") as handle:
         np.savez_compressed(handle, **run.arrays())
@@ -190,9 +200,6 @@ def run_execute(args: argparse.Namespace) -> int:
             "damping": "(W, D, D) the gains Kv applied from this sample on",
         },
     })
-    _print_execution(run, task.time_range)
-    print(f"wrote {out} and {io.sidecar_path(out).name}")
-    return 0
 
 
 def _print_execution(run, time_range: tuple[float, float]) -> None:

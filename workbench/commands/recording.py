@@ -13,6 +13,11 @@ DEFAULT_SESSIONS_DIR = "sessions"
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``replay`` and ``sessions`` sub-commands."""
+    _add_replay(subparsers)
+    _add_sessions(subparsers)
+
+
+def _add_replay(subparsers: argparse._SubParsersAction) -> None:
     replay = subparsers.add_parser(
         "replay",
         help="re-run a recorded session and regenerate its rerun recording",
@@ -54,6 +59,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     replay.set_defaults(func=run_replay)
 
+
+def _add_sessions(subparsers: argparse._SubParsersAction) -> None:
     sessions = subparsers.add_parser(
         "sessions",
         help="list recorded sessions, or prune the oldest",

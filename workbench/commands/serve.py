@@ -38,27 +38,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 exposes it)",
     )
     parser.add_argument("--port", type=int, default=8080, help="port (default 8080, 0 = any free)")
-    parser.add_argument(
-        "--sessions-dir", default="sessions",
-        help="where each tab's session is recorded (default ./sessions)",
-    )
-    parser.add_argument(
-        "--no-record", action="store_true", help="do not record sessions (events.jsonl, .rrd)"
-    )
-    parser.add_argument(
-        "--max-sessions-size", metavar="SIZE", default=None,
-        help="as each new session starts, remove the oldest sessions beyond SIZE in all (e.g. 2GB; "
-        f"default: none on 127.0.0.1, {PUBLIC_MAX_SESSIONS_SIZE} on any other --host, where any "
-        "client could otherwise fill the disk)",
-    )
-    parser.add_argument(
-        "--resume-grace", type=float, default=None, metavar="S",
-        help="seconds a tab's session waits for it after its connection dropped (a reconnect or "
-        "a reload within that time gets it back; default 300; 0 = never)",
-    )
+    _add_recording_arguments(parser)
     parser.add_argument(
         "-k", "--n-components", type=int, default=None,
-        help="number of Gaussians K (default: the task's, 6 for the dust task)",
+        help="number of Gaussians K (default: the task's own)",
     )
     parser.add_argument(
         "--workers", type=int, default=1, metavar="N",
@@ -77,6 +60,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "default), processes[:N] or dask://HOST:PORT (a Dask scheduler; needs the [cluster] extra)",
     )
     parser.set_defaults(func=run)
+
+
+def _add_recording_arguments(parser: argparse.ArgumentParser) -> None:
+    """Where and how the sessions are recorded, and how long a dropped tab's session waits."""
+    parser.add_argument(
+        "--sessions-dir", default="sessions",
+        help="where each tab's session is recorded (default ./sessions)",
+    )
+    parser.add_argument(
+        "--no-record", action="store_true", help="do not record sessions (events.jsonl, .rrd)"
+    )
+    parser.add_argument(
+        "--max-sessions-size", metavar="SIZE", default=None,
+        help="as each new session starts, remove the oldest sessions beyond SIZE in all (e.g. 2GB; "
+        f"default: none on 127.0.0.1, {PUBLIC_MAX_SESSIONS_SIZE} on any other --host, where any "
+        "client could otherwise fill the disk)",
+    )
+    parser.add_argument(
+        "--resume-grace", type=float, default=None, metavar="S",
+        help="seconds a tab's session waits for it after its connection dropped (a reconnect or "
+        "a reload within that time gets it back; default 300; 0 = never)",
+    )
 
 
 PUBLIC_MAX_SESSIONS_SIZE = "2GB"
@@ -154,8 +159,8 @@ def check_sessions_dir(sessions_dir: str) -> None:
         ) from None
 
 
-def run(args: argparse.Namespace) -> int:
-    """Start the server and block until Ctrl-C (SIGINT) or SIGTERM."""
+def _check_arguments(args: argparse.Namespace) -> None:
+    """Refuse bad arguments in one line each, before anything starts."""
     if not 0 <= args.port <= 65535:
         raise ValueError(f"--port must be between 0 and 65535, got {args.port}")
     dataset = args.dataset
@@ -173,6 +178,12 @@ def run(args: argparse.Namespace) -> int:
     check_bindable(args.host, args.port)
     if not args.no_record:
         check_sessions_dir(args.sessions_dir)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the server and block until Ctrl-C (SIGINT) or SIGTERM."""
+    _check_arguments(args)
+    dataset = args.dataset
     if os.environ.get("WORKBENCH_EXIT_WITH_PARENT") == "1":  # a --workers child
         from workbench.lifeline import exit_with_parent
 
@@ -225,12 +236,21 @@ def run(args: argparse.Namespace) -> int:
         resume_grace=GRACE if args.resume_grace is None else args.resume_grace,
         continue_from=None if hook is None else _continue_session,
     )
+    _announce(args, server.get_port(), recorded=hook is not None)
+    _serve_until_stopped(app, server, sweep)
+    return 0
+
+
+def _announce(args: argparse.Namespace, port: int, recorded: bool) -> None:
     shown = "127.0.0.1" if args.host in ("0.0.0.0", "::", "") else args.host
-    print(f"workbench: serving on http://{shown}:{server.get_port()} (Ctrl-C to stop)", flush=True)
-    if hook is not None:
+    print(f"workbench: serving on http://{shown}:{port} (Ctrl-C to stop)", flush=True)
+    if recorded:
         print(f"workbench: recording sessions under {os.path.abspath(args.sessions_dir)}",
               flush=True)
 
+
+def _serve_until_stopped(app: Any, server: Any, sweep: Any) -> None:
+    """Block until SIGINT or SIGTERM, then close the app, the server and the sweep executor."""
     stop = threading.Event()
     previous = {}
 
@@ -249,7 +269,6 @@ def run(args: argparse.Namespace) -> int:
         sweep.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    return 0
 
 
 def _max_sessions_size(args: argparse.Namespace) -> int | None:

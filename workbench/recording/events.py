@@ -213,6 +213,45 @@ def _require_time(obj: dict, key: str, path: Path, number: int, what: str) -> No
         )
 
 
+def _checked_header(obj: dict, path: Path) -> dict:
+    """Line 1: a header of this format and version with a finite ``started``."""
+    if obj.get("kind") != "header" or obj.get("format") != FORMAT:
+        raise ValueError(f"{path} line 1 is not a {FORMAT} header")
+    if obj.get("format_version") != FORMAT_VERSION:
+        raise ValueError(
+            f"{path} line 1: format version {obj.get('format_version')!r} is not "
+            f"supported (this workbench reads version {FORMAT_VERSION})"
+        )
+    _require_time(obj, "started", path, 1, "the header")
+    return obj
+
+
+def _check_event(obj: dict, path: Path, number: int, last_seq: int | None, known) -> None:
+    """An event line: its fields and types, a finite time, a seq after ``last_seq``, a known name."""
+    missing = {"seq", "time", "name", "args"} - set(obj)
+    if missing:
+        raise ValueError(f"{path} line {number}: event lacks {sorted(missing)}")
+    if (
+        not isinstance(obj["seq"], int)
+        or isinstance(obj["seq"], bool)
+        or not isinstance(obj["args"], dict)
+        or not isinstance(obj["name"], str)
+    ):
+        raise ValueError(
+            f"{path} line {number}: seq must be an integer, name a string and args an object"
+        )
+    _require_time(obj, "time", path, number, "the event")
+    if last_seq is not None and obj["seq"] <= last_seq:
+        raise ValueError(
+            f"{path} line {number}: seq {obj['seq']} does not follow {last_seq}"
+        )
+    if known is not None and obj["name"] not in known:
+        raise ValueError(
+            f"{path} line {number}: unknown event name {obj['name']!r} "
+            f"(known: {', '.join(known)})"
+        )
+
+
 def read_events(folder: str | os.PathLike, *, check_names: bool = True) -> EventLog:
     """Parse and validate a session's ``events.jsonl``.
 
@@ -257,15 +296,7 @@ def read_events(folder: str | os.PathLike, *, check_names: bool = True) -> Event
                 f"to line {number - 1} (copy the folder and cut the file there)"
             ) from None
         if number == 1:
-            if obj.get("kind") != "header" or obj.get("format") != FORMAT:
-                raise ValueError(f"{path} line 1 is not a {FORMAT} header")
-            if obj.get("format_version") != FORMAT_VERSION:
-                raise ValueError(
-                    f"{path} line 1: format version {obj.get('format_version')!r} is not "
-                    f"supported (this workbench reads version {FORMAT_VERSION})"
-                )
-            _require_time(obj, "started", path, number, "the header")
-            header_obj = obj
+            header_obj = _checked_header(obj, path)
             continue
         if footer is not None:
             raise ValueError(f"{path} line {number}: data after the footer line")
@@ -273,28 +304,7 @@ def read_events(folder: str | os.PathLike, *, check_names: bool = True) -> Event
             _require_time(obj, "closed", path, number, "the footer")
             footer = obj
             continue
-        missing = {"seq", "time", "name", "args"} - set(obj)
-        if missing:
-            raise ValueError(f"{path} line {number}: event lacks {sorted(missing)}")
-        if (
-            not isinstance(obj["seq"], int)
-            or isinstance(obj["seq"], bool)
-            or not isinstance(obj["args"], dict)
-            or not isinstance(obj["name"], str)
-        ):
-            raise ValueError(
-                f"{path} line {number}: seq must be an integer, name a string and args an object"
-            )
-        _require_time(obj, "time", path, number, "the event")
-        if last_seq is not None and obj["seq"] <= last_seq:
-            raise ValueError(
-                f"{path} line {number}: seq {obj['seq']} does not follow {last_seq}"
-            )
-        if known is not None and obj["name"] not in known:
-            raise ValueError(
-                f"{path} line {number}: unknown event name {obj['name']!r} "
-                f"(known: {', '.join(known)})"
-            )
+        _check_event(obj, path, number, last_seq, known)
         last_seq = obj["seq"]
         events.append((number, obj))
     assert header_obj is not None

@@ -156,6 +156,36 @@ def continue_session(session: Any, folder: str | os.PathLike) -> int:
     return len(log.events)
 
 
+def _check_until(log: Any, until: int | None, where: str) -> None:
+    """``ValueError`` unless ``until`` is None or the seq of one of the log's events."""
+    if until is not None and not any(e["seq"] == until for _, e in log.events):
+        seqs = [e["seq"] for _, e in log.events]
+        span = f"{seqs[0]}..{seqs[-1]}" if seqs else "none"
+        raise ValueError(f"--until {until}: no event with that seq in {where} (seqs: {span})")
+
+
+def _replay_output(rrd: str | os.PathLike, events_path: Path, overwrite: bool) -> Path:
+    """The checked path of a regenerated recording: a new ``.rrd`` (or ``overwrite``)."""
+    out = Path(rrd).resolve()
+    if out == events_path.resolve() or out.suffix != ".rrd":
+        raise ValueError(f"--rrd {rrd}: the output must be a new .rrd file, not {out.name}")
+    if out.exists() and not overwrite:
+        raise ValueError(f"--rrd {rrd}: {out} exists; pass --overwrite to replace it")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _replay_logger(out: Path, log: Any, folder: Path, session: Any, snapshots: Any) -> Any:
+    """A fresh rerun recording at ``out`` (every event at full detail), started with the state
+    the replay starts from."""
+    if out.exists():
+        out.unlink()
+    rid = f"{log.header.get('session_id', folder.name)}-replay"
+    logger = RerunLogger(out, rid, spec=scene_spec(session))
+    logger.log(snapshots.take(-1, float(log.header.get("started", 0.0)), "record", {}, session))
+    return logger
+
+
 def replay(
     folder: str | os.PathLike,
     rrd: str | os.PathLike | None = None,
@@ -191,19 +221,9 @@ def replay(
     folder = resolve_session(folder, sessions_dir)
     log = read_events(folder)
     where = str(log.path)
-    if until is not None and not any(e["seq"] == until for _, e in log.events):
-        seqs = [e["seq"] for _, e in log.events]
-        span = f"{seqs[0]}..{seqs[-1]}" if seqs else "none"
-        raise ValueError(f"--until {until}: no event with that seq in {where} (seqs: {span})")
+    _check_until(log, until, where)
     dataset = _check_dataset(log.header.get("dataset") or {}, f"{where} line 1")
-    out: Path | None = None
-    if rrd is not None:
-        out = Path(rrd).resolve()
-        if out == log.path.resolve() or out.suffix != ".rrd":
-            raise ValueError(f"--rrd {rrd}: the output must be a new .rrd file, not {out.name}")
-        if out.exists() and not overwrite:
-            raise ValueError(f"--rrd {rrd}: {out} exists; pass --overwrite to replace it")
-        out.parent.mkdir(parents=True, exist_ok=True)
+    out = None if rrd is None else _replay_output(rrd, log.path, overwrite)
     time_scale = float((log.header.get("dataset") or {}).get("time_scale", 1.0))
     session = Session(
         dataset=dataset, time_scale=time_scale, **_session_kwargs(Session, log.header.get("settings", {}))
@@ -211,14 +231,8 @@ def replay(
     _check_content(session, log.header.get("dataset") or {}, f"{where} line 1")
     if log.header.get("prior_events"):
         _restore_state(session, log.header.get("initial_state", {}))
-    logger = None
     snapshots = SnapshotTaker()
-    if out is not None:
-        if out.exists():
-            out.unlink()
-        rid = f"{log.header.get('session_id', folder.name)}-replay"
-        logger = RerunLogger(out, rid, spec=scene_spec(session))  # every event at full detail
-        logger.log(snapshots.take(-1, float(log.header.get("started", 0.0)), "record", {}, session))
+    logger = None if out is None else _replay_logger(out, log, folder, session, snapshots)
     def on_event(number: int, event: dict) -> None:
         if logger is not None:
             logger.log(snapshots.take(event["seq"], event["time"], event["name"], event["args"], session))

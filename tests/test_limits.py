@@ -1,0 +1,48 @@
+"""CONTRIBUTING's limits hold: no function over 60 lines, no module over 500 (checked by
+``scripts/check_limits.py`` with ``ast``). The checker itself is checked on a file written here."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CHECKER = ROOT / "scripts" / "check_limits.py"
+PENDING = {
+    "workbench/io/datasets.py load_dataset", "workbench/io/models.py load_model",
+    "workbench/io/models.py save_model", "workbench/model/evidence.py weighted_frame_statistics",
+    "workbench/model/memory.py fill_gaps", "workbench/model/reproduction.py reproduce",
+    "workbench/server/panels/model.py __init__", "workbench/server/take.py resample_take",
+    "workbench/session/teaching.py add_demonstration",
+}
+"""Offenders left to split, in modules other changes were editing at the time; this set may only
+shrink (a new offender, or one of these growing into a module offender, fails)."""
+
+
+def _run(*paths: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(CHECKER), *map(str, paths)], capture_output=True,
+                          text=True, timeout=60)
+
+
+def test_the_checker_finds_a_long_function_and_a_long_module(tmp_path: Path) -> None:
+    body = "\n".join(f"    x{i} = {i}" for i in range(60))  # def line + 60 = 61 lines
+    (tmp_path / "long.py").write_text(f"def long():\n{body}\n\n\ndef short():\n    return 1\n")
+    (tmp_path / "big.py").write_text("\n".join(f"X{i} = {i}" for i in range(501)) + "\n")
+    fine = "\n".join(f"    y{i} = {i}" for i in range(59))  # 60 lines: at the limit, fine
+    (tmp_path / "fine.py").write_text(f"def fine():\n{fine}\n")
+    done = _run(tmp_path)
+    assert done.returncode == 1
+    lines = done.stdout.splitlines()
+    assert lines == [f"{tmp_path / 'big.py'}: module, 501 lines (limit 500)",
+                     f"{tmp_path / 'long.py'}:1 long, 61 lines (limit 60)"]
+
+
+def test_the_workbench_holds_the_limits() -> None:
+    done = _run(ROOT / "workbench")
+    found = set()
+    for line in done.stdout.splitlines():
+        where, _, rest = line.partition(" ")
+        path = Path(where.split(":")[0]).resolve().relative_to(ROOT).as_posix()
+        found.add(f"{path} {rest.split(',')[0]}")
+    assert found <= PENDING, sorted(found - PENDING)
