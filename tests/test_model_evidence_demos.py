@@ -80,5 +80,5 @@ def test_with_every_frame_in_every_demo_nothing_changes():
     for name in ("priors_", "means_", "covariances_", "evidence_share_", "log_likelihood_history_"):
         np.testing.assert_array_equal(getattr(on, name), getattr(off, name))
     assert on.n_iter_ == off.n_iter_
-    with pytest.raises(ValueError, match="min_demonstrations must be a finite number >= 1.0"):
+    with pytest.raises(ValueError, match=r"^min_demonstrations must be >= 1; 0\.5 is out of range$"):
         TPGMM(min_demonstrations=0.5).fit(demos)
