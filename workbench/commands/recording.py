@@ -111,8 +111,8 @@ def run_replay(args: argparse.Namespace) -> int:
     log = read_events(folder)
     if log.torn_line is not None:
         print(
-            f"note: {log.path} line {log.torn_line} is incomplete (the process was killed while "
-            f"writing it); replaying the {len(log.events)} complete events",
+            f"note: {log.path} line {log.torn_line} is incomplete (the process was killed, or the "
+            f"disk filled up, while writing it); replaying the {len(log.events)} complete events",
             file=sys.stderr,
         )
     session = replay(

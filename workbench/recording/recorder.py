@@ -33,6 +33,9 @@ SETTLE_DELAY = 0.3
 drag (see :mod:`workbench.recording.rerun_log`)."""
 STUCK_AFTER = 15.0
 """Seconds an event waits for a full queue before the rerun side counts as stuck (and stops)."""
+DISK_RESERVE = 1024 * 1024
+"""Bytes of free disk below which the rerun recording stops (``events.jsonl`` goes on); a disk
+smaller than 16 MiB keeps a sixteenth of its size."""
 _SETTLE = object()
 """Queue marker: log the skipped full outputs now (:meth:`Recorder.wait`)."""
 
@@ -275,8 +278,22 @@ class Recorder:
                     elif item is not None:
                         self.logger.log(item)
                 self.logger.flush(wait=True if _SETTLE in batch else None)
+                self._check_room()
         except Exception as error:  # keep recording events; report at close
             self._rrd_failed(error)
+
+    def _check_room(self) -> None:
+        """Stop ``session.rrd`` while :data:`DISK_RESERVE` is still free: rerun's writer thread
+        fails silently on a full disk and says so only much later, so the user would read
+        "Ready." for many more events; the reserve keeps ``events.jsonl`` going meanwhile."""
+        try:
+            usage = shutil.disk_usage(self.folder)
+        except OSError:
+            return
+        reserve = min(DISK_RESERVE, usage.total // 16)  # (a small disk keeps a sixteenth)
+        if usage.free < reserve:
+            raise OSError(errno.ENOSPC, f"No space left on device (less than {reserve} bytes "
+                          f"free under {self.folder})")
 
     def wait(self) -> None:
         """Block until every submitted event has been logged to rerun at full detail and
