@@ -256,7 +256,7 @@ def test_model_errors(tmp_path, model):
         io.load_model(write(dict(arrays, covariances=arrays["covariances"][:, :2]), side))
     with pytest.raises(ValueError, match="n_components=7"):
         io.load_model(write(arrays, dict(side, params=dict(side["params"], n_components=7))))
-    with pytest.raises(ValueError, match="reg=-1"):
+    with pytest.raises(ValueError, match=r"sidecar .params.: reg must be >= 0; -1 is out of range$"):
         io.load_model(write(arrays, dict(side, params=dict(side["params"], reg=-1))))
     with pytest.raises(ValueError, match="do not fit TPGMM"):
         io.load_model(write(arrays, dict(side, params=dict(side["params"], colour="red"))))

@@ -80,6 +80,62 @@ def save_dataset(path: str | Path, demoset: DemoSet) -> Path:
     return path
 
 
+def _pbdlib_demoset(path: Path, time_scale: float) -> DemoSet:
+    """A pbdlib-matlab ``.mat`` file as a DemoSet with generic names."""
+    demos = load_pbdlib_mat(path, time_scale)
+    P, d = demos[0].n_frames, demos[0].dim
+    return DemoSet(
+        demos=demos,
+        frame_names=tuple(f"frame_{j + 1}" for j in range(P)),
+        output_names=tuple(f"x{i + 1}" for i in range(d - 1)),
+        output_units=("",) * (d - 1),
+        meta={"source": str(path), "importer": "pbdlib-matlab", "time_scale": float(time_scale)},
+    )
+
+
+def _checked_arrays(arrays: Mapping[str, np.ndarray], path: Path, what: str):
+    """``data (N, d)``, ``A (N, P, d, d)``, ``b (N, P, d)``, ``available (N, P)`` bool and
+    ``lengths (M,)`` positive, adding up to ``N``; ``ValueError`` naming the array otherwise."""
+    data, A, b, available, lengths = (arrays[k] for k in ("data", "A", "b", "available", "lengths"))
+    if data.ndim != 2:
+        raise ValueError(f"{what} {path}: array 'data' must be (N, d), got shape {data.shape}")
+    N, d = data.shape
+    if A.ndim != 4:
+        raise ValueError(f"{what} {path}: array 'A' must be (N, P, d, d), got shape {A.shape}")
+    P = A.shape[1]
+    _shape(A, (N, P, d, d), "A", path, what)
+    _shape(b, (N, P, d), "b", path, what)
+    _shape(available, (N, P), "available", path, what)
+    if available.dtype != bool:
+        raise ValueError(f"{what} {path}: array 'available' must be boolean, got {available.dtype}")
+    if lengths.ndim != 1 or not np.issubdtype(lengths.dtype, np.integer) or np.any(lengths < 1):
+        raise ValueError(f"{what} {path}: array 'lengths' must be positive integers, got {lengths}")
+    if int(lengths.sum()) != N:
+        raise ValueError(f"{what} {path}: 'lengths' add up to {int(lengths.sum())} but 'data' has {N} rows")
+    return data, A, b, available, lengths
+
+
+def _checked_sidecar(side: Mapping, arrays: Mapping, P: int, n_demos: int, path: Path, what: str):
+    """The sidecar's frame names, checked against the arrays' and the frame and demonstration
+    counts, and its one pose dict per demonstration."""
+    frame_names = _names(side["frame_names"], "frame_names", path, what)
+    npz_names = _names(arrays["frame_names"], "frame_names", path, what)
+    if frame_names != npz_names:
+        raise ValueError(
+            f"{what} {path}: sidecar frame names {list(frame_names)} do not match the arrays' "
+            f"{list(npz_names)}; the .json does not belong to this .npz"
+        )
+    if len(frame_names) != P:
+        raise ValueError(f"{what} {path}: {len(frame_names)} frame names for {P} frames")
+    if side["n_demos"] != n_demos:
+        raise ValueError(
+            f"{what} {path}: sidecar says {side['n_demos']} demonstrations, the arrays hold {n_demos}"
+        )
+    if not isinstance(side["poses"], list) or len(side["poses"]) != n_demos:
+        raise ValueError(f"{what} {path}: sidecar 'poses' must list one dict per demonstration")
+    return frame_names
+
+
 def load_dataset(path: str | Path | None = None, time_scale: float = 1.0) -> DemoSet:
     """Read a demonstration set written by ``save_dataset`` (or a pbdlib ``.mat`` file).
 
@@ -105,52 +161,16 @@ def load_dataset(path: str | Path | None = None, time_scale: float = 1.0) -> Dem
             )
     path = Path(path)
     if path.suffix == ".mat":
-        demos = load_pbdlib_mat(path, time_scale)
-        P, d = demos[0].n_frames, demos[0].dim
-        return DemoSet(
-            demos=demos,
-            frame_names=tuple(f"frame_{j + 1}" for j in range(P)),
-            output_names=tuple(f"x{i + 1}" for i in range(d - 1)),
-            output_units=("",) * (d - 1),
-            meta={"source": str(path), "importer": "pbdlib-matlab", "time_scale": float(time_scale)},
-        )
+        return _pbdlib_demoset(path, time_scale)
     path = _npz_path(path, what)
     if float(time_scale) != 1.0:
         raise ValueError(f"{what} {path}: time_scale applies to pbdlib .mat imports only")
     arrays, side = _read_pair(path, what, DATASET_FORMAT)
     _require(arrays, ("data", "A", "b", "available", "lengths", "frame_names"), path, what)
     _require_side(side, ("frame_names", "output_names", "output_units", "n_demos", "poses"), path, what)
-    data, A, b, available, lengths = (arrays[k] for k in ("data", "A", "b", "available", "lengths"))
-    if data.ndim != 2:
-        raise ValueError(f"{what} {path}: array 'data' must be (N, d), got shape {data.shape}")
-    N, d = data.shape
-    if A.ndim != 4:
-        raise ValueError(f"{what} {path}: array 'A' must be (N, P, d, d), got shape {A.shape}")
+    data, A, b, available, lengths = _checked_arrays(arrays, path, what)
     P = A.shape[1]
-    _shape(A, (N, P, d, d), "A", path, what)
-    _shape(b, (N, P, d), "b", path, what)
-    _shape(available, (N, P), "available", path, what)
-    if available.dtype != bool:
-        raise ValueError(f"{what} {path}: array 'available' must be boolean, got {available.dtype}")
-    if lengths.ndim != 1 or not np.issubdtype(lengths.dtype, np.integer) or np.any(lengths < 1):
-        raise ValueError(f"{what} {path}: array 'lengths' must be positive integers, got {lengths}")
-    if int(lengths.sum()) != N:
-        raise ValueError(f"{what} {path}: 'lengths' add up to {int(lengths.sum())} but 'data' has {N} rows")
-    frame_names = _names(side["frame_names"], "frame_names", path, what)
-    npz_names = _names(arrays["frame_names"], "frame_names", path, what)
-    if frame_names != npz_names:
-        raise ValueError(
-            f"{what} {path}: sidecar frame names {list(frame_names)} do not match the arrays' "
-            f"{list(npz_names)}; the .json does not belong to this .npz"
-        )
-    if len(frame_names) != P:
-        raise ValueError(f"{what} {path}: {len(frame_names)} frame names for {P} frames")
-    if side["n_demos"] != len(lengths):
-        raise ValueError(
-            f"{what} {path}: sidecar says {side['n_demos']} demonstrations, the arrays hold {len(lengths)}"
-        )
-    if not isinstance(side["poses"], list) or len(side["poses"]) != len(lengths):
-        raise ValueError(f"{what} {path}: sidecar 'poses' must list one dict per demonstration")
+    frame_names = _checked_sidecar(side, arrays, P, len(lengths), path, what)
     starts = np.concatenate([[0], np.cumsum(lengths)])
     demos = []
     for m in range(len(lengths)):

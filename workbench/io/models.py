@@ -5,7 +5,6 @@ pair and rebuilds the model so it reproduces exactly as the one that was saved.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from workbench.io.files import (
     _write_pair,
 )
 from workbench.model import TPGMM
+from workbench.model.settings import check_settings
 from workbench.tasks.registry import task_named
 from workbench.tasks.task import Task
 
@@ -46,6 +46,25 @@ _EVIDENCE_ARRAYS = (
 """Fitted attributes (without the trailing ``_``) saved when the model has them: what the model
 knows about its evidence, its input range and its regularisation. Older files lack them; such a
 model counts as having plenty of evidence, no input range and ``reg * I``."""
+
+
+def _fitted_arrays(model: TPGMM, frame_names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The ``.npz`` arrays of a fitted model: its Gaussians, its fit's record, and what it
+    knows about its evidence, input range and regularisation."""
+    arrays = {
+        "priors": np.asarray(model.priors_, dtype=float),
+        "means": np.asarray(model.means_, dtype=float),
+        "covariances": np.asarray(model.covariances_, dtype=float),
+        "n_iter": np.asarray(int(model.n_iter_)),
+        "converged": np.asarray(bool(model.converged_)),
+        "log_likelihood": np.asarray(float(model.log_likelihood_)),
+        "log_likelihood_history": np.asarray(model.log_likelihood_history_, dtype=float),
+        "frame_names": np.array(frame_names),
+    }
+    for name in _EVIDENCE_ARRAYS:
+        if hasattr(model, name + "_"):
+            arrays[name] = np.asarray(getattr(model, name + "_"))
+    return arrays
 
 
 def save_model(path: str | Path, model: TPGMM, meta: Mapping | None = None) -> Path:
@@ -80,19 +99,7 @@ def save_model(path: str | Path, model: TPGMM, meta: Mapping | None = None) -> P
             f"frame_names={list(frame_names)}, output_names={list(output_names)}"
         )
     meta.update(frame_names=frame_names, output_names=output_names, output_units=output_units)
-    arrays = {
-        "priors": np.asarray(model.priors_, dtype=float),
-        "means": np.asarray(model.means_, dtype=float),
-        "covariances": np.asarray(model.covariances_, dtype=float),
-        "n_iter": np.asarray(int(model.n_iter_)),
-        "converged": np.asarray(bool(model.converged_)),
-        "log_likelihood": np.asarray(float(model.log_likelihood_)),
-        "log_likelihood_history": np.asarray(model.log_likelihood_history_, dtype=float),
-        "frame_names": np.array(frame_names),
-    }
-    for name in _EVIDENCE_ARRAYS:
-        if hasattr(model, name + "_"):
-            arrays[name] = np.asarray(getattr(model, name + "_"))
+    arrays = _fitted_arrays(model, frame_names)
     sidecar = {
         "format": MODEL_FORMAT,
         "format_version": FORMAT_VERSION,
@@ -130,41 +137,15 @@ def load_model(path: str | Path) -> tuple[TPGMM, dict]:
     arrays, side = _read_pair(path, what, MODEL_FORMAT)
     _require(arrays, _MODEL_ARRAYS, path, what)
     _require_side(side, ("params", "frame_names", "meta"), path, what)
-    priors, means, covs = arrays["priors"], arrays["means"], arrays["covariances"]
-    if means.ndim != 3:
-        raise ValueError(f"{what} {path}: array 'means' must be (P, K, d), got shape {means.shape}")
+    priors, means, covs = _gaussians(arrays, path, what)
     P, K, d = means.shape
-    _shape(priors, (K,), "priors", path, what)
-    _shape(covs, (P, K, d, d), "covariances", path, what)
-    for name, array in (("priors", priors), ("means", means), ("covariances", covs)):
-        if not np.issubdtype(array.dtype, np.floating) or not np.all(np.isfinite(array)):
-            raise ValueError(f"{what} {path}: array {name!r} must hold finite floats")
-    if np.any(priors < 0) or not np.isclose(priors.sum(), 1.0, atol=1e-8):
-        raise ValueError(f"{what} {path}: 'priors' must be non-negative and sum to 1, got {priors}")
-    if not np.allclose(covs, np.swapaxes(covs, -1, -2), atol=1e-10):
-        raise ValueError(f"{what} {path}: 'covariances' are not symmetric")
-    if np.any(np.linalg.eigvalsh(covs) <= 0):
-        raise ValueError(f"{what} {path}: 'covariances' are not positive definite")
     frame_names = _names(side["frame_names"], "frame_names", path, what)
     if frame_names != _names(arrays["frame_names"], "frame_names", path, what) or len(frame_names) != P:
         raise ValueError(
             f"{what} {path}: sidecar frame names {list(frame_names)} do not match the arrays "
             f"({list(arrays['frame_names'])}, {P} frames); the .json does not belong to this .npz"
         )
-    params = side["params"]
-    if not isinstance(params, dict):
-        raise ValueError(f"{what} {path}: sidecar 'params' must be an object")
-    try:
-        model = TPGMM(**params)
-    except TypeError as error:
-        raise ValueError(f"{what} {path}: sidecar 'params' do not fit TPGMM ({error})") from None
-    reg = model.reg
-    if isinstance(reg, bool) or not isinstance(reg, int | float) or not (math.isfinite(reg) and reg >= 0):
-        raise ValueError(f"{what} {path}: sidecar 'params' has reg={reg!r}; it must be a number >= 0")
-    if model.n_components != K:
-        raise ValueError(
-            f"{what} {path}: params say n_components={model.n_components} but the arrays hold {K} components"
-        )
+    model = _unfitted(side["params"], K, path, what)
     model.priors_ = priors.astype(float)
     model.means_ = means.astype(float)
     model.covariances_ = covs.astype(float)
@@ -181,6 +162,45 @@ def load_model(path: str | Path) -> tuple[TPGMM, dict]:
     meta.setdefault("output_names", side.get("output_names", [f"x{i + 1}" for i in range(d - 1)]))
     meta.setdefault("output_units", side.get("output_units", [""] * (d - 1)))
     return model, meta
+
+
+def _gaussians(arrays: Mapping[str, np.ndarray], path: Path, what: str):
+    """The checked ``priors (K,)``, ``means (P, K, d)``, ``covariances (P, K, d, d)``: finite,
+    priors a distribution, covariances symmetric positive definite."""
+    priors, means, covs = arrays["priors"], arrays["means"], arrays["covariances"]
+    if means.ndim != 3:
+        raise ValueError(f"{what} {path}: array 'means' must be (P, K, d), got shape {means.shape}")
+    P, K, d = means.shape
+    _shape(priors, (K,), "priors", path, what)
+    _shape(covs, (P, K, d, d), "covariances", path, what)
+    for name, array in (("priors", priors), ("means", means), ("covariances", covs)):
+        if not np.issubdtype(array.dtype, np.floating) or not np.all(np.isfinite(array)):
+            raise ValueError(f"{what} {path}: array {name!r} must hold finite floats")
+    if np.any(priors < 0) or not np.isclose(priors.sum(), 1.0, atol=1e-8):
+        raise ValueError(f"{what} {path}: 'priors' must be non-negative and sum to 1, got {priors}")
+    if not np.allclose(covs, np.swapaxes(covs, -1, -2), atol=1e-10):
+        raise ValueError(f"{what} {path}: 'covariances' are not symmetric")
+    if np.any(np.linalg.eigvalsh(covs) <= 0):
+        raise ValueError(f"{what} {path}: 'covariances' are not positive definite")
+    return priors, means, covs
+
+
+def _unfitted(params: object, K: int, path: Path, what: str) -> TPGMM:
+    """A TPGMM with the sidecar's ``params`` (each checked by its setting's spec) and ``K`` components."""
+    if not isinstance(params, dict):
+        raise ValueError(f"{what} {path}: sidecar 'params' must be an object")
+    try:
+        model = TPGMM(**params)
+        check_settings(params)
+    except TypeError as error:
+        raise ValueError(f"{what} {path}: sidecar 'params' do not fit TPGMM ({error})") from None
+    except ValueError as error:
+        raise ValueError(f"{what} {path}: sidecar 'params': {error}") from None
+    if model.n_components != K:
+        raise ValueError(
+            f"{what} {path}: params say n_components={model.n_components} but the arrays hold {K} components"
+        )
+    return model
 
 
 def model_task(meta: Mapping) -> Task | None:
