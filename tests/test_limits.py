@@ -10,14 +10,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 CHECKER = ROOT / "scripts" / "check_limits.py"
 PENDING = {
-    "workbench/io/datasets.py load_dataset", "workbench/io/models.py load_model",
-    "workbench/io/models.py save_model", "workbench/model/evidence.py weighted_frame_statistics",
-    "workbench/model/memory.py fill_gaps", "workbench/model/reproduction.py reproduce",
-    "workbench/server/panels/model.py __init__", "workbench/server/take.py resample_take",
-    "workbench/session/teaching.py add_demonstration",
+    "workbench/model/evidence.py weighted_frame_statistics", "workbench/model/memory.py fill_gaps",
+    "workbench/model/reproduction.py reproduce",
 }
-"""Offenders left to split, in modules other changes were editing at the time; this set may only
-shrink (a new offender, or one of these growing into a module offender, fails)."""
+"""Offenders left to split, in model modules other changes were editing at the time; this set may
+only shrink (any other offender fails)."""
 
 
 def _run(*paths: Path) -> subprocess.CompletedProcess:

@@ -176,6 +176,25 @@ def trim_take(
     return keep, new_times, report
 
 
+def _check_take(times: np.ndarray, positions: np.ndarray, headings: np.ndarray, observed: np.ndarray,
+                task_times: np.ndarray, base: np.ndarray) -> None:
+    """``ValueError`` for a take too short to resample, out of order, or of the wrong shapes."""
+    n = len(times)
+    if n < 2 or not times[-1] > times[0]:
+        raise ValueError(
+            "the take is too short: press Record, drag the tool for a moment, then press Stop"
+        )
+    if np.any(np.diff(times) <= 0):
+        raise ValueError("take sample times must be strictly increasing")
+    if positions.shape != (n, 3) or headings.shape != (n,) or observed.ndim != 2 or len(observed) != n:
+        raise ValueError(
+            f"a take of {n} samples needs positions ({n}, 3), headings ({n},) and observed ({n}, P); "
+            f"got {positions.shape}, {headings.shape}, {observed.shape}"
+        )
+    if base.ndim != 2 or len(base) != len(task_times):
+        raise ValueError(f"base_outputs must be (T, D) with T = {len(task_times)}, got {base.shape}")
+
+
 def resample_take(
     times: np.ndarray,
     positions: np.ndarray,
@@ -213,20 +232,8 @@ def resample_take(
     observed = np.asarray(observed, dtype=bool)
     task_times = np.asarray(task_times, dtype=float)
     base = np.asarray(base_outputs, dtype=float)
+    _check_take(times, positions, headings, observed, task_times, base)
     n = len(times)
-    if n < 2 or not times[-1] > times[0]:
-        raise ValueError(
-            "the take is too short: press Record, drag the tool for a moment, then press Stop"
-        )
-    if np.any(np.diff(times) <= 0):
-        raise ValueError("take sample times must be strictly increasing")
-    if positions.shape != (n, 3) or headings.shape != (n,) or observed.ndim != 2 or len(observed) != n:
-        raise ValueError(
-            f"a take of {n} samples needs positions ({n}, 3), headings ({n},) and observed ({n}, P); "
-            f"got {positions.shape}, {headings.shape}, {observed.shape}"
-        )
-    if base.ndim != 2 or len(base) != len(task_times):
-        raise ValueError(f"base_outputs must be (T, D) with T = {len(task_times)}, got {base.shape}")
     u = (times - times[0]) / (times[-1] - times[0])
     u_steps = (task_times - task_times[0]) / (task_times[-1] - task_times[0])
     outputs = base.copy()

@@ -168,22 +168,7 @@ class TeachingMixin:
                 poses, observed, windows = self._teaching_frames(poses, observed, windows)
                 per_sample = self._per_sample_availability(available, len(array))
                 available = self._available_at(array[:, 0], observed, windows, per_sample)
-                try:
-                    frames = task.task_parameters(
-                        poses,
-                        array[:, 0],
-                        reference_yaws=self._reference_yaws,
-                        available=dict(zip(self.frame_names, available.T, strict=True)),
-                    )
-                    demo = Demonstration(
-                        array,
-                        frames.A,
-                        frames.b,
-                        frames.available,
-                        name=f"taught demonstration {self._demoset.n_demos}",
-                    )
-                except ValueError as error:
-                    raise ValueError(f"cannot teach this demonstration: {error}") from None
+                demo = self._taught_demonstration(array, poses, available)
                 demoset = self._demoset
                 new = replace(
                     demoset,
@@ -191,17 +176,29 @@ class TeachingMixin:
                     poses=[*demoset.poses, dict(poses)],
                     meta={**demoset.meta, ORIGINS_KEY: [*origins_of(demoset), "taught"]},
                 )
-                args = {
-                    "samples": array.tolist(),
-                    "poses": {n: list(p) for n, p in poses.items()},
-                    "observed": dict(observed),
-                    "windows": {n: list(w) for n, w in windows.items()},
-                }
-                if per_sample:
-                    args["available"] = {n: a.tolist() for n, a in per_sample.items()}
+                args = _teach_args(array, poses, observed, windows, per_sample)
             self._swap_demoset(
                 new, "add_demonstration", args, [*self._training, {"taught": args}], progress
             )
+
+    def _taught_demonstration(
+        self, array: np.ndarray, poses: Mapping, available: np.ndarray
+    ) -> Demonstration:
+        """The Demonstration of samples ``array (T, d)`` taught with the frames at ``poses``,
+        observed where ``available (T, P)``; ``ValueError`` saying why it cannot be taught."""
+        try:
+            frames = self.task.task_parameters(
+                poses,
+                array[:, 0],
+                reference_yaws=self._reference_yaws,
+                available=dict(zip(self.frame_names, available.T, strict=True)),
+            )
+            return Demonstration(
+                array, frames.A, frames.b, frames.available,
+                name=f"taught demonstration {self._demoset.n_demos}",
+            )
+        except ValueError as error:
+            raise ValueError(f"cannot teach this demonstration: {error}") from None
 
     def remove_demonstration(self, index: int, progress: ProgressCallback | None = None) -> None:
         """Remove demonstration ``index`` of the training list and refit (``progress`` as in
@@ -332,3 +329,17 @@ class TeachingMixin:
                 "needs one observed frame at every step (tick a frame's 'observed' or widen its window)"
             )
         return available
+
+
+def _teach_args(array: np.ndarray, poses: Mapping, observed: Mapping, windows: Mapping,
+                per_sample: Mapping) -> dict:
+    """The ``add_demonstration`` event's arguments: everything replay needs to rebuild it."""
+    args = {
+        "samples": array.tolist(),
+        "poses": {n: list(p) for n, p in poses.items()},
+        "observed": dict(observed),
+        "windows": {n: list(w) for n, w in windows.items()},
+    }
+    if per_sample:
+        args["available"] = {n: a.tolist() for n, a in per_sample.items()}
+    return args

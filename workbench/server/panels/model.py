@@ -103,34 +103,37 @@ class ModelPanel:
             self.stale_info = gui.add_markdown("", visible=False)
             self.fit_info = gui.add_markdown(fit_info(s))
             self.progress_info = gui.add_markdown("", visible=False)
-            self.k_range = gui.add_multi_slider(
-                "BIC K range", min=1, max=MAX_COMPONENTS, step=1, initial_value=(2, 10),
-                min_range=1, hint=hints.BIC,
-            )
-            self.k_range.on_update(view.guarded(lambda _e: self._show_k_range()))
-            self.k_from = TypedField(
-                gui, "BIC from K", 2, limits["bic_k"], lambda v: self._set_k_range(k0=v),
-                view.refuse, hint="First K of the BIC scan.",
-            )
-            self.k_to = TypedField(
-                gui, "BIC to K", 10, limits["bic_k"], lambda v: self._set_k_range(k1=v),
-                view.refuse, hint="Last K of the BIC scan.",
-            )
-            self.bic_button = gui.add_button("Compute BIC", icon=viser.Icon.CHART_LINE,
-                                             hint=hints.BIC)
-            self.bic_button.on_click(view.guarded(self._on_bic))
-            k = settings["n_components"]
-            data, series, scales = plots.bic_plot([k - 0.5, k + 0.5], [0.0, 0.0], k)
-            self.bic_plot = gui.add_uplot(
-                data, series, scales=scales, axes=plots.BIC_AXES,
-                title="BIC (press Compute BIC)", aspect=1.6, padding=PLOT_PADDING,
-                legend=PLOT_LEGEND, visible=False,
-            )
-            self.bic_info = gui.add_markdown("", visible=False)
-            self.use_k_button = gui.add_button("Use K", icon=viser.Icon.CHECK, visible=False)
-            self.use_k_button.on_click(view.guarded(self._on_use_k))
+            self._add_bic_section(gui, view, limits, settings["n_components"])
             self.crossval = CrossValidationSection(view, self)
         view.busy_buttons.extend([self.refit_button, self.bic_button, self.use_k_button])
+
+    def _add_bic_section(self, gui: Any, view: Any, limits: dict, k: int) -> None:
+        """The BIC scan: its K range (slider and typed ends), Compute BIC, the plot and Use K."""
+        self.k_range = gui.add_multi_slider(
+            "BIC K range", min=1, max=MAX_COMPONENTS, step=1, initial_value=(2, 10),
+            min_range=1, hint=hints.BIC,
+        )
+        self.k_range.on_update(view.guarded(lambda _e: self._show_k_range()))
+        self.k_from = TypedField(
+            gui, "BIC from K", 2, limits["bic_k"], lambda v: self._set_k_range(k0=v),
+            view.refuse, hint="First K of the BIC scan.",
+        )
+        self.k_to = TypedField(
+            gui, "BIC to K", 10, limits["bic_k"], lambda v: self._set_k_range(k1=v),
+            view.refuse, hint="Last K of the BIC scan.",
+        )
+        self.bic_button = gui.add_button("Compute BIC", icon=viser.Icon.CHART_LINE,
+                                         hint=hints.BIC)
+        self.bic_button.on_click(view.guarded(self._on_bic))
+        data, series, scales = plots.bic_plot([k - 0.5, k + 0.5], [0.0, 0.0], k)
+        self.bic_plot = gui.add_uplot(
+            data, series, scales=scales, axes=plots.BIC_AXES,
+            title="BIC (press Compute BIC)", aspect=1.6, padding=PLOT_PADDING,
+            legend=PLOT_LEGEND, visible=False,
+        )
+        self.bic_info = gui.add_markdown("", visible=False)
+        self.use_k_button = gui.add_button("Use K", icon=viser.Icon.CHECK, visible=False)
+        self.use_k_button.on_click(view.guarded(self._on_use_k))
 
     def draw(self, view: Any, force: bool) -> None:
         s = view.session
