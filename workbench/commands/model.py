@@ -251,6 +251,15 @@ def _fit_bic(demos, ks: list[int], settings: dict, start: float):
     return selection.best_model
 
 
+def _relevance_line(model, frame_names) -> str:
+    """The frames' peak importance over the training demonstrations, and those that never matter."""
+    from workbench.model.candidates import never_matter
+
+    peaks = ", ".join(f"{n} {r:.2f}" for n, r in zip(frame_names, model.frame_relevance_, strict=True))
+    never = never_matter(model.frame_relevance_, frame_names)
+    return f"frame relevance (peak importance): {peaks}; never matter: {', '.join(never) or 'none'}"
+
+
 def run_fit(args: argparse.Namespace) -> int:
     from workbench import io
     from workbench.model import TPGMM
@@ -290,6 +299,7 @@ def run_fit(args: argparse.Namespace) -> int:
         f"log-likelihood {model.log_likelihood_:.4f} per point, BIC {model.bic(demos):.1f}, "
         f"time {elapsed:.2f} s"
     )
+    print(_relevance_line(model, demoset.frame_names))
     if args.out is not None:
         meta = _fit_meta(demoset, label, args.dataset)
         meta["fit_seconds"] = elapsed

@@ -41,7 +41,7 @@ _MODEL_ARRAYS = (
 )
 _EVIDENCE_ARRAYS = (
     "frame_evidence", "evidence_share", "min_evidence", "n_live_components", "data_min", "data_max",
-    "reg_diagonal",
+    "reg_diagonal", "frame_relevance",
 )
 """Fitted attributes (without the trailing ``_``) saved when the model has them: what the model
 knows about its evidence, its input range and its regularisation. Older files lack them; such a
@@ -231,7 +231,7 @@ def _restore_evidence(
     K, P, d = sizes
     shapes = {
         "frame_evidence": (K, P), "evidence_share": (K, P), "min_evidence": (), "n_live_components": (),
-        "data_min": (d,), "data_max": (d,), "reg_diagonal": (P, d),
+        "data_min": (d,), "data_max": (d,), "reg_diagonal": (P, d), "frame_relevance": (P,),
     }
     for name, shape in shapes.items():
         if name not in arrays:

@@ -15,3 +15,8 @@ class ExtrapolationWarning(UserWarning):
 
 class DeadComponentWarning(UserWarning):
     """Some components ended EM with (almost) no responsibility; they carry no information."""
+
+
+class UnknownFrameWarning(UserWarning):
+    """A reproduction named frames the model was not trained on (candidate frames, the paper's
+    "excessive task parameters"); they were ignored."""

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.model.candidates import frame_relevance
 from workbench.model.checks import check_spread, check_time_bins, singular_fit_error
 from workbench.model.chunks import chunk_slices, points_per_chunk
 from workbench.model.convergence import is_settled, should_stop, unsettled_message
@@ -137,6 +138,9 @@ class TPGMM(Regression):
         the frame Gaussian is eq 4, towards 0 where it is widened (e.g. the opacity of a drawn
         Gaussian)
     n_live_components_ : int, components with at least one point's worth of responsibility
+    frame_relevance_ : (P,) array in [0, 1], each frame's peak importance (eq 8) over the training
+        demonstrations, each reproduced with its own frames and availability
+        (``workbench.model.candidates``): a frame whose peak stays low never matters
     data_min_, data_max_ : (d,) arrays, range of the training data (global coordinates)
     n_iter_ : int;  converged_ : bool
     log_likelihood_ : float, mean log-likelihood per point at the final parameters
@@ -265,6 +269,7 @@ class TPGMM(Regression):
         self.data_min_, self.data_max_ = training.data.min(0), training.data.max(0)
         self.reg_diagonal_ = self._reg_diagonal(prior)
         self.n_live_components_ = int(np.sum(priors * n_points >= 1.0))
+        self.frame_relevance_ = frame_relevance(self, demos)
         self._warn_fit_problems()
         return self
 

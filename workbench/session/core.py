@@ -44,6 +44,7 @@ import numpy as np
 
 from workbench.model import TPGMM
 from workbench.model.settings import default
+from workbench.session.candidates import CandidatesMixin
 from workbench.session.checks import check_settings, number
 from workbench.session.checks import flag as check_flag
 from workbench.session.comparison import ComparisonMixin
@@ -104,6 +105,7 @@ class Event:
 
 class Session(
     FramesMixin, ModellingMixin, OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, NoveltyMixin,
+    CandidatesMixin,
     ComparisonMixin,
 ):
     """The state of one user: dataset and task, model, frames, time; outputs computed on demand.

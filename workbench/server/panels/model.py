@@ -57,11 +57,13 @@ def fit_info(session: Any) -> str:
     with session.lock:  # the model and its BIC of the same fit
         model, bic = session.model, session.bic
         n_demos = session.demoset.n_demos
+        never = session.frames_that_never_matter()
+    never_line = f"\nFrames that never matter: {', '.join(never)}" if never else ""
     return (
         f"Fitted: K = {model.n_components}, {model.n_iter_} EM iterations "
         f"({'converged' if model.converged_ else 'not converged'}), "
         f"log-likelihood {model.log_likelihood_:.3f} per point, "
-        f"BIC {bic:,.0f} (lower is better), {n_demos} demonstrations"
+        f"BIC {bic:,.0f} (lower is better), {n_demos} demonstrations{never_line}"
     )
 
 
