@@ -27,12 +27,6 @@ def app(path):
         yield application
 
 
-@pytest.fixture
-def conn(app):
-    connection = Connection(app)
-    yield connection
-    connection.close()
-
 
 def test_each_3d_frame_is_a_6_dof_gizmo_at_its_pose(conn: Connection) -> None:
     view, s = conn.view, conn.session

@@ -21,12 +21,6 @@ def app(tmp_path_factory):
         yield application
 
 
-@pytest.fixture
-def conn(app):
-    connection = Connection(app)
-    yield connection
-    connection.close()
-
 
 def _wait(predicate, what: str, timeout: float = 20.0):
     deadline = time.monotonic() + timeout
