@@ -9,12 +9,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECKER = ROOT / "scripts" / "check_limits.py"
-PENDING = {
-    "workbench/model/evidence.py weighted_frame_statistics", "workbench/model/memory.py fill_gaps",
-    "workbench/model/reproduction.py reproduce",
-}
-"""Offenders left to split, in model modules other changes were editing at the time; this set may
-only shrink (any other offender fails)."""
 
 
 def _run(*paths: Path) -> subprocess.CompletedProcess:
@@ -37,9 +31,4 @@ def test_the_checker_finds_a_long_function_and_a_long_module(tmp_path: Path) -> 
 
 def test_the_workbench_holds_the_limits() -> None:
     done = _run(ROOT / "workbench")
-    found = set()
-    for line in done.stdout.splitlines():
-        where, _, rest = line.partition(" ")
-        path = Path(where.split(":")[0]).resolve().relative_to(ROOT).as_posix()
-        found.add(f"{path} {rest.split(',')[0]}")
-    assert found <= PENDING, sorted(found - PENDING)
+    assert done.returncode == 0 and done.stdout == "", done.stdout

@@ -136,6 +136,45 @@ def default_min_evidence(d: int) -> float:
 EVIDENCE_FLOOR = 1e-10
 
 
+def _weighted_sums(weights: np.ndarray, training: TrainingSet, mask: np.ndarray | None):
+    """The two chunked passes of :func:`weighted_frame_statistics`: per frame and component the
+    total weight ``(P, K)``, the weighted mean of the centred local points ``(P, K, d)`` and the
+    scatter around it ``(P, K, d, d)``; and the weights per demonstration, per frame
+    ``(M, P, K)`` and of every point ``(M, K)``."""
+    centred = training.centred  # (P, N, d)
+    n_frames, n_points, d = centred.shape
+    k = weights.shape[-1]
+    if mask is None:
+        def frame_weights(j: int, part: slice) -> np.ndarray:
+            return weights[part, j]
+    else:
+        def frame_weights(j: int, part: slice) -> np.ndarray:
+            return weights[part] * mask[part, j, None]
+    parts = list(chunk_slices(n_points, statistics_points_per_chunk(k, d)))
+    tiny = np.finfo(float).tiny
+    total = np.zeros((n_frames, k))
+    centred_mean = np.zeros((n_frames, k, d))
+    scatter = np.zeros((n_frames, k, d, d))
+    n_demos = int(training.demo.max()) + 1
+    per_demo = np.zeros((n_demos, n_frames, k))
+    per_demo_all = np.zeros((n_demos, k))
+    for part in parts:  # every step has an observed frame: the largest frame weight is gamma
+        w_all = weights[part] if mask is not None else weights[part].max(axis=1)
+        per_demo_all += _by_demo(training.demo[part], n_demos).T @ w_all
+    for j in range(n_frames):
+        for part in parts:
+            w = frame_weights(j, part)  # (n, K)
+            total[j] += w.sum(0)
+            centred_mean[j] += w.T @ centred[j, part]
+            per_demo[:, j] += _by_demo(training.demo[part], n_demos).T @ w
+        centred_mean[j] /= np.maximum(total[j], tiny)[:, None]
+        for part in parts:
+            diff = centred[j, part] - centred_mean[j, :, None, :]  # (K, n, d)
+            weighted = diff * frame_weights(j, part).T[:, :, None]
+            scatter[j] += np.swapaxes(weighted, 1, 2) @ diff
+    return total, centred_mean, scatter, per_demo, per_demo_all
+
+
 def weighted_frame_statistics(
     weights: np.ndarray,
     training: TrainingSet,
@@ -179,36 +218,9 @@ def weighted_frame_statistics(
     FrameStatistics (means, covariances, evidence ``n_ij``, demos ``m_ij``, demo_share)
     """
     centred = training.centred  # (P, N, d)
-    n_frames, n_points, d = centred.shape
-    k = weights.shape[-1]
-    if mask is None:
-        def frame_weights(j: int, part: slice) -> np.ndarray:
-            return weights[part, j]
-    else:
-        def frame_weights(j: int, part: slice) -> np.ndarray:
-            return weights[part] * mask[part, j, None]
-    parts = list(chunk_slices(n_points, statistics_points_per_chunk(k, d)))
+    n_frames, _, d = centred.shape
     tiny = np.finfo(float).tiny
-    total = np.zeros((n_frames, k))
-    centred_mean = np.zeros((n_frames, k, d))
-    scatter = np.zeros((n_frames, k, d, d))
-    n_demos = int(training.demo.max()) + 1
-    per_demo = np.zeros((n_demos, n_frames, k))
-    per_demo_all = np.zeros((n_demos, k))
-    for part in parts:  # every step has an observed frame: the largest frame weight is gamma
-        w_all = weights[part] if mask is not None else weights[part].max(axis=1)
-        per_demo_all += _by_demo(training.demo[part], n_demos).T @ w_all
-    for j in range(n_frames):
-        for part in parts:
-            w = frame_weights(j, part)  # (n, K)
-            total[j] += w.sum(0)
-            centred_mean[j] += w.T @ centred[j, part]
-            per_demo[:, j] += _by_demo(training.demo[part], n_demos).T @ w
-        centred_mean[j] /= np.maximum(total[j], tiny)[:, None]
-        for part in parts:
-            diff = centred[j, part] - centred_mean[j, :, None, :]  # (K, n, d)
-            weighted = diff * frame_weights(j, part).T[:, :, None]
-            scatter[j] += np.swapaxes(weighted, 1, 2) @ diff
+    total, centred_mean, scatter, per_demo, per_demo_all = _weighted_sums(weights, training, mask)
     cov = scatter / np.maximum(total - ddof, tiny)[..., None, None]
     widen = np.maximum(min_evidence / np.maximum(total, min_evidence * EVIDENCE_FLOOR) - 1.0, 0.0)
     by_demos, demos, demo_share = demo_widening(per_demo, per_demo_all, min_demos)

@@ -7,6 +7,25 @@ model then uses the frame with that uncertainty (``A Sigma A^T + pose_covariance
 remembered badly fades out smoothly. Everything is closed form or batched over frames and gaps;
 the constant-velocity filter lives in ``memory_kalman.py``, the default noise levels in
 ``memory_noise.py``.
+
+How a frame moves while it is not seen (``motion``):
+
+- ``"static"``: the origin is a random walk of diffusion ``q`` (``process_noise``, units^2
+  per unit time) seen exactly at its sightings. Online (after the last sighting, or with
+  ``online=True``) the pose is held, variance ``q (t - t_a)``; offline between sightings
+  ``t_a < t < t_c`` it is interpolated linearly, variance ``q (t - t_a)(t_c - t) / (t_c -
+  t_a)`` (the Brownian bridge: largest mid-gap); before the first sighting (offline) it is
+  held from it, variance ``q (t_c - t)``.
+- ``"constant_velocity"``: position and velocity per frame, white acceleration of spectral
+  density ``q`` (``process_noise``, units^2 per time^3), sightings with noise variance
+  ``r`` (``measurement_noise``). Online: the Kalman filter's prediction from the sightings
+  so far; offline: the Rauch-Tung-Striebel smoother over the sightings on both sides (see
+  ``memory_kalman.constant_velocity``).
+
+The rotation (``A``) is held from the nearest sighting (online: the last) and never estimated:
+the model can carry an uncertain origin as an added covariance in global coordinates, but an
+uncertain rotation turns the frame's whole Gaussian, so its global law is not Gaussian and grows
+with the distance from the origin; and ``A`` may scale or shear, which has no velocity model.
 """
 
 from __future__ import annotations
@@ -60,18 +79,8 @@ def fill_gaps(
     Parameters
     ----------
     x : TaskParameters or Demonstration, frames ``A (N, P, d, d)``, ``b (N, P, d)``, ``available``
-    motion : ``"static"`` or ``"constant_velocity"``, how a frame moves while it is not seen
-        - ``"static"``: the origin is a random walk of diffusion ``q`` (``process_noise``, units^2
-          per unit time) seen exactly at its sightings. Online (after the last sighting, or with
-          ``online=True``) the pose is held, variance ``q (t - t_a)``; offline between sightings
-          ``t_a < t < t_c`` it is interpolated linearly, variance ``q (t - t_a)(t_c - t) / (t_c -
-          t_a)`` (the Brownian bridge: largest mid-gap); before the first sighting (offline) it is
-          held from it, variance ``q (t_c - t)``.
-        - ``"constant_velocity"``: position and velocity per frame, white acceleration of spectral
-          density ``q`` (``process_noise``, units^2 per time^3), sightings with noise variance
-          ``r`` (``measurement_noise``). Online: the Kalman filter's prediction from the sightings
-          so far; offline: the Rauch-Tung-Striebel smoother over the sightings on both sides (see
-          ``memory_kalman.constant_velocity``).
+    motion : ``"static"`` or ``"constant_velocity"``, how a frame moves while it is not seen (the
+        module docstring gives both models)
     online : bool, use only the past: a gap is estimated from the sightings before it, and a frame
         not seen yet stays unobserved (nothing is made up). Offline also fills the steps before a
         frame's first sighting. A frame never seen stays unobserved either way. The default noise
@@ -96,18 +105,8 @@ def fill_gaps(
     True there, and ``pose_covariance (N, P, d, d)``: ``var * I`` on the position block of each
     filled step (``var`` the estimate's variance per axis, the same on every axis since the noise is
     isotropic), zero where the frame is seen or left unobserved.
-
-    The rotation (``A``) is held from the nearest sighting (online: the last) and never estimated:
-    the model can carry an uncertain origin as an added covariance in global coordinates, but an
-    uncertain rotation turns the frame's whole Gaussian, so its global law is not Gaussian and grows
-    with the distance from the origin; and ``A`` may scale or shear, which has no velocity model.
     """
-    if motion not in MOTIONS:
-        raise ValueError(f"motion must be one of {MOTIONS}, got {motion!r}")
-    if not isinstance(x, TaskParameters | Demonstration):
-        raise ValueError(f"fill_gaps takes TaskParameters or a Demonstration, got {type(x).__name__}")
-    if history is not None and (int(history) != history or history < 2):
-        raise ValueError(f"history must be an integer >= 2 or None (all sightings), got {history!r}")
+    _check_arguments(x, motion, history)
     t = _times(x, times)
     gaps = find_gaps(x.available, online)
     _check_gap_lengths(t, gaps, max_gap)
@@ -123,6 +122,15 @@ def fill_gaps(
             t, positions, x.available, gaps, noise, history if history is None else int(history)
         )
     return _assemble(x, t, gaps, mean, variance, online)
+
+
+def _check_arguments(x: object, motion: str, history: int | None) -> None:
+    if motion not in MOTIONS:
+        raise ValueError(f"motion must be one of {MOTIONS}, got {motion!r}")
+    if not isinstance(x, TaskParameters | Demonstration):
+        raise ValueError(f"fill_gaps takes TaskParameters or a Demonstration, got {type(x).__name__}")
+    if history is not None and (int(history) != history or history < 2):
+        raise ValueError(f"history must be an integer >= 2 or None (all sightings), got {history!r}")
 
 
 def _times(x: TaskParameters | Demonstration, times: np.ndarray | None) -> np.ndarray:

@@ -234,6 +234,46 @@ def _outside_range(input_range, inputs, log_norm, input_log_density, margin: flo
     return drop, np.any((inputs < low - slack) | (inputs > high + slack), axis=1)
 
 
+def _fused(model: GMRProblem, inputs: np.ndarray, task: TaskParameters, split: Split, fusion: str,
+           covariance: str):
+    """GMR of ``model`` at ``inputs`` with the frames fused per component or per frame
+    (``fusion``; both settings checked by their spec)."""
+    SETTINGS["fusion"].check(fusion)
+    SETTINGS["covariance"].check(covariance)
+    groups = FrameGroups.from_frames(task.A, task.b, task.available)
+    if fusion == "frames":
+        _check_untransformed_inputs(groups, split)
+    run = _components if fusion == "components" else _frames
+    return run(model, inputs, task, split, groups, covariance)
+
+
+def _finite_reproduction(
+    inputs: np.ndarray, split: Split, task: TaskParameters, mean: np.ndarray, covariance: np.ndarray,
+    weights: np.ndarray, *, importance: np.ndarray, log_precision: np.ndarray, extrapolated: np.ndarray,
+) -> Reproduction:
+    """The :class:`Reproduction`, or ``ValueError`` if its mean, precision or importance is not
+    finite (frames far outside the range of the training data)."""
+    finite = (np.all(np.isfinite(x)) for x in (mean, log_precision, importance))
+    if not all(finite):
+        raise ValueError(
+            "the reproduction is not finite: the task's frames are too far outside the range of the "
+            "training data (e.g. a pose of 1e100 m); move the frames closer to where they were demonstrated"
+        )
+    return Reproduction(
+        t=inputs[:, 0].copy(),
+        mean=mean,
+        covariance=covariance,
+        weights=weights,
+        importance=importance,
+        log_precision=log_precision,
+        available=task.available.copy(),
+        inputs=inputs.copy(),
+        input_dims=split.inputs,
+        output_dims=split.outputs,
+        extrapolated=extrapolated,
+    )
+
+
 def reproduce(
     priors: np.ndarray,
     means: np.ndarray,
@@ -284,36 +324,13 @@ def reproduce(
     inputs = np.asarray(t, dtype=float).reshape(len(t), -1)
     reg = np.broadcast_to(np.asarray(reg, dtype=float), (means.shape[0], d))
     model = GMRProblem(priors, means, covariances, reg, share, local_precision, time_trust)
-    SETTINGS["fusion"].check(fusion)
-    SETTINGS["covariance"].check(covariance)
-    groups = FrameGroups.from_frames(task.A, task.b, task.available)
-    if fusion == "frames":
-        _check_untransformed_inputs(groups, split)
-    run = _components if fusion == "components" else _frames
-    out_mean, out_cov, weights, (frame_cov, what), log_norm, input_log_density = run(
-        model, inputs, task, split, groups, covariance
+    out_mean, out_cov, weights, (frame_cov, what), log_norm, input_log_density = _fused(
+        model, inputs, task, split, fusion, covariance
     )
     logdet_frames, logdet_out = _logdets(frame_cov, what, out_cov)
-    importance = _importance(logdet_frames, task.available)
-    log_precision = -logdet_out
     drop, extrapolated = _outside_range(input_range, inputs, log_norm, input_log_density, margin)
-    log_precision = log_precision + len(split.outputs) * drop
-    finite = (np.all(np.isfinite(x)) for x in (out_mean, log_precision, importance))
-    if not all(finite):
-        raise ValueError(
-            "the reproduction is not finite: the task's frames are too far outside the range of the "
-            "training data (e.g. a pose of 1e100 m); move the frames closer to where they were demonstrated"
-        )
-    return Reproduction(
-        t=inputs[:, 0].copy(),
-        mean=out_mean,
-        covariance=out_cov,
-        weights=weights,
-        importance=importance,
-        log_precision=log_precision,
-        available=task.available.copy(),
-        inputs=inputs.copy(),
-        input_dims=split.inputs,
-        output_dims=split.outputs,
-        extrapolated=extrapolated,
+    return _finite_reproduction(
+        inputs, split, task, out_mean, out_cov, weights,
+        importance=_importance(logdet_frames, task.available),
+        log_precision=-logdet_out + len(split.outputs) * drop, extrapolated=extrapolated,
     )
