@@ -20,7 +20,8 @@ from workbench.session import Session
 
 @pytest.fixture(scope="module")
 def session() -> Session:
-    return Session()
+    # The overflow phase below (10^153.55) was found for the bundled set with K = 6: pinned.
+    return Session(n_components=6)
 
 
 def reproduce(

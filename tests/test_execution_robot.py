@@ -19,9 +19,14 @@ from workbench.session.robot import LiveRun, waiting_status
 DT = 0.05
 
 
+MEASURED_K = 6
+
+
 @pytest.fixture
 def session() -> Session:
-    return Session()
+    # The waits and times below were measured on the bundled set with K = 6: pinned, so that
+    # they do not depend on the task's default K.
+    return Session(n_components=MEASURED_K)
 
 
 def hidden_mask(session: Session, *hidden: str) -> np.ndarray:
@@ -112,7 +117,7 @@ def test_a_run_started_with_a_window_waits_for_the_frame_outside_it(session: Ses
     session.set_observation_window("dust_1", 0.0, 1.0)
     run = run_to_the_end(LiveRun(session, DT), steps=60)
     result = run.result()
-    fresh = Session()  # every frame seen: the robot starts where the free run starts
+    fresh = Session(n_components=MEASURED_K)  # every frame seen: the robot starts where the free run starts
     np.testing.assert_allclose(result.position[0], LiveRun(fresh, DT).stepper.position, atol=1e-12)
     assert result.waits and result.waits[0][0] == "dust_1" and result.phase[-1] == pytest.approx(1.6)
 
@@ -121,7 +126,7 @@ def test_the_reference_field_is_for_the_poses_given(session: Session) -> None:
     moved = {**session.poses, "dust_2": (0.4, -0.3, 0.5)}
     mask = hidden_mask(session)
     at_moved = session.reference_field(moved).evaluate(7.0, mask)[0]
-    other = Session()
+    other = Session(n_components=MEASURED_K)
     other.move_frame("dust_2", x=0.4, y=-0.3, yaw=0.5)
     np.testing.assert_allclose(at_moved, other.reference_field().evaluate(7.0, mask)[0], atol=1e-12)
     assert np.abs(at_moved - session.reference_field().evaluate(7.0, mask)[0]).max() > 1e-3

@@ -25,9 +25,14 @@ from workbench.session.execution import (
 DT = 0.05
 
 
+MEASURED_K = 6
+
+
 @pytest.fixture(scope="module")
 def session() -> Session:
-    return Session()
+    # The waits and times below were measured on the bundled set with K = 6: pinned, so that
+    # they do not depend on the task's default K.
+    return Session(n_components=MEASURED_K)
 
 
 def mask(session: Session, hidden: tuple[str, ...] = ()) -> np.ndarray:
@@ -275,7 +280,7 @@ def test_the_robot_starts_where_the_frames_seen_at_the_start_put_it(session: Ses
     start = reference(session, np.array([0.0]))[0]  # every frame seen at phase 0 and wall time 0
     occluded_later = session.execute({"dust_1": [(0.5, 1.0)]}, dt=DT, max_duration=0.2)
     np.testing.assert_allclose(occluded_later.position[0], start, atol=1e-12)
-    windowed = Session()
+    windowed = Session(n_components=MEASURED_K)
     windowed.set_observation_window("dust_1", 0.0, 5.0)  # seen at phase 0, not at the end
     run = windowed.execute(dt=DT, max_duration=0.2)
     np.testing.assert_allclose(run.position[0], start, atol=1e-12)

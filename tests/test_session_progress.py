@@ -138,12 +138,13 @@ def test_two_sessions_on_one_worker_get_their_own_progress(progress_pool) -> Non
     b = Session(use_cache=False, fit_executor=progress_pool)
     seen_a: list[FitProgress] = []
     seen_b: list[FitProgress] = []
-    other = threading.Thread(target=lambda: b.refit(n_components=5, progress=seen_b.append))
+    k = b.settings["n_components"]  # the task's default: refit to two other sizes
+    other = threading.Thread(target=lambda: b.refit(n_components=k + 1, progress=seen_b.append))
     other.start()
-    a.refit(n_components=3, progress=seen_a.append)
+    a.refit(n_components=k - 2, progress=seen_a.append)
     other.join(120)
-    check_fit_messages(seen_a, direct_fit(a, 3))
-    check_fit_messages(seen_b, direct_fit(b, 5))
+    check_fit_messages(seen_a, direct_fit(a, k - 2))
+    check_fit_messages(seen_b, direct_fit(b, k + 1))
 
 
 def test_a_plain_process_pool_fits_without_progress() -> None:
@@ -208,7 +209,7 @@ def test_loading_demonstrations_reports_the_refit(tmp_path) -> None:
     s = Session(use_cache=False)
     seen: list[FitProgress] = []
     s.load_demonstrations(path, progress=seen.append)
-    check_fit_messages(seen, direct_fit(s, 6))
+    check_fit_messages(seen, direct_fit(s, s.settings["n_components"]))
 
 
 def test_progress_lines_name_the_whole_scan_range():
