@@ -47,7 +47,7 @@ from pathlib import Path  # noqa: E402
 
 from bench_tracked import make_demos  # noqa: E402
 
-from workbench.cluster import WORKER_MALLOC  # noqa: E402
+from workbench.cluster import WORKER_MALLOC, WORKER_QUIET  # noqa: E402
 from workbench.model import cross_validate  # noqa: E402
 
 
@@ -62,7 +62,7 @@ def timed(demos, ks, folds, executor) -> tuple[object, float, tuple[float, float
 def dask_cluster(folder: Path, n_workers: int, default_malloc: bool) -> tuple[list[subprocess.Popen], str]:
     """``dask scheduler`` and ``dask worker --nworkers N --nthreads 1`` on 127.0.0.1."""
     scheduler_file = folder / "scheduler.json"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), **WORKER_QUIET}
     if not default_malloc:  # see workbench.cluster.WORKER_MALLOC
         env.update(WORKER_MALLOC)
     scheduler = subprocess.Popen(

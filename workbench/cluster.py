@@ -14,7 +14,8 @@ from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Any
 
 __all__ = [
-    "BLAS_THREAD_VARIABLES", "WORKER_ENV", "WORKER_MALLOC", "SweepExecutor", "dask_address",
+    "BLAS_THREAD_VARIABLES", "WORKER_ENV", "WORKER_MALLOC", "WORKER_QUIET", "SweepExecutor",
+    "dask_address",
     "open_sweep_executor",
 ]
 
@@ -40,8 +41,18 @@ which switches off glibc's adaptive mmap threshold: every numpy temporary above 
 fresh ``mmap`` whose pages fault in again, and the heap is trimmed after each large free. An EM
 fit at 100k points then takes ~2.5x the CPU with the mmap threshold unset, ~1.3x with it set;
 with both it runs as in an ordinary process."""
-WORKER_ENV = " ".join(f"{name}={value}" for name, value in WORKER_MALLOC.items())
-"""``WORKER_MALLOC`` as a shell prefix of ``dask worker``."""
+WORKER_QUIET = {
+    "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False",
+    "DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL": "1s",
+    "DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__INTERVAL": "5s",
+    "DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL": "5s",
+}
+"""Dask worker settings that leave the interpreter lock to the fits: no statistical profiler,
+and the event loop's tick and monitors at 1-5 s instead of 20-500 ms. Each wakes the worker's event
+loop thread, which then competes with the fit's numpy calls for the lock (a sweep at 100k points:
+108 -> 100 s on the 2-core machine, ``benchmarks/bench_select.py``)."""
+WORKER_ENV = " ".join(f"{name}={value}" for name, value in {**WORKER_MALLOC, **WORKER_QUIET}.items())
+"""``WORKER_MALLOC`` and ``WORKER_QUIET`` as a shell prefix of ``dask worker``."""
 
 
 class SweepExecutor:
