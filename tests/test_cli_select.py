@@ -76,7 +76,9 @@ def test_a_dask_scheduler_gives_the_same_json_and_runs_the_fits_on_its_workers(t
     assert a["results"] == b["results"] and b["executor"] == spec
     # LocalCluster's workers have dask's malloc settings: the command says how to start faster ones
     assert "workbench: note: the Dask workers run with glibc's malloc" in err
-    assert "MALLOC_TRIM_THRESHOLD_=134217728 MALLOC_MMAP_THRESHOLD_=33554432 dask worker" in err
+    assert ("MALLOC_TRIM_THRESHOLD_=134217728 MALLOC_MMAP_THRESHOLD_=33554432 "
+            "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False") in err
+    assert "MONITOR_INTERVAL=5s dask worker" in err
     assert {w.rsplit(":", 1)[1] for w in b["workers"]} <= pids
 
 
