@@ -124,7 +124,7 @@ class TeachPanel:
                 start = max(self._drawn_samples - 1, 0)  # each piece begins where the last ended
                 view.scene.append_take(self._outputs_of(positions[start:]))
                 self._drawn_samples = len(positions)
-                moved = sorted(n for n, pose in s.poses.items() if pose != self._at_record["poses"][n])
+                moved = self._moved_since_record()
                 warning = (f" {', '.join(moved)} moved during the take: Keep uses the poses at "
                            "Record." if moved else "")
                 self.take_info.content = (
@@ -202,8 +202,8 @@ class TeachPanel:
             if take is None or pose is None:
                 break
             if not self._moved.is_set():  # not yet dragged: nothing to sample
-                next_time = _time.monotonic() + SAMPLE_PERIOD
                 _time.sleep(SAMPLE_PERIOD)
+                next_time = _time.monotonic()
                 continue
             now = _time.monotonic()
             if len(take) == 0:  # the movement starts where the tool stood at Record
@@ -247,7 +247,7 @@ class TeachPanel:
         view.scene.draw_take(samples[:, 1:])  # the whole take, in place of the live pieces
         self._set_buttons(recording=False, previewing=True)
         missing = [n for n, f in flags.items() if not all(f)]
-        moved = sorted(n for n, p in s.poses.items() if p != frames["poses"][n])
+        moved = self._moved_since_record()
         notes = [trimmed.describe()] + [
             f"{', '.join(moved)} moved during the take: Keep teaches it with the poses at Record"
         ] * bool(moved)
@@ -258,6 +258,11 @@ class TeachPanel:
             + ". Keep it or Discard it."
         )
         view.force_sync()  # the tool goes back to the reproduction
+
+    def _moved_since_record(self) -> list[str]:
+        """The frames whose pose changed since Record (by their typed fields: the gizmos are away)."""
+        at_record = self._at_record["poses"]
+        return sorted(n for n, pose in self.view.session.poses.items() if pose != at_record[n])
 
     def _resampled(self, take: Take) -> tuple[np.ndarray, np.ndarray, Any]:
         """The take trimmed (:func:`trim_take`) and resampled onto the task's time grid."""
