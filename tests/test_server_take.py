@@ -96,5 +96,8 @@ def test_the_path_of_a_take_is_sent_in_pieces(conn: Connection) -> None:
     _wait(lambda: teach.preview is not None, "the preview")
     teach.discard_button.value = True
     conn.settle(lambda: teach.preview is None)
-    removed = {m["name"] for m in conn.client.messages("RemoveSceneNodeMessage")}
-    assert {m["name"] for m in pieces} <= removed
+
+    def removed() -> set[str]:
+        return {m["name"] for m in conn.client.messages("RemoveSceneNodeMessage")}
+
+    assert conn.client.wait_for(lambda: {m["name"] for m in pieces} <= removed())
