@@ -9,25 +9,11 @@ import time
 
 import numpy as np
 import pytest
-from test_server import Connection, running_app
+from test_server import Connection
+from test_server_teach import _wait, app  # noqa: F401 (app: the module's server fixture)
 
 from workbench.server import geometry
 from workbench.server.scene import GIZMO_SCALE, TAKE_GIZMO_SCALE
-
-
-@pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    with running_app(fit_in_subprocess=True, save_dir=tmp_path_factory.mktemp("saved")) as application:
-        yield application
-
-
-
-def _wait(predicate, what: str, timeout: float = 20.0):
-    deadline = time.monotonic() + timeout
-    while not (value := predicate()):
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.01)
-    return value
 
 
 def _drag_tool(conn: Connection, position, heading: float = 0.0) -> None:
