@@ -36,13 +36,17 @@ def test_the_robot_waits_for_an_unticked_frame_and_finishes_once_it_is_seen(tab:
     status = wait_until(lambda: WAITING.search(tab.status()), "the waiting status", RUN_TIMEOUT)
     confidence, threshold = (float(v) for v in status.groups())
     assert confidence <= threshold  # (both rounded to 0.1)
-    # while it waits the phase stays put and the broom comes to rest on the held reference (the
-    # critically damped spring settles within a few 1/omega = 33 ms), then holds still
+    # while it waits the phase stays put and the broom comes to rest on the held point. The LQR
+    # brakes from full speed and rings about that point for a second or two (about 1 mm, see
+    # Session.execute with the same gate), so one still pair of reads can be a turning point:
+    # rest means four reads 0.3 s apart that agree
     def settled():
-        before = np.array(tab.page.evaluate(_POSITION_JS, "/broom"))
-        tab.page.wait_for_timeout(300)
-        after = np.array(tab.page.evaluate(_POSITION_JS, "/broom"))
-        return after.tolist() if np.abs(after - before).max() < 1e-5 else None
+        reads = [np.array(tab.page.evaluate(_POSITION_JS, "/broom"))]
+        for _ in range(3):
+            tab.page.wait_for_timeout(300)
+            reads.append(np.array(tab.page.evaluate(_POSITION_JS, "/broom")))
+        spread = np.ptp(np.stack(reads), axis=0).max()
+        return reads[-1].tolist() if spread < 1e-5 else None
 
     tool = np.array(wait_until(settled, "the broom to come to rest while waiting", RUN_TIMEOUT))
     tab.page.wait_for_timeout(1000)
