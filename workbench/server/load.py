@@ -22,10 +22,10 @@ import numpy as np
 from workbench.server import geometry
 from workbench.server.wsclient import ViserWebsocketClient, decode_batch
 
-X_DECIMALS = 4
-"""The frames panel shows x rounded to this many decimals: drags differ by more."""
-X_STEP = 3e-4
-"""x advances this much per drag (m) and turns back at the ends of its span."""
+X_STEP = 2e-3
+"""x advances this much per drag (m) and turns back at the ends of its span. The frames panel
+shows x to at least 3 decimals, so a shown x is within a quarter step of its drag's x: an answer
+is matched to the nearest drag x (:meth:`DraggingTab.nearest_x`), whatever the decimals shown."""
 
 
 @dataclasses.dataclass
@@ -128,8 +128,11 @@ class DraggingTab:
                 return
         if not isinstance(value, (int, float)):
             return
+        x = self.nearest_x(float(value))
+        if x is None:
+            return
         with self._cond:
-            index = self._index_of_x.get(round(float(value), X_DECIMALS))
+            index = self._index_of_x.get(x)
             if index is None or index <= self._answered_upto:
                 return
             for i in range(self._answered_upto + 1, index + 1):
@@ -137,13 +140,23 @@ class DraggingTab:
             self._answered_upto = index
             self._cond.notify_all()
 
+    def nearest_x(self, shown: float) -> float | None:
+        """The drag x (a point of the zigzag's grid) nearest to a ``shown`` x, or None when
+        ``shown`` is not within half a step of one (not a drag's answer)."""
+        if not math.isfinite(shown):
+            return None
+        x0 = self.x_span[0]
+        k = round((shown - x0) / X_STEP)
+        x = round(x0 + X_STEP * k, 9)
+        return x if abs(shown - x) < X_STEP / 2 else None
+
     # -- sending ----------------------------------------------------------------------------
     def drag_x(self, i: int) -> float:
         """The x of drag ``i``: a zigzag over :attr:`x_span` in steps of :data:`X_STEP`."""
         x0, x1 = self.x_span
-        n = int((x1 - x0) / X_STEP)
+        n = int(round((x1 - x0) / X_STEP))
         k = i % (2 * n)
-        return round(x0 + X_STEP * (k if k < n else 2 * n - k), X_DECIMALS)
+        return round(x0 + X_STEP * (k if k < n else 2 * n - k), 9)
 
     def send_drag(self, phase: str = "update") -> None:
         """Send the next drag (``phase`` "start" / "end" wraps it in the drag start / end)."""
