@@ -12,6 +12,8 @@ from workbench.server.panels.fields import TypedField
 from workbench.server.props import assign
 from workbench.session.limits import input_limits
 
+POSE_DIGITS = 3
+"""Decimals of a pose field, positions (mm in metres) and angles (degrees) alike."""
 FIRST_USE_HINT = (
     "*Drag a frame's gizmo in the scene to move it; untick **observed** to hide it (the paper's "
     "missing frame) and watch the path, its tube and the plots change.*"
@@ -114,7 +116,7 @@ class FramesPanel:
                 fields.append(TypedField(
                     gui, f"{coordinate} [deg]", value, limits[coordinate],
                     lambda v, n=name, c=coordinate: self._move(n, **{c: math.radians(v)}), refuse,
-                    digits=3, hint=hint,
+                    digits=POSE_DIGITS, hint=hint,
                 ))
                 continue
             i = task.position_dims["xyz".index(coordinate)]
@@ -122,7 +124,7 @@ class FramesPanel:
             fields.append(TypedField(
                 gui, label, value, limits[f"{name}.{coordinate}"],
                 lambda v, n=name, c=coordinate: self._move(n, **{c: v}), refuse,
-                hint="Position of the frame.",
+                digits=POSE_DIGITS, hint="Position of the frame.",
             ))
         return tuple(fields)
 
