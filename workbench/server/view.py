@@ -88,6 +88,7 @@ class ClientView:
         self.background = background
         self.status_message = "Ready."
         self.last_refusal: str | None = None
+        self._refusal_source: object | None = None
         self.render_count = 0
         self.on_rendered: list[Callable[[ClientView], None]] = []
         """Called at the end of every render, inside the batch (benchmarks add a sentinel)."""
@@ -392,9 +393,12 @@ class ClientView:
         if self.status_message.startswith(REFUSED):
             self.set_status("Ready.")
 
-    def refuse(self, message: str) -> None:
-        """Show why the Session refused an action; the GUI goes back to the Session's state."""
+    def refuse(self, message: str, source: object | None = None) -> None:
+        """Show why the Session refused an action; the GUI goes back to the Session's state.
+        ``source`` (e.g. the typed field refused) lets a later valid input there withdraw it
+        (:meth:`withdraw_refusal`)."""
         self.last_refusal = message
+        self._refusal_source = source
         self.set_status(f"{REFUSED}{message}")
         self._force_sync = True
         if not self._closed.is_set():
@@ -405,6 +409,14 @@ class ClientView:
             except Exception:  # a notification must never break the view
                 log.exception("notification failed")
             self.request_render()
+
+    def withdraw_refusal(self, source: object) -> None:
+        """A valid input at ``source`` replaces the refusal it caused: the status line shows
+        "Ready." again, unless it shows another input's refusal (or none)."""
+        if source is not None and self._refusal_source is source:
+            self._refusal_source = None
+            if self.status_message.startswith(REFUSED):
+                self.set_status("Ready.")
 
     # ------------------------------------------------------------------------------------------
     # rendering

@@ -43,7 +43,9 @@ class TypedField:
     value : the initial value
     limit : what the field accepts (:class:`~workbench.session.limits.Limit`)
     apply : ``apply(value)`` on a valid Enter; a ``ValueError`` it raises marks the field too
-    refuse : ``refuse(message)``: the view's one notification per refusal
+    refuse : ``refuse(message, source=field)``: the view's one notification per refusal; when it
+        is a view's ``refuse``, a later valid value in this field withdraws the refusal from the
+        status line (the view's ``withdraw_refusal(field)``)
     hint : the tooltip (plain words); the allowed range is appended
     digits : decimals shown when the Session's value is written into the field
     """
@@ -55,6 +57,7 @@ class TypedField:
     ) -> None:
         self.label, self.limit, self.digits = label, limit, digits
         self._apply, self._refuse, self._on_edit_hook = apply, refuse, on_edit
+        self._withdraw = getattr(getattr(refuse, "__self__", None), "withdraw_refusal", None)
         self.shown = format_value(value, digits)
         self.error: str | None = None
         self.hint = f"{hint} Allowed: {limit.allowed}. Press Enter to apply.".strip()
@@ -131,11 +134,16 @@ class TypedField:
 
     def _refused(self, message: str) -> None:
         self._mark(message)
-        self._refuse(message)
+        if self._withdraw is not None:
+            self._refuse(message, source=self)
+        else:
+            self._refuse(message)
 
     def _mark(self, error: str | None) -> None:
         if error == self.error:
             return
+        if error is None and self._withdraw is not None:
+            self._withdraw(self)  # a valid value replaces this field's refusal
         self.error = error
         self.text.label = self.label if error is None else self.label + INVALID_MARK
         self.note.content = "" if error is None else f"⚠ {error}"
