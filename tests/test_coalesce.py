@@ -130,3 +130,38 @@ def test_a_failing_job_still_leaves_the_scheduler_quiet(caplog) -> None:
     lane.submit("boom", lambda: 1 / 0)
     assert lane.wait_idle()
     assert scheduler.wait_quiet(10.0)
+
+
+def test_a_job_submitted_for_later_runs_once_after_its_delay_and_counts_as_pending() -> None:
+    scheduler = CoalescingScheduler()
+    lane = scheduler.lane("tab")
+    ran = []
+    lane.submit_later("plot", 0.05, lambda: ran.append("first"))
+    lane.submit_later("plot", 0.0, lambda: ran.append("second"))  # one waits already: dropped
+    assert lane.wait_idle()  # waits for the timed job too
+    assert ran == ["first"]
+    lane.submit_later("plot", 0.0, lambda: ran.append("third"))  # its key is free again
+    assert lane.wait_idle()
+    assert ran == ["first", "third"]
+
+
+def test_a_timed_job_replaces_a_pending_one_and_a_closed_lane_drops_it() -> None:
+    scheduler = CoalescingScheduler()
+    lane = scheduler.lane("tab")
+    gate, ran = threading.Event(), []
+    lane.submit("block", gate.wait)
+    lane.submit("render", lambda: ran.append("now"))
+    lane.submit_later("render", 0.0, lambda: ran.append("later"))
+    for _ in range(2000):  # until the timed job came due while the lane was held
+        if lane.replaced:
+            break
+        threading.Event().wait(0.005)
+    gate.set()
+    assert lane.wait_idle()
+    assert ran == ["later"]
+    closed = scheduler.lane("closed")
+    closed.submit_later("render", 0.01, lambda: ran.append("closed"))
+    closed.close()
+    assert closed.wait_idle() and lane.wait_idle()
+    threading.Event().wait(0.05)
+    assert ran == ["later"]

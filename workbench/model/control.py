@@ -26,6 +26,7 @@ __all__ = [
     "DEFAULT_CONTROL_COST",
     "DEFAULT_OMEGA",
     "Tracking",
+    "lqr_stiffness",
     "lqr_tracking",
     "policy_step",
     "spring_damper_gains",
@@ -139,7 +140,7 @@ def _riccati(stage: np.ndarray, d: int, dt: float, r: float) -> np.ndarray:
     ``H = P_vv + (r / dt^2) I`` and ``X = H^-1 G`` (a Cholesky factorisation and solve, LAPACK
     ``dposv``): ``K_t = X / dt`` and ``P_t = Q_t + A^T M - G^T X``. Each step is five BLAS/LAPACK
     calls on ``(2D+1)``-square Fortran-ordered matrices (at these sizes the cost per call is the
-    Python overhead, so the algebra is arranged for the fewest calls).
+    Python overhead, so the algebra is arranged for the fewest calls, into preallocated buffers).
     """
     n_steps, n = len(stage), 2 * d + 1
     a = np.asfortranarray(np.eye(n))
@@ -147,23 +148,24 @@ def _riccati(stage: np.ndarray, d: int, dt: float, r: float) -> np.ndarray:
     v = slice(d, 2 * d)
     r_eye = (r / (dt * dt)) * np.eye(d)
     stages = np.asfortranarray(np.moveaxis(stage, 0, -1))  # (n, n, T): each step F-contiguous
-    solved = []
+    solved = np.empty((max(n_steps - 1, 0), d, n))
+    hessian = np.empty((d, d), order="F")
+    dgemm, dposv = blas.dgemm, lapack.dposv
     p = stages[:, :, -1].copy(order="F")
     for t in range(n_steps - 2, -1, -1):
-        m = blas.dgemm(1.0, p, a)
+        m = dgemm(1.0, p, a)
         g = m[v]
-        _, x, info = lapack.dposv(p[v, v] + r_eye, g)
+        np.add(p[v, v], r_eye, out=hessian)
+        _, x, info = dposv(hessian, g, overwrite_a=1)
         if info != 0:
             raise ValueError(
                 f"the LQR's control Hessian at step {t} is not positive definite (info {info}); "
                 "raise control_cost"
             )
-        p = blas.dgemm(1.0, a, m, 1.0, stages[:, :, t], trans_a=1)
-        p = blas.dgemm(-1.0, g, x, 1.0, p, trans_a=1, overwrite_c=1)
-        solved.append(x)
-    if not solved:
-        return np.zeros((0, d, n))
-    return np.stack(solved[::-1]) / dt
+        p = dgemm(1.0, a, m, 1.0, stages[:, :, t], trans_a=1)
+        p = dgemm(-1.0, g, x, 1.0, p, trans_a=1, overwrite_c=1)
+        solved[t] = x
+    return solved / dt
 
 
 def _rollout(gains: np.ndarray, x0: np.ndarray, v0: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -221,6 +223,16 @@ def lqr_tracking(
         path=path, velocity=vel, stiffness=gains[:, :, :d].copy(), damping=gains[:, :, d:2 * d].copy(),
         feedforward=gains[:, :, 2 * d].copy(), dt=dt, control_cost=r,
     )
+
+
+def lqr_stiffness(reproduction: Any, *, dt: float, control_cost: float = DEFAULT_CONTROL_COST) -> np.ndarray:
+    """``Kp_t (T-1, D, D)``, the stiffness of :func:`lqr_tracking` (the same recursion, without
+    the rollout of the path: what a plot of the stiffness along the movement needs)."""
+    dt = _positive(dt, "dt")
+    r = _positive(control_cost, "control_cost")
+    mean, cov = _moments(reproduction)
+    d = mean.shape[1]
+    return _riccati(_augmented(stage_costs(mean, cov), d), d, dt, r)[:, :, :d].copy()
 
 
 def stationary_gains(covariance: np.ndarray, dt: float, control_cost: float) -> tuple[np.ndarray, np.ndarray]:

@@ -11,10 +11,15 @@ another every switch interval and each redraw takes eight times as long, while t
 that receives the drags (and sends the redraws) waits its turn behind all of them. One thread
 that serves the tabs in turn gives the event loop the lock between jobs and answers the tabs
 round-robin, so under load every tab is answered within one round of the others' batches.
+
+A job may also be submitted for later (:meth:`Lane.submit_later`): the scheduler's threads wait
+for its due time and then submit it as above (e.g. a plot that waits out its rate limit).
 """
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import logging
 import threading
 import time
@@ -41,6 +46,7 @@ class Lane:
         self._queued = False  # waiting in the scheduler's ready queue
         self._closed = False
         self._runner: threading.Thread | None = None
+        self._later: set[Hashable] = set()  # keys of jobs waiting for their due time
         self.replaced = 0
         """How many pending jobs were dropped because a newer one came under the same key."""
 
@@ -53,13 +59,24 @@ class Lane:
             self._pending[key] = job
             self._scheduler.ready(self)
 
+    def submit_later(self, key: Hashable, delay: float, job: Callable[[], object]) -> None:
+        """Submit ``job`` under ``key`` in ``delay`` seconds, unless a job under ``key`` is already
+        waiting for its time (that one stays: it comes first). Counts as pending for
+        :meth:`wait_idle`."""
+        with self._scheduler.condition:
+            if self._closed or key in self._later:
+                return
+            self._later.add(key)
+            self._scheduler.at(time.monotonic() + max(0.0, delay), self, key, job)
+
     def wait_idle(self, timeout: float = 10.0) -> bool:
-        """Block until nothing of this lane is pending or running; False on timeout."""
+        """Block until nothing of this lane is pending, waiting for its time or running; False
+        on timeout."""
         if threading.current_thread() is self._runner:
             raise RuntimeError(f"{self.name}: wait_idle from one of its own jobs would never return")
         with self._scheduler.condition:
             return self._scheduler.condition.wait_for(
-                lambda: not self._pending and not self._busy, timeout
+                lambda: not self._pending and not self._busy and not self._later, timeout
             )
 
     def close(self, timeout: float = 5.0) -> None:
@@ -67,6 +84,7 @@ class Lane:
         with self._scheduler.condition:
             self._closed = True
             self._pending.clear()
+            self._later.clear()
             if threading.current_thread() is not self._runner:
                 self._scheduler.condition.wait_for(lambda: not self._busy, timeout)
 
@@ -88,6 +106,8 @@ class CoalescingScheduler:
         self.condition = threading.Condition()
         self._ready: deque[Lane] = deque()
         self._running = 0  # lanes whose jobs are running now
+        self._timed: list[tuple[float, int, Lane, Hashable, Callable[[], object]]] = []  # a heap
+        self._order = itertools.count()
         self._threads = [
             threading.Thread(target=self._run, name=f"{name}-{i}", daemon=True)
             for i in range(threads)
@@ -108,6 +128,32 @@ class CoalescingScheduler:
             # the wake-up meant for an idle worker thread
             self.condition.notify_all()
 
+    def at(self, due: float, lane: Lane, key: Hashable, job: Callable[[], object]) -> None:
+        """Submit ``job`` to ``lane`` under ``key`` at ``due`` (``time.monotonic()``); hold
+        :attr:`condition` (see :meth:`Lane.submit_later`)."""
+        heapq.heappush(self._timed, (due, next(self._order), lane, key, job))
+        self.condition.notify_all()
+
+    def _release_due(self) -> float | None:
+        """Submit the timed jobs that are due; seconds until the next one (None: none waits).
+        Hold :attr:`condition`."""
+        now = time.monotonic()
+        while self._timed and self._timed[0][0] <= now:
+            _, _, lane, key, job = heapq.heappop(self._timed)
+            if lane._closed or key not in lane._later:
+                continue
+            lane._later.discard(key)
+            if self._pending_replaced(lane, key, job):
+                lane.replaced += 1
+            self.ready(lane)
+        return self._timed[0][0] - now if self._timed else None
+
+    @staticmethod
+    def _pending_replaced(lane: Lane, key: Hashable, job: Callable[[], object]) -> bool:
+        replaced = lane._pending.pop(key, None) is not None
+        lane._pending[key] = job
+        return replaced
+
     def wait_quiet(self, timeout: float) -> bool:
         """Block until no lane is ready or running (no view has anything to draw), at most
         ``timeout`` seconds; True if it is quiet.
@@ -123,7 +169,10 @@ class CoalescingScheduler:
     def _next(self) -> tuple[Lane, list[Callable[[], object]]]:
         with self.condition:
             while True:
-                self.condition.wait_for(lambda: self._ready)
+                wait = self._release_due()
+                if not self._ready:
+                    self.condition.wait(wait)
+                    continue
                 lane = self._ready.popleft()
                 lane._queued = False
                 if lane._pending:

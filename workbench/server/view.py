@@ -424,6 +424,16 @@ class ClientView:
         """Redraw soon on the view's worker (coalesced with other pending requests)."""
         self._worker.submit("render", self.render)
 
+    def request_render_later(self, delay: float) -> None:
+        """Redraw in ``delay`` seconds (once, however often asked meanwhile), e.g. for a plot
+        that skipped a redraw to keep its rate limit: its newest data is drawn then."""
+        self._worker.submit_later("render-later", delay, self.render)
+
+    @property
+    def dragging(self) -> bool:
+        """True while a frame's gizmo is being dragged (between the drag's start and end)."""
+        return bool(self._dragging)
+
     def render(self) -> None:
         """Bring the scene, GUI fields and plots up to date with the Session, in one batch."""
         if self._closed.is_set():

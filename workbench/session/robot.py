@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.model.control import Tracking, lqr_tracking
+from workbench.model.control import Tracking, lqr_stiffness, lqr_tracking
 from workbench.model.field import ReferenceField
 from workbench.session.execution import (
     CONTROLLERS,
@@ -241,6 +241,18 @@ class ExecutionMixin:
         rep = self.reproduction
         dt = float(rep.t[1] - rep.t[0]) if len(rep.t) > 1 else 1.0
         return lqr_tracking(rep, dt=dt, control_cost=control_cost)
+
+    def lqr_stiffness(self, control_cost: float = DEFAULT_CONTROL_COST) -> np.ndarray:
+        """``Kp_t (T-1, D, D)`` of :meth:`lqr_plan` (:func:`workbench.model.control.lqr_stiffness`:
+        no rollout), cached until the reproduction changes."""
+        with self._lock:
+            def compute() -> np.ndarray:
+                rep = self.reproduction
+                dt = float(rep.t[1] - rep.t[0]) if len(rep.t) > 1 else 1.0
+                return lqr_stiffness(rep, dt=dt, control_cost=control_cost)
+
+            key = (*self._output_key(), control_cost)
+            return self._cached("lqr_stiffness", key, compute).copy()
 
     def robot_state(self) -> dict[str, Any]:
         """What a robot run reads from the Session at every step: poses, observed flags,

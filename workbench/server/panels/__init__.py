@@ -24,9 +24,11 @@ class Drawn:
     def __init__(self) -> None:
         self._keys: dict[str, Any] = {}
 
-    def changed(self, part: str, key: Any, force: bool = False) -> bool:
-        """True (and remember ``key``) when ``part`` was drawn with another key, or ``force``."""
+    def changed(self, part: str, key: Any, force: bool = False, *, check_only: bool = False) -> bool:
+        """True (and remember ``key``, unless ``check_only``) when ``part`` was drawn with another
+        key, or ``force``."""
         if not force and part in self._keys and self._keys[part] == key:
             return False
-        self._keys[part] = key
+        if not check_only:
+            self._keys[part] = key
         return True

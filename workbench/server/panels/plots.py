@@ -7,6 +7,7 @@ slider or the time field of the Playback panel, not by clicking a plot."""
 
 from __future__ import annotations
 
+import math
 import time as _time
 from typing import Any
 
@@ -18,6 +19,12 @@ from workbench.server.panels import Drawn
 
 PLOT_PADDING = (12, 24, 0, 0)  # top, right, bottom, left (px): room for the top tick label
 PLOT_LEGEND = {"live": True}  # the legend shows the values under the cursor (hover)
+DRAG_PLOT_PERIOD = 0.1
+"""While a frame is dragged, the plots are redrawn at most once in this many seconds (10 Hz, what
+the eye follows; the drag itself is answered at every update); the newest data follows within
+it, and the drag's end always draws its final state."""
+clock = _time.monotonic
+"""The clock of :data:`DRAG_PLOT_PERIOD` (seconds)."""
 
 
 def unseen_steps(session: Any) -> dict:
@@ -30,9 +37,9 @@ def unseen_steps(session: Any) -> dict:
 def stiffness_along(session: Any, unseen: dict) -> tuple:
     """``(t, log10 |Kp_t|, unseen)`` over the reproduction's steps but its last two (the LQR's
     gains fall to zero at the horizon's end: ``K_{T-2} = 0``)."""
-    plan = session.lqr_plan()
-    n = max(len(plan.stiffness) - 1, 1)
-    log10_kp = np.linalg.slogdet(plan.stiffness[:n])[1] / np.log(10.0)
+    stiffness = session.lqr_stiffness()
+    n = max(len(stiffness) - 1, 1)
+    log10_kp = np.linalg.slogdet(stiffness[:n])[1] / np.log(10.0)
     t = session.reproduction.t[:n]
     return t, log10_kp, {name: flags[:n] for name, flags in unseen.items()}
 
@@ -43,6 +50,7 @@ class PlotsPanel:
     def __init__(self, view: Any) -> None:
         gui, s = view.client.gui, view.session
         self._drawn = Drawn()
+        self._drawn_at = -math.inf  # time.monotonic() of the last redraw
         rep = s.reproduction
         unseen = unseen_steps(s)
         with gui.add_folder("Plots"):
@@ -91,8 +99,15 @@ class PlotsPanel:
     def draw(self, view: Any, force: bool) -> None:
         s = view.session
         v = s.versions
-        if not self._drawn.changed("time", (v.dataset, v.model, v.frames, v.time, v.threshold), force):
+        key = (v.dataset, v.model, v.frames, v.time, v.threshold)
+        if not force and not self._drawn.changed("time", key, check_only=True):
             return
+        wait = self._drawn_at + DRAG_PLOT_PERIOD - clock()
+        if not force and view.dragging and wait > 0:
+            view.request_render_later(wait)  # the newest data, once the period is over
+            return
+        self._drawn.changed("time", key, force)
+        self._drawn_at = clock()
         rep = s.reproduction
         unseen = unseen_steps(s)
         self.importance_plot.data = plots.importance_plot(

@@ -1,0 +1,103 @@
+"""What a drag redraws: the plots at most every ``DRAG_PLOT_PERIOD`` while a frame is dragged, their
+newest data once the period is over and the final state at the drag's end; the stiffness plot
+from the LQR's gains without its rollout. The clock of the rate limit is a fake one (no timing
+is asserted); the expected plots are computed from the Session's outputs by the plot builders
+(and the stiffness by the full ``lqr_tracking``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import viser
+
+from workbench.model.control import lqr_stiffness, lqr_tracking
+from workbench.server import ClientView, geometry, plots
+from workbench.server.panels import plots as plots_panel
+from workbench.session import Session
+
+
+@pytest.fixture
+def view(monkeypatch):
+    now = [100.0]
+    monkeypatch.setattr(plots_panel, "clock", lambda: now[0])
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    view = ClientView(server, Session(), background=False)
+    view.now = now
+    try:
+        yield view
+    finally:
+        view.close()
+        server.stop()
+
+
+def expected_importance(session: Session) -> list:
+    rep = session.reproduction
+    data = plots.importance_plot(rep.t, rep.importance, session.frame_names, session.task.colors,
+                                 session.time, plots_panel.unseen_steps(session))[0]
+    return [np.asarray(a) for a in data]
+
+
+def expected_log10_stiffness(session: Session) -> np.ndarray:
+    rep = session.reproduction
+    plan = lqr_tracking(rep, dt=float(rep.t[1] - rep.t[0]))
+    return np.linalg.slogdet(plan.stiffness[:-1])[1] / np.log(10.0)
+
+
+def shown(plot) -> list:
+    return [np.asarray(a) for a in plot.data]
+
+
+def assert_same(got: list, want: list) -> None:
+    assert len(got) == len(want)
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+def drag(view: ClientView, x: float) -> None:
+    view.handle_drag("dust_1", (x, 0.2, 0.0), geometry.yaw_to_wxyz(0.4))
+
+
+def test_plots_keep_their_rate_while_dragging_and_show_the_newest_and_final_state(view) -> None:
+    s = view.session
+    before = shown(view.plots.importance_plot)
+    view._dragging.add("dust_1")  # what the gizmo's drag start does
+    view.now[0] += 0.01  # within the period of the plots drawn when the tab opened
+    drag(view, 0.45)
+    assert_same(shown(view.plots.importance_plot), before)  # the scene moved, the plots wait
+    np.testing.assert_allclose(view.scene.trajectory.points[:, 0], s.reproduction.mean[:-1, :3],
+                               atol=1e-6)
+    view.now[0] += 1.0  # the period is over: the render asked for later draws the newest data
+    assert view.wait_idle()
+    assert_same(shown(view.plots.importance_plot), expected_importance(s))
+    view.now[0] += 0.01
+    drag(view, 0.5)  # throttled again ...
+    assert not np.allclose(shown(view.plots.importance_plot)[1], expected_importance(s)[1])
+    view._end_drag("dust_1")  # ... and the drag's end draws the final state at once
+    view.render()
+    assert_same(shown(view.plots.importance_plot), expected_importance(s))
+    want = expected_log10_stiffness(s)
+    curve = plots.with_marker(s.reproduction.t[: len(want)], [want], s.time)[1]
+    np.testing.assert_allclose(np.asarray(view.plots.stiffness_plot.data[1]), curve, rtol=1e-12)
+
+
+def test_plots_follow_every_change_when_no_frame_is_dragged(view) -> None:
+    s = view.session
+    view.now[0] += 0.01  # well within the period: not dragging, so no limit
+    s.move_frame("dust_2", x=0.5, y=0.3, yaw=0.2)
+    view.render()
+    assert_same(shown(view.plots.importance_plot), expected_importance(s))
+
+
+def test_the_stiffness_without_rollout_is_the_tracking_s_and_cached() -> None:
+    s = Session()
+    rep = s.reproduction
+    dt = float(rep.t[1] - rep.t[0])
+    np.testing.assert_array_equal(lqr_stiffness(rep, dt=dt), lqr_tracking(rep, dt=dt).stiffness)
+    first = s.lqr_stiffness()
+    np.testing.assert_array_equal(first, s.lqr_plan().stiffness)
+    first[:] = 0.0  # a caller's copy: the cache is untouched
+    np.testing.assert_array_equal(s.lqr_stiffness(), s.lqr_plan().stiffness)
+    s.move_frame("dust_1", x=0.45, y=0.2, yaw=0.4)
+    np.testing.assert_array_equal(s.lqr_stiffness(), s.lqr_plan().stiffness)
+    with pytest.raises(ValueError, match="control_cost"):
+        s.lqr_stiffness(control_cost=-1.0)
