@@ -1,20 +1,50 @@
-"""Timings of the numerical core on the bundled dust data (N = 1200, K = 6, P = 4, D = 4).
+"""Timings of the numerical core: pbdlib's Data02 fit against a numpy port of pbdlib's EM, and
+the bundled dust data (N = 1200, K = 6, P = 4, D = 4).
 
-Prints the fit time, the reproduce time for T = 200, and the same work done by the slow
-loop-by-loop reference (``workbench.model.reference``) as ratios. Not a test: run it by hand,
-``python benchmarks/bench_model.py [--repeat 20]``.
+First the Data02 fit (K = 3 on 800 points, 2 frames, pbdlib's settings and stopping rule: 6
+iterations) against the numpy port of pbdlib-matlab's ``init_tensorGMM_timeBased`` +
+``EM_tensorGMM`` of the conformance tests (``tests/_pbdlib_port.py``), in the same run: ``3``
+runs (``--runs``), each the median of ``--repeat`` fits of each, interleaved; it prints each run's
+ratio port / fit (above 1: the fit is faster), their median and spread. The port is timed with
+EM_tensorGMM's ``DataTmp * diag(GAMMA2(i,:)) * DataTmp'`` written as a broadcast product (what
+a numpy port writes; the literal dense ``diag`` of the conformance port is x10 slower, printed
+once for reference). The fit is the whole ``TPGMM.fit`` (validation, the evidence, the frame
+relevance, the final log-likelihood); "EM" is its initialisation and iterations alone.
+
+Then the dust data: the fit time, the reproduce time for T = 200, and the same work done by the
+slow loop-by-loop reference (``workbench.model.reference``) as ratios. Not a test: run it by
+hand, ``python benchmarks/bench_model.py [--repeat 20] [--runs 3] [--data02 PATH]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
+import sys
 import time
+import warnings
+from pathlib import Path
 
 import numpy as np
 
-from workbench.io import load_dataset
-from workbench.model import TPGMM, reference
-from workbench.model.tpgmm import TrainingSet, frame_marginals
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))  # the numpy port of pbdlib-matlab (conformance tests)
+
+from _pbdlib_port import (  # noqa: E402
+    REALMIN,
+    PbdlibModel,
+    em_tensor_gmm,
+    init_tensor_gmm_time_based,
+    load_samples,
+    observations,
+)
+
+from workbench.io import load_dataset, load_pbdlib_mat  # noqa: E402
+from workbench.model import TPGMM, reference  # noqa: E402
+from workbench.model.tpgmm import TrainingSet, frame_marginals  # noqa: E402
+
+DATA02 = ROOT.parent / "shared" / "data" / "pbdlib" / "Data02.mat"
 
 
 def best_of(fn, repeat: int) -> float:
@@ -27,10 +57,103 @@ def best_of(fn, repeat: int) -> float:
     return min(times)
 
 
+def median_of(fn, repeat: int) -> float:
+    """Median wall time of ``repeat`` calls, in seconds."""
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def em_tensor_gmm_numpy(data: np.ndarray, model: PbdlibModel) -> PbdlibModel:
+    """``EM_tensorGMM.m`` as the conformance port, with ``DataTmp * diag(GAMMA2(i,:)) * DataTmp'``
+    as a broadcast product (no dense ``(N, N)`` diagonal)."""
+    nb_data = data.shape[2]
+    model.LL = []
+    for nb_iter in range(1, model.params_nbMaxSteps + 1):
+        lik = np.ones((model.nbStates, nb_data))
+        for i in range(model.nbStates):
+            for m in range(model.nbFrames):
+                diff = data[:, m, :] - model.Mu[:, m, i][:, None]
+                sigma = model.Sigma[:, :, m, i]
+                prob = np.sum(np.linalg.solve(sigma, diff) * diff, axis=0)
+                lik[i] *= np.exp(-0.5 * prob) / np.sqrt(
+                    (2 * np.pi) ** model.nbVar * abs(np.linalg.det(sigma)) + REALMIN
+                )
+            lik[i] *= model.Priors[i]
+        gamma = lik / (lik.sum(axis=0) + REALMIN)
+        gamma2 = gamma / gamma.sum(axis=1, keepdims=True)
+        for i in range(model.nbStates):
+            model.Priors[i] = gamma[i].sum() / nb_data
+            for m in range(model.nbFrames):
+                data_mat = data[:, m, :]
+                model.Mu[:, m, i] = data_mat @ gamma2[i]
+                data_tmp = data_mat - model.Mu[:, m, i][:, None]
+                model.Sigma[:, :, m, i] = (data_tmp * gamma2[i]) @ data_tmp.T + np.eye(
+                    model.nbVar
+                ) * model.params_diagRegFact
+        model.LL.append(np.sum(np.log(lik.sum(axis=0))) / nb_data)
+        model.nbIter = nb_iter
+        if nb_iter > model.params_nbMinSteps and model.LL[-1] - model.LL[-2] < model.params_maxDiffLL:
+            return model
+    return model
+
+
+def port_fit(samples: list[dict], em=em_tensor_gmm_numpy) -> PbdlibModel:
+    """demo_TPGMR01's learning: the data seen from each frame, the time-based init, EM."""
+    model = PbdlibModel(nbStates=3, nbFrames=2, nbVar=3, params_diagRegFact=1e-4)
+    data = observations([dict(s, Data0=s["Data0"].copy()) for s in samples], model)
+    return em(data, init_tensor_gmm_time_based(data, model))
+
+
+def data02_against_the_port(path: Path, runs: int, repeat: int) -> None:
+    """The Data02 fit against the numpy port of pbdlib's EM, ``runs`` runs in one process."""
+    if not path.exists():
+        print(f"Data02: {path} not found (pass --data02 PATH); skipped")
+        return
+    demos = load_pbdlib_mat(path, time_scale=0.1)
+    samples = load_samples(path)
+    model = TPGMM(n_components=3, reg=1e-4, e_step="frames", stopping="pbdlib")
+    with warnings.catch_warnings():  # pbdlib's rule stops before the log-likelihood settled
+        warnings.simplefilter("ignore")
+        model.fit(demos)
+        pbd = port_fit(samples)
+        assert pbd.nbIter == model.n_iter_, (pbd.nbIter, model.n_iter_)
+        assert np.allclose(model.priors_, pbd.Priors, rtol=1e-9)
+        training = TrainingSet.from_demos(demos)
+        prior = frame_marginals(training, model.reg)
+        literal = median_of(lambda: port_fit(samples, em_tensor_gmm), 3)
+        ratios, em_ratios = [], []
+        for run in range(1, runs + 1):
+            fit_s = median_of(lambda: model.fit(demos), repeat)
+            em_s = median_of(lambda: model._run_em(training, prior, None), repeat)
+            port_s = median_of(lambda: port_fit(samples), repeat)
+            ratios.append(port_s / fit_s)
+            em_ratios.append(port_s / em_s)
+            print(
+                f"Data02 run {run}: fit {fit_s * 1e3:6.2f} ms (EM {em_s * 1e3:5.2f}), numpy port "
+                f"{port_s * 1e3:6.2f} ms: port / fit x{ratios[-1]:.2f}, port / EM x{em_ratios[-1]:.2f}"
+            )
+    print(
+        f"Data02 ({model.n_iter_} iterations, K = 3, N = 800): port / fit median x"
+        f"{statistics.median(ratios):.2f} (spread x{min(ratios):.2f}-{max(ratios):.2f}), port / EM "
+        f"x{statistics.median(em_ratios):.2f} (x{min(em_ratios):.2f}-{max(em_ratios):.2f}); "
+        f"the literal port (dense diag) {literal * 1e3:.1f} ms; load {os.getloadavg()[0]:.2f}"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=20)
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--data02", type=Path, default=DATA02)
+    parser.add_argument("--only-data02", action="store_true", help="skip the dust data timings")
     args = parser.parse_args()
+    data02_against_the_port(args.data02, args.runs, max(args.repeat, 5))
+    if args.only_data02:
+        return
 
     demos = load_dataset().demos
     data, A, b, available = (

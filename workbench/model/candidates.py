@@ -23,15 +23,33 @@ from workbench.model.exceptions import UnknownFrameWarning
 def frame_relevance(model: Any, demos: Sequence[Demonstration] | Demonstration) -> np.ndarray:
     """Each frame's peak importance ``max_{m, n} F_{n,j}`` (eq 8) over the demonstrations
     ``demos``, each reproduced on its own times, task parameters and availability: ``(P,)`` in
-    ``[0, 1]`` (0 for a frame never observed)."""
+    ``[0, 1]`` (0 for a frame never observed).
+
+    A reproduction is step by step (each step's GMR, product and importance depend on that step's
+    input and frames only), so the demonstrations are reproduced together, as one task of all
+    their steps: the same numbers as one reproduction per demonstration, in one pass."""
     demos = [demos] if isinstance(demos, Demonstration) else list(demos)
-    peak = np.zeros(model.n_frames_)
     with warnings.catch_warnings():  # the training inputs lie in the training range
         warnings.simplefilter("ignore")
-        for demo in demos:
-            rep = model.reproduce(demo.data[:, 0], demo.task)
-            peak = np.maximum(peak, rep.importance.max(axis=0))
-    return peak
+        rep = model.reproduce(np.concatenate([demo.data[:, 0] for demo in demos]), _joined(demos))
+    return np.maximum(rep.importance.max(axis=0), 0.0)
+
+
+def _joined(demos: list[Demonstration]) -> TaskParameters:
+    """The task parameters of all the demonstrations' steps, one after the other (validated
+    already: each demonstration's are)."""
+    if len(demos) == 1:
+        return demos[0].task
+    poses = [demo.pose_covariance for demo in demos]
+    pose = None
+    if any(p is not None for p in poses):
+        pose = np.concatenate([
+            np.zeros(demo.A.shape) if p is None else p for demo, p in zip(demos, poses, strict=True)
+        ])
+    return TaskParameters._validated(
+        *(np.concatenate([getattr(demo, key) for demo in demos]) for key in ("A", "b", "available")),
+        pose,
+    )
 
 
 def never_matter(relevance: np.ndarray, names: Sequence[str]) -> list[str]:

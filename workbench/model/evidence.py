@@ -175,6 +175,52 @@ def _weighted_sums(weights: np.ndarray, training: TrainingSet, mask: np.ndarray 
     return total, centred_mean, scatter, per_demo, per_demo_all
 
 
+def _observed_sums(weights: np.ndarray, training: TrainingSet):
+    """:func:`_weighted_sums` where every frame is observed at every step (``weights (N, K)``):
+    the same chunked sums, all frames at once, without the per-frame copies of the weights and
+    the per-frame weights by demonstration (they are those of all points). Returns the total
+    weight ``(K,)``, the means ``(P, K, d)``, the scatter ``(P, K, d, d)`` and ``(M, K)``."""
+    centred = training.centred  # (P, N, d)
+    n_frames, n_points, d = centred.shape
+    k = weights.shape[-1]
+    parts = list(chunk_slices(n_points, statistics_points_per_chunk(k, d)))
+    n_demos = int(training.demo.max()) + 1
+    total = np.zeros(k)
+    centred_mean = np.zeros((n_frames, k, d))
+    per_demo_all = np.zeros((n_demos, k))
+    for part in parts:
+        w = weights[part]
+        total += w.sum(0)
+        centred_mean += np.matmul(w.T, centred[:, part])
+        per_demo_all += _by_demo(training.demo[part], n_demos).T @ w
+    centred_mean /= np.maximum(total, np.finfo(float).tiny)[:, None]
+    scatter = np.zeros((n_frames, k, d, d))
+    for part in parts:
+        diff = np.empty((n_frames, k, part.stop - part.start, d))  # centred - mean, (P, K, n, d)
+        diff[...] = centred[:, None, part]
+        weighted = np.empty_like(diff)  # diff * gamma
+        w = weights[part].T  # (K, n)
+        for a in range(d):  # coordinate by coordinate: long inner loops, the same numbers
+            diff[..., a] -= centred_mean[:, :, None, a]
+            np.multiply(diff[..., a], w, out=weighted[..., a])
+        scatter += np.swapaxes(weighted, -1, -2) @ diff
+    return total, centred_mean, scatter, per_demo_all
+
+
+def _sums(weights: np.ndarray, training: TrainingSet, mask: np.ndarray | None, min_demos: float):
+    """The total weight ``(P, K)``, means ``(P, K, d)`` and scatter ``(P, K, d, d)`` of each frame's
+    points, and ``demo_widening``'s widening, demonstrations and share ``(P, K)`` each."""
+    if mask is not None and (training.all_observed if mask is training.available else mask.all()):
+        # every frame seen at every step: the frames share gamma and the demonstrations' evidence,
+        # and no demonstration lacks a frame (share 1, no widening by demonstrations)
+        shared_total, centred_mean, scatter, per_demo_all = _observed_sums(weights, training)
+        total = np.broadcast_to(shared_total, (centred_mean.shape[0], len(shared_total)))
+        demos = np.broadcast_to(effective_demonstrations(per_demo_all), total.shape).copy()
+        return total, centred_mean, scatter, (0.0, demos, np.ones(total.shape))
+    total, centred_mean, scatter, per_demo, per_demo_all = _weighted_sums(weights, training, mask)
+    return total, centred_mean, scatter, demo_widening(per_demo, per_demo_all, min_demos)
+
+
 def weighted_frame_statistics(
     weights: np.ndarray,
     training: TrainingSet,
@@ -220,14 +266,15 @@ def weighted_frame_statistics(
     centred = training.centred  # (P, N, d)
     n_frames, _, d = centred.shape
     tiny = np.finfo(float).tiny
-    total, centred_mean, scatter, per_demo, per_demo_all = _weighted_sums(weights, training, mask)
+    total, centred_mean, scatter, (by_demos, demos, demo_share) = _sums(weights, training, mask, min_demos)
     cov = scatter / np.maximum(total - ddof, tiny)[..., None, None]
     widen = np.maximum(min_evidence / np.maximum(total, min_evidence * EVIDENCE_FLOOR) - 1.0, 0.0)
-    by_demos, demos, demo_share = demo_widening(per_demo, per_demo_all, min_demos)
     widen = np.maximum(widen, by_demos)  # unchanged where every demonstration saw the frame
     reg_diag = np.broadcast_to(np.asarray(reg, dtype=float), (n_frames, d))
     cov = cov + widen[..., None, None] * scale[:, None] + _diagonal(reg_diag)[:, None]
-    return FrameStatistics(centred_mean + training.centre[:, None, :], cov, total, demos, demo_share)
+    return FrameStatistics(
+        centred_mean + training.centre[:, None, :], cov, np.array(total), demos, demo_share
+    )
 
 
 def _by_demo(demo: np.ndarray, n_demos: int) -> np.ndarray:

@@ -5,12 +5,15 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
 from workbench.model.candidates import frame_relevance
 from workbench.model.checks import check_spread, check_time_bins, singular_fit_error
 from workbench.model.chunks import chunk_slices, points_per_chunk
+from workbench.model.columns import add_last, logsumexp_last, subtract_column
 from workbench.model.convergence import is_settled, should_stop, unsettled_message
 from workbench.model.data import Demonstration, stack
 from workbench.model.evidence import (
@@ -75,6 +78,37 @@ class TrainingSet:
     @property
     def n_points(self) -> int:
         return self.data.shape[0]
+
+    def outer_products(self, part: slice) -> np.ndarray:
+        """``c c^T`` of the centred local points of steps ``part``, flattened: ``(P, n, d * d)``.
+        They do not change during EM: for the whole set (one chunk) they are kept after the first
+        E-step."""
+        if part.start == 0 and part.stop == self.n_points:
+            cached = self.__dict__.get("_outer")
+            if cached is None:
+                cached = self.__dict__["_outer"] = _outer(self.centred)
+            return cached
+        return _outer(self.centred[:, part])
+
+    @cached_property
+    def all_observed(self) -> bool:
+        """Whether every frame is observed at every step (the E- and M-steps' fast paths)."""
+        return bool(self.available.all())
+
+
+class _StatisticsSettings(NamedTuple):
+    """The fixed inputs of every M-step's ``weighted_frame_statistics``: ``Psi_j (P, d, d)``, the
+    regularisation ``(P, d)``, ``min_evidence`` and ``min_demonstrations``."""
+
+    scale: np.ndarray
+    reg: np.ndarray
+    min_evidence: float
+    min_demos: float
+
+
+def _outer(centred: np.ndarray) -> np.ndarray:
+    """``(P, n, d)`` -> the flattened outer products ``(P, n, d * d)``."""
+    return (centred[..., :, None] * centred[..., None, :]).reshape(*centred.shape[:2], -1)
 
 
 def _check_number(value: object, name: str, minimum: float) -> None:
@@ -276,29 +310,39 @@ class TPGMM(Regression):
     def _run_em(self, training: TrainingSet, prior: FramePrior, progress) -> tuple:
         """EM from the initialisation until ``stopping`` holds or ``max_iter``: priors, means,
         covariances, evidence and the log-likelihood history. A covariance that becomes singular
-        is a ``CovarianceError`` saying why and what would help (``checks.singular_fit_error``)."""
-        priors, means, covs, evidence = self._initialise(training, prior)
+        is a ``CovarianceError`` saying why and what would help (``checks.singular_fit_error``).
+        The settings are read and checked once, not at every iteration."""
+        fixed = self._statistics_settings(training, prior)
+        priors, means, covs, evidence = self._initialise(training, prior, fixed)
         history: list[float] = []
+        tol, min_iter, stopping = self.tol, int(self.min_iter), self.stopping
         for iteration in range(1, int(self.max_iter) + 1):
             try:
                 gamma, ll = self._e_step(training, priors, means, covs)
             except CovarianceError as error:
                 raise singular_fit_error(
-                    covs, self._reg_diagonal(prior), self.reg_mode, int(self.n_components), iteration
+                    covs, fixed.reg, self.reg_mode, int(self.n_components), iteration
                 ) from error
             history.append(ll)
             if progress is not None:
                 progress(iteration, ll)
             current = (means, covs)
-            priors, means, covs, evidence = self._m_step(training, gamma, prior)
+            priors, means, covs, evidence = self._m_step(training, gamma, prior, fixed)
             if training.pose is not None:  # estimated poses: the latent-pose M-step (pose_training)
                 means, covs = deconvolve(
                     training.pose, training.centred, training.centre, gamma, current, (means, covs),
                     training.available,
                 )
-            if should_stop(history, self.tol, int(self.min_iter), self.stopping):
+            if should_stop(history, tol, min_iter, stopping):
                 break
         return priors, means, covs, evidence, history
+
+    def _statistics_settings(self, training: TrainingSet, prior: FramePrior) -> _StatisticsSettings:
+        """What every M-step passes to ``weighted_frame_statistics``, validated once per fit."""
+        return _StatisticsSettings(
+            prior.scale, self._reg_diagonal(prior), self._min_evidence(training.data.shape[1]),
+            self._min_demonstrations(),
+        )
 
     def _warn_fit_problems(self) -> None:
         """``ConvergenceWarning`` when EM stopped before the log-likelihood settled (at
@@ -320,7 +364,9 @@ class TPGMM(Regression):
                 stacklevel=3,
             )
 
-    def _initialise(self, training: TrainingSet, prior: FramePrior) -> tuple[np.ndarray, ...]:
+    def _initialise(
+        self, training: TrainingSet, prior: FramePrior, fixed: _StatisticsSettings | None = None
+    ) -> tuple[np.ndarray, ...]:
         """Equal time intervals: bin ``i`` holds ``edges[i] <= t < edges[i+1]``.
 
         Returns priors ``(K,)``, means ``(P, K, d)``, covariances ``(P, K, d, d)`` and the
@@ -332,10 +378,10 @@ class TPGMM(Regression):
         counts = member.sum(0).astype(float)
         if counts.sum() == 0:
             raise ValueError("all time stamps are equal; the time-based initialisation needs a time range")
+        fixed = fixed or self._statistics_settings(training, prior)
         stats = weighted_frame_statistics(
-            member.astype(float), training, prior.scale, self._reg_diagonal(prior),
-            self._min_evidence(training.data.shape[1]), ddof=1.0, mask=training.available,
-            min_demos=self._min_demonstrations(),
+            member.astype(float), training, fixed.scale, fixed.reg, fixed.min_evidence, ddof=1.0,
+            mask=training.available, min_demos=fixed.min_demos,
         )
         return counts / counts.sum(), stats.means, stats.covariances, stats
 
@@ -361,15 +407,16 @@ class TPGMM(Regression):
         weighted_means = (precision @ centred_means[..., None])[..., 0]
         flat_precision = np.swapaxes(precision.reshape(n_frames, k, d * d), 1, 2)
         constant = (centred_means * weighted_means).sum(-1)[:, None, :] + logdet[:, None, :] + d * LOG_2PI
-        seen = training.available.astype(float)
+        seen = None if training.all_observed else training.available.astype(float)
         for part in chunks:
             centred = training.centred[:, part]  # (P, n, d)
-            outer = (centred[..., :, None] * centred[..., None, :]).reshape(*centred.shape[:2], -1)
+            outer = training.outer_products(part)  # (P, n, d * d)
             quad = (
                 outer @ flat_precision - 2.0 * centred @ np.swapaxes(weighted_means, 1, 2)
             )  # (P, n, K)
-            per_frame = -0.5 * (quad + constant)
-            out[part] = (seen[part].T[:, :, None] * per_frame).sum(0)
+            per_frame = np.multiply(add_last(quad, constant), -0.5, out=quad)
+            # every frame seen: the sum over the frames without the weights of 1
+            out[part] = (per_frame if seen is None else seen[part].T[:, :, None] * per_frame).sum(0)
         return out
 
     def _pose_log_components(self, training: TrainingSet, means, covs) -> np.ndarray:
@@ -385,19 +432,22 @@ class TPGMM(Regression):
     def _e_step(self, training: TrainingSet, priors, means, covs) -> tuple[np.ndarray, float]:
         """Responsibilities ``gamma (N, K)`` (eq 3) and the mean log-likelihood per point."""
         log_prior = np.log(np.maximum(priors, np.finfo(float).tiny))
-        joint = self._pose_log_components(training, means, covs)
-        joint += log_prior
-        log_norm = logsumexp(joint, axis=1, keepdims=True)
-        joint -= log_norm
+        joint = add_last(self._pose_log_components(training, means, covs), log_prior)
+        log_norm = logsumexp_last(joint)
+        subtract_column(joint, log_norm)
         return np.exp(joint, out=joint), float(log_norm.mean())
 
-    def _m_step(self, training: TrainingSet, gamma: np.ndarray, prior: FramePrior) -> tuple[np.ndarray, ...]:
+    def _m_step(
+        self, training: TrainingSet, gamma: np.ndarray, prior: FramePrior,
+        fixed: _StatisticsSettings | None = None,
+    ) -> tuple[np.ndarray, ...]:
         """Eq 4: priors over all points, frame statistics over ``W_j`` only (widened where the
-        evidence is low). Returns priors, means, covariances and the evidence ``(P, K)``."""
+        evidence is low). Returns priors, means, covariances and the evidence ``(P, K)``.
+        ``fixed``: the settings of ``_statistics_settings`` (read from ``self`` when None)."""
+        fixed = fixed or self._statistics_settings(training, prior)
         stats = weighted_frame_statistics(
-            gamma, training, prior.scale, self._reg_diagonal(prior),
-            self._min_evidence(training.data.shape[1]), mask=training.available,
-            min_demos=self._min_demonstrations(),
+            gamma, training, fixed.scale, fixed.reg, fixed.min_evidence, mask=training.available,
+            min_demos=fixed.min_demos,
         )
         return gamma.sum(0) / training.n_points, stats.means, stats.covariances, stats
 

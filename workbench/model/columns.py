@@ -1,0 +1,47 @@
+"""Broadcast arithmetic along a short last axis, one column at a time.
+
+numpy runs ``a + v`` for ``a (..., K)`` and ``v (K,)`` (or ``v (..., 1, K)``, or a row maximum
+along the last axis) with an inner loop over the last axis; with ``K`` of a few components that
+costs more than the arithmetic. The same operations column by column (``a[..., k] += v[..., k]``)
+run long inner loops and give the same numbers bit for bit: every element gets the one operation
+it would get broadcast. Only operations whose result does not depend on an order of summation are
+written this way (a sum along the last axis is left to numpy, which fixes its order).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def add_last(a: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``a += v`` in place, for ``v`` broadcastable to ``a (..., K)`` along its last axis of size
+    ``K`` (``v (K,)``, ``(..., 1, K)``, ...). Returns ``a``."""
+    for k in range(a.shape[-1]):
+        a[..., k] += v[..., k]
+    return a
+
+
+def subtract_column(a: np.ndarray, column: np.ndarray) -> np.ndarray:
+    """``a -= column`` in place, for ``a (..., K)`` and ``column (..., 1)``. Returns ``a``."""
+    for k in range(a.shape[-1]):
+        a[..., k] -= column[..., 0]
+    return a
+
+
+def last_max(a: np.ndarray) -> np.ndarray:
+    """``a.max(axis=-1, keepdims=True)`` for ``a (..., K)`` with ``K >= 1`` (a maximum is exact
+    in any order; NaN propagates as there)."""
+    peak = a[..., :1].copy()
+    for k in range(1, a.shape[-1]):
+        np.maximum(peak[..., 0], a[..., k], out=peak[..., 0])
+    return peak
+
+
+def logsumexp_last(a: np.ndarray) -> np.ndarray:
+    """``log sum exp`` along the last axis of ``a (..., K)``, kept as ``(..., 1)``: the numbers of
+    ``gaussian.logsumexp(a, axis=-1, keepdims=True)``, with the shifts done column by column."""
+    peak = last_max(a)
+    peak = np.where(np.isfinite(peak), peak, 0.0)
+    shifted = subtract_column(a.copy(), peak)
+    with np.errstate(divide="ignore"):
+        return np.log(np.exp(shifted, out=shifted).sum(axis=-1, keepdims=True)) + peak
