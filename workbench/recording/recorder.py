@@ -20,6 +20,7 @@ from typing import Any
 
 from workbench.recording.catalog import new_folder
 from workbench.recording.events import EVENTS_FILE, EventFile, event_line, footer, header
+from workbench.recording.log_thread import shared_log_thread
 from workbench.recording.rerun_log import FULL_INTERVAL, RRD_FILE, RerunLogger
 from workbench.recording.scene_spec import scene_spec
 from workbench.recording.snapshot import Snapshot, SnapshotTaker
@@ -86,7 +87,8 @@ class Recorder:
     rrd : bool
         Write ``session.rrd`` too.
     threaded : bool
-        Log to rerun on a background thread (the calling thread only writes the event line and
+        Log to rerun in the background, on the thread shared by the process's recordings
+        (:mod:`workbench.recording.log_thread`; the calling thread only writes the event line and
         takes a :class:`Snapshot`).
     full_interval : float
         Seconds of event time between two full-detail logs during a drag (see
@@ -120,7 +122,9 @@ class Recorder:
         self._last_seq: int | None = None
         self._snapshots = SnapshotTaker()
         self._queue: queue.Queue | None = None
-        self._worker: threading.Thread | None = None
+        self._finished = threading.Event()  # the logging thread took the closing None
+        self._logged_at = _time.monotonic()  # when the logging thread last took a batch
+        self._log_thread = shared_log_thread() if rrd and threaded else None
         self._error: BaseException | None = None
         self._events_error: OSError | None = None
         self.failure: str | None = None
@@ -135,12 +139,9 @@ class Recorder:
             if rrd
             else None
         )
-        if self.logger is not None and threaded:
+        if self.logger is not None and self._log_thread is not None:
             self._queue = queue.Queue(maxsize=MAX_BACKLOG)
-            self._worker = threading.Thread(
-                target=self._work, name=f"rerun-{self.session_id}", daemon=True
-            )
-            self._worker.start()
+            self._log_thread.add(self)
         # Header, initial snapshot and subscription under the session's lock: no event can slip
         # in between (the Session notifies subscribers while holding it).
         with session.lock:
@@ -228,46 +229,72 @@ class Recorder:
         """Queue ``item`` for the worker; False (not queued) if the worker thread is gone or has
         not taken anything for :data:`STUCK_AFTER` seconds (a rerun writer hung on a broken
         disk must not freeze the session)."""
-        assert self._queue is not None and self._worker is not None
+        assert self._queue is not None and self._log_thread is not None
         deadline = _time.monotonic() + STUCK_AFTER
         while True:
             try:
                 self._queue.put(item, timeout=0.5)
+                self._log_thread.wake()
                 return True
             except queue.Full:
-                if not self._worker.is_alive() or _time.monotonic() > deadline:
+                if not self._logging() or _time.monotonic() > deadline:
                     return False
 
-    def _work(self) -> None:
-        """Log queued snapshots in batches, one flush per batch; when no event came for
-        :data:`SETTLE_DELAY` s after a drag, log its skipped full outputs. After an error nothing
-        is logged any more, but the queue is still drained, so a producer never blocks."""
+    def _logging(self) -> bool:
+        """Whether the logging thread still serves this recorder."""
+        return self._log_thread is not None and self._log_thread.alive and not self._finished.is_set()
+
+    def due(self, now: float) -> float | None:
+        """For the logging thread: seconds until this recorder has something to log (0: queued
+        snapshots; :data:`SETTLE_DELAY` after the last batch of a drag, its skipped full
+        outputs); None if nothing waits."""
         assert self._queue is not None and self.logger is not None
-        while True:
+        if self._finished.is_set():
+            return None
+        if self._queue.qsize():
+            return 0.0
+        if self._error is None and self.logger.pending:
+            return self._logged_at + SETTLE_DELAY - now
+        return None
+
+    def serve(self) -> bool:
+        """For the logging thread: log the queued snapshots as one batch (one flush), or the
+        skipped full outputs of a drag that stopped; True once the closing None was taken. After
+        an error nothing is logged any more, but the queue is still drained, so a producer never
+        blocks."""
+        assert self._queue is not None and self.logger is not None
+        batch = self._drain([])
+        if not batch:
+            self._logged_at = _time.monotonic()
+            self._log_batch([_SETTLE])
+            return False
+        if self._wait_turn is not None and batch[0] is not None:
             try:
-                timeout = SETTLE_DELAY if self._error is None and self.logger.pending else None
-                batch = [self._queue.get(timeout=timeout)]
+                self._wait_turn()
+            except Exception:  # a broken wait must not stop the recording: log at once
+                log.exception("recording: wait_turn failed; logging without waiting")
+                self._wait_turn = None
+            self._drain(batch)  # and what came meanwhile
+        try:
+            self._log_batch(batch)
+        finally:
+            self._logged_at = _time.monotonic()
+            for _ in batch:
+                self._queue.task_done()
+        if any(item is None for item in batch):
+            self._finished.set()
+            return True
+        return False
+
+    def _drain(self, batch: list) -> list:
+        """``batch`` with every queued item appended, up to the closing None."""
+        assert self._queue is not None
+        while not (batch and batch[-1] is None):
+            try:
+                batch.append(self._queue.get_nowait())
             except queue.Empty:
-                self._log_batch([_SETTLE])
-                continue
-            if self._wait_turn is not None and batch[0] is not None:
-                try:
-                    self._wait_turn()
-                except Exception:  # a broken wait must not stop the recording: log at once
-                    log.exception("recording: wait_turn failed; logging without waiting")
-                    self._wait_turn = None
-            while True:  # drain what is waiting, then flush once per batch
-                try:
-                    batch.append(self._queue.get_nowait())
-                except queue.Empty:
-                    break
-            try:
-                self._log_batch(batch)
-            finally:
-                for _ in batch:
-                    self._queue.task_done()
-            if any(item is None for item in batch):
-                return
+                break
+        return batch
 
     def _log_batch(self, batch: list) -> None:
         try:
@@ -306,7 +333,7 @@ class Recorder:
         done = self._queue.all_tasks_done
         deadline = _time.monotonic() + 4 * STUCK_AFTER  # a stuck writer must not hang the caller
         with done:
-            while (self._queue.unfinished_tasks and self._worker.is_alive()
+            while (self._queue.unfinished_tasks and self._logging()
                    and _time.monotonic() < deadline):
                 done.wait(timeout=0.5)
 
@@ -322,10 +349,10 @@ class Recorder:
             self._closed = True
         self._unsubscribe()
         stuck = False
-        if self._worker is not None:
+        if self._queue is not None:
             if self._put(None):
-                self._worker.join(timeout=STUCK_AFTER)
-            stuck = self._worker.is_alive()
+                self._finished.wait(timeout=STUCK_AFTER)
+            stuck = not self._finished.is_set()
             if stuck:
                 self._rrd_failed(RuntimeError("the rerun logger is stuck; session.rrd ends here"))
         if self.logger is not None and not stuck:
