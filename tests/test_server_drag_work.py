@@ -14,6 +14,7 @@ from workbench.model.control import lqr_stiffness, lqr_tracking
 from workbench.server import ClientView, geometry, plots
 from workbench.server.panels import plots as plots_panel
 from workbench.session import Session
+from workbench.tube import flow_tube
 
 
 @pytest.fixture
@@ -101,3 +102,32 @@ def test_the_stiffness_without_rollout_is_the_tracking_s_and_cached() -> None:
     np.testing.assert_array_equal(s.lqr_stiffness(), s.lqr_plan().stiffness)
     with pytest.raises(ValueError, match="control_cost"):
         s.lqr_stiffness(control_cost=-1.0)
+
+
+def test_the_tube_updated_in_place_is_the_mesh_built_anew(view) -> None:
+    """While dragging, the scene writes the coarse tube's vertices into its buffer (faces sent
+    once); at the drag's end the full tube: each the mesh trimesh builds from the reproduction."""
+    s, tube = view.session, view.scene.tube
+    np.testing.assert_allclose(tube.vertices, s.tube.vertices, atol=1e-6)
+    view._dragging.add("dust_1")
+    for x in (0.45, 0.47, 0.5):
+        drag(view, x)
+        coarse = flow_tube_of(s, every=2, ring=8)
+        np.testing.assert_allclose(tube.vertices, coarse.vertices, rtol=0, atol=1e-6)
+        np.testing.assert_array_equal(tube.faces, coarse.faces)
+    view._end_drag("dust_1")
+    view.render()
+    full = flow_tube_of(s, every=1, ring=16)
+    np.testing.assert_allclose(tube.vertices, full.vertices, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(tube.faces, full.faces)
+
+
+def flow_tube_of(session: Session, every: int, ring: int):
+    """The reproduction's tube built by ``flow_tube`` (a trimesh mesh), rings at every ``every``-th
+    step and the last, the covariance's position block given a hair of height as the Session's."""
+    rep = session.reproduction
+    steps = sorted(set(range(0, len(rep.t), every)) | {len(rep.t) - 1})
+    dims = list(session.task.position_dims)
+    cov = np.zeros((len(steps), 3, 3))
+    cov[:, : len(dims), : len(dims)] = rep.covariance[steps][:, dims][:, :, dims]
+    return flow_tube(session.task.position(rep.mean[steps]), cov, ring=ring)

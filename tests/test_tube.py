@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.tube import flow_tube
+from workbench.tube import flow_tube, tube_faces, tube_vertices
 
 RADIUS = 0.02
 RING = 16
@@ -211,3 +211,38 @@ def test_rings_of_any_size_are_evenly_spaced_ellipses():
         first, second = offsets[:, 0], offsets[:, 1]
         cosine = np.sum(first * second, 1) / (0.04 * 0.04)
         np.testing.assert_allclose(cosine, np.cos(2 * np.pi / ring), rtol=1e-9)
+
+
+def test_vertices_into_a_reused_buffer_are_the_mesh_s_and_the_faces_shared() -> None:
+    """``tube_vertices`` writes the vertices of ``flow_tube``'s mesh into the buffer it is given
+    (same shape: the same array back), and ``tube_faces`` are the mesh's triangles."""
+    rng = np.random.default_rng(4)
+    first, second = [], []
+    for out in (first, second):
+        mean = np.cumsum(rng.normal(0.0, 0.01, (30, 3)), axis=0) + [0.0, 0.0, 0.5]
+        root = rng.normal(0.0, 0.01, (30, 3, 3))
+        out.append((mean, root @ np.swapaxes(root, 1, 2) + 1e-5 * np.eye(3)))
+    buffer = tube_vertices(*first[0], ring=7)
+    np.testing.assert_array_equal(buffer, flow_tube(*first[0], ring=7).vertices)
+    again = tube_vertices(*second[0], ring=7, out=buffer)
+    assert again is buffer
+    mesh = flow_tube(*second[0], ring=7)
+    np.testing.assert_array_equal(again, mesh.vertices)
+    np.testing.assert_array_equal(tube_faces(30, 7), mesh.faces)
+    assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0
+    # each ring on its step's 1-sigma ellipse: in the plane normal to the path, the quadratic form
+    # of the projected covariance is 1 (an independent check of what the buffer holds)
+    mean, cov = second[0]
+    tangent = np.gradient(mean, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    rings = again.reshape(30, 7, 3) - mean[:, None]
+    for n in range(30):
+        np.testing.assert_allclose(rings[n] @ tangent[n], 0.0, atol=1e-12)
+        basis = np.linalg.svd(np.eye(3) - np.outer(tangent[n], tangent[n]))[0][:, :2]
+        coords = rings[n] @ basis
+        plane = basis.T @ cov[n] @ basis
+        np.testing.assert_allclose(np.einsum("ra,ab,rb->r", coords, np.linalg.inv(plane), coords), 1.0,
+                                   rtol=1e-9)
+    assert tube_vertices(*second[0], ring=8, out=buffer) is not buffer  # another shape: a new array
+    with pytest.raises(ValueError):
+        tube_faces(30, 7)[0, 0] = 1  # shared: read-only

@@ -36,8 +36,21 @@ def flow_tube(
 
     Returns
     -------
-    trimesh.Trimesh with ``T * ring`` vertices and ``2 * ring * (T - 1) + 2 * (ring - 2)`` faces.
+    trimesh.Trimesh with ``T * ring`` vertices and ``2 * ring * (T - 1) + 2 * (ring - 2)`` faces
+    (:func:`tube_vertices` and :func:`tube_faces`).
     """
+    vertices = tube_vertices(mean, covariance, ring, n_sigma, validate=validate)
+    return trimesh.Trimesh(vertices=vertices, faces=tube_faces(len(vertices) // ring, ring), process=False)
+
+
+def tube_vertices(
+    mean: np.ndarray, covariance: np.ndarray, ring: int = TUBE_RING, n_sigma: float = 1.0,
+    *, validate: bool = True, out: np.ndarray | None = None,
+) -> np.ndarray:
+    """The vertices ``(T * ring, 3)`` of :func:`flow_tube` (ring after ring), without the mesh:
+    what a view updates when the tube changes and its topology (:func:`tube_faces`) stays.
+    ``out`` is a ``(T * ring, 3)`` float array to write them into (reused; another shape or
+    None: a new one); the other parameters are :func:`flow_tube`'s."""
     mean = np.asarray(mean, dtype=float)
     covariance = np.asarray(covariance, dtype=float)
     T = mean.shape[0]
@@ -56,8 +69,10 @@ def flow_tube(
     factor = _cholesky_2x2(plane)
     circle = _circle(ring) * n_sigma  # (2, R)
     offsets = np.swapaxes((basis @ factor) @ circle, 1, 2)  # (T, R, 3)
-    vertices = (mean[:, None, :] + offsets).reshape(T * ring, 3)
-    return trimesh.Trimesh(vertices=vertices, faces=_tube_faces(T, ring), process=False)
+    if out is None or out.shape != (T * ring, 3) or out.dtype != np.float64:
+        out = np.empty((T * ring, 3))
+    np.add(mean[:, None, :], offsets, out=out.reshape(T, ring, 3))
+    return out
 
 
 def _check_inputs(mean: np.ndarray, covariance: np.ndarray) -> None:
@@ -214,8 +229,9 @@ def _circle(ring: int) -> np.ndarray:
 _FACES_CACHE: dict[tuple[int, int], np.ndarray] = {}
 
 
-def _tube_faces(T: int, ring: int) -> np.ndarray:
-    """Triangles of a closed tube of ``T`` rings of ``ring`` vertices, outward oriented."""
+def tube_faces(T: int, ring: int) -> np.ndarray:
+    """Triangles ``(2 ring (T - 1) + 2 (ring - 2), 3)`` of a closed tube of ``T`` rings of
+    ``ring`` vertices, outward oriented (built once per shape and shared: read-only)."""
     key = (T, ring)
     faces = _FACES_CACHE.get(key)
     if faces is None:
@@ -232,5 +248,6 @@ def _tube_faces(T: int, ring: int) -> np.ndarray:
         start = np.stack([np.zeros_like(fan), fan + 1, fan], -1)
         end = (T - 1) * ring + np.stack([np.zeros_like(fan), fan, fan + 1], -1)
         faces = np.concatenate([side, start, end]).astype(np.int64)
+        faces.setflags(write=False)
         _FACES_CACHE[key] = faces
     return faces

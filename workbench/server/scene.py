@@ -16,6 +16,7 @@ from workbench.server import geometry, glyphs
 from workbench.server.gizmo_limits import GizmoTravel
 from workbench.server.props import assign
 from workbench.tasks.task import Task
+from workbench.tube import TUBE_RING, tube_faces
 
 __all__ = ["FADED_OPACITY", "Scene", "camera_for"]
 
@@ -181,6 +182,8 @@ class Scene:
             visible=False,
         )
         tube = session.tube
+        self._tube_buffer: np.ndarray | None = None
+        """The tube's vertices as last computed (:meth:`draw_outputs` writes the next ones into it)."""
         self.tube = scene.add_mesh_simple(
             "/reproduction/tube", tube.vertices, tube.faces, color=TUBE_COLOR, opacity=0.25,
             side="double", cast_shadow=False, receive_shadow=False,
@@ -291,11 +294,12 @@ class Scene:
         if show_segments:
             self.segments.points = self.orientation_segments(rep.mean)
         assign(self.tube, visible=show_tube)
-        if show_tube:
-            tube = session.coarse_tube(DRAG_TUBE_EVERY, DRAG_TUBE_RING) if dragging else session.tube
-            if self.tube.faces.shape != tube.faces.shape:
-                self.tube.faces = tube.faces
-            self.tube.vertices = tube.vertices
+        if show_tube:  # the vertices into the scene's buffer; the faces only when their count changes
+            every, ring = (DRAG_TUBE_EVERY, DRAG_TUBE_RING) if dragging else (1, TUBE_RING)
+            self._tube_buffer = vertices = session.tube_vertices(every, ring, out=self._tube_buffer)
+            if self.tube.faces.shape[0] != tube_faces(len(vertices) // ring, ring).shape[0]:
+                self.tube.faces = tube_faces(len(vertices) // ring, ring)
+            self.tube.vertices = vertices
 
     def path_segments(self, rep: Any) -> np.ndarray:
         """Segments ``(T - 1, 2, 3)`` of reproduction ``rep``'s path (float32, as viser sends

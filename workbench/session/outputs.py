@@ -12,7 +12,7 @@ import trimesh
 
 from workbench.model import Reproduction
 from workbench.session.checks import number
-from workbench.tube import TUBE_RING, flow_tube
+from workbench.tube import TUBE_RING, tube_faces, tube_vertices
 
 __all__ = ["FrameGaussians", "OutputsMixin", "Versions", "threshold_below"]
 
@@ -92,18 +92,33 @@ class OutputsMixin:
             )
 
     def _compute_tube(self, every: int = 1, ring: int = TUBE_RING) -> trimesh.Trimesh:
-        rep = self.reproduction
-        steps = np.unique(np.r_[np.arange(0, len(rep.t), every), len(rep.t) - 1])
-        dims = list(self.task.position_dims)
-        covariance = np.zeros((len(steps), 3, 3))
-        covariance[:, : len(dims), : len(dims)] = rep.covariance[np.ix_(steps, dims, dims)]
-        if len(dims) == 2:  # a flat ribbon has no height: give it a hair of thickness to stay a tube
-            covariance[:, 2, 2] = 1e-8
-        # the GMR covariances were factorised (reproduce refuses any that is not positive
-        # definite), so their position blocks are too: no second check per redraw
-        mesh = flow_tube(self.task.position(rep.mean[steps]), covariance, ring=ring, validate=False)
-        self.stats["tubes"] += 1
-        return mesh
+        vertices = self.tube_vertices(every, ring)
+        return trimesh.Trimesh(vertices=vertices, faces=tube_faces(len(vertices) // ring, ring),
+                               process=False)
+
+    def tube_vertices(
+        self, every: int = 1, ring: int = TUBE_RING, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The vertices ``(n * ring, 3)`` of :attr:`tube` (``every`` 1, ``ring`` ``TUBE_RING``)
+        or :meth:`coarse_tube` (``n`` rings), computed anew (not cached) into ``out`` if it has
+        their shape: a view updating its tube reuses its buffer and the faces
+        (``workbench.tube.tube_faces(n, ring)``), which stay as long as the steps do."""
+        if every < 1 or ring < 3:
+            raise ValueError(f"a tube needs every >= 1 and ring >= 3, got {every} and {ring}")
+        with self._lock:
+            rep = self.reproduction
+            steps = np.unique(np.r_[np.arange(0, len(rep.t), every), len(rep.t) - 1])
+            dims = list(self.task.position_dims)
+            covariance = np.zeros((len(steps), 3, 3))
+            covariance[:, : len(dims), : len(dims)] = rep.covariance[np.ix_(steps, dims, dims)]
+            if len(dims) == 2:  # a flat ribbon has no height: give it a hair of thickness to stay a tube
+                covariance[:, 2, 2] = 1e-8
+            # the GMR covariances were factorised (reproduce refuses any that is not positive
+            # definite), so their position blocks are too: no second check per redraw
+            vertices = tube_vertices(self.task.position(rep.mean[steps]), covariance, ring=ring,
+                                     validate=False, out=out)
+            self.stats["tubes"] += 1
+            return vertices
 
     @property
     def log10_precision(self) -> np.ndarray:
