@@ -1,13 +1,17 @@
 """Cost of ``workbench.model.fill_gaps`` for N = 100k steps and P = 6 frames (target: < 100 ms).
 
-``python benchmarks/bench_fill_gaps.py [--steps N] [--frames P] [--repeat R]`` prints the best of
-``R`` runs for each motion, offline and online. Frames 1.. move smoothly and are occluded in
+``python benchmarks/bench_fill_gaps.py [--steps N] [--frames P] [--repeat R]`` prints, for each
+motion, offline and online, the median wall time of ``R`` runs (default 3) with their spread, the
+median CPU time of the process (steadier than the wall time when other jobs load the machine) and
+the load average. Frames 1.. move smoothly and are occluded in
 random gaps (about a third of the time, gaps of 5 to 500 steps); frame 0 is always seen.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import time
 
 import numpy as np
@@ -38,22 +42,27 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=100_000)
     parser.add_argument("--frames", type=int, default=6)
-    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     task, t = occluded_task(args.steps, args.frames)
     hidden = ~task.available
     print(f"fill_gaps: N = {args.steps} steps, P = {args.frames} frames, "
           f"{hidden.sum()} unobserved frame-steps ({hidden.mean():.0%})")
+    fill_gaps(task, times=t)  # warm up
     for motion in ("static", "constant_velocity"):
         for online in (False, True):
-            best = np.inf
+            wall, cpu = [], []
             for _ in range(args.repeat):
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 filled = fill_gaps(task, motion=motion, online=online, times=t)
-                best = min(best, time.perf_counter() - start)
-            print(f"  {motion:18s} {'online ' if online else 'offline'}  {1e3 * best:7.1f} ms "
-                  f"(best of {args.repeat}; {int(filled.available.sum() - task.available.sum())} filled)")
-
+                wall.append(1e3 * (time.perf_counter() - start))
+                cpu.append(1e3 * (time.process_time() - start_cpu))
+            print(
+                f"  {motion:18s} {'online ' if online else 'offline'}  {statistics.median(wall):7.1f} ms "
+                f"(median of {args.repeat}, {min(wall):.1f}-{max(wall):.1f}; CPU "
+                f"{statistics.median(cpu):.1f} ms; {int(filled.available.sum() - task.available.sum())} "
+                f"filled; load {os.getloadavg()[0]:.1f})"
+            )
 
 if __name__ == "__main__":
     main()

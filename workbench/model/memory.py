@@ -110,7 +110,7 @@ def fill_gaps(
     t = _times(x, times)
     gaps = find_gaps(x.available, online)
     _check_gap_lengths(t, gaps, max_gap)
-    positions = x.b[..., 1:]
+    positions = np.ascontiguousarray(x.b[..., 1:])  # (N, P, D): a strided view is slow to read
     noise = noise_levels(
         motion, t, positions, x.available, getattr(x, "data", None),
         process_noise, measurement_noise, velocity_noise,
@@ -152,17 +152,20 @@ def find_gaps(available: np.ndarray, online: bool) -> Gaps:
     """The steps to fill ``(n, j)``: unobserved, with a sighting before them (online) or on either
     side (offline). Vectorised: the sightings around every step come from running maxima."""
     N, P = available.shape
-    index = np.arange(N)[:, None]
-    before = np.maximum.accumulate(np.where(available, index, -1), axis=0)
-    after = np.minimum.accumulate(np.where(available, index, N)[::-1], axis=0)[::-1]
+    seen = np.ascontiguousarray(available.T)  # (P, N): the running maxima run along the steps
+    index = np.arange(N)
+    before = np.maximum.accumulate(np.where(seen, index, -1), axis=1)
     if online:
-        after = np.full_like(after, N)
-    fill = ~available & (before >= 0) | ~available & (after < N)
-    frame, step = np.nonzero(fill.T)  # frame-major: the steps of a gap are consecutive
+        after = np.full_like(before, N)
+    else:
+        after = np.minimum.accumulate(np.where(seen, index, N)[:, ::-1], axis=1)[:, ::-1]
+    fill = ~seen & ((before >= 0) | (after < N))
+    frame, step = np.nonzero(fill)  # frame-major: the steps of a gap are consecutive
     start = np.ones(len(step), dtype=bool)
     start[1:] = (frame[1:] != frame[:-1]) | (step[1:] != step[:-1] + 1)
     return Gaps(
-        step=step, frame=frame, before=before[step, frame], after=after[step, frame],
+        step=step, frame=frame, before=np.take(before, frame * N + step),
+        after=np.take(after, frame * N + step),
         gap=np.cumsum(start) - 1, first=np.flatnonzero(start),
     )
 
@@ -196,12 +199,14 @@ def static(t: np.ndarray, positions: np.ndarray, gaps: Gaps, noise: Noise) -> tu
 
     Returns ``mean (M, D)`` and ``variance (M,)`` of the filled steps' origin positions.
     """
-    N = len(t)
+    N, P, D = positions.shape
     n, j, a, c = gaps.step, gaps.frame, gaps.before, gaps.after
-    q = noise.process[j]
+    q = np.take(noise.process, j)
     has_a, has_c = a >= 0, c < N
-    ta, tc, tn = t[np.maximum(a, 0)], t[np.minimum(c, N - 1)], t[n]
-    pa, pc = positions[np.maximum(a, 0), j], positions[np.minimum(c, N - 1), j]
+    a0, c0 = np.maximum(a, 0), np.minimum(c, N - 1)
+    ta, tc, tn = np.take(t, a0), np.take(t, c0), np.take(t, n)
+    flat = positions.reshape(N * P, D)  # row gathers with take: far faster than fancy indexing
+    pa, pc = np.take(flat, a0 * P + j, axis=0), np.take(flat, c0 * P + j, axis=0)
     bridge = has_a & has_c
     span = np.where(bridge, tc - ta, 1.0)
     weight = np.where(bridge, (tn - ta) / span, np.where(has_a, 0.0, 1.0))
@@ -216,28 +221,33 @@ def _assemble(x, t: np.ndarray, gaps: Gaps, mean: np.ndarray, variance: np.ndarr
     """``x`` with the filled poses: ``A`` and the time part of ``b`` from the nearest sighting
     (online: the last), the position part of ``b`` the estimate, ``pose_covariance`` its variance.
     The result is built without the constructor's checks: the sightings' frames passed them, the
-    estimates are finite and the covariances positive semi-definite by construction."""
+    estimates are finite and the covariances positive semi-definite by construction. The filled
+    entries are written through flat ``(N P, ...)`` views (one index per filled step)."""
     N, P, d = x.b.shape
     n, j, a, c = gaps.step, gaps.frame, gaps.before, gaps.after
     if online:
         source = a
     else:
-        nearer_after = (a < 0) | ((c < N) & (t[np.minimum(c, N - 1)] - t[n] < t[n] - t[np.maximum(a, 0)]))
+        tn = np.take(t, n)
+        ahead, behind = np.take(t, np.minimum(c, N - 1)) - tn, tn - np.take(t, np.maximum(a, 0))
+        nearer_after = (a < 0) | ((c < N) & (ahead < behind))
         source = np.where(nearer_after, c, a)
-    b = np.array(x.b)
-    b[n, j, 0] = x.b[source, j, 0]
-    b[n, j, 1:] = mean
+    row, source_row = n * P + j, source * P + j  # (N, P) flattened
+    b = np.array(x.b)  # C order: flat element (n P + j) d + k is b[n, j, k]
+    b.put(row * d, np.take(b.reshape(N * P, d)[:, 0], source_row))
+    for k in range(1, d):
+        b.put(row * d + k, mean[:, k - 1])
     A = x.A
     if not _one_set_of_frames(A):  # constant frames keep their (broadcast) A
         A = np.array(A)
-        A[n, j] = x.A[source, j]
+        A.reshape(N * P, d, d)[row] = np.take(A.reshape(N * P, d, d), source_row, axis=0)
     available = np.array(x.available)
-    available[n, j] = True
+    available.put(row, True)
     pose_covariance = None
     if len(n):
         pose_covariance = np.zeros((N, P, d, d))
-        diagonal = np.arange(1, d)
-        pose_covariance[n[:, None], j[:, None], diagonal, diagonal] = variance[:, None]
+        for k in range(1, d):  # the position block's diagonal
+            pose_covariance.put(row * d * d + k * (d + 1), variance)
     arrays = [_read_only(array) for array in (A, b, available)]
     arrays.append(None if pose_covariance is None else _read_only(pose_covariance))
     if isinstance(x, Demonstration):

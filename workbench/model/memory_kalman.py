@@ -15,6 +15,11 @@ gains through a stretch without sightings). Only the sightings around each gap (
 each side) are filtered step by step, all gaps at once. Before a frame's first sighting (offline)
 the same filter runs backward in time from the sightings after the gap (the model is the same
 backward, with the velocity reversed).
+
+The filters over the windows use stacked ``2 x 2`` matmuls (their rounding is the reference's:
+BLAS fuses multiply-adds, which entry-wise numpy cannot reproduce, and a velocity extrapolated
+over a long gap amplifies the last bits); everything per filled step is written out by entries
+and gathered with ``np.take`` (row gathers many times faster than fancy indexing).
 """
 
 from __future__ import annotations
@@ -30,39 +35,52 @@ the estimate by less than the noise (``history=None`` filters all of them)."""
 
 @dataclass(frozen=True)
 class Sightings:
-    """Every frame's sightings, frame-major: ``t (S,)``, ``y (S, D)``, ``offset (P + 1,)`` (frame
-    ``j``'s are ``offset[j]:offset[j + 1]``), ``rank (N, P)`` (a sighting's index among its frame's)."""
+    """Every frame's sightings, frame-major: ``t (S,)``, ``offset (P + 1,)`` (frame ``j``'s are
+    ``offset[j]:offset[j + 1]``), ``key (S,)`` (``j N + n`` of each, increasing), and the
+    positions ``(N P, D)`` they are read from (``take``: row gathers, far faster than fancy
+    indexing)."""
 
     t: np.ndarray
-    y: np.ndarray
     offset: np.ndarray
-    rank: np.ndarray
+    key: np.ndarray
+    n_steps: int
+    positions: np.ndarray
 
     @classmethod
     def of(cls, t: np.ndarray, positions: np.ndarray, available: np.ndarray) -> Sightings:
-        frame, step = np.nonzero(available.T)
+        frame, step = np.nonzero(np.ascontiguousarray(available.T))
         offset = np.r_[0, np.cumsum(available.sum(0))]
-        return cls(t[step], positions[step, frame], offset, np.cumsum(available, axis=0) - 1)
+        N, P, D = positions.shape
+        return cls(np.take(t, step), offset, frame * N + step, N, positions.reshape(N * P, D))
+
+    def y(self, index: np.ndarray) -> np.ndarray:
+        """The positions ``(..., D)`` of the sightings ``index (...)``."""
+        frame, step = np.divmod(np.take(self.key, index), self.n_steps)
+        n_frames = len(self.offset) - 1
+        return np.take(self.positions, step * n_frames + frame, axis=0)
+
+    def index(self, frame: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """The index among all sightings of the sightings ``(step, frame)``."""
+        return np.searchsorted(self.key, frame * self.n_steps + step)
 
     def window(self, frame: np.ndarray, step: np.ndarray, size: int, backward: bool):
         """``size`` sightings ending at ``(step, frame)`` (forward; padded before the frame's first)
         or starting there, in reverse order (backward; time negated): ``t (G, W)``, ``y (G, W, D)``,
         ``valid (G, W)`` (the valid ones are a suffix)."""
-        at = self.offset[frame] + self.rank[step, frame]
+        at = self.index(frame, step)
         shift = np.arange(size) - (size - 1)
         index = at[:, None] - shift[None] if backward else at[:, None] + shift[None]
         valid = index < self.offset[frame + 1][:, None] if backward else index >= self.offset[frame][:, None]
         index = np.clip(index, 0, len(self.t) - 1)
-        t = -self.t[index] if backward else self.t[index]
-        return t, self.y[index], valid
+        t = np.take(self.t, index)
+        return -t if backward else t, self.y(index), valid
 
     def following(self, frame: np.ndarray, step: np.ndarray, size: int):
         """``size`` sightings starting at ``(step, frame)``: ``t``, ``y``, ``valid`` (a prefix)."""
-        at = self.offset[frame] + self.rank[step, frame]
-        index = at[:, None] + np.arange(size)[None]
+        index = self.index(frame, step)[:, None] + np.arange(size)[None]
         valid = index < self.offset[frame + 1][:, None]
         index = np.clip(index, 0, len(self.t) - 1)
-        return self.t[index], self.y[index], valid
+        return np.take(self.t, index), self.y(index), valid
 
 
 def transition(h: np.ndarray) -> np.ndarray:
@@ -188,30 +206,40 @@ def constant_velocity(t, positions, available, gaps, noise, history: int | None)
             wt, wy, ok = seen.window(frame[pick], anchor[pick], size, side)
             m[pick], P[pick] = filtered(wt, wy, ok, q[pick], r[pick], velocity[pick])
     g = gaps.gap
-    h = np.abs(t[gaps.step] - t[anchor[g]])
-    p00, p01, p11, qg = P[g, 0, 0], P[g, 0, 1], P[g, 1, 1], q[g]
-    mean = m[g, 0] + h[:, None] * m[g, 1]  # F(h) m, position row
+    h = np.abs(np.take(t, gaps.step) - np.take(t, np.take(anchor, g)))
+    p00, p01, p11, qg = (np.take(x, g) for x in (P[:, 0, 0], P[:, 0, 1], P[:, 1, 1], q))
+    mean = np.take(m[:, 0], g, axis=0) + h[:, None] * np.take(m[:, 1], g, axis=0)  # F(h) m, position row
     row = (p00 + 2.0 * h * p01 + h * h * p11 + qg * h**3 / 3.0, p01 + h * p11 + qg * h * h / 2.0)
     variance = row[0]
     both = (a >= 0) & (c < N)
     if both.any():
-        ft, fy, ok = seen.following(frame[both], c[both], size)
-        (pm, pP), (sm, sP) = smoothed_after(m[both], P[both], t[a[both]], ft, fy, ok, q[both], r[both])
-        index = np.full(len(frame), -1)
-        index[both] = np.arange(int(both.sum()))
-        at = np.flatnonzero(index[g] >= 0)
-        k = index[g[at]]
-        s = t[c[g[at]]] - t[gaps.step[at]]
-        # row 0 of P_n^- F(s)^T, then the gain's row 0: that times (P_c^-)^-1
-        left = (row[0][at] + s * row[1][at], row[1][at])
-        inv = inverse(pP)[k]
-        gain = (
-            left[0] * inv[:, 0, 0] + left[1] * inv[:, 1, 0],
-            left[0] * inv[:, 0, 1] + left[1] * inv[:, 1, 1],
-        )
-        dm, dP = sm[k] - pm[k], sP[k] - pP[k]
-        mean[at] += gain[0][:, None] * dm[:, 0] + gain[1][:, None] * dm[:, 1]
-        variance[at] += (
-            gain[0] ** 2 * dP[:, 0, 0] + 2.0 * gain[0] * gain[1] * dP[:, 0, 1] + gain[1] ** 2 * dP[:, 1, 1]
-        )
+        _smooth_through(mean, variance, row, gaps, seen, (m, P), both, size, t, q, r)
     return mean, np.maximum(variance, 0.0)
+
+
+def _smooth_through(mean, variance, row, gaps, seen, filtered_state, both, size, t, q, r) -> None:
+    """Offline, the gaps with sightings on both sides: ``mean`` and ``variance`` of their steps
+    (in place) moved by the smoother, ``G_n (s_c^s - s_c^-)`` and ``G_n (P_c^s - P_c^-) G_n^T``."""
+    m, P = filtered_state
+    frame, a, c = gaps.frame[gaps.first], gaps.before[gaps.first], gaps.after[gaps.first]
+    ft, fy, ok = seen.following(frame[both], c[both], size)
+    (pm, pP), (sm, sP) = smoothed_after(m[both], P[both], t[a[both]], ft, fy, ok, q[both], r[both])
+    index = np.full(len(frame), -1)
+    index[both] = np.arange(int(both.sum()))
+    at = np.flatnonzero(np.take(index, gaps.gap) >= 0)
+    k = np.take(index, np.take(gaps.gap, at))
+    s = np.take(t, np.take(c, np.take(gaps.gap, at))) - np.take(t, np.take(gaps.step, at))
+    # row 0 of P_n^- F(s)^T, then the gain's row 0: that times (P_c^-)^-1
+    left = (np.take(row[0], at) + s * np.take(row[1], at), np.take(row[1], at))
+    inv = inverse(pP)
+    i00, i10, i01, i11 = (np.take(inv[:, u, v], k) for u, v in ((0, 0), (1, 0), (0, 1), (1, 1)))
+    gain = (left[0] * i00 + left[1] * i10, left[0] * i01 + left[1] * i11)
+    dm, dP = sm - pm, sP - pP  # per gap, then gathered: the same differences
+    d00, d01, d11 = (np.take(dP[:, u, v], k) for u, v in ((0, 0), (0, 1), (1, 1)))
+    for axis in range(mean.shape[1]):  # mean[at] += gain dm, by flat gathers and puts
+        flat = at * mean.shape[1] + axis
+        moved = gain[0] * np.take(dm[:, 0, axis], k) + gain[1] * np.take(dm[:, 1, axis], k)
+        mean.put(flat, np.take(mean, flat) + moved)
+    variance.put(at, np.take(variance, at) + (
+        gain[0] ** 2 * d00 + 2.0 * gain[0] * gain[1] * d01 + gain[1] ** 2 * d11
+    ))

@@ -67,6 +67,11 @@ def noise_levels(
             ("velocity_noise", velocity_noise),
         )
     }
+    wanted = ("process_noise",) if motion == "static" else tuple(given)
+    if all(given[name] is not None for name in wanted):  # nothing to estimate
+        if motion == "static":
+            return Noise(given["process_noise"], np.zeros(P), np.zeros(P))
+        return Noise(given["process_noise"], given["measurement_noise"], given["velocity_noise"] ** 2)
     scale, duration = _scale(positions, available, data), max(float(t[-1] - t[0]), 1e-300)
     steps = _consecutive_steps(t, positions, available)
     floor = (NOISE_FLOOR * scale) ** 2
