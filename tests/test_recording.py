@@ -150,7 +150,7 @@ def test_rrd_holds_the_scene_the_plots_and_the_blueprint(live):
     entities = {c.entity_path for c in chunks(rrd)}
     expected = {
         "/world/table", "/world/demos", "/world/gmr", "/world/gmr/ticks", "/world/tube",
-        "/world/broom", "/world/broom/head", "/world/cursor", "/plots/importance/curves",
+        "/world/tool", "/world/tool/part_0", "/world/cursor", "/plots/importance/curves",
         "/plots/importance/axes", "/plots/precision/curve", "/plots/precision/threshold",
         "/plots/precision/gated", "/plots/precision/axes", "/cursor/importance",
         "/cursor/log10_precision", "/state/observed", "/events", "/model",
@@ -211,8 +211,8 @@ def check_values_at(rrd: Path, states: list[dict], seqs: list[int], session: Ses
     gmr = last_per_event(rrd, "/world/gmr", "LineStrips3D:strips")
     curves = last_per_event(rrd, "/plots/importance/curves", "LineStrips2D:strips")
     gated = last_per_event(rrd, "/plots/precision/gated", "LineStrips2D:strips")
-    broom_seq, broom_t, broom_xyz = rows(rrd, "/world/broom", "Transform3D:translation")
-    _, _, broom_q = rows(rrd, "/world/broom", "Transform3D:quaternion")
+    broom_seq, broom_t, broom_xyz = rows(rrd, "/world/tool", "Transform3D:translation")
+    _, _, broom_q = rows(rrd, "/world/tool", "Transform3D:quaternion")
     for seq in seqs:
         rep = states[seq]["rep"]
         mean, cov = np.asarray(rep.mean), np.asarray(rep.covariance)
@@ -467,7 +467,7 @@ def test_a_drag_logs_every_event_and_its_full_outputs_when_it_stops(dataset, tmp
     tube_seqs = sorted(set(rows(rrd, "/world/tube", "Ellipsoids3D:centers")[0]))
     assert tube_seqs[-1] == last and len(tube_seqs) < 10  # a few, not one per move
     rep = session.reproduction
-    broom = rows(rrd, "/world/broom", "Transform3D:translation")
+    broom = rows(rrd, "/world/tool", "Transform3D:translation")
     np.testing.assert_allclose(np.array(broom[2])[broom[0] == last][:, 0], rep.mean[:, :3],
                                atol=1e-6)
 
@@ -497,7 +497,7 @@ def test_a_task_without_a_table_draws_its_workspace_and_2d_outputs(tmp_path):
     mean = session.reproduction.mean
     expected = np.column_stack([mean[:, 0], mean[:, 1], np.full(len(mean), h)])
     np.testing.assert_allclose(gmr[0][0], expected, atol=1e-6)
-    assert "/world/frames/end/axis" in entities and "/world/broom/head" in entities
+    assert "/world/frames/end/axis" in entities and "/world/tool/part_0" in entities
 
 
 def test_the_rerun_logging_waits_its_turn_and_the_events_do_not(dataset, tmp_path):

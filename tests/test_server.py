@@ -226,7 +226,7 @@ def test_gui_observed_window_and_pose_fields(conn: Connection) -> None:
     view.playback.time_slider.value = 8.0  # outside dust 1's window: drawn faded
     conn.settle(lambda: view.scene.shapes["dust_1"].opacity is not None)
     assert s.time == 8.0
-    np.testing.assert_allclose(view.scene.broom.position, s.output_at()[:3], atol=1e-6)
+    np.testing.assert_allclose(view.scene.tool.position, s.output_at()[:3], atol=1e-6)
     marker = view.plots.precision_plot.data[-1]
     assert view.plots.precision_plot.data[0][int(np.argmax(marker))] == pytest.approx(8.0)
 

@@ -27,7 +27,7 @@ def test_a_run_sends_its_pose_path_and_plots_at_bounded_rates():
         elapsed = time.monotonic() - started
         sent = conn.client.messages()[n0:]
         steps = len(robot.run.result().wall_time)
-        poses = [m for m in sent if m["type"] == "SetPositionMessage" and m["name"] == "/broom"]
+        poses = [m for m in sent if m["type"] == "SetPositionMessage" and m["name"] == "/tool"]
         paths = [m for m in sent if m["type"] == "SceneNodeUpdateMessage" and m["name"] == "/robot/path"
                  and "points" in m["updates"]]
         assert steps > 100  # a whole run at 20 Hz

@@ -136,10 +136,10 @@ def test_a_pbdlib_task_is_drawn_from_its_description() -> None:
         view, s = conn.view, conn.session
         task = s.task
         assert set(view.scene.gizmos) == {"frame_1", "frame_2"} and view.scene.robot is None
-        assert conn.client.wait_for(lambda: {"/workspace", "/tool/marker"} <= {
+        assert conn.client.wait_for(lambda: {"/workspace", "/tool/part_0"} <= {
             m.get("name") for m in conn.client.messages()})
         names = {m.get("name") for m in conn.client.messages()}
-        assert "/table" not in names and "/broom" not in names
+        assert "/table" not in names and "/tool/part_1" not in names
         assert not view.scene.segments.visible  # no heading in Data02: no orientation ticks
         # A flat trajectory on the workspace: x1, x2 of the reproduction, z just above it.
         points = view.scene.trajectory.points

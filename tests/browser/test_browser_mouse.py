@@ -138,10 +138,10 @@ def test_a_take_dragged_with_the_tool_is_kept_listed_refitted_and_recorded(
     wait_until(lambda: tab.page.evaluate(
         "() => { const o = window.__viserMutable.nodeRefFromName['/teach/tool'];"
         " return !!o && o.visible; }"), "the tool's gizmo to appear")
-    start = tab.drawn_pose("/broom")
+    start = tab.drawn_pose("/tool")
     tab.drag_gizmo_arrow("/teach/tool", 0, 120, pause_ms=25, steps=8)  # forward across the table
     tab.drag_gizmo_arrow("/teach/tool", 1, 100, pause_ms=25, steps=8)  # then sideways
-    end = wait_until(lambda: (p := tab.drawn_pose("/broom")) and np.hypot(
+    end = wait_until(lambda: (p := tab.drawn_pose("/tool")) and np.hypot(
         p[0] - start[0], p[1] - start[1]) > 0.1 and p, "the broom to follow its gizmo")
     tab.click("Teach", "Stop")
     wait_until(lambda: "resampled to 200 steps" in tab.folder("Teach").inner_text(),

@@ -41,17 +41,17 @@ def test_the_robot_waits_for_an_unticked_frame_and_finishes_once_it_is_seen(tab:
     # Session.execute with the same gate), so one still pair of reads can be a turning point:
     # rest means four reads 0.3 s apart that agree
     def settled():
-        reads = [np.array(tab.page.evaluate(_POSITION_JS, "/broom"))]
+        reads = [np.array(tab.page.evaluate(_POSITION_JS, "/tool"))]
         for _ in range(3):
             tab.page.wait_for_timeout(300)
-            reads.append(np.array(tab.page.evaluate(_POSITION_JS, "/broom")))
+            reads.append(np.array(tab.page.evaluate(_POSITION_JS, "/tool")))
         spread = np.ptp(np.stack(reads), axis=0).max()
         return reads[-1].tolist() if spread < 1e-5 else None
 
     tool = np.array(wait_until(settled, "the broom to come to rest while waiting", RUN_TIMEOUT))
     tab.page.wait_for_timeout(1000)
     assert WAITING.search(tab.status()), "the robot stopped waiting with dust_2 still unticked"
-    np.testing.assert_allclose(tab.page.evaluate(_POSITION_JS, "/broom"), tool, atol=1e-4)
+    np.testing.assert_allclose(tab.page.evaluate(_POSITION_JS, "/tool"), tool, atol=1e-4)
     phase = tab.plot("Robot: phase")
     assert phase is not None
     labels = phase["labels"]

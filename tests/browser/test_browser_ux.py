@@ -259,7 +259,7 @@ def test_a_phone_sized_window_shows_the_pan_and_the_broom_clear_of_the_controls(
         def clear_of_the_sheet() -> list | None:
             points = np.vstack([
                 project(tab.camera(), [tab.drawn_matrix(node)[:3, 3] for node in
-                                       ("/frames/dust_pan", "/broom/head")]),
+                                       ("/frames/dust_pan", "/tool")]),
                 _table_corners(tab),
             ])
             under = ((points[:, 0] >= sheet["x"]) & (points[:, 1] >= sheet["y"])).any()

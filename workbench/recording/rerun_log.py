@@ -91,7 +91,7 @@ class RerunLogger:
       ``axis`` and ``label`` are static, their colour grey while the frame is not observed
     - ``world/gmr``: trajectory (every event); ``world/gmr/ticks``: the broom's heading along it
     - ``world/tube``: flow tube, 1-sigma ellipsoids of the position covariance
-    - ``world/broom``: the tool's transform over the ``time`` axis (plays back the reproduction)
+    - ``world/tool``: the tool's transform over the ``time`` axis (plays back the reproduction)
     - ``world/cursor``: the tool at the session's time slider
     - ``plots/importance/curves``: one line strip per frame (x = reproduction time);
       ``plots/precision/curve``, ``/threshold``, ``/gated`` (spans where the robot waits),
@@ -313,7 +313,7 @@ class RerunLogger:
         half_yaw = 0.5 * (heading if heading is not None else np.zeros(len(t)))
         zero = np.zeros_like(half_yaw)
         self.out.send_columns(
-            "world/broom",
+            "world/tool",
             indexes=[rr.TimeColumn("time", duration=t),
                      rr.TimeColumn("event", sequence=np.full(t.shape, seq))],
             columns=rr.Transform3D.columns(

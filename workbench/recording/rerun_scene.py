@@ -13,7 +13,7 @@ import numpy as np
 
 from workbench.recording.rerun_plots import PlotBox, axes
 from workbench.recording.scene_spec import SceneSpec
-from workbench.tasks.glyph import REFERENCE_EXTENT, glyph_mesh
+from workbench.tasks.glyph import REFERENCE_EXTENT, TOOL_COLOR, glyph_mesh, glyph_meshes
 
 TABLE_COLOR = (214, 190, 150)
 HIDDEN_COLOR = (170, 170, 170)
@@ -143,17 +143,18 @@ def _at(xy: np.ndarray, z: float) -> np.ndarray:
 
 
 def _log_tool(rr: Any, rec: Any, spec: SceneSpec) -> None:
+    """The tool glyph in ``world/tool`` (placed by that entity's transform): one mesh per colour,
+    ``part_0`` .., and the heading tick when the task has a heading (as the workbench draws it)."""
     scale = spec.size / REFERENCE_EXTENT
-    if spec.tool == "broom":
-        rec.log("world/broom/head", rr.Boxes3D(half_sizes=[[0.0125, 0.06, 0.01]],
-                                               colors=(150, 90, 40), fill_mode="solid"),
+    for i, (color, vertices, faces) in enumerate(glyph_meshes(spec.tool, TOOL_COLOR, scale)):
+        rec.log(f"world/tool/part_{i}", rr.Mesh3D(vertex_positions=vertices, triangle_indices=faces,
+                                                  albedo_factor=color), static=True)
+    if spec.heading_dim is not None and spec.tool.axes:
+        (x0, y0), (x1, y1) = spec.tool.axes[0]
+        rec.log("world/tool/heading", rr.LineStrips3D([[[x0 * scale, y0 * scale, 0.0],
+                                                        [x1 * scale, y1 * scale, 0.0]]],
+                                                      colors=TOOL_COLOR, radii=0.002 * scale),
                 static=True)
-        rec.log("world/broom/handle", rr.Arrows3D(origins=[[0.0, 0.0, 0.0]],
-                                                  vectors=[[-0.2, 0.0, 0.4]],
-                                                  colors=(120, 80, 40), radii=0.006), static=True)
-    else:
-        rec.log("world/broom/head", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.015 * scale,
-                                                colors=(40, 40, 40)), static=True)
 
 
 def _log_plot_axes(rr: Any, rec: Any, spec: SceneSpec) -> None:

@@ -25,8 +25,8 @@ class SceneSpec:
     """``((x0, x1), (y0, y1))`` of the table or the workspace rectangle."""
     surface_height: float
     has_table: bool
-    tool: str
-    """``"broom" | "marker"``."""
+    tool: Glyph
+    """How the tool is drawn (the task's tool glyph)."""
     time_range: tuple[float, float]
     position_dims: tuple[int, ...]
     """Output columns holding x, y (and z)."""
@@ -79,7 +79,7 @@ def _from_task(task: Any) -> SceneSpec:
         workspace=tuple(tuple(float(v) for v in side) for side in task.workspace),
         surface_height=float(task.surface_height),
         has_table=bool(task.has_table),
-        tool=str(task.tool),
+        tool=task.tool,
         time_range=(float(task.time_range[0]), float(task.time_range[1])),
         position_dims=tuple(int(d) for d in task.position_dims),
         heading_dim=None if task.heading_dim is None else int(task.heading_dim),

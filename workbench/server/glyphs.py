@@ -1,25 +1,23 @@
 """How a task's frames and its tool are drawn. A frame is drawn from the glyph its task gives
 (:class:`workbench.tasks.glyph.Glyph`: parts, outline, axes, label height), whatever the task;
-the tool is a broom or a marker with a heading tick. Sizes are the glyph's times
+the tool too, from the task's tool glyph (the dust task's broom, a marker with a heading tick
+elsewhere). Sizes are the glyph's times
 :func:`scene_scale`, so a task whose workspace is ten times larger gets glyphs ten times larger.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from workbench.server import geometry
-from workbench.tasks.glyph import REFERENCE_EXTENT, Glyph, glyph_mesh
+from workbench.tasks.glyph import REFERENCE_EXTENT, TOOL_COLOR, Glyph, glyph_mesh, glyph_meshes
 from workbench.tasks.task import FrameSpec, Task
 
 __all__ = ["FrameGlyph", "add_fixed_frame", "add_frame_glyph", "add_tool", "scene_scale"]
 
-MARKER_RADIUS = 0.018  # the marker tool's sphere (m, scaled)
-MARKER_TICK = 0.06  # length of the marker's heading tick (m, scaled)
 LIFT = 0.002  # drawn shapes sit this far above the surface (m, scaled)
 OUTLINE_DASHES = 14  # dashes of an unobserved frame's outline
 LINE_THICKNESS = 0.004  # pixels-ish thickness of frame lines (viser line width units)
@@ -127,25 +125,15 @@ def add_fixed_frame(scene: Any, spec: FrameSpec, pose: tuple[float, float, float
 
 
 def add_tool(scene: Any, task: Task, scale: float) -> Any:
-    """Draw the tool (the reproduced output) at ``/tool``: the broom or a marker sphere with a
-    heading tick (along the node's x axis) when the task has a heading. Returns the node handle
-    (its position and wxyz are the tool's pose)."""
-    node = scene.add_frame("/broom" if task.tool == "broom" else "/tool", show_axes=False)
-    if task.tool == "broom":
-        scene.add_box("/broom/head", color=(150, 90, 40), dimensions=(0.025, 0.12, 0.02))
-        scene.add_box(
-            "/broom/handle", color=(120, 80, 40), dimensions=(0.012, 0.012, 0.45),
-            position=(-0.11, 0.0, 0.2), wxyz=(math.cos(-0.25), 0.0, math.sin(-0.25), 0.0),
-        )
-        return node
-    scene.add_icosphere(
-        "/tool/marker", radius=MARKER_RADIUS * scale, color=(20, 20, 20),
-        position=(0.0, 0.0, MARKER_RADIUS * scale),
-    )
-    if task.heading_dim is not None:
-        tick = MARKER_TICK * scale
-        scene.add_line_segments(
-            "/tool/heading", np.array([[[0.0, 0.0, 0.0], [tick, 0.0, 0.0]]]), colors=(20, 20, 20),
-            thickness=LINE_THICKNESS,
-        )
+    """Draw the tool (the reproduced output) at ``/tool`` from the task's tool glyph: its parts
+    (one mesh per colour, ``/tool/part_0`` ..) and, when the task has a heading, the glyph's
+    first axis as the heading tick (``/tool/heading``, along the node's x axis). Returns the node
+    handle (its position and wxyz are the tool's pose)."""
+    node = scene.add_frame("/tool", show_axes=False)
+    for i, (color, vertices, faces) in enumerate(glyph_meshes(task.tool, TOOL_COLOR, scale)):
+        scene.add_mesh_simple(f"/tool/part_{i}", vertices, faces, color=color, flat_shading=True)
+    if task.heading_dim is not None and task.tool.axes:
+        (x0, y0), (x1, y1) = task.tool.axes[0]
+        tick = np.array([[[x0, y0, 0.0], [x1, y1, 0.0]]]) * scale
+        scene.add_line_segments("/tool/heading", tick, colors=TOOL_COLOR, thickness=LINE_THICKNESS)
     return node

@@ -139,7 +139,6 @@ class Scene:
         self.labels = {n: g.label for n, g in self.glyphs.items()}
         self._build_reproduction(session)
         self.tool = glyphs.add_tool(scene, task, scale)
-        self.broom = self.tool
         self.demos = scene.add_line_segments(
             "/overlays/demonstrations", self.demo_segments(session.demoset), colors=DEMO_COLOR,
             thickness=0.002, visible=False,

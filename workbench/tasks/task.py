@@ -27,18 +27,27 @@ from workbench.model.data import MAX_CONDITION, TaskParameters
 from workbench.tasks.angles import TWO_PI, nearest_angle_branch, wrap_angle
 from workbench.tasks.glyph import NAMED_GLYPHS, Glyph
 
-__all__ = ["GLYPHS", "TOOLS", "FrameSpec", "Glyph", "Task", "nearest_angle_branch", "wrap_angle"]
+__all__ = ["GLYPHS", "FrameSpec", "Glyph", "Task", "nearest_angle_branch", "wrap_angle"]
 
 GLYPHS = tuple(NAMED_GLYPHS)
 """Names a frame's glyph may be given by (:data:`workbench.tasks.glyph.NAMED_GLYPHS`)."""
-TOOLS = ("broom", "marker")
-"""How the tool (the reproduced output) is drawn."""
 MAX_STEPS = 100_000
 """The most reproduction steps a task may ask for (a 100 Hz recording of over 16 minutes)."""
 DEFAULT_N_COMPONENTS = 3
 """K of a task that gives none (pbdlib's demo_TPGMR01 uses 3); a task module sets its own."""
 MAX_COORDINATE = 1e6
 """The largest magnitude of a workspace bound, a time, a height or a default pose coordinate."""
+
+
+def named_glyph(glyph: Glyph | str, what: str) -> Glyph:
+    """``glyph`` itself, or the glyph of :data:`GLYPHS` it names; ``ValueError`` naming ``what``."""
+    if isinstance(glyph, str):
+        if glyph not in NAMED_GLYPHS:
+            raise ValueError(f"{what} must be a Glyph or one of {GLYPHS}, got {glyph!r}")
+        return NAMED_GLYPHS[glyph]
+    if not isinstance(glyph, Glyph):
+        raise ValueError(f"{what} must be a Glyph, got {type(glyph).__name__}")
+    return glyph
 
 
 def _invertible(shape: np.ndarray) -> bool:
@@ -77,14 +86,7 @@ class FrameSpec:
     offset: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        if isinstance(self.glyph, str):
-            if self.glyph not in NAMED_GLYPHS:
-                raise ValueError(
-                    f"frame {self.name!r}: glyph must be a Glyph or one of {GLYPHS}, got {self.glyph!r}"
-                )
-            object.__setattr__(self, "glyph", NAMED_GLYPHS[self.glyph])
-        elif not isinstance(self.glyph, Glyph):
-            raise ValueError(f"frame {self.name!r}: glyph must be a Glyph, got {type(self.glyph).__name__}")
+        object.__setattr__(self, "glyph", named_glyph(self.glyph, f"frame {self.name!r}: glyph"))
         if len(self.color) != 3 or not all(0 <= int(c) <= 255 for c in self.color):
             raise ValueError(f"frame {self.name!r}: color must be three integers 0-255, got {self.color}")
         if not (self.symmetry_period > 0 and math.isfinite(self.symmetry_period)):
@@ -115,7 +117,10 @@ class Task:
     n_steps : int
         Steps of a reproduction over ``time_range``.
     default_poses : dict name -> (x, y, yaw)
-    tool : str, one of :data:`TOOLS`
+    tool : Glyph
+        How the tool (the reproduced output) is drawn: parts at the tool's point, turned by its
+        heading, and its first axis the heading tick (drawn when the task has a heading); a name
+        of :data:`GLYPHS` (``"broom"``, ``"marker"``) is taken as that named glyph.
     default_n_components : int
     name : str
         A human-readable title.
@@ -135,7 +140,7 @@ class Task:
     time_range: tuple[float, float]
     n_steps: int
     default_poses: Mapping[str, tuple[float, float, float]]
-    tool: str = "marker"
+    tool: Glyph | str = "marker"
     default_n_components: int = DEFAULT_N_COMPONENTS
     name: str = ""
     focus_frame: str = ""
@@ -152,8 +157,7 @@ class Task:
             raise ValueError(f"task: position_dims must be 2 or 3 output indices, got {self.position_dims}")
         if self.heading_dim is not None and not 0 <= self.heading_dim < dim - 1:
             raise ValueError(f"task: heading_dim {self.heading_dim} is not an output index")
-        if self.tool not in TOOLS:
-            raise ValueError(f"task: tool must be one of {TOOLS}, got {self.tool!r}")
+        object.__setattr__(self, "tool", named_glyph(self.tool, "task: tool"))
         self._check_sizes()
         if self.focus_frame and self.focus_frame not in [f.name for f in self.frames if f.movable]:
             raise ValueError(f"task: focus_frame {self.focus_frame!r} is not one of the movable frames")

@@ -43,7 +43,7 @@ def task_to_json(task: Task) -> dict:
         "time_range": list(task.time_range),
         "n_steps": task.n_steps,
         "default_poses": {n: list(p) for n, p in task.default_poses.items()},
-        "tool": task.tool,
+        "tool": glyph_to_json(task.tool),
         "default_n_components": task.default_n_components,
         "focus_frame": task.focus_frame,
     }
@@ -87,7 +87,7 @@ def task_from_json(value: Mapping) -> Task:
             time_range=(float(t0), float(t1)),
             n_steps=int(value["n_steps"]),
             default_poses={str(n): tuple(float(v) for v in p) for n, p in value["default_poses"].items()},
-            tool=str(value.get("tool", "marker")),
+            tool=glyph_from_json(value.get("tool", "marker")),
             default_n_components=int(value.get("default_n_components", DEFAULT_N_COMPONENTS)),
             focus_frame=str(value.get("focus_frame", "")),
         )

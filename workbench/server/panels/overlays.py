@@ -25,7 +25,7 @@ class OverlaysPanel:
                 "every-frame-seen path", initial_value=True, hint=hints.REFERENCE
             )
             self.show_tube = gui.add_checkbox("flow tube", initial_value=True)
-            label = "broom orientation" if task.tool == "broom" else "heading"
+            label = f"{task.tool.name} orientation"
             self.show_segments = gui.add_checkbox(
                 label, initial_value=True, visible=task.heading_dim is not None
             )
