@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 import pytest
+from _rrd import static_components
 from _two_frames import two_frame_demos
-from rerun.chunk import RrdReader
 from test_server import Connection, running_app
 
 from workbench import recording
@@ -89,13 +89,7 @@ def test_the_rerun_recording_draws_the_glyph_data(path, tmp_path):
     folder = recording.record(session, tmp_path / "sessions", full_interval=math.inf)
     session.set_observed("bin", False)
     recording.stop_recording(folder)
-    reader = RrdReader(folder / "session.rrd")
-    static: dict[tuple[str, str], object] = {}
-    for chunk in reader.stream(store=reader.recordings()[0]).to_chunks():
-        if chunk.is_static:
-            batch = chunk.to_record_batch()
-            for name in batch.schema.names:
-                static[(chunk.entity_path, name)] = batch.column(name).to_pylist()[0]
+    static = static_components(folder / "session.rrd")
     vertices = np.array(static[("/world/frames/bin/shape", "Mesh3D:vertex_positions")])
     np.testing.assert_allclose(vertices.min(0), np.array([-0.1, -0.05, 0.0]) * s, atol=1e-6)
     np.testing.assert_allclose(vertices.max(0), np.array([0.1, 0.05, 0.05]) * s, atol=1e-6)

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 import trimesh
+from _rrd import static_components
 from _two_frames import two_frame_demos
-from rerun.chunk import RrdReader
 from test_server import Connection, running_app
 
 from workbench import recording
@@ -20,7 +20,14 @@ from workbench.session import Session
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.dust import TASK as DUST
 from workbench.tasks.glyph import (
-    Glyph, Part, broom_glyph, glyph_from_json, glyph_mesh, glyph_meshes, glyph_to_json, marker_glyph,
+    Glyph,
+    Part,
+    broom_glyph,
+    glyph_from_json,
+    glyph_mesh,
+    glyph_meshes,
+    glyph_to_json,
+    marker_glyph,
 )
 from workbench.tasks.planar import with_task
 from workbench.tasks.task_json import task_from_json, task_to_json
@@ -102,7 +109,8 @@ def kettle_set(tmp_path_factory):
     demoset = with_task(DemoSet(demos, ("start", "end"), ("x", "y", "yaw"), ("m", "m", "rad")))
     assert demoset.task.heading_dim == 2
     task = dataclasses.replace(demoset.task, tool=KETTLE)
-    return save_dataset(tmp_path_factory.mktemp("kettle") / "kettle.npz", dataclasses.replace(demoset, task=task))
+    folder = tmp_path_factory.mktemp("kettle")
+    return save_dataset(folder / "kettle.npz", dataclasses.replace(demoset, task=task))
 
 
 def test_both_renderers_draw_the_tool_from_the_task(kettle_set, tmp_path):
@@ -122,13 +130,7 @@ def test_both_renderers_draw_the_tool_from_the_task(kettle_set, tmp_path):
     session = Session(dataset=kettle_set, n_components=3)
     folder = recording.record(session, tmp_path / "sessions")
     recording.stop_recording(folder)
-    reader = RrdReader(folder / "session.rrd")
-    static = {}
-    for chunk in reader.stream(store=reader.recordings()[0]).to_chunks():
-        if chunk.is_static:
-            batch = chunk.to_record_batch()
-            for name in batch.schema.names:
-                static[(chunk.entity_path, name)] = batch.column(name).to_pylist()[0]
+    static = static_components(folder / "session.rrd")
     sphere = np.array(static[("/world/tool/part_0", "Mesh3D:vertex_positions")])
     assert sphere[:, 0].max() == pytest.approx(0.04 * scale, rel=1e-5)
     (tick,) = static[("/world/tool/heading", "LineStrips3D:strips")]

@@ -34,9 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.model.data import Demonstration, TaskParameters, _read_only
 from _fill_gaps_reference.memory_kalman import HISTORY, constant_velocity
 from _fill_gaps_reference.memory_noise import Noise, noise_levels
+from workbench.model.data import Demonstration, TaskParameters, _read_only
 
 MOTIONS = ("static", "constant_velocity")
 
