@@ -8,6 +8,7 @@ replaced. :func:`parse_input` turns typed text into a value or raises ``ValueErr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -18,44 +19,23 @@ __all__ = ["Limit", "input_limits", "parse_input", "parse_number"]
 
 
 @dataclass(frozen=True)
-class Limit:
-    """What one input accepts.
+class Limit(Range):
+    """What one input accepts: a :class:`~workbench.model.settings.Range` (bounds, whole
+    numbers, open low end, unit) with the input's name in messages, ``what`` ("K", "reg",
+    "dust_1 x")."""
 
-    Attributes
-    ----------
-    what : str, the input's name in messages ("K", "reg", "dust_1 x")
-    low, high : float or None, the bounds (None: unbounded)
-    integer : bool, whole numbers only
-    low_open : bool, ``low`` itself excluded (``reg > 0``)
-    unit : str, appended to the range in messages ("m", "s", "deg")
-    """
+    what: str = "value"
 
-    what: str
-    low: float | None = None
-    high: float | None = None
-    integer: bool = False
-    low_open: bool = False
-    unit: str = ""
-
-    @property
-    def allowed(self) -> str:
-        """The allowed range in words, e.g. ``"1 to 20, whole number"``, ``"> 0 and <= 1"``."""
-        return self._range().allowed
-
-    def _range(self) -> Range:
-        return Range(self.low, self.high, self.integer, self.low_open, self.unit)
-
-    def check(self, value: float) -> float | int:
+    def check(self, value: Any, what: str | None = None) -> float | int:
         """``value`` if allowed, else ``ValueError`` naming the allowed range (the model
         settings' one validator, :func:`workbench.model.settings.check_in_range`)."""
-        return check_in_range(value, self.what, self._range())
+        return check_in_range(value, self.what if what is None else what, self)
 
     @classmethod
     def of_setting(cls, name: str) -> Limit:
         """The limit of model setting ``name``: its spec's label and workbench bounds."""
         spec = SETTINGS[name]
-        r = spec.range(workbench=True)
-        return cls(spec.label, r.low, r.high, r.integer, r.low_open, r.unit)
+        return cls(**dataclasses.asdict(spec.range(workbench=True)), what=spec.label)
 
 
 def parse_number(text: Any, what: str) -> float:
@@ -89,20 +69,20 @@ def input_limits(session: Any) -> dict[str, Limit]:
     limits = {
         "n_components": Limit.of_setting("n_components"),
         "reg": Limit.of_setting("reg"),
-        "threshold": Limit("the gate threshold (log10 precision)"),
-        "time": Limit("time", start, end, unit="s"),
-        "yaw": Limit("yaw", unit="deg"),
-        "bic_k": Limit("K of the BIC range", 1, MAX_COMPONENTS, integer=True),
+        "threshold": Limit(what="the gate threshold (log10 precision)"),
+        "time": Limit(start, end, unit="s", what="time"),
+        "yaw": Limit(unit="deg", what="yaw"),
+        "bic_k": Limit(1, MAX_COMPONENTS, integer=True, what="K of the BIC range"),
     }
     for name in task.movable_frames:
-        limits[f"{name}.x"] = Limit(f"{name} x", x0, x1, unit=length)
-        limits[f"{name}.y"] = Limit(f"{name} y", y0, y1, unit=length)
+        limits[f"{name}.x"] = Limit(x0, x1, unit=length, what=f"{name} x")
+        limits[f"{name}.y"] = Limit(y0, y1, unit=length, what=f"{name} y")
         if "z" in task.pose_coordinates:  # a 3D task: its height range, and roll and pitch
             z0, z1 = task.height_range
-            limits[f"{name}.z"] = Limit(f"{name} z", z0, z1, unit=length)
-            limits.update(roll=Limit("roll", unit="deg"), pitch=Limit("pitch", unit="deg"))
-        limits[f"{name}.t0"] = Limit(f"{name} observed from", start, end, unit="s")
-        limits[f"{name}.t1"] = Limit(f"{name} observed until", start, end, unit="s")
+            limits[f"{name}.z"] = Limit(z0, z1, unit=length, what=f"{name} z")
+            limits.update(roll=Limit(unit="deg", what="roll"), pitch=Limit(unit="deg", what="pitch"))
+        limits[f"{name}.t0"] = Limit(start, end, unit="s", what=f"{name} observed from")
+        limits[f"{name}.t1"] = Limit(start, end, unit="s", what=f"{name} observed until")
     return limits
 
 
