@@ -175,11 +175,12 @@ def _weighted_sums(weights: np.ndarray, training: TrainingSet, mask: np.ndarray 
     return total, centred_mean, scatter, per_demo, per_demo_all
 
 
-def _observed_sums(weights: np.ndarray, training: TrainingSet):
+def _observed_sums(weights: np.ndarray, training: TrainingSet, by_demo: bool = True):
     """:func:`_weighted_sums` where every frame is observed at every step (``weights (N, K)``):
     the same chunked sums, all frames at once, without the per-frame copies of the weights and
     the per-frame weights by demonstration (they are those of all points). Returns the total
-    weight ``(K,)``, the means ``(P, K, d)``, the scatter ``(P, K, d, d)`` and ``(M, K)``."""
+    weight ``(K,)``, the means ``(P, K, d)``, the scatter ``(P, K, d, d)`` and the weight of each
+    demonstration ``(M, K)`` (None unless ``by_demo``)."""
     centred = training.centred  # (P, N, d)
     n_frames, n_points, d = centred.shape
     k = weights.shape[-1]
@@ -192,7 +193,8 @@ def _observed_sums(weights: np.ndarray, training: TrainingSet):
         w = weights[part]
         total += w.sum(0)
         centred_mean += np.matmul(w.T, centred[:, part])
-        per_demo_all += _by_demo(training.demo[part], n_demos).T @ w
+        if by_demo:
+            per_demo_all += _by_demo(training.demo[part], n_demos).T @ w
     centred_mean /= np.maximum(total, np.finfo(float).tiny)[:, None]
     scatter = np.zeros((n_frames, k, d, d))
     for part in parts:
@@ -204,18 +206,24 @@ def _observed_sums(weights: np.ndarray, training: TrainingSet):
             diff[..., a] -= centred_mean[:, :, None, a]
             np.multiply(diff[..., a], w, out=weighted[..., a])
         scatter += np.swapaxes(weighted, -1, -2) @ diff
-    return total, centred_mean, scatter, per_demo_all
+    return total, centred_mean, scatter, per_demo_all if by_demo else None
 
 
-def _sums(weights: np.ndarray, training: TrainingSet, mask: np.ndarray | None, min_demos: float):
+def _sums(weights: np.ndarray, training: TrainingSet, mask: np.ndarray | None, min_demos: float,
+          demos_needed: bool = True):
     """The total weight ``(P, K)``, means ``(P, K, d)`` and scatter ``(P, K, d, d)`` of each frame's
-    points, and ``demo_widening``'s widening, demonstrations and share ``(P, K)`` each."""
+    points, and ``demo_widening``'s widening, demonstrations and share ``(P, K)`` each (where every
+    frame is observed the demonstrations only change nothing: None unless ``demos_needed``)."""
     if mask is not None and (training.all_observed if mask is training.available else mask.all()):
         # every frame seen at every step: the frames share gamma and the demonstrations' evidence,
         # and no demonstration lacks a frame (share 1, no widening by demonstrations)
-        shared_total, centred_mean, scatter, per_demo_all = _observed_sums(weights, training)
-        total = np.broadcast_to(shared_total, (centred_mean.shape[0], len(shared_total)))
-        demos = np.broadcast_to(effective_demonstrations(per_demo_all), total.shape).copy()
+        shared, centred_mean, scatter, per_demo_all = _observed_sums(weights, training, demos_needed)
+        total = np.empty((centred_mean.shape[0], len(shared)))
+        total[:] = shared
+        if not demos_needed:
+            return total, centred_mean, scatter, (0.0, None, None)
+        demos = np.empty_like(total)
+        demos[:] = effective_demonstrations(per_demo_all)
         return total, centred_mean, scatter, (0.0, demos, np.ones(total.shape))
     total, centred_mean, scatter, per_demo, per_demo_all = _weighted_sums(weights, training, mask)
     return total, centred_mean, scatter, demo_widening(per_demo, per_demo_all, min_demos)
@@ -230,6 +238,7 @@ def weighted_frame_statistics(
     ddof: float = 0.0,
     mask: np.ndarray | None = None,
     min_demos: float = MIN_DEMONSTRATIONS,
+    demos_needed: bool = True,
 ) -> FrameStatistics:
     """Per frame and component weighted mean and covariance of the local points (eq 4), widened
     where the evidence is low ("no evidence, no say").
@@ -258,6 +267,8 @@ def weighted_frame_statistics(
         ``weights * mask[:, j]`` (no ``(N, P, K)`` array is formed)
     min_demos : float, the effective number of demonstrations from which a frame's Gaussian is
         trusted (``demo_widening``; needs ``training.demo``, the demonstration of each point)
+    demos_needed : False: where every frame is observed (the demonstrations widen nothing), the
+        statistics' ``demos`` and ``demo_share`` are None (EM's iterations before its last)
 
     Returns
     -------
@@ -266,7 +277,9 @@ def weighted_frame_statistics(
     centred = training.centred  # (P, N, d)
     n_frames, _, d = centred.shape
     tiny = np.finfo(float).tiny
-    total, centred_mean, scatter, (by_demos, demos, demo_share) = _sums(weights, training, mask, min_demos)
+    total, centred_mean, scatter, (by_demos, demos, demo_share) = _sums(
+        weights, training, mask, min_demos, demos_needed
+    )
     cov = scatter / np.maximum(total - ddof, tiny)[..., None, None]
     widen = np.maximum(min_evidence / np.maximum(total, min_evidence * EVIDENCE_FLOOR) - 1.0, 0.0)
     widen = np.maximum(widen, by_demos)  # unchanged where every demonstration saw the frame

@@ -8,6 +8,8 @@ matrices.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 LOG_2PI = float(np.log(2.0 * np.pi))
@@ -47,8 +49,16 @@ def inverse_cholesky(cov: np.ndarray, what: str = "covariance") -> tuple[np.ndar
     logdet : (...) array, ``log |cov|``
     """
     chol = cholesky(cov, what)
-    eye = np.broadcast_to(np.eye(cov.shape[-1]), cov.shape)
-    return np.linalg.solve(chol, eye), cholesky_logdet(chol)
+    return np.linalg.solve(chol, _identities(cov.shape)), cholesky_logdet(chol)
+
+
+@lru_cache(maxsize=32)
+def _identities(shape: tuple[int, ...]) -> np.ndarray:
+    """A read-only stack of identity matrices of ``shape (..., d, d)`` (kept: EM asks for the same
+    one at every iteration)."""
+    eye = np.array(np.broadcast_to(np.eye(shape[-1]), shape))
+    eye.setflags(write=False)
+    return eye
 
 
 def spd_logdet(matrix: np.ndarray, what: str = "covariance") -> np.ndarray:

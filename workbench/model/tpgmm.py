@@ -327,13 +327,14 @@ class TPGMM(Regression):
             if progress is not None:
                 progress(iteration, ll)
             current = (means, covs)
-            priors, means, covs, evidence = self._m_step(training, gamma, prior, fixed)
+            last = iteration == int(self.max_iter) or should_stop(history, tol, min_iter, stopping)
+            priors, means, covs, evidence = self._m_step(training, gamma, prior, fixed, last)
             if training.pose is not None:  # estimated poses: the latent-pose M-step (pose_training)
                 means, covs = deconvolve(
                     training.pose, training.centred, training.centre, gamma, current, (means, covs),
                     training.available,
                 )
-            if should_stop(history, tol, min_iter, stopping):
+            if last:
                 break
         return priors, means, covs, evidence, history
 
@@ -379,9 +380,9 @@ class TPGMM(Regression):
         if counts.sum() == 0:
             raise ValueError("all time stamps are equal; the time-based initialisation needs a time range")
         fixed = fixed or self._statistics_settings(training, prior)
-        stats = weighted_frame_statistics(
+        stats = weighted_frame_statistics(  # its evidence is replaced by the first M-step's
             member.astype(float), training, fixed.scale, fixed.reg, fixed.min_evidence, ddof=1.0,
-            mask=training.available, min_demos=fixed.min_demos,
+            mask=training.available, min_demos=fixed.min_demos, demos_needed=False,
         )
         return counts / counts.sum(), stats.means, stats.covariances, stats
 
@@ -439,15 +440,17 @@ class TPGMM(Regression):
 
     def _m_step(
         self, training: TrainingSet, gamma: np.ndarray, prior: FramePrior,
-        fixed: _StatisticsSettings | None = None,
+        fixed: _StatisticsSettings | None = None, last: bool = True,
     ) -> tuple[np.ndarray, ...]:
         """Eq 4: priors over all points, frame statistics over ``W_j`` only (widened where the
         evidence is low). Returns priors, means, covariances and the evidence ``(P, K)``.
-        ``fixed``: the settings of ``_statistics_settings`` (read from ``self`` when None)."""
+        ``fixed``: the settings of ``_statistics_settings`` (read from ``self`` when None);
+        ``last``: whether the evidence's demonstrations are read (not needed before EM's last
+        M-step where every frame is observed)."""
         fixed = fixed or self._statistics_settings(training, prior)
         stats = weighted_frame_statistics(
             gamma, training, fixed.scale, fixed.reg, fixed.min_evidence, mask=training.available,
-            min_demos=fixed.min_demos,
+            min_demos=fixed.min_demos, demos_needed=last,
         )
         return gamma.sum(0) / training.n_points, stats.means, stats.covariances, stats
 
