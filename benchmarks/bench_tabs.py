@@ -8,7 +8,9 @@ drag of the same tab). After the drags, the server is stopped with Ctrl-C (SIGIN
 code, its stderr (tracebacks) and the recorded sessions (a footer and the tab's drags in each
 ``events.jsonl``) are checked and printed.
 
-Run: ``.venv/bin/python benchmarks/bench_tabs.py [--tabs 8] [--seconds 10] [--workers N]``.
+Run: ``.venv/bin/python benchmarks/bench_tabs.py [--tabs 8] [--seconds 10] [--repeat 3] [--workers N]``
+(the two scenarios alternate ``--repeat`` times; the summary gives the median of the runs and their
+spread: the p95 ratio of each pair, and the server's CPU per drag).
 ``--profile DIR`` runs the server under py-spy (``pip install py-spy``) and writes one
 flamegraph per scenario there. Target (issue: many tabs): p95 of eight tabs at most 4x (goal 2x)
 that of a lone tab, every drag answered, every session recorded, exit code 0.
@@ -206,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="pass --workers N to workbench serve")
     parser.add_argument("--profile", type=Path, default=None,
                         help="record py-spy flamegraphs of the server into this folder")
-    parser.add_argument("--repeat", type=int, default=1,
+    parser.add_argument("--repeat", type=int, default=3,
                         help="alternate the two scenarios this many times (ratios per pair)")
     parser.add_argument("--profile-format", choices=("svg", "txt"), default="svg",
                         help="flamegraph (svg) or collapsed stacks (txt)")
@@ -229,16 +231,40 @@ def main(argv: list[str] | None = None) -> int:
             row = run_scenario(n, args.seconds, extra, profile)
             rows.append(row)
             print_row(row)
-    ones = [r for r in rows if r["tabs"] == 1]
-    manys = [r for r in rows if r["tabs"] == args.tabs]
-    ratios = [m["p95"] / o["p95"] for o, m in zip(ones, manys, strict=True)]
-    print(f"p95 {args.tabs} tabs / 1 tab: " + ", ".join(f"x{r:.1f}" for r in ratios)
-          + f" (median x{statistics.median(ratios):.1f}; target <= 4, goal 2); p50 median "
-          f"x{statistics.median(m['p50'] / o['p50'] for o, m in zip(ones, manys, strict=True)):.1f}")
+    print_summary(rows, args.tabs)
     print(f"load average after: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     ok = all(r["answered"] == r["sent"] and r["sessions"] == r["tabs"] and r["code"] == 0
              and not r["tracebacks"] for r in rows)
     return 0 if ok else 1
+
+
+def spread(values: list[float], unit: str = "", digits: int = 1, prefix: str = "") -> str:
+    """``median (min-max over the n runs)`` of ``values``."""
+    def text(value: float) -> str:
+        return f"{prefix}{value:.{digits}f}{unit}"
+
+    return (f"{text(statistics.median(values))} ({text(min(values))}-{text(max(values))} over "
+            f"{len(values)} run{'s' if len(values) > 1 else ''})")
+
+
+def cpu_per_drag(row: dict) -> float:
+    """The server's CPU (every thread of it and its workers) per drag sent, ms."""
+    return sum(row["cpu"].values()) / row["sent"] * 1e3
+
+
+def print_summary(rows: list[dict], n_tabs: int) -> None:
+    """The p95 ratio of each pair of runs, the median of the runs and their spread, the CPU per
+    drag of each scenario."""
+    ones = [r for r in rows if r["tabs"] == 1]
+    manys = [r for r in rows if r["tabs"] == n_tabs]
+    ratios = [m["p95"] / o["p95"] for o, m in zip(ones, manys, strict=True)]
+    p50s = [m["p50"] / o["p50"] for o, m in zip(ones, manys, strict=True)]
+    print(f"p95 {n_tabs} tabs / 1 tab: " + ", ".join(f"x{r:.1f}" for r in ratios)
+          + f"; median {spread(ratios, prefix='x')} (target <= 4, goal 2); p50 ratio median "
+          f"{spread(p50s, prefix='x')}")
+    for n, scenario in ((1, ones), (n_tabs, manys)):
+        print(f"{n} tab{'s' if n > 1 else ''}: p95 {spread([r['p95'] for r in scenario], ' ms')}, "
+              f"server CPU per drag {spread([cpu_per_drag(r) for r in scenario], ' ms', 2)}")
 
 
 def print_row(row: dict) -> None:
@@ -248,7 +274,7 @@ def print_row(row: dict) -> None:
           f"{row['code']:>4} {row['tracebacks']:>10}", flush=True)
     cpu = row["cpu"]
     busiest = sorted(cpu.items(), key=lambda item: -item[1])[:4]
-    print(f"     server CPU {sum(cpu.values()) / row['sent'] * 1e3:.1f} ms per drag; by thread: "
+    print(f"     server CPU {cpu_per_drag(row):.1f} ms per drag; by thread: "
           + ", ".join(f"{name} {seconds:.2f} s" for name, seconds in busiest))
     # the tabs run in this process, on the same cores: a busy machine, not only a busy server
     # with --workers the front process only forwards bytes; without, it is the server
