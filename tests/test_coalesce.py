@@ -165,3 +165,14 @@ def test_a_timed_job_replaces_a_pending_one_and_a_closed_lane_drops_it() -> None
     assert closed.wait_idle() and lane.wait_idle()
     threading.Event().wait(0.05)
     assert ran == ["later"]
+
+
+def test_a_lane_sees_whether_other_lanes_wait_for_their_turn() -> None:
+    scheduler = CoalescingScheduler()
+    a, b = scheduler.lane("a"), scheduler.lane("b")
+    gate, seen = threading.Event(), []
+    a.submit("look", lambda: (gate.wait(), seen.append(a.others_waiting)))
+    b.submit("drag", lambda: seen.append(b.others_waiting))  # b waits while a runs
+    gate.set()
+    assert a.wait_idle() and b.wait_idle()
+    assert seen == [True, False]  # a saw b waiting; b, running last, saw nobody

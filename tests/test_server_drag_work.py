@@ -131,3 +131,16 @@ def flow_tube_of(session: Session, every: int, ring: int):
     cov = np.zeros((len(steps), 3, 3))
     cov[:, : len(dims), : len(dims)] = rep.covariance[steps][:, dims][:, :, dims]
     return flow_tube(session.task.position(rep.mean[steps]), cov, ring=ring)
+
+
+def test_while_other_tabs_wait_the_plots_wait_too_but_not_past_their_patience(view, monkeypatch) -> None:
+    s = view.session
+    monkeypatch.setattr(ClientView, "others_waiting", property(lambda self: True))
+    before = shown(view.plots.importance_plot)
+    view._dragging.add("dust_1")
+    view.now[0] += 2 * plots_panel.DRAG_PLOT_PERIOD  # the rate allows a redraw, the others go first
+    drag(view, 0.45)
+    assert_same(shown(view.plots.importance_plot), before)
+    view.now[0] += plots_panel.DRAG_PLOT_PATIENCE  # waited long enough: drawn despite the others
+    assert view.wait_idle()
+    assert_same(shown(view.plots.importance_plot), expected_importance(s))

@@ -69,6 +69,13 @@ class Lane:
             self._later.add(key)
             self._scheduler.at(time.monotonic() + max(0.0, delay), self, key, job)
 
+    @property
+    def others_waiting(self) -> bool:
+        """True when another lane is ready and waits for its turn (the server is busy with other
+        tabs): work that can wait a little, such as a plot, gives them the turn first."""
+        with self._scheduler.condition:
+            return any(lane is not self for lane in self._scheduler._ready)
+
     def wait_idle(self, timeout: float = 10.0) -> bool:
         """Block until nothing of this lane is pending, waiting for its time or running; False
         on timeout."""
@@ -132,7 +139,11 @@ class CoalescingScheduler:
         """Submit ``job`` to ``lane`` under ``key`` at ``due`` (``time.monotonic()``); hold
         :attr:`condition` (see :meth:`Lane.submit_later`)."""
         heapq.heappush(self._timed, (due, next(self._order), lane, key, job))
-        self.condition.notify_all()
+        # A thread of ours asking (a job scheduling its follow-up) looks at the timed jobs when
+        # it is done; the others wait with a timeout and need waking only for an earlier job.
+        alone = len(self._threads) == 1 and threading.current_thread() is self._threads[0]
+        if not alone and self._timed[0][0] == due:
+            self.condition.notify_all()
 
     def _release_due(self) -> float | None:
         """Submit the timed jobs that are due; seconds until the next one (None: none waits).

@@ -430,6 +430,12 @@ class ClientView:
         self._worker.submit_later("render-later", delay, self.render)
 
     @property
+    def others_waiting(self) -> bool:
+        """True when other tabs' jobs wait for the shared drawing thread (see
+        :attr:`workbench.server.coalesce.Lane.others_waiting`)."""
+        return self._worker.others_waiting
+
+    @property
     def dragging(self) -> bool:
         """True while a frame's gizmo is being dragged (between the drag's start and end)."""
         return bool(self._dragging)

@@ -23,6 +23,9 @@ DRAG_PLOT_PERIOD = 0.1
 """While a frame is dragged, the plots are redrawn at most once in this many seconds (10 Hz, what
 the eye follows; the drag itself is answered at every update); the newest data follows within
 it, and the drag's end always draws its final state."""
+DRAG_PLOT_PATIENCE = 0.5
+"""While other tabs wait for the server (many tabs dragging at once), a dragged frame's plots wait
+for a free moment, up to this many seconds after their last redraw: the drags are answered first."""
 clock = _time.monotonic
 """The clock of :data:`DRAG_PLOT_PERIOD` (seconds)."""
 
@@ -102,10 +105,14 @@ class PlotsPanel:
         key = (v.dataset, v.model, v.frames, v.time, v.threshold)
         if not force and not self._drawn.changed("time", key, check_only=True):
             return
-        wait = self._drawn_at + DRAG_PLOT_PERIOD - clock()
-        if not force and view.dragging and wait > 0:
-            view.request_render_later(wait)  # the newest data, once the period is over
-            return
+        if not force and view.dragging:
+            since = clock() - self._drawn_at
+            if since < DRAG_PLOT_PERIOD:
+                view.request_render_later(DRAG_PLOT_PERIOD - since)  # the newest data, then
+                return
+            if since < DRAG_PLOT_PATIENCE and view.others_waiting:
+                view.request_render_later(min(DRAG_PLOT_PERIOD, DRAG_PLOT_PATIENCE - since))
+                return
         self._drawn.changed("time", key, force)
         self._drawn_at = clock()
         rep = s.reproduction
