@@ -3,6 +3,7 @@ given on the command line, checked against the model's task."""
 
 from __future__ import annotations
 
+import argparse
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -78,3 +79,28 @@ def check_hidden(names: Sequence[str], task: Task) -> None:
         task.frame(name)
         if name not in task.movable_frames:
             raise ValueError(f"--hide: the {name} frame is fixed and always observed")
+
+
+def k_range(text: str, flag: str) -> list[int]:
+    """``"A:B"`` (or ``"A"``) given to ``flag`` as ``[A, ..., B]``, with ``1 <= A <= B``."""
+    first, sep, last = text.partition(":")
+    try:
+        a, b = int(first), int(last if sep else first)
+    except ValueError:
+        raise ValueError(f"{flag}: expected A:B with whole numbers, e.g. 2:10, got {text!r}") from None
+    if a < 1 or b < a:
+        raise ValueError(f"{flag} {text}: need 1 <= A <= B (K is a number of Gaussians), e.g. 2:10")
+    return list(range(a, b + 1))
+
+
+def add_pose_argument(parser: argparse.ArgumentParser) -> None:
+    """``--pose FRAME=X,Y,YAW`` (repeatable), read by :func:`frame_poses`."""
+    parser.add_argument(
+        "--pose",
+        action="append",
+        default=[],
+        metavar="FRAME=X,Y,YAW",
+        help="frame pose in the task's units and radians (append 'deg' to YAW for degrees); "
+        "X,Y,Z,ROLL,PITCH,YAW (radians, extrinsic x-y-z) for a task with 3D frames; "
+        "repeatable; others keep their default pose",
+    )

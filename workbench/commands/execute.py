@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench import __version__
-from workbench.commands.arguments import assignment, check_hidden, frame_poses, numbers
+from workbench.commands.arguments import add_pose_argument, assignment, check_hidden, frame_poses, numbers
 
 EXECUTION_FORMAT = "workbench-execution"
 
@@ -25,15 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "phase, position, velocity, reference, confidence, waiting to an .npz (+ .json sidecar).",
     )
     run.add_argument("model", type=Path, help="model .npz written by `workbench fit --out`")
-    run.add_argument(
-        "--pose",
-        action="append",
-        default=[],
-        metavar="FRAME=X,Y,YAW",
-        help="frame pose in the task's units and radians (append 'deg' to YAW for degrees); "
-        "X,Y,Z,ROLL,PITCH,YAW (radians, extrinsic x-y-z) for a task with 3D frames; "
-        "repeatable; others keep their default pose",
-    )
+    add_pose_argument(run)
     run.add_argument("--hide", action="append", default=[], metavar="FRAME", help="frame never seen")
     run.add_argument(
         "--occlude",

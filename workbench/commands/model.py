@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.commands import importing
-from workbench.commands.arguments import assignment, numbers
+from workbench.commands.arguments import assignment, k_range, numbers
 from workbench.commands.arguments import setting_help as _help
 from workbench.model.settings import SETTINGS, default
 
@@ -68,17 +68,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 # -- parsing helpers -----------------------------------------------------------------------------
-
-
-def _k_range(text: str) -> list[int]:
-    first, sep, last = text.partition(":")
-    try:
-        a, b = int(first), int(last if sep else first)
-    except ValueError:
-        raise ValueError(f"--bic: expected A:B with integers, e.g. 2:10, got {text!r}") from None
-    if a < 1 or b < a:
-        raise ValueError(f"--bic: need 1 <= A <= B, got {text!r}")
-    return list(range(a, b + 1))
 
 
 def _progress(message: str) -> None:
@@ -284,7 +273,7 @@ def run_fit(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         if args.bic is not None:
-            model = _fit_bic(demos, _k_range(args.bic), settings, start)
+            model = _fit_bic(demos, k_range(args.bic, "--bic"), settings, start)
         else:
             _progress(f"fitting K = {args.n_components} ...")
             model = TPGMM(n_components=args.n_components, **settings).fit(

@@ -10,7 +10,14 @@ from pathlib import Path
 import numpy as np
 
 from workbench import __version__
-from workbench.commands.arguments import assignment, check_hidden, frame_poses, numbers, setting_help
+from workbench.commands.arguments import (
+    add_pose_argument,
+    assignment,
+    check_hidden,
+    frame_poses,
+    numbers,
+    setting_help,
+)
 from workbench.model.settings import SETTINGS
 
 REPRODUCTION_FORMAT = "workbench-reproduction"
@@ -60,15 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _add_frame_arguments(rep: argparse.ArgumentParser) -> None:
     """``--pose``, ``--hide``, ``--window``: the frames of the reproduction."""
-    rep.add_argument(
-        "--pose",
-        action="append",
-        default=[],
-        metavar="FRAME=X,Y,YAW",
-        help="frame pose in the task's units and radians (append 'deg' to YAW for degrees); "
-        "X,Y,Z,ROLL,PITCH,YAW for a task with 3D frames; repeatable; "
-        "others keep their default pose",
-    )
+    add_pose_argument(rep)
     rep.add_argument("--hide", action="append", default=[], metavar="FRAME", help="frame not observed")
     rep.add_argument(
         "--window",

@@ -12,6 +12,7 @@ from typing import TextIO
 
 import numpy as np
 
+from workbench.commands.arguments import k_range
 from workbench.commands.arguments import setting_help as _help
 from workbench.model.settings import SETTINGS, default
 
@@ -49,18 +50,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="time factor for .mat input (pbdlib: 0.1)")
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the table as JSON here")
     parser.set_defaults(func=run)
-
-
-def k_range(text: str) -> list[int]:
-    """``"A:B"`` (or ``"A"``) as ``[A, ..., B]``, with ``1 <= A <= B``."""
-    first, sep, last = text.partition(":")
-    try:
-        a, b = int(first), int(last if sep else first)
-    except ValueError:
-        raise ValueError(f"--k: expected A:B with whole numbers, e.g. 2:10, got {text!r}") from None
-    if a < 1 or b < a:
-        raise ValueError(f"--k {text}: need 1 <= A <= B (K is a number of Gaussians), e.g. 2:10")
-    return list(range(a, b + 1))
 
 
 def folds(text: str, n_demos: int) -> str | int:
@@ -133,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     from workbench.cluster import open_sweep_executor
     from workbench.model import cross_validate
 
-    ks = k_range(args.k)
+    ks = k_range(args.k, "--k")
     reg = regs(args.reg)
     if args.json is not None and not args.json.parent.is_dir():
         raise ValueError(f"--json {args.json}: the folder {args.json.parent} does not exist")
