@@ -24,7 +24,7 @@ import numpy as np
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.task import DEFAULT_N_COMPONENTS, FrameSpec, Task
 
-__all__ = ["PALETTE", "frame_arrays", "infer_planar_task", "task_for", "with_task"]
+__all__ = ["PALETTE", "frame_arrays", "infer_planar_task", "observed_frame", "task_for", "with_task"]
 
 PALETTE: tuple[tuple[int, int, int], ...] = (
     (31, 119, 180),
@@ -116,15 +116,17 @@ def _heading_dims(demoset: DemoSet, frames: list[tuple[np.ndarray, np.ndarray, n
     return found
 
 
-def _observed_frame(demoset: DemoSet, j: int, name: str):
-    """``(A, b, owners)`` of frame ``j`` where it is observed, each demonstration's checked planar."""
+def observed_frame(demoset: DemoSet, j: int, name: str, check=None):
+    """``(A, b, owners)`` of frame ``j`` (called ``name``) where it is observed, each
+    demonstration's checked by ``check(A, b, what)`` (default: planar); ``ValueError`` if the
+    frame is never observed."""
     A, b, owners = frame_arrays(demoset, j)
     if len(A) == 0:
         raise ValueError(
             f"frame {name!r} is never observed in any demonstration; a task needs each frame seen"
         )
     for m in np.unique(owners):
-        _check_form(A[owners == m], b[owners == m], f"frame {name!r} of demonstration {m}")
+        (check or _check_form)(A[owners == m], b[owners == m], f"frame {name!r} of demonstration {m}")
     return A, b, owners
 
 
@@ -180,7 +182,7 @@ def infer_planar_task(demoset: DemoSet) -> Task:
         raise ValueError(
             f"a planar task needs 2 to 4 outputs (x, y and at most a height and a heading), the data has {D}"
         )
-    frames = [_observed_frame(demoset, j, name) for j, name in enumerate(demoset.frame_names)]
+    frames = [observed_frame(demoset, j, name) for j, name in enumerate(demoset.frame_names)]
     headings = _heading_dims(demoset, frames)
     if len(headings) > 1:
         raise ValueError(f"outputs {[k - 1 for k in headings]} all behave as headings; a planar task has one")

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workbench.tasks.demoset import DemoSet
-from workbench.tasks.planar import INFERRED_N_COMPONENTS, PALETTE, WORKSPACE_MARGIN, frame_arrays
+from workbench.tasks.planar import INFERRED_N_COMPONENTS, PALETTE, WORKSPACE_MARGIN, observed_frame
 from workbench.tasks.task import FrameSpec, Task
 
 __all__ = [
@@ -283,13 +283,7 @@ def infer_spatial_task(demoset: DemoSet) -> SpatialTask:
         raise ValueError(f"a 3D task needs 3 position outputs (x, y, z), the data has {demoset.dim - 1}")
     frames, poses = [], {}
     for name, j in zip(demoset.frame_names, range(demoset.n_frames), strict=True):
-        A, b, owners = frame_arrays(demoset, j)
-        if len(A) == 0:
-            raise ValueError(
-                f"frame {name!r} is never observed in any demonstration; a task needs each frame seen"
-            )
-        for m in np.unique(owners):
-            _check_spatial(A[owners == m], b[owners == m], f"frame {name!r} of demonstration {m}")
+        A, b, _ = observed_frame(demoset, j, name, _check_spatial)
         frames.append(b[:, 1:4])
         poses[name] = (*(float(v) for v in b[0, 1:4]), *quaternion_of(A[0, 1:4, 1:4]))
     points = np.concatenate([demo.data[:, 1:4] for demo in demoset.demos] + frames)
