@@ -46,6 +46,7 @@ class Expected:
     keep_threshold: bool = False  # reset: the defaults but the threshold the user set
     novelty_gate: bool = False
     playing: bool = False
+    default_threshold: bool = False  # undo of the busy threshold: the model's default again
 
 
 @dataclass
@@ -96,6 +97,8 @@ def cases(subset_path: str, taught_path: str = "", removed_path: str = "") -> li
         Case("remove_demonstration", {"index": 0}, Expected(dataset=removed_path, same_path=False)),
         Case("start_robot", {"dt": 0.05, "omega": 30.0}, Expected()),
         Case("stop_robot", {"steps": 3}, Expected()),  # args: a 3-step run's record (robot_record)
+        # the busy state's last change is its threshold (its time is no change to undo)
+        Case("undo", {"undoes": "set_confidence_threshold"}, Expected(default_threshold=True)),
     ]
 
 
@@ -162,7 +165,8 @@ def fresh_in(expected: Expected, threshold: float) -> Session:
             s.set_confidence_threshold(threshold)
         return s
     s.set_time(BUSY_TIME if expected.time is None else expected.time)
-    s.set_confidence_threshold(threshold if expected.threshold is None else expected.threshold)
+    if not expected.default_threshold:
+        s.set_confidence_threshold(threshold if expected.threshold is None else expected.threshold)
     for name, (t0, t1) in {**BUSY_WINDOWS, **expected.windows}.items():
         s.set_observation_window(name, t0, t1)
     for name, flag in {**BUSY_OBSERVED, **expected.observed}.items():

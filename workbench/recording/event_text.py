@@ -89,6 +89,7 @@ _DESCRIBE: dict[str, Callable[[Mapping], str]] = {
     "load_demonstrations": lambda a: f"demonstrations loaded from {a.get('path')}",
     "select_model_size": _select,
     "cross_validate_model_size": _cross_validate,
+    "undo": lambda a: f"the last change ({a['undoes']}) undone",
 }
 
 

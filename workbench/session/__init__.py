@@ -12,6 +12,7 @@
 - :mod:`~workbench.session.playing`: playback recorded as ``play`` and ``pause`` events
 - :mod:`~workbench.session.comparison`: the "every frame seen" reference, gated intervals
 - :mod:`~workbench.session.novelty`: how far the frame placement is from the demonstrations'
+- :mod:`~workbench.session.undoing`: undo of the last change, itself an ``undo`` event
 """
 
 from workbench.session.checks import (

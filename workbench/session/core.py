@@ -25,8 +25,8 @@ operations on it live in mixins: the frames (poses, observed flags, windows, ava
 :mod:`workbench.session.frames`, the model settings, fits and datasets in
 :mod:`workbench.session.modelling`, the outputs in :mod:`workbench.session.outputs`, teaching in
 :mod:`workbench.session.teaching`, robot runs in :mod:`workbench.session.robot`, playback in
-:mod:`workbench.session.playing`, the novelty in :mod:`workbench.session.novelty` and the
-comparison in :mod:`workbench.session.comparison`.
+:mod:`workbench.session.playing`, the novelty in :mod:`workbench.session.novelty`, the
+comparison in :mod:`workbench.session.comparison` and undo in :mod:`workbench.session.undoing`.
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ from workbench.session.outputs import OutputsMixin, Versions
 from workbench.session.playing import PlaybackMixin
 from workbench.session.robot import ExecutionMixin
 from workbench.session.teaching import TeachingMixin
+from workbench.session.undoing import UndoMixin
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.task import Task
 
@@ -81,6 +82,7 @@ OPERATIONS = (
     "play",
     "pause",
     "set_novelty_gate",
+    "undo",
 )
 """Names of the operations :meth:`Session.apply` dispatches (the event names)."""
 
@@ -107,6 +109,7 @@ class Session(
     FramesMixin, ModellingMixin, OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, NoveltyMixin,
     CandidatesMixin,
     ComparisonMixin,
+    UndoMixin,
 ):
     """The state of one user: dataset and task, model, frames, time; outputs computed on demand.
 
@@ -175,6 +178,8 @@ class Session(
         self._set_interactive_defaults()
         self._threshold = self.default_confidence_threshold
         self._threshold_set_by_user = False
+        self._undo_stack: list = []
+        self._undo_last = self._undo_state()
 
     # -- state (read-only views) ------------------------------------------------------------
     @property
@@ -370,6 +375,7 @@ class Session(
         """Record an accepted operation and notify the subscribers (state already changed)."""
         event = Event(len(self._events), _time.time(), name, args)
         self._events.append(event)
+        self._track_undo(name)
         for callback in list(self._subscribers):
             try:
                 callback(event, self)
