@@ -37,11 +37,12 @@ import numpy as np
 from workbench.server import geometry
 from workbench.server.coalesce import shared_scheduler
 from workbench.server.framing import REFERENCE_ASPECT, framed_camera
+from workbench.server.page_script import page_script_html
 from workbench.server.panels.confidence import ConfidencePanel
 from workbench.server.panels.frames import FramesPanel
 from workbench.server.panels.model import ModelPanel, bic_range_note
 from workbench.server.panels.overlays import OverlaysPanel
-from workbench.server.panels.playback import PLAY_PERIOD, PlaybackPanel
+from workbench.server.panels.playback import PLAY_LABELS, PLAY_PERIOD, UNDO_LABEL, PlaybackPanel
 from workbench.server.panels.plots import PlotsPanel
 from workbench.server.panels.robot import RobotPanel
 from workbench.server.panels.teach import TeachPanel, default_save_path
@@ -120,6 +121,7 @@ class ClientView:
             self.overlays = OverlaysPanel(self)
             self.teach = TeachPanel(self)
             self.robot = RobotPanel(self)
+            client.gui.add_html(page_script_html({"play": PLAY_LABELS, "undo": (UNDO_LABEL,)}))
         self.panels = [
             self.playback, self.frames, self.plots, self.confidence, self.model, self.overlays,
             self.teach, self.robot,

@@ -1,6 +1,11 @@
 """Playback panel: the time slider (with its number box), Play/Pause (recorded as the Session's
-``play`` and ``pause`` events, not one event per tick), Reset frames, Reset all and Reset view;
-a click on the path (its flow tube) in the 3D scene sets the time to the nearest step."""
+``play`` and ``pause`` events, not one event per tick), Undo (the Session's last change), Reset
+frames, Reset all and Reset view; a click on the path (its flow tube) in the 3D scene sets the
+time to the nearest step. Space and Ctrl+Z press Play/Pause and Undo
+(:mod:`workbench.server.page_script`).
+
+The buttons carry no tooltips (a tooltip over a column of buttons covers its neighbours); one
+note under them says what the resets keep and which keys do what."""
 
 from __future__ import annotations
 
@@ -12,15 +17,25 @@ import viser
 
 from workbench.server.panels import Drawn
 from workbench.server.path_click import nearest_step
+from workbench.server.props import assign
 
 PLAY_PERIOD = 0.05  # seconds between playback steps
 PLAY_SECONDS = 10.0  # wall seconds to play the whole time range (the dust task plays in real time)
-RESET_HINT = (
-    "Frames back to their default poses, all observed throughout, time to the start. A threshold "
-    "you set is kept."
+PLAY_LABELS = ("Play", "Pause")
+UNDO_LABEL = "Undo"
+BUTTONS_NOTE = (
+    "*Reset frames*: default poses, all frames observed, time to the start (a threshold "
+    "you set is kept); *Reset all* also the threshold; *Reset view* the camera. "
+    "Keys: **Space** plays or pauses, **Ctrl+Z** undoes the last change."
 )
-RESET_ALL_HINT = "Like Reset frames, and the gate threshold back to its default."
-RESET_VIEW_HINT = "Put the camera back where it started (the whole workspace in view)."
+UNDONE = {
+    "move_frame": "the frame's move", "set_observed": "the frame's observed flag",
+    "set_observation_window": "the frame's window", "refit": "the model settings",
+    "reset": "the reset", "load_demonstrations": "the dataset load",
+    "set_confidence_threshold": "the threshold", "add_demonstration": "the taught demonstration",
+    "remove_demonstration": "the removal", "set_novelty_gate": "the novelty gate option",
+}
+"""What an undo of each event took back, for the status line."""
 
 
 class PlaybackPanel:
@@ -39,17 +54,18 @@ class PlaybackPanel:
                 "Time [s]", min=t0, max=t1, step=_step(t1 - t0), initial_value=s.time
             )
             self.time_slider.on_update(view.guarded(self._on_time))
-            self.play_button = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
+            self.play_button = gui.add_button(PLAY_LABELS[0], icon=viser.Icon.PLAYER_PLAY)
             self.play_button.on_click(view.guarded(self._on_play))
-            self.reset_button = gui.add_button("Reset frames", icon=viser.Icon.REFRESH,
-                                               hint=RESET_HINT)
+            self.undo_button = gui.add_button(UNDO_LABEL, icon=viser.Icon.ARROW_BACK_UP,
+                                              disabled=not s.can_undo)
+            self.undo_button.on_click(view.guarded(lambda _e: self.undo()))
+            self.reset_button = gui.add_button("Reset frames", icon=viser.Icon.REFRESH)
             self.reset_button.on_click(view.guarded(lambda _e: self._reset(every=False)))
-            self.reset_all_button = gui.add_button("Reset all", icon=viser.Icon.RESTORE,
-                                                   hint=RESET_ALL_HINT)
+            self.reset_all_button = gui.add_button("Reset all", icon=viser.Icon.RESTORE)
             self.reset_all_button.on_click(view.guarded(lambda _e: self._reset(every=True)))
-            self.reset_view_button = gui.add_button("Reset view", icon=viser.Icon.CAMERA,
-                                                    hint=RESET_VIEW_HINT)
+            self.reset_view_button = gui.add_button("Reset view", icon=viser.Icon.CAMERA)
             self.reset_view_button.on_click(view.guarded(lambda _e: view.reset_camera()))
+            self.buttons_note = gui.add_markdown(BUTTONS_NOTE)
         view.scene.tube.on_click(view.guarded(self._on_path_click))  # a click on the path
 
     @property
@@ -68,6 +84,7 @@ class PlaybackPanel:
             view.sync(self.time_slider, round(s.time, 4))
         if self._drawn.changed("playing", s.playing, force):
             self._show_playing(s.playing)
+        assign(self.undo_button, disabled=not s.can_undo)
 
     def _on_time(self, _event: Any) -> None:
         self._set_time(float(self.time_slider.value))
@@ -118,6 +135,14 @@ class PlaybackPanel:
                     break
             view.request_render()
             _time.sleep(PLAY_PERIOD)
+
+    def undo(self) -> None:
+        """Take back the Session's last change (refused during a take: Stop it first)."""
+        if self.view.teach.recording:
+            raise ValueError("a take is being recorded; press Stop (or Discard) before Undo")
+        name = self.view.session.undo()
+        self.view.set_status(f"Undone: {UNDONE.get(name, name)}.")
+        self.view.force_sync()
 
     def _reset(self, every: bool) -> None:
         self.view.session.reset(all=every)
