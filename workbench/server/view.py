@@ -48,6 +48,7 @@ from workbench.server.panels.robot import RobotPanel
 from workbench.server.panels.teach import TeachPanel, default_save_path
 from workbench.server.props import assign, holds
 from workbench.server.scene import FADED_OPACITY, Scene, camera_for
+from workbench.server.status_panel import add_status_panel, session_text
 from workbench.session import Session
 
 __all__ = ["FADED_OPACITY", "PLAY_PERIOD", "REFUSED", "ClientView", "bic_range_note"]
@@ -55,7 +56,6 @@ __all__ = ["FADED_OPACITY", "PLAY_PERIOD", "REFUSED", "ClientView", "bic_range_n
 log = logging.getLogger(__name__)
 
 REFUSED = "refused: "  # status line prefix of a refused action
-STATUS_WIDTH = 340  # px of the floating status panel
 DEFAULT_FOV = math.radians(75.0)  # viser's camera, before the client reports its own
 
 
@@ -111,7 +111,7 @@ class ClientView:
             self.scene = Scene(client.scene, session)
             for name, gizmo in self.scene.gizmos.items():
                 gizmo.on_update(self._gizmo_callback(name))
-            self.status = self._add_status_bar(client.gui)
+            self.status = add_status_panel(self, client.gui, self.status_message)
             # The Frames controls sit above the plots they change, the gate right below them.
             self.playback = PlaybackPanel(self)
             self.frames = FramesPanel(self)
@@ -356,28 +356,11 @@ class ClientView:
 
     # ------------------------------------------------------------------------------------------
     # status
-    def _add_status_bar(self, gui: Any) -> Any:
-        """The status line in its own small panel floating at the bottom left of the scene, so
-        it stays visible however far the control panel scrolls."""
-        add_panel = getattr(gui, "add_panel", None)
-        if add_panel is None:
-            return gui.add_markdown(f"**Status:** {self.status_message}")
-        self.status_panel = add_panel()
-        with self.status_panel.add_tab("Status"):
-            status = gui.add_markdown(f"**Status:** {self.status_message}")
-        with self.status_panel.add_tab("Session"):
-            self.session_info = gui.add_markdown("This tab's session is not recorded.")
-        self.status_panel.float(x=12, y=-12, width=STATUS_WIDTH)
-        self.status_panel.expand()  # the mobile bottom sheet starts panels collapsed
-        return status
-
     def show_session(self, folder: Path | None) -> None:
         """Say in the status panel's Session tab where this tab's session is recorded."""
         info = getattr(self, "session_info", None)
         if info is not None:
-            info.content = ("This tab's session is not recorded." if folder is None else
-                            f"Session `{Path(folder).name}`, recorded in `{Path(folder).resolve()}` "
-                            "(`workbench replay` rebuilds it).")
+            info.content = session_text(folder)
 
     def set_status(self, message: str) -> None:
         self.status_message = message
