@@ -23,7 +23,7 @@ import numpy as np
 
 from workbench.recording.event_text import describe
 from workbench.recording.rerun_columns import StreamColumns
-from workbench.recording.rerun_plots import PlotBox, axes, spans, value_range
+from workbench.recording.rerun_plots import PlotBox, axes, end_label, spans, value_range
 from workbench.recording.rerun_scene import default_blueprint, log_glyph_style, log_static
 from workbench.recording.robot_log import log_execution
 from workbench.recording.scene_spec import SceneSpec
@@ -331,9 +331,9 @@ class RerunLogger:
         box = PlotBox(*spec.time_range, 0.0, 1.0)
         keep = np.unique(np.r_[np.arange(0, len(t), stride), len(t) - 1])
         importance = np.asarray(rep.importance, dtype=float)[keep]
-        rec.log("plots/importance/curves", rr.LineStrips2D(
+        rec.log("plots/importance/curves", rr.LineStrips2D(  # named in the static legend
             [box.points(t[keep], importance[:, j]) for j in range(len(names))],
-            colors=[spec.colors[n] for n in names], labels=names))
+            colors=[spec.colors[n] for n in names]))
         log10 = np.asarray(rep.log_precision, dtype=float) / math.log(10.0)
         threshold = self._threshold if self._threshold is not None else math.nan
         box = PlotBox(*spec.time_range, *value_range(log10, threshold))
@@ -343,7 +343,9 @@ class RerunLogger:
         rec.log("plots/precision/curve", rr.LineStrips2D([box.points(t[keep], log10[keep])]))
         if math.isfinite(threshold):
             line = box.points(t[[0, -1]], np.full(2, threshold))
-            rec.log("plots/precision/threshold", rr.LineStrips2D([line], labels=["threshold"]))
+            rec.log("plots/precision/threshold", rr.LineStrips2D([line]))
+            rec.log("plots/precision/threshold/label",
+                    rr.Points2D(end_label(box, threshold), labels=["threshold"]))
         gate = self._gate if self._gate is not None else np.zeros(len(t), dtype=bool)
         floor = box.points(t[:1], np.array([box.lo]))[0, 1]
         gated = [np.array([[a, floor], [b, floor]], dtype=np.float32) for a, b in spans(t, gate)]

@@ -7,6 +7,9 @@ other. A line strip is one value per event (latest-at on the ``event`` timeline)
 ``event`` timeline shows the curves of that event only, while their x axis stays the
 reproduction's time. The axes (frame, ticks, labels) are line strips and labelled points too.
 
+Series are named in a legend row above each plot (:func:`legend`), never on the curves: rerun
+draws a line strip's label at the strip's middle, so the curves' names piled up mid-plot.
+
 A 2-D view's y axis points down, so a value ``v`` in ``[lo, hi]`` is drawn at
 ``y = -(v - lo) / (hi - lo) * height``; ``height`` is half the time span, so a plot is 2:1.
 """
@@ -92,6 +95,22 @@ def axes(box: PlotBox, unit_label: str) -> tuple[list[np.ndarray], np.ndarray, l
     points.append([box.t0 + 2 * gap, -h - 2 * gap])
     labels.append(unit_label)
     return [s.astype(np.float32) for s in strips], np.array(points, dtype=np.float32), labels
+
+
+def legend(box: PlotBox, n: int) -> np.ndarray:
+    """``(n, 2)`` places of ``n`` series names in a row above the plot's top right (the top-left
+    corner holds the unit label), the last name at the right edge."""
+    step = 0.16 * (box.t1 - box.t0)
+    gap = 0.02 * (box.t1 - box.t0)
+    x = box.t1 - 2 * gap - step * np.arange(n - 1, -1, -1)
+    return np.column_stack([x, np.full(n, -box.height - 2 * gap)]).astype(np.float32)
+
+
+def end_label(box: PlotBox, value: float) -> np.ndarray:
+    """``(1, 2)``: where a horizontal line at ``value`` is named, just above its right end."""
+    gap = 0.02 * (box.t1 - box.t0)
+    (_, y), = box.points(np.array([box.t1]), np.array([value]))
+    return np.array([[box.t1 - 4 * gap, y - 1.5 * gap]], dtype=np.float32)
 
 
 def spans(t: np.ndarray, flags: np.ndarray) -> list[tuple[float, float]]:

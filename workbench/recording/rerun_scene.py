@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.recording.rerun_plots import PlotBox, axes
+from workbench.recording.rerun_plots import PlotBox, axes, legend
 from workbench.recording.scene_spec import SceneSpec
 from workbench.tasks.glyph import REFERENCE_EXTENT, TOOL_COLOR, glyph_mesh, glyph_meshes
 
@@ -173,12 +173,18 @@ def _log_plot_axes(rr: Any, rec: Any, spec: SceneSpec) -> None:
             static=True)
     rec.log("plots/importance/curves", rr.LineStrips2D.from_fields(radii=3 * u, draw_order=2.0),
             static=True)
+    names = list(spec.frame_names)
+    rec.log("plots/importance/legend", rr.Points2D(
+        legend(box, len(names)), labels=names, colors=[spec.colors[n] for n in names], radii=4 * u,
+        show_labels=True), static=True)
     rec.log("plots/precision/curve",
             rr.LineStrips2D.from_fields(colors=(30, 30, 30), radii=3 * u, draw_order=2.0),
             static=True)
     rec.log("plots/precision/threshold",
             rr.LineStrips2D.from_fields(colors=(200, 0, 0), radii=2 * u, draw_order=1.5),
             static=True)
+    rec.log("plots/precision/threshold/label",
+            rr.Points2D.from_fields(colors=(200, 0, 0), radii=u, show_labels=True), static=True)
     rec.log("plots/precision/gated",
             rr.LineStrips2D.from_fields(colors=(200, 0, 0, 120), radii=12 * u, draw_order=1.0),
             static=True)

@@ -1,0 +1,55 @@
+"""The rerun plots name their series in a legend row above the plot, never on the curves (rerun
+draws a strip's label at its middle: the frames' names piled up mid-plot, #29)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _rrd import static_components
+from test_recording import last_per_event, latest_at
+
+from workbench import recording
+from workbench.recording.rerun_plots import PlotBox
+from workbench.session import Session
+
+
+@pytest.fixture(scope="module")
+def rrd(tmp_path_factory) -> tuple[Path, Session]:
+    session = Session()
+    folder = recording.record(session, tmp_path_factory.mktemp("sessions"))
+    session.set_confidence_threshold(session.confidence_threshold + 3.0)
+    session.move_frame("dust_1", x=0.5)
+    recording.stop_recording(folder)
+    return folder / "session.rrd", session
+
+
+def test_the_importance_curves_carry_no_labels_and_a_static_legend_names_them(rrd) -> None:
+    path, session = rrd
+    names = list(session.frame_names)
+    static = static_components(path)
+    assert static[("/plots/importance/legend", "Points2D:labels")] == names
+    positions = np.array(static[("/plots/importance/legend", "Points2D:positions")])
+    box = PlotBox(*session.time_range, 0.0, 1.0)
+    assert positions.shape == (len(names), 2)
+    assert np.all(positions[:, 1] < -box.height)  # above the plot's top (the y axis points down)
+    assert np.all(np.diff(positions[:, 0]) > 0) and positions[-1, 0] < box.t1  # a row, inside
+    assert len(static[("/plots/importance/legend", "Points2D:colors")]) == len(names)
+    assert last_per_event(path, "/plots/importance/curves", "LineStrips2D:labels") == {}
+    assert last_per_event(path, "/plots/importance/curves", "LineStrips2D:strips")
+
+
+def test_the_threshold_is_named_at_its_right_end_not_mid_line(rrd) -> None:
+    path, session = rrd
+    assert last_per_event(path, "/plots/precision/threshold", "LineStrips2D:labels") == {}
+    labels = last_per_event(path, "/plots/precision/threshold/label", "Points2D:labels")
+    places = last_per_event(path, "/plots/precision/threshold/label", "Points2D:positions")
+    lines = last_per_event(path, "/plots/precision/threshold", "LineStrips2D:strips")
+    last = max(labels)
+    assert latest_at(labels, last) == ["threshold"]
+    (x, y), = latest_at(places, last)
+    end = latest_at(lines, last)[0][-1]  # the line's right end
+    t0, t1 = session.time_range
+    assert x > t0 + 0.75 * (t1 - t0)  # by the right end
+    assert y < end[1] and abs(y - end[1]) < 0.1 * (t1 - t0)  # just above the line
