@@ -102,7 +102,7 @@ def test_plot_legends_show_values_under_the_cursor_and_no_dashes_elsewhere(tab: 
     n = tab.page.evaluate("document.querySelectorAll('.u-legend.u-live').length")
     assert n >= 2  # importance and precision
     for i in range(n):
-        for label, value, shown, row in tab.page.evaluate(_LEGEND_JS, i):
+        for label, value, shown, _row in tab.page.evaluate(_LEGEND_JS, i):
             assert shown == "hidden" or value != "--", f"legend {i}: '{label}: {value}' shown"
     rows = tab.page.evaluate(_LEGEND_JS, 0)
     assert rows[0][3] == "hidden"  # the x row ("t [s]") waits for the cursor too

@@ -9,6 +9,7 @@ that is no image fails at once, without a request) installs the script once per 
 * **Space** clicks Play/Pause and **Ctrl+Z** (Cmd+Z) clicks Undo, as a mouse click on the
   button would (so the server sees the same GUI event), unless the focus is in a text field
   (where the keys type and undo typing).
+* **Plot legends** show values only while the cursor is over their plot (:data:`LEGEND_CSS`).
 * **The server stopped**: while disconnected, viser greys its GUI out and makes it inert
   (``pointer-events: none`` on the panel, so on this element too; an older client removed the
   elements instead). When that lasts :data:`STOPPED_AFTER_MS`, a banner says that the workbench
@@ -21,7 +22,7 @@ import html
 import json
 from collections.abc import Mapping, Sequence
 
-__all__ = ["STOPPED_AFTER_MS", "STOPPED_MESSAGE", "page_script_html"]
+__all__ = ["LEGEND_CSS", "STOPPED_AFTER_MS", "STOPPED_MESSAGE", "page_script_html"]
 
 STOPPED_AFTER_MS = 3000
 """How long the page may be disconnected before it says the server stopped (viser reconnects
@@ -32,6 +33,15 @@ STOPPED_MESSAGE = (
 ANCHOR = "data-workbench-page"
 """The attribute of the invisible element (present while connected)."""
 
+_IDLE = ".uplot:not(:has(.u-over:hover)) .u-legend.u-live"
+LEGEND_CSS = (
+    f"{_IDLE} .u-value, {_IDLE} tr.u-series:first-child {{visibility: hidden}} "
+    f"{_IDLE} th::after {{visibility: hidden}}"
+)
+"""A live uPlot legend shows each series' value under the cursor, and ``name: --`` rows while the
+cursor is elsewhere: those values (and the x row) are hidden until the cursor is over the plot,
+without moving the legend."""
+
 _SCRIPT = """
 (function () {
   var w = window, d = document;
@@ -39,6 +49,9 @@ _SCRIPT = """
   w.__workbenchSeen = Date.now();
   if (w.__workbenchPage) return;
   w.__workbenchPage = true;
+  var style = d.createElement("style");
+  style.textContent = LEGEND_CSS;
+  d.head.appendChild(style);
   var TEXT_TYPES = ["text", "number", "search", "email", "password", "url", "tel"];
   function typing(el) {
     if (!el) return false;
@@ -107,6 +120,7 @@ def page_script_html(buttons: Mapping[str, Sequence[str]]) -> str:
         .replace("STOPPED_AFTER_MS", str(STOPPED_AFTER_MS))
         .replace("MESSAGE", json.dumps(STOPPED_MESSAGE.replace("`", "")))
         .replace("ANCHOR", ANCHOR)
+        .replace("LEGEND_CSS", json.dumps(LEGEND_CSS))
     )
     code = " ".join(line.strip() for line in script.strip().splitlines())
     return (f'<img {ANCHOR} alt="" src="data:," style="display:none" '
