@@ -306,9 +306,12 @@ def test_pose_covariance_is_validated_and_zero_means_none():
     np.testing.assert_array_equal(task.pose_covariance[3, 1], cov)
     hidden = np.ones((N, 2), dtype=bool)
     hidden[2, 1] = False
-    junk = np.where(hidden[..., None, None], cov, np.nan)
+    junk = np.where(hidden[..., None, None], cov, 5.0 * cov)
     task = TaskParameters(A, b, hidden, n_steps=N, pose_covariance=junk)
-    assert np.all(task.pose_covariance[2, 1] == 0)  # where unobserved, ignored
+    assert np.all(task.pose_covariance[2, 1] == 0)  # where unobserved, ignored (set to zero)
+    nan = np.where(hidden[..., None, None], cov, np.nan)
+    with pytest.raises(ValueError, match="step 2, frame 1, where the frame is not observed"):  # NaN: refused
+        TaskParameters(A, b, hidden, n_steps=N, pose_covariance=nan)
     with pytest.raises(ValueError, match="not a covariance"):
         TaskParameters(A, b, n_steps=N, pose_covariance=np.diag([0.0, 0.1, -0.2]))
     with pytest.raises(ValueError, match="not a covariance"):

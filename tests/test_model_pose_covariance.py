@@ -206,3 +206,20 @@ def test_cross_validation_workers_receive_the_pose_covariance():
     back = pickle.loads(pickle.dumps(TrainingData(demos))).demos
     for sent, got in zip(demos, back, strict=True):
         np.testing.assert_array_equal(got.pose_covariance, sent.pose_covariance)
+
+
+@pytest.mark.parametrize("observed", [True, False])
+def test_a_non_finite_pose_covariance_is_refused_also_where_the_frame_is_not_observed(observed):
+    available = np.ones((4, 2), dtype=bool)
+    available[2, 1] = observed
+    cov = np.zeros((4, 2, 3, 3))
+    cov[2, 1, 1, 1] = np.nan
+    where = "where the frame is observed" if observed else "where the frame is not observed"
+    A, b = np.broadcast_to(np.eye(3), (4, 2, 3, 3)), np.zeros((4, 2, 3))
+    with pytest.raises(ValueError, match=f"non-finite value at step 2, frame 1, {where}"):
+        TaskParameters(A, b, available, pose_covariance=cov)
+    from workbench.model import Demonstration
+
+    data = np.c_[np.arange(4.0), np.zeros((4, 2))]
+    with pytest.raises(ValueError, match=f"non-finite value at step 2, frame 1, {where}"):
+        Demonstration(data, A, b, available, pose_covariance=cov)

@@ -56,6 +56,8 @@ def test_header_holds_what_replay_needs(session):
         "time": session.time,
         "confidence_threshold": session.confidence_threshold,
         "demonstrations": [{"dataset": m} for m in range(session.demoset.n_demos)],
+        "remember": {name: False for name in session.movable_frames},
+        "fill_gaps": False,
     }
     assert state["windows"]["dust_pan"] == [1.0, 9.0]
     json.loads(events.dumps(line))  # a valid JSON line

@@ -47,6 +47,8 @@ class Expected:
     novelty_gate: bool = False
     playing: bool = False
     default_threshold: bool = False  # undo of the busy threshold: the model's default again
+    remember: dict = field(default_factory=dict)
+    fill_gaps: bool = False
 
 
 @dataclass
@@ -89,6 +91,8 @@ def cases(subset_path: str, taught_path: str = "", removed_path: str = "") -> li
         Case("play", {"t": 3.0}, Expected(time=3.0, playing=True)),
         Case("pause", {"t": 4.0}, Expected(time=4.0)),  # after a play (see the test)
         Case("set_novelty_gate", {"flag": True}, Expected(novelty_gate=True)),
+        Case("set_remember", {"name": "dust_2", "flag": True}, Expected(remember={"dust_2": True})),
+        Case("set_fill_gaps", {"flag": True}, Expected(fill_gaps=True)),
         Case("set_confidence_threshold", {"log10_value": 9.5}, Expected(threshold=9.5)),
         Case("select_model_size", {"k_range": [5, 6]}, Expected()),
         Case("cross_validate_model_size", {"k_range": [2, 3], "folds": 2}, Expected()),
@@ -141,6 +145,8 @@ def state(s: Session) -> dict[str, Any]:
         "dataset": s.dataset_path,
         "playing": s.playing,
         "novelty_gate": s.novelty_gate,
+        "remembered": s.remembered,
+        "fill_gaps": s.fill_gaps_before_training,
     }
 
 
@@ -160,6 +166,10 @@ def fresh_in(expected: Expected, threshold: float) -> Session:
     s = Session(dataset=expected.dataset, **expected.settings)
     if expected.novelty_gate:
         s.set_novelty_gate(True)
+    if expected.fill_gaps:
+        s.set_fill_gaps(True)
+    for name, flag in expected.remember.items():
+        s.set_remember(name, flag)
     if expected.default_state:
         if expected.keep_threshold:
             s.set_confidence_threshold(threshold)

@@ -177,8 +177,10 @@ def _pose_covariances(
     pose_covariance, available: np.ndarray, dim: int, what: str
 ) -> np.ndarray | None:
     """Validate ``pose_covariance`` (``(T, P, d, d)``, ``(P, d, d)`` or ``(d, d)``) against
-    ``available (T, P)``: finite, symmetric and positive semi-definite where the frame is observed,
-    set to zero where it is not. None, or zero everywhere, is None (the paper's exactly known frames).
+    ``available (T, P)``: finite everywhere (unlike ``A`` and ``b``, which may be NaN where a frame
+    is not seen: a covariance is never a placeholder), symmetric and positive semi-definite where
+    the frame is observed, set to zero where it is not. None, or zero everywhere, is None (the
+    paper's exactly known frames).
     """
     if pose_covariance is None:
         return None
@@ -191,11 +193,15 @@ def _pose_covariances(
             f"got {cov.shape}"
         )
     cov = np.array(np.broadcast_to(cov, (T, P, d, d)))
-    cov[~available] = 0.0
     bad = ~np.isfinite(cov).all(axis=(-2, -1))
-    if bad.any():
+    if bad.any():  # also where the frame is not observed: a NaN there is a mistake upstream, not a gap
         n, j = np.argwhere(bad)[0]
-        raise ValueError(f"{what}: pose_covariance has a non-finite value at step {n}, frame {j}")
+        where = "where the frame is observed" if available[n, j] else "where the frame is not observed"
+        raise ValueError(
+            f"{what}: pose_covariance has a non-finite value at step {n}, frame {j}, {where}; give a "
+            "finite covariance (0 where the frame is not observed or its pose is known)"
+        )
+    cov[~available] = 0.0
     if np.any(cov[..., 0, :] != 0.0) or np.any(cov[..., :, 0] != 0.0):
         raise ValueError(
             f"{what}: pose_covariance must be 0 in its first row and column: time (coordinate 0) is "

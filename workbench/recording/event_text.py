@@ -81,6 +81,12 @@ _DESCRIBE: dict[str, Callable[[Mapping], str]] = {
     ),
     "move_frame": _move,
     "set_observed": _observed,
+    "set_remember": lambda a: (
+        f"{a['name']} {'remembered' if a['flag'] else 'dropped (the paper)'} when not seen"
+    ),
+    "set_fill_gaps": lambda a: (
+        f"fill gaps before training {'on' if a['flag'] else 'off'}; the model refitted"
+    ),
     "set_observation_window": _window,
     "set_time": lambda a: f"time slider at {_number(a['t'])} s",
     "set_confidence_threshold": lambda a: f"confidence threshold log10 |Σ⁻¹| = {_number(a['log10_value'])}",

@@ -55,6 +55,8 @@ def session_state(session: Session) -> dict:
             "time": float(session.time),
             "confidence_threshold": float(session.confidence_threshold),
             "demonstrations": session.training_record,
+            "remember": dict(session.remembered),
+            "fill_gaps": bool(session.fill_gaps_before_training),
         }
     )
 

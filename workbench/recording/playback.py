@@ -77,6 +77,8 @@ def _restore_state(session: Any, state: Mapping) -> None:
     if session_state(session) == state:
         return
     _restore_training(session, state.get("demonstrations"))
+    if bool(state.get("fill_gaps", False)) != session.fill_gaps_before_training:
+        session.set_fill_gaps(bool(state["fill_gaps"]))
     for name, pose in state.get("poses", {}).items():
         if list(session.poses[name]) != list(pose):
             session.move_frame(name, **session.task.move_arguments(pose))
@@ -86,6 +88,9 @@ def _restore_state(session: Any, state: Mapping) -> None:
     for name, flag in state.get("observed", {}).items():
         if bool(session.observed[name]) != bool(flag):
             session.set_observed(name, flag)
+    for name, flag in state.get("remember", {}).items():
+        if bool(session.remembered.get(name)) != bool(flag):
+            session.set_remember(name, bool(flag))
     threshold = state.get("confidence_threshold")
     if threshold is not None and session.confidence_threshold != threshold:
         session.set_confidence_threshold(threshold)

@@ -50,6 +50,7 @@ from workbench.session.checks import flag as check_flag
 from workbench.session.comparison import ComparisonMixin
 from workbench.session.fitting import demoset_key, load_demoset
 from workbench.session.frames import FramesMixin
+from workbench.session.memory import MemoryMixin
 from workbench.session.modelling import ModellingMixin
 from workbench.session.novelty import NoveltyMixin
 from workbench.session.outputs import OutputsMixin, Versions
@@ -83,6 +84,8 @@ OPERATIONS = (
     "pause",
     "set_novelty_gate",
     "undo",
+    "set_remember",
+    "set_fill_gaps",
 )
 """Names of the operations :meth:`Session.apply` dispatches (the event names)."""
 
@@ -110,6 +113,7 @@ class Session(
     CandidatesMixin,
     ComparisonMixin,
     UndoMixin,
+    MemoryMixin,
 ):
     """The state of one user: dataset and task, model, frames, time; outputs computed on demand.
 
@@ -163,6 +167,7 @@ class Session(
                 covariance=covariance, random_state=random_state,
             )
         )
+        self._fill_training = False  # "fill gaps before training" (memory.py), off: the paper
         self.stats = {"fits": 0, "reproductions": 0, "tubes": 0, "gates": 0, "gaussians": 0}
         """How often each output was (re)computed; for tests and benchmarks."""
         self._dataset_path, self._loaded_demoset = path, demoset
@@ -351,6 +356,7 @@ class Session(
     # -- internals ------------------------------------------------------------------------------
     def _set_interactive_defaults(self) -> None:
         self._poses, self._observed, self._windows = self._default_frames()
+        self._remember = {name: False for name in self.movable_frames}
         self._time = float(self.time_range[0])
 
     def _output_key(self) -> tuple:

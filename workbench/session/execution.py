@@ -49,6 +49,7 @@ import numpy as np
 from workbench.model.control import CONTROLLERS, DEFAULT_CONTROL_COST, DEFAULT_OMEGA
 from workbench.model.field import ReferenceField
 from workbench.session.robot_checks import check_kick, check_occlusions, check_push, positive
+from workbench.session.run_memory import RunMemory, recall_step
 from workbench.session.tracking import LQRTracker, SpringDamperTracker
 
 __all__ = [
@@ -95,6 +96,9 @@ class Execution:
     stiffness, damping : (W, D, D) arrays, the gains ``Kp``, ``Kv`` applied from this sample on
         (the spring-damper's are ``omega^2 I`` and ``2 omega I``)
     pushes : list of ``(wall_time, kick)``, the velocity kicks applied (at those samples)
+    remembered : (W, P) bool, the remembered frames used at their last-seen pose at each sample
+        (not seen then, seen earlier in the run; :mod:`workbench.session.run_memory`)
+    remembered_variance : (W, P) array, the per-axis variance of those frames' origins (0 elsewhere)
     """
 
     wall_time: np.ndarray
@@ -114,6 +118,8 @@ class Execution:
     stiffness: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
     damping: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
     pushes: list[tuple[float, tuple[float, ...]]] = field(default_factory=list)
+    remembered: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    remembered_variance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def duration(self) -> float:
@@ -205,6 +211,10 @@ class RobotStepper:
     tolerance : (D,) settling tolerance per output (and ``omega`` times it for the velocity)
     frame_names : (P,) names;  movable : (P,) bool, the frames that can go missing
     controller : ``"lqr"`` (default) or ``"spring_damper"``;  control_cost : the LQR's ``r``
+    memory : a :class:`~workbench.session.run_memory.RunMemory` (remembered frames), or None
+
+    ``gmr`` is the field of the frames' current poses; :attr:`active` the one a step used (with
+    the remembered frames at their last-seen poses, or ``gmr`` itself when none is recalled).
     """
 
     SAMPLES = (
@@ -225,8 +235,11 @@ class RobotStepper:
         movable: np.ndarray,
         controller: str = "lqr",
         control_cost: float = DEFAULT_CONTROL_COST,
+        memory: RunMemory | None = None,
     ) -> None:
-        self.gmr = gmr
+        self.gmr = self.active = gmr
+        self.memory = memory
+        self.recalled: list[tuple[np.ndarray, np.ndarray]] = []
         self.time_range = (float(time_range[0]), float(time_range[1]))
         self.dt, self.omega = positive(dt, "dt"), positive(omega, "omega")
         self.threshold = float(threshold)
@@ -296,11 +309,12 @@ class RobotStepper:
         phase = self.phase
         next_phase = float(self.phases[min(self.phase_index + 1, len(self.phases) - 1)])
         available = np.asarray(available_at(next_phase), dtype=bool)
+        available_at, available, recall_key = recall_step(self, available_at, available)
         # while waiting, every step asks the same question (unless the frames, the availability
         # or the threshold changed: a threshold lowered during a wait must release the robot)
-        key = (id(self.gmr), next_phase, available.tobytes(), self.threshold)
+        key = (id(self.active), recall_key, next_phase, available.tobytes(), self.threshold)
         if key != self._last_key:
-            reference, confidence = self.gmr.evaluate(next_phase, available)
+            reference, confidence = self.active.evaluate(next_phase, available)
             waiting = not confidence >= self.threshold
             awaited = self._awaited(next_phase, available) if waiting else ()
             self._last_key, self._last_answer = key, (reference, confidence, waiting, awaited)
@@ -348,7 +362,7 @@ class RobotStepper:
         for j in missing:
             trial = available.copy()
             trial[j] = True
-            if self.gmr.evaluate(phase, trial)[1] >= self.threshold:
+            if self.active.evaluate(phase, trial)[1] >= self.threshold:
                 opening.append(j)
         return tuple(self.frame_names[j] for j in (opening or missing))
 
@@ -376,6 +390,8 @@ class RobotStepper:
             stiffness=np.array(s["stiffness"], dtype=float).reshape(n, d, d),
             damping=np.array(s["damping"], dtype=float).reshape(n, d, d),
             pushes=[(step * self.dt, tuple(float(x) for x in kick)) for step, kick in self.pushes],
+            remembered=np.array([f for f, _ in self.recalled], dtype=bool).reshape(n, -1),
+            remembered_variance=np.array([v for _, v in self.recalled], dtype=float).reshape(n, -1),
         )
 
 
@@ -410,13 +426,15 @@ def simulate(
     controller: str = "lqr",
     control_cost: float = DEFAULT_CONTROL_COST,
     push: tuple[float, np.ndarray] | None = None,
+    memory: RunMemory | None = None,
 ) -> Execution:
     """Run a :class:`RobotStepper` until it completes or ``max_duration`` (s) of wall time.
 
     ``observed_at(phase) -> (P,)`` bool is the session's availability (flags and windows; an
     :class:`Availability` lets the LQR check its plan without evaluating every phase);
     ``occlusions`` (from :func:`check_occlusions`) removes frames in wall-time intervals;
-    ``push`` (from :func:`check_push`) is a velocity kick at a wall time.
+    ``push`` (from :func:`check_push`) is a velocity kick at a wall time; ``memory`` the
+    remembered frames (:class:`~workbench.session.run_memory.RunMemory`, None: none).
     """
     dt = positive(dt, "dt")
     max_duration = positive(max_duration, "max_duration")
@@ -431,7 +449,7 @@ def simulate(
     stepper = RobotStepper(
         gmr, seen_at(0.0)(time_range[0]), time_range, dt, threshold, omega, tolerance,
         tuple(frame_names), np.asarray(movable, dtype=bool), controller=controller,
-        control_cost=control_cost,
+        control_cost=control_cost, memory=memory,
     )
     push_step = None if push is None else round(push[0] / dt)
     while True:

@@ -37,6 +37,7 @@ from workbench.session.fitting import (
     fit_key,
     load_demoset,
 )
+from workbench.session.memory import training_demos
 from workbench.session.progress import ProgressCallback, guarded, submit_fit
 from workbench.tasks.demoset import DemoSet
 
@@ -226,15 +227,17 @@ class ModellingMixin:
 
     def _fit(
         self, demoset: DemoSet, dataset_key: str, settings: Mapping[str, Any],
-        progress: ProgressCallback | None = None,
+        progress: ProgressCallback | None = None, fill: bool | None = None,
     ) -> FittedModel:
-        """The fitted model of ``settings`` and its BIC (from the cache when it has them)."""
-        key = (dataset_key, *fit_key(settings))
+        """The fitted model of ``settings`` and its BIC (from the cache when it has them), on the
+        demonstrations with their gaps filled when ``fill`` (default: the session's switch,
+        :meth:`~workbench.session.memory.MemoryMixin.set_fill_gaps`)."""
+        fill = bool(getattr(self, "_fill_training", False) if fill is None else fill)
+        key = (dataset_key, *fit_key(settings), *(("fill_gaps",) if fill else ()))
         fitted = MODEL_CACHE.get(key) if self._use_cache else None
         if fitted is None:
-            fitted = self._run(
-                _fit_model, demoset.demos, {k: settings[k] for k in FIT_SETTINGS}, progress=progress
-            )
+            demos = training_demos(demoset.demos, fill)
+            fitted = self._run(_fit_model, demos, {k: settings[k] for k in FIT_SETTINGS}, progress=progress)
             self.stats["fits"] += 1  # only fits that really ran (not cache hits)
             if self._use_cache:
                 MODEL_CACHE.put(key, fitted)

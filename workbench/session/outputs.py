@@ -65,7 +65,7 @@ class OutputsMixin:
             return self._cached("reproduction", self._output_key(), self._compute_reproduction)
 
     def _compute_reproduction(self) -> Reproduction:
-        task = self._task_parameters(self._t, self._availability())
+        task = self._planned_task()  # the frames, with the remembered ones (memory.py)
         rep = self._model.reproduce(
             self._t, task, fusion=self._settings["fusion"], covariance=self._settings["covariance"]
         )

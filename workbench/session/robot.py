@@ -33,10 +33,11 @@ from workbench.session.execution import (
     simulate,
 )
 from workbench.session.robot_checks import check_kick
+from workbench.session.run_memory import RunMemory
 
 __all__ = ["STATE_KEYS", "ExecutionMixin", "LiveRun", "rebuild", "waiting_status"]
 
-STATE_KEYS = ("poses", "observed", "windows", "threshold")
+STATE_KEYS = ("poses", "observed", "windows", "threshold", "remember")
 """What a run reads from the Session at every step."""
 
 
@@ -55,6 +56,8 @@ def _changes(old: Mapping[str, Any] | None, new: Mapping[str, Any]) -> dict[str,
     JSON-ready values: per-frame entries only for the frames that changed."""
     out: dict[str, Any] = {}
     for key in STATE_KEYS:
+        if key not in new:  # a record from before "remember": nothing remembered
+            continue
         value = new[key]
         if key == "threshold":
             if old is None or old[key] != value:
@@ -63,7 +66,7 @@ def _changes(old: Mapping[str, Any] | None, new: Mapping[str, Any]) -> dict[str,
         changed = {
             name: (list(v) if isinstance(v, tuple | list) else bool(v))
             for name, v in value.items()
-            if old is None or old[key].get(name) != v
+            if old is None or old.get(key, {}).get(name) != v
         }
         if changed:
             out[key] = changed
@@ -90,6 +93,10 @@ class LiveRun:
         self.schedule: list[list] = [[0, _changes(None, self.state)]]
         self._poses = dict(self.state["poses"])
         task = session.task
+        remember = self.state.get("remember", {})
+        self.memory = RunMemory(
+            np.array([bool(remember.get(name, False)) for name in task.frame_names]), session.memory_noise
+        )
         self._available = availability(
             task.frame_names, task.fixed_frames, self.state["observed"], self.state["windows"]
         )
@@ -97,7 +104,7 @@ class LiveRun:
             session.reference_field(self._poses), self._available(task.time_range[0]),
             task.time_range, dt, self.state["threshold"], omega, session.settle_tolerance(),
             task.frame_names, np.array([f.movable for f in task.frames]), controller=controller,
-            control_cost=control_cost,
+            control_cost=control_cost, memory=self.memory,
         )
 
     @property
@@ -132,6 +139,9 @@ class LiveRun:
             self.stepper.gmr = self.session.reference_field(self._poses)
         if "threshold" in changes:
             self.stepper.threshold = float(changes["threshold"])
+        if "remember" in changes:
+            for name, flag in changes["remember"].items():
+                self.memory.remembered[task.frame_names.index(name)] = bool(flag)
 
     def result(self) -> Execution:
         return self.stepper.result()
@@ -208,7 +218,7 @@ def _merged(state: Mapping | None, changes: Mapping) -> dict:
     for key, value in changes.items():
         if key == "threshold":
             out[key] = float(value)
-        elif key == "observed":
+        elif key in ("observed", "remember"):
             out.setdefault(key, {}).update({n: bool(v) for n, v in value.items()})
         else:
             out.setdefault(key, {}).update({n: tuple(float(x) for x in v) for n, v in value.items()})
@@ -256,19 +266,25 @@ class ExecutionMixin:
 
     def robot_state(self) -> dict[str, Any]:
         """What a robot run reads from the Session at every step: poses, observed flags,
-        windows and the confidence threshold (a consistent snapshot)."""
+        windows, the confidence threshold and the remembered frames (a consistent snapshot)."""
         with self._lock:
             return {
                 "poses": dict(self._poses),
                 "observed": dict(self._observed),
                 "windows": dict(self._windows),
                 "threshold": float(self._threshold),
+                "remember": dict(self._remember),
             }
 
     def observed_at(self) -> Callable[[float], np.ndarray]:
         """``available(phase) -> (P,)`` bool of the current flags and windows (a snapshot)."""
         state = self.robot_state()
         return availability(self.frame_names, self.task.fixed_frames, state["observed"], state["windows"])
+
+    def _run_memory(self) -> RunMemory | None:
+        """The online memory of a run of :meth:`execute` (None when no frame is remembered)."""
+        remember = np.array([bool(self._remember.get(n, False)) for n in self.frame_names])
+        return RunMemory(remember, self.memory_noise) if remember.any() else None
 
     def settle_tolerance(self) -> np.ndarray:
         """``(D,)``: :data:`SETTLE_FRACTION` of the demonstrations' extent in each output."""
@@ -294,7 +310,8 @@ class ExecutionMixin:
         ----------
         occlusions : mapping frame -> list of (w0, w1)
             Wall-clock intervals (s from the start of the run, closed; ``w1`` may be ``inf``) in
-            which the frame is not seen, on top of the session's observed flags and windows.
+            which the frame is not seen, on top of the flags and windows (a remembered frame is
+            held as last seen in the run, :mod:`~workbench.session.run_memory`).
         dt : control step (s)
         max_duration : wall time at which an unfinished run stops (default 3x the task's duration)
         omega : natural frequency of the tracking spring-damper (rad/s); also the settling
@@ -311,9 +328,8 @@ class ExecutionMixin:
         Execution. A computation: no state changes and no event is emitted.
         """
         dt = positive(dt, "dt")
-        max_duration = 3.0 * self.task.duration if max_duration is None else positive(
-            max_duration, "max_duration"
-        )
+        longest = 3.0 * self.task.duration
+        duration = longest if max_duration is None else positive(max_duration, "max_duration")
         checked = check_occlusions(occlusions, self.frame_names, self.movable_frames)
         if controller not in CONTROLLERS:
             raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
@@ -327,13 +343,14 @@ class ExecutionMixin:
             if tol.shape != (n_outputs,) or not np.all(np.isfinite(tol) & (tol > 0)):
                 raise ValueError(f"tolerance must be {n_outputs} positive numbers, got {tolerance!r}")
         with self._lock:
-            gmr, observed, threshold = self.reference_field(), self.observed_at(), self._threshold
+            gmr, observed, threshold, memory = (
+                self.reference_field(), self.observed_at(), self._threshold, self._run_memory())
         return simulate(
             gmr, observed, checked, frame_names=self.frame_names,
             movable=np.array([n in self.movable_frames for n in self.frame_names]),
-            time_range=self.task.time_range, dt=dt, max_duration=max_duration,
+            time_range=self.task.time_range, dt=dt, max_duration=duration,
             threshold=threshold, omega=omega, tolerance=tol, controller=controller,
-            control_cost=control_cost, push=kick,
+            control_cost=control_cost, push=kick, memory=memory,
         )
 
     def start_robot(

@@ -113,7 +113,7 @@ class LQRTracker:
                 self._plan = None  # it resumes from the actual state: a new plan
             else:
                 self._hold_target, target = None, reference
-            kp, kv = self._hold_gains(run.gmr, min(k, last), available_at)
+            kp, kv = self._hold_gains(run.active, min(k, last), available_at)
             return Control(target, kp, kv, -(kp @ target))
         self._hold_target = None
         plan = self._current_plan(run, k, available_at)
@@ -127,7 +127,8 @@ class LQRTracker:
         """The plan in force at phase index ``k``, made anew if what it assumed has changed."""
         plan = self._plan
         key = getattr(available_at, "key", None)
-        if plan is not None and plan.gmr is run.gmr and 0 <= k - plan.base < len(plan.tracking.feedforward):
+        current = plan is not None and plan.gmr is run.active
+        if current and 0 <= k - plan.base < len(plan.tracking.feedforward):
             if key is not None and key == plan.key:
                 return plan
             if key is None:
@@ -140,11 +141,11 @@ class LQRTracker:
             costed[0] = costed[1]
         seen = costed.any(axis=1)
         end = len(seen) if seen.all() else int(np.argmin(seen))  # plan up to a phase with no frame
-        rep = run.gmr.reproduce(self.phases[k:k + end], costed[:end])
+        rep = run.active.reproduce(self.phases[k:k + end], costed[:end])
         tracking = lqr_tracking(
             rep, dt=self.dt, control_cost=self.control_cost, start=run.position, velocity=run.velocity
         )
-        self._plan = _Plan(run.gmr, key, k, available[:end], tracking, rep.covariance)
+        self._plan = _Plan(run.active, key, k, available[:end], tracking, rep.covariance)
         self._plan_covariance = (k, rep.covariance)
         self.plans += 1
         return self._plan

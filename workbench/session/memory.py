@@ -1,0 +1,223 @@
+"""Remembered frames in a Session (issue 23): a frame that is not seen is held where it was last
+seen, with an uncertainty that grows with the time since, instead of being dropped (the paper).
+
+* :meth:`MemoryMixin.set_remember` ("remember when occluded", per movable frame, an event) and
+  :attr:`MemoryMixin.remembered` read it. Off by default: without it everything is the paper.
+* The planned reproduction (:attr:`~workbench.session.outputs.OutputsMixin.reproduction`) uses
+  :func:`workbench.model.fill_gaps` with ``motion="static"`` and ``online=True`` on the frames'
+  availability: a remembered frame that is not seen at a step (outside its window) is held at its
+  last sighting before that step, observed with ``pose_covariance = q (t - t_a) I``, and the model
+  uses it as ``A Z^Sigma A^T + pose_covariance``. Online, because that is what a robot can do (the
+  robot run's memory is online too, :mod:`workbench.session.run_memory`, so the plan previews the
+  run): a frame is remembered only after it was seen, never before its window opens. A remembered
+  frame whose "observed" box is unticked counts as seen at the first step (where it was placed)
+  and unseen from then on: unticking it means "occluded once the movement starts".
+* :attr:`MemoryMixin.memory` holds the estimated steps, the poses and the ``pose_covariance`` over
+  time; :meth:`MemoryMixin.remembered_pose` one frame's at a time (what a view draws as a ghost);
+  :attr:`MemoryMixin.dropped_reproduction` the paper's reproduction with those frames dropped
+  (the comparison path).
+* :meth:`MemoryMixin.set_fill_gaps` ("fill gaps before training", off by default, an event)
+  refits the model on the demonstrations with their gaps filled (:func:`training_demos`:
+  ``fill_gaps(demo, motion="static")`` offline, since a recorded demonstration is known on both
+  sides of a gap); the model then weighs each estimated pose by how well it is known
+  (``pose_training.py``). Model-size selection and cross-validation use the demonstrations as
+  recorded.
+* :attr:`MemoryMixin.memory_noise` is the diffusion ``q``: the floor of ``fill_gaps``' default
+  (``memory_noise.NOISE_FLOOR``), so that a frame unseen for the task's whole duration drifts by
+  5 % of the demonstrations' spread (one standard deviation). It is a property of the dataset,
+  the same for the plan and the robot run, and does not change when a frame is moved.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.model import Reproduction, TaskParameters, fill_gaps
+from workbench.model.memory_noise import NOISE_FLOOR
+from workbench.session.checks import flag as check_flag
+from workbench.session.checks import number
+
+__all__ = ["Memory", "MemoryMixin", "RememberedPose", "memory_diffusion", "training_demos"]
+
+
+@dataclass(frozen=True)
+class Memory:
+    """The remembered frames of the planned reproduction.
+
+    Attributes
+    ----------
+    t : (T,) the reproduction's times
+    estimated : (T, P) bool, the steps where a remembered frame is not seen and is used at its
+        remembered pose
+    last_seen : (T, P) float, the time of the sighting an estimated step holds (NaN elsewhere)
+    variance : (T, P) float, the per-axis variance of the frame origin's position (0 elsewhere)
+    task : the task parameters the reproduction uses (``pose_covariance (T, P, d, d)`` or None)
+    """
+
+    t: np.ndarray
+    estimated: np.ndarray
+    last_seen: np.ndarray
+    variance: np.ndarray
+    task: TaskParameters
+
+    @property
+    def pose_covariance(self) -> np.ndarray | None:
+        """``(T, P, d, d)``: ``variance * I`` on the position block of each estimated step."""
+        return self.task.pose_covariance
+
+
+@dataclass(frozen=True)
+class RememberedPose:
+    """Where a remembered, unseen frame is held at one time.
+
+    Attributes
+    ----------
+    pose : the frame's pose as :attr:`~workbench.session.frames.FramesMixin.poses` gives it
+    covariance : (k, k) the covariance of its origin's position (``task.position_dims``)
+    last_seen : float, the time it was last seen
+    """
+
+    pose: tuple[float, ...]
+    covariance: np.ndarray
+    last_seen: float
+
+    @property
+    def radius(self) -> float:
+        """The 1-sigma radius of the (isotropic) position uncertainty."""
+        return float(np.sqrt(self.covariance[0, 0]))
+
+
+def memory_diffusion(demos, duration: float) -> float:
+    """``(NOISE_FLOOR scale)^2 / duration``: ``scale`` is the root-mean-square distance of the
+    demonstrations' outputs from their mean (1 if they do not spread)."""
+    points = np.concatenate([np.asarray(d.data, dtype=float)[:, 1:] for d in demos])
+    spread = float(np.sqrt(np.mean(np.sum((points - points.mean(0)) ** 2, axis=1))))
+    scale = spread if spread > 0 else 1.0
+    return (NOISE_FLOOR * scale) ** 2 / max(float(duration), 1e-300)
+
+
+def training_demos(demos, fill: bool) -> list:
+    """``demos`` as the model is trained on them: with their gaps filled when ``fill`` (offline,
+    ``motion="static"``, the noise estimated from each demonstration's sightings)."""
+    if not fill:
+        return list(demos)
+    return [fill_gaps(demo, motion="static", online=False) for demo in demos]
+
+
+class MemoryMixin:
+    """"Remember when occluded"; the state (``_remember``, ...) lives in
+    :class:`workbench.session.core.Session`."""
+
+    @property
+    def remembered(self) -> dict[str, bool]:
+        """``{name: bool}`` per movable frame: held at its last pose when not seen."""
+        with self._lock:
+            return dict(self._remember)
+
+    @property
+    def memory_noise(self) -> np.ndarray:
+        """``(P,)`` the static memory's diffusion ``q`` (units^2 per second) of each frame."""
+        with self._lock:
+            key = (self._versions.dataset,)
+            q = self._cached(
+                "memory_noise", key, lambda: memory_diffusion(self._demoset.demos, self.task.duration)
+            )
+            return np.full(len(self.frame_names), q)
+
+    def set_remember(self, name: str, flag: bool) -> None:
+        """Remember frame ``name`` when it is not seen (True) or drop it there as the paper (False)."""
+        with self._lock:
+            self._check_frame(name)
+            value = check_flag(flag, "flag")
+            self._remember[name] = value
+            self._bump(frames=True)
+            self._emit("set_remember", {"name": name, "flag": value})
+
+    @property
+    def fill_gaps_before_training(self) -> bool:
+        """Whether the model is trained on the demonstrations with their gaps filled."""
+        return bool(self._fill_training)
+
+    def set_fill_gaps(self, flag: bool, progress=None) -> None:
+        """Train on the demonstrations with the unseen steps of each frame filled (True; estimated
+        poses weighed by how well they are known) or as recorded, the paper (False); refits
+        (``progress`` as in :meth:`refit`)."""
+        value = check_flag(flag, "flag")
+        with self._fit_lock:
+            with self._lock:
+                demoset, key, settings = self._demoset, self._dataset_key, dict(self._settings)
+                version = self._versions.dataset
+            fitted = self._fit(demoset, key, settings, progress, fill=value)
+            with self._lock:
+                if self._versions.dataset != version:
+                    raise ValueError("the demonstrations changed while the model was being fitted; try again")
+                self._fill_training = value
+                self._model, self._bic = fitted
+                self._bump(model=True)
+                self._emit("set_fill_gaps", {"flag": value})
+
+    @property
+    def memory(self) -> Memory:
+        """The planned reproduction's remembered frames (cached with the reproduction)."""
+        with self._lock:
+            return self._cached("memory", self._output_key(), self._compute_memory)
+
+    def remembered_pose(self, name: str, t: float | None = None) -> RememberedPose | None:
+        """Where frame ``name`` is held at time ``t`` (default: the playback time; the step at or
+        before it), or None if it is not estimated there (seen, not remembered, or not seen yet)."""
+        with self._lock:
+            self._check_frame(name, movable=False)
+            t = self._time if t is None else number(t, "t")
+            memory = self.memory
+            n = int(np.clip(np.searchsorted(memory.t, t, side="right") - 1, 0, len(memory.t) - 1))
+            j = self.frame_names.index(name)
+            if not memory.estimated[n, j]:
+                return None
+            dims = [1 + i for i in self.task.position_dims]
+            covariance = memory.task.pose_covariance[n, j][np.ix_(dims, dims)].copy()
+            return RememberedPose(tuple(self._poses[name]), covariance, float(memory.last_seen[n, j]))
+
+    @property
+    def dropped_reproduction(self) -> Reproduction:
+        """The paper's reproduction: the same frames, with the remembered ones dropped where they
+        are not seen (the same object as :attr:`reproduction` when nothing is remembered)."""
+        with self._lock:
+            if not self.memory.estimated.any():
+                return self.reproduction
+            return self._cached("dropped", self._output_key(), self._compute_dropped)
+
+    def _compute_dropped(self) -> Reproduction:
+        task = self._task_parameters(self._t, self._availability())
+        return self._model.reproduce(
+            self._t, task, fusion=self._settings["fusion"], covariance=self._settings["covariance"]
+        )
+
+    def _planned_task(self) -> TaskParameters:
+        """The task parameters of the planned reproduction (with the remembered frames)."""
+        return self.memory.task
+
+    def _compute_memory(self) -> Memory:
+        t, available = self._t, self._availability()
+        names = self.frame_names
+        remember = np.array([bool(self._remember.get(n, False)) for n in names])
+        sightings = np.array(available)
+        unseen = remember & ~sightings.any(axis=0)
+        sightings[0, unseen] = True  # unticked: seen where it was placed, at the start
+        T, P = available.shape
+        none = Memory(t, np.zeros((T, P), dtype=bool), np.full((T, P), np.nan), np.zeros((T, P)),
+                      self._task_parameters(t, available))
+        if not (remember & ~sightings.all(axis=0)).any():
+            return none
+        seen_task = self._task_parameters(t, sightings)
+        filled = fill_gaps(seen_task, motion="static", online=True, times=t, process_noise=self.memory_noise)
+        estimated = filled.available & ~sightings & remember
+        if not estimated.any():
+            return none
+        cov = np.where(estimated[..., None, None], filled.pose_covariance, 0.0)
+        task = TaskParameters(filled.A, filled.b, sightings | estimated, pose_covariance=cov)
+        index = np.where(sightings, np.arange(T)[:, None], -1)
+        last = np.maximum.accumulate(index, axis=0)
+        last_seen = np.where(estimated, t[np.maximum(last, 0)], np.nan)
+        return Memory(t, estimated, last_seen, np.where(estimated, cov[..., 1, 1], 0.0), task)
