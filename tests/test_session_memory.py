@@ -221,3 +221,42 @@ def test_a_recorded_session_with_remember_and_fill_gaps_replays_exactly(tmp_path
     assert live.last_execution.remembered[10:, j].all()
     for name in ("reference", "remembered", "remembered_variance", "position"):
         np.testing.assert_array_equal(getattr(replayed.last_execution, name), getattr(run.result(), name))
+
+
+# -- fill gaps before training -------------------------------------------------------------------
+
+def _filled_model(demos, **settings):
+    """The model of the demonstrations with their gaps filled, fitted here through the public API."""
+    from workbench.model import TPGMM, fill_gaps
+
+    return TPGMM(**settings).fit([fill_gaps(d, motion="static") for d in demos])
+
+
+def test_fill_gaps_before_training_fits_the_filled_demonstrations():
+    s = Session()
+    paper_means = np.asarray(s.model.means_).copy()
+    assert not s.fill_gaps_before_training
+    s.set_fill_gaps(True)
+    expected = _filled_model(
+        s.demoset.demos, **{k: s.settings[k] for k in ("n_components", "reg", "e_step", "random_state")}
+    )
+    np.testing.assert_allclose(np.asarray(s.model.means_), np.asarray(expected.means_), rtol=0, atol=1e-12)
+    assert np.abs(np.asarray(s.model.means_) - paper_means).max() > 1e-4  # the gaps changed the fit
+    assert all(not d.available.all() for d in s.demoset.demos[1:3])  # the dataset keeps its gaps
+    assert s.events[-1].name == "set_fill_gaps" and s.events[-1].args == {"flag": True}
+    s.set_fill_gaps(False)
+    np.testing.assert_array_equal(np.asarray(s.model.means_), paper_means)
+    with pytest.raises(ValueError, match="True or False"):
+        s.set_fill_gaps(1)
+
+
+def test_the_fit_command_fills_gaps_on_request(tmp_path, capsys):
+    from workbench import io
+    from workbench.cli import main
+
+    out = tmp_path / "filled.npz"
+    assert main(["fit", "-k", "6", "--fill-gaps", "--out", str(out)]) == 0
+    model, meta = io.load_model(out)
+    expected = _filled_model(io.load_dataset().demos, n_components=6)
+    np.testing.assert_allclose(np.asarray(model.means_), np.asarray(expected.means_), rtol=0, atol=1e-12)
+    assert meta["fill_gaps"] is True

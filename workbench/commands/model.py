@@ -64,6 +64,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("--time-scale", type=float, default=1.0, help="time factor for .mat input (pbdlib: 0.1)")
     fit.add_argument("--bic", metavar="A:B", help="fit K = A..B (inclusive) and report the BIC of each")
     fit.add_argument("--out", type=Path, help="save the (best) model here (.npz, with a .json sidecar)")
+    fit.add_argument("--fill-gaps", action="store_true",
+                     help="fill each frame's unseen steps (held, growing uncertainty) before training; "
+                     "default off: the paper drops them")
     fit.set_defaults(func=run_fit)
 
 
@@ -252,6 +255,7 @@ def _relevance_line(model, frame_names) -> str:
 def run_fit(args: argparse.Namespace) -> int:
     from workbench import io
     from workbench.model import TPGMM
+    from workbench.session.memory import training_demos
 
     if args.out is not None and Path(args.out).suffix != ".npz":
         raise ValueError(f"--out {args.out}: the file name must end in .npz (a .json sidecar goes beside it)")
@@ -259,7 +263,7 @@ def run_fit(args: argparse.Namespace) -> int:
     if args.n_components is None and args.bic is None:
         args.n_components = _default_k(demoset)
     label = str(args.dataset) if args.dataset is not None else f"bundled {io.bundled_dataset_path().name}"
-    demos = demoset.demos
+    demos = training_demos(demoset.demos, args.fill_gaps)  # the dataset keeps only what was seen
     n_points = sum(demo.n_steps for demo in demos)
     settings = dict(
         reg=args.reg, e_step=args.e_step, max_iter=args.max_iter, tol=args.tol, stopping=args.stopping,
@@ -291,7 +295,7 @@ def run_fit(args: argparse.Namespace) -> int:
     print(_relevance_line(model, demoset.frame_names))
     if args.out is not None:
         meta = _fit_meta(demoset, label, args.dataset)
-        meta["fit_seconds"] = elapsed
+        meta["fit_seconds"], meta["fill_gaps"] = elapsed, bool(args.fill_gaps)
         path = io.save_model(args.out, model, meta)
         print(f"wrote {path} and {io.sidecar_path(path).name}")
     return 0
