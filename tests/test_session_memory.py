@@ -90,7 +90,9 @@ def test_an_unticked_remembered_frame_is_seen_at_the_start_only():
     j = s.frame_names.index(FRAME)
     memory = s.memory
     assert not memory.estimated[0, j] and memory.estimated[1:, j].all()
-    assert memory.task.available[:, j].all()
+    assert memory.task.available[:, j].all() and memory.held[:, j].all()
+    start = s.remembered_pose(FRAME, 0.0)  # the ghost at the start: where it was placed, exactly known
+    assert start.pose == s.poses[FRAME] and start.radius == 0.0 and start.last_seen == s.t[0]
     np.testing.assert_allclose(memory.variance[:, j], diffusion(s) * (s.t - s.t[0]), rtol=1e-12)
 
 

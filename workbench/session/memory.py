@@ -50,14 +50,17 @@ class Memory:
     ----------
     t : (T,) the reproduction's times
     estimated : (T, P) bool, the steps where a remembered frame is not seen and is used at its
-        remembered pose
-    last_seen : (T, P) float, the time of the sighting an estimated step holds (NaN elsewhere)
+        remembered pose with an uncertainty (``fill_gaps``' filled steps)
+    held : (T, P) bool, where the reproduction uses a remembered frame the paper drops: the
+        estimated steps and, for an unticked frame, its sighting at the first step
+    last_seen : (T, P) float, the time of the sighting a held step holds (NaN elsewhere)
     variance : (T, P) float, the per-axis variance of the frame origin's position (0 elsewhere)
     task : the task parameters the reproduction uses (``pose_covariance (T, P, d, d)`` or None)
     """
 
     t: np.ndarray
     estimated: np.ndarray
+    held: np.ndarray
     last_seen: np.ndarray
     variance: np.ndarray
     task: TaskParameters
@@ -166,14 +169,15 @@ class MemoryMixin:
 
     def remembered_pose(self, name: str, t: float | None = None) -> RememberedPose | None:
         """Where frame ``name`` is held at time ``t`` (default: the playback time; the step at or
-        before it), or None if it is not estimated there (seen, not remembered, or not seen yet)."""
+        before it), or None where the reproduction does not hold it (seen, not remembered, or not
+        seen yet). An unticked frame at the first step is held with a zero covariance."""
         with self._lock:
             self._check_frame(name, movable=False)
             t = self._time if t is None else number(t, "t")
             memory = self.memory
             n = int(np.clip(np.searchsorted(memory.t, t, side="right") - 1, 0, len(memory.t) - 1))
             j = self.frame_names.index(name)
-            if not memory.estimated[n, j]:
+            if not memory.held[n, j]:
                 return None
             dims = [1 + i for i in self.task.position_dims]
             covariance = memory.task.pose_covariance[n, j][np.ix_(dims, dims)].copy()
@@ -184,7 +188,7 @@ class MemoryMixin:
         """The paper's reproduction: the same frames, with the remembered ones dropped where they
         are not seen (the same object as :attr:`reproduction` when nothing is remembered)."""
         with self._lock:
-            if not self.memory.estimated.any():
+            if not self.memory.held.any():
                 return self.reproduction
             return self._cached("dropped", self._output_key(), self._compute_dropped)
 
@@ -206,7 +210,8 @@ class MemoryMixin:
         unseen = remember & ~sightings.any(axis=0)
         sightings[0, unseen] = True  # unticked: seen where it was placed, at the start
         T, P = available.shape
-        none = Memory(t, np.zeros((T, P), dtype=bool), np.full((T, P), np.nan), np.zeros((T, P)),
+        nothing = np.zeros((T, P), dtype=bool)
+        none = Memory(t, nothing, nothing, np.full((T, P), np.nan), np.zeros((T, P)),
                       self._task_parameters(t, available))
         if not (remember & ~sightings.all(axis=0)).any():
             return none
@@ -217,7 +222,7 @@ class MemoryMixin:
             return none
         cov = np.where(estimated[..., None, None], filled.pose_covariance, 0.0)
         task = TaskParameters(filled.A, filled.b, sightings | estimated, pose_covariance=cov)
-        index = np.where(sightings, np.arange(T)[:, None], -1)
-        last = np.maximum.accumulate(index, axis=0)
-        last_seen = np.where(estimated, t[np.maximum(last, 0)], np.nan)
-        return Memory(t, estimated, last_seen, np.where(estimated, cov[..., 1, 1], 0.0), task)
+        held = task.available & ~available
+        last = np.maximum.accumulate(np.where(sightings, np.arange(T)[:, None], -1), axis=0)
+        last_seen = np.where(held, t[np.maximum(last, 0)], np.nan)
+        return Memory(t, estimated, held, last_seen, np.where(estimated, cov[..., 1, 1], 0.0), task)

@@ -22,6 +22,11 @@ OBSERVED_HINT = (
     "Untick to hide the frame from the model (the paper's missing task parameter): its "
     "importance drops to 0 and the other frames take over."
 )
+REMEMBER_HINT = (
+    "Tick to hold the frame where it was last seen while it is not seen, with an uncertainty that "
+    "grows with the time since (drawn as a faded ghost with its circle); off is the paper, which "
+    "drops it. An unticked remembered frame counts as seen at the start."
+)
 WINDOW_HINT = (
     "The frame is observed only between t0 and t1 (the paper's availability V_n, a closed "
     "interval); outside it the model reproduces without it."
@@ -48,6 +53,7 @@ class FramesPanel:
         self.view = view
         self._drawn = Drawn()
         self.observed_boxes: dict[str, Any] = {}
+        self.remember_boxes: dict[str, Any] = {}
         self.seen_labels: dict[str, Any] = {}
         self.window_sliders: dict[str, Any] = {}
         self.window_fields: dict[str, tuple[TypedField, TypedField]] = {}
@@ -67,6 +73,10 @@ class FramesPanel:
                     box = gui.add_checkbox("observed", initial_value=s.observed[name],
                                            hint=OBSERVED_HINT)
                     box.on_update(view.guarded(lambda _e, n=name: self._on_observed(n)))
+                    remember = gui.add_checkbox("remember", initial_value=s.remembered[name],
+                                                hint=REMEMBER_HINT)
+                    remember.on_update(view.guarded(lambda _e, n=name: self._on_remember(n)))
+                    self.remember_boxes[name] = remember
                     self.seen_labels[name] = gui.add_markdown(
                         seen_text(s.observed[name], s.windows[name], s.time_range)
                     )
@@ -93,10 +103,12 @@ class FramesPanel:
 
     def draw(self, view: Any, force: bool) -> None:
         s = view.session
-        poses, observed, windows = s.poses, s.observed, s.windows
+        poses, observed, windows, remembered = s.poses, s.observed, s.windows, s.remembered
         for name in s.movable_frames:
-            if not self._drawn.changed(name, (poses[name], observed[name], windows[name]), force):
+            key = (poses[name], observed[name], windows[name], remembered[name])
+            if not self._drawn.changed(name, key, force):
                 continue
+            view.sync(self.remember_boxes[name], remembered[name])
             for field, value in zip(self.pose_fields[name], pose_values(s.task, poses[name]), strict=True):
                 field.show(value)
             view.sync(self.observed_boxes[name], observed[name])
@@ -130,6 +142,10 @@ class FramesPanel:
 
     def _on_observed(self, name: str) -> None:
         self.view.session.set_observed(name, bool(self.observed_boxes[name].value))
+        self.view.request_render()
+
+    def _on_remember(self, name: str) -> None:
+        self.view.session.set_remember(name, bool(self.remember_boxes[name].value))
         self.view.request_render()
 
     def _on_window(self, name: str) -> None:

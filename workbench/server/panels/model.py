@@ -13,6 +13,7 @@ from typing import Any
 import viser
 
 from workbench.server import plots
+from workbench.server.memory_view import add_fill_gaps_switch
 from workbench.server.panels import Drawn, hints
 from workbench.server.panels.crossval import CrossValidationSection
 from workbench.server.panels.fields import TypedField
@@ -102,6 +103,7 @@ class ModelPanel:
             self.covariance_field.on_update(view.guarded(self._on_reproduce_setting))
             self.refit_button = gui.add_button("Refit", icon=viser.Icon.REPEAT, hint=hints.REFIT)
             self.refit_button.on_click(view.guarded(lambda _e: self.refit()))
+            self.fill_gaps = add_fill_gaps_switch(gui, view, self)
             self.stale_info = gui.add_markdown("", visible=False)
             self.fit_info = gui.add_markdown(fit_info(s))
             self.progress_info = gui.add_markdown("", visible=False)
@@ -147,6 +149,7 @@ class ModelPanel:
             view.sync(self.e_step_field, settings["e_step"])
             view.sync(self.fusion_field, settings["fusion"])
             view.sync(self.covariance_field, settings["covariance"])
+            view.sync(self.fill_gaps, s.fill_gaps_before_training)
             self.fit_info.content = fit_info(s)
             self._mark_stale()
         selection = s.model_selection
