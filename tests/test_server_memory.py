@@ -30,13 +30,13 @@ def conn(app):
 
 def ring_radius(view, name: str) -> np.ndarray:
     """The distances of the drawn circle's points from the ghost's origin (its local frame)."""
-    points = np.asarray(view.ghosts.rings[name].points, dtype=float).reshape(-1, 3)
+    points = np.asarray(view.frames.ghosts.rings[name].points, dtype=float).reshape(-1, 3)
     return np.linalg.norm(points[:, :2], axis=1)
 
 
 def test_remember_and_unobserved_draws_the_ghost_with_its_growing_circle(conn):
     view, s = conn.view, conn.session
-    ghost = view.ghosts.nodes[FRAME]
+    ghost = view.frames.ghosts.nodes[FRAME]
     assert not ghost.visible and not s.remembered[FRAME]
     view.frames.remember_boxes[FRAME].value = True
     conn.settle(lambda: s.remembered[FRAME])
@@ -47,7 +47,7 @@ def test_remember_and_unobserved_draws_the_ghost_with_its_growing_circle(conn):
     j = s.frame_names.index(FRAME)
     x, y, yaw = s.poses[FRAME]
     np.testing.assert_allclose(ghost.position[:2], (x, y), atol=1e-6)
-    glyph = view.ghosts.glyphs[FRAME]  # a faded copy of the frame's glyph, fainter than the frame
+    glyph = view.frames.ghosts.glyphs[FRAME]  # a faded copy of the frame's glyph, fainter than the frame
     assert glyph.shape.opacity == GHOST_OPACITY < view.scene.shapes[FRAME].opacity
     assert glyph.label.text == f"{FRAME} (remembered)"
     assert geometry.wxyz_to_yaw(ghost.wxyz) == pytest.approx(yaw)
@@ -60,23 +60,24 @@ def test_remember_and_unobserved_draws_the_ghost_with_its_growing_circle(conn):
         assert expected > 0
         np.testing.assert_allclose(ring_radius(view, FRAME), expected, rtol=1e-5)
         assert len(ring_radius(view, FRAME)) == 2 * RING_POINTS
-        radii.append(view.ghosts.radii[FRAME])
+        radii.append(view.frames.ghosts.radii[FRAME])
     assert radii[0] < radii[1] < radii[2]
-    assert view.ghosts.nodes["dust_2"].visible is False
+    assert view.frames.ghosts.nodes["dust_2"].visible is False
 
 
 def test_the_dashed_grey_path_is_the_papers_reproduction_with_the_frame_dropped(conn):
     view, s = conn.view, conn.session
     view.frames.remember_boxes[FRAME].value = True
     view.frames.observed_boxes[FRAME].value = False
-    conn.settle(lambda: view.ghosts.dropped.visible)
+    conn.settle(lambda: view.frames.ghosts.dropped.visible)
     paper = Session()
     paper.set_observed(FRAME, False)  # computed apart: the paper drops the frame throughout
     segments = geometry.polyline_segments(view.scene.positions(paper.reproduction.mean))[::2]
-    np.testing.assert_allclose(np.asarray(view.ghosts.dropped.points), segments, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(view.frames.ghosts.dropped.points), segments, atol=1e-6)
     assert np.abs(s.reproduction.mean - paper.reproduction.mean).max() > 1e-3  # the two paths differ
     view.frames.remember_boxes[FRAME].value = False
-    conn.settle(lambda: not view.ghosts.dropped.visible and not view.ghosts.nodes[FRAME].visible)
+    ghosts = view.frames.ghosts
+    conn.settle(lambda: not ghosts.dropped.visible and not ghosts.nodes[FRAME].visible)
 
 
 def test_the_fill_gaps_switch_refits_in_the_background(conn):

@@ -49,7 +49,8 @@ def dashed(segments: np.ndarray) -> np.ndarray:
 
 
 class Ghosts:
-    """The ghosts of the movable frames and the dropped path of one client (a view's panel)."""
+    """The ghosts of the movable frames and the dropped path of one client (the Frames panel
+    draws them)."""
 
     def __init__(self, view: Any) -> None:
         scene, task = view.client.scene, view.session.task

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from workbench.server.memory_view import Ghosts
 from workbench.server.panels import Drawn
 from workbench.server.panels.fields import TypedField
 from workbench.server.props import assign
@@ -100,6 +101,8 @@ class FramesPanel:
                 self.observed_boxes[name] = box
                 self.window_sliders[name] = window
                 self.window_fields[name] = (f0, f1)
+        self.ghosts = Ghosts(view)
+        """The remembered frames' ghosts and the paper's dropped path (drawn with this panel)."""
 
     def draw(self, view: Any, force: bool) -> None:
         s = view.session
@@ -116,6 +119,7 @@ class FramesPanel:
             for field, value in zip(self.window_fields[name], windows[name], strict=True):
                 field.show(value)
             assign(self.seen_labels[name], content=seen_text(observed[name], windows[name], s.time_range))
+        self.ghosts.draw(view, force)
 
     def _pose_fields(self, gui: Any, name: str, limits: dict, refuse: Any) -> tuple[TypedField, ...]:
         """The pose fields of frame ``name``, in the order of ``task.pose_coordinates``."""
