@@ -262,3 +262,18 @@ def test_the_fit_command_fills_gaps_on_request(tmp_path, capsys):
     expected = _filled_model(io.load_dataset().demos, n_components=6)
     np.testing.assert_allclose(np.asarray(model.means_), np.asarray(expected.means_), rtol=0, atol=1e-12)
     assert meta["fill_gaps"] is True
+
+
+def test_remember_and_fill_gaps_are_undone():
+    s = Session()
+    s.set_observation_window(FRAME, 0.0, 3.0)
+    paper, model = s.reproduction.mean.copy(), s.model
+    s.set_remember(FRAME, True)
+    s.set_fill_gaps(True)
+    assert s.undoable == "set_fill_gaps" and s.model is not model
+    assert s.undo() == "set_fill_gaps"
+    assert not s.fill_gaps_before_training and s.model is model  # restored, not refitted
+    assert s.remembered[FRAME] and s.memory.held.any()
+    assert s.undo() == "set_remember"
+    assert not s.remembered[FRAME]
+    np.testing.assert_array_equal(s.reproduction.mean, paper)

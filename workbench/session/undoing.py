@@ -27,6 +27,7 @@ MAX_UNDO = 100
 UNDOABLE = frozenset({
     "move_frame", "set_observed", "set_observation_window", "refit", "reset", "load_demonstrations",
     "set_confidence_threshold", "add_demonstration", "remove_demonstration", "set_novelty_gate",
+    "set_remember", "set_fill_gaps",
 })
 """The operations :meth:`UndoMixin.undo` can take back."""
 
@@ -59,6 +60,8 @@ class _State:
     loaded_demoset: Any
     model_selection: Any
     cross_validation: Any
+    remember: dict
+    fill_training: bool
 
     def same_as(self, other: _State) -> bool:
         """True when ``other`` holds the same user-visible state (the time and the BIC and
@@ -71,6 +74,7 @@ class _State:
             and self.model is other.model and self.demoset is other.demoset
             and self.training == other.training and self.dataset_path == other.dataset_path
             and self.time_scale == other.time_scale
+            and self.remember == other.remember and self.fill_training == other.fill_training
         )
 
 
@@ -104,7 +108,8 @@ class UndoMixin:
             name, state = self._undo_stack[-1]
             if undoes is not None and undoes != name:
                 raise ValueError(f"undo of {undoes!r} asked, but the last change is {name!r}")
-            fit_changes = state.demoset is not self._demoset or state.settings != self._settings
+            fit_changes = (state.demoset is not self._demoset or state.settings != self._settings
+                           or state.fill_training != self._fill_training)
             if fit_changes and not self._fit_lock.acquire(blocking=False):
                 raise ValueError("a fit is running; undo once it has finished")
             try:
@@ -124,6 +129,7 @@ class UndoMixin:
             self._model, self._bic, self._demoset, self._dataset_key, self._reference_yaws,
             self._t, list(self._training), self._dataset_path, self._time_scale,
             self._loaded_demoset, self.model_selection, getattr(self, "cross_validation", None),
+            dict(self._remember), self._fill_training,
         )
 
     def _track_undo(self, name: str) -> None:
@@ -137,7 +143,8 @@ class UndoMixin:
 
     def _restore(self, state: _State, restore_time: bool) -> None:
         dataset = state.demoset is not self._demoset
-        model = dataset or state.model is not self._model or state.settings != self._settings
+        model = (dataset or state.model is not self._model or state.settings != self._settings
+                 or state.fill_training != self._fill_training)
         self._poses, self._observed = dict(state.poses), dict(state.observed)
         self._windows = dict(state.windows)
         self._threshold, self._threshold_set_by_user = state.threshold, state.threshold_set_by_user
@@ -148,6 +155,7 @@ class UndoMixin:
         self._dataset_path, self._time_scale = state.dataset_path, state.time_scale
         self._loaded_demoset = state.loaded_demoset
         self.model_selection, self.cross_validation = state.model_selection, state.cross_validation
+        self._remember, self._fill_training = dict(state.remember), state.fill_training
         t0, t1 = self.time_range
         if restore_time or not t0 <= self._time <= t1:
             self._time = state.time if t0 <= state.time <= t1 else float(t0)
