@@ -53,3 +53,17 @@ def test_the_threshold_is_named_at_its_right_end_not_mid_line(rrd) -> None:
     t0, t1 = session.time_range
     assert x > t0 + 0.75 * (t1 - t0)  # by the right end
     assert y < end[1] and abs(y - end[1]) < 0.1 * (t1 - t0)  # just above the line
+
+
+def test_the_legend_row_fits_the_plots_bounds_and_leaves_room_per_name() -> None:
+    from workbench.recording.rerun_plots import legend
+
+    box = PlotBox(0.0, 10.0, 0.0, 1.0)
+    (x0, x1), (y0, y1) = box.bounds()
+    for n in (1, 4, 8):
+        places = legend(box, n)
+        assert np.all((places[:, 0] > x0) & (places[:, 0] < x1) & (places[:, 1] > y0))
+        assert np.all(places[:, 1] < -box.height)  # above the plot, below the view's top
+        if n > 1:
+            assert np.diff(places[:, 0]).min() >= min(2.0, 8.0 / n) - 1e-6  # s apart (span 10 s)
+    assert legend(box, 8)[0, 0] > 1.0  # right of the unit label at the top-left corner

@@ -44,7 +44,7 @@ class PlotBox:
     def bounds(self) -> tuple[list[float], list[float]]:
         """``(x_range, y_range)`` of the plot and its tick labels, for the view's visual bounds."""
         pad = 0.08 * (self.t1 - self.t0)
-        return [self.t0 - 1.5 * pad, self.t1 + 0.5 * pad], [-self.height - 0.6 * pad, 2.0 * pad]
+        return [self.t0 - 1.5 * pad, self.t1 + 0.5 * pad], [-self.height - 1.1 * pad, 2.0 * pad]
 
 
 def nice_ticks(lo: float, hi: float, n: int = 4) -> np.ndarray:
@@ -100,10 +100,10 @@ def axes(box: PlotBox, unit_label: str) -> tuple[list[np.ndarray], np.ndarray, l
 def legend(box: PlotBox, n: int) -> np.ndarray:
     """``(n, 2)`` places of ``n`` series names in a row above the plot's top right (the top-left
     corner holds the unit label), the last name at the right edge."""
-    step = 0.16 * (box.t1 - box.t0)
-    gap = 0.02 * (box.t1 - box.t0)
+    span = box.t1 - box.t0
+    step, gap = min(0.2, 0.8 / max(n, 1)) * span, 0.02 * span
     x = box.t1 - 2 * gap - step * np.arange(n - 1, -1, -1)
-    return np.column_stack([x, np.full(n, -box.height - 2 * gap)]).astype(np.float32)
+    return np.column_stack([x, np.full(n, -box.height - 3 * gap)]).astype(np.float32)
 
 
 def end_label(box: PlotBox, value: float) -> np.ndarray:
