@@ -25,7 +25,7 @@ from _problems import random_demos
 from workbench.io import load_dataset, load_pbdlib_mat
 from workbench.model import TPGMM
 from workbench.model import chunks as chunks_module
-from workbench.model.columns import add_last, last_max, logsumexp_last, subtract_column
+from workbench.model.columns import add_last, last_max, logsumexp_last
 from workbench.model.gaussian import logsumexp
 from workbench.model.tpgmm import TrainingSet
 
@@ -102,8 +102,8 @@ def test_column_operations_are_numpys_broadcasts_bit_for_bit():
     with np.errstate(invalid="ignore"):
         assert np.array_equal(add_last(a.copy(), v), a + v)
         assert np.array_equal(add_last(a.copy(), v[0, 0]), a + v[0, 0])
-        column = rng.normal(size=(2, 50, 1))
-        assert np.array_equal(subtract_column(a.copy(), column), a - column)
+        wide, row = rng.normal(size=(30, 7)), rng.normal(size=7)  # more columns than FEW_COLUMNS
+        assert np.array_equal(add_last(wide.copy(), row), wide + row)
         assert np.array_equal(last_max(a), a.max(axis=-1, keepdims=True))
         flat = a.reshape(-1, 4)
         assert np.array_equal(logsumexp_last(flat), logsumexp(flat, axis=-1, keepdims=True), equal_nan=True)

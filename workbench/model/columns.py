@@ -1,8 +1,8 @@
 """Broadcast arithmetic along a short last axis, one column at a time.
 
-numpy runs ``a + v`` for ``a (..., K)`` and ``v (K,)`` (or ``v (..., 1, K)``, or a row maximum
-along the last axis) with an inner loop over the last axis; with ``K`` of a few components that
-costs more than the arithmetic. The same operations column by column (``a[..., k] += v[..., k]``)
+numpy runs ``a + v`` for ``a (..., K)`` and ``v (K,)`` (or ``v (..., 1, K)``, or a maximum along
+the last axis) with an inner loop over the last axis; with ``K`` of a few components that costs
+more than the arithmetic. The same operations column by column (``a[..., k] += v[..., k]``)
 run long inner loops and give the same numbers bit for bit: every element gets the one operation
 it would get broadcast. Only operations whose result does not depend on an order of summation are
 written this way (a sum along the last axis is left to numpy, which fixes its order).
@@ -12,19 +12,18 @@ from __future__ import annotations
 
 import numpy as np
 
+# Up to this many columns the column-by-column sum is faster than numpy's broadcast (measured).
+FEW_COLUMNS = 4
+
 
 def add_last(a: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``a += v`` in place, for ``v`` broadcastable to ``a (..., K)`` along its last axis of size
-    ``K`` (``v (K,)``, ``(..., 1, K)``, ...). Returns ``a``."""
+    ``K`` (``v (K,)``, ``(..., 1, K)``, ...); column by column for few columns. Returns ``a``."""
+    if a.shape[-1] > FEW_COLUMNS:
+        a += v
+        return a
     for k in range(a.shape[-1]):
         a[..., k] += v[..., k]
-    return a
-
-
-def subtract_column(a: np.ndarray, column: np.ndarray) -> np.ndarray:
-    """``a -= column`` in place, for ``a (..., K)`` and ``column (..., 1)``. Returns ``a``."""
-    for k in range(a.shape[-1]):
-        a[..., k] -= column[..., 0]
     return a
 
 
@@ -39,9 +38,9 @@ def last_max(a: np.ndarray) -> np.ndarray:
 
 def logsumexp_last(a: np.ndarray) -> np.ndarray:
     """``log sum exp`` along the last axis of ``a (..., K)``, kept as ``(..., 1)``: the numbers of
-    ``gaussian.logsumexp(a, axis=-1, keepdims=True)``, with the shifts done column by column."""
+    ``gaussian.logsumexp(a, axis=-1, keepdims=True)``, with the maximum taken column by column."""
     peak = last_max(a)
     peak = np.where(np.isfinite(peak), peak, 0.0)
-    shifted = subtract_column(a.copy(), peak)
+    shifted = a - peak  # a column broadcasts fast
     with np.errstate(divide="ignore"):
         return np.log(np.exp(shifted, out=shifted).sum(axis=-1, keepdims=True)) + peak

@@ -13,7 +13,7 @@ import numpy as np
 from workbench.model.candidates import frame_relevance
 from workbench.model.checks import check_spread, check_time_bins, singular_fit_error
 from workbench.model.chunks import chunk_slices, points_per_chunk
-from workbench.model.columns import add_last, logsumexp_last, subtract_column
+from workbench.model.columns import add_last, logsumexp_last
 from workbench.model.convergence import is_settled, should_stop, unsettled_message
 from workbench.model.data import Demonstration, stack
 from workbench.model.evidence import (
@@ -435,7 +435,7 @@ class TPGMM(Regression):
         log_prior = np.log(np.maximum(priors, np.finfo(float).tiny))
         joint = add_last(self._pose_log_components(training, means, covs), log_prior)
         log_norm = logsumexp_last(joint)
-        subtract_column(joint, log_norm)
+        joint -= log_norm
         return np.exp(joint, out=joint), float(log_norm.mean())
 
     def _m_step(
