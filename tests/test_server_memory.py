@@ -89,3 +89,27 @@ def test_the_fill_gaps_switch_refits_in_the_background(conn):
     assert s.events[-1].name == "set_fill_gaps"
     box.value = False
     conn.settle(lambda: not s.fill_gaps_before_training, timeout=60)
+
+
+def test_during_a_robot_run_the_ghost_is_where_the_run_last_saw_the_frame(conn):
+    from workbench.session.robot import LiveRun
+
+    view, s = conn.view, conn.session
+    s.set_remember(FRAME, True)
+    state = s.robot_state()
+    run = LiveRun(s, dt=0.05, state=state)  # stepped here, as the Robot panel's thread would
+    hidden = {**state, "observed": {**state["observed"], FRAME: False}}
+    moved = {**hidden, "poses": {**state["poses"], FRAME: (0.7, 0.1, 0.4)}}
+    for k in range(30):
+        run.step(state if k < 10 else moved)
+    with view.robot._lock:
+        view.robot.run = run
+    view.request_render()
+    ghosts = view.frames.ghosts
+    conn.settle(lambda: ghosts.nodes[FRAME].visible)
+    x, y, _ = state["poses"][FRAME]  # the pose seen before the occlusion, not the moved one
+    np.testing.assert_allclose(ghosts.nodes[FRAME].position[:2], (x, y), atol=1e-6)
+    np.testing.assert_allclose(ring_radius(view, FRAME), run.remembered()[FRAME].radius, rtol=1e-5)
+    run.stepper.abort()  # the run is over: the plan's ghost again (seen throughout: none)
+    view.request_render()
+    conn.settle(lambda: not ghosts.nodes[FRAME].visible)

@@ -159,6 +159,11 @@ def test_the_robot_follows_the_pre_occlusion_pose_of_a_frame_moved_while_unseen(
     wrong, _ = moved_field.evaluate(float(next_phase), np.ones(len(s.frame_names), bool))
     assert np.abs(wrong - expected).max() > 1e-2  # the moved pose would have led elsewhere
     np.testing.assert_allclose(run.result().remembered_variance[39, j], variance, rtol=1e-12)
+    ghost = run.remembered()[FRAME]  # what the view draws during the run: the pre-occlusion pose
+    assert ghost.pose == state["poses"][FRAME] != moved["poses"][FRAME]
+    assert ghost.last_seen == 19 * 0.05
+    np.testing.assert_allclose(ghost.radius, np.sqrt(variance), rtol=1e-12)
+    assert set(run.remembered()) == {FRAME}
 
 
 def test_a_frame_never_seen_in_the_run_stays_unobserved():

@@ -9,6 +9,8 @@ training" switch of the Model panel.
   (``var * I``), so the circle is its 1-sigma section in the frame's plane (planar tasks: the
   table; 3D tasks: the frame's own xy plane, turned with it); its radius ``sqrt(var)`` grows
   with the time since the frame was seen, as the time slider moves on.
+* During a robot run the ghosts are the run's (:meth:`~workbench.session.robot.LiveRun.remembered`):
+  where each frame was last seen *in the run*, e.g. before it was moved while occluded.
 * **The paper's drop**: a grey dashed path, the reproduction with the remembered frames dropped
   where they are not seen (:attr:`~workbench.session.memory.MemoryMixin.dropped_reproduction`),
   shown with the comparison paths (Overlays, "every-frame-seen path") while a frame is remembered.
@@ -85,12 +87,16 @@ class Ghosts:
         s = view.session
         v = s.versions
         show_path = bool(view.overlays.show_reference.value)
-        key = (v.dataset, v.model, v.frames, v.time, show_path)
+        run = getattr(view.robot, "run", None)
+        live = run is not None and not run.finished  # during a robot run: its own, online memory
+        key = (v.dataset, v.model, v.frames, v.time, show_path, id(run) if live else None,
+               run.stepper.steps if live else None)
         if not force and key == self._key:
             return
         self._key = key
+        held = run.remembered() if live else None
         for name in s.movable_frames:
-            self._draw_ghost(name, s.remembered_pose(name))
+            self._draw_ghost(name, held.get(name) if live else s.remembered_pose(name))
         remembering = bool(s.memory.held.any()) and show_path
         assign(self.dropped, visible=remembering)
         if remembering:

@@ -32,6 +32,7 @@ from workbench.session.execution import (
     positive,
     simulate,
 )
+from workbench.session.memory import RememberedPose
 from workbench.session.robot_checks import check_kick
 from workbench.session.run_memory import RunMemory
 
@@ -94,6 +95,8 @@ class LiveRun:
         self._poses = dict(self.state["poses"])
         task = session.task
         remember = self.state.get("remember", {})
+        self.seen_poses: dict[str, tuple[float, ...]] = {}
+        """Each frame's pose at its last sighting in the run."""
         self.memory = RunMemory(
             np.array([bool(remember.get(name, False)) for name in task.frame_names]), session.memory_noise
         )
@@ -120,7 +123,26 @@ class LiveRun:
             self._apply(changes)
             self.state = state
             self.schedule.append([self.stepper.steps, changes])
-        return self.stepper.step(self._available, end=end)
+        going = self.stepper.step(self._available, end=end)
+        wall = (self.stepper.steps - 1) * self.stepper.dt  # the sample just taken
+        for j in np.flatnonzero(self.memory.last_seen == wall):  # seen there: at the poses of now
+            name = self.session.task.frame_names[j]
+            self.seen_poses[name] = tuple(self._poses[name])
+        return going
+
+    def remembered(self) -> dict[str, RememberedPose]:
+        """The frames the last sample held at their last-seen pose in this run (not seen then),
+        each with the pose it was last seen at, its position covariance and when (what a view
+        draws as a ghost during the run)."""
+        if not self.stepper.recalled:
+            return {}
+        frames, variance = self.stepper.recalled[-1]
+        names, k = self.session.task.frame_names, len(self.session.task.position_dims)
+        return {
+            names[j]: RememberedPose(self.seen_poses[names[j]], variance[j] * np.eye(k),
+                                     float(self.memory.last_seen[j]))
+            for j in np.flatnonzero(frames)
+        }
 
     def push(self, kick: Sequence[float]) -> None:
         """A velocity kick ``(D,)`` now, before the next step (a ``{"push": kick}`` entry of the

@@ -12,6 +12,12 @@ online memory depends on (the same result as on every step of the run).
 
 A frame moved while it is occluded is remembered where it was seen: the robot follows the
 pre-occlusion pose until the frame is seen again.
+
+The reference of every step uses the uncertainty of that step. The LQR's plan of the rest of the
+movement is made when a frame is recalled and kept while the same frames are held from the same
+sightings (``memory_key`` of the field), with the uncertainty of when it was made: planning anew
+at every step, as the uncertainty grows, cost ten times the run's time for a change the plan's
+gains barely show (the uncertainty grows by ``q dt`` a step).
 """
 
 from __future__ import annotations
@@ -81,6 +87,9 @@ class RunMemory:
         field = ReferenceField(
             model, A, b, fusion=gmr.fusion, covariance=gmr.covariance, pose_covariance=pose_covariance
         )
+        # equal while the same frames are held from the same sightings over the same poses: the
+        # LQR keeps its plan then (made with the uncertainty of when it was made)
+        field.memory_key = (gmr, frames.tobytes(), self.last_seen[frames].tobytes())
         return Recalled(frames, variance, field)
 
     def uncertainty(self, wall: float, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -85,6 +85,13 @@ class _Plan:
     covariance: np.ndarray
 
 
+def _same_memory(planned: Any, active: Any) -> bool:
+    """Whether two reference fields hold the same remembered frames from the same sightings
+    (:mod:`workbench.session.run_memory`): a plan made with one serves the other."""
+    key = getattr(planned, "memory_key", None)
+    return key is not None and key == getattr(active, "memory_key", None)
+
+
 class LQRTracker:
     """The LQR of :func:`~workbench.model.lqr_tracking` over the run's phase grid ``phases (N,)``
     with control cost ``r`` and step ``dt``."""
@@ -127,7 +134,7 @@ class LQRTracker:
         """The plan in force at phase index ``k``, made anew if what it assumed has changed."""
         plan = self._plan
         key = getattr(available_at, "key", None)
-        current = plan is not None and plan.gmr is run.active
+        current = plan is not None and (plan.gmr is run.active or _same_memory(plan.gmr, run.active))
         if current and 0 <= k - plan.base < len(plan.tracking.feedforward):
             if key is not None and key == plan.key:
                 return plan
