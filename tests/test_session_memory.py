@@ -282,3 +282,13 @@ def test_remember_and_fill_gaps_are_undone():
     assert s.undo() == "set_remember"
     assert not s.remembered[FRAME]
     np.testing.assert_array_equal(s.reproduction.mean, paper)
+
+
+def test_reset_forgets_remember_and_keeps_fill_gaps():
+    s = Session()
+    s.set_remember(FRAME, True)
+    s.set_fill_gaps(True)
+    model = s.model
+    s.reset()
+    assert not any(s.remembered.values())
+    assert s.fill_gaps_before_training and s.model is model

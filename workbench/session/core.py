@@ -334,8 +334,8 @@ class Session(
             self._emit("set_confidence_threshold", {"log10_value": value})
 
     def reset(self, all: bool = False) -> None:  # noqa: A002 -- the event's own word
-        """Restore the frames (default poses, all observed, full windows) and the time to the
-        start; the dataset and model settings are kept.
+        """Restore the frames (default poses, all observed, full windows, none remembered) and the
+        time to the start; the dataset, the model settings and "fill gaps before training" are kept.
 
         The confidence threshold is kept when the user set it (:meth:`set_confidence_threshold`)
         and ``all`` is False; otherwise (``all=True``, "Reset all", or never set) it becomes
