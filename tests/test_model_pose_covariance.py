@@ -223,3 +223,20 @@ def test_a_non_finite_pose_covariance_is_refused_also_where_the_frame_is_not_obs
     data = np.c_[np.arange(4.0), np.zeros((4, 2))]
     with pytest.raises(ValueError, match=f"non-finite value at step 2, frame 1, {where}"):
         Demonstration(data, A, b, available, pose_covariance=cov)
+
+
+def test_frame_precisions_factorised_once_per_run_equal_each_steps_inverse():
+    from workbench.model.pose_products import _frame_precisions
+
+    rng = np.random.default_rng(7)
+    T, P, K, d = 12, 3, 2, 3
+    A = np.broadcast_to(np.eye(d), (T, P, d, d)).copy()
+    A[:, 1, 1:, 1:] = [[0.0, -1.0], [1.0, 0.0]]  # frame 1: turned, the same at every step
+    A[6:, 2, 1:, 1:] = [[0.6, -0.8], [0.8, 0.6]]  # frame 2: two runs
+    C = np.zeros((T, P, d, d))
+    C[3:9, 0, 1:, 1:] = np.eye(d - 1) * np.arange(1, 7)[:, None, None] * 0.01  # frame 0: a gap
+    L = rng.normal(size=(P, K, d, d))
+    covariances = L @ np.swapaxes(L, -1, -2) + np.eye(d)
+    expected = np.linalg.inv(A[:, :, None] @ covariances[None] @ np.swapaxes(A, -1, -2)[:, :, None]
+                             + C[:, :, None])
+    np.testing.assert_allclose(_frame_precisions(A, C, covariances), expected, rtol=1e-10, atol=1e-12)

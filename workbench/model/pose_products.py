@@ -6,7 +6,9 @@ to ``A x + b + delta``, ``delta ~ N(0, C)``, so its global Gaussian is ``N(A Z^m
 A^T + C)``. Eqs 1-2 (the products), 9-10 (the frame covariances of the importance) and the
 per-frame GMR of ``fusion="frames"`` use that covariance; with ``C = 0`` they are the paper's.
 Only tasks that carry a pose covariance come here (the paper's path is untouched): the products
-are formed per step, since ``C`` changes at every step of a gap.
+are formed per step, since ``C`` changes at every step of a gap (each frame's covariances are
+factorised once per run of steps with the same ``A`` and ``C``: a frame held still or known exactly
+costs one factorisation, not one per step).
 """
 
 from __future__ import annotations
@@ -28,17 +30,33 @@ def pose_component_moments(
     ``means (P, K, d)``, ``covariances (P, K, d, d)``.
     """
     d = A.shape[-1]
-    A = np.where(available[..., None, None], A, np.eye(d))[:, :, None]  # (T, P, 1, d, d)
+    A = np.where(available[..., None, None], A, np.eye(d))  # (T, P, d, d)
     b = np.where(available[..., None], b, 0.0)[:, :, None]  # (T, P, 1, d)
-    mean = (A @ means[None, ..., None])[..., 0] + b  # (T, P, K, d)
-    cov = A @ covariances[None] @ np.swapaxes(A, -1, -2) + pose_covariance[:, :, None]
-    inv_chol, _ = inverse_cholesky(cov, "frame covariance A Z^Sigma A^T + pose_covariance")
-    precision = np.swapaxes(inv_chol, -1, -2) @ inv_chol * available[:, :, None, None, None]
+    mean = (A[:, :, None] @ means[None, ..., None])[..., 0] + b  # (T, P, K, d)
+    precision = _frame_precisions(A, pose_covariance, covariances) * available[:, :, None, None, None]
     summed = precision.sum(1)  # (T, K, d, d)
     information = (precision @ mean[..., None]).sum(1)
     factor_inverse, _ = inverse_cholesky(summed, "summed precision")
     covariance = np.swapaxes(factor_inverse, -1, -2) @ factor_inverse
     return (covariance @ information)[..., 0], covariance
+
+
+def _frame_precisions(A: np.ndarray, pose_covariance: np.ndarray, covariances: np.ndarray) -> np.ndarray:
+    """``(A Z^Sigma A^T + C)^-1`` per step, frame and component ``(T, P, K, d, d)``, factorised once
+    per run of steps with the same ``(A, C)`` in a frame: a frame held still, or known exactly,
+    repeats them step after step (the same arithmetic per matrix, so the result is the one of
+    factorising each)."""
+    T, P, d, _ = A.shape
+    rows = np.concatenate([A.reshape(T, P, -1), pose_covariance.reshape(T, P, -1)], axis=-1)
+    precision = np.empty((T, P, covariances.shape[1], d, d))
+    for j in range(P):
+        start = np.r_[True, np.any(rows[1:, j] != rows[:-1, j], axis=1)]  # a run begins
+        first, index = np.flatnonzero(start), np.cumsum(start) - 1
+        Aj = A[first, j][:, None]  # (R, 1, d, d)
+        cov = Aj @ covariances[j][None] @ np.swapaxes(Aj, -1, -2) + pose_covariance[first, j][:, None]
+        inv_chol, _ = inverse_cholesky(cov, "frame covariance A Z^Sigma A^T + pose_covariance")
+        precision[:, j] = (np.swapaxes(inv_chol, -1, -2) @ inv_chol)[index]
+    return precision
 
 
 def output_pose_covariance(pose_covariance: np.ndarray, inputs: tuple[int, ...], outputs: tuple[int, ...]):
