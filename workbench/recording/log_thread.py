@@ -16,7 +16,11 @@ from typing import Protocol
 
 log = logging.getLogger(__name__)
 
-__all__ = ["LogThread", "Served", "shared_log_thread"]
+__all__ = ["WAITED_RECENTLY", "LogThread", "Served", "shared_log_thread"]
+
+WAITED_RECENTLY = 0.05
+"""Seconds after one recorder waited its turn in which the next ones log without waiting: one
+wait per round of the recorders, not one per recorder (eight tabs would wait eight times)."""
 
 
 class Served(Protocol):
@@ -38,6 +42,9 @@ class LogThread:
         self._condition = threading.Condition()
         self._served: list[Served] = []
         self._thread: threading.Thread | None = None
+        self.waited_at = -float("inf")
+        """``time.monotonic()`` when a recorder last waited its turn (``wait_turn``) on this
+        thread: the recorders served right after it need not wait again (:data:`WAITED_RECENTLY`)."""
 
     def add(self, recorder: Served) -> None:
         with self._condition:

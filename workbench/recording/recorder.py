@@ -20,7 +20,7 @@ from typing import Any
 
 from workbench.recording.catalog import new_folder
 from workbench.recording.events import EVENTS_FILE, EventFile, event_line, footer, header
-from workbench.recording.log_thread import shared_log_thread
+from workbench.recording.log_thread import WAITED_RECENTLY, shared_log_thread
 from workbench.recording.rerun_log import FULL_INTERVAL, RRD_FILE, RerunLogger
 from workbench.recording.scene_spec import scene_spec
 from workbench.recording.snapshot import Snapshot, SnapshotTaker
@@ -268,12 +268,16 @@ class Recorder:
             self._logged_at = _time.monotonic()
             self._log_batch([_SETTLE])
             return False
-        if self._wait_turn is not None and batch[0] is not None:
+        thread = self._log_thread
+        waited = thread is not None and _time.monotonic() - thread.waited_at < WAITED_RECENTLY
+        if self._wait_turn is not None and batch[0] is not None and not waited:
             try:
                 self._wait_turn()
             except Exception:  # a broken wait must not stop the recording: log at once
                 log.exception("recording: wait_turn failed; logging without waiting")
                 self._wait_turn = None
+            if thread is not None:
+                thread.waited_at = _time.monotonic()
             self._drain(batch)  # and what came meanwhile
         try:
             self._log_batch(batch)

@@ -3,6 +3,7 @@ Gaussians. Each is cached on the version counters it depends on (see :class:`Ver
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -107,10 +108,10 @@ class OutputsMixin:
             raise ValueError(f"a tube needs every >= 1 and ring >= 3, got {every} and {ring}")
         with self._lock:
             rep = self.reproduction
-            steps = np.unique(np.r_[np.arange(0, len(rep.t), every), len(rep.t) - 1])
-            dims = list(self.task.position_dims)
+            dims = self.task.position_dims
+            steps, block = _tube_index(len(rep.t), every, tuple(dims))
             covariance = np.zeros((len(steps), 3, 3))
-            covariance[:, : len(dims), : len(dims)] = rep.covariance[np.ix_(steps, dims, dims)]
+            covariance[:, : len(dims), : len(dims)] = rep.covariance[block]
             if len(dims) == 2:  # a flat ribbon has no height: give it a hair of thickness to stay a tube
                 covariance[:, 2, 2] = 1e-8
             # the GMR covariances were factorised (reproduce refuses any that is not positive
@@ -196,6 +197,15 @@ class OutputsMixin:
             )
             log10 = rep.log_precision / math.log(10.0)
         return threshold_below(log10)
+
+
+@functools.lru_cache(maxsize=16)
+def _tube_index(n_steps: int, every: int, dims: tuple[int, ...]) -> tuple[np.ndarray, tuple]:
+    """The steps ``(n,)`` of a tube with a ring at every ``every``-th step and the last, and the
+    index of their position blocks ``(n, len(dims), len(dims))`` in a covariance ``(T, D, D)``."""
+    steps = np.unique(np.r_[np.arange(0, n_steps, every), n_steps - 1])
+    steps.setflags(write=False)
+    return steps, np.ix_(steps, list(dims), list(dims))
 
 
 def threshold_below(log10_precision: np.ndarray) -> float:
