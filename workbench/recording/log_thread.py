@@ -16,8 +16,12 @@ from typing import Protocol
 
 log = logging.getLogger(__name__)
 
-__all__ = ["WAITED_RECENTLY", "LogThread", "Served", "shared_log_thread"]
+__all__ = ["POLL", "WAITED_RECENTLY", "LogThread", "Served", "shared_log_thread"]
 
+POLL = 0.1
+"""Seconds between two looks of the thread at its recorders' queues: a snapshot queued during a
+drag does not wake it (waking it would switch threads under the interpreter lock at every drag,
+while its logging waits for a moment without redraws anyway); a close or a wait does."""
 WAITED_RECENTLY = 0.05
 """Seconds after one recorder waited its turn in which the next ones log without waiting: one
 wait per round of the recorders, not one per recorder (eight tabs would wait eight times)."""
@@ -55,7 +59,8 @@ class LogThread:
             self._condition.notify_all()
 
     def wake(self) -> None:
-        """Something was queued: look at the recorders again."""
+        """Look at the recorders now (something urgent was queued: a close, a wait); what is
+        queued otherwise is seen within :data:`POLL` seconds."""
         with self._condition:
             self._condition.notify_all()
 
@@ -73,7 +78,7 @@ class LogThread:
                 if ready:
                     return ready
                 pending = [wait for _, wait in waits if wait is not None]
-                self._condition.wait(min(pending) if pending else None)
+                self._condition.wait(min([*pending, POLL]) if self._served else None)
 
     def _run(self) -> None:
         while True:

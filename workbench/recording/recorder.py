@@ -234,7 +234,8 @@ class Recorder:
         while True:
             try:
                 self._queue.put(item, timeout=0.5)
-                self._log_thread.wake()
+                if not isinstance(item, Snapshot):  # a close or a wait: at once; snapshots: polled
+                    self._log_thread.wake()
                 return True
             except queue.Full:
                 if not self._logging() or _time.monotonic() > deadline:
