@@ -17,23 +17,24 @@ FRAME = "dust_1"
 
 def diffusion(s: Session) -> float:
     """The documented memory noise, by hand: (0.05 x the RMS spread of the demonstrations'
-    outputs)^2 per the task's duration."""
-    points = np.concatenate([d.data[:, 1:] for d in s.demoset.demos])
+    positions, the heading left out)^2 per the task's duration."""
+    points = np.concatenate([d.data[:, [1 + i for i in s.task.position_dims]] for d in s.demoset.demos])
     spread = np.sqrt(np.mean(np.sum((points - points.mean(0)) ** 2, axis=1)))
     return (0.05 * spread) ** 2 / s.task.duration
 
 
 def hand_task(s: Session, last_step: int) -> TaskParameters:
     """FRAME seen up to ``last_step``, then held at its (unchanged) pose with ``q (t - t_a) I`` on
-    its origin's outputs; every other frame seen: built from the task's frames, not the memory."""
+    its origin's position outputs (not the heading); every other frame seen: built from the task's
+    frames, not the memory."""
     t = s.t
     frames = s.task.task_parameters(s.poses, t)  # every frame seen, at its pose (static)
     j = s.frame_names.index(FRAME)
     cov = np.zeros(frames.A.shape)
     gap = np.arange(len(t)) > last_step
     variance = diffusion(s) * (t[gap] - t[last_step])
-    for k in range(1, frames.A.shape[-1]):
-        cov[gap, j, k, k] = variance
+    for k in s.task.position_dims:
+        cov[gap, j, 1 + k, 1 + k] = variance
     return TaskParameters(frames.A, frames.b, np.ones(frames.available.shape, bool), pose_covariance=cov)
 
 
@@ -145,11 +146,13 @@ def test_the_robot_follows_the_pre_occlusion_pose_of_a_frame_moved_while_unseen(
     j = s.frame_names.index(FRAME)
     assert not stepper.recalled[19][0][j] and all(f[j] for f, _ in stepper.recalled[20:])
     # the expected reference at step 39, computed independently: the field of the poses seen before
-    # the occlusion, FRAME's origin with q (w - w_19) I, at the phase the run was going to
+    # the occlusion, FRAME's origin (its position outputs) with q (w - w_19) I, at the phase the
+    # run was going to
     before = s.reference_field(state["poses"])
     cov = np.zeros(before.A.shape)
     variance = diffusion(s) * (39 * 0.05 - 19 * 0.05)
-    cov[j, 1:, 1:] = variance * np.eye(cov.shape[-1] - 1)
+    for k in s.task.position_dims:
+        cov[j, 1 + k, 1 + k] = variance
     field = ReferenceField(s.model, before.A, before.b, s.settings["fusion"], s.settings["covariance"], cov)
     next_phase = stepper.phases[39 + 1]
     expected, _ = field.evaluate(float(next_phase), np.ones(len(s.frame_names), bool))
@@ -232,11 +235,13 @@ def test_a_recorded_session_with_remember_and_fill_gaps_replays_exactly(tmp_path
 
 # -- fill gaps before training -------------------------------------------------------------------
 
-def _filled_model(demos, **settings):
-    """The model of the demonstrations with their gaps filled, fitted here through the public API."""
+def _filled_model(demoset, **settings):
+    """The model of the demonstrations with their gaps filled (the origins' positions: the task's
+    position outputs), fitted here through the public API."""
     from workbench.model import TPGMM, fill_gaps
 
-    return TPGMM(**settings).fit([fill_gaps(d, motion="static") for d in demos])
+    dims = [1 + k for k in demoset.task.position_dims]
+    return TPGMM(**settings).fit([fill_gaps(d, motion="static", position_dims=dims) for d in demoset.demos])
 
 
 def test_fill_gaps_before_training_fits_the_filled_demonstrations():
@@ -245,7 +250,7 @@ def test_fill_gaps_before_training_fits_the_filled_demonstrations():
     assert not s.fill_gaps_before_training
     s.set_fill_gaps(True)
     expected = _filled_model(
-        s.demoset.demos, **{k: s.settings[k] for k in ("n_components", "reg", "e_step", "random_state")}
+        s.demoset, **{k: s.settings[k] for k in ("n_components", "reg", "e_step", "random_state")}
     )
     np.testing.assert_allclose(np.asarray(s.model.means_), np.asarray(expected.means_), rtol=0, atol=1e-12)
     assert np.abs(np.asarray(s.model.means_) - paper_means).max() > 1e-4  # the gaps changed the fit
@@ -264,7 +269,7 @@ def test_the_fit_command_fills_gaps_on_request(tmp_path, capsys):
     out = tmp_path / "filled.npz"
     assert main(["fit", "-k", "6", "--fill-gaps", "--out", str(out)]) == 0
     model, meta = io.load_model(out)
-    expected = _filled_model(io.load_dataset().demos, n_components=6)
+    expected = _filled_model(io.load_dataset(), n_components=6)
     np.testing.assert_allclose(np.asarray(model.means_), np.asarray(expected.means_), rtol=0, atol=1e-12)
     assert meta["fill_gaps"] is True
 

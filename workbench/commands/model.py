@@ -255,7 +255,7 @@ def _relevance_line(model, frame_names) -> str:
 def run_fit(args: argparse.Namespace) -> int:
     from workbench import io
     from workbench.model import TPGMM
-    from workbench.session.memory import training_demos
+    from workbench.session.memory import position_data_dims, training_demos
 
     if args.out is not None and Path(args.out).suffix != ".npz":
         raise ValueError(f"--out {args.out}: the file name must end in .npz (a .json sidecar goes beside it)")
@@ -263,7 +263,8 @@ def run_fit(args: argparse.Namespace) -> int:
     if args.n_components is None and args.bic is None:
         args.n_components = _default_k(demoset)
     label = str(args.dataset) if args.dataset is not None else f"bundled {io.bundled_dataset_path().name}"
-    demos = training_demos(demoset.demos, args.fill_gaps)  # the dataset keeps only what was seen
+    # the dataset keeps only what was seen
+    demos = training_demos(demoset.demos, args.fill_gaps, position_data_dims(demoset.task))
     n_points = sum(demo.n_steps for demo in demos)
     settings = dict(
         reg=args.reg, e_step=args.e_step, max_iter=args.max_iter, tol=args.tol, stopping=args.stopping,

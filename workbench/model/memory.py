@@ -30,6 +30,7 @@ with the distance from the origin; and ``A`` may scale or shear, which has no ve
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,6 +74,7 @@ def fill_gaps(
     velocity_noise: float | np.ndarray | None = None,
     max_gap: float | None = None,
     history: int | None = HISTORY,
+    position_dims: Sequence[int] | None = None,
 ) -> TaskParameters | Demonstration:
     """Estimated poses where frames are not seen, with the covariance of each estimate.
 
@@ -98,6 +100,11 @@ def fill_gaps(
         long-forgotten frame fade out.
     history : int or None, the sightings on each side of a gap the constant-velocity filter uses
         (None: all of them)
+    position_dims : the data dimensions (indices into ``b``'s last axis, time is 0) that hold the
+        frame origin's position; default every one but time. Only they are estimated by the
+        motion model and carry a variance; the others (a heading offset that turns with the
+        frame's rotation) are held from the nearest sighting, as ``A`` is, with no variance (an
+        angle must not get a variance in position units).
 
     Returns
     -------
@@ -107,12 +114,16 @@ def fill_gaps(
     isotropic), zero where the frame is seen or left unobserved.
     """
     _check_arguments(x, motion, history)
+    dims = _position_dims(position_dims, x.b.shape[-1])
     t = _times(x, times)
     gaps = find_gaps(x.available, online)
     _check_gap_lengths(t, gaps, max_gap)
-    positions = np.ascontiguousarray(x.b[..., 1:])  # (N, P, D): a strided view is slow to read
+    positions = np.ascontiguousarray(x.b[..., dims])  # (N, P, D): a strided view is slow to read
+    data = getattr(x, "data", None)  # the points' position columns scale the default noise
+    if data is not None and len(dims) < data.shape[1] - 1:
+        data = data[:, [0, *dims]]
     noise = noise_levels(
-        motion, t, positions, x.available, getattr(x, "data", None),
+        motion, t, positions, x.available, data,
         process_noise, measurement_noise, velocity_noise,
     )
     if motion == "static":
@@ -121,7 +132,22 @@ def fill_gaps(
         mean, variance = constant_velocity(
             t, positions, x.available, gaps, noise, history if history is None else int(history)
         )
-    return _assemble(x, t, gaps, mean, variance, online)
+    return _assemble(x, t, gaps, mean, variance, online, dims)
+
+
+def _position_dims(position_dims: Sequence[int] | None, d: int) -> list[int]:
+    """The position dimensions, checked: distinct data dimensions ``1 .. d - 1``."""
+    if position_dims is None:
+        return list(range(1, d))
+    dims = [int(k) for k in position_dims]
+    whole = all(k == v for k, v in zip(dims, position_dims, strict=True))
+    if not dims or len(set(dims)) != len(dims) or not whole:
+        raise ValueError(f"position_dims must be distinct whole numbers, got {position_dims!r}")
+    if any(not 1 <= k < d for k in dims):
+        raise ValueError(
+            f"position_dims must be data dimensions 1 .. {d - 1} (0 is time), got {list(position_dims)}"
+        )
+    return dims
 
 
 def _check_arguments(x: object, motion: str, history: int | None) -> None:
@@ -217,9 +243,11 @@ def static(t: np.ndarray, positions: np.ndarray, gaps: Gaps, noise: Noise) -> tu
     return mean, variance
 
 
-def _assemble(x, t: np.ndarray, gaps: Gaps, mean: np.ndarray, variance: np.ndarray, online: bool):
-    """``x`` with the filled poses: ``A`` and the time part of ``b`` from the nearest sighting
-    (online: the last), the position part of ``b`` the estimate, ``pose_covariance`` its variance.
+def _assemble(x, t: np.ndarray, gaps: Gaps, mean: np.ndarray, variance: np.ndarray, online: bool,
+              dims: list[int]):
+    """``x`` with the filled poses: ``A`` and the other parts of ``b`` (time, a heading) from the
+    nearest sighting (online: the last), the position part ``dims`` of ``b`` the estimate,
+    ``pose_covariance`` its variance.
     The result is built without the constructor's checks: the sightings' frames passed them, the
     estimates are finite and the covariances positive semi-definite by construction. The filled
     entries are written through flat ``(N P, ...)`` views (one index per filled step)."""
@@ -234,9 +262,10 @@ def _assemble(x, t: np.ndarray, gaps: Gaps, mean: np.ndarray, variance: np.ndarr
         source = np.where(nearer_after, c, a)
     row, source_row = n * P + j, source * P + j  # (N, P) flattened
     b = np.array(x.b)  # C order: flat element (n P + j) d + k is b[n, j, k]
-    b.put(row * d, np.take(b.reshape(N * P, d)[:, 0], source_row))
-    for k in range(1, d):
-        b.put(row * d + k, mean[:, k - 1])
+    for k in sorted(set(range(d)) - set(dims)):
+        b.put(row * d + k, np.take(b.reshape(N * P, d)[:, k], source_row))
+    for i, k in enumerate(dims):
+        b.put(row * d + k, mean[:, i])
     A = x.A
     if not _one_set_of_frames(A):  # constant frames keep their (broadcast) A
         A = np.array(A)
@@ -246,7 +275,7 @@ def _assemble(x, t: np.ndarray, gaps: Gaps, mean: np.ndarray, variance: np.ndarr
     pose_covariance = None
     if len(n):
         pose_covariance = np.zeros((N, P, d, d))
-        for k in range(1, d):  # the position block's diagonal
+        for k in dims:  # the position block's diagonal
             pose_covariance.put(row * d * d + k * (d + 1), variance)
     arrays = [_read_only(array) for array in (A, b, available)]
     arrays.append(None if pose_covariance is None else _read_only(pose_covariance))

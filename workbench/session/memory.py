@@ -39,7 +39,9 @@ from workbench.model.memory_noise import NOISE_FLOOR
 from workbench.session.checks import flag as check_flag
 from workbench.session.checks import number
 
-__all__ = ["Memory", "MemoryMixin", "RememberedPose", "memory_diffusion", "training_demos"]
+__all__ = [
+    "Memory", "MemoryMixin", "RememberedPose", "memory_diffusion", "position_data_dims", "training_demos",
+]
 
 
 @dataclass(frozen=True)
@@ -92,21 +94,31 @@ class RememberedPose:
         return float(np.sqrt(self.covariance[0, 0]))
 
 
-def memory_diffusion(demos, duration: float) -> float:
+def position_data_dims(task) -> list[int] | None:
+    """The data dimensions (time is 0) of a frame origin's position: ``task.position_dims + 1``
+    (a heading is not a position: ``fill_gaps`` holds it and gives it no variance); None (every
+    output) without a task."""
+    return None if task is None else [1 + int(i) for i in task.position_dims]
+
+
+def memory_diffusion(demos, duration: float, position_dims: list[int] | None = None) -> float:
     """``(NOISE_FLOOR scale)^2 / duration``: ``scale`` is the root-mean-square distance of the
-    demonstrations' outputs from their mean (1 if they do not spread)."""
-    points = np.concatenate([np.asarray(d.data, dtype=float)[:, 1:] for d in demos])
+    demonstrations' positions (data dimensions ``position_dims``, default every output) from
+    their mean (1 if they do not spread)."""
+    columns = slice(1, None) if position_dims is None else list(position_dims)
+    points = np.concatenate([np.asarray(d.data, dtype=float)[:, columns] for d in demos])
     spread = float(np.sqrt(np.mean(np.sum((points - points.mean(0)) ** 2, axis=1))))
     scale = spread if spread > 0 else 1.0
     return (NOISE_FLOOR * scale) ** 2 / max(float(duration), 1e-300)
 
 
-def training_demos(demos, fill: bool) -> list:
+def training_demos(demos, fill: bool, position_dims: list[int] | None = None) -> list:
     """``demos`` as the model is trained on them: with their gaps filled when ``fill`` (offline,
-    ``motion="static"``, the noise estimated from each demonstration's sightings)."""
+    ``motion="static"``, the noise estimated from each demonstration's sightings, the positions
+    in data dimensions ``position_dims``, see :func:`position_data_dims`)."""
     if not fill:
         return list(demos)
-    return [fill_gaps(demo, motion="static", online=False) for demo in demos]
+    return [fill_gaps(demo, motion="static", online=False, position_dims=position_dims) for demo in demos]
 
 
 class MemoryMixin:
@@ -120,12 +132,18 @@ class MemoryMixin:
             return dict(self._remember)
 
     @property
+    def memory_position_dims(self) -> list[int]:
+        """The data dimensions of a frame origin's position (:func:`position_data_dims`)."""
+        return position_data_dims(self.task)
+
+    @property
     def memory_noise(self) -> np.ndarray:
         """``(P,)`` the static memory's diffusion ``q`` (units^2 per second) of each frame."""
         with self._lock:
             key = (self._versions.dataset,)
             q = self._cached(
-                "memory_noise", key, lambda: memory_diffusion(self._demoset.demos, self.task.duration)
+                "memory_noise", key,
+                lambda: memory_diffusion(self._demoset.demos, self.task.duration, self.memory_position_dims),
             )
             return np.full(len(self.frame_names), q)
 
@@ -216,7 +234,8 @@ class MemoryMixin:
         if not (remember & ~sightings.all(axis=0)).any():
             return none
         seen_task = self._task_parameters(t, sightings)
-        filled = fill_gaps(seen_task, motion="static", online=True, times=t, process_noise=self.memory_noise)
+        filled = fill_gaps(seen_task, motion="static", online=True, times=t, process_noise=self.memory_noise,
+                           position_dims=self.memory_position_dims)
         estimated = filled.available & ~sightings & remember
         if not estimated.any():
             return none

@@ -37,7 +37,7 @@ from workbench.session.fitting import (
     fit_key,
     load_demoset,
 )
-from workbench.session.memory import training_demos
+from workbench.session.memory import position_data_dims, training_demos
 from workbench.session.progress import ProgressCallback, guarded, submit_fit
 from workbench.tasks.demoset import DemoSet
 
@@ -236,7 +236,7 @@ class ModellingMixin:
         key = (dataset_key, *fit_key(settings), *(("fill_gaps",) if fill else ()))
         fitted = MODEL_CACHE.get(key) if self._use_cache else None
         if fitted is None:
-            demos = training_demos(demoset.demos, fill)
+            demos = training_demos(demoset.demos, fill, position_data_dims(demoset.task))
             fitted = self._run(_fit_model, demos, {k: settings[k] for k in FIT_SETTINGS}, progress=progress)
             self.stats["fits"] += 1  # only fits that really ran (not cache hits)
             if self._use_cache:

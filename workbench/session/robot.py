@@ -98,7 +98,8 @@ class LiveRun:
         self.seen_poses: dict[str, tuple[float, ...]] = {}
         """Each frame's pose at its last sighting in the run."""
         self.memory = RunMemory(
-            np.array([bool(remember.get(name, False)) for name in task.frame_names]), session.memory_noise
+            np.array([bool(remember.get(name, False)) for name in task.frame_names]), session.memory_noise,
+            session.memory_position_dims,
         )
         self._available = availability(
             task.frame_names, task.fixed_frames, self.state["observed"], self.state["windows"]
@@ -306,7 +307,7 @@ class ExecutionMixin:
     def _run_memory(self) -> RunMemory | None:
         """The online memory of a run of :meth:`execute` (None when no frame is remembered)."""
         remember = np.array([bool(self._remember.get(n, False)) for n in self.frame_names])
-        return RunMemory(remember, self.memory_noise) if remember.any() else None
+        return RunMemory(remember, self.memory_noise, self.memory_position_dims) if remember.any() else None
 
     def settle_tolerance(self) -> np.ndarray:
         """``(D,)``: :data:`SETTLE_FRACTION` of the demonstrations' extent in each output."""

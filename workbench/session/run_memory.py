@@ -56,9 +56,13 @@ class RunMemory:
     ----------
     remembered : (P,) bool, the frames remembered when not seen
     process_noise : (P,) float >= 0, the static memory's diffusion ``q`` (units^2 per second)
+    position_dims : the data dimensions of a frame's origin position (``fill_gaps``'); None: all
+        but time
     """
 
-    def __init__(self, remembered: np.ndarray, process_noise: np.ndarray) -> None:
+    def __init__(self, remembered: np.ndarray, process_noise: np.ndarray,
+                 position_dims: list[int] | None = None) -> None:
+        self.position_dims = position_dims
         self.remembered = np.asarray(remembered, dtype=bool).copy()
         self.process_noise = np.asarray(process_noise, dtype=float).copy()
         P = len(self.remembered)
@@ -109,7 +113,8 @@ class RunMemory:
         b = np.concatenate([self._b[index], np.zeros((1, d))])
         history = TaskParameters(A, b, available, n_steps=len(times))
         filled = fill_gaps(history, motion="static", online=True, times=times,
-                           process_noise=np.r_[self.process_noise[index], 0.0])
+                           process_noise=np.r_[self.process_noise[index], 0.0],
+                           position_dims=self.position_dims)
         covariance = np.zeros((P, d, d))
         covariance[index] = filled.pose_covariance[-1, :-1]
         return covariance[:, 1, 1].copy(), covariance
