@@ -33,14 +33,14 @@ STOPPED_MESSAGE = (
 ANCHOR = "data-workbench-page"
 """The attribute of the invisible element (present while connected)."""
 
-_IDLE = ".uplot:not(:has(.u-over:hover)) .u-legend.u-live"
+_IDLE = ".uplot:not(:hover) .u-legend.u-live"  # (a :has(:hover) selector made the page crawl)
 LEGEND_CSS = (
     f"{_IDLE} .u-value, {_IDLE} tr.u-series:first-child {{visibility: hidden}} "
     f"{_IDLE} th::after {{visibility: hidden}}"
 )
 """A live uPlot legend shows each series' value under the cursor, and ``name: --`` rows while the
-cursor is elsewhere: those values (and the x row) are hidden until the cursor is over the plot,
-without moving the legend."""
+cursor is elsewhere: those values (and the x row) are hidden until the cursor is over the plot or
+its legend, without moving the legend."""
 
 _SCRIPT = """
 (function () {
