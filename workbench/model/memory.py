@@ -100,11 +100,9 @@ def fill_gaps(
         long-forgotten frame fade out.
     history : int or None, the sightings on each side of a gap the constant-velocity filter uses
         (None: all of them)
-    position_dims : the data dimensions (indices into ``b``'s last axis, time is 0) that hold the
-        frame origin's position; default every one but time. Only they are estimated by the
-        motion model and carry a variance; the others (a heading offset that turns with the
-        frame's rotation) are held from the nearest sighting, as ``A`` is, with no variance (an
-        angle must not get a variance in position units).
+    position_dims : the data dimensions of ``b`` (time is 0) of the frame origin's position
+        (default: all but time); only they are estimated and get a variance, the others (a heading
+        offset) are held from the nearest sighting, as ``A`` is (no variance in position units).
 
     Returns
     -------
@@ -118,21 +116,24 @@ def fill_gaps(
     t = _times(x, times)
     gaps = find_gaps(x.available, online)
     _check_gap_lengths(t, gaps, max_gap)
+    noises = (process_noise, measurement_noise, velocity_noise)
+    mean, variance = _estimate(x, motion, t, gaps, dims, noises, history)
+    return _assemble(x, t, gaps, mean, variance, online, dims)
+
+
+def _estimate(x, motion: str, t: np.ndarray, gaps: Gaps, dims: list[int], noises: tuple,
+              history: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """The motion model's estimates of the positions ``dims`` at the gaps' steps and their
+    variance per axis, with the noise levels given in ``noises`` or estimated."""
     positions = np.ascontiguousarray(x.b[..., dims])  # (N, P, D): a strided view is slow to read
     data = getattr(x, "data", None)  # the points' position columns scale the default noise
     if data is not None and len(dims) < data.shape[1] - 1:
         data = data[:, [0, *dims]]
-    noise = noise_levels(
-        motion, t, positions, x.available, data,
-        process_noise, measurement_noise, velocity_noise,
-    )
+    noise = noise_levels(motion, t, positions, x.available, data, *noises)
     if motion == "static":
-        mean, variance = static(t, positions, gaps, noise)
-    else:
-        mean, variance = constant_velocity(
-            t, positions, x.available, gaps, noise, history if history is None else int(history)
-        )
-    return _assemble(x, t, gaps, mean, variance, online, dims)
+        return static(t, positions, gaps, noise)
+    history = history if history is None else int(history)
+    return constant_velocity(t, positions, x.available, gaps, noise, history)
 
 
 def _position_dims(position_dims: Sequence[int] | None, d: int) -> list[int]:
