@@ -55,3 +55,10 @@ def test_the_page_script_is_one_image_whose_onerror_holds_the_labels() -> None:
     code = html.unescape(match.group(1))
     assert '{"play": ["Play", "Pause"], "undo": ["Undo"]}' in code
     assert f'"{STOPPED_MESSAGE.replace("`", "")}"' in code and "<" not in match.group(1)
+
+
+def test_every_undoable_change_has_its_words_in_the_status_line() -> None:
+    from workbench.server.panels.playback import UNDONE
+    from workbench.session.undoing import UNDOABLE
+
+    assert set(UNDONE) == set(UNDOABLE)

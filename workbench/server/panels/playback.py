@@ -34,6 +34,7 @@ UNDONE = {
     "reset": "the reset", "load_demonstrations": "the dataset load",
     "set_confidence_threshold": "the threshold", "add_demonstration": "the taught demonstration",
     "remove_demonstration": "the removal", "set_novelty_gate": "the novelty gate option",
+    "set_remember": "the frame's remember option", "set_fill_gaps": "the fill-gaps option",
 }
 """What an undo of each event took back, for the status line."""
 
