@@ -32,7 +32,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # the numpy port of pbdlib-matlab (conformance tests)
 
 from _pbdlib_port import (  # noqa: E402
-    REALMIN,
     PbdlibModel,
     em_tensor_gmm,
     init_tensor_gmm_time_based,
@@ -70,35 +69,7 @@ def median_of(fn, repeat: int) -> float:
 def em_tensor_gmm_numpy(data: np.ndarray, model: PbdlibModel) -> PbdlibModel:
     """``EM_tensorGMM.m`` as the conformance port, with ``DataTmp * diag(GAMMA2(i,:)) * DataTmp'``
     as a broadcast product (no dense ``(N, N)`` diagonal)."""
-    nb_data = data.shape[2]
-    model.LL = []
-    for nb_iter in range(1, model.params_nbMaxSteps + 1):
-        lik = np.ones((model.nbStates, nb_data))
-        for i in range(model.nbStates):
-            for m in range(model.nbFrames):
-                diff = data[:, m, :] - model.Mu[:, m, i][:, None]
-                sigma = model.Sigma[:, :, m, i]
-                prob = np.sum(np.linalg.solve(sigma, diff) * diff, axis=0)
-                lik[i] *= np.exp(-0.5 * prob) / np.sqrt(
-                    (2 * np.pi) ** model.nbVar * abs(np.linalg.det(sigma)) + REALMIN
-                )
-            lik[i] *= model.Priors[i]
-        gamma = lik / (lik.sum(axis=0) + REALMIN)
-        gamma2 = gamma / gamma.sum(axis=1, keepdims=True)
-        for i in range(model.nbStates):
-            model.Priors[i] = gamma[i].sum() / nb_data
-            for m in range(model.nbFrames):
-                data_mat = data[:, m, :]
-                model.Mu[:, m, i] = data_mat @ gamma2[i]
-                data_tmp = data_mat - model.Mu[:, m, i][:, None]
-                model.Sigma[:, :, m, i] = (data_tmp * gamma2[i]) @ data_tmp.T + np.eye(
-                    model.nbVar
-                ) * model.params_diagRegFact
-        model.LL.append(np.sum(np.log(lik.sum(axis=0))) / nb_data)
-        model.nbIter = nb_iter
-        if nb_iter > model.params_nbMinSteps and model.LL[-1] - model.LL[-2] < model.params_maxDiffLL:
-            return model
-    return model
+    return em_tensor_gmm(data, model, dense_diag=False)
 
 
 def port_fit(samples: list[dict], em=em_tensor_gmm_numpy) -> PbdlibModel:

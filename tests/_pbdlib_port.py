@@ -113,8 +113,12 @@ def _compute_gamma(data: np.ndarray, model: PbdlibModel) -> tuple[np.ndarray, np
     return lik, lik / (lik.sum(axis=0) + REALMIN)
 
 
-def em_tensor_gmm(data: np.ndarray, model: PbdlibModel) -> PbdlibModel:
-    """``EM_tensorGMM.m``; ``model.LL`` is the average log-likelihood of each iteration."""
+def em_tensor_gmm(data: np.ndarray, model: PbdlibModel, dense_diag: bool = True) -> PbdlibModel:
+    """``EM_tensorGMM.m``; ``model.LL`` is the average log-likelihood of each iteration.
+
+    ``dense_diag`` writes ``DataTmp * diag(GAMMA2(i,:)) * DataTmp'`` literally, with a dense
+    ``(N, N)`` diagonal (the conformance tests); False writes it as a broadcast product, what a
+    numpy port would write (the benchmark's timing)."""
     nb_data = data.shape[2]
     model.LL = []
     for nb_iter in range(1, model.params_nbMaxSteps + 1):
@@ -126,9 +130,9 @@ def em_tensor_gmm(data: np.ndarray, model: PbdlibModel) -> PbdlibModel:
                 data_mat = data[:, m, :]
                 model.Mu[:, m, i] = data_mat @ gamma2[i]
                 data_tmp = data_mat - model.Mu[:, m, i][:, None]
+                scatter = data_tmp @ np.diag(gamma2[i]) if dense_diag else data_tmp * gamma2[i]
                 model.Sigma[:, :, m, i] = (
-                    data_tmp @ np.diag(gamma2[i]) @ data_tmp.T
-                    + np.eye(data_tmp.shape[0]) * model.params_diagRegFact
+                    scatter @ data_tmp.T + np.eye(data_tmp.shape[0]) * model.params_diagRegFact
                 )
         model.LL.append(np.sum(np.log(lik.sum(axis=0))) / lik.shape[1])
         model.nbIter = nb_iter
