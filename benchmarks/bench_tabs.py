@@ -58,14 +58,14 @@ class Server:
             thread.start()
         self.port = self._wait_for_port(lines)
 
-    def profile(self, out: Path, seconds: float) -> subprocess.Popen:
+    def profile(self, out: Path, seconds: float, rate: int = 100) -> subprocess.Popen:
         """Start py-spy on the server for ``seconds``: samples of the threads holding the GIL
         (what keeps the others waiting), a flamegraph (``.svg``) or collapsed stacks (``.txt``)."""
         py_spy = shutil.which("py-spy") or str(Path(sys.executable).with_name("py-spy"))
         raw = ["-f", "raw"] if out.suffix == ".txt" else []
         return subprocess.Popen(
             [py_spy, "record", "--pid", str(self.process.pid), "--gil", "--nonblocking",
-             "-r", "100", "-d", str(int(seconds)), *raw, "-o", str(out)],
+             "-r", str(rate), "-d", str(int(seconds)), *raw, "-o", str(out)],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         )
 
@@ -162,14 +162,15 @@ def recorded_sessions(sessions: Path) -> int:
     return count
 
 
-def run_scenario(n_tabs: int, seconds: float, extra: list[str], profile: Path | None) -> dict:
+def run_scenario(n_tabs: int, seconds: float, extra: list[str], profile: Path | None,
+                 profile_rate: int = 100) -> dict:
     with tempfile.TemporaryDirectory() as folder:
         sessions = Path(folder) / "sessions"
         server = Server(sessions, extra)
         try:
             tabs = [DraggingTab(server.port, FRAMES[i % len(FRAMES)]) for i in range(n_tabs)]
             time.sleep(1.0)  # let every tab's first render settle
-            spy = None if profile is None else server.profile(profile, seconds)
+            spy = None if profile is None else server.profile(profile, seconds, profile_rate)
             cpu_before = thread_cpu(server.process.pid)
             clients_before = time.process_time()
             results = drag_together(tabs, seconds, seed=n_tabs)
@@ -212,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="alternate the two scenarios this many times (ratios per pair)")
     parser.add_argument("--profile-format", choices=("svg", "txt"), default="svg",
                         help="flamegraph (svg) or collapsed stacks (txt)")
+    parser.add_argument("--profile-rate", type=int, default=100, help="py-spy samples per second")
     args = parser.parse_args(argv)
     extra = [] if args.workers is None else ["--workers", str(args.workers)]
     if args.profile is not None:
@@ -228,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
             profile = None
             if args.profile is not None:
                 profile = args.profile / f"tabs-{n}-{len(rows)}.{args.profile_format}"
-            row = run_scenario(n, args.seconds, extra, profile)
+            row = run_scenario(n, args.seconds, extra, profile, args.profile_rate)
             rows.append(row)
             print_row(row)
     print_summary(rows, args.tabs)

@@ -1,8 +1,9 @@
-"""What a drag redraws: the plots at most every ``DRAG_PLOT_PERIOD`` while a frame is dragged, their
-newest data once the period is over and the final state at the drag's end; the stiffness plot
-from the LQR's gains without its rollout. The clock of the rate limit is a fake one (no timing
-is asserted); the expected plots are computed from the Session's outputs by the plot builders
-(and the stiffness by the full ``lqr_tracking``)."""
+"""What a drag redraws: the plots, the flow tube and the confidence readout at most every
+``drag_rate.DRAG_PERIOD`` while a frame is dragged (the stiffness plot every
+``DRAG_STIFFNESS_PERIOD``), their newest data once the period is over and the final state at the
+drag's end; the stiffness plot from the LQR's gains without its rollout. The clock of the rate
+limit is a fake one (no timing is asserted); the expected plots are computed from the Session's
+outputs by the plot builders (and the stiffness by the full ``lqr_tracking``)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import pytest
 import viser
 
 from workbench.model.control import lqr_stiffness, lqr_tracking
-from workbench.server import ClientView, geometry, plots
+from workbench.server import ClientView, drag_rate, geometry, plots
 from workbench.server.panels import plots as plots_panel
 from workbench.session import Session
 from workbench.tube import flow_tube
@@ -20,7 +21,7 @@ from workbench.tube import flow_tube
 @pytest.fixture
 def view(monkeypatch):
     now = [100.0]
-    monkeypatch.setattr(plots_panel, "clock", lambda: now[0])
+    monkeypatch.setattr(drag_rate, "clock", lambda: now[0])
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     view = ClientView(server, Session(), background=False)
     view.now = now
@@ -111,6 +112,7 @@ def test_the_tube_updated_in_place_is_the_mesh_built_anew(view) -> None:
     np.testing.assert_allclose(tube.vertices, s.tube.vertices, atol=1e-6)
     view._dragging.add("dust_1")
     for x in (0.45, 0.47, 0.5):
+        view.now[0] += 1.5 * drag_rate.DRAG_PERIOD  # each drag past the tube's period: redrawn at once
         drag(view, x)
         coarse = flow_tube_of(s, every=2, ring=8)
         np.testing.assert_allclose(tube.vertices, coarse.vertices, rtol=0, atol=1e-6)
@@ -144,3 +146,66 @@ def test_while_other_tabs_wait_the_plots_wait_too_but_not_past_their_patience(vi
     view.now[0] += plots_panel.DRAG_PLOT_PATIENCE  # waited long enough: drawn despite the others
     assert view.wait_idle()
     assert_same(shown(view.plots.importance_plot), expected_importance(s))
+
+
+def test_the_tube_keeps_its_rate_while_dragging_and_ends_as_the_full_tube(view) -> None:
+    s, tube = view.session, view.scene.tube
+    view._dragging.add("dust_1")
+    view.now[0] += 1.5 * drag_rate.DRAG_PERIOD
+    drag(view, 0.45)
+    first = flow_tube_of(s, every=2, ring=8)
+    np.testing.assert_allclose(tube.vertices, first.vertices, rtol=0, atol=1e-6)
+    view.now[0] += 0.01  # within the period: the path follows the drag, the tube waits
+    drag(view, 0.5)
+    np.testing.assert_allclose(view.scene.trajectory.points[:, 0], s.reproduction.mean[:-1, :3],
+                               atol=1e-6)
+    np.testing.assert_allclose(tube.vertices, first.vertices, rtol=0, atol=1e-6)
+    view.now[0] += 1.0  # the period is over: the later render draws the newest coarse tube
+    assert view.wait_idle()
+    newest = flow_tube_of(s, every=2, ring=8)
+    assert not np.allclose(newest.vertices, first.vertices, atol=1e-4)  # the drag moved it
+    np.testing.assert_allclose(tube.vertices, newest.vertices, rtol=0, atol=1e-6)
+    view.now[0] += 0.01
+    drag(view, 0.55)  # throttled again, and the drag ends within the period: the full tube
+    view._end_drag("dust_1")
+    view.render()
+    full = flow_tube_of(s, every=1, ring=16)
+    np.testing.assert_allclose(tube.vertices, full.vertices, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(tube.faces, full.faces)
+
+
+def test_the_stiffness_plot_has_its_slower_rate_and_its_final_state(view) -> None:
+    s = view.session
+    stiffness_before = np.asarray(view.plots.stiffness_plot.data[1])
+    view._dragging.add("dust_1")
+    view.now[0] += 1.5 * drag_rate.DRAG_STIFFNESS_PERIOD  # both periods over: both plots drawn
+    drag(view, 0.45)
+    drawn = np.asarray(view.plots.stiffness_plot.data[1])
+    assert not np.allclose(drawn, stiffness_before)
+    view.now[0] += (drag_rate.DRAG_PERIOD + drag_rate.DRAG_STIFFNESS_PERIOD) / 2
+    drag(view, 0.5)  # past the importance plot's period, within the stiffness plot's
+    assert_same(shown(view.plots.importance_plot), expected_importance(s))
+    np.testing.assert_array_equal(np.asarray(view.plots.stiffness_plot.data[1]), drawn)
+    view._end_drag("dust_1")
+    view.render()
+    want = expected_log10_stiffness(s)
+    curve = plots.with_marker(s.reproduction.t[: len(want)], [want], s.time)[1]
+    np.testing.assert_allclose(np.asarray(view.plots.stiffness_plot.data[1]), curve, rtol=1e-12)
+
+
+def test_the_gate_readout_keeps_its_rate_while_dragging_and_ends_exact(view) -> None:
+    s, gate_info = view.session, view.confidence.gate_info
+    s.set_confidence_threshold(float(np.median(s.log10_precision)))  # some steps gated
+    view.render()
+    before = gate_info.content
+    assert before.startswith("**Gated")
+    view._dragging.add("dust_1")
+    view.now[0] += 0.01  # within the period of the readout drawn by the render above
+    drag(view, 0.79)  # far off: the gated steps change
+    assert gate_info.content == before
+    view._end_drag("dust_1")
+    view.render()
+    intervals = s.gated_intervals()
+    steps = sum(i.steps for i in intervals)
+    assert f"({steps} of {len(s.t)} steps)" in gate_info.content
+    assert gate_info.content != before

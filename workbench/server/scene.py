@@ -182,7 +182,7 @@ class Scene:
         )
         tube = session.tube
         self._tube_buffer: np.ndarray | None = None
-        """The tube's vertices as last computed (:meth:`draw_outputs` writes the next ones into it)."""
+        """The tube's vertices as last computed (:meth:`draw_tube` writes the next ones into it)."""
         self.tube = scene.add_mesh_simple(
             "/reproduction/tube", tube.vertices, tube.faces, color=TUBE_COLOR, opacity=0.25,
             side="double", cast_shadow=False, receive_shadow=False,
@@ -281,17 +281,18 @@ class Scene:
             xyz_heading, every=ORIENTATION_EVERY, half_length=0.03 * self.scale
         )
 
-    def draw_outputs(
-        self, session: Any, show_tube: bool, show_segments: bool, dragging: bool = False
-    ) -> None:
-        """Trajectory, orientation ticks and flow tube of the current reproduction; while
-        ``dragging``, the coarser tube (:data:`DRAG_TUBE_EVERY`, :data:`DRAG_TUBE_RING`)."""
+    def draw_outputs(self, session: Any, show_segments: bool) -> None:
+        """Trajectory and orientation ticks of the current reproduction."""
         rep = session.reproduction
         self.trajectory.points = self.path_segments(rep)
         show_segments = show_segments and self.task.heading_dim is not None
         assign(self.segments, visible=show_segments)
         if show_segments:
             self.segments.points = self.orientation_segments(rep.mean)
+
+    def draw_tube(self, session: Any, show_tube: bool, dragging: bool = False) -> None:
+        """The flow tube of the current reproduction; while ``dragging``, the coarser one
+        (:data:`DRAG_TUBE_EVERY`, :data:`DRAG_TUBE_RING`)."""
         assign(self.tube, visible=show_tube)
         if show_tube:  # the vertices into the scene's buffer; the faces only when their count changes
             every, ring = (DRAG_TUBE_EVERY, DRAG_TUBE_RING) if dragging else (1, TUBE_RING)

@@ -7,7 +7,8 @@ Responsiveness
   (a :class:`~workbench.server.coalesce.Lane` of the process's shared scheduler), so the newest
   pose wins and a slow update never builds a backlog; the tabs' lanes take turns.
 * While a frame is dragged, the flow tube is drawn coarser (``scene.DRAG_TUBE_*``: a quarter of
-  the vertices, the tube's share of a redraw's time and bytes), and in full when the drag ends.
+  the vertices) and, like the plots and the confidence readout, at most at 10 Hz
+  (:mod:`workbench.server.drag_rate`); in full at once when the drag ends.
 * GUI inputs call the Session at once (cheap state changes) and request a render; render
   requests are coalesced too.
 * A render compares the Session's version counters with what was drawn and updates only the
@@ -36,6 +37,7 @@ import numpy as np
 
 from workbench.server import geometry
 from workbench.server.coalesce import shared_scheduler
+from workbench.server.drag_rate import DragRate
 from workbench.server.framing import REFERENCE_ASPECT, framed_camera
 from workbench.server.page_script import page_script_html
 from workbench.server.panels.confidence import ConfidencePanel
@@ -46,9 +48,10 @@ from workbench.server.panels.playback import PLAY_LABELS, PLAY_PERIOD, UNDO_LABE
 from workbench.server.panels.plots import PlotsPanel
 from workbench.server.panels.robot import RobotPanel
 from workbench.server.panels.teach import TeachPanel, default_save_path
-from workbench.server.props import assign, holds
+from workbench.server.props import holds
 from workbench.server.scene import FADED_OPACITY, Scene, camera_for
 from workbench.server.status_panel import add_status_panel, session_text
+from workbench.server.view_drawing import SceneDrawing
 from workbench.session import Session
 
 __all__ = ["FADED_OPACITY", "PLAY_PERIOD", "REFUSED", "ClientView", "bic_range_note"]
@@ -59,7 +62,7 @@ REFUSED = "refused: "  # status line prefix of a refused action
 DEFAULT_FOV = math.radians(75.0)  # viser's camera, before the client reports its own
 
 
-class ClientView:
+class ClientView(SceneDrawing):
     """The scene, GUI panels and plots of one client, bound to one Session.
 
     Parameters
@@ -102,6 +105,7 @@ class ClientView:
         self._busy_jobs = 0
         self._busy_lock = threading.Lock()
         self._dragging: set[str] = set()
+        self._tube_rate = DragRate()
         self.frames_locked = False
         """True during a take: the frames' gizmos are away and their drags ignored."""
         self._closed = threading.Event()
@@ -409,10 +413,10 @@ class ClientView:
         """Redraw soon on the view's worker (coalesced with other pending requests)."""
         self._worker.submit("render", self.render)
 
-    def request_render_later(self, delay: float) -> None:
-        """Redraw in ``delay`` seconds (once, however often asked meanwhile), e.g. for a plot
-        that skipped a redraw to keep its rate limit: its newest data is drawn then."""
-        self._worker.submit_later("render-later", delay, self.render)
+    def request_render_later(self, delay: float, key: str = "render-later") -> None:
+        """Redraw in ``delay`` seconds (once per ``key``, however often asked meanwhile), e.g. for
+        a plot that skipped a redraw to keep its rate limit: its newest data is drawn then."""
+        self._worker.submit_later(key, delay, self.render)
 
     @property
     def others_waiting(self) -> bool:
@@ -444,10 +448,10 @@ class ClientView:
                 if drawn.get("dataset") != v.dataset:
                     self.scene.demos.points = self.scene.demo_segments(s.demoset)
                     drawn["dataset"] = v.dataset
-                dragging = bool(self._dragging)  # the coarse tube until the drag ends
-                if drawn.get("output") != (output_key, dragging) or drawn.get("overlays") != overlays:
-                    self._draw_outputs(overlays, dragging)
-                    drawn["output"], drawn["overlays"] = (output_key, dragging), overlays
+                if drawn.get("output") != output_key or drawn.get("overlays") != overlays:
+                    self._draw_outputs(overlays)
+                    drawn["output"], drawn["overlays"] = output_key, overlays
+                self._draw_tube(overlays[0], force)
                 time_key = (output_key, v.time, v.threshold)
                 if force or drawn.get("time") != time_key:
                     if not self.teach.recording:  # while teaching, the tool follows its gizmo
@@ -464,37 +468,3 @@ class ClientView:
                 for callback in list(self.on_rendered):
                     callback(self)
             self.client.flush()
-
-    def _draw_gizmos(self, force: bool) -> None:
-        """Gizmos of the frames whose pose changed (all of them if ``force``); a gizmo being
-        dragged is left alone (never fight the user's hand: it is synced at drag end)."""
-        drawn = self._drawn.setdefault("gizmos", {})
-        poses = self.session.poses
-        for name in self.session.movable_frames:
-            dragging = name in self._dragging
-            key = (poses[name], dragging)
-            if not force and drawn.get(name) == key:
-                continue
-            drawn[name] = key
-            if not dragging:
-                self.scene.draw_frame_pose(name, poses[name])
-
-    def _draw_fading(self, force: bool) -> None:
-        """Fade each frame that is not observed at the current time."""
-        s = self.session
-        drawn = self._drawn.setdefault("seen", {})
-        for name in s.movable_frames:
-            seen = s.is_observed_at(name)
-            if not force and drawn.get(name) == seen:
-                continue
-            drawn[name] = seen
-            self.scene.draw_fading(name, seen)
-
-    def _draw_outputs(self, overlays: tuple[bool, bool, bool, bool], dragging: bool) -> None:
-        show_tube, show_segments, show_demos, show_gaussians = overlays
-        self.scene.draw_outputs(self.session, show_tube, show_segments, dragging)
-        assign(self.scene.demos, visible=show_demos)
-        widest = self.scene.draw_gaussians(self.session, show_gaussians)
-        task = self.session.task
-        unit = task.output_units[task.position_dims[0]]
-        self.overlays.show_widest(widest if show_gaussians else None, unit)

@@ -1,10 +1,12 @@
 """Confidence panel: the gate threshold (log10 precision, a typed field), where the gate is
-closed and which frame matters there, and the novelty of the frame placement."""
+closed and which frame matters there, and the novelty of the frame placement (the readouts at
+most at 10 Hz while a frame is dragged: :mod:`workbench.server.drag_rate`)."""
 
 from __future__ import annotations
 
 from typing import Any
 
+from workbench.server.drag_rate import DragRate
 from workbench.server.panels import Drawn, hints
 from workbench.server.panels.fields import TypedField
 from workbench.server.props import assign
@@ -58,6 +60,7 @@ class ConfidencePanel:
         gui, s = view.client.gui, view.session
         self.view = view
         self._drawn = Drawn()
+        self._rate = DragRate()
         with gui.add_folder("Confidence"):
             self.threshold_field = TypedField(
                 gui, "gate below log10 precision", s.confidence_threshold,
@@ -76,8 +79,11 @@ class ConfidencePanel:
     def draw(self, view: Any, force: bool) -> None:
         s = view.session
         v = s.versions
-        if not self._drawn.changed("gate", (v.dataset, v.model, v.frames, v.threshold), force):
-            return
+        key = (v.dataset, v.model, v.frames, v.threshold)
+        if not self._drawn.changed("gate", key, force, check_only=True) or self._rate.wait(view, force):
+            return  # unchanged, or a frame is dragged and the readout keeps its 10 Hz
+        self._drawn.changed("gate", key, True)
+        self._rate.drawn()
         self.threshold_field.show(s.confidence_threshold)
         assign(self.threshold_note, content=threshold_note(
             s.threshold_set_by_user, s.confidence_threshold, s.default_confidence_threshold

@@ -7,7 +7,6 @@ slider or the time field of the Playback panel, not by clicking a plot."""
 
 from __future__ import annotations
 
-import math
 import time as _time
 from typing import Any
 
@@ -15,19 +14,19 @@ import numpy as np
 import viser
 
 from workbench.server import plots
+from workbench.server.drag_rate import DRAG_PATIENCE, DRAG_PERIOD, DRAG_STIFFNESS_PERIOD, DragRate
 from workbench.server.panels import Drawn
 
 PLOT_PADDING = (12, 24, 0, 0)  # top, right, bottom, left (px): room for the top tick label
 PLOT_LEGEND = {"live": True}  # the legend shows the values under the cursor (hover)
-DRAG_PLOT_PERIOD = 0.1
-"""While a frame is dragged, the plots are redrawn at most once in this many seconds (10 Hz, what
-the eye follows; the drag itself is answered at every update); the newest data follows within
-it, and the drag's end always draws its final state."""
-DRAG_PLOT_PATIENCE = 0.5
+DRAG_PLOT_PERIOD = DRAG_PERIOD
+"""While a frame is dragged, the importance and precision plots are redrawn at most once in this
+many seconds (10 Hz, what the eye follows; the drag itself is answered at every update), the
+stiffness plot every ``DRAG_STIFFNESS_PERIOD``; the newest data follows within the period, and the
+drag's end always draws the final state (:mod:`workbench.server.drag_rate`)."""
+DRAG_PLOT_PATIENCE = DRAG_PATIENCE
 """While other tabs wait for the server (many tabs dragging at once), a dragged frame's plots wait
 for a free moment, up to this many seconds after their last redraw: the drags are answered first."""
-clock = _time.monotonic
-"""The clock of :data:`DRAG_PLOT_PERIOD` (seconds)."""
 
 
 def unseen_steps(session: Any) -> dict:
@@ -53,7 +52,8 @@ class PlotsPanel:
     def __init__(self, view: Any) -> None:
         gui, s = view.client.gui, view.session
         self._drawn = Drawn()
-        self._drawn_at = -math.inf  # time.monotonic() of the last redraw
+        self._rate = DragRate()  # the importance and precision plots while dragging
+        self._stiffness_rate = DragRate(DRAG_STIFFNESS_PERIOD, key="render-later-stiffness")
         rep = s.reproduction
         unseen = unseen_steps(s)
         with gui.add_folder("Plots"):
@@ -103,26 +103,25 @@ class PlotsPanel:
         s = view.session
         v = s.versions
         key = (v.dataset, v.model, v.frames, v.time, v.threshold)
-        if not force and not self._drawn.changed("time", key, check_only=True):
+        fast = self._drawn.changed("time", key, force, check_only=True) and not self._rate.wait(view, force)
+        slow = (self._drawn.changed("stiffness", key, force, check_only=True)
+                and not self._stiffness_rate.wait(view, force))
+        if not (fast or slow):
             return
-        if not force and view.dragging:
-            since = clock() - self._drawn_at
-            if since < DRAG_PLOT_PERIOD:
-                view.request_render_later(DRAG_PLOT_PERIOD - since)  # the newest data, then
-                return
-            if since < DRAG_PLOT_PATIENCE and view.others_waiting:
-                view.request_render_later(min(DRAG_PLOT_PERIOD, DRAG_PLOT_PATIENCE - since))
-                return
-        self._drawn.changed("time", key, force)
-        self._drawn_at = clock()
-        rep = s.reproduction
         unseen = unseen_steps(s)
-        self.importance_plot.data = plots.importance_plot(
-            rep.t, rep.importance, s.frame_names, s.task.colors, s.time, unseen
-        )[0]
-        self.precision_plot.data = plots.precision_plot(
-            rep.t, s.log10_precision, s.confidence_gate, s.confidence_threshold, s.time,
-            unseen, s.task.colors,
-        )[0]
-        t, log10_kp, unseen_kp = stiffness_along(s, unseen)
-        self.stiffness_plot.data = plots.stiffness_plot(t, log10_kp, s.time, unseen_kp, s.task.colors)[0]
+        if fast:
+            self._drawn.changed("time", key, True)
+            self._rate.drawn()
+            rep = s.reproduction
+            self.importance_plot.data = plots.importance_plot(
+                rep.t, rep.importance, s.frame_names, s.task.colors, s.time, unseen
+            )[0]
+            self.precision_plot.data = plots.precision_plot(
+                rep.t, s.log10_precision, s.confidence_gate, s.confidence_threshold, s.time,
+                unseen, s.task.colors,
+            )[0]
+        if slow:
+            self._drawn.changed("stiffness", key, True)
+            self._stiffness_rate.drawn()
+            t, log10_kp, unseen_kp = stiffness_along(s, unseen)
+            self.stiffness_plot.data = plots.stiffness_plot(t, log10_kp, s.time, unseen_kp, s.task.colors)[0]
