@@ -15,7 +15,7 @@ import numpy as np
 from workbench.model.chunks import chunk_slices, points_per_chunk, statistics_points_per_chunk
 
 if TYPE_CHECKING:
-    from workbench.model.tpgmm import TrainingSet
+    from workbench.model.training import TrainingSet
 
 
 class FramePrior(NamedTuple):

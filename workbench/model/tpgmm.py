@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from functools import cached_property
-from typing import NamedTuple
 
 import numpy as np
 
@@ -15,7 +12,7 @@ from workbench.model.checks import check_spread, check_time_bins, singular_fit_e
 from workbench.model.chunks import chunk_slices, points_per_chunk
 from workbench.model.columns import add_last, logsumexp_last
 from workbench.model.convergence import is_settled, should_stop, unsettled_message
-from workbench.model.data import Demonstration, stack
+from workbench.model.data import Demonstration
 from workbench.model.evidence import (
     FramePrior,
     default_min_evidence,
@@ -24,91 +21,16 @@ from workbench.model.evidence import (
 )
 from workbench.model.exceptions import ConvergenceWarning, DeadComponentWarning
 from workbench.model.gaussian import LOG_2PI, CovarianceError, inverse_cholesky, logsumexp
-from workbench.model.pose_training import PosePoints, deconvolve
+from workbench.model.on_demand import defer, on_demand, resolved_state, snapshot
+from workbench.model.pose_training import deconvolve
 from workbench.model.pose_training import log_components as pose_log_components
-from workbench.model.products import FrameGroups, LocalPrecisions, log_product_densities
+from workbench.model.products import LocalPrecisions, log_product_densities
 from workbench.model.regression import Regression
 from workbench.model.settings import E_STEPS, REG_MODES, SETTINGS, Range, check_in_range, default  # noqa: F401
+from workbench.model.training import StatisticsSettings, TrainingSet
 
 # Smallest log prior used in the E-step: a component whose prior underflows to 0 stays finite.
 _LOG_TINY = float(np.log(np.finfo(float).tiny))
-
-
-@dataclass(frozen=True)
-class TrainingSet:
-    """Stacked demonstrations and what EM needs of them, computed once per fit.
-
-    Only what the E- and M-steps read is kept: the per-step inverses of the frames (in
-    ``groups``, whose ``A`` and ``b`` are not kept) and the centred local points.
-
-    Attributes
-    ----------
-    data : (N, d) array
-    available : (N, P) bool array, the paper's ``V_n`` (and, by columns, ``W_j``)
-    groups : FrameGroups of the N steps (``FrameGroups.inverses_of_frames``)
-    centre : (P, d) array, mean of the observed local points of each frame
-    centred : (P, N, d) array, ``A_{n,j}^-1 (xi_n - b_{n,j}) - centre_j`` (centring keeps the
-        second moments free of cancellation far from the origin)
-    demo : (N,) int array, the demonstration of each point (for the evidence in demonstrations)
-    """
-
-    data: np.ndarray
-    available: np.ndarray
-    groups: FrameGroups
-    centre: np.ndarray
-    centred: np.ndarray
-    demo: np.ndarray
-    pose: PosePoints | None = None  # the points seen through a frame with an estimated pose
-
-    @classmethod
-    def from_demos(cls, demos: Sequence[Demonstration] | Demonstration) -> TrainingSet:
-        data, A, b, available = stack(demos)
-        groups = FrameGroups.inverses_of_frames(A, b, available)
-        del A, b  # the stacked frames are not needed past their inverses
-        centred = np.ascontiguousarray(groups.local(data).transpose(1, 0, 2))  # (P, N, d)
-        counts = np.maximum(available.sum(0), 1).astype(float)
-        centre = np.stack(
-            [available[:, j].astype(float) @ centred[j] for j in range(centred.shape[0])]
-        ) / counts[:, None]
-        centred -= centre[:, None, :]
-        demos = [demos] if isinstance(demos, Demonstration) else list(demos)
-        demo = np.repeat(np.arange(len(demos)), [m.n_steps for m in demos])
-        return cls(data, available, groups, centre, centred, demo, PosePoints.of(demos))
-
-    @property
-    def n_points(self) -> int:
-        return self.data.shape[0]
-
-    def outer_products(self, part: slice) -> np.ndarray:
-        """``c c^T`` of the centred local points of steps ``part``, flattened: ``(P, n, d * d)``.
-        They do not change during EM: for the whole set (one chunk) they are kept after the first
-        E-step."""
-        if part.start == 0 and part.stop == self.n_points:
-            cached = self.__dict__.get("_outer")
-            if cached is None:
-                cached = self.__dict__["_outer"] = _outer(self.centred)
-            return cached
-        return _outer(self.centred[:, part])
-
-    @cached_property
-    def all_observed(self) -> bool:
-        """Whether every frame is observed at every step (the E- and M-steps' fast paths)."""
-        return bool(self.available.all())
-
-
-class _StatisticsSettings(NamedTuple):
-    """The fixed inputs of every M-step's ``weighted_frame_statistics``: ``Psi_j (P, d, d)``, the
-    regularisation ``(P, d)``, ``min_evidence`` and ``min_demonstrations``."""
-
-    scale: np.ndarray
-    reg: np.ndarray
-    min_evidence: float
-    min_demos: float
-
-
-def _outer(centred: np.ndarray) -> np.ndarray:
-    """``(P, n, d)`` -> the flattened outer products ``(P, n, d * d)``."""
-    return (centred[..., :, None] * centred[..., None, :]).reshape(*centred.shape[:2], -1)
 
 
 def _check_number(value: object, name: str, minimum: float) -> None:
@@ -174,7 +96,9 @@ class TPGMM(Regression):
     n_live_components_ : int, components with at least one point's worth of responsibility
     frame_relevance_ : (P,) array in [0, 1], each frame's peak importance (eq 8) over the training
         demonstrations, each reproduced with its own frames and availability
-        (``workbench.model.candidates``): a frame whose peak stays low never matters
+        (``workbench.model.candidates``): a frame whose peak stays low never matters. Computed on
+        first access from the fitted state (``workbench.model.on_demand``: it reproduces every
+        training demonstration, which a fit nobody reads it from need not do); pickling computes it
     data_min_, data_max_ : (d,) arrays, range of the training data (global coordinates)
     n_iter_ : int;  converged_ : bool
     log_likelihood_ : float, mean log-likelihood per point at the final parameters
@@ -303,9 +227,16 @@ class TPGMM(Regression):
         self.data_min_, self.data_max_ = training.data.min(0), training.data.max(0)
         self.reg_diagonal_ = self._reg_diagonal(prior)
         self.n_live_components_ = int(np.sum(priors * n_points >= 1.0))
-        self.frame_relevance_ = frame_relevance(self, demos)
+        demos = [demos] if isinstance(demos, Demonstration) else list(demos)
+        defer(self, "frame_relevance_", snapshot(self), demos)  # reproduces every demonstration
         self._warn_fit_problems()
         return self
+
+    frame_relevance_ = on_demand(frame_relevance)
+
+    def __getstate__(self) -> dict:
+        """The pickled state: every fitted attribute, the deferred ones computed (no training data)."""
+        return resolved_state(self)
 
     def _run_em(self, training: TrainingSet, prior: FramePrior, progress) -> tuple:
         """EM from the initialisation until ``stopping`` holds or ``max_iter``: priors, means,
@@ -338,9 +269,9 @@ class TPGMM(Regression):
                 break
         return priors, means, covs, evidence, history
 
-    def _statistics_settings(self, training: TrainingSet, prior: FramePrior) -> _StatisticsSettings:
+    def _statistics_settings(self, training: TrainingSet, prior: FramePrior) -> StatisticsSettings:
         """What every M-step passes to ``weighted_frame_statistics``, validated once per fit."""
-        return _StatisticsSettings(
+        return StatisticsSettings(
             prior.scale, self._reg_diagonal(prior), self._min_evidence(training.data.shape[1]),
             self._min_demonstrations(),
         )
@@ -366,7 +297,7 @@ class TPGMM(Regression):
             )
 
     def _initialise(
-        self, training: TrainingSet, prior: FramePrior, fixed: _StatisticsSettings | None = None
+        self, training: TrainingSet, prior: FramePrior, fixed: StatisticsSettings | None = None
     ) -> tuple[np.ndarray, ...]:
         """Equal time intervals: bin ``i`` holds ``edges[i] <= t < edges[i+1]``.
 
@@ -440,7 +371,7 @@ class TPGMM(Regression):
 
     def _m_step(
         self, training: TrainingSet, gamma: np.ndarray, prior: FramePrior,
-        fixed: _StatisticsSettings | None = None, last: bool = True,
+        fixed: StatisticsSettings | None = None, last: bool = True,
     ) -> tuple[np.ndarray, ...]:
         """Eq 4: priors over all points, frame statistics over ``W_j`` only (widened where the
         evidence is low). Returns priors, means, covariances and the evidence ``(P, K)``.
