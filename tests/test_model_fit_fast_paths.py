@@ -25,7 +25,7 @@ from _problems import random_demos
 from workbench.io import load_dataset, load_pbdlib_mat
 from workbench.model import TPGMM
 from workbench.model import chunks as chunks_module
-from workbench.model.columns import add_last, last_max, logsumexp_last
+from workbench.model.columns import FEW_ROWS, add_last, last_max, logsumexp_last, logsumexp_rows, sum_rows
 from workbench.model.gaussian import logsumexp
 from workbench.model.tpgmm import TrainingSet
 
@@ -109,3 +109,21 @@ def test_column_operations_are_numpys_broadcasts_bit_for_bit():
         assert np.array_equal(logsumexp_last(flat), logsumexp(flat, axis=-1, keepdims=True), equal_nan=True)
     nan = np.array([[1.0, np.nan, 0.0]])
     assert np.isnan(last_max(nan)).all()  # NaN propagates as in numpy's max
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4, 5, 6, 7, 8, 11])
+def test_row_operations_are_numpys_point_major_sums_bit_for_bit(k):
+    """The E-step's component-major sums (``columns.sum_rows``, ``logsumexp_rows``) against
+    numpy's own on the point-major array: the left-to-right order of a short last axis (up to
+    FEW_ROWS), numpy's pairwise sum beyond it."""
+    rng = np.random.default_rng(k)
+    a = rng.normal(size=(997, k)) * np.exp(rng.normal(size=(997, k)) * 4.0)  # wide range: order shows
+    a[3] = -np.inf
+    rows = np.ascontiguousarray(a.T)
+    assert np.array_equal(sum_rows(rows), a.sum(axis=-1))
+    with np.errstate(invalid="ignore"):
+        expected = logsumexp(a, axis=-1)
+        assert np.array_equal(logsumexp_rows(rows.copy()), expected, equal_nan=True)
+        assert np.array_equal(logsumexp_last(a.copy())[:, 0], expected, equal_nan=True)
+    if 3 <= k <= FEW_ROWS:  # the order matters: another one rounds differently somewhere
+        assert not np.array_equal(a[:, 0] + (a[:, 1:].sum(axis=-1)), a.sum(axis=-1))

@@ -6,6 +6,10 @@ more than the arithmetic. The same operations column by column (``a[..., k] += v
 run long inner loops and give the same numbers bit for bit: every element gets the one operation
 it would get broadcast. Only operations whose result does not depend on an order of summation are
 written this way (a sum along the last axis is left to numpy, which fixes its order).
+
+The component-major counterparts (``sum_rows``, ``logsumexp_rows``) take the transposed ``(K, ...)``
+array, as the E-step keeps it (``workbench.model.e_step``): each row is one long inner loop; their
+sum over the few rows is numpy's left-to-right order of a short last axis.
 """
 
 from __future__ import annotations
@@ -44,3 +48,34 @@ def logsumexp_last(a: np.ndarray) -> np.ndarray:
     shifted = a - peak  # a column broadcasts fast
     with np.errstate(divide="ignore"):
         return np.log(np.exp(shifted, out=shifted).sum(axis=-1, keepdims=True)) + peak
+
+
+# numpy sums a last axis of up to this many entries from left to right (longer ones pairwise).
+FEW_ROWS = 7
+
+
+def sum_rows(a: np.ndarray) -> np.ndarray:
+    """``a (K, ...)`` summed over its first axis, ``(...)``: the numbers of numpy's sum of the
+    point-major ``(..., K)`` array along its last axis, which for ``K <= FEW_ROWS`` is the sum from
+    left to right (``tests/test_model_fit_fast_paths`` holds them equal), row by row here: long
+    inner loops. More rows: numpy's own sum of the point-major copy."""
+    if a.shape[0] > FEW_ROWS:
+        return np.ascontiguousarray(np.moveaxis(a, 0, -1)).sum(axis=-1)
+    out = a[0].copy()
+    for row in a[1:]:
+        out += row
+    return out
+
+
+def logsumexp_rows(a: np.ndarray) -> np.ndarray:
+    """``log sum exp`` over the first axis of ``a (K, ...)``, ``(...)``: the numbers of
+    ``logsumexp_last`` of the point-major ``(..., K)`` array, row by row."""
+    peak = a[0].copy()
+    for row in a[1:]:
+        np.maximum(peak, row, out=peak)
+    peak = np.where(np.isfinite(peak), peak, 0.0)
+    shifted = np.exp(a - peak)
+    with np.errstate(divide="ignore"):
+        out = np.log(sum_rows(shifted))
+    out += peak
+    return out

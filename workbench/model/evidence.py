@@ -280,14 +280,26 @@ def weighted_frame_statistics(
     total, centred_mean, scatter, (by_demos, demos, demo_share) = _sums(
         weights, training, mask, min_demos, demos_needed
     )
-    cov = scatter / np.maximum(total - ddof, tiny)[..., None, None]
+    cov = np.divide(scatter, np.maximum(total - ddof, tiny)[..., None, None], out=scatter)
     widen = np.maximum(min_evidence / np.maximum(total, min_evidence * EVIDENCE_FLOOR) - 1.0, 0.0)
     widen = np.maximum(widen, by_demos)  # unchanged where every demonstration saw the frame
+    if widen.any():  # else adding 0 * Psi_j could only flip the sign of a zero, which + reg undoes
+        cov += widen[..., None, None] * scale[:, None]
     reg_diag = np.broadcast_to(np.asarray(reg, dtype=float), (n_frames, d))
-    cov = cov + widen[..., None, None] * scale[:, None] + _diagonal(reg_diag)[:, None]
+    cov += _diagonal(reg_diag)[:, None]
     return FrameStatistics(
         centred_mean + training.centre[:, None, :], cov, np.array(total), demos, demo_share
     )
+
+
+def component_weights(gamma: np.ndarray, training: TrainingSet, stats: FrameStatistics) -> np.ndarray:
+    """``gamma.sum(0)``, ``(K,)``: the M-step's weight of each component over all points. Where every
+    frame is observed and the points fit in one chunk of ``weighted_frame_statistics``, its
+    evidence of any frame is that very sum (the same numbers), and is read from there."""
+    n_points, k = gamma.shape
+    if training.all_observed and n_points <= statistics_points_per_chunk(k, training.centred.shape[2]):
+        return stats.evidence[0]
+    return gamma.sum(0)
 
 
 def _by_demo(demo: np.ndarray, n_demos: int) -> np.ndarray:

@@ -10,17 +10,18 @@ import numpy as np
 from workbench.model.candidates import frame_relevance
 from workbench.model.checks import check_spread, check_time_bins, singular_fit_error
 from workbench.model.chunks import chunk_slices, points_per_chunk
-from workbench.model.columns import add_last, logsumexp_last
 from workbench.model.convergence import is_settled, should_stop, unsettled_message
 from workbench.model.data import Demonstration
+from workbench.model.e_step import frame_log_densities, responsibilities
 from workbench.model.evidence import (
     FramePrior,
+    component_weights,
     default_min_evidence,
     frame_marginals,
     weighted_frame_statistics,
 )
 from workbench.model.exceptions import ConvergenceWarning, DeadComponentWarning
-from workbench.model.gaussian import LOG_2PI, CovarianceError, inverse_cholesky, logsumexp
+from workbench.model.gaussian import CovarianceError, logsumexp
 from workbench.model.on_demand import defer, on_demand, resolved_state, snapshot
 from workbench.model.pose_training import deconvolve
 from workbench.model.pose_training import log_components as pose_log_components
@@ -221,7 +222,7 @@ class TPGMM(Regression):
         self.n_iter_ = iteration
         self.converged_ = converged
         self.log_likelihood_history_ = np.asarray(history)
-        self.log_likelihood_ = float(self._e_step(training, priors, means, covs)[1])
+        self.log_likelihood_ = self._log_likelihood(training, priors, means, covs)
         self.n_frames_ = n_frames
         self.n_features_ = d
         self.data_min_, self.data_max_ = training.data.min(0), training.data.max(0)
@@ -306,68 +307,49 @@ class TPGMM(Regression):
         """
         time = training.data[:, 0]
         edges = np.linspace(time.min(), time.max(), self.n_components + 1)
-        member = (time[:, None] >= edges[:-1]) & (time[:, None] < edges[1:])
-        counts = member.sum(0).astype(float)
+        member = (time >= edges[:-1, None]) & (time < edges[1:, None])  # (K, N): long rows
+        counts = member.sum(1).astype(float)
         if counts.sum() == 0:
             raise ValueError("all time stamps are equal; the time-based initialisation needs a time range")
         fixed = fixed or self._statistics_settings(training, prior)
         stats = weighted_frame_statistics(  # its evidence is replaced by the first M-step's
-            member.astype(float), training, fixed.scale, fixed.reg, fixed.min_evidence, ddof=1.0,
+            np.ascontiguousarray(member.T, dtype=float), training, fixed.scale, fixed.reg,
+            fixed.min_evidence, ddof=1.0,
             mask=training.available, min_demos=fixed.min_demos, demos_needed=False,
         )
         return counts / counts.sum(), stats.means, stats.covariances, stats
 
     def _log_components(self, training: TrainingSet, means, covs) -> np.ndarray:
-        """``log N_{n,i}`` of the chosen E-step: ``(N, K)``, computed in chunks of points so that
-        the temporaries do not grow with N."""
-        n_points = training.n_points
-        n_frames, k, d = means.shape
-        out = np.empty((n_points, k))
-        chunks = chunk_slices(n_points, points_per_chunk(k, n_frames, d))
-        if self.e_step == "paper":
-            local = LocalPrecisions.from_model(means, covs)
-            for part in chunks:
-                out[part] = log_product_densities(
-                    training.groups, local, training.data, part.start, part.stop
-                )
-            return out
-        # quadratic forms expanded around each frame's centre, so that they are two matrix
-        # products over the points instead of N * P * K small solves
-        inv_chol, logdet = inverse_cholesky(covs, "local covariance Z^Sigma")
-        precision = np.swapaxes(inv_chol, -1, -2) @ inv_chol  # (P, K, d, d)
-        centred_means = means - training.centre[:, None, :]
-        weighted_means = (precision @ centred_means[..., None])[..., 0]
-        flat_precision = np.swapaxes(precision.reshape(n_frames, k, d * d), 1, 2)
-        constant = (centred_means * weighted_means).sum(-1)[:, None, :] + logdet[:, None, :] + d * LOG_2PI
-        seen = None if training.all_observed else training.available.astype(float)
-        for part in chunks:
-            centred = training.centred[:, part]  # (P, n, d)
-            outer = training.outer_products(part)  # (P, n, d * d)
-            quad = (
-                outer @ flat_precision - 2.0 * centred @ np.swapaxes(weighted_means, 1, 2)
-            )  # (P, n, K)
-            per_frame = np.multiply(add_last(quad, constant), -0.5, out=quad)
-            # every frame seen: the sum over the frames without the weights of 1
-            out[part] = (per_frame if seen is None else seen[part].T[:, :, None] * per_frame).sum(0)
-        return out
+        """``log N_{n,i}`` of the chosen E-step, with the points seen through an estimated pose given
+        their uncertainty (``Sigma + A^-1 C A^-T``, ``pose_training``): ``(N, K)``."""
+        return np.ascontiguousarray(self._log_component_rows(training, means, covs).T)
 
-    def _pose_log_components(self, training: TrainingSet, means, covs) -> np.ndarray:
-        """``_log_components``, with the points seen through an estimated pose given their
-        uncertainty (``Sigma + A^-1 C A^-T``, ``pose_training``); the same without any."""
-        out = self._log_components(training, means, covs)
+    def _log_component_rows(self, training: TrainingSet, means, covs) -> np.ndarray:
+        """``_log_components`` component-major, ``(K, N)`` (``workbench.model.e_step``), in
+        chunks of points so that the temporaries do not grow with N."""
+        if self.e_step == "paper":
+            n_frames, k, d = means.shape
+            out = np.empty((k, training.n_points))
+            local = LocalPrecisions.from_model(means, covs)
+            for part in chunk_slices(training.n_points, points_per_chunk(k, n_frames, d)):
+                out[:, part] = log_product_densities(
+                    training.groups, local, training.data, part.start, part.stop
+                ).T
+        else:
+            out = frame_log_densities(training, means, covs)
         if training.pose is not None:
-            out[training.pose.rows] = pose_log_components(
+            out[:, training.pose.rows] = pose_log_components(
                 training.pose, training.data, means, covs, self.e_step
-            )
+            ).T
         return out
 
     def _e_step(self, training: TrainingSet, priors, means, covs) -> tuple[np.ndarray, float]:
         """Responsibilities ``gamma (N, K)`` (eq 3) and the mean log-likelihood per point."""
-        log_prior = np.log(np.maximum(priors, np.finfo(float).tiny))
-        joint = add_last(self._pose_log_components(training, means, covs), log_prior)
-        log_norm = logsumexp_last(joint)
-        joint -= log_norm
-        return np.exp(joint, out=joint), float(log_norm.mean())
+        return responsibilities(self._log_component_rows(training, means, covs), priors)
+
+    def _log_likelihood(self, training: TrainingSet, priors, means, covs) -> float:
+        """The mean log-likelihood per point of ``_e_step``, without the responsibilities."""
+        return responsibilities(self._log_component_rows(training, means, covs), priors, False)[1]
 
     def _m_step(
         self, training: TrainingSet, gamma: np.ndarray, prior: FramePrior,
@@ -383,7 +365,8 @@ class TPGMM(Regression):
             gamma, training, fixed.scale, fixed.reg, fixed.min_evidence, mask=training.available,
             min_demos=fixed.min_demos, demos_needed=last,
         )
-        return gamma.sum(0) / training.n_points, stats.means, stats.covariances, stats
+        priors = component_weights(gamma, training, stats) / training.n_points
+        return priors, stats.means, stats.covariances, stats
 
     # -- evaluation --------------------------------------------------------------------------
     def _check_fitted(self) -> None:
@@ -403,7 +386,7 @@ class TPGMM(Regression):
         training = TrainingSet.from_demos(demos)
         self._check_compatible(training.available.shape[1], training.data.shape[1], "the data")
         log_prior = np.log(np.maximum(self.priors_, np.finfo(float).tiny))
-        joint = log_prior + self._pose_log_components(training, self.means_, self.covariances_)
+        joint = log_prior + self._log_components(training, self.means_, self.covariances_)
         return logsumexp(joint, axis=1)
 
     def score(self, demos: Sequence[Demonstration] | Demonstration) -> float:
