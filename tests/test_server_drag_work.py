@@ -182,7 +182,7 @@ def test_the_stiffness_plot_has_its_slower_rate_and_its_final_state(view) -> Non
     drag(view, 0.45)
     drawn = np.asarray(view.plots.stiffness_plot.data[1])
     assert not np.allclose(drawn, stiffness_before)
-    view.now[0] += (drag_rate.DRAG_PERIOD + drag_rate.DRAG_STIFFNESS_PERIOD) / 2
+    view.now[0] += 1.5 * drag_rate.DRAG_PERIOD
     drag(view, 0.5)  # past the importance plot's period, within the stiffness plot's
     assert_same(shown(view.plots.importance_plot), expected_importance(s))
     np.testing.assert_array_equal(np.asarray(view.plots.stiffness_plot.data[1]), drawn)
@@ -209,3 +209,24 @@ def test_the_gate_readout_keeps_its_rate_while_dragging_and_ends_exact(view) -> 
     steps = sum(i.steps for i in intervals)
     assert f"({steps} of {len(s.t)} steps)" in gate_info.content
     assert gate_info.content != before
+
+
+def test_a_later_render_that_a_drag_made_needless_is_dropped(view) -> None:
+    """A throttled output asks for a later render; a drag's render that draws it first drops that
+    render, and one that asks again moves it: each wait ends in one render of the newest data."""
+    s = view.session
+    view._dragging.add("dust_1")
+    view.now[0] += 1.5 * drag_rate.DRAG_STIFFNESS_PERIOD
+    drag(view, 0.45)  # every output drawn
+    view.now[0] += 0.01
+    drag(view, 0.47)  # every throttled output waits and asks for a later render
+    view.now[0] += 1.5 * drag_rate.DRAG_PERIOD
+    drag(view, 0.5)  # the plots, tube and readout drawn; the stiffness plot still waits
+    assert_same(shown(view.plots.importance_plot), expected_importance(s))
+    count = view.render_count
+    view.now[0] += 1.0
+    assert view.wait_idle()
+    assert view.render_count == count + 1  # the stiffness plot's render only
+    want = expected_log10_stiffness(s)
+    curve = plots.with_marker(s.reproduction.t[: len(want)], [want], s.time)[1]
+    np.testing.assert_allclose(np.asarray(view.plots.stiffness_plot.data[1]), curve, rtol=1e-12)

@@ -3,8 +3,13 @@
 A drag is answered at every gizmo update (the frame's pose, its fields and the trajectory), but
 what a person cannot follow at 20 Hz waits: the plots, the flow tube and the confidence readout
 are redrawn at most every :data:`DRAG_PERIOD` (10 Hz), the LQR's stiffness (the costliest plot)
-every :data:`DRAG_STIFFNESS_PERIOD`. A skipped redraw asks for a later render, so the newest data
+every :data:`DRAG_STIFFNESS_PERIOD` (2 Hz). A skipped redraw asks for a later render, so the newest data
 follows within the period; the drag's end always draws the final state at once.
+
+A drag's own render draws a throttled output up to :data:`EARLY` of its period before it is due
+(at most 13 Hz then): drags at 20 Hz come every half period, and waiting for the exact due time
+would add a render of its own for nearly every redraw. The later render a skipped output asks for
+is dropped when a render before it drew what it was for (``ClientView.request_render_later``).
 """
 
 from __future__ import annotations
@@ -16,8 +21,10 @@ from typing import Any
 DRAG_PERIOD = 0.1
 """While a frame is dragged, the plots, the flow tube and the confidence readout are redrawn at
 most once in this many seconds (10 Hz, what the eye follows)."""
-DRAG_STIFFNESS_PERIOD = 0.25
+DRAG_STIFFNESS_PERIOD = 0.5
 """The same for the stiffness plot: its LQR recursion is the costliest output of a drag."""
+EARLY = 0.25
+"""A drag's render may draw a throttled output this fraction of its period before it is due."""
 DRAG_PATIENCE = 0.5
 """While other tabs wait for the server (many tabs dragging at once), a throttled output waits for
 a free moment, up to this many seconds after its last redraw: the drags are answered first."""
@@ -46,12 +53,13 @@ class DragRate:
 
     def wait(self, view: Any, force: bool = False) -> bool:
         """True when the output should not be redrawn now: a frame is dragged (``view.dragging``),
-        not ``force``, and its period is not over (or other tabs wait and its patience is not
-        over). A later render of ``view`` is then requested, for the newest data."""
+        not ``force``, and its period is not over, but for :data:`EARLY` of it (or other tabs
+        wait and its patience is not over). A later render of ``view`` is then requested, for the
+        newest data."""
         if force or not view.dragging:
             return False
         since = clock() - self.drawn_at
-        if since < self.period:
+        if since < (1.0 - EARLY) * self.period:
             view.request_render_later(self.period - since, self.key)
             return True
         if since < self.patience and view.others_waiting:

@@ -106,6 +106,7 @@ class ClientView(SceneDrawing):
         self._busy_lock = threading.Lock()
         self._dragging: set[str] = set()
         self._tube_rate = DragRate()
+        self._later: dict[str, float] = {}  # the later renders still wanted: key -> when
         self.frames_locked = False
         """True during a take: the frames' gizmos are away and their drags ignored."""
         self._closed = threading.Event()
@@ -415,8 +416,21 @@ class ClientView(SceneDrawing):
 
     def request_render_later(self, delay: float, key: str = "render-later") -> None:
         """Redraw in ``delay`` seconds (once per ``key``, however often asked meanwhile), e.g. for
-        a plot that skipped a redraw to keep its rate limit: its newest data is drawn then."""
-        self._worker.submit_later(key, delay, self.render)
+        a plot that skipped a redraw to keep its rate limit: its newest data is drawn then. A
+        render in between that no longer asks for ``key`` (it drew the plot) drops it, and one
+        that asks for it anew moves it to the new time."""
+        self._later[key] = _time.monotonic() + delay
+        self._worker.submit_later(key, delay, lambda: self._render_later(key))
+
+    def _render_later(self, key: str) -> None:
+        due = self._later.get(key)
+        if due is None:
+            return  # drawn by a render in between
+        left = due - _time.monotonic()
+        if left > 1e-3:  # asked for anew, for a later time
+            self._worker.submit_later(key, left, lambda: self._render_later(key))
+        else:
+            self.render()
 
     @property
     def others_waiting(self) -> bool:
@@ -439,6 +453,7 @@ class ClientView(SceneDrawing):
             drawn = self._drawn
             force = self._force_sync
             self._force_sync = False
+            self._later.clear()  # what still waits asks again while drawing
             output_key = (v.dataset, v.model, v.frames)
             overlays = self.overlays.state
             with self.client.atomic():
