@@ -8,8 +8,10 @@ runs (``--runs``), each the median of ``--repeat`` fits of each, interleaved; it
 ratio port / fit (above 1: the fit is faster), their median and spread. The port is timed with
 EM_tensorGMM's ``DataTmp * diag(GAMMA2(i,:)) * DataTmp'`` written as a broadcast product (what
 a numpy port writes; the literal dense ``diag`` of the conformance port is x10 slower, printed
-once for reference). The fit is the whole ``TPGMM.fit`` (validation, the evidence, the frame
-relevance, the final log-likelihood); "EM" is its initialisation and iterations alone.
+once for reference). The fit is the whole ``TPGMM.fit`` (validation, the training set, the
+frame marginals, the evidence, the final log-likelihood); "EM" is its initialisation and
+iterations alone; "+ relevance" is the fit and a first read of ``frame_relevance_``, which is
+computed on first access (it reproduces every training demonstration), printed for reference.
 
 Then the dust data: the fit time, the reproduce time for T = 200, and the same work done by the
 slow loop-by-loop reference (``workbench.model.reference``) as ratios. Not a test: run it by
@@ -96,22 +98,26 @@ def data02_against_the_port(path: Path, runs: int, repeat: int) -> None:
         training = TrainingSet.from_demos(demos)
         prior = frame_marginals(training, model.reg)
         literal = median_of(lambda: port_fit(samples, em_tensor_gmm), 3)
-        ratios, em_ratios = [], []
+        ratios, em_ratios, relevance_ms = [], [], []
         for run in range(1, runs + 1):
             fit_s = median_of(lambda: model.fit(demos), repeat)
             em_s = median_of(lambda: model._run_em(training, prior, None), repeat)
             port_s = median_of(lambda: port_fit(samples), repeat)
+            relevance_ms.append(median_of(lambda: model.fit(demos).frame_relevance_, repeat) * 1e3)
             ratios.append(port_s / fit_s)
             em_ratios.append(port_s / em_s)
             print(
-                f"Data02 run {run}: fit {fit_s * 1e3:6.2f} ms (EM {em_s * 1e3:5.2f}), numpy port "
-                f"{port_s * 1e3:6.2f} ms: port / fit x{ratios[-1]:.2f}, port / EM x{em_ratios[-1]:.2f}"
+                f"Data02 run {run}: fit {fit_s * 1e3:6.2f} ms (EM {em_s * 1e3:5.2f}, + relevance "
+                f"{relevance_ms[-1]:5.2f}), numpy port {port_s * 1e3:6.2f} ms: port / fit "
+                f"x{ratios[-1]:.2f}, port / EM x{em_ratios[-1]:.2f}"
             )
     print(
-        f"Data02 ({model.n_iter_} iterations, K = 3, N = 800): port / fit median x"
-        f"{statistics.median(ratios):.2f} (spread x{min(ratios):.2f}-{max(ratios):.2f}), port / EM "
-        f"x{statistics.median(em_ratios):.2f} (x{min(em_ratios):.2f}-{max(em_ratios):.2f}); "
-        f"the literal port (dense diag) {literal * 1e3:.1f} ms; load {os.getloadavg()[0]:.2f}"
+        f"Data02 ({model.n_iter_} iterations, K = 3, N = 800), median of {runs} runs (spread):\n"
+        f"  port / whole fit x{statistics.median(ratios):.2f} (x{min(ratios):.2f}-{max(ratios):.2f})\n"
+        f"  port / EM alone  x{statistics.median(em_ratios):.2f} (x{min(em_ratios):.2f}-"
+        f"{max(em_ratios):.2f})\n"
+        f"  fit + first read of frame_relevance_ {statistics.median(relevance_ms):.2f} ms; the literal "
+        f"port (dense diag) {literal * 1e3:.1f} ms; load {os.getloadavg()[0]:.2f}"
     )
 
 

@@ -27,7 +27,7 @@ from workbench.model import TPGMM
 from workbench.model import chunks as chunks_module
 from workbench.model.columns import FEW_ROWS, add_last, last_max, logsumexp_last, logsumexp_rows, sum_rows
 from workbench.model.gaussian import logsumexp
-from workbench.model.tpgmm import TrainingSet
+from workbench.model.tpgmm import TrainingSet, frame_marginals
 
 EXACT = (
     "priors_", "means_", "covariances_", "frame_evidence_", "demo_evidence_", "evidence_share_",
@@ -127,3 +127,32 @@ def test_row_operations_are_numpys_point_major_sums_bit_for_bit(k):
         assert np.array_equal(logsumexp_last(a.copy())[:, 0], expected, equal_nan=True)
     if 3 <= k <= FEW_ROWS:  # the order matters: another one rounds differently somewhere
         assert not np.array_equal(a[:, 0] + (a[:, 1:].sum(axis=-1)), a.sum(axis=-1))
+
+
+def test_training_sets_centred_points_are_the_broadcast_subtraction_bit_for_bit():
+    """``TrainingSet`` centres coordinate by coordinate; the frozen reference reads its centred
+    points, so they are held here to the broadcast ``local - centre`` of the fit before."""
+    for demos in (random_demos(8, n_demos=3, n_steps=30, missing=True), load_dataset().demos[:3]):
+        training = TrainingSet.from_demos(demos)
+        local = np.ascontiguousarray(training.groups.local(training.data).transpose(1, 0, 2))
+        seen = training.available
+        centre = np.stack([seen[:, j].astype(float) @ local[j] for j in range(seen.shape[1])])
+        centre /= np.maximum(training.available.sum(0), 1).astype(float)[:, None]
+        assert np.array_equal(training.centre, centre)
+        assert np.array_equal(training.centred, local - centre[:, None, :])
+
+
+def test_frame_marginals_are_the_weighted_products_bit_for_bit():
+    """Where every frame is observed the marginal second moments skip the weights of 1; the frozen
+    reference reads them, so they are held here to the weighted product of the fit before."""
+    for demos in (load_pbdlib_mat(pbdlib_file("Data02.mat"), time_scale=0.1), random_demos(9, missing=True)):
+        training = TrainingSet.from_demos(demos)
+        weights = training.available.T.astype(float)
+        counts = np.maximum(weights.sum(1), 1.0)
+        centred = training.centred
+        marginal = np.stack(
+            [(centred[j] * weights[j, :, None]).T @ centred[j] for j in range(len(weights))]
+        ) / counts[:, None, None]
+        prior = frame_marginals(training, 1e-4)
+        assert np.array_equal(prior.covariance, marginal + 1e-4 * np.eye(centred.shape[2]))
+        assert prior.time_resolution == float(np.median(np.diff(np.unique(training.data[:, 0])))) ** 2 / 12

@@ -17,14 +17,15 @@ def empty_time_bins(distinct_times: np.ndarray, n_components: int) -> int:
     return int(np.sum(counts == 0))
 
 
-def check_time_bins(time: np.ndarray, n_components: int) -> None:
+def check_time_bins(time: np.ndarray, n_components: int, distinct: np.ndarray | None = None) -> None:
     """Raise if ``n_components`` leaves a time bin of the initialisation empty (a component that
-    cannot be initialised), naming the largest number of components that works."""
+    cannot be initialised), naming the largest number of components that works. ``distinct``:
+    ``np.unique(time)`` when known."""
     if n_components > time.size:
         raise ValueError(
             f"n_components={n_components} is more than the {time.size} data points; use fewer components"
         )
-    distinct = np.unique(time)
+    distinct = np.unique(time) if distinct is None else distinct
     if distinct.size < 2:
         raise ValueError("all time stamps are equal; the time-based initialisation needs a time range")
     empty = empty_time_bins(distinct, n_components)

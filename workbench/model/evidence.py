@@ -8,6 +8,7 @@ covariance is widened so that its precision falls to 0 with ``n_ij`` (notes/MODE
 
 from __future__ import annotations
 
+from functools import cached_property
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -18,8 +19,10 @@ if TYPE_CHECKING:
     from workbench.model.training import TrainingSet
 
 
-class FramePrior(NamedTuple):
-    """What the model knows of each frame before EM, from all its observed local points.
+class FramePrior:
+    """What the model knows of each frame before EM, from all its observed local points
+    (``frame_marginals``). Each attribute is computed on first access (EM reads ``scale`` only
+    where some evidence is low, ``time_resolution`` only for ``reg_mode="relative"``).
 
     Attributes
     ----------
@@ -34,36 +37,54 @@ class FramePrior(NamedTuple):
         adds it to the time coordinate, so that no component is narrower in time than that)
     """
 
-    centre: np.ndarray
-    covariance: np.ndarray
-    scale: np.ndarray
-    time_resolution: float = 0.0
+    def __init__(self, training: TrainingSet, reg: float) -> None:
+        self._training, self._reg = training, reg
+        self.centre = training.centre
+
+    @cached_property
+    def _marginal(self) -> np.ndarray:
+        """The second moments of each frame's observed centred local points, ``(P, d, d)``."""
+        training = self._training
+        weights = training.available.T.astype(float)  # (P, N)
+        centred = training.centred
+        seen_all = training.all_observed  # weights of 1: the same points (copied, so that the
+        return np.stack([  # product stays a general one, not numpy's symmetric A^T A)
+            (centred[j].copy() if seen_all else centred[j] * weights[j, :, None]).T @ centred[j]
+            for j in range(len(weights))
+        ]) / np.maximum(weights.sum(1), 1.0)[:, None, None]
+
+    @cached_property
+    def covariance(self) -> np.ndarray:
+        return self._marginal + self._reg * np.eye(self.centre.shape[1])
+
+    @cached_property
+    def scale(self) -> np.ndarray:
+        training = self._training
+        n_frames, d = self.centre.shape
+        data_centred = training.data - training.data.mean(0)
+        data_cov = data_centred.T @ data_centred / training.n_points  # (d, d), global coordinates
+        groups = training.groups
+        steps = np.bincount(groups.index, minlength=groups.n_groups).astype(float)
+        per_group = steps[:, None] * groups.available  # (U, P): observed steps of each group
+        inverse = groups.inverse_A()
+        seen = np.zeros((n_frames, d, d))
+        for part in chunk_slices(groups.n_groups, points_per_chunk(1, n_frames, d)):
+            mapped = inverse[part] @ data_cov @ np.swapaxes(inverse[part], -1, -2)  # (U_c, P, d, d)
+            seen += np.einsum("up,upde->pde", per_group[part], mapped)
+        counts = np.maximum(training.available.T.astype(float).sum(1), 1.0)
+        return self._marginal + seen / counts[:, None, None]
+
+    @cached_property
+    def time_resolution(self) -> float:
+        stamps = self._training.stamps
+        step = float(np.median(np.diff(stamps))) if stamps.size > 1 else 0.0
+        return step**2 / 12.0
 
 
 def frame_marginals(training: TrainingSet, reg: float) -> FramePrior:
-    """Centre, covariance (``+ reg * I``) and broad scale of each frame's observed local points."""
-    weights = training.available.T.astype(float)  # (P, N)
-    counts = np.maximum(weights.sum(1), 1.0)
-    d = training.data.shape[1]
-    centred = training.centred
-    marginal = np.stack(
-        [(centred[j] * weights[j, :, None]).T @ centred[j] for j in range(len(weights))]
-    ) / counts[:, None, None]
-
-    data_centred = training.data - training.data.mean(0)
-    data_cov = data_centred.T @ data_centred / training.n_points  # (d, d), global coordinates
-    groups = training.groups
-    steps = np.bincount(groups.index, minlength=groups.n_groups).astype(float)
-    per_group = steps[:, None] * groups.available  # (U, P): observed steps of each group
-    inverse = groups.inverse_A()
-    seen = np.zeros((len(weights), d, d))
-    for part in chunk_slices(groups.n_groups, points_per_chunk(1, len(weights), d)):
-        mapped = inverse[part] @ data_cov @ np.swapaxes(inverse[part], -1, -2)  # (U_c, P, d, d)
-        seen += np.einsum("up,upde->pde", per_group[part], mapped)
-    scale = marginal + seen / counts[:, None, None]
-    stamps = np.unique(training.data[:, 0])
-    step = float(np.median(np.diff(stamps))) if stamps.size > 1 else 0.0
-    return FramePrior(training.centre, marginal + reg * np.eye(d), scale, step**2 / 12.0)
+    """Centre, covariance (``+ reg * I``) and broad scale of each frame's observed local points,
+    each computed on first access."""
+    return FramePrior(training, reg)
 
 
 MIN_DEMONSTRATIONS = 3.0
@@ -259,7 +280,8 @@ def weighted_frame_statistics(
     weights : (N, P, K) array, ``gamma_{n,i}`` for ``n in W_j``, else 0; or, with ``mask``, the
         ``(N, K)`` responsibilities ``gamma_{n,i}`` shared by every frame
     training : TrainingSet (its centred local points)
-    scale : (P, d, d) array, ``Psi_j`` (``FramePrior.scale``)
+    scale : (P, d, d) array, ``Psi_j``; or the FramePrior, whose ``scale`` is then read only where
+        some evidence is low
     reg : float or (P, d) array, added to the diagonal of every covariance
     min_evidence : float >= d + 1, the evidence from which eq 4 is used unchanged
     ddof : 0 for the M-step, 1 for the initialisation (sample covariance, as pbdlib)
@@ -284,6 +306,7 @@ def weighted_frame_statistics(
     widen = np.maximum(min_evidence / np.maximum(total, min_evidence * EVIDENCE_FLOOR) - 1.0, 0.0)
     widen = np.maximum(widen, by_demos)  # unchanged where every demonstration saw the frame
     if widen.any():  # else adding 0 * Psi_j could only flip the sign of a zero, which + reg undoes
+        scale = scale.scale if isinstance(scale, FramePrior) else scale
         cov += widen[..., None, None] * scale[:, None]
     reg_diag = np.broadcast_to(np.asarray(reg, dtype=float), (n_frames, d))
     cov += _diagonal(reg_diag)[:, None]

@@ -200,7 +200,7 @@ class TPGMM(Regression):
         n_points, n_frames = training.available.shape
         d = training.data.shape[1]
         min_evidence = self._min_evidence(d)
-        check_time_bins(training.data[:, 0], int(self.n_components))
+        check_time_bins(training.data[:, 0], int(self.n_components), training.stamps)
         never = np.flatnonzero(~training.available.any(0))
         if never.size:
             raise ValueError(
@@ -225,7 +225,8 @@ class TPGMM(Regression):
         self.log_likelihood_ = self._log_likelihood(training, priors, means, covs)
         self.n_frames_ = n_frames
         self.n_features_ = d
-        self.data_min_, self.data_max_ = training.data.min(0), training.data.max(0)
+        columns = np.ascontiguousarray(training.data.T)  # a minimum is exact in any order: long rows
+        self.data_min_, self.data_max_ = columns.min(1), columns.max(1)
         self.reg_diagonal_ = self._reg_diagonal(prior)
         self.n_live_components_ = int(np.sum(priors * n_points >= 1.0))
         demos = [demos] if isinstance(demos, Demonstration) else list(demos)
@@ -273,7 +274,7 @@ class TPGMM(Regression):
     def _statistics_settings(self, training: TrainingSet, prior: FramePrior) -> StatisticsSettings:
         """What every M-step passes to ``weighted_frame_statistics``, validated once per fit."""
         return StatisticsSettings(
-            prior.scale, self._reg_diagonal(prior), self._min_evidence(training.data.shape[1]),
+            prior, self._reg_diagonal(prior), self._min_evidence(training.data.shape[1]),
             self._min_demonstrations(),
         )
 

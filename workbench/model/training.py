@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -50,7 +50,8 @@ class TrainingSet:
         centre = np.stack(
             [available[:, j].astype(float) @ centred[j] for j in range(centred.shape[0])]
         ) / counts[:, None]
-        centred -= centre[:, None, :]
+        for a in range(centred.shape[2]):  # coordinate by coordinate: long inner loops, the same numbers
+            centred[..., a] -= centre[:, None, a]
         demos = [demos] if isinstance(demos, Demonstration) else list(demos)
         demo = np.repeat(np.arange(len(demos)), [m.n_steps for m in demos])
         return cls(data, available, groups, centre, centred, demo, PosePoints.of(demos))
@@ -71,21 +72,33 @@ class TrainingSet:
         return _outer(self.centred[:, part])
 
     @cached_property
+    def stamps(self) -> np.ndarray:
+        """The distinct time stamps, sorted: ``(T,)`` (the time bins' check, the time resolution)."""
+        return np.unique(self.data[:, 0])
+
+    @cached_property
     def all_observed(self) -> bool:
         """Whether every frame is observed at every step (the E- and M-steps' fast paths)."""
         return bool(self.available.all())
 
 
 class StatisticsSettings(NamedTuple):
-    """The fixed inputs of every M-step's ``weighted_frame_statistics``: ``Psi_j (P, d, d)``, the
-    regularisation ``(P, d)``, ``min_evidence`` and ``min_demonstrations``."""
+    """The fixed inputs of every M-step's ``weighted_frame_statistics``: ``Psi_j`` (the FramePrior,
+    whose ``scale`` is computed where some evidence is low), the regularisation ``(P, d)``,
+    ``min_evidence`` and ``min_demonstrations``."""
 
-    scale: np.ndarray
+    scale: Any
     reg: np.ndarray
     min_evidence: float
     min_demos: float
 
 
 def _outer(centred: np.ndarray) -> np.ndarray:
-    """``(P, n, d)`` -> the flattened outer products ``(P, n, d * d)``."""
-    return (centred[..., :, None] * centred[..., None, :]).reshape(*centred.shape[:2], -1)
+    """``(P, n, d)`` -> the flattened outer products ``(P, n, d * d)``, entry by entry (long inner
+    loops; the products of the broadcast ``c[..., :, None] * c[..., None, :]``)."""
+    n_frames, n, d = centred.shape
+    out = np.empty((n_frames, n, d, d))
+    for a in range(d):
+        for b in range(d):
+            np.multiply(centred[..., a], centred[..., b], out=out[..., a, b])
+    return out.reshape(n_frames, n, d * d)
