@@ -95,9 +95,11 @@ class Ghosts:
             return
         self._key = key
         held = run.remembered() if live else None
+        holding = bool(s.memory.held.any())  # no frame held anywhere: no ghost to look up
         for name in s.movable_frames:
-            self._draw_ghost(name, held.get(name) if live else s.remembered_pose(name))
-        remembering = bool(s.memory.held.any()) and show_path
+            ghost = held.get(name) if live else s.remembered_pose(name) if holding else None
+            self._draw_ghost(name, ghost)
+        remembering = holding and show_path
         assign(self.dropped, visible=remembering)
         if remembering:
             mean = s.dropped_reproduction.mean
