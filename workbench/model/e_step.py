@@ -15,6 +15,8 @@ from workbench.model.columns import logsumexp_rows
 from workbench.model.gaussian import LOG_2PI, inverse_cholesky
 from workbench.model.training import TrainingSet
 
+_TINY = float(np.finfo(float).tiny)
+
 
 def frame_log_densities(training: TrainingSet, means: np.ndarray, covs: np.ndarray) -> np.ndarray:
     """``sum_{j in V_n} log N(A_nj^-1 (xi_n - b_nj) | Z^mu_ij, Z^Sigma_ij)`` (the ``"frames"``
@@ -40,8 +42,9 @@ def frame_log_densities(training: TrainingSet, means: np.ndarray, covs: np.ndarr
         quad = training.outer_products(part) @ flat_precision  # (P, n, K)
         cross = training.centred[:, part] @ cross_means
         np.subtract(quad, np.multiply(cross, 2.0, out=cross), out=quad)
-        rows = np.add(quad.transpose(0, 2, 1), constant[:, :, None])  # (P, K, n)
-        np.multiply(rows, -0.5, out=rows)
+        rows = np.ascontiguousarray(quad.transpose(0, 2, 1))  # (P, K, n): copied, then long rows
+        rows += constant[:, :, None]
+        rows *= -0.5
         if seen is not None:  # every frame seen: the sum over the frames without the weights of 1
             np.multiply(seen[:, None, part], rows, out=rows)
         out[:, part] = rows.sum(0)
@@ -54,7 +57,7 @@ def responsibilities(
     """Eq 3 from ``log N_{n,i}`` rows ``(K, N)`` (overwritten): the responsibilities ``gamma``
     ``(N, K)`` (C order; None unless ``gamma_needed``) and the mean log-likelihood per point."""
     joint = log_components
-    joint += np.log(np.maximum(priors, np.finfo(float).tiny))[:, None]
+    joint += np.log(np.maximum(priors, _TINY))[:, None]
     log_norm = logsumexp_rows(joint)  # (N,)
     log_likelihood = float(log_norm.mean())
     if not gamma_needed:

@@ -87,6 +87,8 @@ def frame_marginals(training: TrainingSet, reg: float) -> FramePrior:
     return FramePrior(training, reg)
 
 
+_TINY = float(np.finfo(float).tiny)
+
 MIN_DEMONSTRATIONS = 3.0
 """Demonstrations (effective number) from which a frame's Gaussian of a component is trusted."""
 
@@ -172,11 +174,11 @@ def _weighted_sums(weights: np.ndarray, training: TrainingSet, mask: np.ndarray 
         def frame_weights(j: int, part: slice) -> np.ndarray:
             return weights[part] * mask[part, j, None]
     parts = list(chunk_slices(n_points, statistics_points_per_chunk(k, d)))
-    tiny = np.finfo(float).tiny
+    tiny = _TINY
     total = np.zeros((n_frames, k))
     centred_mean = np.zeros((n_frames, k, d))
     scatter = np.zeros((n_frames, k, d, d))
-    n_demos = int(training.demo.max()) + 1
+    n_demos = training.n_demos
     per_demo = np.zeros((n_demos, n_frames, k))
     per_demo_all = np.zeros((n_demos, k))
     for part in parts:  # every step has an observed frame: the largest frame weight is gamma
@@ -206,7 +208,7 @@ def _observed_sums(weights: np.ndarray, training: TrainingSet, by_demo: bool = T
     n_frames, n_points, d = centred.shape
     k = weights.shape[-1]
     parts = list(chunk_slices(n_points, statistics_points_per_chunk(k, d)))
-    n_demos = int(training.demo.max()) + 1
+    n_demos = training.n_demos
     total = np.zeros(k)
     centred_mean = np.zeros((n_frames, k, d))
     per_demo_all = np.zeros((n_demos, k))
@@ -216,7 +218,7 @@ def _observed_sums(weights: np.ndarray, training: TrainingSet, by_demo: bool = T
         centred_mean += np.matmul(w.T, centred[:, part])
         if by_demo:
             per_demo_all += _by_demo(training.demo[part], n_demos).T @ w
-    centred_mean /= np.maximum(total, np.finfo(float).tiny)[:, None]
+    centred_mean /= np.maximum(total, _TINY)[:, None]
     scatter = np.zeros((n_frames, k, d, d))
     for part in parts:
         diff = np.empty((n_frames, k, part.stop - part.start, d))  # centred - mean, (P, K, n, d)
@@ -298,7 +300,7 @@ def weighted_frame_statistics(
     """
     centred = training.centred  # (P, N, d)
     n_frames, _, d = centred.shape
-    tiny = np.finfo(float).tiny
+    tiny = _TINY
     total, centred_mean, scatter, (by_demos, demos, demo_share) = _sums(
         weights, training, mask, min_demos, demos_needed
     )
@@ -308,7 +310,9 @@ def weighted_frame_statistics(
     if widen.any():  # else adding 0 * Psi_j could only flip the sign of a zero, which + reg undoes
         scale = scale.scale if isinstance(scale, FramePrior) else scale
         cov += widen[..., None, None] * scale[:, None]
-    reg_diag = np.broadcast_to(np.asarray(reg, dtype=float), (n_frames, d))
+    reg_diag = np.asarray(reg, dtype=float)
+    if reg_diag.shape != (n_frames, d):
+        reg_diag = np.broadcast_to(reg_diag, (n_frames, d))
     cov += _diagonal(reg_diag)[:, None]
     return FrameStatistics(
         centred_mean + training.centre[:, None, :], cov, np.array(total), demos, demo_share

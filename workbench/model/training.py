@@ -77,6 +77,11 @@ class TrainingSet:
         return np.unique(self.data[:, 0])
 
     @cached_property
+    def n_demos(self) -> int:
+        """Number of demonstrations (those of ``demo``)."""
+        return int(self.demo.max()) + 1
+
+    @cached_property
     def all_observed(self) -> bool:
         """Whether every frame is observed at every step (the E- and M-steps' fast paths)."""
         return bool(self.available.all())
