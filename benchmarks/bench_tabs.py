@@ -10,7 +10,7 @@ code, its stderr (tracebacks) and the recorded sessions (a footer and the tab's 
 
 Run: ``.venv/bin/python benchmarks/bench_tabs.py [--tabs 8] [--seconds 10] [--repeat 3] [--workers N]``
 (the two scenarios alternate ``--repeat`` times; the summary gives the median of the runs and their
-spread: the p95 ratio of each pair, and the server's CPU per drag).
+spread: the p95 ratio of each pair, and the server's CPU per drag sent and per drawn drag).
 ``--profile DIR`` runs the server under py-spy (``pip install py-spy``) and writes one
 flamegraph per scenario there. Target (issue: many tabs): p95 of eight tabs at most 4x (goal 2x)
 that of a lone tab, every drag answered, every session recorded, exit code 0.
@@ -254,6 +254,12 @@ def cpu_per_drag(row: dict) -> float:
     return sum(row["cpu"].values()) / row["sent"] * 1e3
 
 
+def cpu_per_drawn(row: dict) -> float:
+    """The server's CPU per drawn drag (a render that answered a new drag; a busy server draws
+    fewer than it is sent, a drag overtaken by the tab's next one is not drawn), ms."""
+    return sum(row["cpu"].values()) / max(row["drawn"], 1.0) * 1e3
+
+
 def print_summary(rows: list[dict], n_tabs: int) -> None:
     """The p95 ratio of each pair of runs, the median of the runs and their spread, the CPU per
     drag of each scenario."""
@@ -266,7 +272,8 @@ def print_summary(rows: list[dict], n_tabs: int) -> None:
           f"{spread(p50s, prefix='x')}")
     for n, scenario in ((1, ones), (n_tabs, manys)):
         print(f"{n} tab{'s' if n > 1 else ''}: p95 {spread([r['p95'] for r in scenario], ' ms')}, "
-              f"server CPU per drag {spread([cpu_per_drag(r) for r in scenario], ' ms', 2)}")
+              f"server CPU per drag {spread([cpu_per_drag(r) for r in scenario], ' ms', 2)}, "
+              f"per drawn drag {spread([cpu_per_drawn(r) for r in scenario], ' ms', 2)}")
 
 
 def print_row(row: dict) -> None:
@@ -276,7 +283,8 @@ def print_row(row: dict) -> None:
           f"{row['code']:>4} {row['tracebacks']:>10}", flush=True)
     cpu = row["cpu"]
     busiest = sorted(cpu.items(), key=lambda item: -item[1])[:4]
-    print(f"     server CPU {cpu_per_drag(row):.1f} ms per drag; by thread: "
+    print(f"     server CPU {cpu_per_drag(row):.1f} ms per drag, {cpu_per_drawn(row):.1f} ms per drawn "
+          f"drag ({row['drawn']:.0f} drawn); by thread: "
           + ", ".join(f"{name} {seconds:.2f} s" for name, seconds in busiest))
     # the tabs run in this process, on the same cores: a busy machine, not only a busy server
     # with --workers the front process only forwards bytes; without, it is the server

@@ -38,6 +38,8 @@ class TabResult:
     latencies : (answered,) seconds from each answered drag's send to its answer
     frames : websocket frames received
     disconnected : the server closed the connection before the tab did
+    drawn : render batches that answered at least one new drag (the drags the server drew; the
+        others were overtaken by a newer one of the same tab before it drew them)
     """
 
     sent: int
@@ -45,6 +47,7 @@ class TabResult:
     latencies: np.ndarray
     frames: int
     disconnected: bool
+    drawn: int = 0
 
 
 class DraggingTab:
@@ -71,6 +74,7 @@ class DraggingTab:
         self._index_of_x: dict[float, int] = {}
         self._answered_upto = -1  # every drag up to this index is answered
         self._answer_time: dict[int, float] = {}
+        self._drawn = 0  # answers that drew a new drag
         self._x_uuid: str | None = None
         self._gizmo: tuple[str, str] | None = None  # (name, owner)
         self._folder_uuid: str | None = None
@@ -138,6 +142,7 @@ class DraggingTab:
             for i in range(self._answered_upto + 1, index + 1):
                 self._answer_time[i] = now
             self._answered_upto = index
+            self._drawn += 1
             self._cond.notify_all()
 
     def nearest_x(self, shown: float) -> float | None:
@@ -187,8 +192,10 @@ class DraggingTab:
         with self._cond:
             sent = list(self._sent)
             answers = dict(self._answer_time)
+            drawn = self._drawn
         latencies = np.array([answers[i] - sent[i] for i in sorted(answers)])
-        return TabResult(len(sent), len(answers), latencies, self.client.frames, self.client.closed)
+        return TabResult(len(sent), len(answers), latencies, self.client.frames, self.client.closed,
+                         drawn)
 
     def close(self) -> None:
         self.client.close()
@@ -236,12 +243,13 @@ def drag_together(
 
 
 def summary(results: Sequence[TabResult]) -> dict[str, float]:
-    """p50 / p95 / max latency (ms) over every answered drag, drags sent and answered."""
+    """p50 / p95 / max latency (ms) over every answered drag, drags sent, answered and drawn."""
     latencies = np.concatenate([r.latencies for r in results]) * 1e3
     has = len(latencies) > 0
     return {
         "sent": float(sum(r.sent for r in results)),
         "answered": float(sum(r.answered for r in results)),
+        "drawn": float(sum(r.drawn for r in results)),
         "p50": float(np.percentile(latencies, 50)) if has else math.nan,
         "p95": float(np.percentile(latencies, 95)) if has else math.nan,
         "max": float(latencies.max()) if has else math.nan,
