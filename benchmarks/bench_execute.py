@@ -57,7 +57,7 @@ def main() -> None:
             )
     session.refit(fusion="components")
     t = session.t
-    task = session._task_parameters(t, session.availability())
+    task = session.task_parameters(t, session.availability())
     full, _ = best_of(lambda: session.model.reproduce(t, task), args.repeat * 5)
     print(f"  for scale: one full reproduction (T = {len(t)}) costs {full * 1e6:.0f} us")
     gmr = session.reference_field()
@@ -65,7 +65,7 @@ def main() -> None:
     one, _ = best_of(lambda: [gmr.evaluate(2.5, seen) for _ in range(1000)], args.repeat)
     print(f"  one cached GMR evaluation at a single phase: {one * 1e3:.1f} us")
     free = session.execute(dt=args.dt, controller="spring_damper")
-    task = session._task_parameters(free.phase)
+    task = session.task_parameters(free.phase)
     reference = session.model.reproduce(free.phase, task).mean
     dims = list(session.task.position_dims)
     error = np.linalg.norm(free.position[:, dims] - reference[:, dims], axis=1)

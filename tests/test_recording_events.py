@@ -58,6 +58,8 @@ def test_header_holds_what_replay_needs(session):
         "demonstrations": [{"dataset": m} for m in range(session.demoset.n_demos)],
         "remember": {name: False for name in session.movable_frames},
         "fill_gaps": False,
+        "novelty_gate": False,
+        "threshold_set_by_user": False,
     }
     assert state["windows"]["dust_pan"] == [1.0, 9.0]
     json.loads(events.dumps(line))  # a valid JSON line

@@ -220,9 +220,9 @@ def test_a_drag_keeps_the_availability_and_a_flag_window_or_reset_renews_it(sess
     new one."""
     s = session
     j = s.frame_names.index("dust_1")
-    before = s._availability()  # the cached array (availability() hands out a copy)
+    before = s.current_availability()  # the cached array (availability() hands out a copy)
     s.move_frame("dust_1", x=0.6)
-    assert s._availability() is before
+    assert s.current_availability() is before
     s.set_observation_window("dust_1", float(s.t[10]), float(s.t[20]))
     np.testing.assert_array_equal(np.flatnonzero(s.availability()[:, j]), np.arange(10, 21))
     s.set_observed("dust_1", False)

@@ -195,8 +195,13 @@ def test_version_counters_move_with_what_changed(tmp_path):
     s.set_confidence_threshold(3.0)
     assert s.versions == v._replace(threshold=v.threshold + 1)
     v = s.versions
-    s.reset()
-    assert s.versions == v._replace(frames=v.frames + 1, time=v.time + 1, threshold=v.threshold + 1)
+    s.reset()  # the frames were at their defaults and the user's threshold is kept
+    assert s.versions == v._replace(time=v.time + 1)
+    s.move_frame("dust_1", x=0.3)
+    s.set_observed("dust_2", False)
+    v = s.versions
+    s.reset(all=True)  # two frame parts and two threshold parts change: each counter moves once
+    assert s.versions == v._replace(frames=v.frames + 1, threshold=v.threshold + 1)
     v = s.versions
     s.select_model_size([6])
     path = io.save_dataset(tmp_path / "same.npz", io.load_dataset())
@@ -321,9 +326,9 @@ def test_model_selection_on_a_fit_executor_keeps_the_settings():
 def test_a_new_session_starts_from_zero_counters(tmp_path):
     s = Session()
     assert s.versions == (0, 0, 0, 0, 0) and s.model_selection is None
-    # the default threshold needed the default reproduction; nothing else was computed yet
+    # the default threshold is the default placement's precision, not an output; nothing was computed yet
     assert {k: v for k, v in s.stats.items() if k != "fits"} == {
-        "reproductions": 1, "tubes": 0, "gates": 0, "gaussians": 0,
+        "reproductions": 0, "tubes": 0, "gates": 0, "gaussians": 0,
     }
     s.tube, s.confidence_gate, s.frame_gaussians  # noqa: B018 - computing them is the point
     assert {k: v for k, v in s.stats.items() if k != "fits"} == {

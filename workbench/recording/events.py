@@ -46,19 +46,9 @@ def _utc_iso(unix: float) -> str:
 
 
 def session_state(session: Session) -> dict:
-    """The user-visible state that events change (what replay must restore before events)."""
-    return to_json(
-        {
-            "poses": dict(session.poses),
-            "observed": dict(session.observed),
-            "windows": dict(session.windows),
-            "time": float(session.time),
-            "confidence_threshold": float(session.confidence_threshold),
-            "demonstrations": session.training_record,
-            "remember": dict(session.remembered),
-            "fill_gaps": bool(session.fill_gaps_before_training),
-        }
-    )
+    """The recorded parts of the state (``Session.recorded_state``: what replay restores before
+    the events), as JSON."""
+    return to_json(session.recorded_state())
 
 
 def header(session: Session, session_id: str, started: float, rrd: str | None) -> dict:

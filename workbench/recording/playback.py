@@ -57,45 +57,21 @@ def _session_kwargs(session_cls: type, settings: Mapping) -> dict:
     return {k: v for k, v in settings.items() if k in params and k != "dataset"}
 
 
-def _restore_training(session: Any, record: list | None) -> None:
-    """Rebuild a recorded training list (see ``Session.training_record``): teach the taught
-    demonstrations, then remove the dataset demonstrations that had been removed."""
-    if record is None or session.training_record == record:
-        return
-    for entry in record:
-        if "taught" in entry:
-            session.add_demonstration(**entry["taught"])
-    kept = {entry["dataset"] for entry in record if "dataset" in entry}
-    for index in sorted((e["dataset"] for e in session.training_record if "dataset" in e), reverse=True):
-        if index not in kept:
-            session.remove_demonstration(index)
-
-
 def _restore_state(session: Any, state: Mapping) -> None:
-    """Bring a fresh session to a recorded ``initial_state`` (sessions recorded mid-way)."""
-    state = {k: v for k, v in to_json(state).items() if k in session_state(session)}
-    if session_state(session) == state:
+    """Bring a fresh session to a recorded ``initial_state`` (sessions recorded mid-way): each
+    recorded part that its own operation restores (the demonstrations, "fill gaps") through it,
+    then the others in one ``restore_state``. Keys this version does not know are ignored."""
+    current = session_state(session)
+    state = {k: v for k, v in to_json(state).items() if k in current and current[k] != v}
+    if not state:
         return
-    _restore_training(session, state.get("demonstrations"))
-    if bool(state.get("fill_gaps", False)) != session.fill_gaps_before_training:
-        session.set_fill_gaps(bool(state["fill_gaps"]))
-    for name, pose in state.get("poses", {}).items():
-        if list(session.poses[name]) != list(pose):
-            session.move_frame(name, **session.task.move_arguments(pose))
-    for name, window in state.get("windows", {}).items():
-        if list(session.windows.get(name, ())) != list(window):
-            session.set_observation_window(name, *window)
-    for name, flag in state.get("observed", {}).items():
-        if bool(session.observed[name]) != bool(flag):
-            session.set_observed(name, flag)
-    for name, flag in state.get("remember", {}).items():
-        if bool(session.remembered.get(name)) != bool(flag):
-            session.set_remember(name, bool(flag))
-    threshold = state.get("confidence_threshold")
-    if threshold is not None and session.confidence_threshold != threshold:
-        session.set_confidence_threshold(threshold)
-    if float(session.time) != float(state.get("time", session.time)):
-        session.set_time(state["time"])
+    restorers = {p.recorded: p.restore for p in session.state.parts.values() if p.recorded}
+    for key, value in state.items():
+        if restorers[key] is not None:
+            getattr(session, restorers[key])(value)
+    rest = {k: v for k, v in state.items() if restorers[k] is None}
+    if rest:
+        session.restore_state(rest)
     restored = {k: v for k, v in session_state(session).items() if k in state}
     if restored != state:
         differ = sorted(k for k in restored if restored[k] != state.get(k))

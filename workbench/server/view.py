@@ -40,6 +40,7 @@ from workbench.server.coalesce import shared_scheduler
 from workbench.server.drag_rate import DragRate
 from workbench.server.framing import REFERENCE_ASPECT, framed_camera
 from workbench.server.page_script import page_script_html
+from workbench.server.panels import Panel, panel_specs
 from workbench.server.panels.confidence import ConfidencePanel
 from workbench.server.panels.frames import FramesPanel
 from workbench.server.panels.model import ModelPanel, bic_range_note
@@ -77,10 +78,18 @@ class ClientView(SceneDrawing):
     Attributes
     ----------
     scene : :class:`~workbench.server.scene.Scene`
-    playback, plots, frames, model, confidence, overlays, teach, robot : the panels
-        (:mod:`workbench.server.panels`), in the order they are shown
-    panels : all panels in that order (the render loop draws each)
+    playback, plots, frames, model, confidence, overlays, teach, robot : the panels (each
+        module's ``PANEL``, :mod:`workbench.server.panels`); ``panels``: all, in the order shown
     """
+
+    playback: PlaybackPanel
+    frames: FramesPanel
+    plots: PlotsPanel
+    confidence: ConfidencePanel
+    model: ModelPanel
+    overlays: OverlaysPanel
+    teach: TeachPanel
+    robot: RobotPanel
 
     def __init__(
         self, client: Any, session: Session, *, background: bool = True,
@@ -117,20 +126,11 @@ class ClientView(SceneDrawing):
             for name, gizmo in self.scene.gizmos.items():
                 gizmo.on_update(self._gizmo_callback(name))
             self.status = add_status_panel(self, client.gui, self.status_message)
-            # The Frames controls sit above the plots they change, the gate right below them.
-            self.playback = PlaybackPanel(self)
-            self.frames = FramesPanel(self)
-            self.plots = PlotsPanel(self)
-            self.confidence = ConfidencePanel(self)
-            self.model = ModelPanel(self)
-            self.overlays = OverlaysPanel(self)
-            self.teach = TeachPanel(self)
-            self.robot = RobotPanel(self)
+            self.panels: list[Panel] = []
+            for spec in panel_specs():  # the Frames controls above the plots they change, ...
+                self.panels.append(spec.build(self))
+                setattr(self, spec.name, self.panels[-1])
             client.gui.add_html(page_script_html({"play": PLAY_LABELS, "undo": (UNDO_LABEL,)}))
-        self.panels = [
-            self.playback, self.frames, self.plots, self.confidence, self.model, self.overlays,
-            self.teach, self.robot,
-        ]
         self._unsubscribe = session.subscribe(self._on_session_event)
         self._frame_camera_once()
         self.render()

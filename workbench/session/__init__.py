@@ -1,6 +1,9 @@
 """Headless Session: the state of one user of the workbench, every change as an event.
 
-- :mod:`~workbench.session.core`: :class:`Session` (state, event log, dispatch) and :class:`Event`
+- :mod:`~workbench.session.core`: :class:`Session` (the operations' home, dispatch)
+- :mod:`~workbench.session.state`: the declared parts of the state and their store
+- :mod:`~workbench.session.derived`: outputs cached on the parts they read
+- :mod:`~workbench.session.journal`: the operation registry, :class:`Event` and the event log
 - :mod:`~workbench.session.frames`: frame poses, observed flags, observation windows, availability
 - :mod:`~workbench.session.modelling`: model settings and refits, loading datasets, model size by BIC
 - :mod:`~workbench.session.outputs`: reproduction, flow tube, confidence gate, frame Gaussians
@@ -27,8 +30,9 @@ from workbench.session.checks import (
 )
 from workbench.session.core import OPERATIONS, Event, Session
 from workbench.session.fitting import MODEL_CACHE, FittedModel
-from workbench.session.outputs import FrameGaussians, Versions
+from workbench.session.outputs import FrameGaussians
 from workbench.session.progress import FitProgress
+from workbench.session.state import Part, Store, Versions
 from workbench.session.teaching import DemonstrationInfo
 from workbench.tube import flow_tube
 
@@ -41,6 +45,7 @@ __all__ = [
     "MAX_REG",
     "MODEL_CACHE",
     "OPERATIONS",
+    "Part",
     "REPRODUCE_SETTINGS",
     "SETTINGS",
     "DemonstrationInfo",
@@ -49,6 +54,7 @@ __all__ = [
     "FittedModel",
     "FrameGaussians",
     "Session",
+    "Store",
     "Versions",
     "flow_tube",
 ]

@@ -15,7 +15,7 @@ __all__ = ["CandidatesMixin"]
 
 class CandidatesMixin:
     """``reproduce_at`` and ``frames_that_never_matter`` for :class:`workbench.session.Session`
-    (the state lives there)."""
+    ."""
 
     notice: str = ""
     """The last notice of ``reproduce_at`` (e.g. the frames it ignored), ``""`` if none."""
@@ -29,20 +29,17 @@ class CandidatesMixin:
         ``UnknownFrameWarning`` is raised as a warning, never an error. The Session's own state
         does not change."""
         observed = dict(observed or {})
-        with self._lock:
+        with self.lock:
             names = self.frame_names
             ignored = [n for n in dict.fromkeys([*poses, *observed]) if n not in names]
-            merged = dict(self._poses)
+            merged = self.poses
             merged.update({n: self.task.canonical_pose(p) for n, p in poses.items() if n in names})
-            flags = dict(self._observed)
+            flags = self.observed
             flags.update({n: bool(v) for n, v in observed.items() if n in names})
-            self._check_some_frame_observed(flags, self._windows, "a frame")
-            available = self._availability_of(flags, self._windows)
-            task = self.task.task_parameters(
-                merged, self._t, available=dict(zip(names, available.T, strict=True)),
-                reference_yaws=self._reference_yaws,
-            )
-            model, settings, t = self._model, dict(self._settings), self._t
+            windows = self.state.windows
+            self.check_some_frame_observed(flags, windows, "a frame")
+            task = self.task_parameters(self.grid, self.availability_of(flags, windows), poses=merged)
+            model, settings, t = self.state.model, dict(self.state.settings), self.grid
             self.notice = notice(ignored) if ignored else ""
         if ignored:
             warnings.warn(self.notice, UnknownFrameWarning, stacklevel=2)
@@ -52,7 +49,7 @@ class CandidatesMixin:
         """The frames whose peak importance over the training demonstrations
         (``model.frame_relevance_``) stays below an equal share ``1 / P``: they never matter to
         the movement (the paper's excessive task parameters). Empty for a model without it."""
-        with self._lock:
-            relevance = getattr(self._model, "frame_relevance_", None)
+        with self.lock:
+            relevance = getattr(self.state.model, "frame_relevance_", None)
             names = self.frame_names
         return [] if relevance is None else never_matter(relevance, names)

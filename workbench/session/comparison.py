@@ -67,28 +67,21 @@ def gated_intervals(
 
 
 class ComparisonMixin:
-    """The reference reproduction and the gated intervals; the state lives in
-    :class:`workbench.session.core.Session`."""
+    """The reference reproduction and the gated intervals."""
 
     @property
     def reference_reproduction(self) -> Reproduction:
         """The reproduction of the current poses with every frame observed throughout (cached;
         the same object as :attr:`reproduction` when nothing is hidden or windowed)."""
-        with self._lock:
-            if self._availability().all():
+        with self.lock:
+            if self.current_availability().all():
                 return self.reproduction
-            return self._cached("reference", self._output_key(), self._compute_reference)
-
-    def _compute_reference(self) -> Reproduction:
-        task = self._task_parameters(self._t)
-        return self._model.reproduce(
-            self._t, task, fusion=self._settings["fusion"], covariance=self._settings["covariance"]
-        )
+            return self.outputs.get("reference", lambda: self.reproduce(self.task_parameters(self.grid)))
 
     def gated_intervals(self) -> tuple[GatedInterval, ...]:
         """The gated steps (:attr:`confidence_gate`) as intervals naming the unseen frames."""
-        with self._lock:
+        with self.lock:
             return gated_intervals(
-                self._t, self.confidence_gate, self._availability(), self.frame_names,
+                self.grid, self.confidence_gate, self.current_availability(), self.frame_names,
                 self.movable_frames,
             )

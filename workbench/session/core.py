@@ -5,7 +5,7 @@ settings, the pose of each task frame, whether (and when) each frame is observed
 time and the confidence threshold. Every accepted operation appends an :class:`Event` and notifies
 the subscribers *after* the state changed; a refused one raises ``ValueError``, changes nothing
 and emits nothing. Outputs (:mod:`workbench.session.outputs`) are recomputed lazily, only when
-something they depend on changed (caches keyed on version counters): moving a frame recomputes
+something they read changed (:mod:`workbench.session.derived`): moving a frame recomputes
 the reproduction but never refits; only a change of a model setting or of the demonstrations
 (:mod:`workbench.session.teaching`) refits.
 
@@ -20,24 +20,26 @@ Everything task-specific (frame names, workspace, time axis, default poses) come
 and no rerun either: the server (``workbench.server``) draws a Session and the recorder
 (``workbench.recording``) logs its events.
 
-This module holds the state itself (:class:`Session`), the event log and its dispatch; the
-operations on it live in mixins: the frames (poses, observed flags, windows, availability) in
-:mod:`workbench.session.frames`, the model settings, fits and datasets in
-:mod:`workbench.session.modelling`, the outputs in :mod:`workbench.session.outputs`, teaching in
-:mod:`workbench.session.teaching`, robot runs in :mod:`workbench.session.robot`, playback in
-:mod:`workbench.session.playing`, the novelty in :mod:`workbench.session.novelty`, the
-comparison in :mod:`workbench.session.comparison` and undo in :mod:`workbench.session.undoing`.
+The state is explicit: every value the events change is a declared
+:class:`~workbench.session.state.Part` (each topic class below declares its own in ``STATE``), held
+in one :class:`~workbench.session.state.Store` (:attr:`Session.state`). The recording's snapshot,
+undo and the robot run read those declarations; the outputs are cached on the parts they read
+(:mod:`workbench.session.derived`); every operation is registered by its mark
+(:func:`~workbench.session.journal.operation`). The operations are grouped by topic: the frames in
+:mod:`workbench.session.frames`, the model in :mod:`workbench.session.modelling`, the outputs in
+:mod:`workbench.session.outputs`, teaching in :mod:`workbench.session.teaching`, robot runs in
+:mod:`workbench.session.robot`, playback in :mod:`workbench.session.playing`, the novelty in
+:mod:`workbench.session.novelty`, the comparison in :mod:`workbench.session.comparison`, memory in
+:mod:`workbench.session.memory` and undo in :mod:`workbench.session.undoing`. They share no
+private attribute: they read and set :attr:`Session.state` and call each other's public methods.
 """
 
 from __future__ import annotations
 
-import logging
 import os
 import threading
-import time as _time
 from collections.abc import Callable, Mapping
 from concurrent.futures import Executor
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -48,72 +50,28 @@ from workbench.session.candidates import CandidatesMixin
 from workbench.session.checks import check_settings, number
 from workbench.session.checks import flag as check_flag
 from workbench.session.comparison import ComparisonMixin
-from workbench.session.fitting import demoset_key, load_demoset
+from workbench.session.derived import Derived
+from workbench.session.fitting import demoset_key, load_demoset, reproduction_grid
 from workbench.session.frames import FramesMixin
+from workbench.session.journal import OPERATIONS, Event, Journal, operation
 from workbench.session.memory import MemoryMixin
 from workbench.session.modelling import ModellingMixin
 from workbench.session.novelty import NoveltyMixin
-from workbench.session.outputs import OutputsMixin, Versions
+from workbench.session.outputs import OutputsMixin, default_threshold
 from workbench.session.playing import PlaybackMixin
 from workbench.session.robot import ExecutionMixin
+from workbench.session.state import Part, Store, Versions
 from workbench.session.teaching import TeachingMixin
-from workbench.session.undoing import UndoMixin
+from workbench.session.undoing import UndoHistory, UndoMixin
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.task import Task
 
 __all__ = ["OPERATIONS", "Event", "Session"]
 
-log = logging.getLogger(__name__)
-
-OPERATIONS = (
-    "move_frame",
-    "set_observed",
-    "set_observation_window",
-    "set_time",
-    "refit",
-    "reset",
-    "load_demonstrations",
-    "select_model_size",
-    "cross_validate_model_size",
-    "set_confidence_threshold",
-    "add_demonstration",
-    "remove_demonstration",
-    "start_robot",
-    "stop_robot",
-    "play",
-    "pause",
-    "set_novelty_gate",
-    "undo",
-    "set_remember",
-    "set_fill_gaps",
-)
-"""Names of the operations :meth:`Session.apply` dispatches (the event names)."""
-
-
-@dataclass(frozen=True)
-class Event:
-    """One accepted operation.
-
-    Attributes
-    ----------
-    seq : int, 0, 1, 2, ... per Session
-    time : float, unix wall time when the operation was accepted
-    name : str, the operation (method) name, one of :data:`OPERATIONS`
-    args : dict, JSON-serialisable keyword arguments; ``session.apply(name, args)`` repeats it
-    """
-
-    seq: int
-    time: float
-    name: str
-    args: dict = field(default_factory=dict)
-
 
 class Session(
     FramesMixin, ModellingMixin, OutputsMixin, TeachingMixin, ExecutionMixin, PlaybackMixin, NoveltyMixin,
-    CandidatesMixin,
-    ComparisonMixin,
-    UndoMixin,
-    MemoryMixin,
+    CandidatesMixin, ComparisonMixin, UndoMixin, MemoryMixin,
 ):
     """The state of one user: dataset and task, model, frames, time; outputs computed on demand.
 
@@ -139,6 +97,14 @@ class Session(
     it runs.
     """
 
+    STATE = {
+        "time": Part("the playback time (s)", group="time", compared=False, recorded="time", load=float),
+        "threshold": Part("the confidence threshold on log10 |Sigma_hat^-1|", group="threshold",
+                          recorded="confidence_threshold", load=float, live=True),
+        "threshold_set_by_user": Part("whether the user set the threshold (Reset keeps it)",
+                                      group="threshold", recorded="threshold_set_by_user", load=bool),
+    }
+
     def __init__(
         self,
         dataset: str | os.PathLike | None = None,
@@ -154,43 +120,51 @@ class Session(
         fit_executor: Executor | None = None,
     ) -> None:
         self.fit_executor = fit_executor
-        self._lock = threading.RLock()
-        self._fit_lock = threading.Lock()
-        self._use_cache = use_cache
-        self._time_scale = number(time_scale, "time_scale")
-        path, demoset = load_demoset(dataset, self._time_scale)
-        if n_components is None:
-            n_components = demoset.task.default_n_components
-        self._settings = check_settings(
-            dict(
-                n_components=n_components, reg=reg, e_step=e_step, fusion=fusion,
-                covariance=covariance, random_state=random_state,
-            )
-        )
-        self._fill_training = False  # "fill gaps before training" (memory.py), off: the paper
+        self.lock = threading.RLock()
+        """The session's re-entrant lock: hold it to read several properties consistently or to
+        subscribe without missing an event (e.g. the recorder writing its header)."""
+        self.fit_lock = threading.Lock()
+        """Held while a fit for a change of the model runs (one such change at a time)."""
+        self.use_cache = use_cache
         self.stats = {"fits": 0, "reproductions": 0, "tubes": 0, "gates": 0, "gaussians": 0}
         """How often each output was (re)computed; for tests and benchmarks."""
-        self._dataset_path, self._loaded_demoset = path, demoset
-        self._set_demoset(demoset, self._fit(demoset, demoset_key(demoset), self._settings))
-        self._events: list[Event] = []
-        self._subscribers: list[Callable[[Event, Session], Any]] = []
-        self._versions = Versions(0, 0, 0, 0, 0)
-        self._cache: dict[str, tuple[tuple, Any]] = {}
-        self.model_selection = None
-        """The last :meth:`select_model_size` result (``ModelSelection``) or None."""
-        self._playing = False
-        self._novelty_gate = False
-        self._set_interactive_defaults()
-        self._threshold = self.default_confidence_threshold
-        self._threshold_set_by_user = False
-        self._undo_stack: list = []
-        self._undo_last = self._undo_state()
+        time_scale = number(time_scale, "time_scale")
+        path, demoset = load_demoset(dataset, time_scale)
+        if n_components is None:
+            n_components = demoset.task.default_n_components
+        settings = check_settings(dict(
+            n_components=n_components, reg=reg, e_step=e_step, fusion=fusion,
+            covariance=covariance, random_state=random_state,
+        ))
+        fitted = self.fit_model(demoset, settings, fill=False)
+        self.state = Store(self._declared_parts(), {
+            **self.dataset_state(demoset, fitted), "settings": settings, "dataset_path": path,
+            "time_scale": time_scale, "loaded_demoset": demoset, **self.interactive_defaults(demoset.task),
+            "threshold": default_threshold(demoset, fitted.model, settings), "threshold_set_by_user": False,
+        })
+        """The state (:class:`~workbench.session.state.Store`): read ``session.state.poses``;
+        only the operations set it."""
+        self.outputs = Derived(self.state, self.lock)
+        """The cache of everything computed from the state (:mod:`workbench.session.derived`)."""
+        self.history = UndoHistory(self.state)
+        self.journal = Journal(before_notify=self.history.track)
+
+    @classmethod
+    def _declared_parts(cls) -> dict[str, Part]:
+        """Every topic class's ``STATE``, with each part's default where it has one."""
+        parts: dict[str, Part] = {}
+        for klass in reversed(cls.__mro__):
+            for name, part in vars(klass).get("STATE", {}).items():
+                if name in parts:
+                    raise ValueError(f"state part {name!r} is declared twice ({klass.__name__})")
+                parts[name] = part
+        return parts
 
     # -- state (read-only views) ------------------------------------------------------------
     @property
     def task(self) -> Task:
         """The task description of the current dataset (frames, workspace, time axis, drawing)."""
-        return self._demoset.task
+        return self.state.demoset.task
 
     @property
     def frame_names(self) -> tuple[str, ...]:
@@ -203,12 +177,27 @@ class Session(
 
     @property
     def time(self) -> float:
-        return self._time
+        return self.state.time
 
     @property
     def t(self) -> np.ndarray:
         """The reproduction time grid, ``(T,)`` (the first demonstration's time column)."""
-        return self._t.copy()
+        return self.grid.copy()
+
+    @property
+    def grid(self) -> np.ndarray:
+        """:attr:`t`, read-only and shared (no copy)."""
+        return self.outputs.get("grid", lambda: reproduction_grid(self.state.demoset))
+
+    @property
+    def reference_yaws(self) -> dict[str, float]:
+        """Each frame's heading branch in the training data (``DemoSet.reference_yaws``)."""
+        return self.outputs.get("reference_yaws", lambda: dict(self.state.demoset.reference_yaws()))
+
+    @property
+    def dataset_key(self) -> str:
+        """A digest of the training set's content (the fitted-model cache's key)."""
+        return self.outputs.get("dataset_key", lambda: demoset_key(self.state.demoset))
 
     @property
     def time_range(self) -> tuple[float, float]:
@@ -222,80 +211,71 @@ class Session(
     @property
     def time_scale(self) -> float:
         """The factor applied to the time of a ``.mat`` dataset (1 otherwise)."""
-        return self._time_scale
+        return self.state.time_scale
 
     @property
     def settings(self) -> dict[str, Any]:
-        with self._lock:
-            return dict(self._settings)
+        with self.lock:
+            return dict(self.state.settings)
 
     @property
     def model(self) -> TPGMM:
         """The fitted model (read only; never mutate it, it may be shared)."""
-        return self._model
+        return self.state.model
 
     @property
     def bic(self) -> float:
         """BIC of the current model on the current demonstrations (``model.bic(demos)``; lower
         is better), computed once when the model was fitted."""
-        with self._lock:
-            return self._bic
+        return self.state.bic
 
     @property
     def confidence_threshold(self) -> float:
         """Threshold on ``log10 |Sigma_hat^-1|``; steps below it are gated."""
-        return self._threshold
+        return self.state.threshold
 
     @property
     def threshold_set_by_user(self) -> bool:
         """Whether :attr:`confidence_threshold` is one the user set (Reset keeps it), not a
         default (of this model or of the one before a refit)."""
-        return self._threshold_set_by_user
+        return self.state.threshold_set_by_user
 
     @property
     def dataset_path(self) -> str | None:
-        return self._dataset_path
+        return self.state.dataset_path
 
     @property
     def demoset(self) -> DemoSet:
         """The training set (dataset and taught demonstrations) with its task."""
-        return self._demoset
+        return self.state.demoset
 
     @property
     def loaded_demoset(self) -> DemoSet:
         """The training set as loaded from the dataset, before any demonstration was taught or
         removed (what the recorder hashes to check a replay's dataset)."""
-        return self._loaded_demoset
+        return self.state.loaded_demoset
 
     @property
     def events(self) -> list[Event]:
-        with self._lock:
-            return list(self._events)
-
-    @property
-    def lock(self) -> threading.RLock:
-        """The session's re-entrant lock: hold it to read several properties consistently or to
-        subscribe without missing an event (e.g. the recorder writing its header)."""
-        return self._lock
+        with self.lock:
+            return self.journal.events
 
     @property
     def versions(self) -> Versions:
-        return self._versions
+        """The change counters of the state's groups (what a view redraws on)."""
+        return self.state.versions
 
-    # -- subscription -------------------------------------------------------------------------
+    # -- subscription and replay ------------------------------------------------------------------
     def subscribe(self, callback: Callable[[Event, Session], Any]) -> Callable[[], None]:
         """Call ``callback(event, session)`` after each accepted operation; returns unsubscribe."""
-        if not callable(callback):
-            raise ValueError(f"subscribe needs a callable, got {callback!r}")
-        with self._lock:
-            self._subscribers.append(callback)
+        with self.lock:
+            unsubscribe = self.journal.subscribe(callback)
 
-        def unsubscribe() -> None:
-            with self._lock:
-                if callback in self._subscribers:
-                    self._subscribers.remove(callback)
+        def locked() -> None:
+            with self.lock:
+                unsubscribe()
 
-        return unsubscribe
+        return locked
 
     def apply(self, name: str, args: Mapping[str, Any] | None = None) -> Any:
         """Repeat an operation from its event ``name`` and ``args`` (used by replay)."""
@@ -314,25 +294,31 @@ class Session(
         except TypeError as error:
             raise ValueError(f"bad arguments for {name}: {args!r} ({error})") from error
 
+    def emit(self, name: str, args: dict) -> Event:
+        """Record the accepted operation ``name`` (state already changed; hold :attr:`lock`)."""
+        return self.journal.emit(self, name, args)
+
     # -- operations -----------------------------------------------------------------------------
+    @operation(text=lambda a: f"time slider at {float(a['t']):.2f} s")
     def set_time(self, t: float) -> None:
         """Set the playback time (``t_start <= t <= t_end`` of the task's time axis); while
         playing, playback goes on from there."""
-        with self._lock:
-            self._time = self._checked_time(t)
-            t = self._time
-            self._bump(time=True)
-            self._emit("set_time", {"t": t})
+        with self.lock:
+            t = self.checked_time(t)
+            self.state.set(time=t)
+            self.emit("set_time", {"t": t})
 
+    @operation(undoes="the threshold",
+               text=lambda a: f"confidence threshold log10 |Σ⁻¹| = {float(a['log10_value']):.2f}")
     def set_confidence_threshold(self, log10_value: float) -> None:
         """Gate the steps where ``log10 |Sigma_hat^-1| < log10_value``."""
-        with self._lock:
+        with self.lock:
             value = number(log10_value, "confidence threshold (log10 precision)")
-            self._threshold = value
-            self._threshold_set_by_user = True
-            self._bump(threshold=True)
-            self._emit("set_confidence_threshold", {"log10_value": value})
+            self.state.set(threshold=value, threshold_set_by_user=True)
+            self.emit("set_confidence_threshold", {"log10_value": value})
 
+    @operation(undoes="the reset",
+               text=lambda a: "reset: default poses, all frames observed, the model refitted")
     def reset(self, all: bool = False) -> None:  # noqa: A002 -- the event's own word
         """Restore the frames (default poses, all observed, full windows, none remembered) and the
         time to the start; the dataset, the model settings and "fill gaps before training" are kept.
@@ -343,54 +329,46 @@ class Session(
         ``{"all": all}``.
         """
         every = check_flag(all, "all")
-        with self._lock:
-            self._set_interactive_defaults()
-            # Bump before reading the default threshold: it reuses the cached reproduction when
-            # the frames are at their defaults, and that cache must not be the pre-reset one.
-            self._bump(frames=True, time=True, threshold=True)
-            if every or not self._threshold_set_by_user:
-                self._threshold = self.default_confidence_threshold
-                self._threshold_set_by_user = False
-            self._emit("reset", {"all": every})
+        with self.lock:
+            self.state.set(**self.interactive_defaults(self.task))
+            if every or not self.state.threshold_set_by_user:
+                self.state.set(threshold=self.default_confidence_threshold, threshold_set_by_user=False)
+            self.emit("reset", {"all": every})
+
+    @operation(text=lambda a: f"recorded state put back ({', '.join(a['state'])})")
+    def restore_state(self, state: Mapping[str, Any]) -> None:
+        """Put back recorded state (``events.jsonl``'s ``initial_state`` keys, see
+        :meth:`recorded_state`) whose parts change no model: the frames, time, threshold and
+        the other options. A replay of a session recorded mid-way starts with it; the
+        demonstrations and "fill gaps" are put back before, by their own operations
+        (:func:`workbench.recording.playback.restore_initial_state`)."""
+        if not isinstance(state, Mapping):
+            raise ValueError(f"restore_state needs a mapping of recorded state, got {state!r}")
+        parts = {p.recorded: (name, p) for name, p in self.state.parts.items() if p.recorded}
+        unknown = sorted(set(state) - set(parts))
+        if unknown:
+            raise ValueError(f"restore_state: unknown recorded state {unknown}; known: {sorted(parts)}")
+        with self.lock:
+            values = {parts[key][0]: parts[key][1].loaded(value) for key, value in state.items()}
+            if any(self.state.parts[name].group in ("dataset", "model") for name in values):
+                raise ValueError("restore_state puts back no demonstrations or model settings; "
+                                 "restore those by their own operations first")
+            merged = {n: {**self.state.get(n), **v} if isinstance(v, dict) else v for n, v in values.items()}
+            self.state.set(**merged)
+            self.emit("restore_state", {"state": dict(state)})
+
+    def recorded_state(self) -> dict[str, Any]:
+        """``{key: value}`` of every recorded part (a recording's ``initial_state``)."""
+        with self.lock:
+            return self.state.recorded()
 
     # -- internals ------------------------------------------------------------------------------
-    def _set_interactive_defaults(self) -> None:
-        self._poses, self._observed, self._windows = self._default_frames()
-        self._remember = {name: False for name in self.movable_frames}
-        self._time = float(self.time_range[0])
-
-    def _output_key(self) -> tuple:
-        v = self._versions
-        return (v.dataset, v.model, v.frames)
-
-    def _bump(
-        self,
-        dataset: bool = False,
-        model: bool = False,
-        frames: bool = False,
-        time: bool = False,
-        threshold: bool = False,
-    ) -> None:
-        v = self._versions
-        self._versions = Versions(
-            v.dataset + dataset, v.model + model, v.frames + frames, v.time + time,
-            v.threshold + threshold,
-        )
-
-    def _emit(self, name: str, args: dict) -> None:
-        """Record an accepted operation and notify the subscribers (state already changed)."""
-        event = Event(len(self._events), _time.time(), name, args)
-        self._events.append(event)
-        self._track_undo(name)
-        for callback in list(self._subscribers):
-            try:
-                callback(event, self)
-            except Exception:  # a broken subscriber must not break the session
-                log.exception("session subscriber %r failed on %s", callback, name)
+    def interactive_defaults(self, task: Task) -> dict[str, Any]:
+        """The frames and time a new session (and Reset) starts with, for ``task``."""
+        return {**self.default_frames(task), "time": float(task.time_range[0])}
 
     def __repr__(self) -> str:
         return (
-            f"Session(dataset={self._dataset_path!r}, settings={self._settings}, "
-            f"events={len(self._events)})"
+            f"Session(dataset={self.state.dataset_path!r}, settings={self.state.settings}, "
+            f"events={len(self.journal)})"
         )
-

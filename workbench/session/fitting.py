@@ -8,13 +8,15 @@ from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from workbench.model import TPGMM, CrossValidation, ModelSelection, cross_validate, select_n_components
 from workbench.session.checks import FIT_SETTINGS
 from workbench.session.progress import FitProgress, ProgressCallback, SweepProgress
 from workbench.tasks.demoset import DemoSet
 from workbench.tasks.planar import with_task
 
-__all__ = ["MODEL_CACHE", "FittedModel", "demoset_key", "fit_key", "load_demoset"]
+__all__ = ["MODEL_CACHE", "FittedModel", "demoset_key", "fit_key", "load_demoset", "reproduction_grid"]
 
 
 class FittedModel(NamedTuple):
@@ -60,6 +62,17 @@ def demoset_key(demoset: DemoSet) -> str:
     """A digest of what a fit depends on: frame names and every demonstration's arrays. Keyed on
     content (not on a file), so a set with a taught demonstration has its own cache entries."""
     return demoset.content_sha256()
+
+
+def reproduction_grid(demoset: DemoSet) -> np.ndarray:
+    """The reproduction time grid ``(T,)`` of a set, read-only: its first demonstration's time
+    column, or the task's grid when that does not span the task's steps."""
+    t = np.asarray(demoset.demos[0].data[:, 0], dtype=float)
+    if len(t) != demoset.task.n_steps or t[0] != demoset.task.time_range[0]:
+        t = demoset.task.times()
+    t = np.array(t)
+    t.setflags(write=False)
+    return t
 
 
 def fit_key(settings: Mapping[str, Any]) -> tuple:

@@ -38,6 +38,8 @@ from workbench.model import Reproduction, TaskParameters, fill_gaps
 from workbench.model.memory_noise import NOISE_FLOOR
 from workbench.session.checks import flag as check_flag
 from workbench.session.checks import number
+from workbench.session.journal import operation
+from workbench.session.state import Part
 
 __all__ = [
     "Memory", "MemoryMixin", "RememberedPose", "memory_diffusion", "position_data_dims", "training_demos",
@@ -122,14 +124,19 @@ def training_demos(demos, fill: bool, position_dims: list[int] | None = None) ->
 
 
 class MemoryMixin:
-    """"Remember when occluded"; the state (``_remember``, ...) lives in
-    :class:`workbench.session.core.Session`."""
+    """"Remember when occluded" and "fill gaps before training"."""
+
+    STATE = {
+        "remember": Part("per movable frame: held at its last pose when not seen", group="frames",
+                         recorded="remember", load=bool, live=True),
+        "fill_training": Part("whether the model is trained with the gaps filled", group="model",
+                              recorded="fill_gaps", restore="set_fill_gaps", default=False),
+    }
 
     @property
     def remembered(self) -> dict[str, bool]:
         """``{name: bool}`` per movable frame: held at its last pose when not seen."""
-        with self._lock:
-            return dict(self._remember)
+        return dict(self.state.remember)
 
     @property
     def memory_position_dims(self) -> list[int]:
@@ -139,59 +146,56 @@ class MemoryMixin:
     @property
     def memory_noise(self) -> np.ndarray:
         """``(P,)`` the static memory's diffusion ``q`` (units^2 per second) of each frame."""
-        with self._lock:
-            key = (self._versions.dataset,)
-            q = self._cached(
-                "memory_noise", key,
-                lambda: memory_diffusion(self._demoset.demos, self.task.duration, self.memory_position_dims),
-            )
-            return np.full(len(self.frame_names), q)
+        q = self.outputs.get(
+            "memory_noise",
+            lambda: memory_diffusion(self.state.demoset.demos, self.task.duration, self.memory_position_dims),
+        )
+        return np.full(len(self.frame_names), q)
 
+    @operation(undoes="the frame's remember option", text=lambda a: (
+        f"{a['name']} {'remembered' if a['flag'] else 'dropped (the paper)'} when not seen"))
     def set_remember(self, name: str, flag: bool) -> None:
         """Remember frame ``name`` when it is not seen (True) or drop it there as the paper (False)."""
-        with self._lock:
-            self._check_frame(name)
+        with self.lock:
+            self.check_frame(name)
             value = check_flag(flag, "flag")
-            self._remember[name] = value
-            self._bump(frames=True)
-            self._emit("set_remember", {"name": name, "flag": value})
+            self.state.set(remember={**self.state.remember, name: value})
+            self.emit("set_remember", {"name": name, "flag": value})
 
     @property
     def fill_gaps_before_training(self) -> bool:
         """Whether the model is trained on the demonstrations with their gaps filled."""
-        return bool(self._fill_training)
+        return bool(self.state.fill_training)
 
+    @operation(undoes="the fill-gaps option", text=lambda a: (
+        f"fill gaps before training {'on' if a['flag'] else 'off'}; the model refitted"))
     def set_fill_gaps(self, flag: bool, progress=None) -> None:
         """Train on the demonstrations with the unseen steps of each frame filled (True; estimated
         poses weighed by how well they are known) or as recorded, the paper (False); refits
         (``progress`` as in :meth:`refit`)."""
         value = check_flag(flag, "flag")
-        with self._fit_lock:
-            with self._lock:
-                demoset, key, settings = self._demoset, self._dataset_key, dict(self._settings)
-                version = self._versions.dataset
-            fitted = self._fit(demoset, key, settings, progress, fill=value)
-            with self._lock:
-                if self._versions.dataset != version:
+        with self.fit_lock:
+            with self.lock:
+                demoset, settings = self.state.demoset, dict(self.state.settings)
+            fitted = self.fit_model(demoset, settings, fill=value, progress=progress)
+            with self.lock:
+                if self.state.demoset is not demoset:
                     raise ValueError("the demonstrations changed while the model was being fitted; try again")
-                self._fill_training = value
-                self._model, self._bic = fitted
-                self._bump(model=True)
-                self._emit("set_fill_gaps", {"flag": value})
+                self.state.set(fill_training=value, model=fitted.model, bic=fitted.bic)
+                self.emit("set_fill_gaps", {"flag": value})
 
     @property
     def memory(self) -> Memory:
         """The planned reproduction's remembered frames (cached with the reproduction)."""
-        with self._lock:
-            return self._cached("memory", self._output_key(), self._compute_memory)
+        return self.outputs.get("memory", self._compute_memory)
 
     def remembered_pose(self, name: str, t: float | None = None) -> RememberedPose | None:
         """Where frame ``name`` is held at time ``t`` (default: the playback time; the step at or
         before it), or None where the reproduction does not hold it (seen, not remembered, or not
         seen yet). An unticked frame at the first step is held with a zero covariance."""
-        with self._lock:
-            self._check_frame(name, movable=False)
-            t = self._time if t is None else number(t, "t")
+        with self.lock:
+            self.check_frame(name, movable=False)
+            t = self.state.time if t is None else number(t, "t")
             memory = self.memory
             n = int(np.clip(np.searchsorted(memory.t, t, side="right") - 1, 0, len(memory.t) - 1))
             j = self.frame_names.index(name)
@@ -199,41 +203,34 @@ class MemoryMixin:
                 return None
             dims = [1 + i for i in self.task.position_dims]
             covariance = memory.task.pose_covariance[n, j][np.ix_(dims, dims)].copy()
-            return RememberedPose(tuple(self._poses[name]), covariance, float(memory.last_seen[n, j]))
+            return RememberedPose(tuple(self.state.poses[name]), covariance, float(memory.last_seen[n, j]))
 
     @property
     def dropped_reproduction(self) -> Reproduction:
         """The paper's reproduction: the same frames, with the remembered ones dropped where they
         are not seen (the same object as :attr:`reproduction` when nothing is remembered)."""
-        with self._lock:
+        with self.lock:
             if not self.memory.held.any():
                 return self.reproduction
-            return self._cached("dropped", self._output_key(), self._compute_dropped)
+            return self.outputs.get("dropped", self._compute_dropped)
 
     def _compute_dropped(self) -> Reproduction:
-        task = self._task_parameters(self._t, self._availability())
-        return self._model.reproduce(
-            self._t, task, fusion=self._settings["fusion"], covariance=self._settings["covariance"]
-        )
-
-    def _planned_task(self) -> TaskParameters:
-        """The task parameters of the planned reproduction (with the remembered frames)."""
-        return self.memory.task
+        return self.reproduce(self.task_parameters(self.grid, self.current_availability()))
 
     def _compute_memory(self) -> Memory:
-        t, available = self._t, self._availability()
+        t, available = self.grid, self.current_availability()
         names = self.frame_names
-        remember = np.array([bool(self._remember.get(n, False)) for n in names])
+        remember = np.array([bool(self.state.remember.get(n, False)) for n in names])
         sightings = np.array(available)
         unseen = remember & ~sightings.any(axis=0)
         sightings[0, unseen] = True  # unticked: seen where it was placed, at the start
         T, P = available.shape
         nothing = np.zeros((T, P), dtype=bool)
         none = Memory(t, nothing, nothing, np.full((T, P), np.nan), np.zeros((T, P)),
-                      self._task_parameters(t, available))
+                      self.task_parameters(t, available))
         if not (remember & ~sightings.all(axis=0)).any():
             return none
-        seen_task = self._task_parameters(t, sightings)
+        seen_task = self.task_parameters(t, sightings)
         filled = fill_gaps(seen_task, motion="static", online=True, times=t, process_noise=self.memory_noise,
                            position_dims=self.memory_position_dims)
         estimated = filled.available & ~sightings & remember

@@ -17,12 +17,9 @@ from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import BrokenExecutor
 from typing import Any
 
-import numpy as np
-
 from workbench.session.checks import (
     FIT_SETTINGS,
     MAX_COMPONENTS,
-    REPRODUCE_SETTINGS,
     check_settings,
     integer,
     number,
@@ -37,8 +34,10 @@ from workbench.session.fitting import (
     fit_key,
     load_demoset,
 )
+from workbench.session.journal import operation
 from workbench.session.memory import position_data_dims, training_demos
 from workbench.session.progress import ProgressCallback, guarded, submit_fit
+from workbench.session.state import Part
 from workbench.tasks.demoset import DemoSet
 
 __all__ = ["ModellingMixin"]
@@ -47,17 +46,31 @@ log = logging.getLogger(__name__)
 
 
 class ModellingMixin:
-    """Settings, fits and datasets; the state (``_settings``, ``_model``, ``_bic``, ``_demoset``,
-    ``_fit_lock``, ``_lock``, ``fit_executor``) lives in :class:`workbench.session.core.Session`."""
+    """Settings, fits and datasets."""
 
-    cross_validation = None
-    """The last :meth:`cross_validate_model_size` table (``CrossValidation``) or None."""
+    STATE = {
+        "demoset": Part("the training set (dataset and taught demonstrations) with its task",
+                        group="dataset", identity=True),
+        "loaded_demoset": Part("the training set as loaded", identity=True),
+        "dataset_path": Part("the loaded dataset's path (None: the bundled one)"),
+        "time_scale": Part("the factor applied to a .mat dataset's time"),
+        "settings": Part("the model settings", group="model"),
+        "model": Part("the fitted model", group="model", identity=True),
+        "bic": Part("the model's BIC on the training set", compared=False),
+        "model_selection": Part("the last select_model_size result", identity=True, compared=False,
+                                default=None),
+        "cross_validation": Part("the last cross_validate_model_size table", identity=True,
+                                 compared=False, default=None),
+    }
+
     sweep_executor = None
     """Where :meth:`cross_validate_model_size` sends its fits: any ``concurrent.futures.Executor``
     (e.g. a ``dask.distributed`` client's, ``serve --executor dask://HOST:PORT``), or None to run
     the whole sweep as one job on the fit executor (or in the calling thread without one)."""
 
     # -- operations -----------------------------------------------------------------------------
+    @operation(undoes="the model settings", text=lambda a: (
+        f"model refitted ({', '.join(f'{k}={v}' for k, v in a.items())})" if a else "model refitted"))
     def refit(self, progress: ProgressCallback | None = None, **settings: Any) -> None:
         """Change model settings (any of :data:`SETTINGS`) and refit if a fit setting changed.
 
@@ -74,19 +87,18 @@ class ModellingMixin:
         model from the cache (or no fit at all) reports nothing. Progress is not an event.
         """
         changes = check_settings(settings)
-        with self._lock:
-            if fit_key({**self._settings, **changes}) == fit_key(self._settings):
+        with self.lock:
+            if fit_key({**self.state.settings, **changes}) == fit_key(self.state.settings):
                 self._apply_settings(changes, None)  # nothing to fit: never wait for a fit
                 return
-        with self._fit_lock:
-            with self._lock:
-                new = {**self._settings, **changes}
-                dataset_version = self._versions.dataset
-                demoset, key = self._demoset, self._dataset_key
-                needs_fit = fit_key(new) != fit_key(self._settings)
-            fitted = self._fit(demoset, key, new, progress) if needs_fit else None
-            with self._lock:
-                if self._versions.dataset != dataset_version:
+        with self.fit_lock:
+            with self.lock:
+                new = {**self.state.settings, **changes}
+                demoset = self.state.demoset
+                needs_fit = fit_key(new) != fit_key(self.state.settings)
+            fitted = self.fit_model(demoset, new, progress=progress) if needs_fit else None
+            with self.lock:
+                if self.state.demoset is not demoset:
                     raise ValueError(
                         "the demonstrations changed while the model was being fitted; refit again"
                     )
@@ -94,22 +106,19 @@ class ModellingMixin:
 
     def _apply_settings(self, changes: Mapping[str, Any], fitted: FittedModel | None) -> None:
         """Apply validated setting ``changes`` (and the model fitted for them) and emit the
-        event; hold ``self._lock``. The fit settings only change under ``_fit_lock``, so the
+        event; hold :attr:`lock`. The fit settings only change under :attr:`fit_lock`, so the
         current settings merged with ``changes`` are the ones ``fitted`` was fitted for, and the
         reproduction settings changed during the fit are kept unless ``changes`` names them."""
-        new = {**self._settings, **changes}
-        if fitted is not None:
-            self._model, self._bic = fitted
-        reproduce_changed = any(new[k] != self._settings[k] for k in REPRODUCE_SETTINGS)
-        self._settings = new
-        if fitted is not None or reproduce_changed:
-            self._bump(model=True)
-        self._emit("refit", dict(new))
+        new = {**self.state.settings, **changes}
+        model = {} if fitted is None else {"model": fitted.model, "bic": fitted.bic}
+        self.state.set(settings=new, **model)
+        self.emit("refit", dict(new))
 
     def fit(self, **settings: Any) -> None:
         """Alias of :meth:`refit`: change settings and refit if needed."""
         self.refit(**settings)
 
+    @operation(undoes="the dataset load", text=lambda a: f"demonstrations loaded from {a.get('path')}")
     def load_demonstrations(
         self, path: str | os.PathLike, time_scale: float = 1.0,
         progress: ProgressCallback | None = None,
@@ -120,27 +129,22 @@ class ModellingMixin:
         if path is None:
             raise ValueError("load_demonstrations needs a path to a dataset .npz or a pbdlib .mat")
         time_scale = number(time_scale, "time_scale")
-        with self._fit_lock:
+        with self.fit_lock:
             path, demoset = load_demoset(path, time_scale)
-            key = demoset_key(demoset)
-            with self._lock:
-                settings = dict(self._settings)
-            fitted = self._fit(demoset, key, settings, progress)
-            with self._lock:
+            with self.lock:
+                settings = dict(self.state.settings)
+            fitted = self.fit_model(demoset, settings, progress=progress)
+            with self.lock:
                 same_task = demoset.task == self.task
-                self._dataset_path, self._time_scale = path, time_scale
-                self._loaded_demoset = demoset
-                self._set_demoset(demoset, fitted)
-                self.model_selection = self.cross_validation = None
-                self._bump(dataset=True, model=True)
+                self.state.set(dataset_path=path, time_scale=time_scale, loaded_demoset=demoset,
+                               **self.dataset_state(demoset, fitted))
                 if not same_task:
-                    self._set_interactive_defaults()
-                    self._bump(frames=True, time=True, threshold=True)
-                    self._threshold = self.default_confidence_threshold
-                    self._threshold_set_by_user = False
+                    self.state.set(**self.interactive_defaults(demoset.task))
+                    self.state.set(threshold=self.default_confidence_threshold, threshold_set_by_user=False)
                 args = {"path": path} if time_scale == 1.0 else {"path": path, "time_scale": time_scale}
-                self._emit("load_demonstrations", args)
+                self.emit("load_demonstrations", args)
 
+    @operation(text=lambda a: f"model size chosen by BIC among K = {_span(a)}")
     def select_model_size(self, k_range: Iterable[int], progress: ProgressCallback | None = None):
         """BIC of a TP-GMM for each ``K`` in ``k_range`` (current reg, e_step); returns the
         ``ModelSelection`` (``.k``, ``.bic``, ``.best_k``). Does not change the current model;
@@ -149,23 +153,34 @@ class ModellingMixin:
         ``progress`` is called as in :meth:`refit`, with the scan's ``k_range`` in every
         message, and once more with the ``bic`` of each ``K`` when it is fitted."""
         ks = _k_values(k_range)
-        with self._lock:
-            settings = dict(self._settings)
-            demoset, key, dataset_version = self._demoset, self._dataset_key, self._versions.dataset
+        with self.lock:
+            settings, demoset, key = dict(self.state.settings), self.state.demoset, self.dataset_key
         kwargs = {k: settings[k] for k in ("reg", "e_step", "random_state")}
-        selection = self._run(_select_models, demoset.demos, ks, progress=progress, **kwargs)
-        if self._use_cache:
+        selection = self.run_fit(_select_models, demoset.demos, ks, progress=progress, **kwargs)
+        if self.use_cache:
             for k, model, bic in zip(selection.k, selection.models, selection.bic, strict=True):
                 MODEL_CACHE.put(
                     (key, *fit_key({**settings, "n_components": k})), FittedModel(model, float(bic))
                 )
-        with self._lock:
-            if self._versions.dataset != dataset_version:
+        with self.lock:
+            if self.state.demoset is not demoset:
                 raise ValueError("the demonstrations changed during model selection; run it again")
-            self.model_selection = selection
-            self._emit("select_model_size", {"k_range": ks})
+            self.state.set(model_selection=selection)
+            self.emit("select_model_size", {"k_range": ks})
         return selection
 
+    @property
+    def model_selection(self):
+        """The last :meth:`select_model_size` result (``ModelSelection``) or None."""
+        return self.state.model_selection
+
+    @property
+    def cross_validation(self):
+        """The last :meth:`cross_validate_model_size` table (``CrossValidation``) or None."""
+        return self.state.cross_validation
+
+    @operation(text=lambda a: "model size cross-validated among K = {}, {}".format(_span(a), (
+        "leaving one demonstration out" if a.get("folds", "loo") == "loo" else f"over {a['folds']} folds")))
     def cross_validate_model_size(
         self, k_range: Iterable[int], folds: str | int = "loo", progress: ProgressCallback | None = None
     ):
@@ -180,70 +195,67 @@ class ModellingMixin:
         ks = _k_values(k_range)
         if not (folds == "loo" or (isinstance(folds, int) and not isinstance(folds, bool))):
             raise ValueError(f'folds must be "loo" or a number of folds, got {folds!r}')
-        with self._lock:
-            settings = dict(self._settings)
-            demoset, dataset_version = self._demoset, self._versions.dataset
+        with self.lock:
+            settings, demoset = dict(self.state.settings), self.state.demoset
         kwargs = {k: settings[k] for k in ("reg", "e_step", "random_state")}
         if self.sweep_executor is not None:
             table = _cross_validate_models(
                 demoset.demos, ks, folds, progress=guarded(progress), executor=self.sweep_executor, **kwargs
             )
         else:
-            table = self._run(_cross_validate_models, demoset.demos, ks, folds, progress=progress, **kwargs)
-        with self._lock:
-            if self._versions.dataset != dataset_version:
+            table = self.run_fit(
+                _cross_validate_models, demoset.demos, ks, folds, progress=progress, **kwargs
+            )
+        with self.lock:
+            if self.state.demoset is not demoset:
                 raise ValueError("the demonstrations changed during cross-validation; run it again")
-            self.cross_validation = table
-            self._emit("cross_validate_model_size", {"k_range": ks, "folds": folds})
+            self.state.set(cross_validation=table)
+            self.emit("cross_validate_model_size", {"k_range": ks, "folds": folds})
         return table
 
-    # -- internals ------------------------------------------------------------------------------
-    def _set_demoset(self, demoset: DemoSet, fitted: FittedModel) -> None:
-        """Install a demonstration set (with its task) and the model fitted on it."""
-        self._demoset = demoset
-        self._dataset_key = demoset_key(demoset)
-        self._reference_yaws = dict(demoset.reference_yaws())
-        self._t = np.asarray(demoset.demos[0].data[:, 0], dtype=float)
-        if len(self._t) != demoset.task.n_steps or self._t[0] != demoset.task.time_range[0]:
-            self._t = demoset.task.times()
-        self._model, self._bic = fitted
-        self._training = [{"dataset": m} for m in range(demoset.n_demos)]
+    # -- fits ---------------------------------------------------------------------------------
+    @staticmethod
+    def dataset_state(demoset: DemoSet, fitted: FittedModel, training: list | None = None) -> dict:
+        """The state's parts for a new training set (with its task) and the model fitted on it;
+        ``training`` its record (default: every demonstration of the loaded dataset)."""
+        if training is None:
+            training = [{"dataset": m} for m in range(demoset.n_demos)]
+        return {"demoset": demoset, "model": fitted.model, "bic": fitted.bic, "training": training,
+                "model_selection": None, "cross_validation": None}
 
-    def _swap_demoset(
+    def swap_demoset(
         self, demoset: DemoSet, event: str, args: dict, training: list[dict],
         progress: ProgressCallback | None = None,
     ) -> None:
-        """Fit ``demoset`` (outside the session lock; hold ``_fit_lock``), install it with its
-        ``training`` record and emit."""
-        with self._lock:
-            settings = dict(self._settings)
-        fitted = self._fit(demoset, demoset_key(demoset), settings, progress)
-        with self._lock:
-            self._set_demoset(demoset, fitted)
-            self._training = training
-            self.model_selection = self.cross_validation = None
-            self._bump(dataset=True, model=True)
-            self._emit(event, args)
+        """Fit ``demoset`` (outside the session lock; hold :attr:`fit_lock`), install it with its
+        ``training`` record and emit ``event``."""
+        with self.lock:
+            settings = dict(self.state.settings)
+        fitted = self.fit_model(demoset, settings, progress=progress)
+        with self.lock:
+            self.state.set(**self.dataset_state(demoset, fitted, training))
+            self.emit(event, args)
 
-    def _fit(
-        self, demoset: DemoSet, dataset_key: str, settings: Mapping[str, Any],
-        progress: ProgressCallback | None = None, fill: bool | None = None,
+    def fit_model(
+        self, demoset: DemoSet, settings: Mapping[str, Any], fill: bool | None = None,
+        progress: ProgressCallback | None = None,
     ) -> FittedModel:
         """The fitted model of ``settings`` and its BIC (from the cache when it has them), on the
         demonstrations with their gaps filled when ``fill`` (default: the session's switch,
         :meth:`~workbench.session.memory.MemoryMixin.set_fill_gaps`)."""
-        fill = bool(getattr(self, "_fill_training", False) if fill is None else fill)
-        key = (dataset_key, *fit_key(settings), *(("fill_gaps",) if fill else ()))
-        fitted = MODEL_CACHE.get(key) if self._use_cache else None
+        fill = bool(self.state.fill_training if fill is None else fill)
+        key = (demoset_key(demoset), *fit_key(settings), *(("fill_gaps",) if fill else ()))
+        fitted = MODEL_CACHE.get(key) if self.use_cache else None
         if fitted is None:
             demos = training_demos(demoset.demos, fill, position_data_dims(demoset.task))
-            fitted = self._run(_fit_model, demos, {k: settings[k] for k in FIT_SETTINGS}, progress=progress)
+            fit_settings = {k: settings[k] for k in FIT_SETTINGS}
+            fitted = self.run_fit(_fit_model, demos, fit_settings, progress=progress)
             self.stats["fits"] += 1  # only fits that really ran (not cache hits)
-            if self._use_cache:
+            if self.use_cache:
                 MODEL_CACHE.put(key, fitted)
         return fitted
 
-    def _run(
+    def run_fit(
         self, function: Callable, *args: Any, progress: ProgressCallback | None = None, **kwargs: Any
     ) -> Any:
         """Run a fit on the fit executor if there is one (falling back to this thread if the
@@ -261,6 +273,11 @@ class ModellingMixin:
                 except BrokenExecutor:
                     log.warning("fit executor broke; fitting in the calling thread")
         return function(*args, progress=progress, **kwargs)
+
+
+def _span(args: Mapping) -> str:
+    ks = list(args.get("k_range", ()))
+    return f"{ks[0]}..{ks[-1]}" if ks else "?"
 
 
 def _k_values(k_range: Iterable[int]) -> list[int]:

@@ -35,6 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.session.checks import flag as check_flag
+from workbench.session.journal import operation
+from workbench.session.state import Part
 from workbench.tasks.task import nearest_angle_branch, wrap_angle
 
 __all__ = [
@@ -311,35 +313,39 @@ def _angle_ranges(
 
 
 class NoveltyMixin:
-    """:attr:`novelty` and the novelty gate; the state lives in
-    :class:`workbench.session.core.Session`."""
+    """:attr:`novelty` and the novelty gate."""
+
+    STATE = {
+        "novelty_gate": Part("whether a novel placement closes the confidence gate", group="threshold",
+                             recorded="novelty_gate", load=bool, default=False),
+    }
 
     @property
     def novelty(self) -> Novelty:
         """The current frame placement against the demonstrations' (cached on the frames)."""
-        with self._lock:
-            return self._cached("novelty", self._output_key(), self._compute_novelty)
+        return self.outputs.get("novelty", self._compute_novelty)
 
     @property
     def novelty_gate(self) -> bool:
         """Whether a novel placement closes the confidence gate (see :meth:`set_novelty_gate`)."""
-        return self._novelty_gate
+        return self.state.novelty_gate
 
+    @operation(undoes="the novelty gate option", text=lambda a: (
+        f"novel placement {'closes' if a.get('flag') else 'does not close'} the gate"))
     def set_novelty_gate(self, flag: bool) -> None:  # noqa: FBT001 -- the event's args
         """Let a novel frame placement close the confidence gate (True) or only report it."""
-        with self._lock:
+        with self.lock:
             value = check_flag(flag, "flag")
-            self._novelty_gate = value
-            self._bump(threshold=True)  # the gate's cache key
-            self._emit("set_novelty_gate", {"flag": value})
+            self.state.set(novelty_gate=value)
+            self.emit("set_novelty_gate", {"flag": value})
 
     def novelty_gate_steps(self) -> np.ndarray:
         """``(T,)`` bool: steps where both frames of an outside pair are observed (all False
         when the placement is familiar)."""
-        with self._lock:
-            available = self._availability()
+        with self.lock:
+            available = self.current_availability()
             names = self.frame_names
-            steps = np.zeros(len(self._t), dtype=bool)
+            steps = np.zeros(len(self.grid), dtype=bool)
             for pair in self.novelty.outside:
                 steps |= available[:, names.index(pair.frame)] & available[:, names.index(pair.other)]
             return steps
@@ -347,7 +353,7 @@ class NoveltyMixin:
     def _compute_novelty(self) -> Novelty:
         task = self.task
         names = task.frame_names
-        seen_now = self._availability().any(axis=0)
+        seen_now = self.current_availability().any(axis=0)
         movable = set(task.movable_frames)
         pairs = [
             (names[j], names[i])
@@ -363,10 +369,11 @@ class NoveltyMixin:
         ]
         distances, headings, periods = self._demonstrated_ranges()
         unit = task.output_units[task.position_dims[0]]
-        spatial = any(len(pose) == 7 for pose in self._poses.values())
+        poses = self.state.poses
+        spatial = any(len(pose) == 7 for pose in poses.values())
         return Novelty(
-            _pair_ranges(distances, self._poses, pairs, NOVELTY_MARGIN), unit,
-            () if spatial else _angle_ranges(headings, self._poses, turned, periods, NOVELTY_MARGIN),
+            _pair_ranges(distances, poses, pairs, NOVELTY_MARGIN), unit,
+            () if spatial else _angle_ranges(headings, poses, turned, periods, NOVELTY_MARGIN),
             SPATIAL_HEADINGS_SKIPPED if spatial else "",
         )
 
@@ -379,7 +386,7 @@ class NoveltyMixin:
             task = self.task
             names = task.frame_names
             demo_positions = []
-            for demo in self._demoset.demos:
+            for demo in self.state.demoset.demos:
                 poses = {}
                 available = np.asarray(demo.available, dtype=bool)
                 for j, name in enumerate(names):
@@ -396,4 +403,4 @@ class NoveltyMixin:
                 periods,
             )
 
-        return self._cached("demonstrated_ranges", (self._versions.dataset,), compute)
+        return self.outputs.get("demonstrated_ranges", compute)

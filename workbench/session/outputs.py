@@ -1,31 +1,23 @@
 """What a Session computes from its state: reproduction, flow tube, confidence gate, frame
-Gaussians. Each is cached on the version counters it depends on (see :class:`Versions`)."""
+Gaussians. Each is cached on the parts of the state it read (:mod:`workbench.session.derived`)."""
 
 from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any
 
 import numpy as np
 import trimesh
 
 from workbench.model import Reproduction
 from workbench.session.checks import number
+from workbench.session.fitting import reproduction_grid
 from workbench.tube import TUBE_RING, tube_faces, tube_vertices
 
-__all__ = ["FrameGaussians", "OutputsMixin", "Versions", "threshold_below"]
-
-
-class Versions(NamedTuple):
-    """Version counters; an output is stale when a counter it depends on moved."""
-
-    dataset: int
-    model: int  # fitted model or reproduction settings (fusion, covariance)
-    frames: int  # poses, observed flags, observation windows
-    time: int
-    threshold: int
+__all__ = ["FrameGaussians", "OutputsMixin", "threshold_below"]
 
 
 @dataclass(frozen=True)
@@ -48,37 +40,30 @@ class FrameGaussians:
 
 
 class OutputsMixin:
-    """The Session's outputs; the state (``_model``, ``_poses``, ``_versions``, ...) lives in
-    :class:`workbench.session.core.Session`."""
-
-    def _cached(self, name: str, key: tuple, compute):
-        cached = self._cache.get(name)
-        if cached is not None and cached[0] == key:
-            return cached[1]
-        value = compute()
-        self._cache[name] = (key, value)
-        return value
+    """The Session's outputs, each derived from the state (:attr:`Session.outputs`)."""
 
     @property
     def reproduction(self) -> Reproduction:
         """The GMR reproduction for the current frames and settings (cached)."""
-        with self._lock:
-            return self._cached("reproduction", self._output_key(), self._compute_reproduction)
 
-    def _compute_reproduction(self) -> Reproduction:
-        task = self._planned_task()  # the frames, with the remembered ones (memory.py)
-        rep = self._model.reproduce(
-            self._t, task, fusion=self._settings["fusion"], covariance=self._settings["covariance"]
-        )
-        self.stats["reproductions"] += 1
-        return rep
+        def compute() -> Reproduction:
+            self.stats["reproductions"] += 1
+            return self.reproduce(self.memory.task)  # the frames, with the remembered ones (memory.py)
+
+        return self.outputs.get("reproduction", compute)
+
+    def reproduce(self, task, model=None) -> Reproduction:
+        """The current model's (or ``model``'s) reproduction on the time grid for task parameters
+        ``task``, with the current reproduction settings (not cached)."""
+        settings = self.state.settings
+        model = self.state.model if model is None else model
+        return model.reproduce(self.grid, task, fusion=settings["fusion"], covariance=settings["covariance"])
 
     @property
     def tube(self) -> trimesh.Trimesh:
         """Flow tube of the reproduction: 1-sigma position covariance ellipses along the mean
         (positions as drawn: ``task.position``; a 2-D task's tube lies at the surface height)."""
-        with self._lock:
-            return self._cached("tube", self._output_key(), self._compute_tube)
+        return self.outputs.get("tube", self._compute_tube)
 
     def coarse_tube(self, every: int, ring: int) -> trimesh.Trimesh:
         """:attr:`tube` at a lower detail (cached): a ring of ``ring`` vertices at every
@@ -86,11 +71,7 @@ class OutputsMixin:
         where a redraw is due every 50 ms; the full tube follows when the drag ends."""
         if every < 1 or ring < 3:
             raise ValueError(f"coarse_tube needs every >= 1 and ring >= 3, got {every} and {ring}")
-        with self._lock:
-            return self._cached(
-                "coarse_tube", (*self._output_key(), every, ring),
-                lambda: self._compute_tube(every, ring),
-            )
+        return self.outputs.get("coarse_tube", lambda: self._compute_tube(every, ring), (every, ring))
 
     def _compute_tube(self, every: int = 1, ring: int = TUBE_RING) -> trimesh.Trimesh:
         vertices = self.tube_vertices(every, ring)
@@ -106,7 +87,7 @@ class OutputsMixin:
         (``workbench.tube.tube_faces(n, ring)``), which stay as long as the steps do."""
         if every < 1 or ring < 3:
             raise ValueError(f"a tube needs every >= 1 and ring >= 3, got {every} and {ring}")
-        with self._lock:
+        with self.lock:
             rep = self.reproduction
             dims = self.task.position_dims
             steps, block = _tube_index(len(rep.t), every, tuple(dims))
@@ -131,27 +112,24 @@ class OutputsMixin:
         """``(T,)`` bool: steps whose ``log10`` precision is below the confidence threshold,
         where a robot should wait (e.g. for an occluded frame to reappear); with the novelty
         gate on, also the steps a novel frame placement affects (``novelty_gate_steps``)."""
-        with self._lock:
-            key = (*self._output_key(), self._versions.threshold)
 
-            def compute() -> np.ndarray:
-                self.stats["gates"] += 1
-                gate = self.log10_precision < self._threshold
-                if self._novelty_gate:  # a placement no demonstration had closes it too
-                    gate |= self.novelty_gate_steps()
-                return gate
+        def compute() -> np.ndarray:
+            self.stats["gates"] += 1
+            gate = self.log10_precision < self.state.threshold
+            if self.state.novelty_gate:  # a placement no demonstration had closes it too
+                gate |= self.novelty_gate_steps()
+            return gate
 
-            return self._cached("gate", key, compute).copy()
+        return self.outputs.get("gate", compute).copy()
 
     @property
     def frame_gaussians(self) -> dict[str, FrameGaussians]:
         """Each frame's Gaussians mapped to the workspace by its current pose (Fig. 3), cached."""
-        with self._lock:
-            return self._cached("gaussians", self._output_key(), self._compute_gaussians)
+        return self.outputs.get("gaussians", self._compute_gaussians)
 
     def _compute_gaussians(self) -> dict[str, FrameGaussians]:
-        model = self._model
-        frames = self._task_parameters(self._t[:1])
+        model = self.state.model
+        frames = self.task_parameters(self.grid[:1])
         share = getattr(model, "evidence_share_", None)
         out = {}
         for j, name in enumerate(self.frame_names):
@@ -166,7 +144,7 @@ class OutputsMixin:
     def output_at(self, t: float | None = None) -> np.ndarray:
         """The reproduced outputs at time ``t`` (default: playback time), ``(D,)``, linearly
         interpolated between the reproduction's steps."""
-        t = self._time if t is None else number(t, "t")
+        t = self.state.time if t is None else number(t, "t")
         rep = self.reproduction
         return np.array([np.interp(t, rep.t, rep.mean[:, i]) for i in range(rep.mean.shape[1])])
 
@@ -182,21 +160,10 @@ class OutputsMixin:
         session's events -- even of a session recorded mid-way, after refits -- restores the
         same value at every ``reset``. Cached until the dataset or model changes.
         """
-        with self._lock:
-            key = (self._versions.dataset, self._versions.model)
-            return self._cached("default_threshold", key, self._compute_default_threshold)
-
-    def _compute_default_threshold(self) -> float:
-        if self._is_default_state():
-            log10 = self.log10_precision  # the (cached) reproduction is the default one
-        else:
-            poses = self._default_frames()[0]
-            task = self.task.task_parameters(poses, self._t, reference_yaws=self._reference_yaws)
-            rep = self._model.reproduce(
-                self._t, task, fusion=self._settings["fusion"], covariance=self._settings["covariance"]
-            )
-            log10 = rep.log_precision / math.log(10.0)
-        return threshold_below(log10)
+        return self.outputs.get(
+            "default_threshold",
+            lambda: default_threshold(self.state.demoset, self.state.model, self.state.settings),
+        )
 
 
 @functools.lru_cache(maxsize=16)
@@ -206,6 +173,17 @@ def _tube_index(n_steps: int, every: int, dims: tuple[int, ...]) -> tuple[np.nda
     steps = np.unique(np.r_[np.arange(0, n_steps, every), n_steps - 1])
     steps.setflags(write=False)
     return steps, np.ix_(steps, list(dims), list(dims))
+
+
+def default_threshold(demoset, model, settings: Mapping[str, Any]) -> float:
+    """The default confidence threshold of ``model`` on ``demoset``'s task with its frames at
+    their default poses, observed throughout (:attr:`OutputsMixin.default_confidence_threshold`)."""
+    task = demoset.task
+    poses = {n: task.canonical_pose(p) for n, p in task.default_poses.items()}
+    grid = reproduction_grid(demoset)
+    frames = task.task_parameters(poses, grid, reference_yaws=dict(demoset.reference_yaws()))
+    rep = model.reproduce(grid, frames, fusion=settings["fusion"], covariance=settings["covariance"])
+    return threshold_below(rep.log_precision / math.log(10.0))
 
 
 def threshold_below(log10_precision: np.ndarray) -> float:

@@ -32,14 +32,13 @@ from workbench.session.execution import (
     positive,
     simulate,
 )
+from workbench.session.journal import operation
 from workbench.session.memory import RememberedPose
 from workbench.session.robot_checks import check_kick
 from workbench.session.run_memory import RunMemory
+from workbench.session.state import Part
 
-__all__ = ["STATE_KEYS", "ExecutionMixin", "LiveRun", "rebuild", "waiting_status"]
-
-STATE_KEYS = ("poses", "observed", "windows", "threshold", "remember")
-"""What a run reads from the Session at every step."""
+__all__ = ["ExecutionMixin", "LiveRun", "rebuild", "waiting_status"]
 
 
 def availability(
@@ -52,21 +51,22 @@ def availability(
     return Availability(flags, always, spans)
 
 
+def _json_entry(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple | list) else value
+
+
 def _changes(old: Mapping[str, Any] | None, new: Mapping[str, Any]) -> dict[str, Any]:
-    """The parts of state ``new`` that differ from ``old`` (all of it when ``old`` is None), as
-    JSON-ready values: per-frame entries only for the frames that changed."""
+    """The parts of state ``new`` (the Session's live parts, :meth:`ExecutionMixin.robot_state`)
+    that differ from ``old`` (all of it when ``old`` is None), as JSON-ready values: per-frame
+    entries only for the frames that changed."""
     out: dict[str, Any] = {}
-    for key in STATE_KEYS:
-        if key not in new:  # a record from before "remember": nothing remembered
-            continue
-        value = new[key]
-        if key == "threshold":
-            if old is None or old[key] != value:
-                out[key] = float(value)
+    for key, value in new.items():
+        if not isinstance(value, Mapping):
+            if old is None or old.get(key) != value:
+                out[key] = _json_entry(value)
             continue
         changed = {
-            name: (list(v) if isinstance(v, tuple | list) else bool(v))
-            for name, v in value.items()
+            name: _json_entry(v) for name, v in value.items()
             if old is None or old.get(key, {}).get(name) != v
         }
         if changed:
@@ -81,7 +81,7 @@ class LiveRun:
     ----------
     session : the Session (its model, settings and task are used; its state is read per step)
     dt : control step (s);  omega : the spring-damper's natural frequency (rad/s)
-    state : the Session's state at the start (default: read now); see :data:`STATE_KEYS`
+    state : the Session's state at the start (default: read now, :meth:`ExecutionMixin.robot_state`)
     controller : ``"lqr"`` or ``"spring_damper"``;  control_cost : the LQR's ``r``
     """
 
@@ -215,7 +215,7 @@ def rebuild(session: Any, state: Mapping, record: Mapping) -> Execution:
     ``record`` the ``stop_robot`` event's arguments (:meth:`LiveRun.record`)."""
     schedule = record["schedule"]
     run = LiveRun(
-        session, record["dt"], record["omega"], state=_merged(None, schedule[0][1]),
+        session, record["dt"], record["omega"], state=_merged(session, None, schedule[0][1]),
         controller=record.get("controller", "spring_damper"),
         control_cost=record.get("control_cost", DEFAULT_CONTROL_COST),
     )
@@ -229,40 +229,47 @@ def rebuild(session: Any, state: Mapping, record: Mapping) -> Execution:
     for k in range(int(record["steps"])):
         for kick in pushes_at.get(k, ()):
             run.push(kick)
-        current = _merged(run.state, changes_at[k]) if k in changes_at else run.state
+        current = _merged(session, run.state, changes_at[k]) if k in changes_at else run.state
         if not run.step(current, end=k == int(record["steps"]) - 1):
             break
     return run.result()
 
 
-def _merged(state: Mapping | None, changes: Mapping) -> dict:
-    """``state`` with ``changes`` (JSON lists back to tuples) applied."""
+def _merged(session: Any, state: Mapping | None, changes: Mapping) -> dict:
+    """``state`` with ``changes`` (JSON, loaded by each part's declaration) applied."""
     out: dict[str, Any] = {k: dict(v) if isinstance(v, dict) else v for k, v in (state or {}).items()}
+    parts = session.state.parts
     for key, value in changes.items():
-        if key == "threshold":
-            out[key] = float(value)
-        elif key in ("observed", "remember"):
-            out.setdefault(key, {}).update({n: bool(v) for n, v in value.items()})
+        loaded = parts[key].loaded(value)
+        if isinstance(loaded, dict):
+            out.setdefault(key, {}).update(loaded)
         else:
-            out.setdefault(key, {}).update({n: tuple(float(x) for x in v) for n, v in value.items()})
+            out[key] = loaded
     return out
 
 
 class ExecutionMixin:
-    """Robot runs for :class:`workbench.session.core.Session` (the state lives there):
-    :meth:`execute` (a computation) and the ``start_robot`` / ``stop_robot`` operations that
-    record a live run (:mod:`workbench.session.live_run`) in the event log."""
+    """Robot runs: :meth:`execute` (a computation) and the ``start_robot`` / ``stop_robot``
+    operations that record a live run (:class:`LiveRun`) in the event log."""
 
-    last_execution: Execution | None = None
-    """The run of the last ``stop_robot`` event, rebuilt from its record (replay gets it too)."""
+    STATE = {
+        "robot_start": Part("the live parts when the running robot started (None: no run)", undo=False,
+                            default=None),
+        "last_execution": Part("the run of the last stop_robot event, rebuilt from its record", undo=False,
+                               identity=True, default=None),
+    }
+
+    @property
+    def last_execution(self) -> Execution | None:
+        """The run of the last ``stop_robot`` event, rebuilt from its record (replay gets it too)."""
+        return self.state.last_execution
 
     def reference_field(self, poses: Mapping[str, Sequence[float]] | None = None) -> ReferenceField:
         """The GMR of the current model at single phases, for the frames at ``poses`` (default:
         their current poses)."""
-        with self._lock:
-            model, settings = self._model, self._settings
-            poses = self._poses if poses is None else poses
-            frames = self.task.task_parameters(poses, self._t[:1], reference_yaws=self._reference_yaws)
+        with self.lock:
+            model, settings = self.state.model, self.state.settings
+            frames = self.task_parameters(self.grid[:1], poses=poses)
         return ReferenceField(
             model, frames.A[0], frames.b[0], fusion=settings["fusion"], covariance=settings["covariance"]
         )
@@ -278,26 +285,19 @@ class ExecutionMixin:
     def lqr_stiffness(self, control_cost: float = DEFAULT_CONTROL_COST) -> np.ndarray:
         """``Kp_t (T-1, D, D)`` of :meth:`lqr_plan` (:func:`workbench.model.control.lqr_stiffness`:
         no rollout), cached until the reproduction changes."""
-        with self._lock:
-            def compute() -> np.ndarray:
-                rep = self.reproduction
-                dt = float(rep.t[1] - rep.t[0]) if len(rep.t) > 1 else 1.0
-                return lqr_stiffness(rep, dt=dt, control_cost=control_cost)
+        def compute() -> np.ndarray:
+            rep = self.reproduction
+            dt = float(rep.t[1] - rep.t[0]) if len(rep.t) > 1 else 1.0
+            return lqr_stiffness(rep, dt=dt, control_cost=control_cost)
 
-            key = (*self._output_key(), control_cost)
-            return self._cached("lqr_stiffness", key, compute).copy()
+        return self.outputs.get("lqr_stiffness", compute, control_cost).copy()
 
     def robot_state(self) -> dict[str, Any]:
-        """What a robot run reads from the Session at every step: poses, observed flags,
-        windows, the confidence threshold and the remembered frames (a consistent snapshot)."""
-        with self._lock:
-            return {
-                "poses": dict(self._poses),
-                "observed": dict(self._observed),
-                "windows": dict(self._windows),
-                "threshold": float(self._threshold),
-                "remember": dict(self._remember),
-            }
+        """What a robot run reads from the Session at every step (a consistent snapshot of the
+        parts declared ``live``: poses, observed flags, windows, the confidence threshold and
+        the remembered frames)."""
+        with self.lock:
+            return {k: dict(v) if isinstance(v, Mapping) else v for k, v in self.state.live().items()}
 
     def observed_at(self) -> Callable[[float], np.ndarray]:
         """``available(phase) -> (P,)`` bool of the current flags and windows (a snapshot)."""
@@ -306,7 +306,7 @@ class ExecutionMixin:
 
     def _run_memory(self) -> RunMemory | None:
         """The online memory of a run of :meth:`execute` (None when no frame is remembered)."""
-        remember = np.array([bool(self._remember.get(n, False)) for n in self.frame_names])
+        remember = np.array([bool(self.state.remember.get(n, False)) for n in self.frame_names])
         return RunMemory(remember, self.memory_noise, self.memory_position_dims) if remember.any() else None
 
     def settle_tolerance(self) -> np.ndarray:
@@ -365,9 +365,9 @@ class ExecutionMixin:
             n_outputs = len(self.task.output_names)
             if tol.shape != (n_outputs,) or not np.all(np.isfinite(tol) & (tol > 0)):
                 raise ValueError(f"tolerance must be {n_outputs} positive numbers, got {tolerance!r}")
-        with self._lock:
+        with self.lock:
             gmr, observed, threshold, memory = (
-                self.reference_field(), self.observed_at(), self._threshold, self._run_memory())
+                self.reference_field(), self.observed_at(), self.state.threshold, self._run_memory())
         return simulate(
             gmr, observed, checked, frame_names=self.frame_names,
             movable=np.array([n in self.movable_frames for n in self.frame_names]),
@@ -376,6 +376,7 @@ class ExecutionMixin:
             control_cost=control_cost, push=kick, memory=memory,
         )
 
+    @operation(text=lambda a: f"robot run started ({a.get('controller', 'spring_damper').replace('_', '-')})")
     def start_robot(
         self, dt: float = 0.05, omega: float = DEFAULT_OMEGA, controller: str = "lqr",
         control_cost: float = DEFAULT_CONTROL_COST,
@@ -385,13 +386,16 @@ class ExecutionMixin:
         if controller not in CONTROLLERS:
             raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
         control_cost = positive(control_cost, "control_cost")
-        with self._lock:
-            self._robot_start = self.robot_state()
-            self._emit(
+        with self.lock:
+            self.state.set(robot_start=self.robot_state())
+            self.emit(
                 "start_robot",
                 {"dt": dt, "omega": omega, "controller": controller, "control_cost": control_cost},
             )
 
+    @operation(text=lambda a: (
+        f"robot run {'completed' if a.get('completed') else 'stopped'} after {a.get('steps', '?')} "
+        "control steps"))
     def stop_robot(
         self, dt: float, omega: float, steps: int, completed: bool, schedule: Sequence,
         controller: str = "spring_damper", control_cost: float = DEFAULT_CONTROL_COST,
@@ -401,8 +405,8 @@ class ExecutionMixin:
         pushes, and its ``controller`` (a record without one, from before the LQR, is the
         spring-damper's) (:meth:`LiveRun.record`). The run is rebuilt from them into
         :attr:`last_execution`; a record that does not rebuild is refused."""
-        with self._lock:
-            start = getattr(self, "_robot_start", None)
+        with self.lock:
+            start = self.state.robot_start
             if start is None:
                 raise ValueError("stop_robot without a start_robot: no robot run is going on")
             record = _check_record(dt, omega, steps, completed, schedule)
@@ -415,9 +419,8 @@ class ExecutionMixin:
                     f"the robot run record does not rebuild: {len(run.wall_time)} steps "
                     f"(completed {run.completed}) instead of {record['steps']} ({record['completed']})"
                 )
-            self._robot_start = None
-            self.last_execution = run
-            self._emit("stop_robot", record)
+            self.state.set(robot_start=None, last_execution=run)
+            self.emit("stop_robot", record)
 
 
 def _check_record(dt: Any, omega: Any, steps: Any, completed: Any, schedule: Any) -> dict:

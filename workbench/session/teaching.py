@@ -18,7 +18,9 @@ import numpy as np
 
 from workbench.model import Demonstration
 from workbench.session.checks import integer, number
+from workbench.session.journal import operation
 from workbench.session.progress import ProgressCallback
+from workbench.session.state import Part
 from workbench.tasks.demoset import DemoSet
 
 __all__ = ["DemonstrationInfo", "TeachingMixin", "WORKSPACE_SLACK"]
@@ -92,14 +94,28 @@ def _samples_array(samples: Any, dim: int, output_names: Sequence[str]) -> np.nd
     return array
 
 
+def _taught(args: Mapping) -> str:
+    """The words of an ``add_demonstration`` event."""
+    samples = args.get("samples") or []
+    span = f", {float(samples[-1][0]):.2f} s" if samples and samples[-1] else ""
+    hidden = sorted(n for n, flags in (args.get("available") or {}).items() if not all(flags))
+    missing = f", {', '.join(hidden)} missing for part of it" if hidden else ""
+    return f"a demonstration taught ({len(samples)} steps{span}{missing}); the model refitted"
+
+
 class TeachingMixin:
-    """Operations on the training set; state lives in :class:`workbench.session.core.Session`."""
+    """Operations on the training set."""
+
+    STATE = {
+        "training": Part("how the training list was built (see training_record)", recorded="demonstrations",
+                         restore="restore_training"),
+    }
 
     @property
     def demonstrations(self) -> list[DemonstrationInfo]:
         """The training list (dataset and taught demonstrations), in order."""
-        with self._lock:
-            demoset = self._demoset
+        with self.lock:
+            demoset = self.state.demoset
             names = self.frame_names
             infos = []
             windows = demoset.unobserved_windows()
@@ -127,9 +143,23 @@ class TeachingMixin:
         ``{"taught": args}`` (the args of its ``add_demonstration`` event). The list always holds
         the surviving dataset demonstrations in file order, then the taught ones in order, so a
         recorder can rebuild it with ``add_demonstration`` and ``remove_demonstration``."""
-        with self._lock:
-            return [dict(entry) for entry in self._training]
+        return [dict(entry) for entry in self.state.training]
 
+    def restore_training(self, record: list | None) -> None:
+        """Rebuild a recorded training list (see :attr:`training_record`) through operations:
+        teach the taught demonstrations, then remove the dataset demonstrations that had been
+        removed (a replay of a session recorded mid-way)."""
+        if record is None or self.training_record == record:
+            return
+        for entry in record:
+            if "taught" in entry:
+                self.add_demonstration(**entry["taught"])
+        kept = {entry["dataset"] for entry in record if "dataset" in entry}
+        for index in sorted((e["dataset"] for e in self.training_record if "dataset" in e), reverse=True):
+            if index not in kept:
+                self.remove_demonstration(index)
+
+    @operation(undoes="the taught demonstration", text=_taught)
     def add_demonstration(
         self,
         samples: Any,
@@ -160,8 +190,8 @@ class TeachingMixin:
         values, time not strictly increasing, the wrong number of columns, positions far outside
         the workspace, a step with no observed frame.
         """
-        with self._fit_lock:
-            with self._lock:
+        with self.fit_lock:
+            with self.lock:
                 task = self.task
                 array = _samples_array(samples, task.dim, task.output_names)
                 self._check_in_workspace(array)
@@ -169,7 +199,7 @@ class TeachingMixin:
                 per_sample = self._per_sample_availability(available, len(array))
                 available = self._available_at(array[:, 0], observed, windows, per_sample)
                 demo = self._taught_demonstration(array, poses, available)
-                demoset = self._demoset
+                demoset = self.state.demoset
                 new = replace(
                     demoset,
                     demos=[*demoset.demos, demo],
@@ -177,9 +207,8 @@ class TeachingMixin:
                     meta={**demoset.meta, ORIGINS_KEY: [*origins_of(demoset), "taught"]},
                 )
                 args = _teach_args(array, poses, observed, windows, per_sample)
-            self._swap_demoset(
-                new, "add_demonstration", args, [*self._training, {"taught": args}], progress
-            )
+                training = [*self.state.training, {"taught": args}]
+            self.swap_demoset(new, "add_demonstration", args, training, progress)
 
     def _taught_demonstration(
         self, array: np.ndarray, poses: Mapping, available: np.ndarray
@@ -190,16 +219,18 @@ class TeachingMixin:
             frames = self.task.task_parameters(
                 poses,
                 array[:, 0],
-                reference_yaws=self._reference_yaws,
+                reference_yaws=self.reference_yaws,
                 available=dict(zip(self.frame_names, available.T, strict=True)),
             )
             return Demonstration(
                 array, frames.A, frames.b, frames.available,
-                name=f"taught demonstration {self._demoset.n_demos}",
+                name=f"taught demonstration {self.state.demoset.n_demos}",
             )
         except ValueError as error:
             raise ValueError(f"cannot teach this demonstration: {error}") from None
 
+    @operation(undoes="the removal",
+               text=lambda a: f"demonstration {int(a['index']) + 1} removed; the model refitted")
     def remove_demonstration(self, index: int, progress: ProgressCallback | None = None) -> None:
         """Remove demonstration ``index`` of the training list and refit (``progress`` as in
         :meth:`add_demonstration`).
@@ -207,9 +238,9 @@ class TeachingMixin:
         Refused when it would leave no demonstration, or a frame never observed in the whole
         training set (the model needs each frame seen at least once).
         """
-        with self._fit_lock:
-            with self._lock:
-                demoset = self._demoset
+        with self.fit_lock:
+            with self.lock:
+                demoset = self.state.demoset
                 index = integer(index, "index")
                 if not 0 <= index < demoset.n_demos:
                     raise ValueError(
@@ -234,8 +265,8 @@ class TeachingMixin:
                     poses=[demoset.poses[m] for m in keep],
                     meta={**demoset.meta, ORIGINS_KEY: [origins[m] for m in keep]},
                 )
-            training = [entry for m, entry in enumerate(self._training) if m != index]
-            self._swap_demoset(new, "remove_demonstration", {"index": index}, training, progress)
+                training = [entry for m, entry in enumerate(self.state.training) if m != index]
+            self.swap_demoset(new, "remove_demonstration", {"index": index}, training, progress)
 
     def save_dataset(self, path: str | os.PathLike) -> str:
         """Write the training set (with its task) to ``path`` (``.npz`` + ``.json``), readable by
@@ -243,8 +274,7 @@ class TeachingMixin:
         Not an event: it changes nothing in the session."""
         from workbench import io
 
-        with self._lock:
-            demoset = self._demoset
+        demoset = self.state.demoset
         try:
             return str(io.save_dataset(path, demoset))
         except OSError as error:
@@ -266,7 +296,7 @@ class TeachingMixin:
 
     def _teaching_frames(self, poses, observed, windows) -> tuple[dict, dict, dict]:
         """Validated full ``(poses, observed, windows)``: the given ones over the current ones."""
-        full_poses, full_observed, full_windows = dict(self._poses), dict(self._observed), dict(self._windows)
+        full_poses, full_observed, full_windows = self.poses, self.observed, self.windows
         for mapping, what in ((poses, "poses"), (observed, "observed"), (windows, "windows")):
             if mapping is not None and not isinstance(mapping, Mapping):
                 raise ValueError(f"{what} must map frame names to values, got {mapping!r}")
@@ -321,7 +351,7 @@ class TeachingMixin:
     ) -> np.ndarray:
         """``(T_m, P)`` availability at times ``t`` (fixed frames always observed); a frame of
         ``per_sample`` takes its flags per sample instead of its ``observed`` flag."""
-        available = self._availability_of({**observed, **(per_sample or {})}, windows, t)
+        available = self.availability_of({**observed, **(per_sample or {})}, windows, t)
         if not available.any(axis=1).all():
             row = int(np.argmin(available.any(axis=1)))
             raise ValueError(

@@ -7,7 +7,7 @@ from __future__ import annotations
 from typing import Any
 
 from workbench.server.drag_rate import DragRate
-from workbench.server.panels import Drawn, hints
+from workbench.server.panels import Drawn, PanelSpec, hints
 from workbench.server.panels.fields import TypedField
 from workbench.server.props import assign
 from workbench.session.limits import input_limits
@@ -100,3 +100,6 @@ class ConfidencePanel:
     def _on_novelty_gate(self, _event: Any) -> None:
         self.view.session.set_novelty_gate(bool(self.novelty_gate_box.value))
         self.view.request_render()
+
+
+PANEL = PanelSpec("confidence", 40, ConfidencePanel)

@@ -8,7 +8,7 @@ import math
 from typing import Any
 
 from workbench.server.memory_view import Ghosts
-from workbench.server.panels import Drawn
+from workbench.server.panels import Drawn, PanelSpec
 from workbench.server.panels.fields import TypedField
 from workbench.server.props import assign
 from workbench.session.limits import input_limits
@@ -191,3 +191,6 @@ def pose_values(task: Any, pose: tuple[float, ...]) -> tuple[float, ...]:
 def _label(name: str, unit: str) -> str:
     """A field label: ``"x [m]"``, or just ``"x1"`` without a unit."""
     return f"{name} [{unit}]" if unit else name
+
+
+PANEL = PanelSpec("frames", 20, FramesPanel)

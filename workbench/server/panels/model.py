@@ -14,7 +14,7 @@ import viser
 
 from workbench.server import plots
 from workbench.server.memory_view import add_fill_gaps_switch
-from workbench.server.panels import Drawn, hints
+from workbench.server.panels import Drawn, PanelSpec, hints
 from workbench.server.panels.crossval import CrossValidationSection
 from workbench.server.panels.fields import TypedField
 from workbench.server.panels.plots import PLOT_LEGEND, PLOT_PADDING
@@ -281,3 +281,6 @@ class ModelPanel:
         self.bic_info.visible = True
         self.use_k_button.label = f"Use K = {best}"
         self.use_k_button.visible = True
+
+
+PANEL = PanelSpec("model", 50, ModelPanel)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from workbench.server.panels import hints
+from workbench.server.panels import PanelSpec, hints
 from workbench.server.props import assign
 
 GAUSSIANS_HINT = (
@@ -62,3 +62,6 @@ class OverlaysPanel:
                 + ", ".join(f"{name} {size(r)}" for name, r in widest.items())
                 + ". A wide ellipse: that frame does not constrain that phase."
             ))
+
+
+PANEL = PanelSpec("overlays", 60, OverlaysPanel)

@@ -15,9 +15,10 @@ from typing import Any
 
 import viser
 
-from workbench.server.panels import Drawn
+from workbench.server.panels import Drawn, PanelSpec
 from workbench.server.path_click import nearest_step
 from workbench.server.props import assign
+from workbench.session import OPERATIONS
 
 PLAY_PERIOD = 0.05  # seconds between playback steps
 PLAY_SECONDS = 10.0  # wall seconds to play the whole time range (the dust task plays in real time)
@@ -28,14 +29,7 @@ BUTTONS_NOTE = (
     "you set is kept); *Reset all* also the threshold; *Reset view* the camera. "
     "Keys: **Space** plays or pauses, **Ctrl+Z** undoes the last change."
 )
-UNDONE = {
-    "move_frame": "the frame's move", "set_observed": "the frame's observed flag",
-    "set_observation_window": "the frame's window", "refit": "the model settings",
-    "reset": "the reset", "load_demonstrations": "the dataset load",
-    "set_confidence_threshold": "the threshold", "add_demonstration": "the taught demonstration",
-    "remove_demonstration": "the removal", "set_novelty_gate": "the novelty gate option",
-    "set_remember": "the frame's remember option", "set_fill_gaps": "the fill-gaps option",
-}
+UNDONE = {name: op.undoes for name, op in OPERATIONS.items() if op.undoes is not None}
 """What an undo of each event took back, for the status line."""
 
 
@@ -157,3 +151,6 @@ class PlaybackPanel:
 def _step(span: float) -> float:
     """A slider step: 1/200 of the time range, two significant digits (0.05 s for 10 s)."""
     return float(f"{span / 200:.2g}")
+
+
+PANEL = PanelSpec("playback", 10, PlaybackPanel)

@@ -15,7 +15,7 @@ import viser
 
 from workbench.server import plots
 from workbench.server.drag_rate import DRAG_PATIENCE, DRAG_PERIOD, DRAG_STIFFNESS_PERIOD, DragRate
-from workbench.server.panels import Drawn
+from workbench.server.panels import Drawn, PanelSpec
 
 PLOT_PADDING = (12, 24, 0, 0)  # top, right, bottom, left (px): room for the top tick label
 PLOT_LEGEND = {"live": True}  # the legend shows the values under the cursor (hover)
@@ -125,3 +125,6 @@ class PlotsPanel:
             self._stiffness_rate.drawn()
             t, log10_kp, unseen_kp = stiffness_along(s, unseen)
             self.stiffness_plot.data = plots.stiffness_plot(t, log10_kp, s.time, unseen_kp, s.task.colors)[0]
+
+
+PANEL = PanelSpec("plots", 30, PlotsPanel)

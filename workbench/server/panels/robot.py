@@ -26,7 +26,7 @@ import viser
 
 from workbench.server import geometry
 from workbench.server.geometry import css
-from workbench.server.panels import Drawn
+from workbench.server.panels import Drawn, PanelSpec
 from workbench.server.plots import GATE_COLOR, MARKER_COLOR, with_marker
 from workbench.session.execution import (
     CONTROLLERS,
@@ -317,3 +317,6 @@ def stiffness_colors(log10_kp: np.ndarray) -> np.ndarray:
     stiff, soft = np.array(PATH_COLOR, dtype=float), np.array(COMPLIANT_COLOR, dtype=float)
     colors = (soft + share[:, None] * (stiff - soft)).round().astype(np.uint8)
     return np.repeat(colors[:, None, :], 2, axis=1)
+
+
+PANEL = PanelSpec("robot", 80, RobotPanel)

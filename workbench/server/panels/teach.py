@@ -25,7 +25,7 @@ import numpy as np
 import viser
 
 from workbench.server import geometry
-from workbench.server.panels import Drawn
+from workbench.server.panels import Drawn, PanelSpec
 from workbench.server.take import MAX_PAUSE, SAMPLE_PERIOD, Take, resample_take, trim_take
 
 LIVE_REDRAW_EVERY = 4  # samples between two redraws of the take's path while recording
@@ -403,3 +403,6 @@ def default_save_path(folder: str | os.PathLike, client_id: int = 0) -> Path:
     """A new dataset path in ``folder``: ``dataset-<UTC time>-<client>.npz``."""
     stamp = _time.strftime("%Y%m%dT%H%M%SZ", _time.gmtime())
     return Path(folder) / f"dataset-{stamp}-{client_id}.npz"
+
+
+PANEL = PanelSpec("teach", 70, TeachPanel)
