@@ -298,25 +298,25 @@ def weighted_frame_statistics(
     -------
     FrameStatistics (means, covariances, evidence ``n_ij``, demos ``m_ij``, demo_share)
     """
-    centred = training.centred  # (P, N, d)
-    n_frames, _, d = centred.shape
-    tiny = _TINY
     total, centred_mean, scatter, (by_demos, demos, demo_share) = _sums(
         weights, training, mask, min_demos, demos_needed
     )
-    cov = np.divide(scatter, np.maximum(total - ddof, tiny)[..., None, None], out=scatter)
+    cov = np.divide(scatter, np.maximum(total - ddof, _TINY)[..., None, None], out=scatter)
     widen = np.maximum(min_evidence / np.maximum(total, min_evidence * EVIDENCE_FLOOR) - 1.0, 0.0)
     widen = np.maximum(widen, by_demos)  # unchanged where every demonstration saw the frame
     if widen.any():  # else adding 0 * Psi_j could only flip the sign of a zero, which + reg undoes
         scale = scale.scale if isinstance(scale, FramePrior) else scale
         cov += widen[..., None, None] * scale[:, None]
-    reg_diag = np.asarray(reg, dtype=float)
-    if reg_diag.shape != (n_frames, d):
-        reg_diag = np.broadcast_to(reg_diag, (n_frames, d))
-    cov += _diagonal(reg_diag)[:, None]
+    cov += _diagonal(_per_frame(reg, centred_mean.shape[0], centred_mean.shape[2]))[:, None]
     return FrameStatistics(
         centred_mean + training.centre[:, None, :], cov, np.array(total), demos, demo_share
     )
+
+
+def _per_frame(reg: np.ndarray | float, n_frames: int, d: int) -> np.ndarray:
+    """The regularisation of each frame's coordinates, ``(P, d)``."""
+    reg = np.asarray(reg, dtype=float)
+    return reg if reg.shape == (n_frames, d) else np.broadcast_to(reg, (n_frames, d))
 
 
 def component_weights(gamma: np.ndarray, training: TrainingSet, stats: FrameStatistics) -> np.ndarray:
