@@ -25,7 +25,7 @@ def test_loading_another_tasks_dataset_is_a_fresh_session_of_it(data02: str) -> 
     _ = s.reproduction, s.confidence_gate  # computed (and cached) before the load
     before = s.versions
     s.load_demonstrations(data02, time_scale=0.1)
-    fresh = Session(dataset=data02, time_scale=0.1, n_components=6)  # the settings are kept
+    fresh = Session(dataset=data02, time_scale=0.1, n_components=s.settings["n_components"])  # kept
     after = s.versions
     assert after.frames > before.frames and after.time > before.time and after.threshold > before.threshold
     np.testing.assert_array_equal(s.t, fresh.t)

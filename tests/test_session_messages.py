@@ -203,10 +203,11 @@ def test_version_counters_move_with_what_changed(tmp_path):
     s.reset(all=True)  # two frame parts and two threshold parts change: each counter moves once
     assert s.versions == v._replace(frames=v.frames + 1, threshold=v.threshold + 1)
     v = s.versions
-    s.select_model_size([6])
+    s.select_model_size([s.settings["n_components"]])
     path = io.save_dataset(tmp_path / "same.npz", io.load_dataset())
-    s.load_demonstrations(path)
-    assert s.versions == v._replace(dataset=v.dataset + 1, model=v.model + 1)
+    model = s.model
+    s.load_demonstrations(path)  # the same content: the model moves only if another object came
+    assert s.versions == v._replace(dataset=v.dataset + 1, model=v.model + (s.model is not model))
     assert s.model_selection is None  # the selection was of the old demonstrations
 
 
