@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 from browser_driver import BIC_TITLE, FIT_TIMEOUT, IMPORTANCE_TITLE, WorkbenchPage, wait_until
 
+from workbench.tasks import dust
+
 pytestmark = pytest.mark.browser
+K = str(dust.TASK.default_n_components)  # the served dust data's
 
 FIT_INFO = re.compile(r"K = (\d+), (\d+) EM iterations \((converged|not converged)\), "
                       r"log-likelihood (-?[\d.]+) per point, BIC (-?[\d,]+)")
@@ -20,11 +23,11 @@ def _fit_info(tab: WorkbenchPage) -> re.Match | None:
 
 def test_refit_with_a_new_k_updates_the_fit_readout_and_the_plots(tab: WorkbenchPage) -> None:
     first = _fit_info(tab)
-    assert first is not None and first.group(1) == "6", tab.folder("Model").inner_text()
+    assert first is not None and first.group(1) == K, tab.folder("Model").inner_text()
     importance = tab.importance()
 
     tab.set_number("Model", "K", 3)
-    assert _fit_info(tab).group(1) == "6"  # typing K alone does not refit
+    assert _fit_info(tab).group(1) == K  # typing K alone does not refit
     tab.click("Model", "Refit")
     info = wait_until(lambda: (m := _fit_info(tab)) and m.group(1) == "3" and m,
                       "K = 3 in the fit readout", timeout=FIT_TIMEOUT)

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 from browser_driver import IMPORTANCE_TITLE, PRECISION_TITLE, WorkbenchPage, wait_until
 
+from workbench.tasks import dust
+
 pytestmark = pytest.mark.browser
 
 FRAMES = ("dust_pan", "dust_1", "dust_2")
@@ -43,12 +45,12 @@ def test_page_loads_connects_renders_and_shows_panels(tab: WorkbenchPage) -> Non
 
     # The model panel with its settings, Refit and the fit readout.
     model = tab.folder("Model")
-    assert tab.number("Model", "K") == "6"
+    assert tab.number("Model", "K") == str(dust.TASK.default_n_components)
     assert tab.field("Model", "reg").is_visible()  # a typed field (its label is not a <label for>)
     for label in ("E-step", "fusion", "covariance"):
         assert model.get_by_label(label, exact=True).is_visible(), label
     assert model.get_by_role("button", name="Refit").is_enabled()
-    assert model.get_by_text("K = 6,").is_visible()
+    assert model.get_by_text(f"K = {dust.TASK.default_n_components},").is_visible()
 
     # Both plots, drawn with their data, a legend line per frame, scrolled into view.
     tab.folder("Plots")
