@@ -4,7 +4,7 @@ the bundled dust data (N = 1200, K = 6, P = 4, D = 4).
 First the Data02 fit (K = 3 on 800 points, 2 frames, pbdlib's settings and stopping rule: 6
 iterations) against the numpy port of pbdlib-matlab's ``init_tensorGMM_timeBased`` +
 ``EM_tensorGMM`` of the conformance tests (``tests/_pbdlib_port.py``), in the same run: ``3``
-runs (``--runs``), each the median of ``--repeat`` fits of each, interleaved; it prints each run's
+runs (``--runs``), each the median of ``--repeat`` rounds that time each once in turn; it prints each run's
 ratio port / fit (above 1: the fit is faster), their median and spread. The port is timed with
 EM_tensorGMM's ``DataTmp * diag(GAMMA2(i,:)) * DataTmp'`` written as a broadcast product (what
 a numpy port writes; the literal dense ``diag`` of the conformance port is x10 slower, printed
@@ -68,6 +68,20 @@ def median_of(fn, repeat: int) -> float:
     return statistics.median(times)
 
 
+def interleaved_medians(fns: list, repeat: int) -> list[float]:
+    """Median wall time of each of ``fns`` over ``repeat`` rounds, each round calling each once
+    in turn (starting one further each round, so that none always runs after the same one), in
+    seconds."""
+    times: list[list[float]] = [[] for _ in fns]
+    for round_ in range(repeat):
+        for i in range(len(fns)):
+            which = (round_ + i) % len(fns)
+            start = time.perf_counter()
+            fns[which]()
+            times[which].append(time.perf_counter() - start)
+    return [statistics.median(spent) for spent in times]
+
+
 def em_tensor_gmm_numpy(data: np.ndarray, model: PbdlibModel) -> PbdlibModel:
     """``EM_tensorGMM.m`` as the conformance port, with ``DataTmp * diag(GAMMA2(i,:)) * DataTmp'``
     as a broadcast product (no dense ``(N, N)`` diagonal)."""
@@ -99,11 +113,15 @@ def data02_against_the_port(path: Path, runs: int, repeat: int) -> None:
         prior = frame_marginals(training, model.reg)
         literal = median_of(lambda: port_fit(samples, em_tensor_gmm), 3)
         ratios, em_ratios, relevance_ms = [], [], []
+        timed = {  # each repeat times each of them in turn: a swing of the load hits them all
+            "fit": lambda: model.fit(demos),
+            "em": lambda: model._run_em(training, prior, None),
+            "port": lambda: port_fit(samples),
+            "relevance": lambda: model.fit(demos).frame_relevance_,
+        }
         for run in range(1, runs + 1):
-            fit_s = median_of(lambda: model.fit(demos), repeat)
-            em_s = median_of(lambda: model._run_em(training, prior, None), repeat)
-            port_s = median_of(lambda: port_fit(samples), repeat)
-            relevance_ms.append(median_of(lambda: model.fit(demos).frame_relevance_, repeat) * 1e3)
+            fit_s, em_s, port_s, relevance_s = interleaved_medians(list(timed.values()), repeat)
+            relevance_ms.append(relevance_s * 1e3)
             ratios.append(port_s / fit_s)
             em_ratios.append(port_s / em_s)
             print(
