@@ -47,6 +47,8 @@ def test_identity_parts_compare_by_identity_and_values_are_never_set_in_place():
         Store({"c": Part("c")}, {})
     with pytest.raises(ValueError, match="hide the store's own"):
         Store({"set": Part("a part named like a method")}, {"set": 1})
+    with pytest.raises(ValueError, match="hide the store's own"):
+        Store({"parts": Part("a part named like the store's declarations")}, {"parts": 1})
 
 
 def test_an_output_is_recomputed_only_when_a_part_it_read_changed_also_through_another_output():

@@ -119,7 +119,7 @@ class Store:
         unknown = sorted(set(values) - set(parts))
         if missing or unknown:
             raise ValueError(f"state values missing for {missing}, undeclared {unknown}")
-        shadowed = sorted(name for name in parts if hasattr(Store, name))
+        shadowed = sorted(n for n in parts if hasattr(Store, n) or n == "parts" or n.startswith("_"))
         if shadowed:
             raise ValueError(f"state parts {shadowed} would hide the store's own attributes; rename them")
         object.__setattr__(self, "parts", dict(parts))
