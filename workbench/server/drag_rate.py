@@ -6,10 +6,10 @@ are redrawn at most every :data:`DRAG_PERIOD` (10 Hz), the LQR's stiffness (the 
 every :data:`DRAG_STIFFNESS_PERIOD` (2 Hz). A skipped redraw asks for a later render, so the newest data
 follows within the period; the drag's end always draws the final state at once.
 
-A drag's own render draws a throttled output up to :data:`EARLY` of its period before it is due
-(at most 13 Hz then): drags at 20 Hz come every half period, and waiting for the exact due time
-would add a render of its own for nearly every redraw. The later render a skipped output asks for
-is dropped when a render before it drew what it was for (``ClientView.request_render_later``).
+A throttled output is drawn by the later render it asked for, between two drags, rather than by
+a drag's own render: the drag's answer does not wait for it (a lone tab's p95 8 ms against 13 ms
+when a drag's render drew the outputs that were due). A later render is dropped when a render
+before it drew what it was for (``ClientView.request_render_later``).
 """
 
 from __future__ import annotations
@@ -23,8 +23,6 @@ DRAG_PERIOD = 0.1
 most once in this many seconds (10 Hz, what the eye follows)."""
 DRAG_STIFFNESS_PERIOD = 0.5
 """The same for the stiffness plot: its LQR recursion is the costliest output of a drag."""
-EARLY = 0.25
-"""A drag's render may draw a throttled output this fraction of its period before it is due."""
 DRAG_PATIENCE = 0.5
 """While other tabs wait for the server (many tabs dragging at once), a throttled output waits for
 a free moment, up to this many seconds after its last redraw: the drags are answered first."""
@@ -53,13 +51,13 @@ class DragRate:
 
     def wait(self, view: Any, force: bool = False) -> bool:
         """True when the output should not be redrawn now: a frame is dragged (``view.dragging``),
-        not ``force``, and its period is not over, but for :data:`EARLY` of it (or other tabs
-        wait and its patience is not over). A later render of ``view`` is then requested, for the
+        not ``force``, and its period is not over (or other tabs wait and its patience is not
+        over). A later render of ``view`` is then requested, for the
         newest data."""
         if force or not view.dragging:
             return False
         since = clock() - self.drawn_at
-        if since < (1.0 - EARLY) * self.period:
+        if since < self.period:
             view.request_render_later(self.period - since, self.key)
             return True
         if since < self.patience and view.others_waiting:
