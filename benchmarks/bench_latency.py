@@ -24,6 +24,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import viser
@@ -74,6 +75,52 @@ class Probe:
             return self.received[key]
 
 
+def start_refitting(view: Any, stop: threading.Event, refits: list[int]) -> threading.Thread:
+    """A thread that refits K again and again from scratch (cache off), alternating reg, so the
+    model keeps its K while a fit runs in the background; ``refits[0]`` counts the finished ones."""
+    settings = view.session.settings
+    regs = (2 * settings["reg"], settings["reg"])
+
+    def keep_refitting() -> None:
+        i = 0
+        while not stop.is_set():
+            if not view.busy:
+                if view.session.settings["reg"] == regs[i % 2]:
+                    refits[0] += 1
+                    i += 1
+                view.model.reg_field.text.value = f"{regs[i % 2]:g}"  # typed; Refit applies it
+                view.model.refit_button.value = True  # press Refit (runs in the background)
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=keep_refitting, daemon=True)
+    thread.start()
+    while not view.busy:
+        time.sleep(0.001)
+    return thread
+
+
+def drag_back_and_forth(
+    client: Any, probe: Probe, name: str, owner: str, xs: np.ndarray, y: float, yaw: float
+) -> list[float]:
+    """Send a gizmo update for each x of ``xs`` every :data:`PERIOD`; each one's latency (s)."""
+    latencies = []
+    next_send = time.perf_counter()
+    for x in xs:
+        now = time.perf_counter()
+        if now < next_send:
+            time.sleep(next_send - now)
+        sent = time.perf_counter()
+        client.send(
+            {
+                "type": "TransformControlsUpdateMessage", "name": name, "owner": owner,
+                "position": [float(x), y, 0.0], "wxyz": list(geometry.yaw_to_wxyz(yaw)),
+            }
+        )
+        latencies.append(probe.wait(f"{x:.6f}") - sent)
+        next_send = sent + PERIOD
+    return latencies
+
+
 def run_scenario(
     drags: int, *, refit: bool, record_dir: str | None, label: str, dataset: str | None = None
 ) -> dict[str, float]:
@@ -95,55 +142,17 @@ def run_scenario(
                  task.movable_frames[0])  # dust_1 for the dust task
     x_home, y_home, yaw = task.default_poses[frame]
     (x0, x1), _ = task.workspace
-    settings = view.session.settings
-
-    def mark(v) -> None:
-        sentinel.content = f"bench-sentinel x={v.session.poses[frame][0]:.6f}"
-
-    view.on_rendered.append(mark)
+    view.on_rendered.append(lambda v: setattr(
+        sentinel, "content", f"bench-sentinel x={v.session.poses[frame][0]:.6f}"))
     owner = str(view.client.client_id)
-    stop = threading.Event()
-    refits = [0]
-
-    def keep_refitting() -> None:
-        # Refit K=6 again and again from scratch (cache off), alternating reg, so the model
-        # always has K=6 while a fit runs in the background.
-        regs = (2 * settings["reg"], settings["reg"])
-        i = 0
-        while not stop.is_set():
-            if not view.busy:
-                if view.session.settings["reg"] == regs[i % 2]:
-                    refits[0] += 1
-                    i += 1
-                view.model.reg_field.text.value = f"{regs[i % 2]:g}"  # typed; Refit applies it
-                view.model.refit_button.value = True  # press Refit (runs in the background)
-            time.sleep(0.01)
-
-    refitter = threading.Thread(target=keep_refitting, daemon=True) if refit else None
-    if refitter is not None:
-        refitter.start()
-        while not view.busy:
-            time.sleep(0.001)
+    stop, refits = threading.Event(), [0]
+    refitter = start_refitting(view, stop, refits) if refit else None
     name = f"/frames/{frame}"
     client.send({"type": "TransformControlsDragStartMessage", "name": name, "owner": owner})
-    latencies = []
     # Back and forth around the frame's default pose, over an eighth of the workspace's width.
     span = 0.125 * (x1 - x0)
     xs = x_home + span * np.sin(np.linspace(0.0, 6 * np.pi, drags)) + 1e-5 * np.arange(drags)
-    next_send = time.perf_counter()
-    for x in xs:
-        now = time.perf_counter()
-        if now < next_send:
-            time.sleep(next_send - now)
-        sent = time.perf_counter()
-        client.send(
-            {
-                "type": "TransformControlsUpdateMessage", "name": name, "owner": owner,
-                "position": [float(x), y_home, 0.0], "wxyz": list(geometry.yaw_to_wxyz(yaw)),
-            }
-        )
-        latencies.append(probe.wait(f"{x:.6f}") - sent)
-        next_send = sent + PERIOD
+    latencies = drag_back_and_forth(client, probe, name, owner, xs, y_home, yaw)
     stop.set()
     if refitter is not None:
         refitter.join()

@@ -1,6 +1,6 @@
 """List the functions over 60 lines and the modules over 500 lines (CONTRIBUTING's limits).
 
-    python scripts/check_limits.py [PATH ...]     # default: workbench/
+    python scripts/check_limits.py [PATH ...]     # default: workbench/ benchmarks/ scripts/ examples/
 
 A function's length runs from its ``def`` (decorators excluded) to its last line, docstring
 included; a module's is its number of lines. Prints one offender per line, longest first, and
@@ -35,7 +35,8 @@ def offenders(paths: list[Path]) -> list[tuple[int, str]]:
 
 
 def main(argv: list[str]) -> int:
-    paths = [Path(a) for a in argv] or [Path(__file__).resolve().parents[1] / "workbench"]
+    root = Path(__file__).resolve().parents[1]
+    paths = [Path(a) for a in argv] or [root / p for p in ("workbench", "benchmarks", "scripts", "examples")]
     found = offenders(paths)
     for _, line in found:
         print(line)

@@ -30,5 +30,5 @@ def test_the_checker_finds_a_long_function_and_a_long_module(tmp_path: Path) -> 
 
 
 def test_the_workbench_holds_the_limits() -> None:
-    done = _run(ROOT / "workbench")
+    done = _run(*(ROOT / part for part in ("workbench", "benchmarks", "scripts", "examples")))
     assert done.returncode == 0 and done.stdout == "", done.stdout
