@@ -14,11 +14,12 @@ import warnings
 import numpy as np
 import pytest
 from _problems import random_demos
+from _relevance import loop_relevance
 from _two_frames import two_frame_demos
 
 from workbench.cli import main
 from workbench.io import load_model, save_dataset
-from workbench.model import TPGMM, TaskParameters, UnknownFrameWarning, known_frames, reference
+from workbench.model import TPGMM, TaskParameters, UnknownFrameWarning, known_frames
 from workbench.model.candidates import never_matter
 from workbench.server.panels.model import fit_info
 from workbench.session import Session
@@ -46,15 +47,7 @@ def test_an_irrelevant_frame_has_a_low_peak_importance_and_is_listed(seed):
 def test_frame_relevance_is_the_loop_references_peak_importance_over_the_demos():
     demos = random_demos(3, n_demos=2, n_steps=14, n_frames=3, d=3)
     model = _fit(demos, k=3)
-    share = np.maximum(model.evidence_share_.T, 1e-10)
-    peak = np.zeros(3)
-    for demo in demos:
-        importance = reference.reproduce(
-            demo.data[:, 0], demo.A, demo.b, demo.available, model.priors_, model.means_,
-            model.covariances_, share=share,
-        )[3]
-        peak = np.maximum(peak, importance.max(0))
-    np.testing.assert_allclose(model.frame_relevance_, peak, atol=1e-9)
+    np.testing.assert_allclose(model.frame_relevance_, loop_relevance(model, demos), atol=1e-9)
 
 
 def _extra_frame_task(task: TaskParameters, at: int) -> tuple[TaskParameters, list[str]]:

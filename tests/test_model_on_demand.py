@@ -12,27 +12,15 @@ import warnings
 import numpy as np
 import pytest
 from _problems import random_demos
+from _relevance import loop_relevance
 
-from workbench.model import TPGMM, reference
+from workbench.model import TPGMM
 
 
 def _fit(demos, k: int = 3) -> TPGMM:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return TPGMM(n_components=k).fit(demos)
-
-
-def _loop_relevance(model: TPGMM, demos) -> np.ndarray:
-    """Eq 8's peak over the demonstrations, by the loop-by-loop reference."""
-    share = np.maximum(model.evidence_share_.T, 1e-10)
-    peak = np.zeros(model.n_frames_)
-    for demo in demos:
-        importance = reference.reproduce(
-            demo.data[:, 0], demo.A, demo.b, demo.available, model.priors_, model.means_,
-            model.covariances_, share=share,
-        )[3]
-        peak = np.maximum(peak, importance.max(0))
-    return peak
 
 
 def test_an_unfitted_model_has_no_frame_relevance():
@@ -50,7 +38,7 @@ def test_frame_relevance_is_of_the_fitted_state_whatever_is_reassigned_after_the
     model.covariances_ = fitted_covariances * 50.0  # an edit after the fit, before the first read
     np.testing.assert_array_equal(model.frame_relevance_, read_at_once)
     model.covariances_ = fitted_covariances
-    np.testing.assert_allclose(model.frame_relevance_, _loop_relevance(model, demos), atol=1e-9)
+    np.testing.assert_allclose(model.frame_relevance_, loop_relevance(model, demos), atol=1e-9)
 
 
 def test_a_refit_forgets_the_previous_relevance_and_an_assignment_replaces_it():
@@ -60,7 +48,7 @@ def test_a_refit_forgets_the_previous_relevance_and_an_assignment_replaces_it():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model.fit(second)
-    np.testing.assert_allclose(model.frame_relevance_, _loop_relevance(model, second), atol=1e-9)
+    np.testing.assert_allclose(model.frame_relevance_, loop_relevance(model, second), atol=1e-9)
     assert not np.allclose(model.frame_relevance_, before)
     model.frame_relevance_ = np.array([1.0, 0.5, 0.25])  # as load_model restores a saved one
     np.testing.assert_array_equal(model.frame_relevance_, [1.0, 0.5, 0.25])
