@@ -89,6 +89,45 @@ def test_the_fit_worker_ends_when_its_server_is_killed():
     assert _wait_gone([worker]) == []
 
 
+LATE_WATCHER = textwrap.dedent("""
+    import multiprocessing, os, sys, time
+
+    def child(started):
+        parent = multiprocessing.parent_process().pid
+        started.set()
+        while os.getppid() == parent:  # the parent dies before the watch starts
+            time.sleep(0.02)
+        from workbench.lifeline import exit_with_parent
+        exit_with_parent(interval=0.1)
+        time.sleep(600)
+
+    if __name__ == "__main__":
+        context = multiprocessing.get_context("spawn")
+        started = context.Event()
+        process = context.Process(target=child, args=(started,))
+        process.start()
+        started.wait(60)
+        print(process.pid, flush=True)
+        time.sleep(600)
+""")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_child_whose_parent_died_before_it_started_watching_ends_too(tmp_path):
+    """The watch knows the parent from multiprocessing, not from getppid() when it starts: a fit
+    worker whose server was killed while it started up used to watch init for ever."""
+    script = tmp_path / "late_watcher.py"
+    script.write_text(LATE_WATCHER)
+    owner = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    try:
+        child = int(owner.stdout.readline())
+        assert _alive(child)
+    finally:
+        owner.kill()
+        owner.wait()
+    assert _wait_gone([child]) == []
+
+
 def _children(pid: int) -> list[int]:
     found = []
     for entry in os.listdir("/proc"):

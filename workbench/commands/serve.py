@@ -184,10 +184,11 @@ def run(args: argparse.Namespace) -> int:
     """Start the server and block until Ctrl-C (SIGINT) or SIGTERM."""
     _check_arguments(args)
     dataset = args.dataset
-    if os.environ.get("WORKBENCH_EXIT_WITH_PARENT") == "1":  # a --workers child
+    front = os.environ.get("WORKBENCH_EXIT_WITH_PARENT")
+    if front:  # a --workers child: its front's pid
         from workbench.lifeline import exit_with_parent
 
-        exit_with_parent()
+        exit_with_parent(parent=int(front))
     if args.workers > 1:
         if args.cpu is not None:
             raise ValueError("--cpu is for one server process; --workers N puts each worker on "

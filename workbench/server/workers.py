@@ -30,7 +30,8 @@ from workbench.server.affinity import worker_cpus
 
 URL_LINE = re.compile(r"serving on http://127\.0\.0\.1:(\d+)")
 EXIT_WITH_PARENT = "WORKBENCH_EXIT_WITH_PARENT"
-"""Set for each worker: it ends when the front dies, even by ``kill -9`` (workbench.lifeline)."""
+"""Set to the front's pid for each worker: it ends when the front dies, even by ``kill -9``
+(workbench.lifeline)."""
 HEAD_LIMIT = 64 * 1024
 """The longest HTTP request head forwarded (bytes); longer requests are dropped."""
 CHUNK = 256 * 1024
@@ -52,7 +53,7 @@ class Worker:
             [sys.executable, "-m", "workbench", "serve", *serve_args, "--host", "127.0.0.1",
              "--port", "0"],
             stdout=subprocess.PIPE, text=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1", EXIT_WITH_PARENT: "1"},
+            env={**os.environ, "PYTHONUNBUFFERED": "1", EXIT_WITH_PARENT: str(os.getpid())},
             # Its own process group: a terminal's Ctrl-C reaches only the front, which then
             # stops each worker exactly once (a second SIGINT could interrupt its shutdown).
             start_new_session=True,
