@@ -77,15 +77,22 @@ POOL_OWNER = textwrap.dedent("""
 """)
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_the_fit_worker_ends_when_its_server_is_killed():
-    owner = subprocess.Popen([sys.executable, "-c", POOL_OWNER], stdout=subprocess.PIPE, text=True)
+def _child_of_killed_owner(command: list[str]) -> int:
+    """Start ``command`` (it prints the pid of a child process it started), check the child is
+    alive, kill the owner with SIGKILL; returns the child's pid."""
+    owner = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
     try:
-        worker = int(owner.stdout.readline())
-        assert _alive(worker)
+        child = int(owner.stdout.readline())
+        assert _alive(child)
     finally:
         owner.kill()
         owner.wait()
+    return child
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_the_fit_worker_ends_when_its_server_is_killed():
+    worker = _child_of_killed_owner([sys.executable, "-c", POOL_OWNER])
     assert _wait_gone([worker]) == []
 
 
@@ -118,13 +125,7 @@ def test_a_child_whose_parent_died_before_it_started_watching_ends_too(tmp_path)
     worker whose server was killed while it started up used to watch init for ever."""
     script = tmp_path / "late_watcher.py"
     script.write_text(LATE_WATCHER)
-    owner = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
-    try:
-        child = int(owner.stdout.readline())
-        assert _alive(child)
-    finally:
-        owner.kill()
-        owner.wait()
+    child = _child_of_killed_owner([sys.executable, str(script)])
     assert _wait_gone([child]) == []
 
 
