@@ -176,8 +176,8 @@ class MemoryMixin:
         value = check_flag(flag, "flag")
         with self.fit_lock:
             with self.lock:
-                demoset, settings = self.state.demoset, dict(self.state.settings)
-            fitted = self.fit_model(demoset, settings, fill=value, progress=progress)
+                demoset, settings, key = self.state.demoset, dict(self.state.settings), self.dataset_key
+            fitted = self.fit_model(demoset, settings, fill=value, progress=progress, key=key)
             with self.lock:
                 if self.state.demoset is not demoset:
                     raise ValueError("the demonstrations changed while the model was being fitted; try again")

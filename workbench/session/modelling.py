@@ -94,9 +94,9 @@ class ModellingMixin:
         with self.fit_lock:
             with self.lock:
                 new = {**self.state.settings, **changes}
-                demoset = self.state.demoset
+                demoset, key = self.state.demoset, self.dataset_key
                 needs_fit = fit_key(new) != fit_key(self.state.settings)
-            fitted = self.fit_model(demoset, new, progress=progress) if needs_fit else None
+            fitted = self.fit_model(demoset, new, progress=progress, key=key) if needs_fit else None
             with self.lock:
                 if self.state.demoset is not demoset:
                     raise ValueError(
@@ -238,13 +238,16 @@ class ModellingMixin:
 
     def fit_model(
         self, demoset: DemoSet, settings: Mapping[str, Any], fill: bool | None = None,
-        progress: ProgressCallback | None = None,
+        progress: ProgressCallback | None = None, key: str | None = None,
     ) -> FittedModel:
         """The fitted model of ``settings`` and its BIC (from the cache when it has them), on the
         demonstrations with their gaps filled when ``fill`` (default: the session's switch,
-        :meth:`~workbench.session.memory.MemoryMixin.set_fill_gaps`)."""
+        :meth:`~workbench.session.memory.MemoryMixin.set_fill_gaps`). ``key``: the set's
+        content digest when the caller has it (the current set's, :attr:`dataset_key`, is kept;
+        hashing a large set again for every refit is what it saves)."""
         fill = bool(self.state.fill_training if fill is None else fill)
-        key = (demoset_key(demoset), *fit_key(settings), *(("fill_gaps",) if fill else ()))
+        digest = demoset_key(demoset) if key is None else key
+        key = (digest, *fit_key(settings), *(("fill_gaps",) if fill else ()))
         fitted = MODEL_CACHE.get(key) if self.use_cache else None
         if fitted is None:
             demos = training_demos(demoset.demos, fill, position_data_dims(demoset.task))
