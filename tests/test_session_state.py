@@ -110,6 +110,15 @@ def test_the_recorded_state_is_every_recorded_part_and_the_robot_reads_the_live_
     assert set(s.robot_state()) == {"poses", "observed", "windows", "threshold", "remember"}
 
 
+def test_restore_state_leaves_what_refits_to_its_own_operation_and_changes_nothing_then():
+    s = Session()
+    before = s.recorded_state()
+    for state in ({"fill_gaps": True}, {"demonstrations": [{"dataset": 0}], "time": 1.0}):
+        with pytest.raises(ValueError, match="does not put back"):
+            s.restore_state(state)
+    assert s.recorded_state() == before and not s.events
+
+
 def test_the_novelty_gate_set_before_a_recording_starts_replays(tmp_path):
     live = Session()
     live.set_novelty_gate(True)

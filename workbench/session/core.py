@@ -339,20 +339,21 @@ class Session(
     def restore_state(self, state: Mapping[str, Any]) -> None:
         """Put back recorded state (``events.jsonl``'s ``initial_state`` keys, see
         :meth:`recorded_state`) whose parts change no model: the frames, time, threshold and
-        the other options. A replay of a session recorded mid-way starts with it; the
-        demonstrations and "fill gaps" are put back before, by their own operations
-        (:func:`workbench.recording.playback.restore_initial_state`)."""
+        the other options. A replay of a session recorded mid-way starts with it; the parts
+        declared with their own ``restore`` operation (the demonstrations, "fill gaps") are put
+        back before, through it (``workbench.recording.replay`` and ``continue_session``)."""
         if not isinstance(state, Mapping):
             raise ValueError(f"restore_state needs a mapping of recorded state, got {state!r}")
         parts = {p.recorded: (name, p) for name, p in self.state.parts.items() if p.recorded}
         unknown = sorted(set(state) - set(parts))
         if unknown:
             raise ValueError(f"restore_state: unknown recorded state {unknown}; known: {sorted(parts)}")
+        own = sorted(key for key in state if parts[key][1].restore is not None)
+        if own:
+            raise ValueError(f"restore_state does not put back {own}: they refit; restore them through "
+                             f"{sorted({parts[key][1].restore for key in own})} first")
         with self.lock:
             values = {parts[key][0]: parts[key][1].loaded(value) for key, value in state.items()}
-            if any(self.state.parts[name].group in ("dataset", "model") for name in values):
-                raise ValueError("restore_state puts back no demonstrations or model settings; "
-                                 "restore those by their own operations first")
             merged = {n: {**self.state.get(n), **v} if isinstance(v, dict) else v for n, v in values.items()}
             self.state.set(**merged)
             self.emit("restore_state", {"state": dict(state)})
