@@ -137,10 +137,13 @@ class Session(
             covariance=covariance, random_state=random_state,
         ))
         fitted = self.fit_model(demoset, settings, fill=False)
+        threshold = default_threshold(
+            demoset.task, reproduction_grid(demoset), demoset.reference_yaws(), fitted.model, settings
+        )
         self.state = Store(self._declared_parts(), {
             **self.dataset_state(demoset, fitted), "settings": settings, "dataset_path": path,
             "time_scale": time_scale, "loaded_demoset": demoset, **self.interactive_defaults(demoset.task),
-            "threshold": default_threshold(demoset, fitted.model, settings), "threshold_set_by_user": False,
+            "threshold": threshold, "threshold_set_by_user": False,
         })
         """The state (:class:`~workbench.session.state.Store`): read ``session.state.poses``;
         only the operations set it."""

@@ -23,7 +23,19 @@ from workbench.session.checks import number
 from workbench.session.journal import operation
 from workbench.session.state import Part, pose_entry
 
-__all__ = ["FramesMixin"]
+__all__ = ["FramesMixin", "default_frames"]
+
+
+def default_frames(task: Any) -> dict[str, dict]:
+    """The frames' parts of a new session (and of Reset) for ``task``: default poses, all
+    observed, full windows, none remembered."""
+    poses = task.default_poses
+    return {
+        "poses": {n: task.canonical_pose(poses[n]) for n in task.frame_names},
+        "observed": {n: True for n in task.frame_names},
+        "windows": {n: tuple(float(v) for v in task.time_range) for n in task.frame_names},
+        "remember": {n: False for n in task.movable_frames},
+    }
 
 
 def _moved(args: Mapping) -> str:
@@ -160,17 +172,7 @@ class FramesMixin:
             self.emit("set_observation_window", {"name": name, "t0": t0, "t1": t1})
 
     # -- checks and derived values ------------------------------------------------------------
-    @staticmethod
-    def default_frames(task: Any) -> dict[str, dict]:
-        """The frames' parts of a new session (and of Reset) for ``task``: default poses, all
-        observed, full windows, none remembered."""
-        poses = task.default_poses
-        return {
-            "poses": {n: task.canonical_pose(poses[n]) for n in task.frame_names},
-            "observed": {n: True for n in task.frame_names},
-            "windows": {n: tuple(float(v) for v in task.time_range) for n in task.frame_names},
-            "remember": {n: False for n in task.movable_frames},
-        }
+    default_frames = staticmethod(default_frames)
 
     def check_frame(self, name: Any, movable: bool = True) -> None:
         """``ValueError`` unless ``name`` is a frame (one the user may move, if ``movable``)."""

@@ -14,7 +14,7 @@ import trimesh
 
 from workbench.model import Reproduction
 from workbench.session.checks import number
-from workbench.session.fitting import reproduction_grid
+from workbench.session.frames import default_frames
 from workbench.tube import TUBE_RING, tube_faces, tube_vertices
 
 __all__ = ["FrameGaussians", "OutputsMixin", "threshold_below"]
@@ -160,10 +160,9 @@ class OutputsMixin:
         session's events -- even of a session recorded mid-way, after refits -- restores the
         same value at every ``reset``. Cached until the dataset or model changes.
         """
-        return self.outputs.get(
-            "default_threshold",
-            lambda: default_threshold(self.state.demoset, self.state.model, self.state.settings),
-        )
+        return self.outputs.get("default_threshold", lambda: default_threshold(
+            self.task, self.grid, self.reference_yaws, self.state.model, self.state.settings,
+        ))
 
 
 @functools.lru_cache(maxsize=16)
@@ -175,13 +174,13 @@ def _tube_index(n_steps: int, every: int, dims: tuple[int, ...]) -> tuple[np.nda
     return steps, np.ix_(steps, list(dims), list(dims))
 
 
-def default_threshold(demoset, model, settings: Mapping[str, Any]) -> float:
-    """The default confidence threshold of ``model`` on ``demoset``'s task with its frames at
-    their default poses, observed throughout (:attr:`OutputsMixin.default_confidence_threshold`)."""
-    task = demoset.task
-    poses = {n: task.canonical_pose(p) for n, p in task.default_poses.items()}
-    grid = reproduction_grid(demoset)
-    frames = task.task_parameters(poses, grid, reference_yaws=dict(demoset.reference_yaws()))
+def default_threshold(
+    task, grid: np.ndarray, reference_yaws: Mapping[str, float], model, settings: Mapping[str, Any]
+) -> float:
+    """The default confidence threshold of ``model`` on ``task`` with its frames at their default
+    poses (:func:`~workbench.session.frames.default_frames`), observed throughout, on the time
+    ``grid (T,)`` (:attr:`OutputsMixin.default_confidence_threshold`)."""
+    frames = task.task_parameters(default_frames(task)["poses"], grid, reference_yaws=reference_yaws)
     rep = model.reproduce(grid, frames, fusion=settings["fusion"], covariance=settings["covariance"])
     return threshold_below(rep.log_precision / math.log(10.0))
 
