@@ -63,3 +63,100 @@ def test_a_handle_set_through_the_fast_cast_sends_the_cast_value():
         assert handle.colors.dtype == np.uint8
     finally:
         server.stop()
+
+
+def _connected(server: viser.ViserServer):
+    from workbench.server.wsclient import ViserWebsocketClient
+
+    ws = ViserWebsocketClient(server.get_port())
+    assert ws.wait_for(lambda: bool(server.get_clients()))
+    return ws, next(iter(server.get_clients().values()))
+
+
+class _CountedWakes:
+    """Counts the callbacks scheduled on viser's event loop (each one writes its wake-up socket)
+    and passes them on unchanged."""
+
+    def __init__(self, loop) -> None:
+        self.loop, self.count = loop, 0
+
+    def call_soon_threadsafe(self, callback, *args):
+        self.count += 1
+        return self.loop.call_soon_threadsafe(callback, *args)
+
+    def __getattr__(self, name: str):  # everything else (e.g. ``create_task``) is the loop's own
+        return getattr(self.loop, name)
+
+
+def _marks(ws, label: str) -> list[dict]:
+    return [m for m in ws.messages() if m.get("type") == "GuiUpdateMessage"
+            and str(m.get("updates", {}).get("_markdown", "")).startswith(label)]
+
+
+def test_send_batch_sends_a_redraw_as_one_batch_with_one_wake_of_the_loop():
+    """Hook 10: three updates queued in ``send_batch`` reach the client in one websocket batch,
+    after one wake of the event loop; viser's ``atomic()`` plus ``flush()`` woke it twice."""
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    ws, client = _connected(server)
+    try:
+        notes = [client.gui.add_markdown(f"note {i}") for i in range(4)]
+        buffer = client._websock_connection.get_message_buffer()
+        counted = _CountedWakes(buffer.event_loop)
+        buffer.event_loop = counted
+        try:
+            with viser_speedups.send_batch(client):
+                for i, note in enumerate(notes[:3]):
+                    note.content = f"batched {i}"
+                assert buffer.atomic_counter == 1  # held until the block ends
+            assert counted.count == 1
+            assert ws.wait_for(lambda: len(_marks(ws, "batched")) == 3)
+            counted.count = 0
+            with client.atomic():
+                notes[3].content = "viser's own"
+            client.flush()
+            assert counted.count == 2
+        finally:
+            buffer.event_loop = counted.loop
+        assert ws.wait_for(lambda: bool(_marks(ws, "viser's own")))
+        batches = [b for b in ws.batches
+                   if any(m in b["messages"] for m in _marks(ws, "batched"))]
+        assert len(batches) == 1 and buffer.atomic_counter == 0
+    finally:
+        ws.close()
+        server.stop()
+
+
+def test_send_batch_inside_an_atomic_block_waits_for_its_end():
+    """Nested in the connection's ``atomic()``, the batch is not released by its own end (the
+    outer block's messages go together), and it is sent when the outer block ends."""
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    ws, client = _connected(server)
+    try:
+        note = client.gui.add_markdown("start")
+        buffer = client._websock_connection.get_message_buffer()
+        with client.atomic():
+            with viser_speedups.send_batch(client):
+                note.content = "inner"
+            assert buffer.atomic_counter == 1
+            note.content = "inner and outer"
+        client.flush()
+        assert ws.wait_for(lambda: bool(_marks(ws, "inner and outer")))
+        assert buffer.atomic_counter == 0
+    finally:
+        ws.close()
+        server.stop()
+
+
+def test_send_batch_on_a_server_handle_takes_visers_own_atomic_and_flush():
+    """A ``ViserServer`` standing in for a client (scripts) has no connection of its own: its
+    broadcast reaches a connected client through viser's ``atomic()`` and ``flush()``."""
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    ws, _client = _connected(server)
+    try:
+        note = server.gui.add_markdown("start")
+        with viser_speedups.send_batch(server):
+            note.content = "broadcast"
+        assert ws.wait_for(lambda: bool(_marks(ws, "broadcast")))
+    finally:
+        ws.close()
+        server.stop()

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.server import geometry
+from workbench.server import geometry, viser_speedups
 from workbench.server.coalesce import shared_scheduler
 from workbench.server.drag_rate import DragRate
 from workbench.server.framing import REFERENCE_ASPECT, framed_camera
@@ -456,7 +456,7 @@ class ClientView(SceneDrawing):
             self._later.clear()  # what still waits asks again while drawing
             output_key = (v.dataset, v.model, v.frames)
             overlays = self.overlays.state
-            with self.client.atomic():
+            with viser_speedups.send_batch(self.client):
                 if force or drawn.get("frames") != (v.dataset, v.frames):
                     self._draw_gizmos(force)
                     drawn["frames"] = (v.dataset, v.frames)
@@ -482,4 +482,3 @@ class ClientView(SceneDrawing):
                 self.render_count += 1
                 for callback in list(self.on_rendered):
                     callback(self)
-            self.client.flush()

@@ -1,4 +1,4 @@
-"""A drop-in faster version of one viser 1.1.1 internal on the drag path.
+"""Drop-in faster versions of two viser 1.1.1 internals on the drag path.
 
 Every assignment to a handle's property (``handle.points = ...``, ``handle.visible = ...``) goes
 through ``AssignablePropsBase._cast_value_recursive``, which compares the property's type hint
@@ -12,10 +12,25 @@ written against.
 
 Private viser hook (9): ``AssignablePropsBase._cast_value_recursive`` is replaced; upstream,
 building the ``npt.NDArray[...]`` aliases once at import in viser itself would remove it.
+
+A redraw is sent with :func:`send_batch`: viser's ``client.atomic()`` followed by
+``client.flush()``, with one wake of viser's event loop instead of two. viser's ``atomic_end``
+and ``flush`` each schedule a callback on the loop (a write to its wake-up socket): the first
+wakes the connection's window loop, which finds the messages and waits for the window or a
+flush; the second wakes it again to send. Between them the loop takes the interpreter lock
+from the drawing thread twice. Measured with ``benchmarks/bench_tabs.py`` on the 2-core
+machine: the server's CPU per drawn drag 8.2-9.4 -> 6.6-7.6 ms for a lone tab, 5.9-6.8 -> 5.0-5.8
+ms among eight.
+
+Private viser hook (10): the connection's ``AsyncMessageBuffer`` (``get_message_buffer()``,
+its ``atomic_start``, ``buffer_lock``, ``atomic_counter``, ``message_event``, ``flush_event``
+and ``event_loop``); upstream, a ``flush=True`` argument to ``atomic()`` would remove it.
 """
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -72,3 +87,36 @@ def install() -> bool:
 def original_cast_value_recursive(self: Any, hint: Any, value: Any, prop_name: str) -> Any:
     """viser's own version (for the equivalence test)."""
     return _ORIGINAL(self, hint, value, prop_name)
+
+
+@contextlib.contextmanager
+def send_batch(client: Any) -> Iterator[None]:
+    """``with client.atomic(): ...`` then ``client.flush()``: the messages queued inside are
+    applied by the client at once and sent right away, with one wake of viser's event loop
+    (see the module docstring). Inside another atomic block of the same connection they wait
+    for the outer block's end, as with ``atomic()``. Another viser version, or a handle without
+    a connection of its own (a ``ViserServer`` standing in for a client), takes viser's own
+    ``atomic()`` and ``flush()``."""
+    connection = getattr(client, "_websock_connection", None)
+    if viser.__version__ != VISER_VERSION or connection is None:
+        with client.atomic():
+            yield
+        client.flush()
+        return
+    buffer = connection.get_message_buffer()
+    buffer.atomic_start()
+    try:
+        yield
+    finally:
+        with buffer.buffer_lock:
+            buffer.atomic_counter -= 1
+            last = buffer.atomic_counter == 0
+        if last:
+            with contextlib.suppress(RuntimeError):  # the loop is closed: nothing to wake
+                buffer.event_loop.call_soon_threadsafe(_send_now, buffer)
+
+
+def _send_now(buffer: Any) -> None:
+    """On viser's event loop: new messages are there, and their window is to be sent now."""
+    buffer.message_event.set()
+    buffer.flush_event.set()
