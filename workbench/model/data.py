@@ -7,6 +7,7 @@ a frame ``j`` at step ``n`` is ``(A[n, j], b[n, j])`` acting on the whole ``xi``
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -58,6 +59,14 @@ def _broadcast_frames(
             raise ValueError(f"{what}: available must have shape {(T, P)} or {(P,)}, got {available.shape}")
     A = _finite_where_observed(A, available, np.eye(d), f"{what}: A")
     b = _finite_where_observed(b, available, np.zeros(d), f"{what}: b")
+    _check_every_step_observed(available, what)
+    if not invertible:
+        _check_invertible(A, available, what)
+    return _read_only(A), _read_only(b), _read_only(available)
+
+
+def _check_every_step_observed(available: np.ndarray, what: str) -> None:
+    """Raise unless every step of ``available (T, P)`` has an observed frame."""
     empty = ~available.any(axis=1)
     if empty.any():
         n = int(np.flatnonzero(empty)[0])
@@ -65,9 +74,31 @@ def _broadcast_frames(
             f"{what}: step {n} has no observed frame ({int(empty.sum())} such steps); "
             "at least one frame (e.g. the fixed robot frame) must be observed at every step"
         )
-    if not invertible:
-        _check_invertible(A, available, what)
-    return _read_only(A), _read_only(b), _read_only(available)
+
+
+def _finite_constant_frames(A, b, available, n_steps: int | None) -> bool:
+    """Whether ``A (P, d, d)``, ``b (P, d)`` are finite float arrays and ``available`` a
+    ``(n_steps, P)`` bool array: then :func:`_broadcast_frames` would only broadcast them and
+    check that every step has an observed frame (the fast path of a Task's frames)."""
+    if not (isinstance(A, np.ndarray) and isinstance(b, np.ndarray) and isinstance(available, np.ndarray)):
+        return False
+    if n_steps is None or A.dtype != float or b.dtype != float or available.dtype != bool or A.ndim != 3:
+        return False
+    P, d = A.shape[0], A.shape[-1]
+    # a finite sum means finite entries (an inf or a NaN makes it inf or NaN; an overflow of
+    # finite entries only takes the slow path)
+    return (
+        P >= 1 and A.shape == (P, d, d) and b.shape == (P, d) and available.shape == (n_steps, P)
+        and math.isfinite(A.sum()) and math.isfinite(b.sum())
+    )
+
+
+def _steps_of(array: np.ndarray, n_steps: int) -> np.ndarray:
+    """A read-only view of C-contiguous ``array`` as ``(n_steps, *array.shape)``, the same
+    memory at every step (stride 0: ``np.broadcast_to``'s result, without its overhead)."""
+    view = np.ndarray((n_steps, *array.shape), dtype=array.dtype, buffer=array, strides=(0, *array.strides))
+    view.flags.writeable = False
+    return view
 
 
 def _finite_where_observed(
@@ -261,6 +292,13 @@ class TaskParameters:
     ) -> TaskParameters:
         """As the constructor, for frames ``A (P, d, d)`` whose condition numbers the caller has
         bounded (a ``Task``'s: a rotation times a shape it checked once); every other check runs."""
+        if _finite_constant_frames(A, b, available, n_steps):  # the checks that can fail, only
+            if not available.any(axis=1).all():
+                _check_every_step_observed(available, "task parameters")
+            return cls._validated(
+                _steps_of(_owned(A, float), n_steps), _steps_of(_owned(b, float), n_steps),
+                _read_only(_owned(available, bool)),
+            )
         return cls._validated(*_broadcast_frames(A, b, available, n_steps, "task parameters", True))
 
     @classmethod

@@ -20,7 +20,8 @@ __all__ = ["Derived"]
 
 
 class Derived:
-    """One slot per output name: ``(extra key, parts read, their revisions, value)``.
+    """One slot per output name: ``[extra key, parts read, their revisions, value, clock]``, the
+    clock being the store's (:attr:`Store.clock`) when the revisions were last found current.
 
     ``lock`` (the Session's, re-entrant) is held around each :meth:`get`: a computation sees one
     state.
@@ -29,7 +30,7 @@ class Derived:
     def __init__(self, store: Store, lock: threading.RLock) -> None:
         self._store = store
         self._lock = lock
-        self._slots: dict[str, tuple[Hashable, tuple[str, ...], tuple[int, ...], Any]] = {}
+        self._slots: dict[str, list] = {}
 
     def get(self, name: str, compute: Callable[[], Any], key: Hashable = ()) -> Any:
         """The value of output ``name`` (computed by ``compute()`` if anything it read changed
@@ -38,14 +39,19 @@ class Derived:
             return self._get(name, compute, key)
 
     def _get(self, name: str, compute: Callable[[], Any], key: Hashable) -> Any:
+        store = self._store
         slot = self._slots.get(name)
-        if slot is not None and slot[0] == key and self._store.revisions(slot[1]) == slot[2]:
-            self._store.report_reads(slot[1])  # an enclosing computation reads these through this output
-            return slot[3]
-        with self._store.observe() as seen:
+        if slot is not None and slot[0] == key:
+            clock = store.clock
+            # nothing at all changed since the revisions were found current, or none of these
+            if slot[4] == clock or store.revisions(slot[1]) == slot[2]:
+                slot[4] = clock
+                store.report_reads(slot[1])  # an enclosing computation reads these through this output
+                return slot[3]
+        with store.observe() as seen:
             value = compute()
         reads = tuple(sorted(seen))
-        self._slots[name] = (key, reads, self._store.revisions(reads), value)
+        self._slots[name] = [key, reads, store.revisions(reads), value, store.clock]
         return value
 
     def reads(self, name: str) -> tuple[str, ...]:

@@ -215,6 +215,5 @@ class FramesMixin:
         """Task parameters of the frames at ``poses`` (default: the current ones) at times ``t``
         (angle branch nearest the training data), observed where ``available (T, P)`` (default
         everywhere)."""
-        flags = None if available is None else dict(zip(self.frame_names, available.T, strict=True))
         poses = self.state.poses if poses is None else poses
-        return self.task.task_parameters(poses, t, available=flags, reference_yaws=self.reference_yaws)
+        return self.task.task_parameters(poses, t, available=available, reference_yaws=self.reference_yaws)

@@ -219,26 +219,32 @@ class MemoryMixin:
 
     def _compute_memory(self) -> Memory:
         t, available = self.grid, self.current_availability()
-        names = self.frame_names
-        remember = np.array([bool(self.state.remember.get(n, False)) for n in names])
+        remembered = self.state.remember
+        if not any(remembered.values()):  # nothing remembered (the default): the paper's frames
+            return self._no_memory(t, available)
+        remember = np.array([bool(remembered.get(n, False)) for n in self.frame_names])
         sightings = np.array(available)
         unseen = remember & ~sightings.any(axis=0)
         sightings[0, unseen] = True  # unticked: seen where it was placed, at the start
         T, P = available.shape
-        nothing = np.zeros((T, P), dtype=bool)
-        none = Memory(t, nothing, nothing, np.full((T, P), np.nan), np.zeros((T, P)),
-                      self.task_parameters(t, available))
         if not (remember & ~sightings.all(axis=0)).any():
-            return none
+            return self._no_memory(t, available)
         seen_task = self.task_parameters(t, sightings)
         filled = fill_gaps(seen_task, motion="static", online=True, times=t, process_noise=self.memory_noise,
                            position_dims=self.memory_position_dims)
         estimated = filled.available & ~sightings & remember
         if not estimated.any():
-            return none
+            return self._no_memory(t, available)
         cov = np.where(estimated[..., None, None], filled.pose_covariance, 0.0)
         task = TaskParameters(filled.A, filled.b, sightings | estimated, pose_covariance=cov)
         held = task.available & ~available
         last = np.maximum.accumulate(np.where(sightings, np.arange(T)[:, None], -1), axis=0)
         last_seen = np.where(held, t[np.maximum(last, 0)], np.nan)
         return Memory(t, estimated, held, last_seen, np.where(estimated, cov[..., 1, 1], 0.0), task)
+
+    def _no_memory(self, t: np.ndarray, available: np.ndarray) -> Memory:
+        """The :class:`Memory` that holds no frame: the frames as observed (``available (T, P)``)."""
+        T, P = available.shape
+        nothing = np.zeros((T, P), dtype=bool)
+        return Memory(t, nothing, nothing, np.full((T, P), np.nan), np.zeros((T, P)),
+                      self.task_parameters(t, available))

@@ -141,8 +141,11 @@ class Store:
             seen.update(names)
 
     def __getattr__(self, name: str) -> Any:
-        if name in self.parts:
-            return self.get(name)
+        values = self._values  # (found in the instance: no recursion)
+        if name in values:
+            for seen in getattr(self._observers, "stack", ()):
+                seen.add(name)
+            return values[name]
         raise AttributeError(f"the Session state has no part {name!r}")
 
     def __setattr__(self, name: str, value: Any) -> None:
@@ -155,6 +158,11 @@ class Store:
     @property
     def versions(self) -> Versions:
         return self._versions
+
+    @property
+    def clock(self) -> int:
+        """The number of :meth:`set` calls that changed something (the largest revision)."""
+        return self._clock
 
     def observe(self) -> _Observation:
         """A context in which every part read is collected (``with store.observe() as seen``)."""

@@ -26,6 +26,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workbench.tasks.demoset import DemoSet
+from workbench.tasks.kept_frames import frame_key, kept_frame
 from workbench.tasks.planar import INFERRED_N_COMPONENTS, PALETTE, WORKSPACE_MARGIN, observed_frame
 from workbench.tasks.task import FrameSpec, Task
 
@@ -218,20 +219,28 @@ class SpatialTask(Task):
         P, d = len(self.frames), self.dim
         A, b = np.empty((P, d, d)), np.empty((P, d))
         for j, spec in enumerate(self.frames):
-            default = self.default_poses[spec.name]
-            if spec.name not in poses:
-                if spec.movable and avail[:, j].any():
-                    raise ValueError(
-                        f"task parameters: no pose given for {spec.name!r}, which is observed; "
-                        "give its (x, y, z, qw, qx, qy, qz) or mark it unavailable"
-                    )
-                pose = default
-            else:
-                pose = self._checked(spec.name, poses[spec.name])
-                if not spec.movable and not np.allclose(pose, default):
-                    raise ValueError(f"task parameters: the {spec.name} frame is fixed at {default}")
-            A[j], b[j] = spatial_frame(pose, d, self.position_dims)
+            key = frame_key(spec.name, poses, 0.0)
+            frame = None if key is None else self._frame_cache.get(key)
+            if frame is None:
+                frame = kept_frame(self._frame_cache, key, self._frame_of(spec, poses, avail[:, j]))
+            A[j], b[j] = frame
         return A, b
+
+    def _frame_of(self, spec, poses: Mapping, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The checked ``A (d, d)``, ``b (d,)`` of frame ``spec`` at its pose in ``poses``."""
+        default = self.default_poses[spec.name]
+        if spec.name not in poses:
+            if spec.movable and observed.any():
+                raise ValueError(
+                    f"task parameters: no pose given for {spec.name!r}, which is observed; "
+                    "give its (x, y, z, qw, qx, qy, qz) or mark it unavailable"
+                )
+            pose = default
+        else:
+            pose = self._checked(spec.name, poses[spec.name])
+            if not spec.movable and not np.allclose(pose, default):
+                raise ValueError(f"task parameters: the {spec.name} frame is fixed at {default}")
+        return spatial_frame(pose, self.dim, self.position_dims)
 
 
 def _check_spatial(A: np.ndarray, b: np.ndarray, where: str) -> None:

@@ -17,6 +17,7 @@ the first column of the ``(x, y)`` block of ``A``.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ import numpy as np
 from workbench.model.data import MAX_CONDITION, TaskParameters
 from workbench.tasks.angles import TWO_PI, nearest_angle_branch, wrap_angle
 from workbench.tasks.glyph import NAMED_GLYPHS, Glyph
+from workbench.tasks.kept_frames import availability, frame_key, kept_frame
 
 __all__ = ["GLYPHS", "FrameSpec", "Glyph", "Task", "nearest_angle_branch", "wrap_angle"]
 
@@ -145,6 +147,7 @@ class Task:
     name: str = ""
     focus_frame: str = ""
     _index: dict[str, int] = field(default_factory=dict, init=False, repr=False, compare=False)
+    _frame_cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         names = [f.name for f in self.frames]
@@ -210,17 +213,21 @@ class Task:
         """``d = 1 + D``, the dimension of a data point (time first)."""
         return 1 + len(self.output_names)
 
-    @property
+    @functools.cached_property
     def frame_names(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.frames)
 
-    @property
+    @functools.cached_property
     def movable_frames(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.frames if f.movable)
 
-    @property
+    @functools.cached_property
     def fixed_frames(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.frames if not f.movable)
+
+    def __getstate__(self) -> dict:
+        """Pickled without the kept frame transforms (:mod:`workbench.tasks.kept_frames`)."""
+        return {**self.__dict__, "_frame_cache": {}}
 
     @property
     def colors(self) -> dict[str, tuple[int, int, int]]:
@@ -349,7 +356,7 @@ class Task:
         self,
         poses: Mapping[str, Sequence[float]],
         t: np.ndarray,
-        available: Mapping[str, bool | np.ndarray] | None = None,
+        available: Mapping[str, bool | np.ndarray] | np.ndarray | None = None,
         reference_yaws: Mapping[str, float] | None = None,
     ) -> TaskParameters:
         """Task parameters for given frame poses and availability.
@@ -361,9 +368,9 @@ class Task:
             frame that is never observed may be left out (its default pose is used).
         t : (T,) array
             Times of the reproduction (only the number of steps is used: the frames are constant).
-        available : mapping name -> bool or (T,) bool array, optional
-            Where each frame is observed; missing names are observed throughout. Fixed frames are
-            always observed.
+        available : mapping name -> bool or (T,) bool array, or (T, P) bool array, optional
+            Where each frame is observed; missing names are observed throughout (an array: every
+            frame, in the task's frame order). Fixed frames are always observed.
         reference_yaws : mapping name -> float, optional
             Yaw around which each frame's angle is expressed (e.g. the mean training yaw); a yaw is
             replaced by its branch nearest the reference (modulo the frame's symmetry period) so
@@ -383,7 +390,7 @@ class Task:
         available = {} if available is None else available
         for mapping, what in (
             (poses, "poses"),
-            (available, "available"),
+            (available if isinstance(available, Mapping) else {}, "available"),
             (reference_yaws or {}, "reference_yaws"),
         ):
             unknown = sorted(set(mapping) - set(self.frame_names))
@@ -392,7 +399,7 @@ class Task:
                     f"task parameters: {what}: unknown frame(s) {unknown}; "
                     f"the frames are {list(self.frame_names)}"
                 )
-        avail = self._availability(available, n_steps)
+        avail = availability(available, n_steps, self._index, self.fixed_frames)
         A, b = self._frames_at(poses, avail, reference_yaws)
         # each A is a rotation times the frame's shape, whose condition number __post_init__ bounded
         return TaskParameters._of_invertible_frames(A, b, avail, n_steps)
@@ -409,34 +416,16 @@ class Task:
             reference[name] = float(value)
         P, d = len(self.frames), self.dim
         A, b = np.empty((P, d, d)), np.empty((P, d))
+        cache = self._frame_cache
         for j, spec in enumerate(self.frames):
-            pose = self._pose_of(spec, poses, avail[:, j])
-            branch = nearest_angle_branch(pose[2], reference[spec.name], spec.symmetry_period)
-            A[j], b[j] = self.frame_transform(spec.name, (pose[0], pose[1], branch))
+            key = frame_key(spec.name, poses, reference[spec.name])
+            frame = None if key is None else cache.get(key)
+            if frame is None:
+                pose = self._pose_of(spec, poses, avail[:, j])
+                branch = nearest_angle_branch(pose[2], reference[spec.name], spec.symmetry_period)
+                frame = kept_frame(cache, key, self.frame_transform(spec.name, (pose[0], pose[1], branch)))
+            A[j], b[j] = frame
         return A, b
-
-    def _availability(self, available: Mapping[str, bool | np.ndarray], n_steps: int) -> np.ndarray:
-        avail = np.ones((n_steps, len(self.frames)), dtype=bool)
-        for name, flag in available.items():
-            value = np.asarray(flag)
-            if value.dtype != bool:
-                raise ValueError(
-                    f"task parameters: availability of {name!r} must be boolean, got {value.dtype}"
-                )
-            if value.ndim == 0:
-                value = np.full(n_steps, bool(value))
-            if value.shape != (n_steps,):
-                raise ValueError(
-                    f"task parameters: availability of {name!r} must be a bool or shape ({n_steps},), "
-                    f"got {value.shape}"
-                )
-            avail[:, self._index[name]] = value
-        for name in self.fixed_frames:
-            if not avail[:, self._index[name]].all():
-                raise ValueError(
-                    f"task parameters: the {name} frame is fixed and always observed; it cannot be hidden"
-                )
-        return avail
 
     def _pose_of(self, spec: FrameSpec, poses: Mapping, observed: np.ndarray) -> tuple[float, float, float]:
         default = self.default_poses[spec.name]
