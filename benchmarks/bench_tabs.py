@@ -12,7 +12,9 @@ Run: ``.venv/bin/python benchmarks/bench_tabs.py [--tabs 8] [--seconds 10] [--re
 (the two scenarios alternate ``--repeat`` times; the summary gives the median of the runs and their
 spread: the p95 ratio of each pair, and the server's CPU per drag sent and per drawn drag).
 ``--profile DIR`` runs the server under py-spy (``pip install py-spy``) and writes one
-flamegraph per scenario there. Target (issue: many tabs): p95 of eight tabs at most 4x (goal 2x)
+flamegraph per scenario there; with ``--profile-format txt``, collapsed stacks instead, and the
+drag's phases in ms per drawn drag are printed (``profile_table.py``).
+Target (issue: many tabs): p95 of eight tabs at most 4x (goal 2x)
 that of a lone tab, every drag answered, every session recorded, exit code 0.
 """
 
@@ -32,6 +34,8 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+
+from profile_table import format_table, phase_table, read_stacks
 
 from workbench.server.load import DraggingTab, drag_together, summary
 
@@ -233,6 +237,10 @@ def main(argv: list[str] | None = None) -> int:
             row = run_scenario(n, args.seconds, extra, profile, args.profile_rate)
             rows.append(row)
             print_row(row)
+            if profile is not None and profile.suffix == ".txt" and profile.exists():
+                print(f"     per drawn drag, by phase ({profile.name}):")
+                stacks = read_stacks(profile)
+                print(format_table(phase_table(stacks), row["drawn"], args.profile_rate))
     print_summary(rows, args.tabs)
     print(f"load average after: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     ok = all(r["answered"] == r["sent"] and r["sessions"] == r["tabs"] and r["code"] == 0

@@ -2,7 +2,8 @@
 the upstream feature that would remove it) exists and behaves as the workbench expects, on a real
 viser server on 127.0.0.1; a viser upgrade that moves one fails here, by name.
 
-Hook 9 (``AssignablePropsBase._cast_value_recursive``) is tested in ``test_viser_speedups.py``.
+Hooks 9 (``AssignablePropsBase._cast_value_recursive``) and 10 (the connection's message buffer, for
+one wake of the event loop per redraw) are tested in ``test_viser_speedups.py``.
 """
 
 from __future__ import annotations
