@@ -160,3 +160,69 @@ def test_send_batch_on_a_server_handle_takes_visers_own_atomic_and_flush():
     finally:
         ws.close()
         server.stop()
+
+
+POSE_CASES = [
+    ((1.0, 2.0, 3.0), (1.0, 2.0, 3.0)),
+    ((1.0, 2.0, 3.0), (1.0 + 1e-9, 2.0, 3.0)),  # within atol
+    ((1e6, 0.0, 0.0), (1e6 + 5.0, 0.0, 0.0)),  # within rtol * |b| = 10
+    ((1e6, 0.0, 0.0), (1e6 + 20.0, 0.0, 0.0)),
+    ((0.0, 0.0, 0.0), (1e-7, 0.0, 0.0)),
+    ((float("inf"), 0.0, 0.0), (float("inf"), 0.0, 0.0)),
+    ((float("inf"), 0.0, 0.0), (float("-inf"), 0.0, 0.0)),
+    ((float("inf"), 0.0, 0.0), (1e308, 0.0, 0.0)),
+    ((float("nan"), 0.0, 0.0), (float("nan"), 0.0, 0.0)),
+    ((1.0, 0.0, 0.0, 0.0), (0.9999999, 0.0, 0.0, 1e-9)),
+    ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0)),
+]
+
+
+@pytest.mark.parametrize(("new", "current"), POSE_CASES)
+def test_pose_comparison_equals_numpys_allclose(new, current):
+    """Hook 11: the comparison of the pose setter is ``np.allclose(new, current)``."""
+    assert viser_speedups.all_close(new, list(current)) == bool(np.allclose(new, current))
+
+
+def test_pose_comparison_on_random_vectors_near_each_other():
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        current = rng.normal(size=3) * 10.0 ** rng.integers(-9, 9)
+        new = current + rng.normal(size=3) * 10.0 ** rng.integers(-12, 2)
+        assert viser_speedups.all_close(tuple(new), current.tolist()) == bool(np.allclose(new, current))
+
+
+@pytest.mark.parametrize(("new", "current"), POSE_CASES)
+def test_pose_setter_queues_exactly_what_visers_own_does(new, current):
+    """Both versions leave ``current`` and the queued messages alike, for every case."""
+    results = []
+    for setter in (viser_speedups.original_set_pose_vector, viser_speedups.set_pose_vector):
+        vector, queued = np.array(current, dtype=float), []
+        setter(vector, new, len(new), queued.append, lambda v: ("message", v))
+        results.append((vector, queued))
+    (want_vector, want_queued), (got_vector, got_queued) = results
+    np.testing.assert_array_equal(got_vector, want_vector)
+    assert repr(got_queued) == repr(want_queued)
+
+
+def test_a_scene_node_moved_through_the_fast_setter_reaches_the_client():
+    """End to end: the installed setter sends a real move, and skips a move within tolerance."""
+    viser_speedups.install()
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    ws, client = _connected(server)
+    try:
+        handle = client.scene.add_frame("/moved", show_axes=False)
+        handle.position = (0.25, 0.5, 0.75)
+        handle.position = (0.25 + 1e-12, 0.5, 0.75)  # unchanged for viser: not sent
+        handle.wxyz = (0.0, 1.0, 0.0, 0.0)
+
+        def moves():
+            return [m for m in ws.messages() if m.get("name") == "/moved"
+                    and m["type"] in ("SetPositionMessage", "SetOrientationMessage")]
+
+        assert ws.wait_for(lambda: len(moves()) == 2)
+        assert [tuple(m.get("position", m.get("wxyz"))) for m in moves()] == [
+            (0.25, 0.5, 0.75), (0.0, 1.0, 0.0, 0.0)]
+        np.testing.assert_array_equal(handle.position, [0.25, 0.5, 0.75])
+    finally:
+        ws.close()
+        server.stop()

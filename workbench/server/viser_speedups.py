@@ -1,4 +1,4 @@
-"""Drop-in faster versions of two viser 1.1.1 internals on the drag path.
+"""Drop-in faster versions of viser 1.1.1 internals on the drag path.
 
 Every assignment to a handle's property (``handle.points = ...``, ``handle.visible = ...``) goes
 through ``AssignablePropsBase._cast_value_recursive``, which compares the property's type hint
@@ -12,6 +12,13 @@ written against.
 
 Private viser hook (9): ``AssignablePropsBase._cast_value_recursive`` is replaced; upstream,
 building the ``npt.NDArray[...]`` aliases once at import in viser itself would remove it.
+
+A scene node's ``position`` or ``wxyz`` is set through ``_scene_handles._set_pose_vector``,
+which compares the new value with the current one by ``np.allclose``: some 50 us for three
+floats, 60 % of the setter (the tool's pose is set at every drag). :func:`set_pose_vector` makes
+the same comparison on the floats in Python. Private viser hook (11):
+``viser._scene_handles._set_pose_vector`` is replaced; upstream, comparing the cast tuples
+there would remove it.
 
 A redraw is sent with :func:`send_batch`: viser's ``client.atomic()`` followed by
 ``client.flush()``, with one wake of viser's event loop instead of two. viser's ``atomic_end``
@@ -30,6 +37,7 @@ and ``event_loop``); upstream, a ``flush=True`` argument to ``atomic()`` would r
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Iterator
 from typing import Any
 
@@ -37,6 +45,8 @@ import numpy as np
 import numpy.typing as npt
 import viser
 from viser import _assignable_props_api as props_api
+from viser import _scene_handles as scene_handles
+from viser._scene_api import cast_vector
 
 colors_to_uint8 = props_api.colors_to_uint8
 
@@ -48,6 +58,9 @@ _FLOAT32 = npt.NDArray[np.float32]
 _FLOAT64 = npt.NDArray[np.float64]
 _UINT8 = npt.NDArray[np.uint8]
 _ORIGINAL = props_api.AssignablePropsBase._cast_value_recursive
+_ORIGINAL_SET_POSE = scene_handles._set_pose_vector
+ALLCLOSE_RTOL, ALLCLOSE_ATOL = 1e-5, 1e-8
+"""``np.allclose``'s default tolerances, which viser's pose setter uses."""
 
 
 def cast_value_recursive(self: Any, hint: Any, value: Any, prop_name: str) -> Any:
@@ -81,7 +94,35 @@ def install() -> bool:
     if viser.__version__ != VISER_VERSION:
         return False
     props_api.AssignablePropsBase._cast_value_recursive = cast_value_recursive
+    scene_handles._set_pose_vector = set_pose_vector
     return True
+
+
+def set_pose_vector(current: np.ndarray, value: Any, length: int, queue: Any, make_message: Any) -> None:
+    """viser's ``_set_pose_vector``: cast ``value`` to ``length`` floats; unless they are all close
+    to ``current`` (as ``np.allclose(value, current)``), write them into ``current`` and queue
+    ``make_message(value)``."""
+    value_cast = cast_vector(value, length)
+    if all_close(value_cast, current.tolist()):
+        return
+    current[:] = value_cast
+    queue(make_message(value_cast))
+
+
+def all_close(values: tuple[float, ...], current: list[float]) -> bool:
+    """``np.allclose(values, current)`` for two float sequences of one length: each
+    ``|a - b| <= atol + rtol |b|``, equal infinities close, a NaN never."""
+    for a, b in zip(values, current, strict=True):
+        if a == b:
+            continue
+        if math.isinf(a) or math.isinf(b) or not abs(a - b) <= ALLCLOSE_ATOL + ALLCLOSE_RTOL * abs(b):
+            return False
+    return True
+
+
+def original_set_pose_vector(*args: Any) -> None:
+    """viser's own ``_set_pose_vector`` (for the equivalence test)."""
+    _ORIGINAL_SET_POSE(*args)
 
 
 def original_cast_value_recursive(self: Any, hint: Any, value: Any, prop_name: str) -> Any:
