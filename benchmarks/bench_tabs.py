@@ -45,8 +45,9 @@ FRAMES = ("dust_1", "dust_2", "dust_pan")
 class Server:
     """``workbench serve`` in its own process group, its output read by threads."""
 
-    def __init__(self, sessions: Path, extra: list[str]) -> None:
-        command = [sys.executable, "-m", "workbench", "serve", "--port", "0",
+    def __init__(self, sessions: Path, extra: list[str], floor: bool = False) -> None:
+        program = [str(Path(__file__).with_name("serve_floor.py"))] if floor else ["-m", "workbench"]
+        command = [sys.executable, *program, "serve", "--port", "0",
                    "--sessions-dir", str(sessions), *extra]
         self.process = subprocess.Popen(
             command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -167,10 +168,10 @@ def recorded_sessions(sessions: Path) -> int:
 
 
 def run_scenario(n_tabs: int, seconds: float, extra: list[str], profile: Path | None,
-                 profile_rate: int = 100) -> dict:
+                 profile_rate: int = 100, floor: bool = False) -> dict:
     with tempfile.TemporaryDirectory() as folder:
         sessions = Path(folder) / "sessions"
-        server = Server(sessions, extra)
+        server = Server(sessions, extra, floor)
         try:
             tabs = [DraggingTab(server.port, FRAMES[i % len(FRAMES)]) for i in range(n_tabs)]
             time.sleep(1.0)  # let every tab's first render settle
@@ -218,11 +219,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--profile-format", choices=("svg", "txt"), default="svg",
                         help="flamegraph (svg) or collapsed stacks (txt)")
     parser.add_argument("--profile-rate", type=int, default=100, help="py-spy samples per second")
+    parser.add_argument("--floor", action="store_true",
+                        help="serve with benchmarks/serve_floor.py: no model work, no drawing but the "
+                        "pose fields (the CPU floor of a recorded drag)")
     args = parser.parse_args(argv)
     extra = [] if args.workers is None else ["--workers", str(args.workers)]
     if args.profile is not None:
         args.profile.mkdir(parents=True, exist_ok=True)
-    print(f"workbench serve with recording, tabs dragging at 20 Hz for {args.seconds:g} s, "
+    what = "benchmarks/serve_floor.py (no model work, fields only)" if args.floor else "workbench serve"
+    print(f"{what} with recording, tabs dragging at 20 Hz for {args.seconds:g} s, "
           f"{os.cpu_count()} CPUs{'' if not extra else ', ' + ' '.join(extra)}, load average "
           f"{' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     header = (f"{'tabs':>4} {'sent':>6} {'answered':>8} {'p50 ms':>8} {'p95 ms':>8} "
@@ -234,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
             profile = None
             if args.profile is not None:
                 profile = args.profile / f"tabs-{n}-{len(rows)}.{args.profile_format}"
-            row = run_scenario(n, args.seconds, extra, profile, args.profile_rate)
+            row = run_scenario(n, args.seconds, extra, profile, args.profile_rate, args.floor)
             rows.append(row)
             print_row(row)
             if profile is not None and profile.suffix == ".txt" and profile.exists():
