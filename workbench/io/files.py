@@ -64,6 +64,22 @@ def to_json(value: object) -> object:
     ValueError
         For a non-finite float (NaN or +-inf has no JSON spelling) or a value of another type.
     """
+    kind = type(value)  # the plain types first, by identity (an event line is all of them)
+    if kind is str or kind is int or kind is bool or value is None:
+        return value
+    if kind is float:
+        if not math.isfinite(value):
+            raise ValueError(f"cannot store the non-finite number {value} as JSON (it has no JSON spelling)")
+        return value
+    if kind is dict:
+        return {str(k): to_json(v) for k, v in value.items()}
+    if kind is list or kind is tuple:
+        return [to_json(v) for v in value]
+    return _to_json_other(value)
+
+
+def _to_json_other(value: object) -> object:
+    """:func:`to_json` of any value (subclasses, numpy, paths, other mappings)."""
     if isinstance(value, Mapping):
         return {str(k): to_json(v) for k, v in value.items()}
     if isinstance(value, list | tuple):

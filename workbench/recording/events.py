@@ -32,13 +32,17 @@ FSYNC_INTERVAL = 0.25
 """Seconds between background fsyncs of ``events.jsonl`` (a SIGKILL loses nothing written)."""
 
 
+_ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"))
+"""``json.dumps(..., allow_nan=False, separators=(",", ":"))``'s encoder, made once."""
+
+
 def dumps(obj: Any) -> bytes:
     """``obj`` as one compact JSON line (UTF-8, trailing newline), via :func:`workbench.io.to_json`.
 
     Strict: NaN/inf or an unknown type raise ValueError. The recorder never meets one, because the
     Session accepts finite numbers only (poses, windows, time, threshold, settings).
     """
-    return (json.dumps(to_json(obj), allow_nan=False, separators=(",", ":")) + "\n").encode()
+    return (_ENCODER.encode(to_json(obj)) + "\n").encode()
 
 
 def _utc_iso(unix: float) -> str:

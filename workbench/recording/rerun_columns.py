@@ -58,25 +58,29 @@ class StreamColumns:
     def send(self) -> None:
         """Send every row held, one ``send_columns`` per entity, and forget them."""
         rr, out = self._rr, self._out
+        made: dict[tuple, list[Any]] = {}  # the time columns, once per set of rows (usually one)
         if self._events:
             seqs, times, texts = zip(*self._events, strict=True)
-            out.send_columns("events", indexes=self._indexes(seqs, times),
+            out.send_columns("events", indexes=self._indexes(seqs, times, made),
                              columns=rr.TextLog.columns(text=list(texts), level=["INFO"] * len(texts)))
         for name, rows in self._frames.items():
             seqs, times, translations, quaternions = zip(*rows, strict=True)
-            out.send_columns(f"world/frames/{name}", indexes=self._indexes(seqs, times),
+            out.send_columns(f"world/frames/{name}", indexes=self._indexes(seqs, times, made),
                              columns=rr.Transform3D.columns(translation=np.array(translations),
                                                             quaternion=np.array(quaternions)))
         if self._trajectories:
             seqs, times, strips = zip(*self._trajectories, strict=True)
-            out.send_columns("world/gmr", indexes=self._indexes(seqs, times),
+            out.send_columns("world/gmr", indexes=self._indexes(seqs, times, made),
                              columns=rr.LineStrips3D.columns(strips=list(strips)))
         self._events, self._frames, self._trajectories = [], {}, []
 
-    def _indexes(self, seqs: tuple[int, ...], times: tuple[float, ...]) -> list[Any]:
-        rr = self._rr
-        return [
-            rr.TimeColumn("event", sequence=np.array(seqs, dtype=np.int64)),
-            rr.TimeColumn("wall_time", timestamp=np.array(times, dtype=float)),
-            rr.TimeColumn("time", duration=np.zeros(len(seqs))),
-        ]
+    def _indexes(self, seqs: tuple[int, ...], times: tuple[float, ...], made: dict) -> list[Any]:
+        key = (seqs, times)
+        if key not in made:
+            rr = self._rr
+            made[key] = [
+                rr.TimeColumn("event", sequence=np.array(seqs, dtype=np.int64)),
+                rr.TimeColumn("wall_time", timestamp=np.array(times, dtype=float)),
+                rr.TimeColumn("time", duration=np.zeros(len(seqs))),
+            ]
+        return made[key]

@@ -12,6 +12,7 @@ full detail.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import threading
@@ -138,6 +139,8 @@ class RerunLogger:
         """The per-event rows of a stream, sent as columns (:mod:`~workbench.recording.rerun_columns`)."""
         self._event_time: tuple[int, float] = (-1, 0.0)
         self._time_is_set = False
+        self._axes_box: PlotBox | None = None  # the precision plot's axes last logged
+        self._threshold_line: tuple | None = None  # (box, threshold, t0, t1) of the line last logged
 
     @property
     def pending(self) -> bool:
@@ -179,7 +182,7 @@ class RerunLogger:
             self._rep = snap.reproduction
             if streamed:  # compact: the full trajectory follows with the full outputs
                 mean = np.asarray(self._rep.mean)
-                steps = np.unique(np.linspace(0, len(mean) - 1, STREAM_TRAJECTORY_STEPS).astype(int))
+                steps = _compact_steps(len(mean))
                 self._columns.add_trajectory(
                     snap.seq, snap.time, spec.position(mean[steps]).astype(np.float32))
         if snap.gate is not None:
@@ -337,11 +340,14 @@ class RerunLogger:
         log10 = np.asarray(rep.log_precision, dtype=float) / math.log(10.0)
         threshold = self._threshold if self._threshold is not None else math.nan
         box = PlotBox(*spec.time_range, *value_range(log10, threshold))
-        strips, points, labels = axes(box, "log10 |Σ⁻¹|")
-        rec.log("plots/precision/axes", rr.LineStrips2D(strips))
-        rec.log("plots/precision/axes/labels", rr.Points2D(points, labels=labels))
+        if self._axes_box != box:  # (the axes and the threshold line change only with these)
+            strips, points, labels = axes(box, "log10 |Σ⁻¹|")
+            rec.log("plots/precision/axes", rr.LineStrips2D(strips))
+            rec.log("plots/precision/axes/labels", rr.Points2D(points, labels=labels))
         rec.log("plots/precision/curve", rr.LineStrips2D([box.points(t[keep], log10[keep])]))
-        if math.isfinite(threshold):
+        self._axes_box, was = box, self._threshold_line
+        self._threshold_line = (box, threshold, float(t[0]), float(t[-1]))
+        if math.isfinite(threshold) and was != self._threshold_line:
             line = box.points(t[[0, -1]], np.full(2, threshold))
             rec.log("plots/precision/threshold", rr.LineStrips2D([line]))
             rec.log("plots/precision/threshold/label",
@@ -441,6 +447,14 @@ class RerunLogger:
             closed = True
         if not closed:
             log.warning("the broken rerun recording did not close; leaving it (its events are safe)")
+
+
+@functools.lru_cache(maxsize=8)
+def _compact_steps(n: int) -> np.ndarray:
+    """The steps of an ``n``-step trajectory logged at each event of a stream (read-only)."""
+    steps = np.unique(np.linspace(0, n - 1, STREAM_TRAJECTORY_STEPS).astype(int))
+    steps.setflags(write=False)
+    return steps
 
 
 def _ellipsoids(cov: np.ndarray, dims: tuple[int, ...] = (0, 1, 2),

@@ -79,7 +79,7 @@ class SnapshotTaker:
 
     def take(self, seq: int, time: float, name: str, args: dict, session: Session) -> Snapshot:
         rep = session.reproduction
-        gate = np.array(session.confidence_gate, dtype=bool, copy=True)
+        gate = np.asarray(session.confidence_gate, dtype=bool)  # (the session's is a copy already)
         rep_changed = rep is not self._reproduction
         gate_changed = self._gate is None or not np.array_equal(gate, self._gate)
         model = session.model
@@ -98,7 +98,7 @@ class SnapshotTaker:
             name=name,
             args=dict(args),
             frame_names=tuple(session.frame_names),
-            poses={k: tuple(float(x) for x in v) for k, v in session.poses.items()},
+            poses={k: tuple(map(float, v)) for k, v in session.poses.items()},
             observed={k: bool(v) for k, v in session.observed.items()},
             windows={k: tuple(v) for k, v in session.windows.items()},
             cursor=float(session.time),
