@@ -7,6 +7,8 @@ outputs by the plot builders (and the stiffness by the full ``lqr_tracking``).""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 import viser
@@ -53,6 +55,23 @@ def assert_same(got: list, want: list) -> None:
     assert len(got) == len(want)
     for a, b in zip(got, want, strict=True):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+def same(got: list, want: list) -> bool:
+    if len(got) != len(want):
+        return False
+    return all(np.allclose(a, b, rtol=0, atol=1e-12) for a, b in zip(got, want, strict=True))
+
+
+def eventually(predicate, timeout: float = 30.0) -> bool:
+    """Whether ``predicate()`` holds within ``timeout`` seconds (polled; a later render runs on
+    the scheduler's real clock while the rate limits read the fake one)."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def drag(view: ClientView, x: float) -> None:
@@ -144,8 +163,9 @@ def test_while_other_tabs_wait_the_plots_wait_too_but_not_past_their_patience(vi
     drag(view, 0.45)
     assert_same(shown(view.plots.importance_plot), before)
     view.now[0] += plots_panel.DRAG_PLOT_PATIENCE  # waited long enough: drawn despite the others
+    assert eventually(lambda: same(shown(view.plots.importance_plot), expected_importance(s)))
+    view.now[0] += drag_rate.DRAG_STIFFNESS_PATIENCE  # and the stiffness, which waits longer
     assert view.wait_idle()
-    assert_same(shown(view.plots.importance_plot), expected_importance(s))
 
 
 def test_the_tube_keeps_its_rate_while_dragging_and_ends_as_the_full_tube(view) -> None:
@@ -230,3 +250,23 @@ def test_a_later_render_that_a_drag_made_needless_is_dropped(view) -> None:
     want = expected_log10_stiffness(s)
     curve = plots.with_marker(s.reproduction.t[: len(want)], [want], s.time)[1]
     np.testing.assert_allclose(np.asarray(view.plots.stiffness_plot.data[1]), curve, rtol=1e-12)
+
+
+def test_while_other_tabs_wait_the_stiffness_waits_up_to_its_own_patience(view, monkeypatch) -> None:
+    """The stiffness plot (its period 0.5 s) waits for a free moment up to
+    ``DRAG_STIFFNESS_PATIENCE`` (2 s) while other tabs wait; then it is drawn (the full LQR's)."""
+    s = view.session
+    monkeypatch.setattr(ClientView, "others_waiting", property(lambda self: True))
+
+    def stiffness_curve() -> np.ndarray:
+        want = expected_log10_stiffness(s)
+        return plots.with_marker(s.reproduction.t[: len(want)], [want], s.time)[1]
+
+    view._dragging.add("dust_1")
+    view.now[0] += 2 * drag_rate.DRAG_STIFFNESS_PERIOD  # past its period and the plots' patience
+    drag(view, 0.45)
+    assert eventually(lambda: same(shown(view.plots.importance_plot), expected_importance(s)))
+    assert not np.allclose(shown(view.plots.stiffness_plot)[1], stiffness_curve())  # the old pose's
+    view.now[0] += drag_rate.DRAG_STIFFNESS_PATIENCE
+    assert view.wait_idle()  # its later render, past the patience, draws it
+    np.testing.assert_allclose(shown(view.plots.stiffness_plot)[1], stiffness_curve(), rtol=1e-12)

@@ -26,6 +26,9 @@ DRAG_STIFFNESS_PERIOD = 0.5
 DRAG_PATIENCE = 0.5
 """While other tabs wait for the server (many tabs dragging at once), a throttled output waits for
 a free moment, up to this many seconds after its last redraw: the drags are answered first."""
+DRAG_STIFFNESS_PATIENCE = 2.0
+"""The same for the stiffness plot (a patience equal to its period would never make it wait):
+under eight dragging tabs its LQR recursions were 8 % of the server's work."""
 clock = _time.monotonic
 """The clock of the periods (seconds); tests replace it."""
 

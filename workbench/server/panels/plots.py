@@ -14,7 +14,13 @@ import numpy as np
 import viser
 
 from workbench.server import plots
-from workbench.server.drag_rate import DRAG_PATIENCE, DRAG_PERIOD, DRAG_STIFFNESS_PERIOD, DragRate
+from workbench.server.drag_rate import (
+    DRAG_PATIENCE,
+    DRAG_PERIOD,
+    DRAG_STIFFNESS_PATIENCE,
+    DRAG_STIFFNESS_PERIOD,
+    DragRate,
+)
 from workbench.server.panels import Drawn, PanelSpec
 
 PLOT_PADDING = (12, 24, 0, 0)  # top, right, bottom, left (px): room for the top tick label
@@ -53,7 +59,8 @@ class PlotsPanel:
         gui, s = view.client.gui, view.session
         self._drawn = Drawn()
         self._rate = DragRate()  # the importance and precision plots while dragging
-        self._stiffness_rate = DragRate(DRAG_STIFFNESS_PERIOD, key="render-later-stiffness")
+        self._stiffness_rate = DragRate(DRAG_STIFFNESS_PERIOD, DRAG_STIFFNESS_PATIENCE,
+                                        key="render-later-stiffness")
         rep = s.reproduction
         unseen = unseen_steps(s)
         with gui.add_folder("Plots"):
