@@ -150,3 +150,38 @@ def inverse_from_factor(factor: np.ndarray) -> np.ndarray:
                 total += inverse_factor[k, r] * inverse_factor[k, c]
             out[r, c] = out[c, r] = total
     return out
+
+
+_TINY = float(np.finfo(float).tiny)
+
+
+def spd_logdets_entries(matrix: np.ndarray) -> np.ndarray | None:
+    """``log |matrix|`` of a batch of symmetric matrices held entry-major ``(d, d, *batch)`` (only
+    the lower triangle is read), or None if one of them is not finite or not positive definite.
+
+    Symmetric Gaussian elimination without pivoting, ``matrix = L D L^T``: the pivots ``D_k`` are
+    the squared diagonal of the Cholesky factor (its recurrences without the square roots), a
+    matrix is positive definite exactly when every pivot is positive, and ``log |matrix|`` is
+    ``log prod_k D_k`` (``sum_k log D_k`` where the product leaves the range of doubles).
+    """
+    d = matrix.shape[0]
+    lower = {(i, j): matrix[i, j] for i in range(d) for j in range(i + 1)}  # views, not modified
+    pivots = []
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore", under="ignore"):
+        for k in range(d):
+            pivot = lower[k, k]
+            pivots.append(pivot)
+            for i in range(k + 1, d):
+                ratio = lower[i, k] / pivot
+                for j in range(k + 1, i + 1):
+                    lower[i, j] = lower[i, j] - ratio * lower[j, k]
+        smallest, determinant = pivots[0], pivots[0]
+        for pivot in pivots[1:]:
+            smallest = np.minimum(smallest, pivot)
+            determinant = determinant * pivot
+        if not (smallest > 0.0).all():  # also False for a NaN
+            return None
+        if ((determinant > _TINY) & (determinant < np.inf)).all():
+            return np.log(determinant)
+        total = sum(np.log(pivot) for pivot in pivots)
+    return total if np.isfinite(total).all() else None

@@ -12,11 +12,19 @@ L_o0^T``, and checks it positive definite in one entry-major factorisation of th
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from workbench.model.batched import ENTRY_MAJOR_BATCH, cholesky_entries, spd_logdets
-from workbench.model.gaussian import LOG_2PI, CovarianceError, cholesky, not_positive_definite
+from workbench.model.gaussian import (
+    LOG_2PI,
+    CovarianceError,
+    cholesky,
+    log_normalize,
+    logsumexp,
+    not_positive_definite,
+)
 
 
 @dataclass(frozen=True)
@@ -28,7 +36,17 @@ class Split:
 
     @classmethod
     def of(cls, input_dims, d: int) -> Split:
-        """Validate ``input_dims`` (distinct coordinates in ``0..d-1``, at least one left out)."""
+        """Validate ``input_dims`` (distinct coordinates in ``0..d-1``, at least one left out);
+        a tuple's split is kept (a drag asks for the same one at every step)."""
+        if type(input_dims) is tuple:
+            try:
+                return _kept_split(input_dims, d)
+            except TypeError:  # an unhashable entry: validated below, with its message
+                pass
+        return cls._validated(input_dims, d)
+
+    @classmethod
+    def _validated(cls, input_dims, d: int) -> Split:
         try:
             inputs = tuple(int(k) for k in np.atleast_1d(np.asarray(input_dims)))
         except (TypeError, ValueError):
@@ -47,6 +65,11 @@ class Split:
     @property
     def order(self) -> list[int]:
         return [*self.inputs, *self.outputs]
+
+
+@lru_cache(maxsize=64)
+def _kept_split(input_dims: tuple, d: int) -> Split:
+    return Split._validated(input_dims, d)
 
 
 @dataclass(frozen=True)
@@ -166,3 +189,44 @@ def gmr_logdet(cov: np.ndarray) -> np.ndarray:
             "magnitude; regularise relative to the data (reg_mode='relative') or rescale the data"
         ) from None
     return 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)
+
+
+def gmr_on_time(
+    mean: np.ndarray, cov: np.ndarray, index: np.ndarray, t: np.ndarray, log_prior: np.ndarray,
+    covariance: str, what: str,
+):
+    """GMR conditioned on coordinate 0 (time) of few groups of Gaussians: what
+    ``Conditioner.of(...).take(index)``, ``log_marginal``, ``mean`` and ``mix`` give, the same
+    values, with 2-d arrays instead of trailing axes of one input.
+
+    Parameters
+    ----------
+    mean : (U, K, d) array;  cov : (U, K, d, d) array, the Gaussians of each group
+    index : (T,) int array, the group of each step;  t : (T, 1) array, the times
+    log_prior : (K,) array;  covariance : "paper" or "moment" (``mix``)
+
+    Returns
+    -------
+    phi : (T, K);  log_norm : (T,);  out_mean : (T, D);  out_cov : (T, D, D)
+    log_density : callable, ``(T, 1)`` times -> ``(T,)`` the log density of the times, step by step
+    """
+    chol = cholesky(cov, what)
+    std = chol[..., 0, 0]  # (U, K)
+    logdet_in = 2.0 * np.log(std)
+    lower = chol[..., 1:, 1:]
+    cond_cov = lower @ np.swapaxes(lower, -1, -2)  # (U, K, D, D)
+    fields = [mean[..., 0], std, logdet_in, mean[..., 1:], chol[..., 1:, 0]]
+    if mean.shape[0] == 1:  # constant frames: one group broadcasts over the steps
+        mean_in, std, logdet_in, mean_out, gain = (field[0] for field in fields)
+    else:
+        mean_in, std, logdet_in, mean_out, gain = (field[index] for field in fields)
+        cond_cov = cond_cov[index]
+
+    def whitened(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        z = (points - mean_in) / std  # (T, K)
+        return z, log_prior + -0.5 * (z * z + logdet_in + LOG_2PI)
+
+    z, log_joint = whitened(t)
+    phi, log_norm = log_normalize(log_joint, axis=-1)
+    out_mean, out_cov = mix(phi, mean_out + gain * z[..., None], cond_cov, covariance)
+    return phi, log_norm, out_mean, out_cov, lambda points: logsumexp(whitened(points)[1], axis=-1)

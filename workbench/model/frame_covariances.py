@@ -10,9 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from workbench.model.batched import ENTRY_MAJOR_DIM, spd_logdets_entries
+from workbench.model.gaussian import identity
 from workbench.model.products import FrameGroups, gemm_rows
 
-__all__ = ["transformed_covariances", "weighted_frame_covariances"]
+__all__ = [
+    "frame_logdets_given_time", "time_conditionals", "transformed_covariances", "weighted_frame_covariances",
+]
 
 
 def transformed_covariances(groups: FrameGroups, covariances: np.ndarray) -> np.ndarray:
@@ -106,8 +110,8 @@ def _given_time(cov: np.ndarray) -> np.ndarray:
 def _leaves_time_alone(A: np.ndarray) -> bool:
     """Whether every frame ``A (..., d, d)`` maps time to itself (``A[0] = A[:, 0] = e_0``: the
     frames of every task the workbench describes, unobserved ones being the identity)."""
-    e0 = np.eye(A.shape[-1])[0]
-    return bool(np.all(A[..., 0, :] == e0) and np.all(A[..., :, 0] == e0))
+    e0 = identity(A.shape[-1])[0]
+    return bool((A[..., 0, :] == e0).all() and (A[..., :, 0] == e0).all())
 
 
 def _turned_conditionals(
@@ -128,3 +132,54 @@ def _turned_conditionals(
         else:
             out[:, j] = turn @ mixed @ np.swapaxes(turn, -1, -2)
     return out
+
+
+def time_conditionals(covariances: np.ndarray) -> np.ndarray:
+    """Each component's output covariance given time, ``(P, K, D, D)`` (``_given_time``; a model
+    may keep it: it is the same for every reproduction)."""
+    return _given_time(covariances)
+
+
+def frame_logdets_given_time(
+    groups: FrameGroups, covariances: np.ndarray, weights: np.ndarray, out_cov: np.ndarray,
+    conditionals: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """``log |Sigma_{n,j}|`` of eq 9 ``(T, P)`` and ``log |Sigma_hat_n|`` of the GMR covariances
+    ``out_cov (T, D, D)`` ``(T,)``, in one entry-major factorisation, without forming eq 9 per step;
+    None where this is not the way (frames that transform time, large ``D``, or a matrix that is
+    not finite or positive definite: the caller then takes the general path, with its errors).
+
+    For frames that leave time alone, ``A = blockdiag(1, M)``, eq 9 is ``M (sum_i w_i C_ij) M^T``
+    with ``C_ij`` the component's own conditional given time (``_turned_conditionals``), so
+    ``log |Sigma_{n,j}| = log |sum_i w_{n,i} C_ij| + 2 log |det M_{n,j}|``: the sums are one
+    stacked GEMM of the model's conditionals, whatever the frames, and ``log |det M|`` is taken
+    once per group (``FrameGroups.log_abs_det``: 0 for a rigid frame).
+    ``weights`` is ``(T, K)``, or ``(T, P, K)`` (one mixture per frame); ``conditionals`` is
+    ``time_conditionals(covariances)`` if the caller keeps it.
+    """
+    p, k, d, _ = covariances.shape
+    out_dim = d - 1
+    if out_dim > ENTRY_MAJOR_DIM or not _leaves_time_alone(groups.A):
+        return None
+    n_steps, size = out_cov.shape[0], out_dim * out_dim
+    if conditionals is None:
+        conditionals = _given_time(covariances)
+    conditional = conditionals.reshape(p, k, size)
+    if weights.ndim == 3 and weights.shape[1] == 1:
+        weights = weights[:, 0]
+    entries = np.empty((size, p + 1, n_steps))  # [entry, frame | GMR, step]: long contiguous rows
+    if weights.ndim == 2:  # one GEMM: [(entry, frame), step]
+        mixed = conditional.transpose(2, 0, 1).reshape(size * p, k) @ weights.T
+        entries[:, :p] = mixed.reshape(size, p, n_steps)
+    else:  # one mixture per frame: a GEMM per frame
+        mixed = np.swapaxes(conditional, 1, 2) @ weights.transpose(1, 2, 0)  # (P, entry, T)
+        entries[:, :p] = mixed.transpose(1, 0, 2)
+    entries[:, p] = out_cov.reshape(n_steps, size).T
+    logdets = spd_logdets_entries(entries.reshape(out_dim, out_dim, (p + 1) * n_steps))
+    if logdets is None:
+        return None
+    logdets = logdets.reshape(p + 1, n_steps)
+    frames = logdets[:p].T
+    if not groups.rigid.all():  # log |det M| = log |det A| for A = blockdiag(1, M)
+        frames = frames + 2.0 * groups.log_abs_det[groups.index]
+    return frames, logdets[p]

@@ -52,6 +52,14 @@ def inverse_cholesky(cov: np.ndarray, what: str = "covariance") -> tuple[np.ndar
     return np.linalg.solve(chol, _identities(cov.shape)), cholesky_logdet(chol)
 
 
+@lru_cache(maxsize=16)
+def identity(d: int) -> np.ndarray:
+    """A read-only ``d x d`` identity (kept: ``np.eye`` costs more than the small products using it)."""
+    eye = np.eye(d)
+    eye.setflags(write=False)
+    return eye
+
+
 @lru_cache(maxsize=32)
 def _identities(shape: tuple[int, ...]) -> np.ndarray:
     """A read-only stack of identity matrices of ``shape (..., d, d)`` (kept: EM asks for the same
@@ -79,6 +87,9 @@ def spd_solve_identity(matrix: np.ndarray, what: str = "precision") -> np.ndarra
 def logsumexp(log_values: np.ndarray, axis: int = -1, keepdims: bool = False) -> np.ndarray:
     """``log sum exp`` along ``axis``, shifted by the maximum; an all ``-inf`` slice gives ``-inf``."""
     peak = np.max(log_values, axis=axis, keepdims=True)
+    if np.isfinite(peak).all():  # every sum is at least 1 (its peak's exp(0)): no log(0)
+        out = np.log(np.exp(log_values - peak).sum(axis=axis, keepdims=True)) + peak
+        return out if keepdims else np.squeeze(out, axis=axis)
     peak = np.where(np.isfinite(peak), peak, 0.0)
     with np.errstate(divide="ignore"):
         out = np.log(np.exp(log_values - peak).sum(axis=axis, keepdims=True)) + peak

@@ -31,7 +31,7 @@ from workbench.model.batched import (
 )
 from workbench.model.chunks import chunk_slices, points_per_chunk
 from workbench.model.data import broadcast_over_steps, constant_runs
-from workbench.model.gaussian import LOG_2PI, inverse_cholesky
+from workbench.model.gaussian import LOG_2PI, _identities, cholesky, identity, inverse_cholesky
 
 # OpenBLAS multithreads a GEMM with m * n * k above about 4 * 65536.
 GEMM_SINGLE_THREAD = 200_000
@@ -60,6 +60,9 @@ class FrameGroups:
         """Group steps ``A (N, P, d, d)``, ``b (N, P, d)``, ``available (N, P)`` by configuration."""
         n, p, d, _ = A.shape
         if broadcast_over_steps(A) and broadcast_over_steps(b):  # one set of frames: group by
+            if available.all():  # every frame seen throughout (a drag): one group
+                index = np.zeros(n, dtype=np.intp)
+                return cls(A[0][None].copy(), b[0][None].copy(), available[:1].copy(), index)
             first, index = constant_runs(available)  # availability alone
             seen = available[first]
             return cls(np.where(seen[..., None, None], A[0], np.eye(d)),
@@ -83,7 +86,7 @@ class FrameGroups:
             seen = available[steps]
             masked_A = np.where(seen[..., None, None], A[steps], np.eye(d))
             masked_b = np.where(seen[..., None], b[steps], 0.0)
-            extended[:, part] = _extended_inverse(masked_A, masked_b)
+            extended[:, part] = _extended_inverse(masked_A, masked_b)[0]
         groups = cls(None, None, np.ascontiguousarray(available[first]), index)
         groups.__dict__["extended_inverse"] = extended  # the cached_property's value
         return groups
@@ -111,30 +114,49 @@ class FrameGroups:
 
     @cached_property
     def extended_inverse(self) -> np.ndarray:
-        """``[A^-T; (A^-1 b)^T]`` of each frame and group, ``(P, U, d + 1, d)``, computed once.
+        """``[A^-T; (A^-1 b)^T]`` of each frame and group, ``(P, U, d + 1, d)``, computed once
+        (and with it ``rigid``).
 
         Frame-major so that a chunk of groups of one frame is one contiguous ``(U_c (d + 1), d)``
         matrix for a GEMM.
         """
         n_groups, n_frames, d, _ = self.A.shape
         extended = np.empty((n_frames, n_groups, d + 1, d))
+        rigid = np.empty((n_groups, n_frames), dtype=bool)
         for part in chunk_slices(n_groups, points_per_chunk(1, n_frames, d)):
-            extended[:, part] = _extended_inverse(self.A[part], self.b[part])
+            extended[:, part], rigid[part] = _extended_inverse(self.A[part], self.b[part])
+        self.__dict__.setdefault("rigid", rigid)  # the cached_property's value
         return extended
+
+    @cached_property
+    def rigid(self) -> np.ndarray:
+        """``(U, P)`` bool, the frames with ``A^T A = I`` to ``ORTHONORMAL_TOLERANCE`` (the identity
+        of an unobserved frame, rotations, reflections), inverted by their transpose."""
+        return _rigid(self.A)
+
+    @cached_property
+    def log_abs_det(self) -> np.ndarray:
+        """``log |det A|`` of each group's frames ``(U, P)``: 0 for a rigid frame, whose ``|det A|``
+        is 1 to ``ORTHONORMAL_TOLERANCE``."""
+        out = np.zeros(self.rigid.shape)
+        if not self.rigid.all():
+            out[~self.rigid] = np.linalg.slogdet(self.A[~self.rigid])[1]
+        return out
 
     def group_span(self, start: int, stop: int) -> tuple[int, int]:
         """The groups ``[first, last)`` of the steps ``start..stop - 1``."""
         return int(self.index[start]), int(self.index[stop - 1]) + 1
 
 
-def _extended_inverse(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``[A^-T; (A^-1 b)^T]`` of masked frames ``A (U, P, d, d)``, ``b (U, P, d)``: ``(P, U, d + 1, d)``."""
+def _extended_inverse(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``[A^-T; (A^-1 b)^T]`` of masked frames ``A (U, P, d, d)``, ``b (U, P, d)``: ``(P, U, d + 1, d)``,
+    and which frames are rigid ``(U, P)`` (``_inverse_frames``)."""
     d = A.shape[-1]
-    inverse = _inverse_frames(A)
+    inverse, rigid = _inverse_and_rigid(A)
     extended = np.empty((A.shape[1], A.shape[0], d + 1, d))
-    extended[:, :, :d] = np.swapaxes(inverse, -1, -2).transpose(1, 0, 2, 3)
+    extended[:, :, :d] = inverse.transpose(1, 0, 3, 2)
     extended[:, :, d] = (inverse @ b[..., None])[..., 0].transpose(1, 0, 2)
-    return extended
+    return extended, rigid
 
 
 # A frame whose ``A^T A`` is the identity to this tolerance (entrywise) is inverted by its
@@ -142,11 +164,29 @@ def _extended_inverse(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 ORTHONORMAL_TOLERANCE = 1e-13
 
 
-def _inverse_frames(A: np.ndarray) -> np.ndarray:
-    """``A^-1`` of frames ``(..., d, d)``; identity frames (a fixed base frame, and every hidden
-    frame, which is replaced by the identity) are not inverted, rigid ones (rotations and
-    reflections: a tracker's poses) are transposed, the others inverted by LAPACK."""
-    eye = np.eye(A.shape[-1])
+def _rigid(A: np.ndarray) -> np.ndarray:
+    """Whether ``A^T A = I`` to ``ORTHONORMAL_TOLERANCE`` (entrywise) for frames ``(..., d, d)``."""
+    error = np.abs(np.swapaxes(A, -1, -2) @ A - identity(A.shape[-1]))
+    return (error <= ORTHONORMAL_TOLERANCE).all(axis=(-2, -1))
+
+
+# Up to this many frames, ``_inverse_and_rigid`` transposes and checks them all (a reproduction's
+# few groups); beyond, it leaves the identities out first (a training set's many hidden frames).
+FEW_FRAMES = 64
+
+
+def _inverse_and_rigid(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A^-1`` of frames ``(..., d, d)`` and which are rigid ``(...)``: identity frames (a fixed
+    base frame, and every hidden frame, which is replaced by the identity) are not inverted, rigid
+    ones (rotations and reflections: a tracker's poses) are transposed, the others inverted by
+    LAPACK."""
+    eye = identity(A.shape[-1])
+    if A[..., 0, 0].size <= FEW_FRAMES:  # the identity's transpose is itself: no need to find it
+        inverse = np.swapaxes(A, -1, -2).copy()
+        rigid = (np.abs(inverse @ A - eye) <= ORTHONORMAL_TOLERANCE).all(axis=(-2, -1))
+        if not rigid.all():
+            inverse[~rigid] = np.linalg.inv(A[~rigid])
+        return inverse, rigid
     moving = ~(A == eye).all(axis=(-2, -1))
     inverse = np.broadcast_to(eye, A.shape).copy()
     frames = A[moving]
@@ -155,7 +195,14 @@ def _inverse_frames(A: np.ndarray) -> np.ndarray:
     if not rigid.all():
         inverted[~rigid] = np.linalg.inv(frames[~rigid])
     inverse[moving] = inverted
-    return inverse
+    all_rigid = ~moving
+    all_rigid[moving] = rigid
+    return inverse, all_rigid
+
+
+def _inverse_frames(A: np.ndarray) -> np.ndarray:
+    """``A^-1`` of frames ``(..., d, d)`` (``_inverse_and_rigid``)."""
+    return _inverse_and_rigid(A)[0]
 
 
 def _masked_runs(
@@ -375,11 +422,13 @@ def _few_component_moments(
     d = means.shape[-1]
     extended = groups.extended_inverse  # (P, U, d + 1, d): [A^-T; (A^-1 b)^T]
     inverse_T = extended[:, :, None, :d].transpose(1, 0, 2, 3, 4)  # (U, P, 1, d, d) A^-T
-    seen = groups.available[:, :, None, None, None].astype(float)
-    weighted = seen * (inverse_T @ local_precision)  # (U, P, K, d, d), A^-T Lambda_ij (0 unseen)
+    weighted = inverse_T @ local_precision  # (U, P, K, d, d), A^-T Lambda_ij (0 unseen)
+    if not groups.available.all():
+        weighted = groups.available[:, :, None, None, None].astype(float) * weighted
     precision = (weighted @ np.swapaxes(inverse_T, -1, -2)).sum(1)  # (U, K, d, d)
     shifted = means[None] + extended[:, :, None, d].transpose(1, 0, 2, 3)  # Z^mu + A^-1 b
     information = (weighted @ shifted[..., None]).sum(1)  # (U, K, d, 1)
-    factor_inverse, _ = inverse_cholesky(precision, "summed precision")
+    factor = cholesky(precision, "summed precision")
+    factor_inverse = np.linalg.solve(factor, _identities(factor.shape))
     covariance = np.swapaxes(factor_inverse, -1, -2) @ factor_inverse
     return (covariance @ information)[..., 0], covariance

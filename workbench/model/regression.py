@@ -11,6 +11,7 @@ from workbench.model.conditioning import Split
 from workbench.model.data import Demonstration, TaskParameters
 from workbench.model.evidence import EVIDENCE_FLOOR
 from workbench.model.exceptions import ExtrapolationWarning
+from workbench.model.frame_covariances import time_conditionals
 from workbench.model.products import local_precisions
 from workbench.model.reproduction import Reproduction, reproduce
 from workbench.model.time_weights import time_trust
@@ -33,7 +34,7 @@ class Regression:
         input_range = None
         if hasattr(self, "data_min_"):
             inputs = list(split.inputs)
-            input_range = np.stack([self.data_min_[inputs], self.data_max_[inputs]])
+            input_range = np.array([self.data_min_[inputs], self.data_max_[inputs]])
         share = None if share is None else np.maximum(share.T, EVIDENCE_FLOOR)
         evidence = getattr(self, "frame_evidence_", None)
         return {
@@ -44,19 +45,26 @@ class Regression:
         }
 
     def _local_precision(self) -> np.ndarray:
-        """``local_precisions(covariances_)``, kept between reproductions (a drag reproduces at
-        every step). The cache holds a copy of the covariances it was computed from and is used
-        only while ``covariances_`` still equals it, so a refit or an edited attribute is seen."""
+        """``local_precisions(covariances_)``, kept between reproductions (``_kept_of_covariances``)."""
+        return self._kept_of_covariances()[0]
+
+    def _kept_of_covariances(self) -> tuple[np.ndarray, np.ndarray]:
+        """``local_precisions(covariances_)`` and each component's conditional given time
+        (``frame_covariances.time_conditionals``), kept between reproductions (a drag reproduces
+        at every step). The cache holds a copy of the covariances they were computed from and is
+        used only while ``covariances_`` still equals it, so a refit or an edited attribute is seen."""
         covariances = self.covariances_
         cached = self.__dict__.get("_local_precision_cache")
-        if cached is not None and cached[0].shape == covariances.shape and np.array_equal(
-            cached[0], covariances
+        if (  # a model pickled before the conditionals were kept holds a pair: computed anew
+            cached is not None and len(cached) == 3 and cached[0].shape == covariances.shape
+            and np.array_equal(cached[0], covariances)
         ):
-            return cached[1]
-        precision = local_precisions(covariances)
-        precision.setflags(write=False)
-        self._local_precision_cache = (np.array(covariances, dtype=float), precision)
-        return precision
+            return cached[1:]
+        kept = local_precisions(covariances), time_conditionals(covariances)
+        for array in kept:
+            array.setflags(write=False)
+        self._local_precision_cache = (np.array(covariances, dtype=float), *kept)
+        return kept
 
     def _prepare(self, inputs, task, input_dims) -> tuple[np.ndarray, TaskParameters, Split]:
         self._check_fitted()
@@ -75,7 +83,7 @@ class Regression:
         if inputs.ndim != 2 or inputs.shape != (task.n_steps, n_in):
             want = f"({task.n_steps},)" if n_in == 1 else f"({task.n_steps}, {n_in})"
             raise ValueError(f"{name} must have shape {want} to match the task, got {given_shape}")
-        if not np.all(np.isfinite(inputs)):
+        if not np.isfinite(inputs).all():
             raise ValueError(f"{name} has a non-finite value")
         return inputs, task, split
 
@@ -103,12 +111,13 @@ class Regression:
         """
         inputs, task, split = self._prepare(inputs, task, input_dims)
         known = self._evidence_and_range(split)
+        local_precision, conditionals = self._kept_of_covariances()
         # overflow far from the training data is caught as a ValueError by the finiteness check
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             rep = reproduce(
                 self.priors_, self.means_, self.covariances_, inputs, task, fusion, covariance,
                 input_dims=split.inputs, margin=EXTRAPOLATION_MARGIN,
-                local_precision=self._local_precision(), **known,
+                local_precision=local_precision, time_conditionals=conditionals, **known,
             )
         if rep.extrapolated.any():
             message = _extrapolation_message(rep, known["input_range"])

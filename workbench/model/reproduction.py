@@ -4,20 +4,25 @@ and precision (Fig. 8). The input is time by default, or any subset of the coord
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from workbench.model.batched import spd_logdets_of
-from workbench.model.conditioning import Conditioner, Split, gmr_logdet, mix
+from workbench.model.conditioning import Conditioner, Split, gmr_logdet, gmr_on_time, mix
 from workbench.model.data import TaskParameters
-from workbench.model.frame_covariances import transformed_covariances, weighted_frame_covariances
+from workbench.model.frame_covariances import (
+    frame_logdets_given_time,
+    transformed_covariances,
+    weighted_frame_covariances,
+)
 from workbench.model.gaussian import log_normalize, product_of_gaussians, spd_logdet, spd_solve_identity
 from workbench.model.pose_products import (
     frame_covariances_with_pose,
     output_pose_covariance,
     pose_component_moments,
 )
-from workbench.model.products import FrameGroups, component_moments
+from workbench.model.products import FEW_PRODUCTS, FrameGroups, component_moments
 from workbench.model.settings import COVARIANCES, FUSIONS, SETTINGS  # noqa: F401 (re-exported)
 from workbench.model.time_weights import combined_time_weights
 
@@ -76,6 +81,8 @@ class GMRProblem:
         if the caller keeps it (a fitted model does: it is the same for every reproduction)
     time_trust : (P, K) array or None, the evidence ``n_ij s_ij`` of each frame's time marginal
         of each component (``time_weights``); None counts as equal in every frame
+    time_conditionals : (P, K, D, D) array or None, ``frame_covariances.time_conditionals(
+        covariances)`` if the caller keeps it (a fitted model does)
     """
 
     priors: np.ndarray
@@ -85,10 +92,13 @@ class GMRProblem:
     share: np.ndarray | None = None
     local_precision: np.ndarray | None = None
     time_trust: np.ndarray | None = None
+    time_conditionals: np.ndarray | None = None
 
 
 def _importance(logdet_cov: np.ndarray, available: np.ndarray) -> np.ndarray:
     """Eq 8 as a softmax of ``-log |Sigma_{n,j}|`` over the observed frames; 0 elsewhere."""
+    if available.all():
+        return log_normalize(-logdet_cov, axis=-1)[0]
     scores = np.where(available, -logdet_cov, -np.inf)
     importance, _ = log_normalize(scores, axis=-1)
     return np.where(available, importance, 0.0)
@@ -142,14 +152,37 @@ def _components(model: GMRProblem, inputs, task, split, groups, covariance):
         mean, cov = pose_component_moments(
             task.A, task.b, task.available, pose, model.means, model.covariances
         )
-    conditioner = Conditioner.of(mean, cov, split, "component covariance (eq 2)")
-    if pose is None and 1 < groups.n_groups < len(g):  # one group (constant frames) broadcasts over
-        conditioner = conditioner.take(g)  # the steps as it is, and one group per step is in step order
-    x = inputs[:, None, :]
-    phi, log_norm = log_normalize(log_prior + conditioner.log_marginal(x), axis=-1)
-    out_mean, out_cov = mix(phi, conditioner.mean(x), conditioner.cond_cov, covariance)
+    what = "component covariance (eq 2)"
+    if pose is None and split.inputs == (0,) and groups.n_groups * len(log_prior) <= FEW_PRODUCTS:
+        phi, log_norm, out_mean, out_cov, input_log_density = gmr_on_time(
+            mean, cov, g, inputs, log_prior, covariance, what
+        )
+    else:
+        conditioner = Conditioner.of(mean, cov, split, what)
+        if pose is None and 1 < groups.n_groups < len(g):  # one group (constant frames) broadcasts
+            conditioner = conditioner.take(g)  # over the steps as it is, one per step is in step order
+        x = inputs[:, None, :]
+        phi, log_norm = log_normalize(log_prior + conditioner.log_marginal(x), axis=-1)
+        out_mean, out_cov = mix(phi, conditioner.mean(x), conditioner.cond_cov, covariance)
+
+        def input_log_density(points: np.ndarray) -> np.ndarray:
+            return log_normalize(log_prior + conditioner.log_marginal(points[:, None, :]), axis=-1)[1]
 
     weights = _evidence_weights(phi, model.share)  # (T, P, K)
+    frame_logdets = partial(_component_frame_logdets, model, task, split, groups, weights)
+    return out_mean, out_cov, phi, frame_logdets, log_norm, input_log_density
+
+
+def _component_frame_logdets(model: GMRProblem, task, split, groups, weights, out_cov):
+    """``log |Sigma_{n,j}|`` of eq 9 ``(T, P)`` and ``log |Sigma_hat_n|`` ``(T,)`` for
+    ``fusion="components"``: for time and exactly known frames without forming eq 9 per step
+    (``frame_logdets_given_time``) where that can answer, otherwise from eq 9 (or 10) itself."""
+    pose = task.pose_covariance
+    if split.inputs == (0,) and pose is None:
+        fast = frame_logdets_given_time(groups, model.covariances, weights, out_cov, model.time_conditionals)
+        if fast is not None:
+            return fast
+    g = groups.index
     if split.inputs == (0,):  # time: eq 9 by GEMMs from the linear part of the conditional
         per_frame = weighted_frame_covariances(groups, model.covariances, weights)
         if pose is not None:  # C is zero on time: the conditional of S + C is that of S, plus C_oo
@@ -163,11 +196,7 @@ def _components(model: GMRProblem, inputs, task, split, groups, covariance):
             np.zeros(frame_cov.shape[:-1]), frame_cov, split, "frame covariance (eq 10)"
         ).cond_cov
         per_frame = np.einsum("npk,npkde->npde", weights, frame_cond[g])
-
-    def input_log_density(points: np.ndarray) -> np.ndarray:
-        return log_normalize(log_prior + conditioner.log_marginal(points[:, None, :]), axis=-1)[1]
-
-    return out_mean, out_cov, phi, (per_frame, "frame covariance (eq 9)"), log_norm, input_log_density
+    return _logdets(per_frame, "frame covariance (eq 9)", out_cov)
 
 
 def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
@@ -202,7 +231,7 @@ def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
         return (used * per_frame).sum(1) / used.sum(1)
 
     log_norm = input_log_density(inputs)
-    return out_mean, out_cov, weights, (frame_cov, "covariance"), log_norm, input_log_density
+    return out_mean, out_cov, weights, partial(_logdets, frame_cov, "covariance"), log_norm, input_log_density
 
 
 def _logdets(frame_cov: np.ndarray, what: str, out_cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -227,11 +256,11 @@ def _outside_range(input_range, inputs, log_norm, input_log_density, margin: flo
         return drop, np.zeros(len(inputs), dtype=bool)
     low, high = input_range
     clipped = np.clip(inputs, low, high)
-    beyond = np.any(clipped != inputs, axis=1)
+    beyond = (clipped != inputs).any(axis=1)
     if beyond.any():
         drop = np.where(beyond, np.minimum(log_norm - input_log_density(clipped), 0.0), 0.0)
     slack = margin * (high - low)
-    return drop, np.any((inputs < low - slack) | (inputs > high + slack), axis=1)
+    return drop, ((inputs < low - slack) | (inputs > high + slack)).any(axis=1)
 
 
 def _fused(model: GMRProblem, inputs: np.ndarray, task: TaskParameters, split: Split, fusion: str,
@@ -253,7 +282,7 @@ def _finite_reproduction(
 ) -> Reproduction:
     """The :class:`Reproduction`, or ``ValueError`` if its mean, precision or importance is not
     finite (frames far outside the range of the training data)."""
-    finite = (np.all(np.isfinite(x)) for x in (mean, log_precision, importance))
+    finite = (np.isfinite(x).all() for x in (mean, log_precision, importance))
     if not all(finite):
         raise ValueError(
             "the reproduction is not finite: the task's frames are too far outside the range of the "
@@ -288,8 +317,8 @@ def reproduce(
     share: np.ndarray | None = None,
     input_range: np.ndarray | None = None,
     margin: float = 0.05,
-    local_precision: np.ndarray | None = None,
-    time_trust: np.ndarray | None = None,
+    local_precision: np.ndarray | None = None, time_trust: np.ndarray | None = None,
+    time_conditionals: np.ndarray | None = None,
 ) -> Reproduction:
     """GMR for a task, conditioned on ``t`` (times ``(T,)``, or ``(T, I)`` values of the
     coordinates ``input_dims``).
@@ -316,18 +345,18 @@ def reproduce(
     input_range : (2, I) array or None, min and max of the training inputs; beyond it
         ``log_precision`` falls, and beyond it by more than ``margin`` of it a step is
         ``extrapolated``
-    local_precision : (P, K, d, d) array or None, ``products.local_precisions(covariances)``,
-        computed here when not given
+    local_precision, time_conditionals : ``products.local_precisions(covariances)`` and
+        ``frame_covariances.time_conditionals(covariances)`` or None (computed here)
     """
     d = means.shape[-1]
     split = Split.of(input_dims, d)
     inputs = np.asarray(t, dtype=float).reshape(len(t), -1)
     reg = np.broadcast_to(np.asarray(reg, dtype=float), (means.shape[0], d))
-    model = GMRProblem(priors, means, covariances, reg, share, local_precision, time_trust)
-    out_mean, out_cov, weights, (frame_cov, what), log_norm, input_log_density = _fused(
+    model = GMRProblem(priors, means, covariances, reg, share, local_precision, time_trust, time_conditionals)
+    out_mean, out_cov, weights, frame_logdets, log_norm, input_log_density = _fused(
         model, inputs, task, split, fusion, covariance
     )
-    logdet_frames, logdet_out = _logdets(frame_cov, what, out_cov)
+    logdet_frames, logdet_out = frame_logdets(out_cov)
     drop, extrapolated = _outside_range(input_range, inputs, log_norm, input_log_density, margin)
     return _finite_reproduction(
         inputs, split, task, out_mean, out_cov, weights,
