@@ -211,3 +211,25 @@ def test_an_output_found_current_with_nothing_changed_still_reports_its_reads():
     store.set(c=1.0)  # the clock moved; inner's revisions are still current
     assert cache.get("outer", outer) == 21.0 and runs == {"inner": 2, "outer": 3}
     assert cache.get("inner", inner) == 20 and runs["inner"] == 2
+
+
+def test_each_frames_gaussians_are_its_frame_at_its_pose_after_moves_and_a_refit():
+    session = Session()
+    gaussians = session.frame_gaussians
+    for step in range(6):
+        if step == 3:
+            session.refit(n_components=4)
+        name = session.movable_frames[step % len(session.movable_frames)]
+        session.move_frame(name, x=0.35 + 0.05 * step, y=-0.2 + 0.03 * step, yaw=0.4 * step)
+        before, gaussians = gaussians, session.frame_gaussians
+        frames = from_scratch(session, np.ones((len(session.grid), len(session.frame_names)), dtype=bool))
+        model = session.model
+        for j, frame in enumerate(session.frame_names):
+            A, b = frames.A[0, j], frames.b[0, j]
+            for k in range(model.n_components):  # A mu_k + b and A Sigma_k A^T, component by component
+                mean = A @ model.means_[j][k] + b
+                cov = A @ model.covariances_[j][k] @ A.T
+                np.testing.assert_allclose(gaussians[frame].means[k], mean[1:], rtol=0, atol=1e-12)
+                np.testing.assert_allclose(gaussians[frame].covariances[k], cov[1:, 1:], rtol=0, atol=1e-12)
+            if frame != name and step != 3 and frame in before:  # not moved, same model: kept as it was
+                assert gaussians[frame] is before[frame]

@@ -131,13 +131,22 @@ class OutputsMixin:
         model = self.state.model
         frames = self.task_parameters(self.grid[:1])
         share = getattr(model, "evidence_share_", None)
-        out = {}
+        # a drag moves one frame: the others' Gaussians are those of the last computation
+        # (the same model and the same frame, bit for bit)
+        kept = self.__dict__.get("_kept_gaussians", {})
+        out, keys = {}, {}
         for j, name in enumerate(self.frame_names):
             A, b = frames.A[0, j], frames.b[0, j]
+            keys[name] = (model, A.tobytes(), b.tobytes())
+            last = kept.get(name)
+            if last is not None and last[0][0] is model and last[0][1:] == keys[name][1:]:
+                out[name] = last[1]
+                continue
             means = model.means_[j] @ A.T + b  # (K, d)
             covs = A @ model.covariances_[j] @ A.T
             evidence = np.ones(len(means)) if share is None else share[:, j].copy()
             out[name] = FrameGaussians(means[:, 1:].copy(), covs[:, 1:, 1:].copy(), evidence)
+        self.__dict__["_kept_gaussians"] = {name: (keys[name], out[name]) for name in out}
         self.stats["gaussians"] += 1
         return out
 
