@@ -5,13 +5,14 @@ reproduction read (what a view reads first), without and with recording.
 
 Per drag, median of the rounds (spread in brackets), CPU milliseconds:
 - ``drag``: the calling thread (``move_frame`` + ``session.reproduction``; with recording also the
-  recorder's event handler: event line, snapshot), ``time.thread_time``;
+  recorder's event handler: event line, snapshot), ``time.thread_time`` around each drag (not
+  the waits between drags);
 - ``reproduce``: of which inside ``TPGMM.reproduce`` (the GMR numerics, not the Session's);
   ``session``: the rest (the drag's cost outside the model's numerics);
 - ``log thread``: the shared rerun logging thread (its ``serve`` calls, ``thread_time``), caught
   up at the end of each round (``wait_recording``);
 - ``process``: the whole process's CPU over the round (``time.process_time``: every thread,
-  rerun's own writer threads included).
+  rerun's own writer threads included, and the waits' own cost, about 0.05 ms each).
 """
 
 from __future__ import annotations
@@ -45,25 +46,30 @@ def _count_reproduce() -> None:
     TPGMM.reproduce = timed
 
 
-def _drags(session: Session, n: int, rate: float, offset: int) -> None:
+def _drags(session: Session, n: int, rate: float, offset: int) -> float:
+    """``n`` drags at ``rate`` per second; the calling thread's CPU seconds in them (not in the
+    waits between them)."""
     period = 1.0 / rate if rate > 0 else 0.0
     next_start = time.perf_counter()
+    cpu = 0.0
     for i in range(n):
         k = offset + i
+        start = time.thread_time()
         session.move_frame("dust_1", x=0.40 + 0.2 * (k % 50) / 50, y=-0.1 + 0.001 * (k % 7),
                            yaw=0.01 * (k % 11))
         session.reproduction  # noqa: B018 - what the view reads after each event
+        cpu += time.thread_time() - start
         next_start += period
         time.sleep(max(0.0, next_start - time.perf_counter()))
+    return cpu
 
 
 def _round(session: Session, n: int, rate: float, offset: int, log_cpu: list[float] | None) -> dict:
     _REPRODUCE_CPU[0] = 0.0
     if log_cpu is not None:
         log_cpu[0] = 0.0
-    process, thread = time.process_time(), time.thread_time()
-    _drags(session, n, rate, offset)
-    drag = time.thread_time() - thread
+    process = time.process_time()
+    drag = _drags(session, n, rate, offset)
     if log_cpu is not None:
         recording.wait_recording(session)
     row = {"drag": drag, "reproduce": _REPRODUCE_CPU[0], "session": drag - _REPRODUCE_CPU[0],
