@@ -233,3 +233,30 @@ def test_each_frames_gaussians_are_its_frame_at_its_pose_after_moves_and_a_refit
                 np.testing.assert_allclose(gaussians[frame].covariances[k], cov[1:, 1:], rtol=0, atol=1e-12)
             if frame != name and step != 3 and frame in before:  # not moved, same model: kept as it was
                 assert gaussians[frame] is before[frame]
+
+
+def test_comparing_only_the_parts_set_since_agrees_with_comparing_them_all():
+    parts = {"a": Part("a", group="frames"), "b": Part("b", group="frames"), "c": Part("c", undo=False),
+             "d": Part("d", compared=False), "e": Part("e", identity=True)}
+    store = Store(parts, {"a": 0, "b": (0,), "c": 0, "d": 0, "e": None})
+    rng = np.random.default_rng(11)
+    shared = [1, 2]
+    for _ in range(300):
+        before, clock = store.snapshot(), store.clock
+        for _ in range(rng.integers(0, 3)):  # up to two sets, sometimes back to the value before
+            name = "abcde"[rng.integers(5)]
+            value = shared if name == "e" and rng.random() < 0.5 else (
+                [1, 2] if name == "e" else int(rng.integers(3)) if name != "b" else (int(rng.integers(2)),))
+            store.set(**{name: value})
+        now = store.snapshot()
+        assert store.same_for_undo(before, now, since=clock) == store.same_for_undo(before, now)
+
+
+def test_a_drag_back_to_where_it_started_leaves_nothing_to_undo():
+    session = Session()
+    start = session.poses["dust_1"]
+    session.move_frame("dust_1", x=0.5)
+    assert session.undoable == "move_frame"
+    session.undo()
+    session.move_frame("dust_1", x=start[0], y=start[1], yaw=start[2])  # where it is: no change
+    assert session.undoable is None and session.poses["dust_1"] == start

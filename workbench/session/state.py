@@ -207,10 +207,14 @@ class Store:
         """The parts of ``snapshot`` that undo restores."""
         return {name: snapshot[name] for name, part in self.parts.items() if part.undo}
 
-    def same_for_undo(self, a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
-        """Whether snapshots ``a`` and ``b`` agree on every part a user's change changes."""
+    def same_for_undo(self, a: Mapping[str, Any], b: Mapping[str, Any], since: int | None = None) -> bool:
+        """Whether snapshots ``a`` and ``b`` agree on every part a user's change changes; with
+        ``since`` (the :attr:`clock` when ``a`` was taken, ``b`` being now), only the parts set
+        since then are compared (the others are the same values)."""
+        names = self.parts if since is None else [n for n, r in self._revisions.items() if r > since]
+        parts = self.parts
         return all(
-            part.equal(a[name], b[name]) for name, part in self.parts.items() if part.undo and part.compared
+            parts[name].equal(a[name], b[name]) for name in names if parts[name].undo and parts[name].compared
         )
 
     def recorded(self) -> dict[str, Any]:

@@ -43,14 +43,16 @@ class UndoHistory:
         self._store = store
         self._stack: list[tuple[str, dict[str, Any]]] = []
         self._last = store.snapshot()
+        self._last_clock = store.clock  # (the parts set since are the only ones to compare)
 
     def track(self, name: str) -> None:
         """After event ``name``: keep the state before it if it was a change to undo."""
-        now = self._store.snapshot()
-        if name in UNDOABLE and not self._store.same_for_undo(self._last, now):
+        store = self._store
+        now = store.snapshot()
+        if name in UNDOABLE and not store.same_for_undo(self._last, now, since=self._last_clock):
             self._stack.append((name, self._last))
             del self._stack[:-MAX_UNDO]
-        self._last = now
+        self._last, self._last_clock = now, store.clock
 
     def top(self) -> tuple[str, dict[str, Any]] | None:
         return self._stack[-1] if self._stack else None
