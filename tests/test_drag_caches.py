@@ -173,6 +173,12 @@ def test_the_fast_construction_equals_the_checked_constructor_and_refuses_the_sa
     available[:, 0] = True
     fast = TaskParameters._of_invertible_frames(A, b, available, T)
     assert_same(fast, TaskParameters(A, b, available, n_steps=T))
+    for layout in (np.asfortranarray(A), A.transpose(0, 2, 1), A[:, ::-1], np.asfortranarray(b.T).T):
+        frames = (layout, b) if layout.ndim == 3 else (A, layout)
+        result = TaskParameters._of_invertible_frames(*frames, available, T)
+        checked = TaskParameters(*frames, available, n_steps=T)
+        assert_same(result, checked)
+        assert result.A.strides == checked.A.strides and result.b.strides == checked.b.strides
     A[0, 0, 0] = b[0, 0] = 99.0
     available[:] = False  # the inputs changed afterwards: the parameters are copies
     assert fast.A[5, 0, 0, 0] != 99.0 and fast.b[5, 0, 0] != 99.0 and fast.available[:, 0].all()

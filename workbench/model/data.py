@@ -94,8 +94,10 @@ def _finite_constant_frames(A, b, available, n_steps: int | None) -> bool:
 
 
 def _steps_of(array: np.ndarray, n_steps: int) -> np.ndarray:
-    """A read-only view of C-contiguous ``array`` as ``(n_steps, *array.shape)``, the same
+    """A read-only view of ``array`` as ``(n_steps, *array.shape)``, the same
     memory at every step (stride 0: ``np.broadcast_to``'s result, without its overhead)."""
+    if not (array.flags.c_contiguous or array.flags.f_contiguous):  # (a copy of a strided view)
+        return np.broadcast_to(array, (n_steps, *array.shape))
     view = np.ndarray((n_steps, *array.shape), dtype=array.dtype, buffer=array, strides=(0, *array.strides))
     view.flags.writeable = False
     return view
