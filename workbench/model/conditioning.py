@@ -21,8 +21,7 @@ from workbench.model.gaussian import (
     LOG_2PI,
     CovarianceError,
     cholesky,
-    log_normalize,
-    logsumexp,
+    normalize_rows,
     not_positive_definite,
 )
 
@@ -215,18 +214,26 @@ def gmr_on_time(
     logdet_in = 2.0 * np.log(std)
     lower = chol[..., 1:, 1:]
     cond_cov = lower @ np.swapaxes(lower, -1, -2)  # (U, K, D, D)
-    fields = [mean[..., 0], std, logdet_in, mean[..., 1:], chol[..., 1:, 0]]
+    mean_out, gain = mean[..., 1:], chol[..., 1:, 0]
     if mean.shape[0] == 1:  # constant frames: one group broadcasts over the steps
-        mean_in, std, logdet_in, mean_out, gain = (field[0] for field in fields)
-    else:
-        mean_in, std, logdet_in, mean_out, gain = (field[index] for field in fields)
-        cond_cov = cond_cov[index]
+        mean_in, std, logdet_in = mean[0, :, 0, None], std[0, :, None], logdet_in[0, :, None]  # (K, 1)
+        mean_out, gain = mean_out[0], gain[0]
+    else:  # component-major (K, T): each row one long inner loop
+        mean_in, std, logdet_in = mean[index, :, 0].T, std[index].T, logdet_in[index].T
+        mean_out, gain, cond_cov = mean_out[index], gain[index], cond_cov[index]
+    prior = log_prior[:, None]
 
     def whitened(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        z = (points - mean_in) / std  # (T, K)
-        return z, log_prior + -0.5 * (z * z + logdet_in + LOG_2PI)
+        z = (points[:, 0] - mean_in) / std  # (K, T)
+        return z, prior + -0.5 * (z * z + logdet_in + LOG_2PI)
 
     z, log_joint = whitened(t)
-    phi, log_norm = log_normalize(log_joint, axis=-1)
-    out_mean, out_cov = mix(phi, mean_out + gain * z[..., None], cond_cov, covariance)
-    return phi, log_norm, out_mean, out_cov, lambda points: logsumexp(whitened(points)[1], axis=-1)
+    phi, log_norm = normalize_rows(log_joint)
+    phi = np.ascontiguousarray(phi.T)  # (T, K)
+    if covariance == "paper" and mean.shape[0] == 1:  # GEMMs: sum phi_i (mu_i + g_i z_i), sum phi_i^2 S_i
+        k, dim = cond_cov.shape[1], cond_cov.shape[-1]
+        out_mean = phi @ mean_out + (phi * z.T) @ gain
+        out_cov = ((phi * phi) @ cond_cov[0].reshape(k, dim * dim)).reshape(-1, dim, dim)
+    else:
+        out_mean, out_cov = mix(phi, mean_out + gain * z.T[..., None], cond_cov, covariance)
+    return phi, log_norm, out_mean, out_cov, lambda points: normalize_rows(whitened(points)[1])[1]

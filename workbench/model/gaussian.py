@@ -12,6 +12,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from workbench.model.columns import sum_rows
+
 LOG_2PI = float(np.log(2.0 * np.pi))
 
 
@@ -94,6 +96,35 @@ def logsumexp(log_values: np.ndarray, axis: int = -1, keepdims: bool = False) ->
     with np.errstate(divide="ignore"):
         out = np.log(np.exp(log_values - peak).sum(axis=axis, keepdims=True)) + peak
     return out if keepdims else np.squeeze(out, axis=axis)
+
+
+def normalize_rows(log_weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Weights ``(K, ...)`` normalised over the first axis of ``log_weights (K, ...)`` and the
+    log normaliser ``(...)`` (``log_normalize`` over that axis, to rounding), row by row: long
+    inner loops (numpy's maximum and sum along a short last axis cost more than the arithmetic).
+
+    Shifted by the peak of each column, the weights are ``exp(a - peak) / sum exp(a - peak)``:
+    one exponential per entry, not two. A column of ``-inf`` gives weights NaN and ``-inf``."""
+    peak = log_weights[0].copy()
+    for row in log_weights[1:]:
+        np.maximum(peak, row, out=peak)
+    finite = np.isfinite(peak).all()
+    if not finite:
+        peak = np.where(np.isfinite(peak), peak, 0.0)
+    shifted = log_weights - peak
+    # exp is 0 below EXP_ZERO whatever the argument, but slow on arguments that underflow
+    shifted = np.exp(np.maximum(shifted, EXP_ZERO, out=shifted), out=shifted)
+    total = sum_rows(shifted)  # at least 1 (its peak's exp(0)) where the peak is finite
+    if finite:
+        shifted /= total
+        return shifted, np.log(total) + peak
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shifted /= total
+        return shifted, np.log(total) + peak
+
+
+EXP_ZERO = -746.0
+"""``exp(x)`` of every double ``x <= EXP_ZERO`` rounds to 0 (the smallest subnormal is ``exp(-744.44)``)."""
 
 
 def log_normalize(log_weights: np.ndarray, axis: int = -1) -> tuple[np.ndarray, np.ndarray]:

@@ -16,7 +16,13 @@ from workbench.model.frame_covariances import (
     transformed_covariances,
     weighted_frame_covariances,
 )
-from workbench.model.gaussian import log_normalize, product_of_gaussians, spd_logdet, spd_solve_identity
+from workbench.model.gaussian import (
+    log_normalize,
+    normalize_rows,
+    product_of_gaussians,
+    spd_logdet,
+    spd_solve_identity,
+)
 from workbench.model.pose_products import (
     frame_covariances_with_pose,
     output_pose_covariance,
@@ -97,8 +103,8 @@ class GMRProblem:
 
 def _importance(logdet_cov: np.ndarray, available: np.ndarray) -> np.ndarray:
     """Eq 8 as a softmax of ``-log |Sigma_{n,j}|`` over the observed frames; 0 elsewhere."""
-    if available.all():
-        return log_normalize(-logdet_cov, axis=-1)[0]
+    if available.all():  # frame by frame: long rows
+        return np.ascontiguousarray(normalize_rows(-logdet_cov.T)[0].T)
     scores = np.where(available, -logdet_cov, -np.inf)
     importance, _ = log_normalize(scores, axis=-1)
     return np.where(available, importance, 0.0)
