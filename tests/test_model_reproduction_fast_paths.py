@@ -21,7 +21,7 @@ from scipy.special import logsumexp as scipy_logsumexp
 from workbench.model import TPGMM, TaskParameters, frame_covariances, reference, reproduction
 from workbench.model.batched import spd_logdets_entries
 from workbench.model.conditioning import Conditioner, Split, gmr_on_time, mix
-from workbench.model.gaussian import CovarianceError, logsumexp
+from workbench.model.gaussian import CovarianceError, logsumexp, normalize_rows
 from workbench.model.products import FrameGroups
 from workbench.model.reproduction import reproduce
 
@@ -63,7 +63,7 @@ def _model(seed: int = 3):
 
 def _general_path(monkeypatch) -> None:
     """Switch the fast paths off: eq 9 per step and the ``Conditioner`` (what ran before them)."""
-    monkeypatch.setattr(reproduction, "frame_logdets_given_time", lambda *args: None)
+    monkeypatch.setattr(reproduction, "frame_importance_given_time", lambda *args: None)
     monkeypatch.setattr(reproduction, "FEW_PRODUCTS", -1)
 
 
@@ -146,6 +146,28 @@ def test_frame_log_determinants_are_those_of_eq_9_per_step():
     np.testing.assert_allclose(groups.log_abs_det, np.linalg.slogdet(groups.A)[1], atol=1e-13)
 
 
+@pytest.mark.parametrize("scale", [1.0, 1e-110], ids=["determinants", "logarithms"])
+def test_importance_from_the_determinants_is_the_softmax_of_their_logarithms(scale):
+    """Eq 8 straight from ``|Sigma_{n,j}|^-1`` against the softmax of ``-log |Sigma_{n,j}|`` over the
+    observed frames; covariances scaled by 1e-110 (determinants below ``DET_RANGE``) take the
+    logarithms."""
+    priors, means, covs = _model(18)
+    covs = covs * scale
+    task = _task("partly", scaled=True, seed=3)
+    groups = FrameGroups.from_frames(task.A, task.b, task.available)
+    rng = np.random.default_rng(19)
+    weights = rng.dirichlet(np.ones(K), size=T)
+    out_cov = scale * np.broadcast_to(np.eye(D - 1), (T, D - 1, D - 1))
+    importance, gmr = frame_covariances.frame_importance_given_time(groups, covs, weights, out_cov,
+                                                                   task.available)
+    logdets, want_gmr = frame_covariances.frame_logdets_given_time(groups, covs, weights, out_cov)
+    scores = np.where(task.available, -logdets, -np.inf)
+    want = np.exp(scores - scipy_logsumexp(scores, axis=1, keepdims=True))
+    np.testing.assert_allclose(importance, want, rtol=1e-12, atol=1e-300)
+    assert np.all(importance[~task.available] == 0.0)
+    np.testing.assert_allclose(gmr, want_gmr, rtol=1e-13)
+
+
 def test_frames_that_transform_time_or_a_bad_covariance_take_the_general_path():
     priors, means, covs = _model(11)
     rng = np.random.default_rng(12)
@@ -166,7 +188,7 @@ def test_frames_that_transform_time_or_a_bad_covariance_take_the_general_path():
     out_cov[7] = np.diag([1.0, -1.0, 1.0])  # not positive definite: the general path names it
     assert frame_covariances.frame_logdets_given_time(groups, covs, weights, out_cov) is None
     with pytest.raises(CovarianceError, match="GMR covariance at step 7 is not positive definite"):
-        reproduction._component_frame_logdets(
+        reproduction._component_importance(
             _problem(priors, means, covs), static, Split.of((0,), D), groups, weights, out_cov
         )
     out_cov[7] = np.nan  # not finite: NaN there (reproduce refuses it with its own message)
@@ -256,3 +278,27 @@ def test_a_model_pickled_with_the_earlier_cache_of_precisions_alone_reproduces()
     got = model.reproduce(t, task)
     for name in FIELDS:
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+
+
+def test_weights_normalised_row_by_row_are_softmax_over_the_first_axis():
+    rng = np.random.default_rng(17)
+    values = rng.normal(size=(6, 40)) * 400 - 300  # some arguments of exp far below its range
+    weights, log_norm = normalize_rows(values)
+    np.testing.assert_allclose(log_norm, scipy_logsumexp(values, axis=0), rtol=1e-14)
+    want = np.exp(values - scipy_logsumexp(values, axis=0))
+    np.testing.assert_allclose(weights, want, rtol=1e-12, atol=1e-300)
+    assert np.all(weights[values - values.max(0) < -746.0] == 0.0)
+    values[:, 3] = -np.inf  # a column with no weight at all
+    weights, log_norm = normalize_rows(values)
+    assert log_norm[3] == -np.inf and np.isnan(weights[:, 3]).all()
+    np.testing.assert_allclose(np.delete(weights, 3, axis=1), np.delete(want, 3, axis=1), rtol=1e-12,
+                               atol=1e-300)
+
+
+def test_a_kept_split_is_the_validated_one_and_bad_input_dims_are_still_refused():
+    assert Split.of((0,), 5) == Split.of([0], 5) == Split.of(np.array([0]), 5) == Split((0,), (1, 2, 3, 4))
+    assert Split.of((np.int64(2), 0), 4) == Split((2, 0), (1, 3))
+    for bad, message in ((((0, 0), 5), "distinct"), (((5,), 5), "distinct"), (((0, 1, 2), 3), "no output"),
+                         ((([0],), 5), "sequence of coordinate indices"), ((("a",), 5), "sequence")):
+        with pytest.raises(ValueError, match=message):
+            Split.of(*bad)

@@ -164,6 +164,37 @@ def spd_logdets_entries(matrix: np.ndarray) -> np.ndarray | None:
     matrix is positive definite exactly when every pivot is positive, and ``log |matrix|`` is
     ``log prod_k D_k`` (``sum_k log D_k`` where the product leaves the range of doubles).
     """
+    pivots = spd_pivots(matrix)
+    return None if pivots is None else spd_logdets_of_pivots(pivots)
+
+
+def spd_logdets_of_pivots(pivots: list[np.ndarray]) -> np.ndarray | None:
+    """``log |matrix|`` from ``spd_pivots``, or None where it is not finite."""
+    determinant = spd_dets_of_pivots(pivots)
+    if determinant is not None:
+        return np.log(determinant)
+    with np.errstate(divide="ignore", over="ignore"):
+        total = sum(np.log(pivot) for pivot in pivots)
+    return total if np.isfinite(total).all() else None
+
+
+def spd_dets_of_pivots(pivots: list[np.ndarray]) -> np.ndarray | None:
+    """``|matrix| = prod_k D_k`` from ``spd_pivots``, or None where a product leaves
+    ``[DET_RANGE[0], DET_RANGE[1]]`` (its inverse and sums of a few of them stay finite)."""
+    determinant = pivots[0]
+    with np.errstate(over="ignore", under="ignore"):
+        for pivot in pivots[1:]:
+            determinant = determinant * pivot
+    low, high = DET_RANGE
+    return determinant if ((determinant > low) & (determinant < high)).all() else None
+
+
+DET_RANGE = (1e-290, 1e290)
+
+
+def spd_pivots(matrix: np.ndarray) -> list[np.ndarray] | None:
+    """The pivots ``D_k`` of ``matrix = L D L^T`` (``spd_logdets_entries``), each of the batch's
+    shape, or None if a matrix is not finite or not positive definite."""
     d = matrix.shape[0]
     lower = {(i, j): matrix[i, j] for i in range(d) for j in range(i + 1)}  # views, not modified
     pivots = []
@@ -175,13 +206,8 @@ def spd_logdets_entries(matrix: np.ndarray) -> np.ndarray | None:
                 ratio = lower[i, k] / pivot
                 for j in range(k + 1, i + 1):
                     lower[i, j] = lower[i, j] - ratio * lower[j, k]
-        smallest, determinant = pivots[0], pivots[0]
+        smallest = pivots[0]
         for pivot in pivots[1:]:
             smallest = np.minimum(smallest, pivot)
-            determinant = determinant * pivot
-        if not (smallest > 0.0).all():  # also False for a NaN
-            return None
-        if ((determinant > _TINY) & (determinant < np.inf)).all():
-            return np.log(determinant)
-        total = sum(np.log(pivot) for pivot in pivots)
-    return total if np.isfinite(total).all() else None
+        finite = np.isfinite(lower[d - 1, d - 1]).all()  # NaN and inf reach the last pivot
+    return pivots if finite and (smallest > 0.0).all() else None

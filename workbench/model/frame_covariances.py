@@ -10,12 +10,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.model.batched import ENTRY_MAJOR_DIM, spd_logdets_entries
-from workbench.model.gaussian import identity
+from workbench.model.batched import (
+    ENTRY_MAJOR_DIM,
+    spd_dets_of_pivots,
+    spd_logdets_of_pivots,
+    spd_pivots,
+)
+from workbench.model.columns import sum_rows
+from workbench.model.gaussian import identity, log_normalize
 from workbench.model.products import FrameGroups, gemm_rows
 
 __all__ = [
-    "frame_logdets_given_time", "time_conditionals", "transformed_covariances", "weighted_frame_covariances",
+    "frame_importance_given_time", "frame_logdets_given_time", "time_conditionals",
+    "transformed_covariances", "weighted_frame_covariances",
 ]
 
 
@@ -157,6 +164,61 @@ def frame_logdets_given_time(
     ``weights`` is ``(T, K)``, or ``(T, P, K)`` (one mixture per frame); ``conditionals`` is
     ``time_conditionals(covariances)`` if the caller keeps it.
     """
+    pivots = _eq9_pivots(groups, covariances, weights, out_cov, conditionals)
+    if pivots is None:
+        return None
+    logdets = spd_logdets_of_pivots(pivots)
+    if logdets is None:
+        return None
+    p, n_steps = covariances.shape[0], out_cov.shape[0]
+    logdets = logdets.reshape(p + 1, n_steps)
+    frames = logdets[:p].T
+    if not groups.rigid.all():  # log |det M| = log |det A| for A = blockdiag(1, M)
+        frames = frames + 2.0 * groups.log_abs_det[groups.index]
+    return frames, logdets[p]
+
+
+def frame_importance_given_time(
+    groups: FrameGroups, covariances: np.ndarray, weights: np.ndarray, out_cov: np.ndarray,
+    available: np.ndarray, conditionals: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Eq 8's importance ``(T, P)`` (0 where ``available (T, P)`` is False) and ``log |Sigma_hat_n|``
+    ``(T,)``, as ``frame_logdets_given_time`` gives them, with the importance straight from the
+    determinants, ``|Sigma_{n,j}|^-1 / sum_{k in V_n} |Sigma_{n,k}|^-1`` (no logarithm or
+    exponential per frame and step) while they lie in ``batched.DET_RANGE``; None as there."""
+    pivots = _eq9_pivots(groups, covariances, weights, out_cov, conditionals)
+    if pivots is None:
+        return None
+    p, n_steps = covariances.shape[0], out_cov.shape[0]
+    dets = spd_dets_of_pivots(pivots)
+    if dets is None:  # beyond the range of doubles' inverses: through the logarithms
+        logdets = spd_logdets_of_pivots(pivots)
+        if logdets is None:
+            return None
+        logdets = logdets.reshape(p + 1, n_steps)
+        frames = logdets[:p].T
+        if not groups.rigid.all():
+            frames = frames + 2.0 * groups.log_abs_det[groups.index]
+        return _log_importance(frames, available), logdets[p]
+    dets = dets.reshape(p + 1, n_steps)
+    inverse = 1.0 / dets[:p]  # (P, T), |sum_i w_i C_ij|^-1
+    if not groups.rigid.all():  # |Sigma_{n,j}| = |det M|^2 |sum_i w_i C_ij|
+        inverse = inverse * np.exp(-2.0 * groups.log_abs_det[groups.index].T)
+    if not available.all():
+        inverse = inverse * available.T
+    return np.ascontiguousarray((inverse / sum_rows(inverse)).T), np.log(dets[p])
+
+
+def _log_importance(logdets: np.ndarray, available: np.ndarray) -> np.ndarray:
+    """Eq 8 as a softmax of ``-log |Sigma_{n,j}|`` over the observed frames, 0 elsewhere."""
+    scores = np.where(available, -logdets, -np.inf)
+    importance, _ = log_normalize(scores, axis=-1)
+    return np.where(available, importance, 0.0)
+
+
+def _eq9_pivots(groups, covariances, weights, out_cov, conditionals) -> list[np.ndarray] | None:
+    """The ``L D L^T`` pivots of ``sum_i w_{n,i} C_ij`` ``(P T)`` and of ``out_cov`` ``(T)``,
+    each ``((P + 1) T,)``, or None (``frame_logdets_given_time``)."""
     p, k, d, _ = covariances.shape
     out_dim = d - 1
     if out_dim > ENTRY_MAJOR_DIM or not _leaves_time_alone(groups.A):
@@ -175,11 +237,4 @@ def frame_logdets_given_time(
         mixed = np.swapaxes(conditional, 1, 2) @ weights.transpose(1, 2, 0)  # (P, entry, T)
         entries[:, :p] = mixed.transpose(1, 0, 2)
     entries[:, p] = out_cov.reshape(n_steps, size).T
-    logdets = spd_logdets_entries(entries.reshape(out_dim, out_dim, (p + 1) * n_steps))
-    if logdets is None:
-        return None
-    logdets = logdets.reshape(p + 1, n_steps)
-    frames = logdets[:p].T
-    if not groups.rigid.all():  # log |det M| = log |det A| for A = blockdiag(1, M)
-        frames = frames + 2.0 * groups.log_abs_det[groups.index]
-    return frames, logdets[p]
+    return spd_pivots(entries.reshape(out_dim, out_dim, (p + 1) * n_steps))

@@ -12,17 +12,11 @@ from workbench.model.batched import spd_logdets_of
 from workbench.model.conditioning import Conditioner, Split, gmr_logdet, gmr_on_time, mix
 from workbench.model.data import TaskParameters
 from workbench.model.frame_covariances import (
-    frame_logdets_given_time,
+    frame_importance_given_time,
     transformed_covariances,
     weighted_frame_covariances,
 )
-from workbench.model.gaussian import (
-    log_normalize,
-    normalize_rows,
-    product_of_gaussians,
-    spd_logdet,
-    spd_solve_identity,
-)
+from workbench.model.gaussian import log_normalize, product_of_gaussians, spd_logdet, spd_solve_identity
 from workbench.model.pose_products import (
     frame_covariances_with_pose,
     output_pose_covariance,
@@ -103,8 +97,6 @@ class GMRProblem:
 
 def _importance(logdet_cov: np.ndarray, available: np.ndarray) -> np.ndarray:
     """Eq 8 as a softmax of ``-log |Sigma_{n,j}|`` over the observed frames; 0 elsewhere."""
-    if available.all():  # frame by frame: long rows
-        return np.ascontiguousarray(normalize_rows(-logdet_cov.T)[0].T)
     scores = np.where(available, -logdet_cov, -np.inf)
     importance, _ = log_normalize(scores, axis=-1)
     return np.where(available, importance, 0.0)
@@ -175,17 +167,19 @@ def _components(model: GMRProblem, inputs, task, split, groups, covariance):
             return log_normalize(log_prior + conditioner.log_marginal(points[:, None, :]), axis=-1)[1]
 
     weights = _evidence_weights(phi, model.share)  # (T, P, K)
-    frame_logdets = partial(_component_frame_logdets, model, task, split, groups, weights)
-    return out_mean, out_cov, phi, frame_logdets, log_norm, input_log_density
+    frame_importance = partial(_component_importance, model, task, split, groups, weights)
+    return out_mean, out_cov, phi, frame_importance, log_norm, input_log_density
 
 
-def _component_frame_logdets(model: GMRProblem, task, split, groups, weights, out_cov):
-    """``log |Sigma_{n,j}|`` of eq 9 ``(T, P)`` and ``log |Sigma_hat_n|`` ``(T,)`` for
-    ``fusion="components"``: for time and exactly known frames without forming eq 9 per step
-    (``frame_logdets_given_time``) where that can answer, otherwise from eq 9 (or 10) itself."""
+def _component_importance(model: GMRProblem, task, split, groups, weights, out_cov):
+    """Eq 8's importance ``(T, P)`` and ``log |Sigma_hat_n|`` ``(T,)`` for ``fusion="components"``:
+    for time and exactly known frames without forming eq 9 per step
+    (``frame_importance_given_time``) where that can answer, otherwise from eq 9 (or 10) itself."""
     pose = task.pose_covariance
     if split.inputs == (0,) and pose is None:
-        fast = frame_logdets_given_time(groups, model.covariances, weights, out_cov, model.time_conditionals)
+        fast = frame_importance_given_time(
+            groups, model.covariances, weights, out_cov, task.available, model.time_conditionals
+        )
         if fast is not None:
             return fast
     g = groups.index
@@ -202,7 +196,13 @@ def _component_frame_logdets(model: GMRProblem, task, split, groups, weights, ou
             np.zeros(frame_cov.shape[:-1]), frame_cov, split, "frame covariance (eq 10)"
         ).cond_cov
         per_frame = np.einsum("npk,npkde->npde", weights, frame_cond[g])
-    return _logdets(per_frame, "frame covariance (eq 9)", out_cov)
+    return _importance_and_logdet(per_frame, "frame covariance (eq 9)", task.available, out_cov)
+
+
+def _importance_and_logdet(frame_cov, what: str, available: np.ndarray, out_cov: np.ndarray):
+    """Eq 8's importance from the per-frame covariances ``(T, P, D, D)``, and ``log |Sigma_hat_n|``."""
+    logdet_frames, logdet_out = _logdets(frame_cov, what, out_cov)
+    return _importance(logdet_frames, available), logdet_out
 
 
 def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
@@ -237,7 +237,8 @@ def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
         return (used * per_frame).sum(1) / used.sum(1)
 
     log_norm = input_log_density(inputs)
-    return out_mean, out_cov, weights, partial(_logdets, frame_cov, "covariance"), log_norm, input_log_density
+    importance = partial(_importance_and_logdet, frame_cov, "covariance", task.available)
+    return out_mean, out_cov, weights, importance, log_norm, input_log_density
 
 
 def _logdets(frame_cov: np.ndarray, what: str, out_cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -359,13 +360,13 @@ def reproduce(
     inputs = np.asarray(t, dtype=float).reshape(len(t), -1)
     reg = np.broadcast_to(np.asarray(reg, dtype=float), (means.shape[0], d))
     model = GMRProblem(priors, means, covariances, reg, share, local_precision, time_trust, time_conditionals)
-    out_mean, out_cov, weights, frame_logdets, log_norm, input_log_density = _fused(
+    out_mean, out_cov, weights, frame_importance, log_norm, input_log_density = _fused(
         model, inputs, task, split, fusion, covariance
     )
-    logdet_frames, logdet_out = frame_logdets(out_cov)
+    importance, logdet_out = frame_importance(out_cov)
     drop, extrapolated = _outside_range(input_range, inputs, log_norm, input_log_density, margin)
     return _finite_reproduction(
         inputs, split, task, out_mean, out_cov, weights,
-        importance=_importance(logdet_frames, task.available),
+        importance=importance,
         log_precision=-logdet_out + len(split.outputs) * drop, extrapolated=extrapolated,
     )
