@@ -420,13 +420,21 @@ def _few_component_moments(
     and ``mu = Sigma eta`` through one Cholesky factor of each ``Lambda``.
     """
     d = means.shape[-1]
-    extended = groups.extended_inverse  # (P, U, d + 1, d): [A^-T; (A^-1 b)^T]
-    inverse_T = extended[:, :, None, :d].transpose(1, 0, 2, 3, 4)  # (U, P, 1, d, d) A^-T
+    kept = "extended_inverse" in groups.__dict__
+    if groups.A is not None and not kept and groups.A[..., 0, 0].size <= FEW_FRAMES:
+        inverse, rigid = _inverse_and_rigid(groups.A)  # (U, P, d, d): the extended form is not needed
+        groups.__dict__.setdefault("rigid", rigid)
+        inverse_T = np.swapaxes(inverse, -1, -2)[:, :, None]  # (U, P, 1, d, d) A^-T
+        offset = (inverse @ groups.b[..., None])[..., 0]  # (U, P, d), A^-1 b
+    else:
+        extended = groups.extended_inverse  # (P, U, d + 1, d): [A^-T; (A^-1 b)^T]
+        inverse_T = extended[:, :, None, :d].transpose(1, 0, 2, 3, 4)
+        offset = extended[:, :, d].transpose(1, 0, 2)
     weighted = inverse_T @ local_precision  # (U, P, K, d, d), A^-T Lambda_ij (0 unseen)
     if not groups.available.all():
         weighted = groups.available[:, :, None, None, None].astype(float) * weighted
     precision = (weighted @ np.swapaxes(inverse_T, -1, -2)).sum(1)  # (U, K, d, d)
-    shifted = means[None] + extended[:, :, None, d].transpose(1, 0, 2, 3)  # Z^mu + A^-1 b
+    shifted = means[None] + offset[:, :, None]  # Z^mu + A^-1 b
     information = (weighted @ shifted[..., None]).sum(1)  # (U, K, d, 1)
     factor = cholesky(precision, "summed precision")
     factor_inverse = np.linalg.solve(factor, _identities(factor.shape))

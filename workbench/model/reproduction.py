@@ -109,7 +109,7 @@ def _evidence_weights(weights: np.ndarray, share: np.ndarray | None) -> np.ndarr
     component that never saw the frame, however active, adds ``~ w_i Psi_j`` (its widened
     covariance times its share), never ``w_i * 1e10 Psi_j``. With plenty of evidence this is ``w``.
     """
-    if share is None or np.all(share == 1.0):
+    if share is None or (share == 1.0).all():
         return weights if weights.ndim == 3 else weights[:, None, :]
     weighted = weights * share if weights.ndim == 3 else weights[:, None, :] * share[None]
     return weighted / weighted.sum(-1, keepdims=True)
