@@ -2,8 +2,9 @@
 the upstream feature that would remove it) exists and behaves as the workbench expects, on a real
 viser server on 127.0.0.1; a viser upgrade that moves one fails here, by name.
 
-Hooks 9 (``AssignablePropsBase._cast_value_recursive``) and 10 (the connection's message buffer, for
-one wake of the event loop per redraw) are tested in ``test_viser_speedups.py``.
+Hooks 9 (``AssignablePropsBase._cast_value_recursive``), 10 (the connection's message buffer, for
+one wake of the event loop per redraw) and 11 (``_scene_handles._set_pose_vector``) are tested in
+``test_viser_speedups.py``.
 """
 
 from __future__ import annotations
