@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import viser
 from _executors import HeldExecutor
+from _waiting import wait_until
 
 from workbench.server import ClientView, WorkbenchApp, geometry, is_loopback, plots
 from workbench.server.view import FADED_OPACITY, bic_range_note
@@ -352,8 +353,8 @@ def test_reproduce_setting_applies_while_a_refit_runs(conn: Connection) -> None:
         view.model.refit_button.value = True
         assert executor.started.wait(60)
         view.model.fusion_field.value = "frames"
-        assert _wait_until(lambda: s.settings["fusion"] == "frames"), "fusion waited for the fit"
-        assert _wait_until(lambda: not np.allclose(view.scene.tube.vertices, tube))  # redrawn
+        assert wait_until(lambda: s.settings["fusion"] == "frames"), "fusion waited for the fit"
+        assert wait_until(lambda: not np.allclose(view.scene.tube.vertices, tube))  # redrawn
         assert view.busy and s.model.n_components == K  # the fit is still held
     finally:
         executor.release()
@@ -465,15 +466,6 @@ class Hook:
         self.closed.set()
 
 
-def _wait_until(predicate, timeout: float = 30.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
-
-
 @pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection:UserWarning")
 def test_tab_closed_while_its_session_is_built_leaks_nothing() -> None:
     building, release = threading.Event(), threading.Event()
@@ -494,9 +486,9 @@ def test_tab_closed_while_its_session_is_built_leaks_nothing() -> None:
         client = ViserWebsocketClient(server.get_port())
         assert building.wait(30)
         client.close()  # the tab closes while its session is being built
-        assert _wait_until(lambda: application._gone), "the disconnect was not seen"
+        assert wait_until(lambda: application._gone), "the disconnect was not seen"
         release.set()
-        assert _wait_until(lambda: hooks and hooks[0].closed.is_set())
+        assert wait_until(lambda: hooks and hooks[0].closed.is_set())
         assert application.views == {} and application._gone == set()
         assert hooks[0].session.events == []
     finally:

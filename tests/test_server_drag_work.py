@@ -7,11 +7,10 @@ outputs by the plot builders (and the stiffness by the full ``lqr_tracking``).""
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 import viser
+from _waiting import wait_until
 
 from workbench.model.control import lqr_stiffness, lqr_tracking
 from workbench.server import ClientView, drag_rate, geometry, plots
@@ -62,16 +61,6 @@ def same(got: list, want: list) -> bool:
         return False
     return all(np.allclose(a, b, rtol=0, atol=1e-12) for a, b in zip(got, want, strict=True))
 
-
-def eventually(predicate, timeout: float = 30.0) -> bool:
-    """Whether ``predicate()`` holds within ``timeout`` seconds (polled; a later render runs on
-    the scheduler's real clock while the rate limits read the fake one)."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
 
 
 def drag(view: ClientView, x: float) -> None:
@@ -163,7 +152,8 @@ def test_while_other_tabs_wait_the_plots_wait_too_but_not_past_their_patience(vi
     drag(view, 0.45)
     assert_same(shown(view.plots.importance_plot), before)
     view.now[0] += plots_panel.DRAG_PLOT_PATIENCE  # waited long enough: drawn despite the others
-    assert eventually(lambda: same(shown(view.plots.importance_plot), expected_importance(s)))
+    # (polled: the later render runs on the scheduler's real clock, the rates read the fake one)
+    assert wait_until(lambda: same(shown(view.plots.importance_plot), expected_importance(s)))
     view.now[0] += drag_rate.DRAG_STIFFNESS_PATIENCE  # and the stiffness, which waits longer
     assert view.wait_idle()
 
@@ -265,7 +255,7 @@ def test_while_other_tabs_wait_the_stiffness_waits_up_to_its_own_patience(view, 
     view._dragging.add("dust_1")
     view.now[0] += 2 * drag_rate.DRAG_STIFFNESS_PERIOD  # past its period and the plots' patience
     drag(view, 0.45)
-    assert eventually(lambda: same(shown(view.plots.importance_plot), expected_importance(s)))
+    assert wait_until(lambda: same(shown(view.plots.importance_plot), expected_importance(s)))
     assert not np.allclose(shown(view.plots.stiffness_plot)[1], stiffness_curve())  # the old pose's
     view.now[0] += drag_rate.DRAG_STIFFNESS_PATIENCE
     assert view.wait_idle()  # its later render, past the patience, draws it

@@ -3,9 +3,8 @@ under ``workbench serve``), a real websocket client recording what the browser w
 
 from __future__ import annotations
 
-import time
-
 import pytest
+from _waiting import wait_until
 from test_server import Connection, running_app
 
 from workbench.session import Session
@@ -28,14 +27,6 @@ def texts_sent(conn: Connection, handle) -> list[str]:
         for value in message["updates"].values()
     ]
 
-
-def wait_until(predicate, timeout: float = 60.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return bool(predicate())
 
 
 def test_refit_shows_its_iterations_then_the_readout(conn: Connection) -> None:

@@ -229,14 +229,8 @@ class SpatialTask(Task):
     def _frame_of(self, spec, poses: Mapping, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The checked ``A (d, d)``, ``b (d,)`` of frame ``spec`` at its pose in ``poses``."""
         default = self.default_poses[spec.name]
-        if spec.name not in poses:
-            if spec.movable and observed.any():
-                raise ValueError(
-                    f"task parameters: no pose given for {spec.name!r}, which is observed; "
-                    "give its (x, y, z, qw, qx, qy, qz) or mark it unavailable"
-                )
-            pose = default
-        else:
+        pose = self._missing_pose(spec, poses, observed, "(x, y, z, qw, qx, qy, qz)")
+        if pose is None:
             pose = self._checked(spec.name, poses[spec.name])
             if not spec.movable and not np.allclose(pose, default):
                 raise ValueError(f"task parameters: the {spec.name} frame is fixed at {default}")

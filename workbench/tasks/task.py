@@ -427,15 +427,23 @@ class Task:
             A[j], b[j] = frame
         return A, b
 
+    def _missing_pose(self, spec: FrameSpec, poses: Mapping, observed: np.ndarray, coordinates: str):
+        """The default pose of frame ``spec`` when ``poses`` leaves it out, else None;
+        ``ValueError`` if it is left out although movable and ``observed`` (T,) somewhere."""
+        if spec.name in poses:
+            return None
+        if spec.movable and observed.any():
+            raise ValueError(
+                f"task parameters: no pose given for {spec.name!r}, which is observed; "
+                f"give its {coordinates} or mark it unavailable"
+            )
+        return self.default_poses[spec.name]
+
     def _pose_of(self, spec: FrameSpec, poses: Mapping, observed: np.ndarray) -> tuple[float, float, float]:
         default = self.default_poses[spec.name]
-        if spec.name not in poses:
-            if spec.movable and observed.any():
-                raise ValueError(
-                    f"task parameters: no pose given for {spec.name!r}, which is observed; "
-                    "give its (x, y, yaw) or mark it unavailable"
-                )
-            return default
+        missing = self._missing_pose(spec, poses, observed, "(x, y, yaw)")
+        if missing is not None:
+            return missing
         value = poses[spec.name]
         try:
             x, y, yaw = (float(v) for v in value)
