@@ -25,9 +25,9 @@ A redraw is sent with :func:`send_batch`: viser's ``client.atomic()`` followed b
 and ``flush`` each schedule a callback on the loop (a write to its wake-up socket): the first
 wakes the connection's window loop, which finds the messages and waits for the window or a
 flush; the second wakes it again to send. Between them the loop takes the interpreter lock
-from the drawing thread twice. Measured with ``benchmarks/bench_tabs.py`` on the 2-core
-machine: the server's CPU per drawn drag 8.2-9.4 -> 6.6-7.6 ms for a lone tab, 5.9-6.8 -> 5.0-5.8
-ms among eight.
+from the drawing thread twice. Measured with ``benchmarks/bench_tabs.py --repeat 2`` on the
+2-core machine at a load of about 2 (two runs each, so a rough figure): the server's CPU per drawn
+drag 8.2-9.4 -> 6.6-7.6 ms for a lone tab, 5.9-6.8 -> 5.0-5.8 ms among eight.
 
 Private viser hook (10): the connection's ``AsyncMessageBuffer`` (``get_message_buffer()``,
 its ``atomic_start``, ``buffer_lock``, ``atomic_counter``, ``message_event``, ``flush_event``
