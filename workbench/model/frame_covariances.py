@@ -21,7 +21,7 @@ from workbench.model.gaussian import identity, log_normalize
 from workbench.model.products import FrameGroups, gemm_rows
 
 __all__ = [
-    "frame_importance_given_time", "frame_logdets_given_time", "time_conditionals",
+    "frame_importance_given_time", "frame_logdets_given_time", "importance_of_logdets", "time_conditionals",
     "transformed_covariances", "weighted_frame_covariances",
 ]
 
@@ -165,13 +165,18 @@ def frame_logdets_given_time(
     ``time_conditionals(covariances)`` if the caller keeps it.
     """
     pivots = _eq9_pivots(groups, covariances, weights, out_cov, conditionals)
-    if pivots is None:
-        return None
+    return None if pivots is None else _frame_logdets(pivots, groups, covariances.shape[0])
+
+
+def _frame_logdets(
+    pivots: list[np.ndarray], groups: FrameGroups, p: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """``log |Sigma_{n,j}|`` ``(T, P)`` and ``log |Sigma_hat_n|`` ``(T,)`` from ``_eq9_pivots``
+    (``p`` frames), or None where a log-determinant is not finite."""
     logdets = spd_logdets_of_pivots(pivots)
     if logdets is None:
         return None
-    p, n_steps = covariances.shape[0], out_cov.shape[0]
-    logdets = logdets.reshape(p + 1, n_steps)
+    logdets = logdets.reshape(p + 1, -1)
     frames = logdets[:p].T
     if not groups.rigid.all():  # log |det M| = log |det A| for A = blockdiag(1, M)
         frames = frames + 2.0 * groups.log_abs_det[groups.index]
@@ -192,14 +197,8 @@ def frame_importance_given_time(
     p, n_steps = covariances.shape[0], out_cov.shape[0]
     dets = spd_dets_of_pivots(pivots)
     if dets is None:  # beyond the range of doubles' inverses: through the logarithms
-        logdets = spd_logdets_of_pivots(pivots)
-        if logdets is None:
-            return None
-        logdets = logdets.reshape(p + 1, n_steps)
-        frames = logdets[:p].T
-        if not groups.rigid.all():
-            frames = frames + 2.0 * groups.log_abs_det[groups.index]
-        return _log_importance(frames, available), logdets[p]
+        logdets = _frame_logdets(pivots, groups, p)
+        return None if logdets is None else (importance_of_logdets(logdets[0], available), logdets[1])
     dets = dets.reshape(p + 1, n_steps)
     inverse = 1.0 / dets[:p]  # (P, T), |sum_i w_i C_ij|^-1
     if not groups.rigid.all():  # |Sigma_{n,j}| = |det M|^2 |sum_i w_i C_ij|
@@ -209,8 +208,11 @@ def frame_importance_given_time(
     return np.ascontiguousarray((inverse / sum_rows(inverse)).T), np.log(dets[p])
 
 
-def _log_importance(logdets: np.ndarray, available: np.ndarray) -> np.ndarray:
-    """Eq 8 as a softmax of ``-log |Sigma_{n,j}|`` over the observed frames, 0 elsewhere."""
+def importance_of_logdets(logdets: np.ndarray, available: np.ndarray) -> np.ndarray:
+    """Eq 8 as a softmax of ``-log |Sigma_{n,j}|`` ``(T, P)`` over the observed frames
+    (``available (T, P)``), 0 elsewhere."""
+    if available.all():
+        return log_normalize(-logdets, axis=-1)[0]
     scores = np.where(available, -logdets, -np.inf)
     importance, _ = log_normalize(scores, axis=-1)
     return np.where(available, importance, 0.0)

@@ -31,7 +31,7 @@ from workbench.model.batched import (
 )
 from workbench.model.chunks import chunk_slices, points_per_chunk
 from workbench.model.data import broadcast_over_steps, constant_runs
-from workbench.model.gaussian import LOG_2PI, _identities, cholesky, identity, inverse_cholesky
+from workbench.model.gaussian import LOG_2PI, identity, inverse_cholesky
 
 # OpenBLAS multithreads a GEMM with m * n * k above about 4 * 65536.
 GEMM_SINGLE_THREAD = 200_000
@@ -150,7 +150,7 @@ class FrameGroups:
 
 def _extended_inverse(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``[A^-T; (A^-1 b)^T]`` of masked frames ``A (U, P, d, d)``, ``b (U, P, d)``: ``(P, U, d + 1, d)``,
-    and which frames are rigid ``(U, P)`` (``_inverse_frames``)."""
+    and which frames are rigid ``(U, P)`` (``_inverse_and_rigid``)."""
     d = A.shape[-1]
     inverse, rigid = _inverse_and_rigid(A)
     extended = np.empty((A.shape[1], A.shape[0], d + 1, d))
@@ -436,7 +436,6 @@ def _few_component_moments(
     precision = (weighted @ np.swapaxes(inverse_T, -1, -2)).sum(1)  # (U, K, d, d)
     shifted = means[None] + offset[:, :, None]  # Z^mu + A^-1 b
     information = (weighted @ shifted[..., None]).sum(1)  # (U, K, d, 1)
-    factor = cholesky(precision, "summed precision")
-    factor_inverse = np.linalg.solve(factor, _identities(factor.shape))
+    factor_inverse, _ = inverse_cholesky(precision, "summed precision")
     covariance = np.swapaxes(factor_inverse, -1, -2) @ factor_inverse
     return (covariance @ information)[..., 0], covariance

@@ -13,6 +13,7 @@ from workbench.model.conditioning import Conditioner, Split, gmr_logdet, gmr_on_
 from workbench.model.data import TaskParameters
 from workbench.model.frame_covariances import (
     frame_importance_given_time,
+    importance_of_logdets,
     transformed_covariances,
     weighted_frame_covariances,
 )
@@ -93,13 +94,6 @@ class GMRProblem:
     local_precision: np.ndarray | None = None
     time_trust: np.ndarray | None = None
     time_conditionals: np.ndarray | None = None
-
-
-def _importance(logdet_cov: np.ndarray, available: np.ndarray) -> np.ndarray:
-    """Eq 8 as a softmax of ``-log |Sigma_{n,j}|`` over the observed frames; 0 elsewhere."""
-    scores = np.where(available, -logdet_cov, -np.inf)
-    importance, _ = log_normalize(scores, axis=-1)
-    return np.where(available, importance, 0.0)
 
 
 def _evidence_weights(weights: np.ndarray, share: np.ndarray | None) -> np.ndarray:
@@ -202,7 +196,7 @@ def _component_importance(model: GMRProblem, task, split, groups, weights, out_c
 def _importance_and_logdet(frame_cov, what: str, available: np.ndarray, out_cov: np.ndarray):
     """Eq 8's importance from the per-frame covariances ``(T, P, D, D)``, and ``log |Sigma_hat_n|``."""
     logdet_frames, logdet_out = _logdets(frame_cov, what, out_cov)
-    return _importance(logdet_frames, available), logdet_out
+    return importance_of_logdets(logdet_frames, available), logdet_out
 
 
 def _frames(model: GMRProblem, inputs, task, split, groups, covariance):
