@@ -141,11 +141,8 @@ class Store:
             seen.update(names)
 
     def __getattr__(self, name: str) -> Any:
-        values = self._values  # (found in the instance: no recursion)
-        if name in values:
-            for seen in getattr(self._observers, "stack", ()):
-                seen.add(name)
-            return values[name]
+        if name in self._values:  # (found in the instance: no recursion)
+            return self.get(name)
         raise AttributeError(f"the Session state has no part {name!r}")
 
     def __setattr__(self, name: str, value: Any) -> None:
