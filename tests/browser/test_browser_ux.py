@@ -28,6 +28,7 @@ pytestmark = pytest.mark.browser
 SIZES = {"1600x1100": (1600, 1100), "1000x700": (1000, 700), "420x850": (420, 850)}
 WORKSPACE = ((0.15, 1.0), (-0.6, 0.6))  # the dust table (workbench.tasks.dust)
 _VISIBLE_JS = "(name) => window.__viserMutable.nodeRefFromName[name].visible"
+_TAG_AT_JS = "([x, y]) => document.elementFromPoint(x, y)?.tagName ?? null"
 _LEGEND_JS = """(title) => {
   for (const {chart} of Object.values(window.__viserTestpoints.uplots)) {
     const el = chart.root.querySelector('.u-title');
@@ -181,7 +182,9 @@ def test_the_workspace_is_in_view_reset_view_restores_it_and_hover_shows_values(
         panel = tab.folder("Playback").bounding_box()
         assert framed[:, 0].max() < panel["x"]
     # Orbit the camera with the mouse on an empty part of the canvas, then Reset view.
-    tab.mouse_drag((x + 0.85 * width, y + 0.05 * height), (x + 0.6 * width, y + 0.25 * height))
+    start = (x + 0.85 * width, y + 0.05 * height)
+    assert tab.page.evaluate(_TAG_AT_JS, start) == "CANVAS", "the orbit would not start on the canvas"
+    tab.mouse_drag(start, (x + 0.6 * width, y + 0.25 * height))
     wait_until(lambda: np.abs(_table_corners(tab) - framed).max() > 20, "the camera to move")
     tab.click("Playback", "Reset view")
     wait_until(lambda: np.abs(_table_corners(tab) - framed).max() < 2, "the camera to come back")

@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 
 from workbench.server import geometry, viser_speedups
+from workbench.server.client_camera import ClientCamera
 from workbench.server.coalesce import shared_scheduler
 from workbench.server.drag_rate import DragRate
-from workbench.server.framing import REFERENCE_ASPECT, framed_camera
 from workbench.server.page_script import page_script_html
 from workbench.server.panels import Panel, panel_specs
 from workbench.server.panels.confidence import ConfidencePanel
@@ -50,7 +50,7 @@ from workbench.server.panels.plots import PlotsPanel
 from workbench.server.panels.robot import RobotPanel
 from workbench.server.panels.teach import TeachPanel, default_save_path
 from workbench.server.props import holds
-from workbench.server.scene import FADED_OPACITY, Scene, camera_for
+from workbench.server.scene import FADED_OPACITY, Scene
 from workbench.server.status_panel import add_status_panel, session_text
 from workbench.server.view_drawing import SceneDrawing
 from workbench.session import Session
@@ -60,7 +60,6 @@ __all__ = ["FADED_OPACITY", "PLAY_PERIOD", "REFUSED", "ClientView", "bic_range_n
 log = logging.getLogger(__name__)
 
 REFUSED = "refused: "  # status line prefix of a refused action
-DEFAULT_FOV = math.radians(75.0)  # viser's camera, before the client reports its own
 
 
 class ClientView(SceneDrawing):
@@ -132,7 +131,9 @@ class ClientView(SceneDrawing):
                 setattr(self, spec.name, self.panels[-1])
             client.gui.add_html(page_script_html({"play": PLAY_LABELS, "undo": (UNDO_LABEL,)}))
         self._unsubscribe = session.subscribe(self._on_session_event)
-        self._frame_camera_once()
+        self.camera_framing = ClientCamera(getattr(client, "camera", None), lambda: self.session.task,
+                                   self._closed.is_set)
+        self.camera_framing.follow()
         self.render()
 
     # ------------------------------------------------------------------------------------------
@@ -323,41 +324,7 @@ class ClientView(SceneDrawing):
 
     def reset_camera(self) -> None:
         """Put this client's camera back on the workspace (the "Reset view" button)."""
-        camera = getattr(self.client, "camera", None)
-        if camera is None:  # e.g. a ViserServer standing in for a client in scripts
-            return
-        look_at, position = np.array(camera_for(self.session.task), dtype=float)
-        aspect = float(getattr(camera, "aspect", REFERENCE_ASPECT) or REFERENCE_ASPECT)
-        fov = float(getattr(camera, "fov", 0.0) or DEFAULT_FOV)
-        # a narrower canvas steps back; a portrait one keeps the workspace above the controls
-        look_at, position = framed_camera(look_at, position, aspect, fov)
-        camera.position = tuple(position)
-        camera.look_at = tuple(look_at)
-
-    def _frame_camera_once(self) -> None:
-        """Frame the workspace for this client's canvas when its size is first known and again
-        whenever it changes (a resized window, the control panel collapsed or expanded), so a
-        small window shows the whole table. Orbiting alone never re-frames."""
-        camera = getattr(self.client, "camera", None)
-        if camera is None or not hasattr(camera, "on_update"):
-            return
-        framed_size: list[tuple[int, int]] = []
-
-        def on_camera(_camera: Any) -> None:
-            if self._closed.is_set():
-                return
-            size = (int(camera.image_width), int(camera.image_height))
-            if framed_size and framed_size[0] == size:
-                return
-            framed_size[:] = [size]
-            self.reset_camera()
-
-        camera.on_update(on_camera)
-        try:
-            camera.aspect  # noqa: B018 -- raises until the client reported its canvas
-        except AssertionError:
-            return
-        on_camera(camera)
+        self.camera_framing.reset()
 
     # ------------------------------------------------------------------------------------------
     # status
