@@ -20,7 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -86,28 +86,32 @@ def web_viewer(rrd: Path) -> Iterator[str]:
             proc.wait()
 
 
-def screenshot(rrd: Path, out: Path, settle: float = 20.0, browser: Any = None) -> Path:
+def screenshot(rrd: Path, out: Path, settle: float = 20.0, browser: Any = None,
+               drawn: Callable[[Path], bool] | None = None, timeout: float = 120.0) -> Path:
     """Open ``rrd`` in the web viewer, let it load and render for ``settle`` s, save ``out``.
 
     ``browser``: a running Playwright Chromium to use (a test's); None starts one (Playwright's
-    sync API allows one running instance per thread).
+    sync API allows one running instance per thread). ``drawn``: given, the screenshot is taken
+    again every two seconds after ``settle`` until ``drawn(out)`` holds or ``timeout`` s have
+    passed (a loaded machine's software WebGL may take longer than any fixed wait).
     """
     out.parent.mkdir(parents=True, exist_ok=True)
     with web_viewer(rrd) as url:
         if browser is not None:
-            _shoot(browser, url, out, settle)
+            _shoot(browser, url, out, settle, drawn, timeout)
             return out
         sync_playwright = require_playwright()
         with sync_playwright() as playwright:
             own = launch_chromium(playwright)
             try:
-                _shoot(own, url, out, settle)
+                _shoot(own, url, out, settle, drawn, timeout)
             finally:
                 own.close()
     return out
 
 
-def _shoot(browser: Any, url: str, out: Path, settle: float) -> None:
+def _shoot(browser: Any, url: str, out: Path, settle: float,
+           drawn: Callable[[Path], bool] | None = None, timeout: float = 120.0) -> None:
     page = browser.new_page(viewport=VIEWPORT)
     try:
         page.goto(url, wait_until="load", timeout=120_000)
@@ -115,7 +119,11 @@ def _shoot(browser: Any, url: str, out: Path, settle: float) -> None:
         # The viewer is one canvas drawn by wasm: nothing on the page says "loaded", so give it
         # time to stream the recording and draw it (software WebGL is slow).
         page.wait_for_timeout(settle * 1000)
+        deadline = time.monotonic() + timeout
         page.screenshot(path=str(out))
+        while drawn is not None and not drawn(out) and time.monotonic() < deadline:
+            page.wait_for_timeout(2000)
+            page.screenshot(path=str(out))
     finally:
         page.close()
 
