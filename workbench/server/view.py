@@ -131,8 +131,9 @@ class ClientView(SceneDrawing):
                 setattr(self, spec.name, self.panels[-1])
             client.gui.add_html(page_script_html({"play": PLAY_LABELS, "undo": (UNDO_LABEL,)}))
         self._unsubscribe = session.subscribe(self._on_session_event)
-        self.camera_framing = ClientCamera(getattr(client, "camera", None), lambda: self.session.task,
-                                   self._closed.is_set)
+        self.camera_framing = ClientCamera(
+            getattr(client, "camera", None), lambda: self.session.task, self._closed.is_set
+        )
         self.camera_framing.follow()
         self.render()
 
