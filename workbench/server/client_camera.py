@@ -63,11 +63,8 @@ class ClientCamera:
 
     def reset(self) -> None:
         """Put the camera on the framed workspace (also the "Reset view" button)."""
-        if self.camera is None:
-            return
-        _, (look_at, position) = self.poses()
-        self.camera.position = tuple(position)
-        self.camera.look_at = tuple(look_at)
+        if self.camera is not None:
+            self._move_to(self.poses()[1])
 
     def follow(self) -> None:
         """Frame the camera now if the client has reported its canvas, and again at each report
@@ -83,27 +80,32 @@ class ClientCamera:
 
     def frame_if_needed(self) -> bool:
         """Frame the camera if the client reports a canvas size not framed yet, or the unframed
-        initial pose; True if it did. viser runs camera callbacks on a thread pool, so two
-        reports may get here at once: the lock keeps one framing per report."""
+        initial pose while the framing differs from it; True if it did. viser runs camera
+        callbacks on a thread pool, so two reports may get here at once: the lock keeps one
+        framing per report."""
         with self._lock:
             if self._closed():
                 return False
             size = (int(self.camera.image_width), int(self.camera.image_height))
-            if size == self._framed_size and not self._at_unframed_pose():
+            unframed, framed = self.poses()
+            tolerance = POSE_TOLERANCE * float(np.linalg.norm(unframed[1] - unframed[0]))
+            reported = (self.camera.look_at, self.camera.position)
+            at_unframed = _same_pose(reported, unframed, tolerance) and not _same_pose(
+                framed, unframed, tolerance
+            )
+            if size == self._framed_size and not at_unframed:
                 return False
             self._framed_size = size
-            self.reset()
+            self._move_to(framed)
             return True
 
-    def _at_unframed_pose(self) -> bool:
-        """True if the camera reports the unframed initial pose and the framing differs from it."""
-        (look_at, position), (framed_look_at, framed_position) = self.poses()
-        tolerance = POSE_TOLERANCE * float(np.linalg.norm(position - look_at))
-        if np.allclose(framed_position, position, atol=tolerance) and np.allclose(
-            framed_look_at, look_at, atol=tolerance
-        ):
-            return False
-        return bool(
-            np.allclose(np.asarray(self.camera.position, dtype=float), position, atol=tolerance)
-            and np.allclose(np.asarray(self.camera.look_at, dtype=float), look_at, atol=tolerance)
-        )
+    def _move_to(self, pose: tuple[np.ndarray, np.ndarray]) -> None:
+        look_at, position = pose
+        self.camera.position = tuple(position)
+        self.camera.look_at = tuple(look_at)
+
+
+def _same_pose(a: tuple, b: tuple, tolerance: float) -> bool:
+    """Whether camera poses ``a`` and ``b`` (``(look_at, position)``, (3,) each) agree within
+    ``tolerance`` in every coordinate."""
+    return all(np.allclose(np.asarray(u, dtype=float), v, atol=tolerance) for u, v in zip(a, b, strict=True))
